@@ -1,0 +1,83 @@
+//! The library's one error type: every failure names the file or primitive, the element and the problem.
+
+use std::path::PathBuf;
+
+/// What is wrong with a mesh, found by [`crate::Mesh::validate`] before any math runs.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MeshProblem {
+    #[error("the mesh has no triangles")]
+    NoTriangles,
+    #[error("index count {0} is not a multiple of 3")]
+    IndexCountNotMultipleOf3(usize),
+    #[error("index {position} is {value}, but there are only {vertex_count} vertices")]
+    IndexOutOfRange {
+        position: usize,
+        value: u32,
+        vertex_count: usize,
+    },
+    #[error("{attribute} of vertex {vertex} is not finite ({value})")]
+    NonFinite {
+        attribute: &'static str,
+        vertex: usize,
+        value: f32,
+    },
+    #[error("{attribute} has {found} elements but POSITION has {expected}")]
+    CountMismatch {
+        attribute: String,
+        expected: usize,
+        found: usize,
+    },
+    #[error("{count} elements exceed the limit of {limit} (raise it with --max-elements)")]
+    TooLarge { count: usize, limit: usize },
+}
+
+/// Every error tbn reports. The `Display` form is one line with its context.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// A mesh failed validation; `context` names the file and primitive.
+    #[error("{context}: {problem}")]
+    InvalidMesh {
+        context: String,
+        problem: MeshProblem,
+    },
+    /// A file could not be parsed or breaks its format's rules.
+    #[error("{}: {message}", path.display())]
+    Format { path: PathBuf, message: String },
+    /// Reading or writing a file failed.
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// A Vulkan call failed or no suitable device exists.
+    #[error("Vulkan: {0}")]
+    Gpu(String),
+    /// Two results that should agree do not (CPU versus GPU verification).
+    #[error("verification failed: {0}")]
+    Mismatch(String),
+    /// The caller asked for something that is not possible (bad flag combination, same input and output).
+    #[error("{0}")]
+    Usage(String),
+}
+
+impl Error {
+    /// A [`Error::Format`] for `path`.
+    pub fn format(path: impl Into<PathBuf>, message: impl Into<String>) -> Self {
+        Error::Format {
+            path: path.into(),
+            message: message.into(),
+        }
+    }
+
+    /// An [`Error::Io`] for `path`.
+    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+        Error::Io {
+            path: path.into(),
+            source,
+        }
+    }
+}
+
+/// Shorthand for results with [`Error`].
+pub type Result<T, E = Error> = std::result::Result<T, E>;

@@ -1,0 +1,969 @@
+//! glTF 2.0 in and out. Reading: a strict GLB parser, the `gltf` crate's validation of every
+//! reference, buffer uris confined to the input's folder, and bounds-checked accessor reads
+//! (sparse included). Writing: the input's JSON kept whole (materials, nodes, skins,
+//! animations, extras, extensions), its buffers merged into one, and new accessors for each
+//! processed primitive with every attribute and morph target remapped to the split vertices.
+
+use super::{
+    folder_of, read_capped, resolve_inside, Limits, RawAttribute, Scene, ScenePrimitive,
+    SourceFormat,
+};
+use crate::error::{Error, Result};
+use crate::lengyel::Tangents;
+use crate::mesh::Mesh;
+use base64::Engine as _;
+use serde_json::{json, Map, Value};
+use std::path::Path;
+
+const GLB_MAGIC: &[u8; 4] = b"glTF";
+const CHUNK_JSON: u32 = 0x4E4F_534A;
+const CHUNK_BIN: u32 = 0x004E_4942;
+const FLOAT: u32 = 5126;
+const ARRAY_BUFFER: u32 = 34962;
+const ELEMENT_ARRAY_BUFFER: u32 = 34963;
+/// Required extensions that change how geometry is stored, which tbn cannot read.
+const UNREADABLE_EXTENSIONS: &[&str] = &[
+    "KHR_draco_mesh_compression",
+    "EXT_meshopt_compression",
+    "KHR_mesh_quantization",
+];
+
+/// Splits a GLB into its JSON and BIN chunks, checking every length against the file.
+fn parse_glb<'a>(path: &Path, bytes: &'a [u8]) -> Result<(&'a [u8], Option<&'a [u8]>)> {
+    let bad = |why: String| Error::format(path, format!("invalid GLB: {why}"));
+    let word = |at: usize| -> Option<u32> {
+        bytes
+            .get(at..at + 4)
+            .map(|w| u32::from_le_bytes([w[0], w[1], w[2], w[3]]))
+    };
+    let (Some(version), Some(length)) = (word(4), word(8)) else {
+        return Err(bad(format!(
+            "{} bytes is shorter than the 12-byte header",
+            bytes.len()
+        )));
+    };
+    if version != 2 {
+        return Err(bad(format!("container version {version}, expected 2")));
+    }
+    if length as usize != bytes.len() {
+        return Err(bad(format!(
+            "header says {length} bytes, file has {}",
+            bytes.len()
+        )));
+    }
+    let mut chunks = Vec::new();
+    let mut at = 12usize;
+    while at < bytes.len() {
+        let (Some(chunk_length), Some(chunk_type)) = (word(at), word(at + 4)) else {
+            return Err(bad(format!("truncated chunk header at byte {at}")));
+        };
+        let start = at + 8;
+        let end = start
+            .checked_add(chunk_length as usize)
+            .filter(|&e| e <= bytes.len())
+            .ok_or_else(|| {
+                bad(format!(
+                    "chunk at byte {at} claims {chunk_length} bytes, past the end"
+                ))
+            })?;
+        chunks.push((chunk_type, &bytes[start..end]));
+        at = end;
+    }
+    match chunks.as_slice() {
+        [(CHUNK_JSON, json), rest @ ..] => {
+            let bin = rest
+                .iter()
+                .find(|(t, _)| *t == CHUNK_BIN)
+                .map(|(_, data)| *data);
+            Ok((json, bin))
+        }
+        _ => Err(bad("the first chunk is not JSON".into())),
+    }
+}
+
+/// What accessor reads need: the document, its buffers and where errors point.
+struct Source<'a> {
+    path: &'a Path,
+    json: &'a Value,
+    buffers: &'a [Vec<u8>],
+    limits: &'a Limits,
+}
+
+/// A dense copy of an accessor's elements.
+struct AccessorData {
+    component_type: u32,
+    kind: String,
+    normalized: bool,
+    count: usize,
+    components: usize,
+    bytes: Vec<u8>,
+}
+
+fn component_size(component_type: u32) -> Option<usize> {
+    match component_type {
+        5120 | 5121 => Some(1),
+        5122 | 5123 => Some(2),
+        5125 | 5126 => Some(4),
+        _ => None,
+    }
+}
+
+fn component_count(kind: &str) -> Option<usize> {
+    match kind {
+        "SCALAR" => Some(1),
+        "VEC2" => Some(2),
+        "VEC3" => Some(3),
+        "VEC4" | "MAT2" => Some(4),
+        "MAT3" => Some(9),
+        "MAT4" => Some(16),
+        _ => None,
+    }
+}
+
+fn get_usize(object: &Value, key: &str) -> Option<usize> {
+    object.get(key).and_then(Value::as_u64).map(|v| v as usize)
+}
+
+impl Source<'_> {
+    fn error(&self, message: String) -> Error {
+        Error::format(self.path, message)
+    }
+
+    /// The bytes of bufferView `index` (checked against its buffer).
+    fn view_bytes(&self, index: usize, what: &str) -> Result<(&[u8], Option<usize>)> {
+        let view = self.json["bufferViews"]
+            .get(index)
+            .ok_or_else(|| self.error(format!("{what}: bufferView {index} does not exist")))?;
+        let buffer = get_usize(view, "buffer").unwrap_or(usize::MAX);
+        let data = self.buffers.get(buffer).ok_or_else(|| {
+            self.error(format!(
+                "bufferViews[{index}]: buffer {buffer} does not exist"
+            ))
+        })?;
+        let offset = get_usize(view, "byteOffset").unwrap_or(0);
+        let length = get_usize(view, "byteLength").unwrap_or(0);
+        let bytes = offset
+            .checked_add(length)
+            .and_then(|end| data.get(offset..end))
+            .ok_or_else(|| {
+                self.error(format!(
+                    "bufferViews[{index}]: bytes {offset}..+{length} run past buffer {buffer} ({} bytes)",
+                    data.len()
+                ))
+            })?;
+        Ok((bytes, get_usize(view, "byteStride")))
+    }
+
+    /// Reads accessor `index` (named by `what` in errors) into a dense array, sparse included.
+    fn accessor(&self, index: usize, what: &str) -> Result<AccessorData> {
+        let here = format!("{what} (accessor {index})");
+        let accessor = self.json["accessors"]
+            .get(index)
+            .ok_or_else(|| self.error(format!("{what}: accessor {index} does not exist")))?;
+        let component_type = get_usize(accessor, "componentType").unwrap_or(0) as u32;
+        let kind = accessor["type"].as_str().unwrap_or("").to_string();
+        let (Some(size), Some(components)) =
+            (component_size(component_type), component_count(&kind))
+        else {
+            return Err(self.error(format!(
+                "{here}: unknown type {kind} / componentType {component_type}"
+            )));
+        };
+        let count = get_usize(accessor, "count").unwrap_or(0);
+        if count == 0 {
+            return Err(self.error(format!("{here}: count is 0")));
+        }
+        if count > self.limits.max_elements {
+            return Err(self.error(format!(
+                "{here}: count {count} exceeds the limit of {} (raise it with --max-elements)",
+                self.limits.max_elements
+            )));
+        }
+        let element = size * components;
+        let mut bytes = vec![0u8; count * element];
+        if let Some(view_index) = get_usize(accessor, "bufferView") {
+            let (view, stride) = self.view_bytes(view_index, &here)?;
+            let stride = stride.unwrap_or(element);
+            if stride < element {
+                return Err(self.error(format!(
+                    "{here}: byteStride {stride} is smaller than an element ({element})"
+                )));
+            }
+            let offset = get_usize(accessor, "byteOffset").unwrap_or(0);
+            let needed = (count - 1)
+                .checked_mul(stride)
+                .and_then(|n| n.checked_add(offset + element))
+                .filter(|&n| n <= view.len())
+                .ok_or_else(|| {
+                    self.error(format!(
+                        "{here}: {count} elements run past its bufferView ({} bytes)",
+                        view.len()
+                    ))
+                })?;
+            debug_assert!(needed <= view.len());
+            for (i, out) in bytes.chunks_exact_mut(element).enumerate() {
+                let at = offset + i * stride;
+                out.copy_from_slice(&view[at..at + element]);
+            }
+        }
+        if let Some(sparse) = accessor.get("sparse") {
+            self.apply_sparse(sparse, &here, count, element, &mut bytes)?;
+        }
+        Ok(AccessorData {
+            component_type,
+            kind,
+            normalized: accessor["normalized"].as_bool().unwrap_or(false),
+            count,
+            components,
+            bytes,
+        })
+    }
+
+    fn apply_sparse(
+        &self,
+        sparse: &Value,
+        here: &str,
+        count: usize,
+        element: usize,
+        bytes: &mut [u8],
+    ) -> Result<()> {
+        let sparse_count = get_usize(sparse, "count").unwrap_or(0);
+        let index_type = get_usize(&sparse["indices"], "componentType").unwrap_or(0) as u32;
+        let index_size = match index_type {
+            5121 | 5123 | 5125 => component_size(index_type).unwrap_or(4),
+            _ => {
+                return Err(self.error(format!(
+                    "{here}: sparse indices have componentType {index_type}"
+                )))
+            }
+        };
+        let slice = |part: &Value, width: usize| -> Result<Vec<u8>> {
+            let view = get_usize(part, "bufferView").unwrap_or(usize::MAX);
+            let (data, _) = self.view_bytes(view, here)?;
+            let offset = get_usize(part, "byteOffset").unwrap_or(0);
+            sparse_count
+                .checked_mul(width)
+                .and_then(|n| n.checked_add(offset))
+                .and_then(|end| data.get(offset..end))
+                .map(<[u8]>::to_vec)
+                .ok_or_else(|| self.error(format!("{here}: sparse data runs past its bufferView")))
+        };
+        let indices = slice(&sparse["indices"], index_size)?;
+        let values = slice(&sparse["values"], element)?;
+        for (k, raw) in indices.chunks_exact(index_size).enumerate() {
+            let target = raw
+                .iter()
+                .rev()
+                .fold(0usize, |acc, &b| (acc << 8) | b as usize);
+            if target >= count {
+                return Err(self.error(format!("{here}: sparse index {target} >= count {count}")));
+            }
+            bytes[target * element..(target + 1) * element]
+                .copy_from_slice(&values[k * element..(k + 1) * element]);
+        }
+        Ok(())
+    }
+
+    fn raw_attribute(&self, semantic: &str, index: usize, what: &str) -> Result<RawAttribute> {
+        let data = self.accessor(index, what)?;
+        if data.component_type == FLOAT {
+            let floats: Vec<f32> = bytemuck::pod_collect_to_vec(&data.bytes);
+            if let Some(position) = floats.iter().position(|v| !v.is_finite()) {
+                return Err(self.error(format!(
+                    "{what} (accessor {index}): element {} is not finite ({})",
+                    position / data.components,
+                    floats[position]
+                )));
+            }
+        }
+        Ok(RawAttribute {
+            semantic: semantic.to_string(),
+            component_type: data.component_type,
+            element_size: data.bytes.len() / data.count,
+            kind: data.kind,
+            normalized: data.normalized,
+            data: data.bytes,
+        })
+    }
+}
+
+/// Float vectors from a raw attribute: floats as they are, normalised integers scaled to [0, 1].
+fn to_vectors<const N: usize>(
+    attribute: &RawAttribute,
+    what: &str,
+    path: &Path,
+) -> Result<Vec<[f32; N]>> {
+    let components = component_count(&attribute.kind).unwrap_or(0);
+    let size = component_size(attribute.component_type).unwrap_or(0);
+    let decode: fn(&[u8]) -> f32 = match (attribute.component_type, attribute.normalized) {
+        (FLOAT, _) => |b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]),
+        (5121, true) => |b| b[0] as f32 / 255.0,
+        (5123, true) => |b| u16::from_le_bytes([b[0], b[1]]) as f32 / 65535.0,
+        _ => {
+            return Err(Error::format(
+                path,
+                format!(
+                    "{what}: componentType {} is not allowed here",
+                    attribute.component_type
+                ),
+            ))
+        }
+    };
+    if components != N {
+        return Err(Error::format(
+            path,
+            format!("{what}: type {} where VEC{N} is required", attribute.kind),
+        ));
+    }
+    Ok(attribute
+        .data
+        .chunks_exact(attribute.element_size)
+        .map(|e| std::array::from_fn(|k| decode(&e[k * size..])))
+        .collect())
+}
+
+/// Triangle-list indices for a primitive of `mode` over `count` vertices.
+fn triangle_indices(mode: u64, list: Vec<u32>) -> Vec<u32> {
+    match mode {
+        5 => (0..list.len().saturating_sub(2))
+            .flat_map(|i| {
+                if i % 2 == 0 {
+                    [list[i], list[i + 1], list[i + 2]]
+                } else {
+                    [list[i + 1], list[i], list[i + 2]]
+                }
+            })
+            .collect(),
+        6 => (1..list.len().saturating_sub(1))
+            .flat_map(|i| [list[i], list[i + 1], list[0]])
+            .collect(),
+        _ => list,
+    }
+}
+
+pub(super) fn load(path: &Path, bytes: &[u8], limits: &Limits) -> Result<Scene> {
+    let (json_bytes, bin) = if bytes.starts_with(GLB_MAGIC) {
+        parse_glb(path, bytes)?
+    } else {
+        (bytes, None)
+    };
+    let json: Value = serde_json::from_slice(json_bytes)
+        .map_err(|e| Error::format(path, format!("invalid glTF JSON: {e}")))?;
+    let root: gltf::json::Root = serde_json::from_value(json.clone())
+        .map_err(|e| Error::format(path, format!("invalid glTF: {e}")))?;
+    validate(path, &root)?;
+    let version = json["asset"]["version"].as_str().unwrap_or("");
+    if !version.starts_with("2.") {
+        return Err(Error::format(
+            path,
+            format!("asset.version is '{version}', tbn reads glTF 2.x"),
+        ));
+    }
+    for extension in &root.extensions_required {
+        if UNREADABLE_EXTENSIONS.contains(&extension.as_str()) {
+            return Err(Error::format(
+                path,
+                format!("extensionsRequired names {extension}, which tbn cannot decode (decompress the file first)"),
+            ));
+        }
+    }
+    let buffers = load_buffers(path, &json, bin, limits)?;
+    let source = Source {
+        path,
+        json: &json,
+        buffers: &buffers,
+        limits,
+    };
+    let mut primitives = Vec::new();
+    let mut warnings = Vec::new();
+    for (mesh_index, mesh) in json["meshes"].as_array().into_iter().flatten().enumerate() {
+        for (primitive_index, primitive) in mesh["primitives"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .enumerate()
+        {
+            let label = match mesh["name"].as_str() {
+                Some(name) => format!(
+                    "{}: mesh {mesh_index} '{name}' primitive {primitive_index}",
+                    path.display()
+                ),
+                None => format!(
+                    "{}: mesh {mesh_index} primitive {primitive_index}",
+                    path.display()
+                ),
+            };
+            let mode = primitive["mode"].as_u64().unwrap_or(4);
+            if mode < 4 {
+                continue; // points and lines pass through untouched
+            }
+            let loaded = load_primitive(&source, primitive, &label, mode)?;
+            if loaded.missing_uvs {
+                warnings.push(format!(
+                    "{label}: no texture coordinates; tangents are the fallback frame"
+                ));
+            }
+            primitives.push(ScenePrimitive {
+                label,
+                mesh_index,
+                primitive_index,
+                mesh: loaded.mesh,
+                normals_generated: loaded.normals_generated,
+                attributes: loaded.attributes,
+                targets: loaded.targets,
+            });
+        }
+    }
+    if primitives.is_empty() {
+        return Err(Error::format(path, "the file has no triangle primitives"));
+    }
+    Ok(Scene {
+        path: path.to_path_buf(),
+        format: SourceFormat::Gltf,
+        json,
+        buffers,
+        primitives,
+        warnings,
+    })
+}
+
+/// The `gltf` crate's reference and enum checks; unknown required extensions are left to tbn's
+/// own check (it passes them through).
+fn validate(path: &Path, root: &gltf::json::Root) -> Result<()> {
+    use gltf::json::validation::{Error as ValidationError, Validate};
+    let mut first: Option<String> = None;
+    root.validate(root, gltf::json::Path::new, &mut |where_, error| {
+        if first.is_none() && error != ValidationError::Unsupported {
+            first = Some(format!("{}: {error}", where_()));
+        }
+    });
+    match first {
+        Some(message) => Err(Error::format(path, format!("invalid glTF: {message}"))),
+        None => Ok(()),
+    }
+}
+
+fn load_buffers(
+    path: &Path,
+    json: &Value,
+    bin: Option<&[u8]>,
+    limits: &Limits,
+) -> Result<Vec<Vec<u8>>> {
+    let folder = folder_of(path);
+    let mut buffers = Vec::new();
+    for (index, buffer) in json["buffers"].as_array().into_iter().flatten().enumerate() {
+        let declared = get_usize(buffer, "byteLength").unwrap_or(0);
+        let what = format!("buffers[{index}]");
+        let mut data = match buffer["uri"].as_str() {
+            None => match (index, bin) {
+                (0, Some(bin)) => bin.to_vec(),
+                _ => {
+                    return Err(Error::format(
+                        path,
+                        format!("{what} has no uri and there is no GLB BIN chunk for it"),
+                    ))
+                }
+            },
+            Some(uri) if uri.starts_with("data:") => decode_data_uri(uri).ok_or_else(|| {
+                Error::format(
+                    path,
+                    format!("{what}: malformed data: uri (only base64 is supported)"),
+                )
+            })?,
+            Some(uri) => {
+                let decoded = percent_decode(uri).ok_or_else(|| {
+                    Error::format(
+                        path,
+                        format!("{what}: uri '{uri}' is not valid percent-encoded UTF-8"),
+                    )
+                })?;
+                let file = resolve_inside(&folder, &decoded, path, &what)?;
+                read_capped(&file, limits.max_file_bytes)?
+            }
+        };
+        if data.len() < declared {
+            return Err(Error::format(
+                path,
+                format!(
+                    "{what}: byteLength is {declared} but the data has {} bytes",
+                    data.len()
+                ),
+            ));
+        }
+        data.truncate(declared);
+        buffers.push(data);
+    }
+    Ok(buffers)
+}
+
+fn decode_data_uri(uri: &str) -> Option<Vec<u8>> {
+    let (header, payload) = uri.split_once(',')?;
+    if !header.ends_with(";base64") {
+        return None;
+    }
+    base64::engine::general_purpose::STANDARD
+        .decode(payload)
+        .ok()
+}
+
+fn percent_decode(uri: &str) -> Option<String> {
+    let bytes = uri.as_bytes();
+    let mut out = Vec::with_capacity(bytes.len());
+    let mut i = 0;
+    while i < bytes.len() {
+        if bytes[i] == b'%' {
+            let hex = std::str::from_utf8(bytes.get(i + 1..i + 3)?).ok()?;
+            out.push(u8::from_str_radix(hex, 16).ok()?);
+            i += 3;
+        } else {
+            out.push(bytes[i]);
+            i += 1;
+        }
+    }
+    String::from_utf8(out).ok()
+}
+
+struct LoadedPrimitive {
+    mesh: Mesh,
+    normals_generated: bool,
+    missing_uvs: bool,
+    attributes: Vec<RawAttribute>,
+    targets: Vec<Vec<RawAttribute>>,
+}
+
+fn load_primitive(
+    source: &Source,
+    primitive: &Value,
+    label: &str,
+    mode: u64,
+) -> Result<LoadedPrimitive> {
+    let path = source.path;
+    if mode > 6 {
+        return Err(Error::format(path, format!("{label}: unknown mode {mode}")));
+    }
+    let Some(attribute_map) = primitive["attributes"].as_object() else {
+        return Err(Error::format(path, format!("{label}: no attributes")));
+    };
+    let read_all = |map: &Map<String, Value>, prefix: &str| -> Result<Vec<RawAttribute>> {
+        map.iter()
+            .map(|(semantic, index)| {
+                let index = index.as_u64().map(|i| i as usize).unwrap_or(usize::MAX);
+                source.raw_attribute(semantic, index, &format!("{label} {prefix}{semantic}"))
+            })
+            .collect()
+    };
+    let mut attributes = read_all(attribute_map, "")?;
+    attributes.retain(|a| a.semantic != "TANGENT");
+    let position = attributes
+        .iter()
+        .find(|a| a.semantic == "POSITION")
+        .ok_or_else(|| Error::format(path, format!("{label}: no POSITION attribute")))?;
+    let vertex_count = position.count();
+    let mut targets = Vec::new();
+    for (t, target) in primitive["targets"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .enumerate()
+    {
+        let map = target.as_object().ok_or_else(|| {
+            Error::format(path, format!("{label}: targets[{t}] is not an object"))
+        })?;
+        targets.push(read_all(map, &format!("targets[{t}]."))?);
+    }
+    for attribute in attributes.iter().chain(targets.iter().flatten()) {
+        if attribute.count() != vertex_count {
+            return Err(Error::InvalidMesh {
+                context: label.to_string(),
+                problem: crate::MeshProblem::CountMismatch {
+                    attribute: attribute.semantic.clone(),
+                    expected: vertex_count,
+                    found: attribute.count(),
+                },
+            });
+        }
+    }
+    let list: Vec<u32> = match primitive["indices"].as_u64() {
+        Some(index) => {
+            let what = format!("{label} indices");
+            let data = source.accessor(index as usize, &what)?;
+            if data.kind != "SCALAR" {
+                return Err(Error::format(
+                    path,
+                    format!("{what}: type {} where SCALAR is required", data.kind),
+                ));
+            }
+            match data.component_type {
+                5121 => data.bytes.iter().map(|&b| b as u32).collect(),
+                5123 => bytemuck::pod_collect_to_vec::<u8, u16>(&data.bytes)
+                    .into_iter()
+                    .map(u32::from)
+                    .collect(),
+                5125 => bytemuck::pod_collect_to_vec(&data.bytes),
+                other => {
+                    return Err(Error::format(
+                        path,
+                        format!("{what}: componentType {other} is not an index type"),
+                    ))
+                }
+            }
+        }
+        None => (0..vertex_count as u32).collect(),
+    };
+    if mode == 4 && list.len() % 3 != 0 {
+        return Err(Error::InvalidMesh {
+            context: label.to_string(),
+            problem: crate::MeshProblem::IndexCountNotMultipleOf3(list.len()),
+        });
+    }
+    let indices = triangle_indices(mode, list);
+
+    let uv_set = primitive["material"]
+        .as_u64()
+        .and_then(|m| source.json["materials"].get(m as usize))
+        .and_then(|m| m["normalTexture"]["texCoord"].as_u64())
+        .unwrap_or(0);
+    let uv_name = format!("TEXCOORD_{uv_set}");
+    let uv_attribute = attributes.iter().find(|a| a.semantic == uv_name);
+    let missing_uvs = uv_attribute.is_none();
+    let mesh = Mesh {
+        positions: to_vectors(position, &format!("{label} POSITION"), path)?,
+        uvs: match uv_attribute {
+            Some(a) => super::flip_v(&to_vectors(a, &format!("{label} {uv_name}"), path)?),
+            None => vec![[0.0, 0.0]; vertex_count],
+        },
+        normals: attributes
+            .iter()
+            .find(|a| a.semantic == "NORMAL")
+            .map(|a| to_vectors(a, &format!("{label} NORMAL"), path))
+            .transpose()?,
+        indices,
+    };
+    mesh.validate().map_err(|problem| Error::InvalidMesh {
+        context: label.to_string(),
+        problem,
+    })?;
+    let loaded = LoadedPrimitive {
+        normals_generated: mesh.normals.is_none(),
+        mesh,
+        missing_uvs,
+        attributes,
+        targets,
+    };
+    Ok(if loaded.normals_generated {
+        with_flat_normals(loaded)
+    } else {
+        loaded
+    })
+}
+
+/// The glTF rule for a primitive without normals: flat normals, so every corner becomes its
+/// own vertex (all attributes and targets follow).
+fn with_flat_normals(loaded: LoadedPrimitive) -> LoadedPrimitive {
+    let corners = &loaded.mesh.indices;
+    let gather = |a: &RawAttribute| RawAttribute {
+        data: a.gather(corners, a.element_size),
+        ..a.clone()
+    };
+    let normals: Vec<[f32; 3]> = corners
+        .chunks_exact(3)
+        .flat_map(|tri| {
+            let p = [0, 1, 2].map(|k| glam::Vec3::from(loaded.mesh.positions[tri[k] as usize]));
+            let n = (p[1] - p[0])
+                .cross(p[2] - p[0])
+                .try_normalize()
+                .unwrap_or(glam::Vec3::Z);
+            [n.to_array(); 3]
+        })
+        .collect();
+    let mut attributes: Vec<RawAttribute> = loaded.attributes.iter().map(gather).collect();
+    attributes.push(RawAttribute::from_floats("NORMAL", &normals));
+    let mesh = Mesh {
+        positions: corners
+            .iter()
+            .map(|&v| loaded.mesh.positions[v as usize])
+            .collect(),
+        uvs: corners
+            .iter()
+            .map(|&v| loaded.mesh.uvs[v as usize])
+            .collect(),
+        normals: Some(normals),
+        indices: (0..corners.len() as u32).collect(),
+    };
+    LoadedPrimitive {
+        mesh,
+        attributes,
+        targets: loaded
+            .targets
+            .iter()
+            .map(|target| target.iter().map(gather).collect())
+            .collect(),
+        ..loaded
+    }
+}
+
+/// The output buffer being assembled: one binary blob, with its bufferViews and accessors.
+struct Assembly {
+    blob: Vec<u8>,
+    views: Vec<Value>,
+    accessors: Vec<Value>,
+}
+
+impl Assembly {
+    fn push_view(&mut self, bytes: &[u8], target: Option<u32>, stride: Option<usize>) -> usize {
+        while self.blob.len() % 4 != 0 {
+            self.blob.push(0);
+        }
+        let mut view =
+            json!({ "buffer": 0, "byteOffset": self.blob.len(), "byteLength": bytes.len() });
+        if let Some(target) = target {
+            view["target"] = target.into();
+        }
+        if let Some(stride) = stride {
+            view["byteStride"] = stride.into();
+        }
+        self.blob.extend_from_slice(bytes);
+        self.views.push(view);
+        self.views.len() - 1
+    }
+
+    /// A vertex attribute accessor: `attribute`'s elements for `source`, each element padded to
+    /// 4 bytes as glTF requires of vertex data. POSITION gets its min and max.
+    fn push_attribute(&mut self, attribute: &RawAttribute, source: &[u32]) -> usize {
+        let stride = attribute.element_size.next_multiple_of(4);
+        let data = attribute.gather(source, stride);
+        let view = self.push_view(
+            &data,
+            Some(ARRAY_BUFFER),
+            (stride != attribute.element_size).then_some(stride),
+        );
+        let mut accessor = json!({
+            "bufferView": view,
+            "componentType": attribute.component_type,
+            "count": source.len(),
+            "type": attribute.kind,
+        });
+        if attribute.normalized {
+            accessor["normalized"] = true.into();
+        }
+        if attribute.semantic == "POSITION" && attribute.component_type == FLOAT {
+            let (mut min, mut max) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
+            for element in data.chunks_exact(stride) {
+                for k in 0..3 {
+                    let b = &element[4 * k..4 * k + 4];
+                    let value = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+                    min[k] = min[k].min(value);
+                    max[k] = max[k].max(value);
+                }
+            }
+            accessor["min"] = json!(min);
+            accessor["max"] = json!(max);
+        }
+        self.accessors.push(accessor);
+        self.accessors.len() - 1
+    }
+}
+
+/// Writes `scene` with `results` (one per primitive) to `output` as `.glb` or `.gltf` (+ `.bin`
+/// beside it), atomically. Returns warnings (images that could not be embedded).
+pub fn write_gltf(scene: &Scene, results: &[Tangents], output: &Path) -> Result<Vec<String>> {
+    assert_eq!(
+        scene.primitives.len(),
+        results.len(),
+        "one result per primitive"
+    );
+    let binary = output
+        .extension()
+        .map(|e| e.eq_ignore_ascii_case("glb"))
+        .unwrap_or(false);
+    let mut json = scene.json.clone();
+    let mut assembly = Assembly {
+        blob: Vec::new(),
+        views: Vec::new(),
+        accessors: json["accessors"].as_array().cloned().unwrap_or_default(),
+    };
+    // The input's buffers, merged into buffer 0; their bufferViews move with them.
+    let mut bases = Vec::with_capacity(scene.buffers.len());
+    for data in &scene.buffers {
+        while assembly.blob.len() % 16 != 0 {
+            assembly.blob.push(0);
+        }
+        bases.push(assembly.blob.len());
+        assembly.blob.extend_from_slice(data);
+    }
+    for view in json["bufferViews"].as_array().cloned().unwrap_or_default() {
+        let mut view = view;
+        let buffer = get_usize(&view, "buffer").unwrap_or(0);
+        let offset = get_usize(&view, "byteOffset").unwrap_or(0);
+        view["buffer"] = 0.into();
+        view["byteOffset"] = (bases.get(buffer).copied().unwrap_or(0) + offset).into();
+        assembly.views.push(view);
+    }
+    let mut warnings = Vec::new();
+    embed_images(scene, &mut json, &mut assembly, &mut warnings);
+
+    for (primitive, result) in scene.primitives.iter().zip(results) {
+        let mut attributes = Map::new();
+        for attribute in &primitive.attributes {
+            let accessor = assembly.push_attribute(attribute, &result.source);
+            attributes.insert(attribute.semantic.clone(), accessor.into());
+        }
+        let tangent = RawAttribute::from_floats("TANGENT", &result.tangents);
+        let identity: Vec<u32> = (0..result.tangents.len() as u32).collect();
+        attributes.insert(
+            "TANGENT".into(),
+            assembly.push_attribute(&tangent, &identity).into(),
+        );
+        let index_view = assembly.push_view(
+            bytemuck::cast_slice(&result.indices),
+            Some(ELEMENT_ARRAY_BUFFER),
+            None,
+        );
+        assembly.accessors.push(json!({
+            "bufferView": index_view, "componentType": 5125, "count": result.indices.len(), "type": "SCALAR",
+        }));
+        let indices = assembly.accessors.len() - 1;
+        let targets: Vec<Value> = primitive
+            .targets
+            .iter()
+            .map(|target| {
+                let map: Map<String, Value> = target
+                    .iter()
+                    .map(|a| {
+                        (
+                            a.semantic.clone(),
+                            assembly.push_attribute(a, &result.source).into(),
+                        )
+                    })
+                    .collect();
+                Value::Object(map)
+            })
+            .collect();
+        let slot =
+            &mut json["meshes"][primitive.mesh_index]["primitives"][primitive.primitive_index];
+        slot["attributes"] = Value::Object(attributes);
+        slot["indices"] = indices.into();
+        slot["mode"] = 4.into();
+        if !targets.is_empty() {
+            slot["targets"] = Value::Array(targets);
+        }
+    }
+
+    json["accessors"] = Value::Array(assembly.accessors);
+    json["bufferViews"] = Value::Array(assembly.views);
+    let mut buffer = json!({ "byteLength": assembly.blob.len() });
+    let bin_path = output.with_extension("bin");
+    if !binary {
+        let name = bin_path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        buffer["uri"] = percent_encode(&name).into();
+    }
+    json["buffers"] = json!([buffer]);
+    let text = serde_json::to_vec(&json).map_err(|e| Error::format(output, e.to_string()))?;
+    if binary {
+        let glb = glb_bytes(&text, &assembly.blob).ok_or_else(|| {
+            Error::format(
+                output,
+                "the output would pass the 4 GiB limit of a .glb; write .gltf instead",
+            )
+        })?;
+        super::write_atomically(&[(output.to_path_buf(), glb)])?;
+    } else {
+        if bin_path == scene.path {
+            return Err(Error::Usage(format!(
+                "{} would overwrite the input",
+                bin_path.display()
+            )));
+        }
+        super::write_atomically(&[(bin_path, assembly.blob), (output.to_path_buf(), text)])?;
+    }
+    Ok(warnings)
+}
+
+/// Moves images that name a file beside the input into the output buffer, so the output is
+/// self-contained wherever it is written. Images that cannot be read keep their uri.
+fn embed_images(
+    scene: &Scene,
+    json: &mut Value,
+    assembly: &mut Assembly,
+    warnings: &mut Vec<String>,
+) {
+    let folder = folder_of(&scene.path);
+    let Some(images) = json.get_mut("images").and_then(Value::as_array_mut) else {
+        return;
+    };
+    for (index, image) in images.iter_mut().enumerate() {
+        let Some(uri) = image["uri"].as_str().filter(|u| !u.starts_with("data:")) else {
+            continue;
+        };
+        let read = percent_decode(uri)
+            .ok_or_else(|| Error::format(&scene.path, format!("images[{index}]: bad uri")))
+            .and_then(|decoded| {
+                resolve_inside(&folder, &decoded, &scene.path, &format!("images[{index}]"))
+            })
+            .and_then(|file| read_capped(&file, 1 << 30));
+        match read.map(|bytes| (image_mime_type(&bytes), bytes)) {
+            Ok((Some(mime), bytes)) => {
+                let view = assembly.push_view(&bytes, None, None);
+                let object = image.as_object_mut().expect("images are objects");
+                object.remove("uri");
+                object.insert("bufferView".into(), view.into());
+                object.insert("mimeType".into(), mime.into());
+            }
+            Ok((None, _)) => {
+                warnings.push(format!("images[{index}]: unknown image type; uri kept"))
+            }
+            Err(e) => warnings.push(format!("{e}; uri kept")),
+        }
+    }
+}
+
+fn image_mime_type(bytes: &[u8]) -> Option<&'static str> {
+    if bytes.starts_with(b"\x89PNG") {
+        Some("image/png")
+    } else if bytes.starts_with(&[0xFF, 0xD8, 0xFF]) {
+        Some("image/jpeg")
+    } else if bytes.len() > 12 && &bytes[0..4] == b"RIFF" && &bytes[8..12] == b"WEBP" {
+        Some("image/webp")
+    } else if bytes.starts_with(b"\xABKTX 20") {
+        Some("image/ktx2")
+    } else {
+        None
+    }
+}
+
+fn percent_encode(name: &str) -> String {
+    name.bytes()
+        .map(|b| match b {
+            b'A'..=b'Z' | b'a'..=b'z' | b'0'..=b'9' | b'-' | b'_' | b'.' | b'~' => {
+                (b as char).to_string()
+            }
+            _ => format!("%{b:02X}"),
+        })
+        .collect()
+}
+
+/// A GLB container, or `None` when it would not fit the format's 32-bit length.
+fn glb_bytes(json: &[u8], bin: &[u8]) -> Option<Vec<u8>> {
+    let json_length = json.len().next_multiple_of(4);
+    let bin_length = bin.len().next_multiple_of(4);
+    let total = 12 + 8 + json_length + if bin.is_empty() { 0 } else { 8 + bin_length };
+    let total_u32 = u32::try_from(total).ok()?;
+    let mut out = Vec::with_capacity(total);
+    out.extend_from_slice(GLB_MAGIC);
+    out.extend_from_slice(&2u32.to_le_bytes());
+    out.extend_from_slice(&total_u32.to_le_bytes());
+    out.extend_from_slice(&(json_length as u32).to_le_bytes());
+    out.extend_from_slice(&CHUNK_JSON.to_le_bytes());
+    out.extend_from_slice(json);
+    out.resize(20 + json_length, b' ');
+    if !bin.is_empty() {
+        out.extend_from_slice(&(bin_length as u32).to_le_bytes());
+        out.extend_from_slice(&CHUNK_BIN.to_le_bytes());
+        out.extend_from_slice(bin);
+        out.resize(total, 0);
+    }
+    Some(out)
+}

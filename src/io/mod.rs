@@ -1,0 +1,336 @@
+//! Mesh files: the scene model shared by the loaders and the writer, input limits, safe file
+//! access inside the input's folder, and atomic writes.
+
+mod gltf;
+mod obj;
+
+use crate::error::{Error, Result};
+use crate::mesh::Mesh;
+use serde_json::Value;
+use std::io::Write;
+use std::path::{Component, Path, PathBuf};
+
+pub use self::gltf::write_gltf;
+
+/// Caps on what a loader accepts, so a hostile file cannot exhaust memory.
+#[derive(Debug, Clone, Copy)]
+pub struct Limits {
+    /// Largest input file (and each external buffer or MTL file) in bytes.
+    pub max_file_bytes: u64,
+    /// Largest vertex or index count of one primitive.
+    pub max_elements: usize,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Limits {
+            max_file_bytes: 4 << 30,
+            max_elements: 1 << 28,
+        }
+    }
+}
+
+/// Where a scene came from; decides how UVs and materials are written back.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SourceFormat {
+    Obj,
+    Gltf,
+    Generated,
+}
+
+/// One vertex attribute as raw, tightly packed glTF elements, carried through untouched and
+/// remapped when vertices are split.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RawAttribute {
+    /// The glTF semantic (`POSITION`, `COLOR_0`, `_CUSTOM`, ...).
+    pub semantic: String,
+    /// glTF componentType (5126 = float, ...).
+    pub component_type: u32,
+    /// glTF accessor type (`SCALAR`, `VEC2`, ...).
+    pub kind: String,
+    pub normalized: bool,
+    /// Bytes per element.
+    pub element_size: usize,
+    pub data: Vec<u8>,
+}
+
+impl RawAttribute {
+    /// A float attribute from `[f32; N]` elements.
+    pub fn from_floats<const N: usize>(semantic: &str, elements: &[[f32; N]]) -> Self {
+        RawAttribute {
+            semantic: semantic.to_string(),
+            component_type: 5126,
+            kind: match N {
+                1 => "SCALAR",
+                2 => "VEC2",
+                3 => "VEC3",
+                _ => "VEC4",
+            }
+            .to_string(),
+            normalized: false,
+            element_size: 4 * N,
+            data: bytemuck::cast_slice(elements).to_vec(),
+        }
+    }
+
+    /// Number of elements.
+    pub fn count(&self) -> usize {
+        self.data.len() / self.element_size
+    }
+
+    /// The elements `source[0], source[1], ...`, each padded to `stride` bytes.
+    pub fn gather(&self, source: &[u32], stride: usize) -> Vec<u8> {
+        let mut out = vec![0u8; source.len() * stride];
+        for (slot, &s) in out.chunks_exact_mut(stride).zip(source) {
+            let start = s as usize * self.element_size;
+            slot[..self.element_size].copy_from_slice(&self.data[start..start + self.element_size]);
+        }
+        out
+    }
+}
+
+/// One triangle primitive to process.
+#[derive(Debug, Clone)]
+pub struct ScenePrimitive {
+    /// Names the primitive in messages: "mesh 0 'Body' primitive 1" or "object 'Cube'".
+    pub label: String,
+    /// Position of the primitive in the output's `meshes[mesh_index].primitives`.
+    pub mesh_index: usize,
+    pub primitive_index: usize,
+    /// The math input (v-up UVs).
+    pub mesh: Mesh,
+    /// True when the file had no normals and the loader computed them.
+    pub normals_generated: bool,
+    /// Every attribute the output carries for this primitive, one element per mesh vertex
+    /// (TANGENT excluded: tbn writes its own).
+    pub attributes: Vec<RawAttribute>,
+    /// Morph targets, each a list of attributes like `attributes`.
+    pub targets: Vec<Vec<RawAttribute>>,
+}
+
+/// A loaded file: the glTF JSON to write back (built fresh for OBJ), its binary buffers, and
+/// the triangle primitives to process.
+#[derive(Debug, Clone)]
+pub struct Scene {
+    pub path: PathBuf,
+    pub format: SourceFormat,
+    pub json: Value,
+    pub buffers: Vec<Vec<u8>>,
+    pub primitives: Vec<ScenePrimitive>,
+    /// Things worth telling the user that are not errors.
+    pub warnings: Vec<String>,
+}
+
+/// Loads an OBJ, glTF or GLB file (by extension, then by content).
+pub fn load(path: &Path, limits: &Limits) -> Result<Scene> {
+    let bytes = read_capped(path, limits.max_file_bytes)?;
+    let extension = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
+    match extension.as_str() {
+        "obj" => obj::load(path, &bytes, limits),
+        "gltf" | "glb" => gltf::load(path, &bytes, limits),
+        _ if bytes.starts_with(b"glTF") || bytes.trim_ascii_start().starts_with(b"{") => {
+            gltf::load(path, &bytes, limits)
+        }
+        _ => Err(Error::format(
+            path,
+            "unknown file type (expected .obj, .gltf or .glb)",
+        )),
+    }
+}
+
+/// A scene around one generated mesh (the demo input).
+pub fn scene_from_mesh(name: &str, mesh: Mesh) -> Scene {
+    let normals = mesh.normals.clone().unwrap_or_default();
+    let mut attributes = vec![RawAttribute::from_floats("POSITION", &mesh.positions)];
+    if !normals.is_empty() {
+        attributes.push(RawAttribute::from_floats("NORMAL", &normals));
+    }
+    attributes.push(RawAttribute::from_floats("TEXCOORD_0", &flip_v(&mesh.uvs)));
+    Scene {
+        path: PathBuf::from(name),
+        format: SourceFormat::Generated,
+        json: new_gltf_json(&[(name.to_string(), None)], &[]),
+        buffers: Vec::new(),
+        primitives: vec![ScenePrimitive {
+            label: format!("mesh '{name}'"),
+            mesh_index: 0,
+            primitive_index: 0,
+            normals_generated: mesh.normals.is_none(),
+            mesh,
+            attributes,
+            targets: Vec::new(),
+        }],
+        warnings: Vec::new(),
+    }
+}
+
+/// `(u, 1 - v)`: converts between v-up (OBJ, the library) and v-down (glTF) coordinates.
+pub fn flip_v(uvs: &[[f32; 2]]) -> Vec<[f32; 2]> {
+    uvs.iter().map(|&[u, v]| [u, 1.0 - v]).collect()
+}
+
+/// A minimal glTF document with one node and one mesh (one primitive, attributes left for the
+/// writer) per entry of `meshes` (name, material index), and materials by name.
+fn new_gltf_json(meshes: &[(String, Option<usize>)], materials: &[Value]) -> Value {
+    let nodes: Vec<Value> = meshes
+        .iter()
+        .enumerate()
+        .map(|(i, (name, _))| serde_json::json!({ "mesh": i, "name": name }))
+        .collect();
+    let mesh_values: Vec<Value> = meshes
+        .iter()
+        .map(|(name, material)| {
+            let mut primitive = serde_json::json!({ "attributes": {}, "mode": 4 });
+            if let Some(m) = material {
+                primitive["material"] = (*m).into();
+            }
+            serde_json::json!({ "name": name, "primitives": [primitive] })
+        })
+        .collect();
+    let mut json = serde_json::json!({
+        "asset": { "version": "2.0", "generator": concat!("tbn ", env!("CARGO_PKG_VERSION")) },
+        "scene": 0,
+        "scenes": [ { "nodes": (0..meshes.len()).collect::<Vec<_>>() } ],
+        "nodes": nodes,
+        "meshes": mesh_values,
+    });
+    if !materials.is_empty() {
+        json["materials"] = Value::Array(materials.to_vec());
+    }
+    json
+}
+
+/// Reads a whole regular file, refusing anything larger than `cap` (and FIFOs, devices).
+pub(crate) fn read_capped(path: &Path, cap: u64) -> Result<Vec<u8>> {
+    let metadata = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
+    if !metadata.is_file() {
+        return Err(Error::format(path, "not a regular file"));
+    }
+    if metadata.len() > cap {
+        return Err(Error::format(
+            path,
+            format!(
+                "file is {} bytes, over the limit of {cap} (raise it with --max-file-bytes)",
+                metadata.len()
+            ),
+        ));
+    }
+    std::fs::read(path).map_err(|e| Error::io(path, e))
+}
+
+/// Resolves a file reference from inside a mesh file (buffer uri, image uri, mtllib) to a
+/// regular file inside `folder`: no scheme, no absolute path, no `..`, no link leaving the
+/// folder. `what` names the reference in errors.
+pub(crate) fn resolve_inside(
+    folder: &Path,
+    reference: &str,
+    input: &Path,
+    what: &str,
+) -> Result<PathBuf> {
+    let refuse = |why: &str| Error::format(input, format!("{what} '{reference}': {why}"));
+    if reference.contains(':') || reference.starts_with('\\') {
+        return Err(refuse(
+            "only relative paths inside the input's folder are allowed",
+        ));
+    }
+    let relative = Path::new(reference);
+    for component in relative.components() {
+        match component {
+            Component::Normal(_) | Component::CurDir => {}
+            _ => {
+                return Err(refuse(
+                    "only relative paths inside the input's folder are allowed",
+                ))
+            }
+        }
+    }
+    let joined = folder.join(relative);
+    let canonical_folder = folder.canonicalize().map_err(|e| Error::io(folder, e))?;
+    let canonical = joined
+        .canonicalize()
+        .map_err(|e| Error::format(input, format!("{what} '{reference}': {e}")))?;
+    if !canonical.starts_with(&canonical_folder) {
+        return Err(refuse("it leads outside the input's folder"));
+    }
+    Ok(canonical)
+}
+
+/// The folder a path lives in (`.` for a bare file name).
+pub(crate) fn folder_of(path: &Path) -> PathBuf {
+    match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    }
+}
+
+/// Writes `parts` (path, bytes) so that each target holds either its old content or the
+/// complete new one: all temporary files are written and synced first, in the target's folder,
+/// then renamed. Nothing is left behind on failure.
+pub fn write_atomically(parts: &[(PathBuf, Vec<u8>)]) -> Result<()> {
+    let mut staged = Vec::with_capacity(parts.len());
+    for (path, bytes) in parts {
+        let folder = folder_of(path);
+        let mut file = tempfile::Builder::new()
+            .prefix(".tbn-")
+            .suffix(".tmp")
+            .tempfile_in(&folder)
+            .map_err(|e| Error::io(path, e))?;
+        file.write_all(bytes)
+            .and_then(|_| file.as_file().sync_all())
+            .map_err(|e| Error::io(path, e))?;
+        staged.push((file, path));
+    }
+    for (file, path) in staged {
+        file.persist(path).map_err(|e| Error::io(path, e.error))?;
+    }
+    Ok(())
+}
+
+thread_local! {
+    static INSIDE_GUARD: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Runs third-party parsing code that may panic on malformed input, turning a panic into
+/// `Err(message)`. While it runs, the hook from [`install_panic_hook`] stays silent.
+pub(crate) fn guarded<T>(f: impl FnOnce() -> T) -> std::result::Result<T, String> {
+    let was_inside = INSIDE_GUARD.with(|g| g.replace(true));
+    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(f));
+    INSIDE_GUARD.with(|g| g.set(was_inside));
+    result.map_err(|payload| {
+        payload
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| payload.downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "parser panicked".to_string())
+            .lines()
+            .next()
+            .unwrap_or_default()
+            .to_string()
+    })
+}
+
+/// Installs a panic hook that keeps quiet about panics [`guarded`] turns into errors and
+/// prints other panics as one line. For binaries; libraries leave the hook to the application.
+pub fn install_panic_hook() {
+    let previous = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        if INSIDE_GUARD.with(|g| g.get()) {
+            return;
+        }
+        if std::env::var_os("RUST_BACKTRACE").is_some() {
+            previous(info);
+        } else {
+            let message = info
+                .payload()
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| info.payload().downcast_ref::<String>().cloned())
+                .unwrap_or_default();
+            eprintln!("tbn: internal error: {message} (please report this)");
+        }
+    }));
+}

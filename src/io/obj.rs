@@ -1,0 +1,285 @@
+//! The OBJ loader (through tobj): one primitive per object/group, quads split along the shorter
+//! UV diagonal, n-gons fanned, missing normals made smooth, MTL files read only from the input's
+//! folder, and every tobj panic turned into an error.
+
+use super::{
+    folder_of, new_gltf_json, read_capped, resolve_inside, Limits, RawAttribute, Scene,
+    ScenePrimitive, SourceFormat,
+};
+use crate::error::{Error, MeshProblem, Result};
+use crate::mesh::{smooth_normals, Mesh};
+use std::collections::HashMap;
+use std::path::Path;
+
+const MISSING: u32 = u32::MAX;
+
+pub(super) fn load(path: &Path, bytes: &[u8], limits: &Limits) -> Result<Scene> {
+    let folder = folder_of(path);
+    let options = tobj::LoadOptions {
+        single_index: false,
+        triangulate: false,
+        ignore_points: true,
+        ignore_lines: true,
+    };
+    let mut warnings = Vec::new();
+    let mtl_warnings = std::cell::RefCell::new(Vec::new());
+    let parsed = super::guarded(|| {
+        tobj::load_obj_buf(&mut &bytes[..], &options, |mtl: &Path| {
+            let reference = mtl.to_string_lossy();
+            let loaded = resolve_inside(&folder, &reference, path, "mtllib")
+                .and_then(|mtl_path| read_capped(&mtl_path, limits.max_file_bytes));
+            match loaded {
+                Ok(text) => match super::guarded(|| tobj::load_mtl_buf(&mut &text[..])) {
+                    Ok(result) => result,
+                    Err(panic) => {
+                        mtl_warnings.borrow_mut().push(format!(
+                            "mtllib '{reference}' is malformed ({panic}); materials ignored"
+                        ));
+                        Err(tobj::LoadError::MaterialParseError)
+                    }
+                },
+                Err(e) => {
+                    mtl_warnings
+                        .borrow_mut()
+                        .push(format!("{e}; materials ignored"));
+                    Err(tobj::LoadError::OpenFileFailed)
+                }
+            }
+        })
+    })
+    .map_err(|panic| Error::format(path, format!("malformed OBJ ({panic})")))?;
+    let (models, materials) =
+        parsed.map_err(|e| Error::format(path, format!("malformed OBJ: {e}")))?;
+    warnings.extend(mtl_warnings.into_inner());
+    let materials = materials.unwrap_or_default();
+    if models.is_empty() {
+        return Err(Error::format(path, "the OBJ file has no faces"));
+    }
+
+    let material_json: Vec<serde_json::Value> = materials
+        .iter()
+        .map(|m| {
+            let [r, g, b] = m.diffuse.unwrap_or([1.0, 1.0, 1.0]);
+            serde_json::json!({
+                "name": m.name,
+                "pbrMetallicRoughness": { "baseColorFactor": [r, g, b, 1.0], "metallicFactor": 0.0 }
+            })
+        })
+        .collect();
+    let mut entries = Vec::new();
+    let mut primitives = Vec::new();
+    for model in &models {
+        let label = format!("{}: object '{}'", path.display(), model.name);
+        let built = build_primitive(&model.mesh, limits).map_err(|problem| Error::InvalidMesh {
+            context: label.clone(),
+            problem,
+        })?;
+        let Some((mesh, normals_generated, colors)) = built else {
+            warnings.push(format!("object '{}' has no faces; skipped", model.name));
+            continue;
+        };
+        let material = model.mesh.material_id.filter(|&m| m < materials.len());
+        entries.push((model.name.clone(), material));
+        let mut attributes = vec![
+            RawAttribute::from_floats("POSITION", &mesh.positions),
+            RawAttribute::from_floats("NORMAL", mesh.normals.as_deref().unwrap_or_default()),
+            RawAttribute::from_floats("TEXCOORD_0", &super::flip_v(&mesh.uvs)),
+        ];
+        if let Some(colors) = colors {
+            attributes.push(RawAttribute::from_floats("COLOR_0", &colors));
+        }
+        primitives.push(ScenePrimitive {
+            label,
+            mesh_index: entries.len() - 1,
+            primitive_index: 0,
+            mesh,
+            normals_generated,
+            attributes,
+            targets: Vec::new(),
+        });
+    }
+    if primitives.is_empty() {
+        return Err(Error::format(path, "the OBJ file has no faces"));
+    }
+    Ok(Scene {
+        path: path.to_path_buf(),
+        format: SourceFormat::Obj,
+        json: new_gltf_json(&entries, &material_json),
+        buffers: Vec::new(),
+        primitives,
+        warnings,
+    })
+}
+
+/// Turns one tobj mesh (separate position, texcoord and normal indices; polygons untriangulated)
+/// into a [`Mesh`] with one vertex per distinct (position, texcoord, normal) triple. Returns the
+/// mesh, whether normals were computed, and the vertex colours if the file has them.
+#[allow(clippy::type_complexity)]
+fn build_primitive(
+    source: &tobj::Mesh,
+    limits: &Limits,
+) -> Result<Option<(Mesh, bool, Option<Vec<[f32; 3]>>)>, MeshProblem> {
+    let corner_count = source.indices.len();
+    if corner_count > limits.max_elements {
+        return Err(MeshProblem::TooLarge {
+            count: corner_count,
+            limit: limits.max_elements,
+        });
+    }
+    let has_uv = source.texcoord_indices.len() == corner_count && !source.texcoords.is_empty();
+    let has_normals = source.normal_indices.len() == corner_count && !source.normals.is_empty();
+    let position =
+        |i: u32| -> Result<[f32; 3], MeshProblem> { fetch(&source.positions, i, corner_count) };
+    let uv_of = |c: usize| -> Result<[f32; 2], MeshProblem> {
+        if has_uv {
+            fetch(&source.texcoords, source.texcoord_indices[c], corner_count)
+        } else {
+            Ok([0.0, 0.0])
+        }
+    };
+
+    // Triangulate into corner triples (indices into the tobj corner arrays).
+    let mut triangles: Vec<[usize; 3]> = Vec::with_capacity(corner_count);
+    let mut base = 0usize;
+    let arities: Vec<u32> = if source.face_arities.is_empty() {
+        vec![3; corner_count / 3]
+    } else {
+        source.face_arities.clone()
+    };
+    for arity in arities {
+        let k = arity as usize;
+        if k < 3 {
+            base += k;
+            continue;
+        }
+        if base + k > corner_count {
+            return Err(MeshProblem::IndexCountNotMultipleOf3(corner_count));
+        }
+        if k == 4 {
+            let uv = [0, 1, 2, 3].map(|j| uv_of(base + j));
+            let pos = [0, 1, 2, 3].map(|j| position(source.indices[base + j]));
+            let (uv, pos) = (collect4(uv)?, collect4(pos)?);
+            let diagonal_02 = shorter_diagonal_is_02(&uv, &pos);
+            let c = [base, base + 1, base + 2, base + 3];
+            if diagonal_02 {
+                triangles.push([c[0], c[1], c[2]]);
+                triangles.push([c[0], c[2], c[3]]);
+            } else {
+                triangles.push([c[0], c[1], c[3]]);
+                triangles.push([c[1], c[2], c[3]]);
+            }
+        } else {
+            for j in 1..k - 1 {
+                triangles.push([base, base + j, base + j + 1]);
+            }
+        }
+        base += k;
+    }
+    if triangles.is_empty() {
+        return Ok(None);
+    }
+
+    // Weld corners by (position, texcoord, normal) index.
+    let mut vertex_of: HashMap<(u32, u32, u32), u32> = HashMap::new();
+    let mut mesh = Mesh::default();
+    let mut position_index = Vec::new();
+    let mut normals = Vec::new();
+    let mut colors = Vec::new();
+    let has_colors =
+        source.vertex_color.len() == source.positions.len() && !source.vertex_color.is_empty();
+    for triangle in &triangles {
+        for &c in triangle {
+            let p = source.indices[c];
+            let key = (
+                p,
+                if has_uv {
+                    source.texcoord_indices[c]
+                } else {
+                    MISSING
+                },
+                if has_normals {
+                    source.normal_indices[c]
+                } else {
+                    MISSING
+                },
+            );
+            let next = mesh.positions.len() as u32;
+            let v = *vertex_of.entry(key).or_insert(next);
+            if v == next {
+                mesh.positions.push(position(p)?);
+                mesh.uvs.push(uv_of(c)?);
+                if has_normals {
+                    normals.push(fetch(&source.normals, key.2, corner_count)?);
+                }
+                if has_colors {
+                    colors.push(fetch(&source.vertex_color, p, corner_count)?);
+                }
+                position_index.push(p);
+            }
+            mesh.indices.push(v);
+        }
+    }
+    let normals_generated = !has_normals;
+    if has_normals {
+        mesh.normals = Some(normals);
+    } else {
+        // Smooth across UV seams: average per OBJ position, then hand to every vertex using it.
+        let position_triangles: Vec<u32> = mesh
+            .indices
+            .iter()
+            .map(|&v| position_index[v as usize])
+            .collect();
+        let per_position = smooth_normals_sparse(&source.positions, &position_triangles);
+        mesh.normals = Some(
+            position_index
+                .iter()
+                .map(|&p| per_position[p as usize])
+                .collect(),
+        );
+    }
+    Ok(Some((
+        mesh,
+        normals_generated,
+        has_colors.then_some(colors),
+    )))
+}
+
+fn smooth_normals_sparse(flat_positions: &[f32], indices: &[u32]) -> Vec<[f32; 3]> {
+    let positions: Vec<[f32; 3]> = flat_positions
+        .chunks_exact(3)
+        .map(|c| [c[0], c[1], c[2]])
+        .collect();
+    smooth_normals(&positions, indices)
+}
+
+fn collect4<T: Copy, E>(items: [Result<T, E>; 4]) -> Result<[T; 4], E> {
+    let [a, b, c, d] = items;
+    Ok([a?, b?, c?, d?])
+}
+
+/// MikkTSpace's quad rule: split along the shorter diagonal in UV space, then in position space
+/// on a tie, else along 0-2.
+fn shorter_diagonal_is_02(uv: &[[f32; 2]; 4], pos: &[[f32; 3]; 4]) -> bool {
+    let d2 = |a: &[f32], b: &[f32]| a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f32>();
+    let (uv02, uv13) = (d2(&uv[0], &uv[2]), d2(&uv[1], &uv[3]));
+    if uv02 != uv13 {
+        return uv02 < uv13;
+    }
+    d2(&pos[0], &pos[2]) <= d2(&pos[1], &pos[3])
+}
+
+/// Element `index` of a flat array of `N`-vectors, or an error naming the corner.
+fn fetch<const N: usize>(
+    flat: &[f32],
+    index: u32,
+    vertex_count: usize,
+) -> Result<[f32; N], MeshProblem> {
+    let start = index as usize * N;
+    flat.get(start..start + N)
+        .map(|s| std::array::from_fn(|k| s[k]))
+        .ok_or(MeshProblem::IndexOutOfRange {
+            position: start,
+            value: index,
+            vertex_count: vertex_count.max(flat.len() / N),
+        })
+}

@@ -1,0 +1,418 @@
+//! The CPU reference of the `lengyel` algorithm: the specification every GPU result is checked
+//! against. The shaders in `shaders/` perform the same operations in the same order.
+//!
+//! The algorithm, in four steps that the GPU backend mirrors one dispatch each:
+//!
+//! 1. [`face_record`] (GPU: `face_frames.comp`): the seed's per-face frame. With
+//!    `p = v2 - v1`, `q = v3 - v1`, `n = p × q`, `s1 = u2 - u1`, `t1 = v2 - v1`, `s2 = u3 - u1`,
+//!    `t2 = v3 - v1` and `det = s1 t2 - s2 t1`:
+//!    `t = (p t2 - q t1) / det` and `b = (q s1 - p s2) / det`. The face's *orientation* is
+//!    `sign(dot(cross(n̄, t), b))`, where `n̄` is the sum of its three vertex normals: the glTF
+//!    handedness `w` this face alone would give. A face is *degenerate* (orientation 0) when
+//!    `det = 0`, its area is exactly zero, or `t`/`b` are not finite.
+//! 2. [`resolve_orientations`] (GPU: `resolve_orientation.comp`): a degenerate face takes the
+//!    orientation of the first non-degenerate face around its first, then second, then third
+//!    corner (adjacency order), else +1. Every face now has a `w`.
+//! 3. [`vertex_slots`] (GPU: `vertex_frames.comp`): each vertex sums the raw `t` of its
+//!    non-degenerate faces separately per orientation (a fixed gather order, no atomics). The
+//!    weighting is Lengyel's: unnormalised `t`, so a face counts in proportion to its
+//!    position-per-UV scale. Each sum is Gram-Schmidt orthogonalised against the unit vertex
+//!    normal, `t' = normalize(T - N (N · T))`, and takes its group's orientation as `w`.
+//! 4. [`assemble`]: a vertex whose faces have both orientations (a mirror seam) is split: the
+//!    `+1` group keeps the vertex, the `-1` group gets a new vertex appended after the originals.
+//!    Every triangle's three corners therefore share `w`.
+//!
+//! **Fallback.** When a group has no usable tangent (only degenerate faces, an isolated vertex,
+//! or `T` parallel to `N` within 1e-6 of its length), the tangent is Duff et al.'s branchless
+//! orthonormal basis vector for `N` ("Building an Orthonormal Basis, Revisited", 2017):
+//! finite, unit and orthogonal to `N`, with the group's `w`.
+
+use crate::error::{Error, MeshProblem, Result};
+use crate::mesh::{Adjacency, Mesh};
+use glam::{Mat3, Vec2, Vec3};
+use rayon::prelude::*;
+
+/// The seed's per-face frame: tangent, bitangent, (unnormalised) normal and the UV determinant.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FaceFrame {
+    pub t: Vec3,
+    pub b: Vec3,
+    pub n: Vec3,
+    pub det: f32,
+}
+
+impl FaceFrame {
+    /// The seed's tangent-space matrix, rows `t`, `n`, `b` (in that order): multiplying a world
+    /// vector by it (`matrix * v`) gives the vector in tangent space.
+    pub fn tangent_space_matrix(&self) -> Mat3 {
+        rows_to_matrix(self.t, self.n, self.b)
+    }
+}
+
+/// A matrix whose rows are `r0`, `r1`, `r2` (glam stores columns, hence the transpose).
+fn rows_to_matrix(r0: Vec3, r1: Vec3, r2: Vec3) -> Mat3 {
+    Mat3::from_cols(r0, r1, r2).transpose()
+}
+
+/// The per-vertex tangent-space matrix with rows `t`, `n`, `b`, where `b = cross(n, t) * w`
+/// (the glTF bitangent) from a unit normal and a `TANGENT` value `[x, y, z, w]`.
+pub fn vertex_tangent_space_matrix(normal: [f32; 3], tangent: [f32; 4]) -> Mat3 {
+    let n = Vec3::from(normal);
+    let t = Vec3::new(tangent[0], tangent[1], tangent[2]);
+    rows_to_matrix(t, n, cross(n, t) * tangent[3])
+}
+
+/// `a · b`, summed left to right; `face_frames.comp` has the same `dot3`.
+#[inline]
+pub fn dot(a: Vec3, b: Vec3) -> f32 {
+    a.x * b.x + a.y * b.y + a.z * b.z
+}
+
+/// `a × b`; `face_frames.comp` has the same `cross3`.
+#[inline]
+pub fn cross(a: Vec3, b: Vec3) -> Vec3 {
+    Vec3::new(
+        a.y * b.z - b.y * a.z,
+        a.z * b.x - b.z * a.x,
+        a.x * b.y - b.x * a.y,
+    )
+}
+
+/// The seed's formula for one triangle (corners in counter-clockwise order).
+pub fn face_frame(v: [Vec3; 3], uv: [Vec2; 3]) -> FaceFrame {
+    let p = v[1] - v[0];
+    let q = v[2] - v[0];
+    let n = cross(p, q);
+    let s1 = uv[1].x - uv[0].x;
+    let t1 = uv[1].y - uv[0].y;
+    let s2 = uv[2].x - uv[0].x;
+    let t2 = uv[2].y - uv[0].y;
+    let det = s1 * t2 - s2 * t1;
+    FaceFrame {
+        t: (p * t2 - q * t1) / det,
+        b: (q * s1 - p * s2) / det,
+        n,
+        det,
+    }
+}
+
+/// Pass 1's output for one face. GPU twin: `FaceRecord` in `shaders/face_frames.comp`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct FaceRecord {
+    /// The seed's `t`, or zero for a degenerate face.
+    pub t: [f32; 3],
+    /// +1 or -1 (the face's `w`), 0 for a degenerate face.
+    pub orientation: f32,
+}
+
+/// Pass 3's output for one vertex: the frame of each orientation group. GPU twin: `VertexSlots`
+/// in `shaders/vertex_frames.comp`. In each slot `w` is 0 when the group is absent, ±1 for a
+/// computed tangent and ±2 when the fallback was used ([`assemble`] turns that into ±1).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct VertexSlots {
+    pub plus: [f32; 4],
+    pub minus: [f32; 4],
+}
+
+/// Step 1 for face `face` of a validated mesh with unit `normals`.
+pub fn face_record(
+    positions: &[[f32; 3]],
+    uvs: &[[f32; 2]],
+    normals: &[[f32; 3]],
+    indices: &[u32],
+    face: usize,
+) -> FaceRecord {
+    let corner = [0, 1, 2].map(|k| indices[face * 3 + k] as usize);
+    let frame = face_frame(
+        corner.map(|i| Vec3::from(positions[i])),
+        corner.map(|i| Vec2::from(uvs[i])),
+    );
+    let normal_sum = Vec3::from(normals[corner[0]])
+        + Vec3::from(normals[corner[1]])
+        + Vec3::from(normals[corner[2]]);
+    let handedness = dot(cross(normal_sum, frame.t), frame.b);
+    let usable = frame.det != 0.0
+        && frame.n != Vec3::ZERO
+        && frame.t.is_finite()
+        && frame.b.is_finite()
+        && handedness != 0.0
+        && handedness.is_finite();
+    if usable {
+        FaceRecord {
+            t: frame.t.to_array(),
+            orientation: if handedness > 0.0 { 1.0 } else { -1.0 },
+        }
+    } else {
+        FaceRecord {
+            t: [0.0; 3],
+            orientation: 0.0,
+        }
+    }
+}
+
+/// Step 2: every face's `w`: ±1 from its own frame, ±2 for a degenerate face that took a
+/// neighbour's (or +2 when none has one). GPU twin: `shaders/resolve_orientation.comp`.
+pub fn resolve_orientation(
+    records: &[FaceRecord],
+    indices: &[u32],
+    adjacency: &Adjacency,
+    face: usize,
+) -> f32 {
+    let own = records[face].orientation;
+    if own != 0.0 {
+        return own;
+    }
+    for k in 0..3 {
+        let vertex = indices[face * 3 + k] as usize;
+        for &corner in adjacency.corners_of(vertex) {
+            let neighbour = records[corner as usize / 3].orientation;
+            if neighbour != 0.0 {
+                return 2.0 * neighbour;
+            }
+        }
+    }
+    2.0
+}
+
+/// Duff et al.'s branchless orthonormal-basis tangent for unit `n` (see the module docs).
+/// GPU twin: `fallback_tangent` in `shaders/vertex_frames.comp`.
+pub fn fallback_tangent(n: Vec3) -> Vec3 {
+    let sign = if n.z >= 0.0 { 1.0f32 } else { -1.0 };
+    let a = -1.0 / (sign + n.z);
+    let b = n.x * n.y * a;
+    Vec3::new(1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x)
+}
+
+/// Gram-Schmidt of the summed tangent against the unit normal, with the fallback.
+/// Returns `[x, y, z, w]` with `|w| = 2` when the fallback was used.
+fn orthonormal_tangent(n: Vec3, sum: Vec3, w: f32) -> [f32; 4] {
+    let projected = sum - n * dot(n, sum);
+    let length_squared = dot(projected, projected);
+    let sum_squared = dot(sum, sum);
+    if sum_squared > 0.0 && length_squared > sum_squared * 1e-12 && length_squared.is_finite() {
+        let t = projected / length_squared.sqrt();
+        [t.x, t.y, t.z, w]
+    } else {
+        let t = fallback_tangent(n);
+        [t.x, t.y, t.z, 2.0 * w]
+    }
+}
+
+/// Step 3 for vertex `vertex`.
+pub fn vertex_slots(
+    normals: &[[f32; 3]],
+    records: &[FaceRecord],
+    orientations: &[f32],
+    adjacency: &Adjacency,
+    vertex: usize,
+) -> VertexSlots {
+    let n = Vec3::from(normals[vertex]);
+    let (mut sum_plus, mut sum_minus) = (Vec3::ZERO, Vec3::ZERO);
+    let (mut has_plus, mut has_minus) = (false, false);
+    for &corner in adjacency.corners_of(vertex) {
+        let face = corner as usize / 3;
+        let t = Vec3::from(records[face].t);
+        if orientations[face] > 0.0 {
+            has_plus = true;
+            sum_plus += t;
+        } else {
+            has_minus = true;
+            sum_minus += t;
+        }
+    }
+    if !has_plus && !has_minus {
+        has_plus = true; // an isolated vertex: one +1 group with the fallback frame
+    }
+    VertexSlots {
+        plus: if has_plus {
+            orthonormal_tangent(n, sum_plus, 1.0)
+        } else {
+            [0.0; 4]
+        },
+        minus: if has_minus {
+            orthonormal_tangent(n, sum_minus, -1.0)
+        } else {
+            [0.0; 4]
+        },
+    }
+}
+
+/// Counts of what happened to a mesh.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Stats {
+    pub triangles: usize,
+    pub vertices_in: usize,
+    pub vertices_out: usize,
+    /// Vertices added at mirror seams.
+    pub split_vertices: usize,
+    /// Faces with no usable tangent (det = 0, zero area or non-finite frame).
+    pub degenerate_faces: usize,
+    /// Faces whose UVs are mirrored (w = -1).
+    pub mirrored_faces: usize,
+    /// Output vertices whose tangent is the fallback frame.
+    pub fallback_vertices: usize,
+}
+
+/// Per-vertex tangents of a mesh, after splitting at mirror seams.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Tangents {
+    /// glTF `TANGENT` per output vertex: unit xyz, w = ±1.
+    pub tangents: Vec<[f32; 4]>,
+    /// The new index buffer (same triangles, split vertices substituted).
+    pub indices: Vec<u32>,
+    /// For each output vertex, the input vertex it copies (identity for the first
+    /// `vertices_in`, then the split vertices).
+    pub source: Vec<u32>,
+    pub stats: Stats,
+}
+
+/// Step 4: splits mirror-seam vertices and builds the output buffers from the per-face
+/// orientations and per-vertex slots (from either backend; shared so both split alike).
+pub fn assemble(indices: &[u32], orientations: &[f32], slots: &[VertexSlots]) -> Tangents {
+    let vertex_count = slots.len();
+    let mut tangents = Vec::with_capacity(vertex_count);
+    let mut source: Vec<u32> = (0..vertex_count as u32).collect();
+    let mut minus_vertex = vec![u32::MAX; vertex_count];
+    let mut split = Vec::new();
+    for (v, slot) in slots.iter().enumerate() {
+        if slot.plus[3] != 0.0 {
+            tangents.push(slot.plus);
+            if slot.minus[3] != 0.0 {
+                minus_vertex[v] = (vertex_count + split.len()) as u32;
+                split.push(slot.minus);
+                source.push(v as u32);
+            }
+        } else {
+            tangents.push(slot.minus);
+        }
+    }
+    let split_vertices = split.len();
+    tangents.extend(split);
+    let mut fallback_vertices = 0;
+    for t in &mut tangents {
+        if t[3].abs() == 2.0 {
+            t[3] *= 0.5;
+            fallback_vertices += 1;
+        }
+    }
+    let new_indices = indices
+        .iter()
+        .enumerate()
+        .map(|(corner, &v)| {
+            let replacement = minus_vertex[v as usize];
+            if orientations[corner / 3] < 0.0 && replacement != u32::MAX {
+                replacement
+            } else {
+                v
+            }
+        })
+        .collect();
+    Tangents {
+        stats: Stats {
+            triangles: indices.len() / 3,
+            vertices_in: vertex_count,
+            vertices_out: tangents.len(),
+            split_vertices,
+            degenerate_faces: orientations.iter().filter(|o| o.abs() == 2.0).count(),
+            mirrored_faces: orientations.iter().filter(|&&o| o < 0.0).count(),
+            fallback_vertices,
+        },
+        tangents,
+        indices: new_indices,
+        source,
+    }
+}
+
+/// Unit vertex normals for the math: the mesh's normals normalised, or for a zero-length or
+/// missing normal the angle-weighted smooth normal of its faces (always unit).
+pub fn unit_normals(mesh: &Mesh) -> Vec<[f32; 3]> {
+    let Some(normals) = &mesh.normals else {
+        return crate::mesh::smooth_normals(&mesh.positions, &mesh.indices);
+    };
+    let mut smooth: Option<Vec<[f32; 3]>> = None;
+    normals
+        .iter()
+        .enumerate()
+        .map(|(v, &n)| {
+            let n = Vec3::from(n);
+            let length_squared = dot(n, n);
+            if length_squared > 0.0 && length_squared.is_finite() {
+                (n / length_squared.sqrt()).to_array()
+            } else {
+                smooth.get_or_insert_with(|| {
+                    crate::mesh::smooth_normals(&mesh.positions, &mesh.indices)
+                })[v]
+            }
+        })
+        .collect()
+}
+
+/// Everything a backend needs besides the mesh itself: unit normals and the adjacency.
+#[derive(Debug, Clone)]
+pub struct Prepared {
+    pub normals: Vec<[f32; 3]>,
+    pub adjacency: Adjacency,
+}
+
+/// Validates the mesh and computes the inputs both backends share.
+pub fn prepare(mesh: &Mesh, context: &str) -> Result<Prepared> {
+    mesh.validate().map_err(|problem| Error::InvalidMesh {
+        context: context.to_string(),
+        problem,
+    })?;
+    if mesh.indices.is_empty() {
+        return Err(Error::InvalidMesh {
+            context: context.to_string(),
+            problem: MeshProblem::NoTriangles,
+        });
+    }
+    Ok(Prepared {
+        normals: unit_normals(mesh),
+        adjacency: Adjacency::build(&mesh.indices, mesh.vertex_count()),
+    })
+}
+
+/// Runs steps 1-4 on the CPU (rayon across faces and vertices; the result does not depend on the
+/// thread count). `context` names the mesh in errors.
+pub fn compute(mesh: &Mesh, context: &str) -> Result<Tangents> {
+    let prepared = prepare(mesh, context)?;
+    Ok(compute_prepared(mesh, &prepared))
+}
+
+/// Steps 1-4 for an already prepared, validated mesh.
+pub fn compute_prepared(mesh: &Mesh, prepared: &Prepared) -> Tangents {
+    let records: Vec<FaceRecord> = (0..mesh.triangle_count())
+        .into_par_iter()
+        .with_min_len(4096)
+        .map(|f| {
+            face_record(
+                &mesh.positions,
+                &mesh.uvs,
+                &prepared.normals,
+                &mesh.indices,
+                f,
+            )
+        })
+        .collect();
+    let orientations: Vec<f32> = (0..records.len())
+        .into_par_iter()
+        .with_min_len(4096)
+        .map(|f| resolve_orientation(&records, &mesh.indices, &prepared.adjacency, f))
+        .collect();
+    let slots: Vec<VertexSlots> = (0..mesh.vertex_count())
+        .into_par_iter()
+        .with_min_len(4096)
+        .map(|v| {
+            vertex_slots(
+                &prepared.normals,
+                &records,
+                &orientations,
+                &prepared.adjacency,
+                v,
+            )
+        })
+        .collect();
+    assemble(&mesh.indices, &orientations, &slots)
+}

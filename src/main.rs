@@ -1,0 +1,331 @@
+//! The `tbn` command line: a thin edge over the library. Exit codes: 0 success, 1 verification
+//! mismatch, 2 bad input or I/O error.
+
+use anyhow::{bail, Context};
+use clap::{Parser, Subcommand, ValueEnum};
+use serde_json::json;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+use tbn::io::{Limits, Scene};
+use tbn::{Error, Tangents};
+
+#[derive(Parser)]
+#[command(
+    name = "tbn",
+    version,
+    about = "Tangent frames for triangle meshes: OBJ or glTF in, glTF with TANGENT out.",
+    long_about = "Tangent frames for triangle meshes: OBJ or glTF in, glTF with TANGENT out.\n\n\
+                  With no arguments, tbn runs on a generated torus with mirrored UVs and writes tbn-demo.glb.",
+    args_conflicts_with_subcommands = true
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+    #[command(flatten)]
+    run: RunArgs,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Print mesh statistics and diagnostics without writing anything.
+    Info {
+        input: PathBuf,
+        /// Machine-readable output on stdout.
+        #[arg(long)]
+        json: bool,
+        #[command(flatten)]
+        limits: LimitArgs,
+    },
+}
+
+#[derive(clap::Args)]
+struct RunArgs {
+    /// Mesh to read (.obj, .gltf, .glb).
+    input: Option<PathBuf>,
+    /// glTF file to write (.glb or .gltf, by extension).
+    output: Option<PathBuf>,
+    /// Tangent algorithm.
+    #[arg(long, value_enum, default_value_t = Algorithm::Lengyel)]
+    algorithm: Algorithm,
+    /// Where the math runs.
+    #[arg(long, value_enum, default_value_t = Backend::Cpu)]
+    backend: Backend,
+    /// Print a machine-readable report on stdout.
+    #[arg(long)]
+    json: bool,
+    /// Print nothing but errors.
+    #[arg(short, long)]
+    quiet: bool,
+    #[command(flatten)]
+    limits: LimitArgs,
+}
+
+#[derive(clap::Args)]
+struct LimitArgs {
+    /// Largest input file (and each buffer or MTL file it names), in bytes.
+    #[arg(long, default_value_t = Limits::default().max_file_bytes)]
+    max_file_bytes: u64,
+    /// Largest vertex or index count of one primitive.
+    #[arg(long, default_value_t = Limits::default().max_elements)]
+    max_elements: usize,
+}
+
+impl LimitArgs {
+    fn limits(&self) -> Limits {
+        Limits {
+            max_file_bytes: self.max_file_bytes,
+            max_elements: self.max_elements,
+        }
+    }
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum Algorithm {
+    /// Lengyel's method from the seed's formula: summed face tangents, split at mirror seams.
+    Lengyel,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum Backend {
+    /// The CPU reference implementation (multi-threaded).
+    Cpu,
+}
+
+fn main() -> ExitCode {
+    tbn::io::install_panic_hook();
+    let cli = Cli::parse();
+    let result = match &cli.command {
+        Some(Command::Info {
+            input,
+            json,
+            limits,
+        }) => info(input, *json, &limits.limits()),
+        None => run(&cli.run),
+    };
+    match result {
+        Ok(code) => code,
+        Err(error) => {
+            if is_broken_pipe(&error) {
+                return ExitCode::SUCCESS;
+            }
+            let code = match error.downcast_ref::<Error>() {
+                Some(Error::Mismatch(_)) => 1,
+                _ => 2,
+            };
+            eprintln!("tbn: {}", one_line(&error));
+            ExitCode::from(code)
+        }
+    }
+}
+
+/// The error and its causes on one line.
+fn one_line(error: &anyhow::Error) -> String {
+    let mut text = error.to_string();
+    for cause in error.chain().skip(1) {
+        let cause = cause.to_string();
+        if !text.contains(&cause) {
+            text.push_str(": ");
+            text.push_str(&cause);
+        }
+    }
+    text.replace(['\n', '\r'], " ")
+}
+
+fn is_broken_pipe(error: &anyhow::Error) -> bool {
+    error.chain().any(|cause| {
+        cause
+            .downcast_ref::<std::io::Error>()
+            .is_some_and(|e| e.kind() == std::io::ErrorKind::BrokenPipe)
+    })
+}
+
+/// Refuses an output that is the input, a link to it, or the `.bin` a `.gltf` output would write
+/// over the input.
+fn check_not_input(input: &Path, output: &Path) -> anyhow::Result<()> {
+    use std::os::unix::fs::MetadataExt;
+    let input_meta = std::fs::metadata(input).with_context(|| input.display().to_string())?;
+    let mut candidates = vec![output.to_path_buf()];
+    if !output
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("glb"))
+    {
+        candidates.push(output.with_extension("bin"));
+    }
+    for candidate in candidates {
+        if let Ok(meta) = std::fs::metadata(&candidate) {
+            if meta.dev() == input_meta.dev() && meta.ino() == input_meta.ino() {
+                bail!(Error::Usage(format!(
+                    "{}: refusing to overwrite the input {}",
+                    candidate.display(),
+                    input.display()
+                )));
+            }
+        }
+    }
+    let extension = output
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
+    if extension != "glb" && extension != "gltf" {
+        bail!(Error::Usage(format!(
+            "{}: the output must end in .glb or .gltf",
+            output.display()
+        )));
+    }
+    Ok(())
+}
+
+fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
+    let started = Instant::now();
+    let (scene, output) = match (&args.input, &args.output) {
+        (Some(input), Some(output)) => {
+            check_not_input(input, output)?;
+            (tbn::io::load(input, &args.limits.limits())?, output.clone())
+        }
+        (Some(_), None) => bail!(Error::Usage(
+            "missing OUTPUT: tbn INPUT OUTPUT.glb (see tbn --help)".into()
+        )),
+        (None, _) => (
+            tbn::io::scene_from_mesh("mirrored-torus", tbn::generate::mirrored_torus(96, 48)),
+            PathBuf::from("tbn-demo.glb"),
+        ),
+    };
+    let loaded = Instant::now();
+    let results = compute_scene(&scene, args.backend)?;
+    let computed = Instant::now();
+    let mut warnings = scene.warnings.clone();
+    warnings.extend(tbn::io::write_gltf(&scene, &results, &output)?);
+    let written = Instant::now();
+
+    let sum = |f: fn(&tbn::Stats) -> usize| results.iter().map(|r| f(&r.stats)).sum::<usize>();
+    let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
+    let report = json!({
+        "input": scene.path.display().to_string(),
+        "output": output.display().to_string(),
+        "algorithm": "lengyel",
+        "backend": "cpu",
+        "device": "cpu",
+        "primitives": results.len(),
+        "triangles": sum(|s| s.triangles),
+        "vertices_in": sum(|s| s.vertices_in),
+        "vertices_out": sum(|s| s.vertices_out),
+        "split_vertices": sum(|s| s.split_vertices),
+        "degenerate_faces": sum(|s| s.degenerate_faces),
+        "mirrored_faces": sum(|s| s.mirrored_faces),
+        "fallback_vertices": sum(|s| s.fallback_vertices),
+        "generated_normals": scene.primitives.iter().filter(|p| p.normals_generated).count(),
+        "timings_ms": {
+            "load": ms(started, loaded),
+            "compute": ms(loaded, computed),
+            "write": ms(computed, written),
+            "total": ms(started, written),
+        },
+        "warnings": warnings,
+    });
+    let mut stdout = std::io::stdout().lock();
+    if args.json {
+        writeln!(stdout, "{}", serde_json::to_string_pretty(&report)?)?;
+    } else if !args.quiet {
+        for warning in &warnings {
+            eprintln!("tbn: warning: {warning}");
+        }
+        writeln!(
+            stdout,
+            "{} -> {}: {} primitive(s), {} triangles, {} -> {} vertices ({} split at mirror seams), \
+             {} degenerate faces, {} fallback tangents; lengyel on cpu in {:.1} ms (total {:.1} ms)",
+            report["input"].as_str().unwrap_or_default(),
+            report["output"].as_str().unwrap_or_default(),
+            results.len(),
+            report["triangles"],
+            report["vertices_in"],
+            report["vertices_out"],
+            report["split_vertices"],
+            report["degenerate_faces"],
+            report["fallback_vertices"],
+            report["timings_ms"]["compute"].as_f64().unwrap_or(0.0),
+            report["timings_ms"]["total"].as_f64().unwrap_or(0.0),
+        )?;
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn compute_scene(scene: &Scene, backend: Backend) -> anyhow::Result<Vec<Tangents>> {
+    match backend {
+        Backend::Cpu => scene
+            .primitives
+            .iter()
+            .map(|p| tbn::lengyel::compute(&p.mesh, &p.label).map_err(anyhow::Error::from))
+            .collect(),
+    }
+}
+
+fn info(input: &Path, as_json: bool, limits: &Limits) -> anyhow::Result<ExitCode> {
+    let scene = tbn::io::load(input, limits)?;
+    let mut rows = Vec::new();
+    for primitive in &scene.primitives {
+        let tangents = tbn::lengyel::compute(&primitive.mesh, &primitive.label)?;
+        let stats = tangents.stats;
+        rows.push(json!({
+            "primitive": primitive.label,
+            "triangles": stats.triangles,
+            "vertices": stats.vertices_in,
+            "uv_seam_positions": uv_seam_positions(&primitive.mesh),
+            "mirrored_faces": stats.mirrored_faces,
+            "mirror_seam_vertices": stats.split_vertices,
+            "degenerate_faces": stats.degenerate_faces,
+            "fallback_vertices": stats.fallback_vertices,
+            "missing_normals": primitive.normals_generated,
+            "attributes": primitive.attributes.iter().map(|a| a.semantic.clone()).collect::<Vec<_>>(),
+            "morph_targets": primitive.targets.len(),
+        }));
+    }
+    let mut stdout = std::io::stdout().lock();
+    if as_json {
+        let report = json!({ "input": input.display().to_string(), "primitives": rows, "warnings": scene.warnings });
+        writeln!(stdout, "{}", serde_json::to_string_pretty(&report)?)?;
+        return Ok(ExitCode::SUCCESS);
+    }
+    writeln!(
+        stdout,
+        "{}: {} triangle primitive(s)",
+        input.display(),
+        rows.len()
+    )?;
+    for row in &rows {
+        writeln!(
+            stdout,
+            "  {}\n    {} triangles, {} vertices, attributes {}\n    UV seams at {} positions, {} mirrored faces, \
+             {} mirror-seam vertices, {} degenerate faces, {} fallback tangents, normals {}",
+            row["primitive"].as_str().unwrap_or_default(),
+            row["triangles"],
+            row["vertices"],
+            row["attributes"].as_array().map(|a| a.iter().filter_map(|s| s.as_str()).collect::<Vec<_>>().join(" ")).unwrap_or_default(),
+            row["uv_seam_positions"],
+            row["mirrored_faces"],
+            row["mirror_seam_vertices"],
+            row["degenerate_faces"],
+            row["fallback_vertices"],
+            if row["missing_normals"].as_bool() == Some(true) { "missing (computed)" } else { "present" },
+        )?;
+    }
+    for warning in &scene.warnings {
+        writeln!(stdout, "  warning: {warning}")?;
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Positions shared by vertices with different UVs: the UV seams of the mesh.
+fn uv_seam_positions(mesh: &tbn::Mesh) -> usize {
+    let mut by_position: std::collections::HashMap<[u32; 3], Vec<[u32; 2]>> = Default::default();
+    for (p, uv) in mesh.positions.iter().zip(&mesh.uvs) {
+        let uvs = by_position.entry(p.map(f32::to_bits)).or_default();
+        let uv = uv.map(f32::to_bits);
+        if !uvs.contains(&uv) {
+            uvs.push(uv);
+        }
+    }
+    by_position.values().filter(|uvs| uvs.len() > 1).count()
+}

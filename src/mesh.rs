@@ -1,0 +1,159 @@
+//! The mesh model (indexed triangles as plain buffers), its validation, smooth normals and the
+//! vertex-to-corner adjacency that both backends gather over.
+
+use crate::error::MeshProblem;
+use glam::Vec3;
+
+/// An indexed triangle mesh, as plain buffers.
+///
+/// Texture coordinates are in the *v-up* convention (OBJ, OpenGL): the glTF loader converts its
+/// v-down coordinates with `(u, 1 - v)` and the writer converts back. Normals are optional here;
+/// [`Mesh::with_smooth_normals`] fills them in.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Mesh {
+    pub positions: Vec<[f32; 3]>,
+    pub uvs: Vec<[f32; 2]>,
+    pub normals: Option<Vec<[f32; 3]>>,
+    /// Three per triangle, counter-clockwise.
+    pub indices: Vec<u32>,
+}
+
+impl Mesh {
+    /// Number of triangles (indices / 3).
+    pub fn triangle_count(&self) -> usize {
+        self.indices.len() / 3
+    }
+
+    /// Number of vertices.
+    pub fn vertex_count(&self) -> usize {
+        self.positions.len()
+    }
+
+    /// Checks everything the math relies on: index count a multiple of 3, every index in range,
+    /// attribute counts equal to the position count, and finite values. Runs before any math.
+    pub fn validate(&self) -> Result<(), MeshProblem> {
+        let vertex_count = self.positions.len();
+        if self.indices.len() % 3 != 0 {
+            return Err(MeshProblem::IndexCountNotMultipleOf3(self.indices.len()));
+        }
+        if self.uvs.len() != vertex_count {
+            return Err(MeshProblem::CountMismatch {
+                attribute: "TEXCOORD".into(),
+                expected: vertex_count,
+                found: self.uvs.len(),
+            });
+        }
+        if let Some(normals) = &self.normals {
+            if normals.len() != vertex_count {
+                return Err(MeshProblem::CountMismatch {
+                    attribute: "NORMAL".into(),
+                    expected: vertex_count,
+                    found: normals.len(),
+                });
+            }
+        }
+        if let Some((position, &value)) = self
+            .indices
+            .iter()
+            .enumerate()
+            .find(|(_, &i)| i as usize >= vertex_count)
+        {
+            return Err(MeshProblem::IndexOutOfRange {
+                position,
+                value,
+                vertex_count,
+            });
+        }
+        check_finite("POSITION", self.positions.iter().map(|p| p.as_slice()))?;
+        check_finite("TEXCOORD", self.uvs.iter().map(|p| p.as_slice()))?;
+        if let Some(normals) = &self.normals {
+            check_finite("NORMAL", normals.iter().map(|p| p.as_slice()))?;
+        }
+        Ok(())
+    }
+
+    /// Fills in missing normals with angle-weighted smooth normals (see [`smooth_normals`]).
+    pub fn with_smooth_normals(mut self) -> Self {
+        if self.normals.is_none() {
+            self.normals = Some(smooth_normals(&self.positions, &self.indices));
+        }
+        self
+    }
+}
+
+fn check_finite<'a>(
+    attribute: &'static str,
+    elements: impl Iterator<Item = &'a [f32]>,
+) -> Result<(), MeshProblem> {
+    for (vertex, element) in elements.enumerate() {
+        if let Some(&value) = element.iter().find(|v| !v.is_finite()) {
+            return Err(MeshProblem::NonFinite {
+                attribute,
+                vertex,
+                value,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Angle-weighted vertex normals (Thürmer and Wüthrich 1998): each triangle adds its unit normal
+/// times the corner angle at the vertex. Vertices are the ones the indices name, so callers that
+/// want normals smooth across UV seams pass position indices. Vertices with no usable face get
+/// +Z; the result is always unit length.
+pub fn smooth_normals(positions: &[[f32; 3]], indices: &[u32]) -> Vec<[f32; 3]> {
+    let mut sums = vec![Vec3::ZERO; positions.len()];
+    for tri in indices.chunks_exact(3) {
+        let p = [0, 1, 2].map(|k| Vec3::from(positions[tri[k] as usize]));
+        let face_normal = (p[1] - p[0]).cross(p[2] - p[0]).normalize_or_zero();
+        if face_normal == Vec3::ZERO {
+            continue;
+        }
+        for k in 0..3 {
+            let e1 = (p[(k + 1) % 3] - p[k]).normalize_or_zero();
+            let e2 = (p[(k + 2) % 3] - p[k]).normalize_or_zero();
+            let angle = e1.dot(e2).clamp(-1.0, 1.0).acos();
+            sums[tri[k] as usize] += face_normal * angle;
+        }
+    }
+    sums.into_iter()
+        .map(|n| n.try_normalize().unwrap_or(Vec3::Z).to_array())
+        .collect()
+}
+
+/// Vertex-to-corner adjacency in compressed sparse rows: the corners of vertex `v` are
+/// `corners[offsets[v]..offsets[v + 1]]`, each the corner's index-buffer position (face * 3 + k),
+/// in ascending order. Built once by a counting sort, so the order never depends on threads.
+///
+/// GPU twin: the `adjacency_offsets` / `adjacency_corners` buffers of `shaders/vertex_frames.comp`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Adjacency {
+    pub offsets: Vec<u32>,
+    pub corners: Vec<u32>,
+}
+
+impl Adjacency {
+    /// Builds the adjacency for `vertex_count` vertices. Indices must be validated.
+    pub fn build(indices: &[u32], vertex_count: usize) -> Self {
+        let mut offsets = vec![0u32; vertex_count + 1];
+        for &i in indices {
+            offsets[i as usize + 1] += 1;
+        }
+        for v in 0..vertex_count {
+            offsets[v + 1] += offsets[v];
+        }
+        let mut cursor = offsets.clone();
+        let mut corners = vec![0u32; indices.len()];
+        for (corner, &i) in indices.iter().enumerate() {
+            let slot = &mut cursor[i as usize];
+            corners[*slot as usize] = corner as u32;
+            *slot += 1;
+        }
+        Adjacency { offsets, corners }
+    }
+
+    /// The corners (index-buffer positions) around vertex `v`.
+    pub fn corners_of(&self, v: usize) -> &[u32] {
+        &self.corners[self.offsets[v] as usize..self.offsets[v + 1] as usize]
+    }
+}
