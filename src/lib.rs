@@ -8,6 +8,8 @@
 
 pub mod error;
 pub mod generate;
+#[cfg(feature = "gpu")]
+pub mod gpu;
 #[cfg(feature = "cli")]
 pub mod io;
 pub mod lengyel;

@@ -1,0 +1,58 @@
+#version 460
+// Pass 2, one invocation per vertex: gathers the faces around the vertex in adjacency order,
+// sums t per orientation group, Gram-Schmidt against the normal, fallback where needed.
+// CPU twin: lengyel::vertex_slots.
+#extension GL_GOOGLE_include_directive : require
+#include "common.glsl"
+
+// lengyel::fallback_tangent (Duff et al. 2017).
+vec3 fallback_tangent(vec3 n) {
+    float sign = n.z >= 0.0 ? 1.0 : -1.0;
+    precise float a = -1.0 / (sign + n.z);
+    precise float b = n.x * n.y * a;
+    precise vec3 r = vec3(1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x);
+    return r;
+}
+
+// lengyel::orthonormal_tangent: |w| = 2 marks the fallback.
+vec4 orthonormal_tangent(vec3 n, vec3 sum, float w) {
+    precise vec3 projected = sum - n * dot3(n, sum);
+    precise float length_squared = dot3(projected, projected);
+    precise float sum_squared = dot3(sum, sum);
+    precise float threshold = sum_squared * 1e-12;
+    if (sum_squared > 0.0 && length_squared > threshold && !isinf(length_squared) && !isnan(length_squared)) {
+        precise vec3 t = projected / sqrt(length_squared);
+        return vec4(t, w);
+    }
+    return vec4(fallback_tangent(n), 2.0 * w);
+}
+
+void main() {
+    uint item = gl_GlobalInvocationID.x;
+    if (item >= params.count) {
+        return;
+    }
+    uint v = params.base + item;
+    vec3 n = vertex_normal(v);
+    precise vec3 sum_plus = vec3(0.0);
+    precise vec3 sum_minus = vec3(0.0);
+    bool has_plus = false;
+    bool has_minus = false;
+    uint end = adjacency_offset(v + 1u);
+    for (uint c = adjacency_offset(v); c < end; c++) {
+        uint face = adjacency_corner(c) / 3u;
+        vec3 t = face_record(face).xyz;
+        if (face_orientation(face) > 0.0) {
+            has_plus = true;
+            sum_plus += t;
+        } else {
+            has_minus = true;
+            sum_minus += t;
+        }
+    }
+    if (!has_plus && !has_minus) {
+        has_plus = true;
+    }
+    write_slot(v, 0u, has_plus ? orthonormal_tangent(n, sum_plus, 1.0) : vec4(0.0));
+    write_slot(v, 1u, has_minus ? orthonormal_tangent(n, sum_minus, -1.0) : vec4(0.0));
+}

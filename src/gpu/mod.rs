@@ -1,0 +1,60 @@
+//! The Vulkan backend: the only module with `unsafe`. [`context`] is the standalone instance and
+//! device for the CLI and tests; [`lengyel`] is the embeddable core that borrows a device.
+
+pub mod context;
+pub mod lengyel;
+
+pub use context::{list_devices, Context, ContextOptions, DeviceInfo, Validation};
+pub use lengyel::{GpuTimings, LengyelPipelines, LimitOverrides};
+
+use crate::error::Result;
+use crate::lengyel::{prepare, Tangents};
+use crate::mesh::Mesh;
+
+/// A ready-to-use GPU backend: its own context plus the compiled pipelines.
+pub struct Gpu {
+    // Declared first so it is dropped before the context whose device it borrows.
+    pipelines: LengyelPipelines,
+    context: Context,
+}
+
+impl Gpu {
+    /// Creates a context and the pipelines.
+    pub fn new(options: &ContextOptions) -> Result<Self> {
+        let context = Context::new(options)?;
+        let pipelines = LengyelPipelines::new(
+            context.instance(),
+            context.physical_device(),
+            context.device(),
+        )?;
+        Ok(Gpu { pipelines, context })
+    }
+
+    /// The device in use.
+    pub fn info(&self) -> &DeviceInfo {
+        self.context.info()
+    }
+
+    /// Validation messages captured so far (empty when validation is off).
+    pub fn take_messages(&self) -> Vec<String> {
+        self.context.take_messages()
+    }
+
+    /// Validates and computes `mesh` on the device. `context` names the mesh in errors.
+    pub fn compute(
+        &self,
+        mesh: &Mesh,
+        context: &str,
+        overrides: &LimitOverrides,
+    ) -> Result<(Tangents, GpuTimings)> {
+        let prepared = prepare(mesh, context)?;
+        self.pipelines.run(
+            self.context.queue(),
+            self.context.queue_family(),
+            self.context.timestamp_period(),
+            mesh,
+            &prepared,
+            overrides,
+        )
+    }
+}

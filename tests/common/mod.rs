@@ -1,0 +1,63 @@
+//! Helpers shared by the integration tests: the GPU (with validation, never skipped silently),
+//! the corpus folder, and comparisons.
+#![allow(dead_code)]
+
+use std::path::PathBuf;
+use tbn::gpu::{ContextOptions, Gpu, Validation};
+
+/// The validation mode the suite runs under: `TBN_VALIDATION=off|core|sync` (default core).
+pub fn validation() -> Validation {
+    match std::env::var("TBN_VALIDATION").as_deref() {
+        Ok("off") => Validation::Off,
+        Ok("sync") => Validation::Synchronization,
+        _ => Validation::Core,
+    }
+}
+
+/// A GPU backend with validation on, or `None` (said out loud) when there is no Vulkan
+/// device. With `TBN_REQUIRE_GPU=1` (CI) a missing device fails the test instead.
+pub fn gpu() -> Option<Gpu> {
+    match Gpu::new(&ContextOptions {
+        device: None,
+        validation: validation(),
+    }) {
+        Ok(gpu) => Some(gpu),
+        Err(e) => {
+            if std::env::var("TBN_REQUIRE_GPU").is_ok_and(|v| v == "1") {
+                panic!("TBN_REQUIRE_GPU=1 but no usable Vulkan device: {e}");
+            }
+            eprintln!("SKIPPED: no usable Vulkan device ({e}); set TBN_REQUIRE_GPU=1 to make this a failure");
+            None
+        }
+    }
+}
+
+/// Fails the test when the validation layers said anything.
+pub fn assert_no_validation_messages(gpu: &Gpu) {
+    let messages = gpu.take_messages();
+    assert!(
+        messages.is_empty(),
+        "{} validation message(s):\n{}",
+        messages.len(),
+        messages.join("\n")
+    );
+}
+
+/// `../shared/data`, or a panic that says where it was looked for.
+pub fn corpus() -> PathBuf {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data");
+    assert!(
+        root.is_dir(),
+        "the corpus folder {} is missing (tests read ../shared/data)",
+        root.display()
+    );
+    root
+}
+
+/// Angle in degrees between the xyz of two tangents.
+pub fn angle_degrees(a: [f32; 4], b: [f32; 4]) -> f64 {
+    let dot: f64 = (0..3).map(|k| a[k] as f64 * b[k] as f64).sum();
+    let la: f64 = (0..3).map(|k| (a[k] as f64).powi(2)).sum::<f64>().sqrt();
+    let lb: f64 = (0..3).map(|k| (b[k] as f64).powi(2)).sum::<f64>().sqrt();
+    (dot / (la * lb)).clamp(-1.0, 1.0).acos().to_degrees()
+}
