@@ -39,27 +39,52 @@ pub fn mirrored_torus(major: u32, minor: u32) -> Mesh {
     mesh
 }
 
-/// A UV sphere of `segments` x `rings` quads, with the pole rows kept (their triangles touch
-/// the pole in one corner: a pole fan, the classic source of tiny UV charts).
+/// A UV sphere of `segments` x `rings` cells: quads between the rings and a fan of triangles at
+/// each pole, with one pole vertex per segment at the segment's middle u (as exporters write it),
+/// so the pole triangles form the classic tiny, converging UV charts.
 pub fn uv_sphere(segments: u32, rings: u32) -> Mesh {
-    let (segments, rings) = (segments.max(3), rings.max(2));
+    let (segments, rings) = (segments.max(3), rings.max(3));
     let mut mesh = Mesh {
         normals: Some(Vec::new()),
         ..Mesh::default()
     };
-    for i in 0..=segments {
-        let u = i as f32 / segments as f32;
+    let mut push = |mesh: &mut Mesh, u: f32, v: f32| {
         let (sin_a, cos_a) = (u * TAU).sin_cos();
-        for j in 0..=rings {
-            let v = j as f32 / rings as f32;
-            let (sin_b, cos_b) = (v * std::f32::consts::PI).sin_cos();
-            let n = [sin_b * cos_a, sin_b * sin_a, -cos_b];
-            mesh.positions.push(n);
-            mesh.normals.as_mut().unwrap().push(n);
-            mesh.uvs.push([u, v]);
+        let (sin_b, cos_b) = (v * std::f32::consts::PI).sin_cos();
+        let n = [sin_b * cos_a, sin_b * sin_a, -cos_b];
+        mesh.positions.push(n);
+        mesh.normals.as_mut().unwrap().push(n);
+        mesh.uvs.push([u, v]);
+    };
+    // Ring vertices, column by column: (segments + 1) x (rings - 1).
+    for i in 0..=segments {
+        for j in 1..rings {
+            push(
+                &mut mesh,
+                i as f32 / segments as f32,
+                j as f32 / rings as f32,
+            );
         }
     }
-    mesh.indices = grid_indices(segments, rings);
+    let stride = rings - 1;
+    let south = mesh.positions.len() as u32;
+    for i in 0..segments {
+        push(&mut mesh, (i as f32 + 0.5) / segments as f32, 0.0);
+    }
+    let north = mesh.positions.len() as u32;
+    for i in 0..segments {
+        push(&mut mesh, (i as f32 + 0.5) / segments as f32, 1.0);
+    }
+    for i in 0..segments {
+        let (a, b) = (i * stride, (i + 1) * stride);
+        mesh.indices.extend_from_slice(&[south + i, b, a]);
+        for j in 0..stride - 1 {
+            mesh.indices
+                .extend_from_slice(&[a + j, b + j, b + j + 1, a + j, b + j + 1, a + j + 1]);
+        }
+        mesh.indices
+            .extend_from_slice(&[a + stride - 1, b + stride - 1, north + i]);
+    }
     mesh
 }
 

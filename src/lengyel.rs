@@ -416,3 +416,13 @@ pub fn compute_prepared(mesh: &Mesh, prepared: &Prepared) -> Tangents {
         .collect();
     assemble(&mesh.indices, &orientations, &slots)
 }
+
+/// Angle in degrees between the xyz parts of two tangents (in f64, for comparisons).
+pub fn angle_degrees(a: [f32; 4], b: [f32; 4]) -> f64 {
+    let dot: f64 = (0..3).map(|k| a[k] as f64 * b[k] as f64).sum();
+    let length = |v: [f32; 4]| (0..3).map(|k| (v[k] as f64).powi(2)).sum::<f64>().sqrt();
+    (dot / (length(a) * length(b)))
+        .clamp(-1.0, 1.0)
+        .acos()
+        .to_degrees()
+}

@@ -8,6 +8,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
+use tbn::gpu::{ContextOptions, Gpu, GpuTimings, LimitOverrides, Validation};
 use tbn::io::{Limits, Scene};
 use tbn::{Error, Tangents};
 
@@ -38,6 +39,8 @@ enum Command {
         #[command(flatten)]
         limits: LimitArgs,
     },
+    /// List the Vulkan devices tbn can use.
+    Devices,
 }
 
 #[derive(clap::Args)]
@@ -49,9 +52,16 @@ struct RunArgs {
     /// Tangent algorithm.
     #[arg(long, value_enum, default_value_t = Algorithm::Lengyel)]
     algorithm: Algorithm,
-    /// Where the math runs.
-    #[arg(long, value_enum, default_value_t = Backend::Cpu)]
+    /// Where the math runs: the GPU when a Vulkan device exists (auto), or as named.
+    #[arg(long, value_enum, default_value_t = Backend::Auto)]
     backend: Backend,
+    /// Vulkan device: an index from `tbn devices` or part of its name.
+    #[arg(long)]
+    device: Option<String>,
+    /// Run both backends and compare: exit 1 if they differ beyond the tolerance
+    /// (0.001 degrees, no w mismatch, identical splits).
+    #[arg(long)]
+    verify: bool,
     /// Print a machine-readable report on stdout.
     #[arg(long)]
     json: bool,
@@ -87,8 +97,12 @@ enum Algorithm {
     Lengyel,
 }
 
-#[derive(Clone, Copy, ValueEnum)]
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum Backend {
+    /// The GPU if a Vulkan device exists, else the CPU.
+    Auto,
+    /// Vulkan compute.
+    Gpu,
     /// The CPU reference implementation (multi-threaded).
     Cpu,
 }
@@ -102,6 +116,7 @@ fn main() -> ExitCode {
             json,
             limits,
         }) => info(input, *json, &limits.limits()),
+        Some(Command::Devices) => devices(),
         None => run(&cli.run),
     };
     match result {
@@ -194,10 +209,21 @@ fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         ),
     };
     let loaded = Instant::now();
-    let results = compute_scene(&scene, args.backend)?;
+    let computed_scene = compute_scene(&scene, args.backend, &args.device)?;
     let computed = Instant::now();
+    let verification = match (args.verify, computed_scene.backend) {
+        (false, _) => None,
+        (true, "gpu") => Some(verify(&scene, &computed_scene.results)?),
+        (true, _) => bail!(Error::Usage(format!(
+            "--verify needs the GPU backend ({})",
+            computed_scene.notes.join("; ")
+        ))),
+    };
+    let verified = Instant::now();
+    let results = &computed_scene.results;
     let mut warnings = scene.warnings.clone();
-    warnings.extend(tbn::io::write_gltf(&scene, &results, &output)?);
+    warnings.extend(computed_scene.notes.iter().cloned());
+    warnings.extend(tbn::io::write_gltf(&scene, results, &output)?);
     let written = Instant::now();
 
     let sum = |f: fn(&tbn::Stats) -> usize| results.iter().map(|r| f(&r.stats)).sum::<usize>();
@@ -206,8 +232,8 @@ fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         "input": scene.path.display().to_string(),
         "output": output.display().to_string(),
         "algorithm": "lengyel",
-        "backend": "cpu",
-        "device": "cpu",
+        "backend": computed_scene.backend,
+        "device": computed_scene.device,
         "primitives": results.len(),
         "triangles": sum(|s| s.triangles),
         "vertices_in": sum(|s| s.vertices_in),
@@ -220,9 +246,21 @@ fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         "timings_ms": {
             "load": ms(started, loaded),
             "compute": ms(loaded, computed),
-            "write": ms(computed, written),
+            "verify": ms(computed, verified),
+            "write": ms(verified, written),
+            "gpu": computed_scene.gpu_timings.map(|t| json!({
+                "upload": t.upload,
+                "face_pass": t.face_pass,
+                "resolve_pass": t.resolve_pass,
+                "vertex_pass": t.vertex_pass,
+                "download": t.download,
+                "total": t.total,
+                "dispatches": t.dispatches,
+                "windows": t.windows,
+            })),
             "total": ms(started, written),
         },
+        "verify": verification,
         "warnings": warnings,
     });
     let mut stdout = std::io::stdout().lock();
@@ -235,7 +273,7 @@ fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         writeln!(
             stdout,
             "{} -> {}: {} primitive(s), {} triangles, {} -> {} vertices ({} split at mirror seams), \
-             {} degenerate faces, {} fallback tangents; lengyel on cpu in {:.1} ms (total {:.1} ms)",
+             {} degenerate faces, {} fallback tangents; lengyel on {} ({}) in {:.1} ms (total {:.1} ms){}",
             report["input"].as_str().unwrap_or_default(),
             report["output"].as_str().unwrap_or_default(),
             results.len(),
@@ -245,21 +283,201 @@ fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
             report["split_vertices"],
             report["degenerate_faces"],
             report["fallback_vertices"],
+            computed_scene.backend,
+            computed_scene.device,
             report["timings_ms"]["compute"].as_f64().unwrap_or(0.0),
             report["timings_ms"]["total"].as_f64().unwrap_or(0.0),
+            match &verification {
+                Some(v) => format!(
+                    "; verified against the CPU: max angle {:.2e} degrees, {} w mismatches, {}/{} vertices bit-identical",
+                    v["max_angle_degrees"].as_f64().unwrap_or(0.0),
+                    v["w_mismatches"],
+                    v["bit_identical_vertices"],
+                    v["vertices"]
+                ),
+                None => String::new(),
+            }
         )?;
     }
     Ok(ExitCode::SUCCESS)
 }
 
-fn compute_scene(scene: &Scene, backend: Backend) -> anyhow::Result<Vec<Tangents>> {
-    match backend {
-        Backend::Cpu => scene
-            .primitives
-            .iter()
-            .map(|p| tbn::lengyel::compute(&p.mesh, &p.label).map_err(anyhow::Error::from))
-            .collect(),
+/// The validation mode from `TBN_VALIDATION=off|core|sync` (off by default).
+fn validation_from_env() -> Validation {
+    match std::env::var("TBN_VALIDATION").as_deref() {
+        Ok("core") => Validation::Core,
+        Ok("sync") => Validation::Synchronization,
+        _ => Validation::Off,
     }
+}
+
+/// Results of one backend over a scene, with what ran them.
+struct Computed {
+    results: Vec<Tangents>,
+    backend: &'static str,
+    device: String,
+    gpu_timings: Option<GpuTimings>,
+    notes: Vec<String>,
+}
+
+fn cpu_results(scene: &Scene) -> anyhow::Result<Vec<Tangents>> {
+    scene
+        .primitives
+        .iter()
+        .map(|p| tbn::lengyel::compute(&p.mesh, &p.label).map_err(anyhow::Error::from))
+        .collect()
+}
+
+fn gpu_results(gpu: &Gpu, scene: &Scene) -> anyhow::Result<(Vec<Tangents>, GpuTimings)> {
+    let mut total = GpuTimings::default();
+    let mut results = Vec::new();
+    let add = |a: Option<f64>, b: Option<f64>| match (a, b) {
+        (None, None) => None,
+        (a, b) => Some(a.unwrap_or(0.0) + b.unwrap_or(0.0)),
+    };
+    for primitive in &scene.primitives {
+        let (tangents, t) = gpu.compute(
+            &primitive.mesh,
+            &primitive.label,
+            &LimitOverrides::default(),
+        )?;
+        total = GpuTimings {
+            upload: total.upload + t.upload,
+            face_pass: add(total.face_pass, t.face_pass),
+            resolve_pass: add(total.resolve_pass, t.resolve_pass),
+            vertex_pass: add(total.vertex_pass, t.vertex_pass),
+            download: total.download + t.download,
+            total: total.total + t.total,
+            dispatches: total.dispatches + t.dispatches,
+            windows: total.windows.max(t.windows),
+        };
+        results.push(tangents);
+    }
+    let messages = gpu.take_messages();
+    if !messages.is_empty() {
+        for message in &messages {
+            eprintln!("tbn: validation: {}", message.replace('\n', " "));
+        }
+        bail!(Error::Gpu(format!(
+            "{} validation message(s)",
+            messages.len()
+        )));
+    }
+    Ok((results, total))
+}
+
+fn open_gpu(device: &Option<String>) -> tbn::Result<Gpu> {
+    Gpu::new(&ContextOptions {
+        device: device.clone(),
+        validation: validation_from_env(),
+    })
+}
+
+fn compute_scene(
+    scene: &Scene,
+    backend: Backend,
+    device: &Option<String>,
+) -> anyhow::Result<Computed> {
+    let cpu = |notes: Vec<String>| -> anyhow::Result<Computed> {
+        Ok(Computed {
+            results: cpu_results(scene)?,
+            backend: "cpu",
+            device: format!("cpu ({} threads)", rayon::current_num_threads()),
+            gpu_timings: None,
+            notes,
+        })
+    };
+    if backend == Backend::Cpu {
+        return cpu(Vec::new());
+    }
+    let gpu = match open_gpu(device) {
+        Ok(gpu) => gpu,
+        Err(e) if backend == Backend::Auto => return cpu(vec![format!("{e}; used the CPU")]),
+        Err(e) => return Err(e.into()),
+    };
+    match gpu_results(&gpu, scene) {
+        Ok((results, timings)) => Ok(Computed {
+            results,
+            backend: "gpu",
+            device: gpu.info().name.clone(),
+            gpu_timings: Some(timings),
+            notes: Vec::new(),
+        }),
+        Err(e)
+            if backend == Backend::Auto
+                && matches!(e.downcast_ref::<Error>(), Some(Error::Gpu(_))) =>
+        {
+            cpu(vec![format!("{}; used the CPU", one_line(&e))])
+        }
+        Err(e) => Err(e),
+    }
+}
+
+/// The documented `--verify` tolerance: largest tangent angle between the backends.
+const VERIFY_MAX_DEGREES: f64 = 0.001;
+
+/// Compares GPU results with the CPU reference; `Err(Mismatch)` beyond the tolerance.
+fn verify(scene: &Scene, gpu: &[Tangents]) -> anyhow::Result<serde_json::Value> {
+    let cpu = cpu_results(scene)?;
+    let (mut max_angle, mut max_length_error, mut w_mismatches, mut split_mismatches) =
+        (0f64, 0f64, 0usize, 0usize);
+    let mut identical = 0usize;
+    let mut total = 0usize;
+    for (c, g) in cpu.iter().zip(gpu) {
+        if c.indices != g.indices || c.source != g.source {
+            split_mismatches += 1;
+        }
+        for (a, b) in c.tangents.iter().zip(&g.tangents) {
+            total += 1;
+            identical += usize::from(a.map(f32::to_bits) == b.map(f32::to_bits));
+            max_angle = max_angle.max(tbn::lengyel::angle_degrees(*a, *b));
+            let length = (b[0] as f64).hypot(b[1] as f64).hypot(b[2] as f64);
+            max_length_error = max_length_error.max((length - 1.0).abs());
+            w_mismatches += usize::from(a[3] != b[3]);
+        }
+    }
+    let report = json!({
+        "max_angle_degrees": max_angle,
+        "max_length_error": max_length_error,
+        "w_mismatches": w_mismatches,
+        "primitives_with_different_splits": split_mismatches,
+        "bit_identical_vertices": identical,
+        "vertices": total,
+        "tolerance_degrees": VERIFY_MAX_DEGREES,
+    });
+    if max_angle > VERIFY_MAX_DEGREES || w_mismatches > 0 || split_mismatches > 0 {
+        eprintln!("tbn: verify: {report}");
+        bail!(Error::Mismatch(format!(
+            "GPU and CPU differ: max angle {max_angle:.6} degrees, {w_mismatches} w mismatches, {split_mismatches} primitives split differently"
+        )));
+    }
+    Ok(report)
+}
+
+fn devices() -> anyhow::Result<ExitCode> {
+    let devices = tbn::gpu::list_devices()?;
+    let mut stdout = std::io::stdout().lock();
+    if devices.is_empty() {
+        writeln!(stdout, "no Vulkan devices")?;
+    }
+    for d in devices {
+        writeln!(
+            stdout,
+            "{}: {} ({}), driver {}, Vulkan {}\n   maxStorageBufferRange {}, maxComputeWorkGroupCount {:?}, \
+             maxMemoryAllocationSize {}, minStorageBufferOffsetAlignment {}, timestampPeriod {} ns",
+            d.index,
+            d.name,
+            d.kind,
+            d.driver,
+            d.api_version,
+            d.max_storage_buffer_range,
+            d.max_compute_work_group_count,
+            d.max_memory_allocation_size,
+            d.min_storage_buffer_offset_alignment,
+            d.timestamp_period
+        )?;
+    }
+    Ok(ExitCode::SUCCESS)
 }
 
 fn info(input: &Path, as_json: bool, limits: &Limits) -> anyhow::Result<ExitCode> {

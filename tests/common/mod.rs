@@ -54,10 +54,4 @@ pub fn corpus() -> PathBuf {
     root
 }
 
-/// Angle in degrees between the xyz of two tangents.
-pub fn angle_degrees(a: [f32; 4], b: [f32; 4]) -> f64 {
-    let dot: f64 = (0..3).map(|k| a[k] as f64 * b[k] as f64).sum();
-    let la: f64 = (0..3).map(|k| (a[k] as f64).powi(2)).sum::<f64>().sqrt();
-    let lb: f64 = (0..3).map(|k| (b[k] as f64).powi(2)).sum::<f64>().sqrt();
-    (dot / (la * lb)).clamp(-1.0, 1.0).acos().to_degrees()
-}
+pub use tbn::lengyel::angle_degrees;

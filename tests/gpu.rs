@@ -1,0 +1,258 @@
+//! GPU versus CPU: every generated fixture and every corpus mesh, under the validation layers
+//! (core or synchronization, from TBN_VALIDATION); chunked bindings and dispatches; the staging
+//! path; twenty identical runs; and a 10-million-triangle mesh.
+
+mod common;
+
+use tbn::generate;
+use tbn::gpu::{Gpu, LimitOverrides};
+use tbn::{Mesh, Tangents};
+
+/// The tolerance the README documents for `--verify`.
+const MAX_DEGREES: f64 = 0.001;
+
+fn fixtures() -> Vec<(String, Mesh)> {
+    let mut all_uvs_equal = generate::grid(8, 1.0, false);
+    all_uvs_equal
+        .uvs
+        .iter_mut()
+        .for_each(|uv| *uv = [0.25, 0.75]);
+    let mut slivers = generate::grid(12, 0.0, true);
+    for p in slivers.positions.iter_mut().step_by(3) {
+        p[1] *= 1e-6;
+    }
+    let mut tiny_charts = generate::uv_sphere(24, 12);
+    tiny_charts
+        .uvs
+        .iter_mut()
+        .for_each(|uv| *uv = [uv[0] * 1e-6, uv[1] * 1e-6]);
+    let mut isolated = generate::mirrored_torus(8, 6);
+    isolated.positions.push([5.0, 5.0, 5.0]);
+    isolated.uvs.push([0.0, 0.0]);
+    isolated.normals.as_mut().unwrap().push([0.0, 1.0, 0.0]);
+    vec![
+        ("torus".into(), generate::mirrored_torus(64, 32)),
+        ("sphere".into(), generate::uv_sphere(48, 24)),
+        ("grid".into(), generate::grid(40, 0.0, false)),
+        ("noisy grid".into(), generate::grid(40, 8.0, false)),
+        ("mirrored grid".into(), generate::grid(41, 3.0, true)),
+        ("all UVs equal".into(), all_uvs_equal),
+        ("slivers".into(), slivers),
+        ("tiny UV charts".into(), tiny_charts),
+        ("isolated vertex".into(), isolated),
+    ]
+}
+
+fn corpus_meshes() -> Vec<(String, Mesh)> {
+    let root = common::corpus();
+    let mut files = Vec::new();
+    let mut stack = vec![root];
+    while let Some(dir) = stack.pop() {
+        for entry in std::fs::read_dir(dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.is_dir() {
+                stack.push(path);
+            } else if matches!(
+                path.extension().and_then(|e| e.to_str()),
+                Some("obj" | "glb" | "gltf")
+            ) {
+                files.push(path);
+            }
+        }
+    }
+    files.sort();
+    assert!(
+        files.len() >= 15,
+        "expected the corpus meshes, found {}",
+        files.len()
+    );
+    files
+        .iter()
+        .flat_map(|path| {
+            let scene = tbn::io::load(path, &Default::default()).unwrap();
+            scene
+                .primitives
+                .into_iter()
+                .map(|p| (p.label, p.mesh))
+                .collect::<Vec<_>>()
+        })
+        .collect()
+}
+
+/// Compares one GPU result with the CPU reference; returns the number of bit-identical vertices.
+fn assert_agrees(name: &str, cpu: &Tangents, gpu: &Tangents) -> usize {
+    assert_eq!(
+        cpu.indices, gpu.indices,
+        "{name}: different index buffers (splits)"
+    );
+    assert_eq!(cpu.source, gpu.source, "{name}: different split vertices");
+    assert_eq!(cpu.stats, gpu.stats, "{name}: different counts");
+    let mut identical = 0;
+    for (v, (a, b)) in cpu.tangents.iter().zip(&gpu.tangents).enumerate() {
+        assert_eq!(a[3], b[3], "{name}: w differs at vertex {v}");
+        let angle = common::angle_degrees(*a, *b);
+        assert!(
+            angle <= MAX_DEGREES,
+            "{name}: vertex {v}: {angle} degrees ({a:?} vs {b:?})"
+        );
+        identical += usize::from(a.map(f32::to_bits) == b.map(f32::to_bits));
+    }
+    identical
+}
+
+fn run(gpu: &Gpu, name: &str, mesh: &Mesh, overrides: &LimitOverrides) -> Tangents {
+    let (tangents, _) = gpu.compute(mesh, name, overrides).unwrap();
+    common::assert_no_validation_messages(gpu);
+    tangents
+}
+
+#[test]
+fn gpu_matches_cpu_on_every_fixture_and_corpus_mesh() {
+    let Some(gpu) = common::gpu() else { return };
+    let (mut identical, mut total) = (0, 0);
+    for (name, mesh) in fixtures().into_iter().chain(corpus_meshes()) {
+        let cpu = tbn::lengyel::compute(&mesh, &name).unwrap();
+        let out = run(&gpu, &name, &mesh, &LimitOverrides::default());
+        identical += assert_agrees(&name, &cpu, &out);
+        total += cpu.tangents.len();
+    }
+    eprintln!(
+        "{identical} of {total} vertices bit-identical on {}",
+        gpu.info().name
+    );
+}
+
+#[test]
+fn chunked_bindings_and_dispatches_give_identical_bits() {
+    let Some(gpu) = common::gpu() else { return };
+    let mesh = generate::mirrored_torus(90, 40);
+    let (whole, whole_timings) = gpu
+        .compute(&mesh, "torus", &LimitOverrides::default())
+        .unwrap();
+    assert_eq!((whole_timings.windows, whole_timings.dispatches), (1, 3));
+    for overrides in [
+        LimitOverrides {
+            max_storage_buffer_range: Some(64 * 1024),
+            ..Default::default()
+        },
+        LimitOverrides {
+            max_work_group_count: Some(7),
+            ..Default::default()
+        },
+        LimitOverrides {
+            max_storage_buffer_range: Some(48 * 1024),
+            max_work_group_count: Some(1),
+            force_staging: true,
+        },
+    ] {
+        let (chunked, timings) = gpu.compute(&mesh, "torus", &overrides).unwrap();
+        common::assert_no_validation_messages(&gpu);
+        assert_eq!(whole, chunked, "{overrides:?}");
+        if overrides.max_storage_buffer_range.is_some() {
+            assert!(
+                timings.windows > 1,
+                "{overrides:?} should need several windows"
+            );
+        }
+        if overrides.max_work_group_count.is_some() {
+            assert!(
+                timings.dispatches > 3,
+                "{overrides:?} should need several dispatches"
+            );
+        }
+    }
+}
+
+#[test]
+fn exact_window_boundaries() {
+    let Some(gpu) = common::gpu() else { return };
+    // A window of 64 KiB holds 2048 vertices of slots (32 bytes) and 4096 faces of records: make
+    // the mesh land exactly on and one past those counts.
+    for (major, minor) in [(63, 31), (64, 32), (31, 63)] {
+        let mesh = generate::mirrored_torus(major, minor);
+        let reference = run(&gpu, "torus", &mesh, &LimitOverrides::default());
+        let overrides = LimitOverrides {
+            max_storage_buffer_range: Some(64 * 1024),
+            max_work_group_count: Some(64),
+            ..Default::default()
+        };
+        assert_eq!(
+            reference,
+            run(&gpu, "torus", &mesh, &overrides),
+            "{major}x{minor}"
+        );
+    }
+}
+
+#[test]
+fn staging_path_gives_identical_bits() {
+    let Some(gpu) = common::gpu() else { return };
+    let mesh = generate::grid(60, 4.0, true);
+    let direct = run(&gpu, "grid", &mesh, &LimitOverrides::default());
+    let staged = run(
+        &gpu,
+        "grid",
+        &mesh,
+        &LimitOverrides {
+            force_staging: true,
+            ..Default::default()
+        },
+    );
+    assert_eq!(direct, staged);
+}
+
+#[test]
+fn twenty_runs_are_bitwise_identical() {
+    let Some(gpu) = common::gpu() else { return };
+    let mesh = generate::uv_sphere(64, 32);
+    let first = run(&gpu, "sphere", &mesh, &LimitOverrides::default());
+    for i in 1..20 {
+        assert_eq!(
+            first,
+            run(&gpu, "sphere", &mesh, &LimitOverrides::default()),
+            "run {i}"
+        );
+    }
+}
+
+#[test]
+fn bad_meshes_are_refused_before_any_gpu_work() {
+    let Some(gpu) = common::gpu() else { return };
+    let mut mesh = generate::grid(4, 0.0, false);
+    mesh.indices[5] = 1_000;
+    let error = gpu
+        .compute(&mesh, "bad.obj", &LimitOverrides::default())
+        .unwrap_err()
+        .to_string();
+    assert_eq!(
+        error,
+        "bad.obj: index 5 is 1000, but there are only 25 vertices"
+    );
+    common::assert_no_validation_messages(&gpu);
+}
+
+/// Ten million triangles on lavapipe: needs several windows of 128 MiB and several dispatches of
+/// 65535 workgroups. Release builds only (a debug build of the CPU comparison takes minutes).
+#[test]
+#[cfg_attr(debug_assertions, ignore = "run with cargo test --release")]
+fn ten_million_triangles() {
+    let Some(gpu) = common::gpu() else { return };
+    let mesh = generate::torus_with_triangles(10_000_000);
+    assert!(mesh.triangle_count() >= 10_000_000);
+    let started = std::time::Instant::now();
+    let (out, timings) = gpu
+        .compute(&mesh, "10M torus", &LimitOverrides::default())
+        .unwrap();
+    let gpu_seconds = started.elapsed().as_secs_f64();
+    common::assert_no_validation_messages(&gpu);
+    let started = std::time::Instant::now();
+    let cpu = tbn::lengyel::compute(&mesh, "10M torus").unwrap();
+    let cpu_seconds = started.elapsed().as_secs_f64();
+    let identical = assert_agrees("10M torus", &cpu, &out);
+    eprintln!(
+        "10M: {} triangles, GPU {gpu_seconds:.2} s ({timings:?}), CPU {cpu_seconds:.2} s, {identical}/{} bit-identical",
+        mesh.triangle_count(),
+        out.tangents.len()
+    );
+    assert!(timings.windows > 1 && timings.dispatches > 3, "{timings:?}");
+}

@@ -1,0 +1,431 @@
+//! Tests of the CPU reference itself: analytic cases, invariants on generated meshes, mirror-seam
+//! splitting, fallbacks, determinism across thread counts, and the expected answers in
+//! ../shared/data.
+
+mod common;
+
+use glam::{Vec2, Vec3};
+use tbn::generate;
+use tbn::lengyel::{self, face_frame, vertex_tangent_space_matrix};
+use tbn::{Mesh, MeshProblem, Tangents};
+
+fn quad(uvs: [[f32; 2]; 4]) -> Mesh {
+    Mesh {
+        positions: vec![
+            [0.0, 0.0, 0.0],
+            [2.0, 0.0, 0.0],
+            [2.0, 1.0, 0.0],
+            [0.0, 1.0, 0.0],
+        ],
+        uvs: uvs.to_vec(),
+        normals: Some(vec![[0.0, 0.0, 1.0]; 4]),
+        indices: vec![0, 1, 2, 0, 2, 3],
+    }
+}
+
+/// Checks the invariants every output must satisfy, with the normals the math used.
+fn assert_invariants(mesh: &Mesh, out: &Tangents) {
+    let normals = lengyel::unit_normals(mesh);
+    assert_eq!(out.tangents.len(), out.source.len());
+    for (v, t) in out.tangents.iter().enumerate() {
+        assert!(
+            t.iter().all(|c| c.is_finite()),
+            "vertex {v}: {t:?} not finite"
+        );
+        let xyz = Vec3::new(t[0], t[1], t[2]);
+        assert!(
+            (xyz.length() - 1.0).abs() < 1e-5,
+            "vertex {v}: length {}",
+            xyz.length()
+        );
+        let n = Vec3::from(normals[out.source[v] as usize]);
+        assert!(
+            xyz.dot(n).abs() < 1e-5,
+            "vertex {v}: not orthogonal to n (dot {})",
+            xyz.dot(n)
+        );
+        assert!(t[3] == 1.0 || t[3] == -1.0, "vertex {v}: w = {}", t[3]);
+    }
+    for (f, tri) in out.indices.chunks_exact(3).enumerate() {
+        let w: Vec<f32> = tri.iter().map(|&i| out.tangents[i as usize][3]).collect();
+        assert!(
+            w.iter().all(|&x| x == w[0]),
+            "face {f}: corners disagree on w {w:?}"
+        );
+        for (k, &i) in tri.iter().enumerate() {
+            assert_eq!(
+                out.source[i as usize],
+                mesh.indices[f * 3 + k],
+                "face {f} corner {k} changed vertex"
+            );
+        }
+    }
+}
+
+#[test]
+fn seed_formula_on_a_flat_quad_gives_known_t_and_b() {
+    // u runs 0 -> 1 over 2 units of x, v 0 -> 1 over 1 unit of y: t = dP/du = (2, 0, 0),
+    // b = dP/dv = (0, 1, 0), n = p x q = (0, 0, 2).
+    let f = face_frame(
+        [
+            Vec3::new(0.0, 0.0, 0.0),
+            Vec3::new(2.0, 0.0, 0.0),
+            Vec3::new(2.0, 1.0, 0.0),
+        ],
+        [
+            Vec2::new(0.0, 0.0),
+            Vec2::new(1.0, 0.0),
+            Vec2::new(1.0, 1.0),
+        ],
+    );
+    assert_eq!(f.t, Vec3::new(2.0, 0.0, 0.0));
+    assert_eq!(f.b, Vec3::new(0.0, 1.0, 0.0));
+    assert_eq!(f.n, Vec3::new(0.0, 0.0, 2.0));
+    assert_eq!(f.det, 1.0);
+    // The seed's matrix has rows t, n, b: it maps t's direction to x, n's to y, b's to z.
+    let m = f.tangent_space_matrix();
+    assert_eq!(m.row(0), f.t);
+    assert_eq!(m.row(1), f.n);
+    assert_eq!(m.row(2), f.b);
+    // A world vector along t lands on tangent-space x, one along n on y, one along b on z.
+    assert_eq!(m * Vec3::X, Vec3::new(2.0, 0.0, 0.0));
+    assert_eq!(m * Vec3::Z, Vec3::new(0.0, 2.0, 0.0));
+    assert_eq!(m * Vec3::Y, Vec3::new(0.0, 0.0, 1.0));
+
+    let out = lengyel::compute(
+        &quad([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]),
+        "quad",
+    )
+    .unwrap();
+    assert_eq!(out.tangents, vec![[1.0, 0.0, 0.0, 1.0]; 4]);
+    assert_eq!(out.stats.split_vertices, 0);
+    let vm = vertex_tangent_space_matrix([0.0, 0.0, 1.0], out.tangents[0]);
+    assert_eq!(vm.row(0), Vec3::X);
+    assert_eq!(vm.row(1), Vec3::Z);
+    assert_eq!(vm.row(2), Vec3::Y, "bitangent = cross(n, t) * w");
+}
+
+#[test]
+fn rotated_uvs_rotate_the_tangent() {
+    // u runs along +y and v along -x: the tangent is +y and w = +1.
+    let out = lengyel::compute(
+        &quad([[0.0, 1.0], [0.0, 0.0], [1.0, 0.0], [1.0, 1.0]]),
+        "quad",
+    )
+    .unwrap();
+    for t in &out.tangents {
+        assert!(
+            common::angle_degrees(*t, [0.0, 1.0, 0.0, 1.0]) < 1e-5,
+            "{t:?}"
+        );
+        assert_eq!(t[3], 1.0, "cross(n, t) = cross(z, y) = -x = b");
+    }
+}
+
+#[test]
+fn a_mirrored_pair_splits_the_shared_edge() {
+    // Two triangles sharing the edge 1-2; the right one has its u mirrored.
+    let mesh = Mesh {
+        positions: vec![
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [1.0, 1.0, 0.0],
+            [2.0, 0.0, 0.0],
+        ],
+        uvs: vec![[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 0.0]],
+        normals: Some(vec![[0.0, 0.0, 1.0]; 4]),
+        indices: vec![0, 1, 2, 1, 3, 2],
+    };
+    let out = lengyel::compute(&mesh, "pair").unwrap();
+    assert_eq!(out.stats.mirrored_faces, 1);
+    assert_eq!(out.stats.split_vertices, 2, "both shared vertices split");
+    assert_eq!(out.source, vec![0, 1, 2, 3, 1, 2]);
+    assert_eq!(out.indices, vec![0, 1, 2, 4, 3, 5]);
+    assert_eq!(out.tangents[0], [1.0, 0.0, 0.0, 1.0]);
+    assert_eq!(out.tangents[3], [-1.0, 0.0, 0.0, -1.0]);
+    assert_invariants(&mesh, &out);
+}
+
+#[test]
+fn det_zero_triangle_gets_the_fallback() {
+    let mut mesh = quad([[0.5, 0.5]; 4]);
+    mesh.indices.truncate(3);
+    let f = face_frame(
+        [Vec3::ZERO, Vec3::X, Vec3::Y],
+        [Vec2::splat(0.5), Vec2::splat(0.5), Vec2::splat(0.5)],
+    );
+    assert_eq!(f.det, 0.0);
+    let out = lengyel::compute(&mesh, "degenerate").unwrap();
+    assert_eq!(out.stats.degenerate_faces, 1);
+    assert_eq!(
+        out.stats.fallback_vertices, 4,
+        "three corners and the isolated vertex 3"
+    );
+    // Duff et al. for n = +z gives +x.
+    assert_eq!(out.tangents[0], [1.0, 0.0, 0.0, 1.0]);
+    assert_invariants(&mesh, &out);
+}
+
+#[test]
+fn degenerate_faces_take_their_neighbours_orientation() {
+    // A mirrored (w = -1) quad plus a zero-area sliver on its edge: the sliver joins w = -1.
+    let mut mesh = quad([[1.0, 0.0], [0.0, 0.0], [0.0, 1.0], [1.0, 1.0]]);
+    mesh.indices.extend_from_slice(&[0, 1, 1]);
+    let out = lengyel::compute(&mesh, "sliver").unwrap();
+    assert_eq!(out.stats.degenerate_faces, 1);
+    assert_eq!(out.stats.split_vertices, 0);
+    assert!(out.tangents.iter().all(|t| t[3] == -1.0));
+    assert_invariants(&mesh, &out);
+}
+
+#[test]
+fn fallback_is_unit_and_orthogonal_for_many_normals() {
+    for i in 0..2000 {
+        let a = i as f32 * 0.7853;
+        let b = (i as f32 * 0.3141).sin() * 1.5707;
+        let n = Vec3::new(a.cos() * b.cos(), a.sin() * b.cos(), b.sin()).normalize();
+        for n in [n, -n, Vec3::Z, -Vec3::Z, Vec3::X] {
+            let t = lengyel::fallback_tangent(n);
+            assert!(
+                (t.length() - 1.0).abs() < 1e-5 && t.dot(n).abs() < 1e-5,
+                "n {n:?} gave {t:?}"
+            );
+        }
+    }
+}
+
+#[test]
+fn generated_meshes_satisfy_the_invariants() {
+    let meshes = [
+        ("torus", generate::mirrored_torus(40, 20)),
+        ("sphere", generate::uv_sphere(32, 16)),
+        ("grid", generate::grid(30, 0.0, false)),
+        ("noisy grid", generate::grid(30, 5.0, false)),
+        ("mirrored grid", generate::grid(31, 2.0, true)),
+    ];
+    for (name, mesh) in meshes {
+        let out = lengyel::compute(&mesh, name).unwrap();
+        assert_invariants(&mesh, &out);
+        assert_eq!(out.stats.fallback_vertices, 0, "{name}");
+    }
+}
+
+#[test]
+fn torus_splits_exactly_its_mirror_seam() {
+    let (major, minor) = (48, 24);
+    let mesh = generate::mirrored_torus(major, minor);
+    let out = lengyel::compute(&mesh, "torus").unwrap();
+    // The u = 1 column is shared by a +1 and a -1 quad column; the u = 0 seam is already
+    // duplicated in the mesh, so only the middle column splits.
+    assert_eq!(out.stats.split_vertices, (minor + 1) as usize);
+    assert_eq!(out.stats.mirrored_faces, (major * minor) as usize);
+    // The tangent follows +u: on the +1 half it points along the ring, on the mirrored half
+    // against it, so t x b keeps pointing out of the surface in both halves.
+    assert_invariants(&mesh, &out);
+}
+
+#[test]
+fn determinism_across_thread_counts() {
+    let mesh = generate::grid(300, 3.0, true);
+    let run = |threads| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| lengyel::compute(&mesh, "grid").unwrap())
+    };
+    let one = run(1);
+    for threads in [2, 3, 8] {
+        let other = run(threads);
+        assert_eq!(bits(&one), bits(&other), "{threads} threads");
+        assert_eq!(one.indices, other.indices);
+    }
+}
+
+fn bits(t: &Tangents) -> Vec<[u32; 4]> {
+    t.tangents.iter().map(|v| v.map(f32::to_bits)).collect()
+}
+
+#[test]
+fn validation_names_the_problem() {
+    let good = quad([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]);
+    let mut m = good.clone();
+    m.indices.push(0);
+    assert_eq!(m.validate(), Err(MeshProblem::IndexCountNotMultipleOf3(7)));
+    let mut m = good.clone();
+    m.indices[4] = 9;
+    assert_eq!(
+        m.validate(),
+        Err(MeshProblem::IndexOutOfRange {
+            position: 4,
+            value: 9,
+            vertex_count: 4
+        })
+    );
+    let mut m = good.clone();
+    m.positions[2][1] = f32::NAN;
+    assert!(matches!(
+        m.validate(),
+        Err(MeshProblem::NonFinite {
+            attribute: "POSITION",
+            vertex: 2,
+            ..
+        })
+    ));
+    let mut m = good.clone();
+    m.uvs.pop();
+    assert!(matches!(
+        m.validate(),
+        Err(MeshProblem::CountMismatch { .. })
+    ));
+    let mut m = good;
+    m.indices.clear();
+    let error = lengyel::compute(&m, "empty.obj").unwrap_err().to_string();
+    assert_eq!(error, "empty.obj: the mesh has no triangles");
+}
+
+#[test]
+fn zero_normals_are_replaced_by_smooth_ones() {
+    let mut mesh = quad([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]);
+    mesh.normals.as_mut().unwrap()[1] = [0.0, 0.0, 0.0];
+    assert_eq!(lengyel::unit_normals(&mesh)[1], [0.0, 0.0, 1.0]);
+    let out = lengyel::compute(&mesh, "quad").unwrap();
+    assert_invariants(&mesh, &out);
+}
+
+#[test]
+fn huge_coordinates_with_small_triangles_stay_finite() {
+    let mut mesh = generate::grid(10, 1.0, false);
+    for p in &mut mesh.positions {
+        p[0] = 1.0e7 + p[0] * 0.01;
+        p[1] = 1.0e7 + p[1] * 0.01;
+    }
+    let out = lengyel::compute(&mesh, "far").unwrap();
+    assert_invariants(&mesh, &out);
+}
+
+/// The corpus cubes: on faces with proper UVs every vertex belongs to one planar face, where the
+/// Lengyel and MikkTSpace tangents coincide, so the stored MikkTSpace answers apply.
+#[test]
+fn corpus_cube_obj_matches_its_expected_tangents() {
+    let root = common::corpus();
+    let scene = tbn::io::load(
+        &root.join("obj/mikktspace-crate-cube/cube.obj"),
+        &Default::default(),
+    )
+    .unwrap();
+    let expected: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(root.join("obj/mikktspace-crate-cube/expected_tangents.json")).unwrap(),
+    )
+    .unwrap();
+    let primitive = &scene.primitives[0];
+    let out = lengyel::compute(&primitive.mesh, &primitive.label).unwrap();
+    let mut checked = 0;
+    for result in expected["results"].as_array().unwrap() {
+        let face = result["face"].as_u64().unwrap() as usize;
+        let corner = result["vert"].as_u64().unwrap() as usize;
+        let t: Vec<f32> = result["tangent"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap() as f32)
+            .collect();
+        let w = if result["bitangent_preserves_orientation"].as_bool().unwrap() {
+            1.0
+        } else {
+            -1.0
+        };
+        let mesh = &primitive.mesh;
+        let tri: Vec<usize> = (0..3)
+            .map(|k| mesh.indices[face * 3 + k] as usize)
+            .collect();
+        let degenerate = tri.iter().all(|&v| mesh.uvs[v][0] == mesh.uvs[tri[0]][0]);
+        if degenerate {
+            continue;
+        }
+        let ours = out.tangents[out.indices[face * 3 + corner] as usize];
+        assert!(
+            common::angle_degrees(ours, [t[0], t[1], t[2], w]) < 0.01,
+            "face {face} corner {corner}: {ours:?} vs {t:?}"
+        );
+        assert_eq!(ours[3], w, "face {face} corner {corner}");
+        checked += 1;
+    }
+    assert_eq!(checked, 48, "the four faces with proper UVs");
+}
+
+#[test]
+fn corpus_cube_glb_matches_its_expected_tangents_with_the_gltf_w_flip() {
+    let root = common::corpus();
+    let scene = tbn::io::load(
+        &root.join("mikktspace-wasm-cube/cube.glb"),
+        &Default::default(),
+    )
+    .unwrap();
+    let expected: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(root.join("mikktspace-wasm-cube/expected_tangents.json")).unwrap(),
+    )
+    .unwrap();
+    let values: Vec<f32> = expected["tangents"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap() as f32)
+        .collect();
+    let primitive = &scene.primitives[0];
+    let mesh = &primitive.mesh;
+    let out = lengyel::compute(mesh, &primitive.label).unwrap();
+    let mut checked = 0;
+    for (corner, e) in values.chunks_exact(4).enumerate() {
+        let face = corner / 3;
+        let tri: Vec<usize> = (0..3)
+            .map(|k| mesh.indices[face * 3 + k] as usize)
+            .collect();
+        if tri.iter().all(|&v| mesh.uvs[v][0] == mesh.uvs[tri[0]][0]) {
+            continue;
+        }
+        let ours = out.tangents[out.indices[corner] as usize];
+        // Raw MikkTSpace on glTF's stored (v-down) UVs: same xyz, opposite w.
+        assert!(
+            common::angle_degrees(ours, [e[0], e[1], e[2], 0.0]) < 0.01,
+            "corner {corner}: {ours:?} vs {e:?}"
+        );
+        assert_eq!(ours[3], -e[3], "corner {corner}");
+        checked += 1;
+    }
+    assert_eq!(checked, 48);
+}
+
+#[test]
+fn corpus_mirror_test_agrees_with_blender_on_w_at_every_corner() {
+    let root = common::corpus();
+    let path = root.join("NormalTangentMirrorTest/NormalTangentMirrorTest.glb");
+    let (document, buffers, _) = gltf::import(&path).unwrap();
+    let scene = tbn::io::load(&path, &Default::default()).unwrap();
+    let gltf_primitive = document
+        .meshes()
+        .next()
+        .unwrap()
+        .primitives()
+        .next()
+        .unwrap();
+    let reader = gltf_primitive.reader(|b| Some(&buffers[b.index()]));
+    let stored: Vec<[f32; 4]> = reader.read_tangents().unwrap().collect();
+    let indices: Vec<u32> = reader.read_indices().unwrap().into_u32().collect();
+    let primitive = &scene.primitives[0];
+    let out = lengyel::compute(&primitive.mesh, &primitive.label).unwrap();
+    assert_eq!(indices.len(), out.indices.len());
+    let mismatches = indices
+        .iter()
+        .zip(&out.indices)
+        .filter(|(&a, &b)| stored[a as usize][3] != out.tangents[b as usize][3])
+        .count();
+    assert_eq!(
+        mismatches, 0,
+        "w differs from Blender's on {mismatches} corners"
+    );
+    assert!(
+        stored.iter().any(|t| t[3] < 0.0),
+        "the file has mirrored corners to check"
+    );
+}
