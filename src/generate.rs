@@ -48,7 +48,7 @@ pub fn uv_sphere(segments: u32, rings: u32) -> Mesh {
         normals: Some(Vec::new()),
         ..Mesh::default()
     };
-    let mut push = |mesh: &mut Mesh, u: f32, v: f32| {
+    let push = |mesh: &mut Mesh, u: f32, v: f32| {
         let (sin_a, cos_a) = (u * TAU).sin_cos();
         let (sin_b, cos_b) = (v * std::f32::consts::PI).sin_cos();
         let n = [sin_b * cos_a, sin_b * sin_a, -cos_b];

@@ -10,7 +10,7 @@
 //!    `sign(dot(cross(n̄, t), b))`, where `n̄` is the sum of its three vertex normals: the glTF
 //!    handedness `w` this face alone would give. A face is *degenerate* (orientation 0) when
 //!    `det = 0`, its area is exactly zero, or `t`/`b` are not finite.
-//! 2. [`resolve_orientations`] (GPU: `resolve_orientation.comp`): a degenerate face takes the
+//! 2. [`resolve_orientation`] (GPU: `resolve_orientation.comp`): a degenerate face takes the
 //!    orientation of the first non-degenerate face around its first, then second, then third
 //!    corner (adjacency order), else +1. Every face now has a `w`.
 //! 3. [`vertex_slots`] (GPU: `vertex_frames.comp`): each vertex sums the raw `t` of its

@@ -181,8 +181,8 @@ fn degenerate_faces_take_their_neighbours_orientation() {
 #[test]
 fn fallback_is_unit_and_orthogonal_for_many_normals() {
     for i in 0..2000 {
-        let a = i as f32 * 0.7853;
-        let b = (i as f32 * 0.3141).sin() * 1.5707;
+        let a = i as f32 * 0.77;
+        let b = (i as f32 * 0.31).sin() * std::f32::consts::FRAC_PI_2;
         let n = Vec3::new(a.cos() * b.cos(), a.sin() * b.cos(), b.sin()).normalize();
         for n in [n, -n, Vec3::Z, -Vec3::Z, Vec3::X] {
             let t = lengyel::fallback_tangent(n);

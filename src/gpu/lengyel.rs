@@ -155,7 +155,7 @@ pub struct LengyelPipelines {
 
 impl LengyelPipelines {
     /// Builds the pipelines on `device` (created from `instance` / `physical_device` with the
-    /// [`required_features`]). The device is borrowed: the caller destroys it, after this.
+    /// Vulkan 1.2). The device is borrowed: the caller destroys it, after this.
     pub fn new(
         instance: &ash::Instance,
         physical_device: vk::PhysicalDevice,

@@ -432,11 +432,21 @@ pub(super) fn load(path: &Path, bytes: &[u8], limits: &Limits) -> Result<Scene> 
 fn validate(path: &Path, root: &gltf::json::Root) -> Result<()> {
     use gltf::json::validation::{Error as ValidationError, Validate};
     let mut first: Option<String> = None;
-    root.validate(root, gltf::json::Path::new, &mut |where_, error| {
-        if first.is_none() && error != ValidationError::Unsupported {
-            first = Some(format!("{}: {error}", where_()));
-        }
-    });
+    // gltf-json's validation itself panics on some dangling references (a POSITION naming a
+    // missing accessor); such a panic is reported as the invalid reference it is.
+    super::guarded(|| {
+        root.validate(root, gltf::json::Path::new, &mut |where_, error| {
+            if first.is_none() && error != ValidationError::Unsupported {
+                first = Some(format!("{}: {error}", where_()));
+            }
+        })
+    })
+    .map_err(|panic| {
+        Error::format(
+            path,
+            format!("invalid glTF: a reference points at a missing object ({panic})"),
+        )
+    })?;
     match first {
         Some(message) => Err(Error::format(path, format!("invalid glTF: {message}"))),
         None => Ok(()),

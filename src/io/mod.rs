@@ -250,9 +250,7 @@ pub(crate) fn resolve_inside(
     }
     let joined = folder.join(relative);
     let canonical_folder = folder.canonicalize().map_err(|e| Error::io(folder, e))?;
-    let canonical = joined
-        .canonicalize()
-        .map_err(|e| Error::format(input, format!("{what} '{reference}': {e}")))?;
+    let canonical = joined.canonicalize().map_err(|e| Error::io(&joined, e))?;
     if !canonical.starts_with(&canonical_folder) {
         return Err(refuse("it leads outside the input's folder"));
     }
@@ -313,7 +311,7 @@ pub(crate) fn guarded<T>(f: impl FnOnce() -> T) -> std::result::Result<T, String
     })
 }
 
-/// Installs a panic hook that keeps quiet about panics [`guarded`] turns into errors and
+/// Installs a panic hook that keeps quiet about the parser panics tbn turns into errors and
 /// prints other panics as one line. For binaries; libraries leave the hook to the application.
 pub fn install_panic_hook() {
     let previous = std::panic::take_hook();

@@ -22,32 +22,51 @@ pub(super) fn load(path: &Path, bytes: &[u8], limits: &Limits) -> Result<Scene> 
         ignore_lines: true,
     };
     let mut warnings = Vec::new();
+    // A missing MTL file is common and harmless (warning); one outside the folder, not a regular
+    // file, too large or malformed is an error.
     let mtl_warnings = std::cell::RefCell::new(Vec::new());
+    let mtl_error: std::cell::RefCell<Option<Error>> = Default::default();
     let parsed = super::guarded(|| {
         tobj::load_obj_buf(&mut &bytes[..], &options, |mtl: &Path| {
             let reference = mtl.to_string_lossy();
             let loaded = resolve_inside(&folder, &reference, path, "mtllib")
                 .and_then(|mtl_path| read_capped(&mtl_path, limits.max_file_bytes));
-            match loaded {
-                Ok(text) => match super::guarded(|| tobj::load_mtl_buf(&mut &text[..])) {
-                    Ok(result) => result,
-                    Err(panic) => {
-                        mtl_warnings.borrow_mut().push(format!(
-                            "mtllib '{reference}' is malformed ({panic}); materials ignored"
-                        ));
-                        Err(tobj::LoadError::MaterialParseError)
-                    }
-                },
-                Err(e) => {
+            let text = match loaded {
+                Ok(text) => text,
+                Err(Error::Io { source, .. }) if source.kind() == std::io::ErrorKind::NotFound => {
                     mtl_warnings
                         .borrow_mut()
-                        .push(format!("{e}; materials ignored"));
-                    Err(tobj::LoadError::OpenFileFailed)
+                        .push(format!("mtllib '{reference}' not found; materials ignored"));
+                    return Err(tobj::LoadError::OpenFileFailed);
+                }
+                Err(e) => {
+                    mtl_error.borrow_mut().get_or_insert(e);
+                    return Err(tobj::LoadError::OpenFileFailed);
+                }
+            };
+            match super::guarded(|| tobj::load_mtl_buf(&mut &text[..])) {
+                Ok(Ok(materials)) => Ok(materials),
+                Ok(Err(e)) => {
+                    mtl_error.borrow_mut().get_or_insert(Error::format(
+                        path,
+                        format!("mtllib '{reference}': malformed MTL: {e}"),
+                    ));
+                    Err(e)
+                }
+                Err(panic) => {
+                    mtl_error.borrow_mut().get_or_insert(Error::format(
+                        path,
+                        format!("mtllib '{reference}': malformed MTL ({panic})"),
+                    ));
+                    Err(tobj::LoadError::MaterialParseError)
                 }
             }
         })
     })
     .map_err(|panic| Error::format(path, format!("malformed OBJ ({panic})")))?;
+    if let Some(error) = mtl_error.into_inner() {
+        return Err(error);
+    }
     let (models, materials) =
         parsed.map_err(|e| Error::format(path, format!("malformed OBJ: {e}")))?;
     warnings.extend(mtl_warnings.into_inner());

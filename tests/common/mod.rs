@@ -54,4 +54,5 @@ pub fn corpus() -> PathBuf {
     root
 }
 
+#[allow(unused_imports)]
 pub use tbn::lengyel::angle_degrees;

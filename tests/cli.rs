@@ -1,0 +1,612 @@
+//! The real `tbn` binary: success paths, `info`, `devices`, `--json`, `--verify`, and bad inputs
+//! from ../shared/docs/robustness.md (each: exit 2, one line naming the problem, no panic, no
+//! output or temporary file).
+
+mod common;
+
+use serde_json::{json, Value};
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn tbn(args: &[&std::ffi::OsStr]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_tbn"))
+        .args(args)
+        .env("RUST_BACKTRACE", "0")
+        .output()
+        .expect("run tbn")
+}
+
+fn tbn_in(dir: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_tbn"))
+        .args(args)
+        .current_dir(dir)
+        .env("RUST_BACKTRACE", "0")
+        .output()
+        .expect("run tbn")
+}
+
+fn files_in(dir: &Path) -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    names
+}
+
+/// A one-triangle glTF with an embedded buffer (positions, normals, uvs, indices), to mutate.
+fn triangle_gltf() -> Value {
+    let positions: [f32; 9] = [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0];
+    let normals: [f32; 9] = [0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0];
+    let uvs: [f32; 6] = [0.0, 1.0, 1.0, 1.0, 0.0, 0.0];
+    let indices: [u32; 3] = [0, 1, 2];
+    let mut bytes = Vec::new();
+    bytes.extend_from_slice(bytemuck::cast_slice(&positions));
+    bytes.extend_from_slice(bytemuck::cast_slice(&normals));
+    bytes.extend_from_slice(bytemuck::cast_slice(&uvs));
+    bytes.extend_from_slice(bytemuck::cast_slice(&indices));
+    use base64::Engine as _;
+    let uri = format!(
+        "data:application/octet-stream;base64,{}",
+        base64::engine::general_purpose::STANDARD.encode(&bytes)
+    );
+    json!({
+        "asset": { "version": "2.0" },
+        "scenes": [{ "nodes": [0] }], "nodes": [{ "mesh": 0 }],
+        "meshes": [{ "primitives": [{ "attributes": { "POSITION": 0, "NORMAL": 1, "TEXCOORD_0": 2 }, "indices": 3 }] }],
+        "buffers": [{ "byteLength": bytes.len(), "uri": uri }],
+        "bufferViews": [
+            { "buffer": 0, "byteOffset": 0, "byteLength": 36 },
+            { "buffer": 0, "byteOffset": 36, "byteLength": 36 },
+            { "buffer": 0, "byteOffset": 72, "byteLength": 24 },
+            { "buffer": 0, "byteOffset": 96, "byteLength": 12 }
+        ],
+        "accessors": [
+            { "bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3", "min": [0, 0, 0], "max": [1, 1, 0] },
+            { "bufferView": 1, "componentType": 5126, "count": 3, "type": "VEC3" },
+            { "bufferView": 2, "componentType": 5126, "count": 3, "type": "VEC2" },
+            { "bufferView": 3, "componentType": 5125, "count": 3, "type": "SCALAR" }
+        ]
+    })
+}
+
+fn glb(json: &Value, bin: &[u8]) -> Vec<u8> {
+    let mut text = serde_json::to_vec(json).unwrap();
+    while text.len() % 4 != 0 {
+        text.push(b' ');
+    }
+    let mut bin = bin.to_vec();
+    while bin.len() % 4 != 0 {
+        bin.push(0);
+    }
+    let total = 12 + 8 + text.len() + if bin.is_empty() { 0 } else { 8 + bin.len() };
+    let mut out = Vec::new();
+    out.extend_from_slice(b"glTF");
+    out.extend_from_slice(&2u32.to_le_bytes());
+    out.extend_from_slice(&(total as u32).to_le_bytes());
+    out.extend_from_slice(&(text.len() as u32).to_le_bytes());
+    out.extend_from_slice(b"JSON");
+    out.extend_from_slice(&text);
+    if !bin.is_empty() {
+        out.extend_from_slice(&(bin.len() as u32).to_le_bytes());
+        out.extend_from_slice(b"BIN\0");
+        out.extend_from_slice(&bin);
+    }
+    out
+}
+
+fn with(mut value: Value, edit: impl FnOnce(&mut Value)) -> Vec<u8> {
+    edit(&mut value);
+    serde_json::to_vec(&value).unwrap()
+}
+
+const CUBE_OBJ: &str =
+    "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\nf 1/1 2/2 3/3 4/4\n";
+
+/// (file name, contents, words the one-line message must contain)
+fn bad_inputs() -> Vec<(&'static str, Vec<u8>, &'static str)> {
+    let base = triangle_gltf();
+    let mut truncated = glb(&base, &[]);
+    truncated.truncate(10);
+    let mut lying = glb(&base, &[]);
+    lying[8..12].copy_from_slice(&9999u32.to_le_bytes());
+    vec![
+        ("empty.obj", b"".to_vec(), "no faces"),
+        (
+            "comments.obj",
+            b"# nothing here\n# at all\n".to_vec(),
+            "no faces",
+        ),
+        (
+            "index-zero.obj",
+            b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 0 1 2\n".to_vec(),
+            "malformed OBJ",
+        ),
+        (
+            "negative.obj",
+            b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf -5 -6 -7\n".to_vec(),
+            "malformed OBJ",
+        ),
+        (
+            "beyond.obj",
+            b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n".to_vec(),
+            "malformed OBJ",
+        ),
+        (
+            "beyond-u32.obj",
+            b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 99999999999\n".to_vec(),
+            "malformed OBJ",
+        ),
+        (
+            "texcoord.obj",
+            b"v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nf 1/9 2/9 3/9\n".to_vec(),
+            "malformed OBJ",
+        ),
+        (
+            "negative-vt.obj",
+            b"v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 1\nf 1/-12 2/2 3/2\n".to_vec(),
+            "malformed OBJ",
+        ),
+        (
+            "nan.obj",
+            b"v nan 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n".to_vec(),
+            "not finite",
+        ),
+        (
+            "inf.obj",
+            b"v inf 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n".to_vec(),
+            "not finite",
+        ),
+        (
+            "overflow.obj",
+            b"v 1e39 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n".to_vec(),
+            "not finite",
+        ),
+        (
+            "two-corners.obj",
+            b"v 0 0 0\nv 1 0 0\nf 1 2\n".to_vec(),
+            "no faces",
+        ),
+        (
+            "escape-mtl.obj",
+            format!("mtllib ../../etc/passwd\n{CUBE_OBJ}").into_bytes(),
+            "inside the input's folder",
+        ),
+        (
+            "dev-zero-mtl.obj",
+            format!("mtllib /dev/zero\n{CUBE_OBJ}").into_bytes(),
+            "inside the input's folder",
+        ),
+        ("mesh.stl", b"solid x\n".to_vec(), "unknown file type"),
+        (
+            "broken.gltf",
+            b"{ \"asset\": ".to_vec(),
+            "invalid glTF JSON",
+        ),
+        (
+            "dangling.gltf",
+            with(base.clone(), |v| {
+                v["meshes"][0]["primitives"][0]["attributes"]["POSITION"] = 99.into()
+            }),
+            "invalid glTF",
+        ),
+        (
+            "dangling-view.gltf",
+            with(base.clone(), |v| {
+                v["accessors"][0]["bufferView"] = 42.into()
+            }),
+            "invalid glTF",
+        ),
+        (
+            "escape.gltf",
+            with(base.clone(), |v| {
+                v["buffers"][0]["uri"] = "../../etc/passwd".into()
+            }),
+            "inside the input's folder",
+        ),
+        (
+            "file-uri.gltf",
+            with(base.clone(), |v| {
+                v["buffers"][0]["uri"] = "file:///etc/passwd".into()
+            }),
+            "inside the input's folder",
+        ),
+        (
+            "absolute.gltf",
+            with(base.clone(), |v| {
+                v["buffers"][0]["uri"] = "/dev/zero".into()
+            }),
+            "inside the input's folder",
+        ),
+        (
+            "percent.gltf",
+            with(base.clone(), |v| v["buffers"][0]["uri"] = "%FF.bin".into()),
+            "percent-encoded",
+        ),
+        (
+            "past-buffer.gltf",
+            with(base.clone(), |v| {
+                v["bufferViews"][2]["byteLength"] = 4000.into()
+            }),
+            "run past buffer",
+        ),
+        (
+            "wrong-type.gltf",
+            with(base.clone(), |v| v["accessors"][0]["type"] = "VEC2".into()),
+            "VEC3 is required",
+        ),
+        (
+            "wrong-component.gltf",
+            with(base.clone(), |v| {
+                v["accessors"][3]["componentType"] = 5126.into()
+            }),
+            "not an index type",
+        ),
+        (
+            "count-zero.gltf",
+            with(base.clone(), |v| v["accessors"][1]["count"] = 0.into()),
+            "count is 0",
+        ),
+        (
+            "count-huge.gltf",
+            with(base.clone(), |v| {
+                v["accessors"][1]["count"] = (1u64 << 62).into()
+            }),
+            "exceeds the limit",
+        ),
+        (
+            "index-range.gltf",
+            with(base.clone(), |v| v["accessors"][3]["byteOffset"] = 0.into())
+                .into_iter()
+                .collect::<Vec<u8>>()
+                .pipe_index_range(),
+            "only 3 vertices",
+        ),
+        (
+            "not-multiple.gltf",
+            with(base.clone(), |v| {
+                v["accessors"][3]["count"] = 2.into();
+            }),
+            "not a multiple of 3",
+        ),
+        (
+            "mismatch.gltf",
+            with(base.clone(), |v| v["accessors"][1]["count"] = 2.into()),
+            "elements but POSITION has",
+        ),
+        (
+            "draco.gltf",
+            with(base.clone(), |v| {
+                v["extensionsUsed"] = json!(["KHR_draco_mesh_compression"]);
+                v["extensionsRequired"] = json!(["KHR_draco_mesh_compression"]);
+            }),
+            "cannot decode",
+        ),
+        (
+            "version.gltf",
+            with(base.clone(), |v| v["asset"]["version"] = "1.0".into()),
+            "glTF 2.x",
+        ),
+        (
+            "no-triangles.gltf",
+            with(base.clone(), |v| {
+                v["meshes"][0]["primitives"][0]["mode"] = 1.into()
+            }),
+            "no triangle primitives",
+        ),
+        (
+            "truncated.glb",
+            truncated,
+            "shorter than the 12-byte header",
+        ),
+        ("lying.glb", lying, "header says 9999 bytes"),
+        ("nan-tangent.gltf", nan_tangent(), "not finite"),
+    ]
+}
+
+trait PipeIndexRange {
+    fn pipe_index_range(self) -> Vec<u8>;
+}
+
+impl PipeIndexRange for Vec<u8> {
+    /// Rewrites the triangle's index buffer to name vertex 7 of 3.
+    fn pipe_index_range(self) -> Vec<u8> {
+        let mut value: Value = serde_json::from_slice(&self).unwrap();
+        let uri = value["buffers"][0]["uri"].as_str().unwrap().to_string();
+        use base64::Engine as _;
+        let engine = base64::engine::general_purpose::STANDARD;
+        let mut bytes = engine.decode(uri.split_once(',').unwrap().1).unwrap();
+        bytes[100..104].copy_from_slice(&7u32.to_le_bytes());
+        value["buffers"][0]["uri"] = format!(
+            "data:application/octet-stream;base64,{}",
+            engine.encode(&bytes)
+        )
+        .into();
+        serde_json::to_vec(&value).unwrap()
+    }
+}
+
+fn nan_tangent() -> Vec<u8> {
+    let mut value = triangle_gltf();
+    // Reuse the normals' view as a VEC4 tangent would not fit; add a NaN tangent buffer instead.
+    let tangent: [f32; 12] = [
+        f32::NAN,
+        0.0,
+        0.0,
+        1.0,
+        1.0,
+        0.0,
+        0.0,
+        1.0,
+        1.0,
+        0.0,
+        0.0,
+        1.0,
+    ];
+    use base64::Engine as _;
+    let uri = format!(
+        "data:application/octet-stream;base64,{}",
+        base64::engine::general_purpose::STANDARD.encode(bytemuck::cast_slice(&tangent))
+    );
+    value["buffers"]
+        .as_array_mut()
+        .unwrap()
+        .push(json!({ "byteLength": 48, "uri": uri }));
+    value["bufferViews"]
+        .as_array_mut()
+        .unwrap()
+        .push(json!({ "buffer": 1, "byteLength": 48 }));
+    value["accessors"]
+        .as_array_mut()
+        .unwrap()
+        .push(json!({ "bufferView": 4, "componentType": 5126, "count": 3, "type": "VEC4" }));
+    value["meshes"][0]["primitives"][0]["attributes"]["TANGENT"] = 4.into();
+    serde_json::to_vec(&value).unwrap()
+}
+
+#[test]
+fn bad_inputs_exit_2_with_one_line_and_leave_nothing_behind() {
+    let cases = bad_inputs();
+    assert!(cases.len() >= 30, "{} cases", cases.len());
+    let mut failures = Vec::new();
+    for (name, contents, expected) in &cases {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(dir.path().join(name), contents).unwrap();
+        let before = files_in(dir.path());
+        let started = std::time::Instant::now();
+        let output = tbn_in(dir.path(), &[name, "out.glb", "--backend", "cpu"]);
+        let stderr = String::from_utf8_lossy(&output.stderr).into_owned();
+        let problems = [
+            (output.status.code() != Some(2)).then(|| format!("exit {:?}", output.status.code())),
+            (stderr.lines().count() != 1)
+                .then(|| format!("{} stderr lines", stderr.lines().count())),
+            (!stderr.starts_with("tbn: ")).then(|| "no 'tbn: ' prefix".to_string()),
+            (!stderr.contains(expected)).then(|| format!("message lacks '{expected}'")),
+            (stderr.contains("panicked") || stderr.contains("internal error"))
+                .then(|| "panic".to_string()),
+            (files_in(dir.path()) != before)
+                .then(|| format!("files left: {:?}", files_in(dir.path()))),
+            (std::fs::read(dir.path().join(name)).unwrap() != *contents)
+                .then(|| "input changed".to_string()),
+            (started.elapsed().as_secs() >= 10).then(|| "took 10 s or more".to_string()),
+        ];
+        let problems: Vec<String> = problems.into_iter().flatten().collect();
+        if !problems.is_empty() {
+            failures.push(format!(
+                "{name}: {} -- {}",
+                problems.join(", "),
+                stderr.trim()
+            ));
+        }
+    }
+    assert!(
+        failures.is_empty(),
+        "{} of {} bad inputs mishandled:\n{}",
+        failures.len(),
+        cases.len(),
+        failures.join("\n")
+    );
+}
+
+#[test]
+fn malformed_mtl_is_an_error_not_a_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("bad.mtl"), "newmtl a\nKd 1\n").unwrap();
+    std::fs::write(
+        dir.path().join("m.obj"),
+        format!("mtllib bad.mtl\n{CUBE_OBJ}"),
+    )
+    .unwrap();
+    let output = tbn_in(dir.path(), &["m.obj", "out.glb", "--backend", "cpu"]);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(2), "{stderr}");
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    assert!(stderr.contains("malformed MTL"), "{stderr}");
+    assert!(!dir.path().join("out.glb").exists());
+}
+
+#[test]
+fn output_equal_to_or_linked_to_the_input_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("in.glb");
+    std::fs::write(&input, glb(&triangle_gltf(), &[])).unwrap();
+    std::os::unix::fs::symlink(&input, dir.path().join("link.glb")).unwrap();
+    let original = std::fs::read(&input).unwrap();
+    for output in ["in.glb", "link.glb"] {
+        let out = tbn_in(dir.path(), &["in.glb", output, "--backend", "cpu"]);
+        assert_eq!(out.status.code(), Some(2));
+        assert!(String::from_utf8_lossy(&out.stderr).contains("refusing to overwrite the input"));
+    }
+    let out = tbn_in(dir.path(), &["in.glb", "out.txt", "--backend", "cpu"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert_eq!(std::fs::read(&input).unwrap(), original);
+}
+
+#[test]
+fn converts_obj_gltf_and_glb_and_reports_json() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("quad.obj"), CUBE_OBJ).unwrap();
+    std::fs::write(
+        dir.path().join("tri.gltf"),
+        serde_json::to_vec(&triangle_gltf()).unwrap(),
+    )
+    .unwrap();
+    std::fs::write(dir.path().join("tri.glb"), glb(&triangle_gltf(), &[])).unwrap();
+    for (input, output) in [
+        ("quad.obj", "quad.glb"),
+        ("tri.gltf", "tri-out.gltf"),
+        ("tri.glb", "tri-out.glb"),
+    ] {
+        let out = tbn_in(dir.path(), &[input, output, "--backend", "cpu", "--json"]);
+        assert!(
+            out.status.success(),
+            "{input}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let report: Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert_eq!(report["backend"], "cpu");
+        assert_eq!(report["triangles"], if input == "quad.obj" { 2 } else { 1 });
+        for stage in ["load", "compute", "write", "total"] {
+            assert!(report["timings_ms"][stage].as_f64().is_some(), "{stage}");
+        }
+        let written = tbn::io::load(&dir.path().join(output), &Default::default()).unwrap();
+        assert_eq!(written.primitives.len(), 1);
+    }
+    assert!(
+        dir.path().join("tri-out.bin").exists(),
+        ".gltf output writes its .bin beside it"
+    );
+    let leftovers: Vec<String> = files_in(dir.path())
+        .into_iter()
+        .filter(|f| f.ends_with(".tmp"))
+        .collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
+}
+
+#[test]
+fn no_arguments_runs_the_demo_torus() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = tbn_in(dir.path(), &["--backend", "cpu"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        stdout.contains("mirrored-torus -> tbn-demo.glb"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("split at mirror seams"), "{stdout}");
+    let scene = tbn::io::load(&dir.path().join("tbn-demo.glb"), &Default::default()).unwrap();
+    assert!(scene.primitives[0]
+        .attributes
+        .iter()
+        .any(|a| a.semantic == "NORMAL"));
+}
+
+#[test]
+fn info_prints_diagnostics_and_writes_nothing() {
+    let root = common::corpus();
+    let dir = tempfile::tempdir().unwrap();
+    let input = root.join("NormalTangentMirrorTest/NormalTangentMirrorTest.glb");
+    let out = Command::new(env!("CARGO_BIN_EXE_tbn"))
+        .args([
+            std::ffi::OsStr::new("info"),
+            input.as_os_str(),
+            "--json".as_ref(),
+        ])
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let report: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let primitive = &report["primitives"][0];
+    assert_eq!(primitive["triangles"], 5240);
+    assert_eq!(primitive["mirrored_faces"], 40);
+    assert_eq!(primitive["missing_normals"], false);
+    assert!(files_in(dir.path()).is_empty());
+    let spot = root.join("obj/spot/spot_quadrangulated.obj");
+    let out = tbn(&["info".as_ref(), spot.as_os_str()]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("normals missing (computed)"), "{text}");
+    let out = tbn(&["info".as_ref(), spot.as_os_str(), "--json".as_ref()]);
+    let report: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(
+        report["primitives"][0]["uv_seam_positions"]
+            .as_u64()
+            .unwrap()
+            > 0,
+        "the cow has UV seams"
+    );
+}
+
+#[test]
+fn gpu_backend_and_verify() {
+    let Some(gpu) = common::gpu() else { return };
+    drop(gpu);
+    let dir = tempfile::tempdir().unwrap();
+    let root = common::corpus();
+    let input = root.join("NormalTangentTest/NormalTangentTest.glb");
+    let out = Command::new(env!("CARGO_BIN_EXE_tbn"))
+        .args([
+            input.as_os_str(),
+            "out.glb".as_ref(),
+            "--verify".as_ref(),
+            "--json".as_ref(),
+        ])
+        .current_dir(dir.path())
+        .env(
+            "TBN_VALIDATION",
+            std::env::var("TBN_VALIDATION").unwrap_or_else(|_| "core".into()),
+        )
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(report["backend"], "gpu");
+    assert!(report["device"].as_str().unwrap().len() > 2);
+    assert_eq!(report["verify"]["w_mismatches"], 0);
+    assert!(report["verify"]["max_angle_degrees"].as_f64().unwrap() <= 0.001);
+    for pass in [
+        "face_pass",
+        "resolve_pass",
+        "vertex_pass",
+        "upload",
+        "download",
+    ] {
+        assert!(
+            report["timings_ms"]["gpu"][pass].as_f64().is_some(),
+            "{pass}"
+        );
+    }
+    let devices = tbn(&["devices".as_ref()]);
+    assert!(devices.status.success());
+    assert!(String::from_utf8_lossy(&devices.stdout).contains("maxStorageBufferRange"));
+}
+
+#[test]
+fn unknown_device_is_a_clear_error() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("quad.obj"), CUBE_OBJ).unwrap();
+    let out = tbn_in(
+        dir.path(),
+        &[
+            "quad.obj",
+            "out.glb",
+            "--backend",
+            "gpu",
+            "--device",
+            "no-such-gpu-name",
+        ],
+    );
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    assert!(stderr.contains("Vulkan"), "{stderr}");
+    assert!(!dir.path().join("out.glb").exists());
+}
