@@ -41,6 +41,27 @@ enum Command {
     },
     /// List the Vulkan devices tbn can use.
     Devices,
+    /// Write a generated test mesh (no tangents) to a .glb or .gltf file.
+    Generate {
+        #[arg(value_enum)]
+        kind: MeshKind,
+        output: PathBuf,
+        /// About how many triangles.
+        #[arg(long, default_value_t = 100_000)]
+        triangles: u64,
+    },
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum MeshKind {
+    /// A torus whose UVs are mirrored halfway round (mirror seams).
+    Torus,
+    /// A UV sphere with pole fans.
+    Sphere,
+    /// A flat grid with noise in z, no normals.
+    NoisyGrid,
+    /// A grid whose right half has mirrored UVs, no normals.
+    MirroredGrid,
 }
 
 #[derive(clap::Args)]
@@ -117,6 +138,11 @@ fn main() -> ExitCode {
             limits,
         }) => info(input, *json, &limits.limits()),
         Some(Command::Devices) => devices(),
+        Some(Command::Generate {
+            kind,
+            output,
+            triangles,
+        }) => generate(*kind, output, *triangles),
         None => run(&cli.run),
     };
     match result {
@@ -452,6 +478,22 @@ fn verify(scene: &Scene, gpu: &[Tangents]) -> anyhow::Result<serde_json::Value> 
         )));
     }
     Ok(report)
+}
+
+fn generate(kind: MeshKind, output: &Path, triangles: u64) -> anyhow::Result<ExitCode> {
+    use tbn::generate as g;
+    let side = |per_cell: f64| ((triangles as f64 / per_cell).sqrt().round() as u32).max(1);
+    let (name, mesh) = match kind {
+        MeshKind::Torus => ("torus", g::torus_with_triangles(triangles)),
+        MeshKind::Sphere => ("sphere", g::uv_sphere(side(1.0), side(4.0))),
+        MeshKind::NoisyGrid => ("noisy-grid", g::grid(side(2.0), 4.0, false)),
+        MeshKind::MirroredGrid => ("mirrored-grid", g::grid(side(2.0), 1.0, true)),
+    };
+    let count = mesh.triangle_count();
+    let scene = tbn::io::scene_from_mesh(name, mesh.with_smooth_normals());
+    tbn::io::write_gltf_without_tangents(&scene, output)?;
+    println!("{}: {name}, {count} triangles", output.display());
+    Ok(ExitCode::SUCCESS)
 }
 
 fn devices() -> anyhow::Result<ExitCode> {

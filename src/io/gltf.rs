@@ -782,6 +782,25 @@ pub fn write_gltf(scene: &Scene, results: &[Tangents], output: &Path) -> Result<
         results.len(),
         "one result per primitive"
     );
+    write(scene, results, true, output)
+}
+
+/// Writes `scene` as it is, without computing or adding tangents (for `tbn generate`).
+pub fn write_gltf_without_tangents(scene: &Scene, output: &Path) -> Result<Vec<String>> {
+    let unchanged: Vec<Tangents> = scene
+        .primitives
+        .iter()
+        .map(|p| Tangents {
+            tangents: Vec::new(),
+            indices: p.mesh.indices.clone(),
+            source: (0..p.mesh.vertex_count() as u32).collect(),
+            stats: Default::default(),
+        })
+        .collect();
+    write(scene, &unchanged, false, output)
+}
+
+fn write(scene: &Scene, results: &[Tangents], with_tangents: bool, output: &Path) -> Result<Vec<String>> {
     let binary = output
         .extension()
         .map(|e| e.eq_ignore_ascii_case("glb"))
@@ -818,12 +837,14 @@ pub fn write_gltf(scene: &Scene, results: &[Tangents], output: &Path) -> Result<
             let accessor = assembly.push_attribute(attribute, &result.source);
             attributes.insert(attribute.semantic.clone(), accessor.into());
         }
-        let tangent = RawAttribute::from_floats("TANGENT", &result.tangents);
-        let identity: Vec<u32> = (0..result.tangents.len() as u32).collect();
-        attributes.insert(
-            "TANGENT".into(),
-            assembly.push_attribute(&tangent, &identity).into(),
-        );
+        if with_tangents {
+            let tangent = RawAttribute::from_floats("TANGENT", &result.tangents);
+            let identity: Vec<u32> = (0..result.tangents.len() as u32).collect();
+            attributes.insert(
+                "TANGENT".into(),
+                assembly.push_attribute(&tangent, &identity).into(),
+            );
+        }
         let index_view = assembly.push_view(
             bytemuck::cast_slice(&result.indices),
             Some(ELEMENT_ARRAY_BUFFER),
