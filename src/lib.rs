@@ -18,3 +18,8 @@ pub mod mesh;
 pub use error::{Error, MeshProblem, Result};
 pub use lengyel::{Stats, Tangents};
 pub use mesh::Mesh;
+
+/// The README's code blocks, compiled and run as doctests.
+#[cfg(all(doctest, feature = "gpu"))]
+#[doc = include_str!("../README.md")]
+struct ReadmeDoctests;
