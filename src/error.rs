@@ -53,6 +53,9 @@ pub enum Error {
     /// A Vulkan call failed or no suitable device exists.
     #[error("Vulkan: {0}")]
     Gpu(String),
+    /// The device (or the driver's host side) ran out of memory.
+    #[error("Vulkan: out of memory: {0}")]
+    GpuOutOfMemory(String),
     /// Two results that should agree do not (CPU versus GPU verification).
     #[error("verification failed: {0}")]
     Mismatch(String),

@@ -354,7 +354,32 @@ fn cpu_results(scene: &Scene) -> anyhow::Result<Vec<Tangents>> {
         .collect()
 }
 
+/// `TBN_INJECT_FAULT=allocation|submit|wait:N:oom|lost`, a test hook that makes one Vulkan
+/// call fail (see `tests/faults.rs`).
+fn injected_fault() -> Option<tbn::gpu::InjectedFault> {
+    use tbn::gpu::{FaultPoint, InjectedFault};
+    let spec = std::env::var("TBN_INJECT_FAULT").ok()?;
+    let mut parts = spec.split(':');
+    let point = match parts.next()? {
+        "allocation" => FaultPoint::Allocation,
+        "submit" => FaultPoint::Submit,
+        "wait" => FaultPoint::Wait,
+        _ => return None,
+    };
+    let nth = parts.next()?.parse().ok()?;
+    let result = match parts.next()? {
+        "oom" => ash::vk::Result::ERROR_OUT_OF_DEVICE_MEMORY,
+        "lost" => ash::vk::Result::ERROR_DEVICE_LOST,
+        _ => return None,
+    };
+    Some(InjectedFault { point, nth, result })
+}
+
 fn gpu_results(gpu: &Gpu, scene: &Scene) -> anyhow::Result<(Vec<Tangents>, GpuTimings)> {
+    let overrides = LimitOverrides {
+        fault: injected_fault(),
+        ..Default::default()
+    };
     let mut total = GpuTimings::default();
     let mut results = Vec::new();
     let add = |a: Option<f64>, b: Option<f64>| match (a, b) {
@@ -362,11 +387,7 @@ fn gpu_results(gpu: &Gpu, scene: &Scene) -> anyhow::Result<(Vec<Tangents>, GpuTi
         (a, b) => Some(a.unwrap_or(0.0) + b.unwrap_or(0.0)),
     };
     for primitive in &scene.primitives {
-        let (tangents, t) = gpu.compute(
-            &primitive.mesh,
-            &primitive.label,
-            &LimitOverrides::default(),
-        )?;
+        let (tangents, t) = gpu.compute(&primitive.mesh, &primitive.label, &overrides)?;
         total = GpuTimings {
             upload: total.upload + t.upload,
             face_pass: add(total.face_pass, t.face_pass),
@@ -431,7 +452,10 @@ fn compute_scene(
         }),
         Err(e)
             if backend == Backend::Auto
-                && matches!(e.downcast_ref::<Error>(), Some(Error::Gpu(_))) =>
+                && matches!(
+                    e.downcast_ref::<Error>(),
+                    Some(Error::Gpu(_) | Error::GpuOutOfMemory(_))
+                ) =>
         {
             cpu(vec![format!("{}; used the CPU", one_line(&e))])
         }

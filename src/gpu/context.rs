@@ -5,7 +5,7 @@
 use crate::error::{Error, Result};
 use ash::vk;
 use std::ffi::{c_void, CStr};
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex};
 
 /// Which validation the context turns on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -49,7 +49,7 @@ pub struct Context {
     _entry: ash::Entry,
     instance: ash::Instance,
     messenger: Option<(ash::ext::debug_utils::Instance, vk::DebugUtilsMessengerEXT)>,
-    messages: Box<Mutex<Vec<String>>>,
+    messages: Arc<Mutex<Vec<String>>>,
     physical_device: vk::PhysicalDevice,
     device: ash::Device,
     queue: vk::Queue,
@@ -90,7 +90,7 @@ unsafe extern "system" fn debug_callback(
     user_data: *mut c_void,
 ) -> vk::Bool32 {
     // SAFETY: the layer passes valid callback data for the duration of the call, and
-    // `user_data` is the `Mutex` boxed in the `Context`, which outlives the messenger.
+    // `user_data` is the `Mutex` in the context's `Arc`, which outlives the messenger.
     unsafe {
         let message = if data.is_null() || (*data).p_message.is_null() {
             String::from("(no message)")
@@ -225,7 +225,7 @@ impl Context {
     pub fn new(options: &ContextOptions) -> Result<Self> {
         let entry = loader()?;
         let instance = create_instance(&entry, options.validation)?;
-        let messages: Box<Mutex<Vec<String>>> = Box::default();
+        let messages: Arc<Mutex<Vec<String>>> = Arc::default();
         let mut context_parts = PartialContext {
             instance: Some(instance),
             messenger: None,
@@ -244,9 +244,9 @@ impl Context {
                         | vk::DebugUtilsMessageTypeFlagsEXT::PERFORMANCE,
                 )
                 .pfn_user_callback(Some(debug_callback))
-                .user_data(&*messages as *const Mutex<Vec<String>> as *mut c_void);
-            // SAFETY: `user_data` points into a heap box that the context keeps until after
-            // the messenger is destroyed.
+                .user_data(Arc::as_ptr(&messages) as *mut c_void);
+            // SAFETY: `user_data` points into the `Arc` that the context keeps until after the
+            // messenger is destroyed.
             let messenger = unsafe { debug.create_debug_utils_messenger(&info, None) }
                 .map_err(vk_error("vkCreateDebugUtilsMessengerEXT"))?;
             context_parts.messenger = Some((debug, messenger));
@@ -351,6 +351,12 @@ impl Context {
     /// Nanoseconds per timestamp tick, or `None` when the queue cannot write timestamps.
     pub fn timestamp_period(&self) -> Option<f32> {
         self.timestamps.then_some(self.info.timestamp_period)
+    }
+
+    /// A handle on the validation messages that stays readable after the context is dropped,
+    /// to check that teardown itself was clean (leaked objects are reported at vkDestroyDevice).
+    pub fn messages(&self) -> Arc<Mutex<Vec<String>>> {
+        Arc::clone(&self.messages)
     }
 
     /// Takes the validation messages collected so far.

@@ -95,6 +95,38 @@ pub struct LimitOverrides {
     pub max_work_group_count: Option<u32>,
     /// Use device-local buffers with staging copies even when memory is host-visible.
     pub force_staging: bool,
+    /// Test hook: make one Vulkan call fail, to exercise error paths and teardown.
+    pub fault: Option<InjectedFault>,
+}
+
+/// Where an [`InjectedFault`] strikes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FaultPoint {
+    /// The `nth` memory allocation of a run (0-based).
+    Allocation,
+    /// The queue submit.
+    Submit,
+    /// The fence wait (after the work really finished, so teardown stays valid).
+    Wait,
+}
+
+/// A Vulkan failure to simulate: `result` (for example `ERROR_DEVICE_LOST` or
+/// `ERROR_OUT_OF_DEVICE_MEMORY`) returned at `point`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct InjectedFault {
+    pub point: FaultPoint,
+    pub nth: u32,
+    pub result: vk::Result,
+}
+
+/// The library error for a failed Vulkan call.
+fn vulkan_error(call: &str, result: vk::Result) -> Error {
+    match result {
+        vk::Result::ERROR_OUT_OF_DEVICE_MEMORY | vk::Result::ERROR_OUT_OF_HOST_MEMORY => {
+            Error::GpuOutOfMemory(format!("{call}: {result}"))
+        }
+        _ => Error::Gpu(format!("{call}: {result}")),
+    }
 }
 
 /// Where the time went, in milliseconds. Pass times come from timestamp queries when the queue
@@ -318,6 +350,8 @@ struct Run<'a> {
     max_groups: u64,
     windows: u32,
     timestamps_supported: bool,
+    fault: Option<InjectedFault>,
+    allocations: std::cell::Cell<u32>,
 }
 
 impl<'a> Run<'a> {
@@ -414,6 +448,8 @@ impl<'a> Run<'a> {
             max_groups,
             windows: windows as u32,
             timestamps_supported: false,
+            fault: overrides.fault,
+            allocations: std::cell::Cell::new(0),
         };
         let usage = vk::BufferUsageFlags::STORAGE_BUFFER
             | vk::BufferUsageFlags::TRANSFER_DST
@@ -472,6 +508,13 @@ impl<'a> Run<'a> {
         Ok(run)
     }
 
+    /// The injected result for this occurrence of `point`, if the plan says so.
+    fn injected(&self, point: FaultPoint, occurrence: u32) -> Option<vk::Result> {
+        self.fault
+            .filter(|f| f.point == point && f.nth == occurrence)
+            .map(|f| f.result)
+    }
+
     fn allocate(
         &self,
         size: u64,
@@ -479,6 +522,11 @@ impl<'a> Run<'a> {
         flags: vk::MemoryPropertyFlags,
     ) -> Result<Allocation> {
         let device = &self.owner.device;
+        let occurrence = self.allocations.get();
+        self.allocations.set(occurrence + 1);
+        if let Some(result) = self.injected(FaultPoint::Allocation, occurrence) {
+            return Err(vulkan_error("vkAllocateMemory (injected)", result));
+        }
         let info = vk::BufferCreateInfo::default()
             .size(size)
             .usage(usage)
@@ -505,10 +553,10 @@ impl<'a> Run<'a> {
             // SAFETY: valid allocation info; the memory is freed in `free`.
             allocation.memory =
                 unsafe { device.allocate_memory(&alloc_info, None) }.map_err(|e| {
-                    Error::Gpu(format!(
-                        "vkAllocateMemory ({} bytes): {e}",
-                        requirements.size
-                    ))
+                    vulkan_error(
+                        &format!("vkAllocateMemory ({} bytes)", requirements.size),
+                        e,
+                    )
                 })?;
             // SAFETY: the memory satisfies the buffer's requirements and is bound once.
             unsafe { device.bind_buffer_memory(buffer, allocation.memory, 0) }
@@ -733,12 +781,18 @@ impl<'a> Run<'a> {
                 .map_err(|e| Error::Gpu(format!("vkEndCommandBuffer: {e}")))?;
             let command_buffers = [command_buffer];
             let submit = [vk::SubmitInfo::default().command_buffers(&command_buffers)];
+            if let Some(result) = self.injected(FaultPoint::Submit, 0) {
+                return Err(vulkan_error("vkQueueSubmit (injected)", result));
+            }
             device
                 .queue_submit(queue, &submit, self.fence)
-                .map_err(|e| Error::Gpu(format!("vkQueueSubmit: {e}")))?;
+                .map_err(|e| vulkan_error("vkQueueSubmit", e))?;
             device
                 .wait_for_fences(&[self.fence], true, u64::MAX)
-                .map_err(|e| Error::Gpu(format!("vkWaitForFences: {e}")))?;
+                .map_err(|e| vulkan_error("vkWaitForFences", e))?;
+            if let Some(result) = self.injected(FaultPoint::Wait, 0) {
+                return Err(vulkan_error("vkWaitForFences (injected)", result));
+            }
         }
         Ok(dispatches)
     }

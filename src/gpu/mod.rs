@@ -5,7 +5,7 @@ pub mod context;
 pub mod lengyel;
 
 pub use context::{list_devices, Context, ContextOptions, DeviceInfo, Validation};
-pub use lengyel::{GpuTimings, LengyelPipelines, LimitOverrides};
+pub use lengyel::{FaultPoint, GpuTimings, InjectedFault, LengyelPipelines, LimitOverrides};
 
 use crate::error::Result;
 use crate::lengyel::{prepare, Tangents};
@@ -33,6 +33,11 @@ impl Gpu {
     /// The device in use.
     pub fn info(&self) -> &DeviceInfo {
         self.context.info()
+    }
+
+    /// A handle on the validation messages that outlives the backend (see [`Context::messages`]).
+    pub fn messages(&self) -> std::sync::Arc<std::sync::Mutex<Vec<String>>> {
+        self.context.messages()
     }
 
     /// Validation messages captured so far (empty when validation is off).

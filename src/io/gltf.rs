@@ -800,7 +800,12 @@ pub fn write_gltf_without_tangents(scene: &Scene, output: &Path) -> Result<Vec<S
     write(scene, &unchanged, false, output)
 }
 
-fn write(scene: &Scene, results: &[Tangents], with_tangents: bool, output: &Path) -> Result<Vec<String>> {
+fn write(
+    scene: &Scene,
+    results: &[Tangents],
+    with_tangents: bool,
+    output: &Path,
+) -> Result<Vec<String>> {
     let binary = output
         .extension()
         .map(|e| e.eq_ignore_ascii_case("glb"))
