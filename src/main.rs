@@ -101,6 +101,9 @@ struct LimitArgs {
     /// Largest vertex or index count of one primitive.
     #[arg(long, default_value_t = Limits::default().max_elements)]
     max_elements: usize,
+    /// Largest glTF JSON document, in bytes.
+    #[arg(long, default_value_t = Limits::default().max_json_bytes)]
+    max_json_bytes: u64,
 }
 
 impl LimitArgs {
@@ -108,6 +111,7 @@ impl LimitArgs {
         Limits {
             max_file_bytes: self.max_file_bytes,
             max_elements: self.max_elements,
+            max_json_bytes: self.max_json_bytes,
         }
     }
 }

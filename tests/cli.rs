@@ -301,7 +301,145 @@ fn bad_inputs() -> Vec<(&'static str, Vec<u8>, &'static str)> {
         ),
         ("lying.glb", lying, "header says 9999 bytes"),
         ("nan-tangent.gltf", nan_tangent(), "not finite"),
+        (
+            "short-v.obj",
+            b"v 1 2\nv 1 0 0\nv 0 1 0\nf 1 2 3\n".to_vec(),
+            "malformed OBJ",
+        ),
+        (
+            "bad-vt.obj",
+            b"v 0 0 0\nv 1 0 0\nv 0 1 0\nvt abc def\nf 1/1 2/1 3/1\n".to_vec(),
+            "malformed OBJ",
+        ),
+        (
+            "garbage-face.obj",
+            b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 \xff\xfe\n".to_vec(),
+            "malformed OBJ",
+        ),
+        (
+            "meshopt.gltf",
+            with(base.clone(), |v| {
+                v["extensionsUsed"] = json!(["EXT_meshopt_compression"]);
+                v["extensionsRequired"] = json!(["EXT_meshopt_compression"]);
+            }),
+            "cannot decode",
+        ),
+        (
+            "quantized.gltf",
+            with(base.clone(), |v| {
+                v["extensionsUsed"] = json!(["KHR_mesh_quantization"]);
+                v["extensionsRequired"] = json!(["KHR_mesh_quantization"]);
+            }),
+            "cannot decode",
+        ),
+        (
+            "mode.gltf",
+            with(base.clone(), |v| {
+                v["meshes"][0]["primitives"][0]["mode"] = 9.into()
+            }),
+            "invalid glTF",
+        ),
+        (
+            "stride.gltf",
+            with(base.clone(), |v| {
+                v["bufferViews"][0]["byteStride"] = 4.into()
+            }),
+            "smaller than an element",
+        ),
+        (
+            "offset.gltf",
+            with(base.clone(), |v| {
+                v["accessors"][0]["byteOffset"] = 32.into()
+            }),
+            "run past its bufferView",
+        ),
+        (
+            "short-buffer.gltf",
+            with(base.clone(), |v| {
+                v["buffers"][0]["byteLength"] = 4096.into()
+            }),
+            "byteLength is 4096",
+        ),
+        (
+            "bad-base64.gltf",
+            with(base.clone(), |v| {
+                v["buffers"][0]["uri"] = "data:application/octet-stream;base64,@@@@".into()
+            }),
+            "malformed data: uri",
+        ),
+        (
+            "missing-bin.gltf",
+            with(base.clone(), |v| {
+                v["buffers"][0]["uri"] = "missing.bin".into()
+            }),
+            "No such file",
+        ),
+        (
+            "no-uri.gltf",
+            with(base.clone(), |v| {
+                v["buffers"][0].as_object_mut().unwrap().remove("uri");
+            }),
+            "no GLB BIN chunk",
+        ),
+        (
+            "uv-ushort.gltf",
+            with(base.clone(), |v| {
+                v["accessors"][2]["componentType"] = 5123.into();
+                v["accessors"][2]["count"] = 3.into();
+            }),
+            "not allowed here",
+        ),
+        (
+            "sparse.gltf",
+            with(
+                base.clone(),
+                |v| v["accessors"][1]["sparse"] = json!({ "count": 1, "indices": { "bufferView": 0, "componentType": 5125, "byteOffset": 12 }, "values": { "bufferView": 1 } }),
+            ),
+            "sparse index 1065353216",
+        ),
+        (
+            "nested.gltf",
+            format!("{}{}", "[".repeat(200), "]".repeat(200)).into_bytes(),
+            "invalid glTF JSON",
+        ),
+        (
+            "not-json.glb",
+            glb_with_first_chunk(b"BIN\0"),
+            "first chunk is not JSON",
+        ),
+        ("chunk-past-end.glb", glb_chunk_past_end(), "past the end"),
+        (
+            "version1.glb",
+            {
+                let mut g = glb(&base, &[]);
+                g[4] = 1;
+                g
+            },
+            "container version 1",
+        ),
+        (
+            "no-position.gltf",
+            with(base.clone(), |v| {
+                v["meshes"][0]["primitives"][0]["attributes"]
+                    .as_object_mut()
+                    .unwrap()
+                    .remove("POSITION");
+            }),
+            "POSITION",
+        ),
     ]
+}
+
+fn glb_with_first_chunk(kind: &[u8; 4]) -> Vec<u8> {
+    let mut g = glb(&triangle_gltf(), &[]);
+    g[16..20].copy_from_slice(kind);
+    g
+}
+
+fn glb_chunk_past_end() -> Vec<u8> {
+    let mut g = glb(&triangle_gltf(), &[]);
+    g[12..16].copy_from_slice(&(1u32 << 30).to_le_bytes());
+    g
 }
 
 trait PipeIndexRange {
@@ -367,7 +505,7 @@ fn nan_tangent() -> Vec<u8> {
 #[test]
 fn bad_inputs_exit_2_with_one_line_and_leave_nothing_behind() {
     let cases = bad_inputs();
-    assert!(cases.len() >= 30, "{} cases", cases.len());
+    assert!(cases.len() >= 50, "{} cases", cases.len());
     let mut failures = Vec::new();
     for (name, contents, expected) in &cases {
         let dir = tempfile::tempdir().unwrap();
@@ -609,4 +747,164 @@ fn unknown_device_is_a_clear_error() {
     assert_eq!(stderr.lines().count(), 1, "{stderr}");
     assert!(stderr.contains("Vulkan"), "{stderr}");
     assert!(!dir.path().join("out.glb").exists());
+}
+
+#[test]
+fn mtllib_at_a_fifo_is_refused_without_hanging() {
+    let dir = tempfile::tempdir().unwrap();
+    let fifo = dir.path().join("pipe.mtl");
+    assert!(Command::new("mkfifo")
+        .arg(&fifo)
+        .status()
+        .unwrap()
+        .success());
+    std::fs::write(
+        dir.path().join("m.obj"),
+        format!("mtllib pipe.mtl\n{CUBE_OBJ}"),
+    )
+    .unwrap();
+    let out = tbn_in(dir.path(), &["m.obj", "out.glb", "--backend", "cpu"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("not a regular file"), "{stderr}");
+    assert!(!dir.path().join("out.glb").exists());
+}
+
+#[test]
+fn size_limits_are_enforced_and_can_be_raised() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("tri.gltf"),
+        serde_json::to_vec(&triangle_gltf()).unwrap(),
+    )
+    .unwrap();
+    for (flag, expected) in [
+        ("--max-file-bytes", "over the limit of 100"),
+        ("--max-json-bytes", "over the limit of 100"),
+    ] {
+        let out = tbn_in(
+            dir.path(),
+            &["tri.gltf", "out.glb", "--backend", "cpu", flag, "100"],
+        );
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{stderr}");
+        assert!(
+            stderr.contains(expected) && stderr.contains(flag),
+            "{stderr}"
+        );
+    }
+    let out = tbn_in(
+        dir.path(),
+        &[
+            "tri.gltf",
+            "out.glb",
+            "--backend",
+            "cpu",
+            "--max-elements",
+            "2",
+        ],
+    );
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--max-elements"));
+    let out = tbn_in(
+        dir.path(),
+        &[
+            "tri.gltf",
+            "out.glb",
+            "--backend",
+            "cpu",
+            "--max-file-bytes",
+            "100000000",
+        ],
+    );
+    assert!(out.status.success());
+}
+
+/// Runs tbn under a 2 GiB address-space limit.
+fn tbn_bounded(dir: &Path, args: &str) -> Output {
+    Command::new("bash")
+        .arg("-c")
+        .arg(format!(
+            "ulimit -v 2097152; exec '{}' {args}",
+            env!("CARGO_BIN_EXE_tbn")
+        ))
+        .current_dir(dir)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn a_million_vertex_polygon_and_a_100_mb_line_stay_in_bounded_memory() {
+    let dir = tempfile::tempdir().unwrap();
+    let n = 1_000_000;
+    let mut obj = String::with_capacity(n * 60);
+    for i in 0..n {
+        let a = i as f64 / n as f64 * std::f64::consts::TAU;
+        obj.push_str(&format!(
+            "v {} {} 0\nvt {} {}\n",
+            a.cos(),
+            a.sin(),
+            0.5 + 0.5 * a.cos(),
+            0.5 + 0.5 * a.sin()
+        ));
+    }
+    obj.push('f');
+    for i in 1..=n {
+        obj.push_str(&format!(" {i}/{i}"));
+    }
+    obj.push('\n');
+    std::fs::write(dir.path().join("polygon.obj"), obj).unwrap();
+    let out = tbn_bounded(dir.path(), "polygon.obj polygon.glb --backend cpu --json");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(report["triangles"], n - 2);
+
+    let mut long = Vec::with_capacity(101 << 20);
+    long.extend_from_slice(b"# ");
+    long.resize(100 << 20, b'x');
+    long.extend_from_slice(format!("\n{CUBE_OBJ}").as_bytes());
+    std::fs::write(dir.path().join("long.obj"), long).unwrap();
+    let out = tbn_bounded(dir.path(), "long.obj long.glb --backend cpu");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
+fn crlf_non_utf8_names_and_missing_texcoords_are_accepted() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("crlf.obj"), CUBE_OBJ.replace('\n', "\r\n")).unwrap();
+    let mut named = b"o caf\xe9\n".to_vec();
+    named.extend_from_slice(CUBE_OBJ.as_bytes());
+    std::fs::write(dir.path().join("latin1.obj"), named).unwrap();
+    std::fs::write(
+        dir.path().join("novt.obj"),
+        "v 0 0 0\nv 1 0 0\nv 1 1 0\nf 1 2 3\n",
+    )
+    .unwrap();
+    for input in ["crlf.obj", "latin1.obj", "novt.obj"] {
+        let out = tbn_in(
+            dir.path(),
+            &[input, "out.glb", "--backend", "cpu", "--json"],
+        );
+        assert!(
+            out.status.success(),
+            "{input}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let report: Value = serde_json::from_slice(&out.stdout).unwrap();
+        if input == "novt.obj" {
+            assert_eq!(
+                report["degenerate_faces"], 1,
+                "no UVs: det = 0, fallback frame"
+            );
+            assert_eq!(report["fallback_vertices"], 3);
+        }
+    }
 }

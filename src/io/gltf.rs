@@ -347,6 +347,16 @@ pub(super) fn load(path: &Path, bytes: &[u8], limits: &Limits) -> Result<Scene> 
     } else {
         (bytes, None)
     };
+    if json_bytes.len() as u64 > limits.max_json_bytes {
+        return Err(Error::format(
+            path,
+            format!(
+                "the glTF JSON is {} bytes, over the limit of {} (raise it with --max-json-bytes)",
+                json_bytes.len(),
+                limits.max_json_bytes
+            ),
+        ));
+    }
     let json: Value = serde_json::from_slice(json_bytes)
         .map_err(|e| Error::format(path, format!("invalid glTF JSON: {e}")))?;
     let root: gltf::json::Root = serde_json::from_value(json.clone())
@@ -383,15 +393,10 @@ pub(super) fn load(path: &Path, bytes: &[u8], limits: &Limits) -> Result<Scene> 
             .flatten()
             .enumerate()
         {
+            // `label` goes into messages that already start with the path.
             let label = match mesh["name"].as_str() {
-                Some(name) => format!(
-                    "{}: mesh {mesh_index} '{name}' primitive {primitive_index}",
-                    path.display()
-                ),
-                None => format!(
-                    "{}: mesh {mesh_index} primitive {primitive_index}",
-                    path.display()
-                ),
+                Some(name) => format!("mesh {mesh_index} '{name}' primitive {primitive_index}"),
+                None => format!("mesh {mesh_index} primitive {primitive_index}"),
             };
             let mode = primitive["mode"].as_u64().unwrap_or(4);
             if mode < 4 {
@@ -400,11 +405,12 @@ pub(super) fn load(path: &Path, bytes: &[u8], limits: &Limits) -> Result<Scene> 
             let loaded = load_primitive(&source, primitive, &label, mode)?;
             if loaded.missing_uvs {
                 warnings.push(format!(
-                    "{label}: no texture coordinates; tangents are the fallback frame"
+                    "{}: {label}: no texture coordinates; tangents are the fallback frame",
+                    path.display()
                 ));
             }
             primitives.push(ScenePrimitive {
-                label,
+                label: format!("{}: {label}", path.display()),
                 mesh_index,
                 primitive_index,
                 mesh: loaded.mesh,
@@ -584,7 +590,7 @@ fn load_primitive(
     for attribute in attributes.iter().chain(targets.iter().flatten()) {
         if attribute.count() != vertex_count {
             return Err(Error::InvalidMesh {
-                context: label.to_string(),
+                context: format!("{}: {label}", path.display()),
                 problem: crate::MeshProblem::CountMismatch {
                     attribute: attribute.semantic.clone(),
                     expected: vertex_count,
@@ -622,7 +628,7 @@ fn load_primitive(
     };
     if mode == 4 && list.len() % 3 != 0 {
         return Err(Error::InvalidMesh {
-            context: label.to_string(),
+            context: format!("{}: {label}", path.display()),
             problem: crate::MeshProblem::IndexCountNotMultipleOf3(list.len()),
         });
     }

@@ -19,6 +19,8 @@ pub struct Limits {
     pub max_file_bytes: u64,
     /// Largest vertex or index count of one primitive.
     pub max_elements: usize,
+    /// Largest glTF JSON document (the .gltf file or the GLB JSON chunk).
+    pub max_json_bytes: u64,
 }
 
 impl Default for Limits {
@@ -26,6 +28,7 @@ impl Default for Limits {
         Limits {
             max_file_bytes: 4 << 30,
             max_elements: 1 << 28,
+            max_json_bytes: 256 << 20,
         }
     }
 }
@@ -124,16 +127,22 @@ pub struct Scene {
 /// Loads an OBJ, glTF or GLB file (by extension, then by content).
 pub fn load(path: &Path, limits: &Limits) -> Result<Scene> {
     let bytes = read_capped(path, limits.max_file_bytes)?;
+    load_bytes(path, &bytes, limits)
+}
+
+/// Loads a file's contents already in memory; `path` names it in errors, picks the format by
+/// extension, and its folder is where referenced files (buffers, MTL) are looked up.
+pub fn load_bytes(path: &Path, bytes: &[u8], limits: &Limits) -> Result<Scene> {
     let extension = path
         .extension()
         .and_then(|e| e.to_str())
         .unwrap_or("")
         .to_ascii_lowercase();
     match extension.as_str() {
-        "obj" => obj::load(path, &bytes, limits),
-        "gltf" | "glb" => gltf::load(path, &bytes, limits),
+        "obj" => obj::load(path, bytes, limits),
+        "gltf" | "glb" => gltf::load(path, bytes, limits),
         _ if bytes.starts_with(b"glTF") || bytes.trim_ascii_start().starts_with(b"{") => {
-            gltf::load(path, &bytes, limits)
+            gltf::load(path, bytes, limits)
         }
         _ => Err(Error::format(
             path,

@@ -26,8 +26,10 @@ pub(super) fn load(path: &Path, bytes: &[u8], limits: &Limits) -> Result<Scene> 
     // file, too large or malformed is an error.
     let mtl_warnings = std::cell::RefCell::new(Vec::new());
     let mtl_error: std::cell::RefCell<Option<Error>> = Default::default();
+    // tobj reads UTF-8 lines; names in other encodings become U+FFFD rather than a read error.
+    let text = String::from_utf8_lossy(bytes);
     let parsed = super::guarded(|| {
-        tobj::load_obj_buf(&mut &bytes[..], &options, |mtl: &Path| {
+        tobj::load_obj_buf(&mut text.as_bytes(), &options, |mtl: &Path| {
             let reference = mtl.to_string_lossy();
             let loaded = resolve_inside(&folder, &reference, path, "mtllib")
                 .and_then(|mtl_path| read_capped(&mtl_path, limits.max_file_bytes));

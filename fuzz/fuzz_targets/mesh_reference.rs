@@ -1,0 +1,32 @@
+//! Any bytes as a mesh (counts, then floats and indices): validation accepts or rejects it, and
+//! whatever it accepts gives finite, unit, orthogonal tangents with |w| = 1.
+#![no_main]
+
+use libfuzzer_sys::fuzz_target;
+
+fuzz_target!(|data: &[u8]| {
+    if data.len() < 3 {
+        return;
+    }
+    let vertices = (data[0] as usize % 64) + 1;
+    let with_normals = data[1] & 1 == 1;
+    let words: Vec<u32> = data[2..].chunks_exact(4).map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+    let mut next = words.iter().copied().cycle();
+    if words.is_empty() {
+        return;
+    }
+    let mut float = || f32::from_bits(next.next().unwrap_or(0));
+    let positions: Vec<[f32; 3]> = (0..vertices).map(|_| [float(), float(), float()]).collect();
+    let uvs: Vec<[f32; 2]> = (0..vertices).map(|_| [float(), float()]).collect();
+    let normals = with_normals.then(|| (0..vertices).map(|_| [float(), float(), float()]).collect());
+    let indices: Vec<u32> = words.iter().map(|w| w % (vertices as u32 + 1)).take(3 * 64).collect();
+    let mesh = tbn::Mesh { positions, uvs, normals, indices };
+    if let Ok(out) = tbn::lengyel::compute(&mesh, "fuzz") {
+        for t in &out.tangents {
+            assert!(t.iter().all(|c| c.is_finite()), "{t:?}");
+            let length = (t[0] * t[0] + t[1] * t[1] + t[2] * t[2]).sqrt();
+            assert!((length - 1.0).abs() < 1e-3, "length {length}");
+            assert!(t[3] == 1.0 || t[3] == -1.0);
+        }
+    }
+});

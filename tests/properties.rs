@@ -1,0 +1,89 @@
+//! Property tests on random meshes (proptest): every output is finite, unit length, orthogonal
+//! to its normal, has |w| = 1 shared by each triangle's corners, and the GPU agrees with the CPU.
+
+mod common;
+
+use glam::Vec3;
+use proptest::prelude::*;
+use tbn::Mesh;
+
+/// Random meshes: coordinates from a small grid of values (so exact duplicates, zero-area and
+/// det = 0 triangles happen often), random winding, optional normals (some zero).
+fn meshes() -> impl Strategy<Value = Mesh> {
+    let coordinate = prop_oneof![
+        Just(0.0f32),
+        Just(1.0),
+        Just(-1.0),
+        Just(0.5),
+        -1000.0f32..1000.0,
+        -1e-3f32..1e-3
+    ];
+    (3usize..40)
+        .prop_flat_map(move |vertices| {
+            (
+                prop::collection::vec(prop::array::uniform3(coordinate.clone()), vertices),
+                prop::collection::vec(
+                    prop::array::uniform2(prop_oneof![Just(0.0f32), Just(1.0), 0.0f32..1.0]),
+                    vertices,
+                ),
+                prop::option::of(prop::collection::vec(
+                    prop::array::uniform3(prop_oneof![Just(0.0f32), -1.0f32..1.0]),
+                    vertices,
+                )),
+                prop::collection::vec(0..vertices as u32, 3..120),
+            )
+        })
+        .prop_map(|(positions, uvs, normals, mut indices)| {
+            indices.truncate(indices.len() / 3 * 3);
+            Mesh {
+                positions,
+                uvs,
+                normals,
+                indices,
+            }
+        })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+
+    #[test]
+    fn invariants_hold_on_random_meshes(mesh in meshes()) {
+        let out = tbn::lengyel::compute(&mesh, "random").unwrap();
+        let normals = tbn::lengyel::unit_normals(&mesh);
+        for (v, t) in out.tangents.iter().enumerate() {
+            prop_assert!(t.iter().all(|c| c.is_finite()), "{:?}", t);
+            let xyz = Vec3::new(t[0], t[1], t[2]);
+            prop_assert!((xyz.length() - 1.0).abs() < 1e-4, "length {}", xyz.length());
+            let n = Vec3::from(normals[out.source[v] as usize]);
+            prop_assert!(xyz.dot(n).abs() < 1e-3, "dot {}", xyz.dot(n));
+            prop_assert!(t[3] == 1.0 || t[3] == -1.0);
+        }
+        for tri in out.indices.chunks_exact(3) {
+            let w = out.tangents[tri[0] as usize][3];
+            prop_assert!(tri.iter().all(|&i| out.tangents[i as usize][3] == w));
+        }
+    }
+}
+
+#[test]
+fn gpu_agrees_with_cpu_on_random_meshes() {
+    let Some(gpu) = common::gpu() else { return };
+    let mut runner = proptest::test_runner::TestRunner::new(ProptestConfig {
+        cases: 64,
+        ..ProptestConfig::default()
+    });
+    runner
+        .run(&meshes(), |mesh| {
+            let cpu = tbn::lengyel::compute(&mesh, "random").unwrap();
+            let (out, _) = gpu.compute(&mesh, "random", &Default::default()).unwrap();
+            prop_assert_eq!(&cpu.indices, &out.indices);
+            for (a, b) in cpu.tangents.iter().zip(&out.tangents) {
+                prop_assert_eq!(a[3], b[3]);
+                prop_assert!(common::angle_degrees(*a, *b) <= 0.001, "{:?} vs {:?}", a, b);
+            }
+            Ok(())
+        })
+        .unwrap();
+    common::assert_no_validation_messages(&gpu);
+}
