@@ -1,116 +1,259 @@
-// Shared by the three lengyel passes: the descriptor layout, the push constants and the float
-// helpers. Rust twins: `gpu::lengyel::Binding` (bindings) and `gpu::lengyel::Params` (push
-// constants); the helpers mirror `lengyel::dot` / `lengyel::cross` operation for operation.
+// Shared by every lengyel pass: bindings, push constants, word accessors and float helpers.
+// Rust twins: `gpu::lengyel::Binding` and `gpu::lengyel::Params`; the float helpers mirror
+// `lengyel::dot` and `lengyel::cross` operation for operation.
 //
-// Every logical buffer is bound as an array of PARTS windows (9 bindings x 3 = 27 storage
-// buffers, within lavapipe's maxPerStageDescriptorStorageBuffers of 32), each within the device's
-// maxStorageBufferRange, so meshes larger than one binding work. Element i of a buffer indexed
-// by vertex lives in window i / vertex_part at local index i % vertex_part (likewise faces,
-// corners). Windows are selected with a switch over constant indices, so no descriptor
-// indexing feature is needed (lavapipe has no non-uniform indexing).
+// Every binding is a buffer of 32-bit words seen through PARTS windows of at most
+// maxStorageBufferRange bytes (9 bindings x 3 windows = 27 storage buffers, within lavapipe's
+// limit of 32 per stage). Word w of binding b lives in window w / window[b]. The caller's vertex
+// streams are read word by word at (offset + vertex * stride), so interleaved layouts work.
+// Windows are chosen by a switch over constant indices: no descriptor-indexing feature needed.
 
 #define PARTS 3
+#define CHUNK 256u
 
 layout(local_size_x = 64) in;
 
 layout(push_constant) uniform Params {
-    uint base;        // first item (face or vertex) of this dispatch
-    uint count;       // items in this dispatch
-    uint total;       // faces (face passes) or vertices (vertex pass) in the mesh
-    uint vertex_part; // vertices per window
-    uint face_part;   // faces per window
-    uint corner_part; // corners per window
+    uint base;            // first item of this dispatch
+    uint count;           // items in this dispatch
+    uint vertices;        // V
+    uint faces;           // F
+    uint window[9];       // words per window, per binding
+    uint index_offset;    // words, binding 0
+    uint position_offset; // words, binding 1
+    uint position_stride;
+    uint uv_offset;       // words, binding 2
+    uint uv_stride;
+    uint normal_offset;   // words, binding 3
+    uint normal_stride;
+    uint tangent_offset;  // words, binding 6
+    uint index_out_offset;// words, binding 7
+    uint info_offset;     // words, binding 8
+    uint which;           // scans: 0 = adjacency offsets, 1 = split prefix
 } params;
 
-layout(std430, set = 0, binding = 0) restrict buffer Indices { uint v[]; } indices[PARTS];       // 3 per face
-layout(std430, set = 0, binding = 1) restrict buffer Positions { float v[]; } positions[PARTS];  // 3 per vertex
-layout(std430, set = 0, binding = 2) restrict buffer Uvs { float v[]; } uvs[PARTS];              // 2 per vertex
-layout(std430, set = 0, binding = 3) restrict buffer Normals { float v[]; } normals[PARTS];      // 3 per vertex, unit
-layout(std430, set = 0, binding = 4) restrict buffer Records { vec4 v[]; } records[PARTS];       // FaceRecord: t, orientation
-layout(std430, set = 0, binding = 5) restrict buffer Orientations { float v[]; } orientations[PARTS]; // per face
-layout(std430, set = 0, binding = 6) restrict buffer Offsets { uint v[]; } offsets[PARTS];       // adjacency rows, vertices + 1
-layout(std430, set = 0, binding = 7) restrict buffer Corners { uint v[]; } corners[PARTS];       // adjacency corners
-layout(std430, set = 0, binding = 8) restrict buffer Slots { vec4 v[]; } slots[PARTS];           // VertexSlots: plus, minus
+layout(std430, set = 0, binding = 0) restrict buffer B0 { uint v[]; } index_in[PARTS];
+layout(std430, set = 0, binding = 1) restrict buffer B1 { uint v[]; } position_in[PARTS];
+layout(std430, set = 0, binding = 2) restrict buffer B2 { uint v[]; } uv_in[PARTS];
+layout(std430, set = 0, binding = 3) restrict buffer B3 { uint v[]; } normal_in[PARTS];
+layout(std430, set = 0, binding = 4) restrict buffer B4 { uint v[]; } vertex_scratch[PARTS];
+layout(std430, set = 0, binding = 5) restrict buffer B5 { uint v[]; } face_scratch[PARTS];
+layout(std430, set = 0, binding = 6) restrict buffer B6 { uint v[]; } tangent_out[PARTS];
+layout(std430, set = 0, binding = 7) restrict buffer B7 { uint v[]; } index_out[PARTS];
+layout(std430, set = 0, binding = 8) restrict buffer B8 { uint v[]; } info_out[PARTS];
 
-#define PART(i, per) ((i) / (per))
-#define LOCAL(i, per) ((i) - ((i) / (per)) * (per))
+uint index_in_read(uint w) {
+    uint p = w / params.window[0]; uint l = w - p * params.window[0];
+    switch (p) { case 0u: return index_in[0].v[l]; case 1u: return index_in[1].v[l]; case 2u: return index_in[2].v[l]; }
+    return 0u;
+}
+void index_in_write(uint w, uint value) {
+    uint p = w / params.window[0]; uint l = w - p * params.window[0];
+    switch (p) { case 0u: index_in[0].v[l] = value; break; case 1u: index_in[1].v[l] = value; break; case 2u: index_in[2].v[l] = value; break; }
+}
+uint index_in_add(uint w, uint value) {
+    uint p = w / params.window[0]; uint l = w - p * params.window[0];
+    switch (p) { case 0u: return atomicAdd(index_in[0].v[l], value); case 1u: return atomicAdd(index_in[1].v[l], value); case 2u: return atomicAdd(index_in[2].v[l], value); }
+    return 0u;
+}
 
-// The element at local index L of window P of array NAME (a switch: see above).
-#define READ_WINDOW(NAME, P, L) switch (P) { \
-    case 0u: return NAME[0].v[L]; \
-    case 1u: return NAME[1].v[L]; \
-    case 2u: return NAME[2].v[L]; \
+uint position_in_read(uint w) {
+    uint p = w / params.window[1]; uint l = w - p * params.window[1];
+    switch (p) { case 0u: return position_in[0].v[l]; case 1u: return position_in[1].v[l]; case 2u: return position_in[2].v[l]; }
+    return 0u;
+}
+void position_in_write(uint w, uint value) {
+    uint p = w / params.window[1]; uint l = w - p * params.window[1];
+    switch (p) { case 0u: position_in[0].v[l] = value; break; case 1u: position_in[1].v[l] = value; break; case 2u: position_in[2].v[l] = value; break; }
+}
+uint position_in_add(uint w, uint value) {
+    uint p = w / params.window[1]; uint l = w - p * params.window[1];
+    switch (p) { case 0u: return atomicAdd(position_in[0].v[l], value); case 1u: return atomicAdd(position_in[1].v[l], value); case 2u: return atomicAdd(position_in[2].v[l], value); }
+    return 0u;
+}
+
+uint uv_in_read(uint w) {
+    uint p = w / params.window[2]; uint l = w - p * params.window[2];
+    switch (p) { case 0u: return uv_in[0].v[l]; case 1u: return uv_in[1].v[l]; case 2u: return uv_in[2].v[l]; }
+    return 0u;
+}
+void uv_in_write(uint w, uint value) {
+    uint p = w / params.window[2]; uint l = w - p * params.window[2];
+    switch (p) { case 0u: uv_in[0].v[l] = value; break; case 1u: uv_in[1].v[l] = value; break; case 2u: uv_in[2].v[l] = value; break; }
+}
+uint uv_in_add(uint w, uint value) {
+    uint p = w / params.window[2]; uint l = w - p * params.window[2];
+    switch (p) { case 0u: return atomicAdd(uv_in[0].v[l], value); case 1u: return atomicAdd(uv_in[1].v[l], value); case 2u: return atomicAdd(uv_in[2].v[l], value); }
+    return 0u;
+}
+
+uint normal_in_read(uint w) {
+    uint p = w / params.window[3]; uint l = w - p * params.window[3];
+    switch (p) { case 0u: return normal_in[0].v[l]; case 1u: return normal_in[1].v[l]; case 2u: return normal_in[2].v[l]; }
+    return 0u;
+}
+void normal_in_write(uint w, uint value) {
+    uint p = w / params.window[3]; uint l = w - p * params.window[3];
+    switch (p) { case 0u: normal_in[0].v[l] = value; break; case 1u: normal_in[1].v[l] = value; break; case 2u: normal_in[2].v[l] = value; break; }
+}
+uint normal_in_add(uint w, uint value) {
+    uint p = w / params.window[3]; uint l = w - p * params.window[3];
+    switch (p) { case 0u: return atomicAdd(normal_in[0].v[l], value); case 1u: return atomicAdd(normal_in[1].v[l], value); case 2u: return atomicAdd(normal_in[2].v[l], value); }
+    return 0u;
+}
+
+uint vertex_scratch_read(uint w) {
+    uint p = w / params.window[4]; uint l = w - p * params.window[4];
+    switch (p) { case 0u: return vertex_scratch[0].v[l]; case 1u: return vertex_scratch[1].v[l]; case 2u: return vertex_scratch[2].v[l]; }
+    return 0u;
+}
+void vertex_scratch_write(uint w, uint value) {
+    uint p = w / params.window[4]; uint l = w - p * params.window[4];
+    switch (p) { case 0u: vertex_scratch[0].v[l] = value; break; case 1u: vertex_scratch[1].v[l] = value; break; case 2u: vertex_scratch[2].v[l] = value; break; }
+}
+uint vertex_scratch_add(uint w, uint value) {
+    uint p = w / params.window[4]; uint l = w - p * params.window[4];
+    switch (p) { case 0u: return atomicAdd(vertex_scratch[0].v[l], value); case 1u: return atomicAdd(vertex_scratch[1].v[l], value); case 2u: return atomicAdd(vertex_scratch[2].v[l], value); }
+    return 0u;
+}
+
+uint face_scratch_read(uint w) {
+    uint p = w / params.window[5]; uint l = w - p * params.window[5];
+    switch (p) { case 0u: return face_scratch[0].v[l]; case 1u: return face_scratch[1].v[l]; case 2u: return face_scratch[2].v[l]; }
+    return 0u;
+}
+void face_scratch_write(uint w, uint value) {
+    uint p = w / params.window[5]; uint l = w - p * params.window[5];
+    switch (p) { case 0u: face_scratch[0].v[l] = value; break; case 1u: face_scratch[1].v[l] = value; break; case 2u: face_scratch[2].v[l] = value; break; }
+}
+uint face_scratch_add(uint w, uint value) {
+    uint p = w / params.window[5]; uint l = w - p * params.window[5];
+    switch (p) { case 0u: return atomicAdd(face_scratch[0].v[l], value); case 1u: return atomicAdd(face_scratch[1].v[l], value); case 2u: return atomicAdd(face_scratch[2].v[l], value); }
+    return 0u;
+}
+
+uint tangent_out_read(uint w) {
+    uint p = w / params.window[6]; uint l = w - p * params.window[6];
+    switch (p) { case 0u: return tangent_out[0].v[l]; case 1u: return tangent_out[1].v[l]; case 2u: return tangent_out[2].v[l]; }
+    return 0u;
+}
+void tangent_out_write(uint w, uint value) {
+    uint p = w / params.window[6]; uint l = w - p * params.window[6];
+    switch (p) { case 0u: tangent_out[0].v[l] = value; break; case 1u: tangent_out[1].v[l] = value; break; case 2u: tangent_out[2].v[l] = value; break; }
+}
+uint tangent_out_add(uint w, uint value) {
+    uint p = w / params.window[6]; uint l = w - p * params.window[6];
+    switch (p) { case 0u: return atomicAdd(tangent_out[0].v[l], value); case 1u: return atomicAdd(tangent_out[1].v[l], value); case 2u: return atomicAdd(tangent_out[2].v[l], value); }
+    return 0u;
+}
+
+uint index_out_read(uint w) {
+    uint p = w / params.window[7]; uint l = w - p * params.window[7];
+    switch (p) { case 0u: return index_out[0].v[l]; case 1u: return index_out[1].v[l]; case 2u: return index_out[2].v[l]; }
+    return 0u;
+}
+void index_out_write(uint w, uint value) {
+    uint p = w / params.window[7]; uint l = w - p * params.window[7];
+    switch (p) { case 0u: index_out[0].v[l] = value; break; case 1u: index_out[1].v[l] = value; break; case 2u: index_out[2].v[l] = value; break; }
+}
+uint index_out_add(uint w, uint value) {
+    uint p = w / params.window[7]; uint l = w - p * params.window[7];
+    switch (p) { case 0u: return atomicAdd(index_out[0].v[l], value); case 1u: return atomicAdd(index_out[1].v[l], value); case 2u: return atomicAdd(index_out[2].v[l], value); }
+    return 0u;
+}
+
+uint info_out_read(uint w) {
+    uint p = w / params.window[8]; uint l = w - p * params.window[8];
+    switch (p) { case 0u: return info_out[0].v[l]; case 1u: return info_out[1].v[l]; case 2u: return info_out[2].v[l]; }
+    return 0u;
+}
+void info_out_write(uint w, uint value) {
+    uint p = w / params.window[8]; uint l = w - p * params.window[8];
+    switch (p) { case 0u: info_out[0].v[l] = value; break; case 1u: info_out[1].v[l] = value; break; case 2u: info_out[2].v[l] = value; break; }
+}
+uint info_out_add(uint w, uint value) {
+    uint p = w / params.window[8]; uint l = w - p * params.window[8];
+    switch (p) { case 0u: return atomicAdd(info_out[0].v[l], value); case 1u: return atomicAdd(info_out[1].v[l], value); case 2u: return atomicAdd(info_out[2].v[l], value); }
+    return 0u;
+}
+
+// Vertex scratch (binding 4), in words: unit normals 3V | adjacency offsets V+1 | slots 8V |
+// split prefix V+1 | cursor V | scan chunk totals. Face scratch (binding 5): records 4F |
+// orientations F | adjacency corners 3F. Rust twin: `gpu::lengyel::ScratchLayout`.
+uint NORMALS() { return 0u; }
+uint OFFSETS() { return 3u * params.vertices; }
+uint SLOTS() { return 4u * params.vertices + 1u; }
+uint PREFIX() { return 12u * params.vertices + 1u; }
+uint CURSOR() { return 13u * params.vertices + 2u; }
+uint CHUNKS() { return 14u * params.vertices + 2u; }
+uint RECORDS() { return 0u; }
+uint ORIENTATIONS() { return 4u * params.faces; }
+uint CORNERS() { return 5u * params.faces; }
+// info_out (binding 8): split count, fallback vertices, degenerate faces, mirrored faces, then
+// for each split vertex the input vertex it copies.
+#define INFO_SPLITS 0u
+#define INFO_FALLBACKS 1u
+#define INFO_DEGENERATE 2u
+#define INFO_MIRRORED 3u
+#define INFO_REMAP 4u
+
+float read_float(uint b, uint w) {
+    switch (b) {
+    case 1u: return uintBitsToFloat(position_in_read(w));
+    case 2u: return uintBitsToFloat(uv_in_read(w));
+    case 3u: return uintBitsToFloat(normal_in_read(w));
+    case 4u: return uintBitsToFloat(vertex_scratch_read(w));
+    case 5u: return uintBitsToFloat(face_scratch_read(w));
     }
-#define WRITE_WINDOW(NAME, P, L, VALUE) switch (P) { \
-    case 0u: NAME[0].v[L] = VALUE; break; \
-    case 1u: NAME[1].v[L] = VALUE; break; \
-    case 2u: NAME[2].v[L] = VALUE; break; \
-    }
-
-uint read_index(uint p, uint l) { READ_WINDOW(indices, p, l) return 0u; }
-float read_position(uint p, uint l) { READ_WINDOW(positions, p, l) return 0.0; }
-float read_uv(uint p, uint l) { READ_WINDOW(uvs, p, l) return 0.0; }
-float read_normal(uint p, uint l) { READ_WINDOW(normals, p, l) return 0.0; }
-vec4 read_record(uint p, uint l) { READ_WINDOW(records, p, l) return vec4(0.0); }
-float read_orientation(uint p, uint l) { READ_WINDOW(orientations, p, l) return 0.0; }
-uint read_offset(uint p, uint l) { READ_WINDOW(offsets, p, l) return 0u; }
-uint read_corner(uint p, uint l) { READ_WINDOW(corners, p, l) return 0u; }
-
-void write_record(uint face, vec4 value) {
-    uint p = PART(face, params.face_part);
-    uint l = LOCAL(face, params.face_part);
-    WRITE_WINDOW(records, p, l, value)
+    return 0.0;
 }
 
-void write_orientation(uint face, float value) {
-    uint p = PART(face, params.face_part);
-    uint l = LOCAL(face, params.face_part);
-    WRITE_WINDOW(orientations, p, l, value)
-}
-
-// Slot 0 (the +1 group) or 1 (the -1 group) of vertex v.
-void write_slot(uint v, uint slot, vec4 value) {
-    uint p = PART(v, params.vertex_part);
-    uint l = LOCAL(v, params.vertex_part) * 2u + slot;
-    WRITE_WINDOW(slots, p, l, value)
-}
-
-uint face_index(uint face, uint k) {
-    return read_index(PART(face, params.face_part), LOCAL(face, params.face_part) * 3u + k);
-}
+uint corner_vertex(uint c) { return index_in_read(params.index_offset + c); }
 
 vec3 vertex_position(uint v) {
-    uint p = PART(v, params.vertex_part);
-    uint l = LOCAL(v, params.vertex_part) * 3u;
-    return vec3(read_position(p, l), read_position(p, l + 1u), read_position(p, l + 2u));
+    uint w = params.position_offset + v * params.position_stride;
+    return vec3(read_float(1u, w), read_float(1u, w + 1u), read_float(1u, w + 2u));
 }
 
 vec2 vertex_uv(uint v) {
-    uint p = PART(v, params.vertex_part);
-    uint l = LOCAL(v, params.vertex_part) * 2u;
-    return vec2(read_uv(p, l), read_uv(p, l + 1u));
+    uint w = params.uv_offset + v * params.uv_stride;
+    return vec2(read_float(2u, w), read_float(2u, w + 1u));
 }
 
-vec3 vertex_normal(uint v) {
-    uint p = PART(v, params.vertex_part);
-    uint l = LOCAL(v, params.vertex_part) * 3u;
-    return vec3(read_normal(p, l), read_normal(p, l + 1u), read_normal(p, l + 2u));
+vec3 input_normal(uint v) {
+    uint w = params.normal_offset + v * params.normal_stride;
+    return vec3(read_float(3u, w), read_float(3u, w + 1u), read_float(3u, w + 2u));
 }
 
-vec4 face_record(uint face) {
-    return read_record(PART(face, params.face_part), LOCAL(face, params.face_part));
+vec3 unit_normal(uint v) {
+    uint w = NORMALS() + 3u * v;
+    return vec3(read_float(4u, w), read_float(4u, w + 1u), read_float(4u, w + 2u));
 }
 
-float face_orientation(uint face) {
-    return read_orientation(PART(face, params.face_part), LOCAL(face, params.face_part));
+uint adjacency_offset(uint v) { return vertex_scratch_read(OFFSETS() + v); }
+uint adjacency_corner(uint i) { return face_scratch_read(CORNERS() + i); }
+
+vec4 face_record(uint f) {
+    uint w = RECORDS() + 4u * f;
+    return vec4(read_float(5u, w), read_float(5u, w + 1u), read_float(5u, w + 2u), read_float(5u, w + 3u));
 }
 
-uint adjacency_offset(uint v) {
-    return read_offset(PART(v, params.vertex_part), LOCAL(v, params.vertex_part));
+float face_orientation(uint f) { return read_float(5u, ORIENTATIONS() + f); }
+
+vec4 vertex_slot(uint v, uint slot) {
+    uint w = SLOTS() + 8u * v + 4u * slot;
+    return vec4(read_float(4u, w), read_float(4u, w + 1u), read_float(4u, w + 2u), read_float(4u, w + 3u));
 }
 
-uint adjacency_corner(uint c) {
-    return read_corner(PART(c, params.corner_part), LOCAL(c, params.corner_part));
+void write_vec(uint b, uint w, vec4 value, uint n) {
+    for (uint k = 0u; k < n; k++) {
+        uint bits = floatBitsToUint(value[k]);
+        switch (b) {
+        case 4u: vertex_scratch_write(w + k, bits); break;
+        case 5u: face_scratch_write(w + k, bits); break;
+        case 6u: tangent_out_write(w + k, bits); break;
+        }
+    }
 }
 
 // lengyel::dot: summed left to right.
@@ -124,3 +267,5 @@ vec3 cross3(vec3 a, vec3 b) {
     precise vec3 r = vec3(a.y * b.z - b.y * a.z, a.z * b.x - b.z * a.x, a.x * b.y - b.x * a.y);
     return r;
 }
+
+bool finite3(vec3 v) { return !any(isinf(v)) && !any(isnan(v)); }

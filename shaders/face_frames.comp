@@ -1,18 +1,18 @@
 #version 460
-// Pass 1, one invocation per face: the seed's frame and the face's orientation.
-// CPU twin: lengyel::face_record.
 #extension GL_GOOGLE_include_directive : require
 #include "common.glsl"
 
+// Pass 1, one invocation per face: the seed's frame and the face's orientation.
+// CPU twin: lengyel::face_record.
 void main() {
     uint item = gl_GlobalInvocationID.x;
     if (item >= params.count) {
         return;
     }
     uint face = params.base + item;
-    uint i0 = face_index(face, 0u);
-    uint i1 = face_index(face, 1u);
-    uint i2 = face_index(face, 2u);
+    uint i0 = corner_vertex(3u * face);
+    uint i1 = corner_vertex(3u * face + 1u);
+    uint i2 = corner_vertex(3u * face + 2u);
     vec3 v0 = vertex_position(i0);
     vec3 v1 = vertex_position(i1);
     vec3 v2 = vertex_position(i2);
@@ -30,11 +30,10 @@ void main() {
     precise float det = s1 * t2 - s2 * t1;
     precise vec3 t = (p * t2 - q * t1) / det;
     precise vec3 b = (q * s1 - p * s2) / det;
-    precise vec3 normal_sum = vertex_normal(i0) + vertex_normal(i1) + vertex_normal(i2);
+    precise vec3 normal_sum = unit_normal(i0) + unit_normal(i1) + unit_normal(i2);
     precise float handedness = dot3(cross3(normal_sum, t), b);
 
-    bool usable = det != 0.0 && n != vec3(0.0)
-        && !any(isinf(t)) && !any(isnan(t)) && !any(isinf(b)) && !any(isnan(b))
+    bool usable = det != 0.0 && n != vec3(0.0) && finite3(t) && finite3(b)
         && handedness != 0.0 && !isinf(handedness) && !isnan(handedness);
-    write_record(face, usable ? vec4(t, handedness > 0.0 ? 1.0 : -1.0) : vec4(0.0));
+    write_vec(5u, RECORDS() + 4u * face, usable ? vec4(t, handedness > 0.0 ? 1.0 : -1.0) : vec4(0.0), 4u);
 }

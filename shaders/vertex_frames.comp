@@ -1,9 +1,10 @@
 #version 460
-// Pass 2, one invocation per vertex: gathers the faces around the vertex in adjacency order,
-// sums t per orientation group, Gram-Schmidt against the normal, fallback where needed.
-// CPU twin: lengyel::vertex_slots.
 #extension GL_GOOGLE_include_directive : require
 #include "common.glsl"
+
+// Pass 2, one invocation per vertex: gathers the faces around the vertex in adjacency order,
+// sums t per orientation group, Gram-Schmidt against the normal, fallback where needed, and
+// flags mirror-seam vertices for the split scan. CPU twin: lengyel::vertex_slots.
 
 // lengyel::fallback_tangent (Duff et al. 2017).
 vec3 fallback_tangent(vec3 n) {
@@ -33,14 +34,14 @@ void main() {
         return;
     }
     uint v = params.base + item;
-    vec3 n = vertex_normal(v);
+    vec3 n = unit_normal(v);
     precise vec3 sum_plus = vec3(0.0);
     precise vec3 sum_minus = vec3(0.0);
     bool has_plus = false;
     bool has_minus = false;
     uint end = adjacency_offset(v + 1u);
-    for (uint c = adjacency_offset(v); c < end; c++) {
-        uint face = adjacency_corner(c) / 3u;
+    for (uint i = adjacency_offset(v); i < end; i++) {
+        uint face = adjacency_corner(i) / 3u;
         vec3 t = face_record(face).xyz;
         if (face_orientation(face) > 0.0) {
             has_plus = true;
@@ -53,6 +54,7 @@ void main() {
     if (!has_plus && !has_minus) {
         has_plus = true;
     }
-    write_slot(v, 0u, has_plus ? orthonormal_tangent(n, sum_plus, 1.0) : vec4(0.0));
-    write_slot(v, 1u, has_minus ? orthonormal_tangent(n, sum_minus, -1.0) : vec4(0.0));
+    write_vec(4u, SLOTS() + 8u * v, has_plus ? orthonormal_tangent(n, sum_plus, 1.0) : vec4(0.0), 4u);
+    write_vec(4u, SLOTS() + 8u * v + 4u, has_minus ? orthonormal_tangent(n, sum_minus, -1.0) : vec4(0.0), 4u);
+    vertex_scratch_write(PREFIX() + v, (has_plus && has_minus) ? 1u : 0u);
 }

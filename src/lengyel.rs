@@ -22,6 +22,9 @@
 //!    `+1` group keeps the vertex, the `-1` group gets a new vertex appended after the originals.
 //!    Every triangle's three corners therefore share `w`.
 //!
+//! Before step 1 every vertex normal is normalised ([`unit_normal`]); a zero-length one is
+//! replaced by the normalised sum of its faces' `p × q`.
+//!
 //! **Fallback.** When a group has no usable tangent (only degenerate faces, an isolated vertex,
 //! or `T` parallel to `N` within 1e-6 of its length), the tangent is Duff et al.'s branchless
 //! orthonormal basis vector for `N` ("Building an Orthonormal Basis, Revisited", 2017):
@@ -325,27 +328,53 @@ pub fn assemble(indices: &[u32], orientations: &[f32], slots: &[VertexSlots]) ->
     }
 }
 
-/// Unit vertex normals for the math: the mesh's normals normalised, or for a zero-length or
-/// missing normal the angle-weighted smooth normal of its faces (always unit).
-pub fn unit_normals(mesh: &Mesh) -> Vec<[f32; 3]> {
-    let Some(normals) = &mesh.normals else {
-        return crate::mesh::smooth_normals(&mesh.positions, &mesh.indices);
-    };
-    let mut smooth: Option<Vec<[f32; 3]>> = None;
-    normals
-        .iter()
-        .enumerate()
-        .map(|(v, &n)| {
-            let n = Vec3::from(n);
-            let length_squared = dot(n, n);
-            if length_squared > 0.0 && length_squared.is_finite() {
-                (n / length_squared.sqrt()).to_array()
-            } else {
-                smooth.get_or_insert_with(|| {
-                    crate::mesh::smooth_normals(&mesh.positions, &mesh.indices)
-                })[v]
-            }
-        })
+/// The normals the math starts from: the mesh's own, or angle-weighted smooth normals when it has
+/// none. This is what the GPU backend uploads.
+pub fn input_normals(mesh: &Mesh) -> std::borrow::Cow<'_, [[f32; 3]]> {
+    match &mesh.normals {
+        Some(normals) => std::borrow::Cow::Borrowed(normals),
+        None => {
+            std::borrow::Cow::Owned(crate::mesh::smooth_normals(&mesh.positions, &mesh.indices))
+        }
+    }
+}
+
+/// Step 0 for vertex `vertex` (GPU: `sort_normals.comp`): its input normal normalised; a zero
+/// or non-finite one is replaced by the normalised sum of the unnormalised normals `p × q` of
+/// its faces, in adjacency order, and by +Z when that is zero too.
+pub fn unit_normal(
+    positions: &[[f32; 3]],
+    indices: &[u32],
+    normals: &[[f32; 3]],
+    adjacency: &Adjacency,
+    vertex: usize,
+) -> [f32; 3] {
+    let n = Vec3::from(normals[vertex]);
+    let length_squared = dot(n, n);
+    if length_squared > 0.0 && length_squared.is_finite() {
+        return (n / length_squared.sqrt()).to_array();
+    }
+    let mut sum = Vec3::ZERO;
+    for &corner in adjacency.corners_of(vertex) {
+        let face = corner as usize / 3;
+        let p = [0, 1, 2].map(|k| Vec3::from(positions[indices[face * 3 + k] as usize]));
+        sum += cross(p[1] - p[0], p[2] - p[0]);
+    }
+    let length_squared = dot(sum, sum);
+    if length_squared > 0.0 && length_squared.is_finite() {
+        (sum / length_squared.sqrt()).to_array()
+    } else {
+        [0.0, 0.0, 1.0]
+    }
+}
+
+/// [`unit_normal`] for every vertex.
+pub fn unit_normals(mesh: &Mesh, adjacency: &Adjacency) -> Vec<[f32; 3]> {
+    let normals = input_normals(mesh);
+    (0..mesh.vertex_count())
+        .into_par_iter()
+        .with_min_len(4096)
+        .map(|v| unit_normal(&mesh.positions, &mesh.indices, &normals, adjacency, v))
         .collect()
 }
 
@@ -356,8 +385,8 @@ pub struct Prepared {
     pub adjacency: Adjacency,
 }
 
-/// Validates the mesh and computes the inputs both backends share.
-pub fn prepare(mesh: &Mesh, context: &str) -> Result<Prepared> {
+/// [`Mesh::validate`] plus "at least one triangle", as the error both backends report.
+pub fn validate(mesh: &Mesh, context: &str) -> Result<()> {
     mesh.validate().map_err(|problem| Error::InvalidMesh {
         context: context.to_string(),
         problem,
@@ -368,9 +397,16 @@ pub fn prepare(mesh: &Mesh, context: &str) -> Result<Prepared> {
             problem: MeshProblem::NoTriangles,
         });
     }
+    Ok(())
+}
+
+/// Validates the mesh and computes what the steps share: unit normals and the adjacency.
+pub fn prepare(mesh: &Mesh, context: &str) -> Result<Prepared> {
+    validate(mesh, context)?;
+    let adjacency = Adjacency::build(&mesh.indices, mesh.vertex_count());
     Ok(Prepared {
-        normals: unit_normals(mesh),
-        adjacency: Adjacency::build(&mesh.indices, mesh.vertex_count()),
+        normals: unit_normals(mesh, &adjacency),
+        adjacency,
     })
 }
 

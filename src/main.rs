@@ -280,7 +280,9 @@ fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
             "write": ms(verified, written),
             "gpu": computed_scene.gpu_timings.map(|t| json!({
                 "upload": t.upload,
+                "adjacency_pass": t.adjacency_pass,
                 "face_pass": t.face_pass,
+                "assemble_pass": t.assemble_pass,
                 "resolve_pass": t.resolve_pass,
                 "vertex_pass": t.vertex_pass,
                 "download": t.download,
@@ -394,7 +396,9 @@ fn gpu_results(gpu: &Gpu, scene: &Scene) -> anyhow::Result<(Vec<Tangents>, GpuTi
         let (tangents, t) = gpu.compute(&primitive.mesh, &primitive.label, &overrides)?;
         total = GpuTimings {
             upload: total.upload + t.upload,
+            adjacency_pass: add(total.adjacency_pass, t.adjacency_pass),
             face_pass: add(total.face_pass, t.face_pass),
+            assemble_pass: add(total.assemble_pass, t.assemble_pass),
             resolve_pass: add(total.resolve_pass, t.resolve_pass),
             vertex_pass: add(total.vertex_pass, t.vertex_pass),
             download: total.download + t.download,

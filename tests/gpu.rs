@@ -129,10 +129,14 @@ fn chunked_bindings_and_dispatches_give_identical_bits() {
     let (whole, whole_timings) = gpu
         .compute(&mesh, "torus", &LimitOverrides::default())
         .unwrap();
-    assert_eq!((whole_timings.windows, whole_timings.dispatches), (1, 3));
+    assert_eq!(
+        (whole_timings.windows, whole_timings.dispatches),
+        (1, 14),
+        "14 passes, one dispatch each"
+    );
     for overrides in [
         LimitOverrides {
-            max_storage_buffer_range: Some(64 * 1024),
+            max_storage_buffer_range: Some(128 * 1024),
             ..Default::default()
         },
         LimitOverrides {
@@ -140,9 +144,10 @@ fn chunked_bindings_and_dispatches_give_identical_bits() {
             ..Default::default()
         },
         LimitOverrides {
-            max_storage_buffer_range: Some(48 * 1024),
+            max_storage_buffer_range: Some(96 * 1024),
             max_work_group_count: Some(1),
             force_staging: true,
+            fault: None,
         },
     ] {
         let (chunked, timings) = gpu.compute(&mesh, "torus", &overrides).unwrap();
@@ -156,7 +161,7 @@ fn chunked_bindings_and_dispatches_give_identical_bits() {
         }
         if overrides.max_work_group_count.is_some() {
             assert!(
-                timings.dispatches > 3,
+                timings.dispatches > 14,
                 "{overrides:?} should need several dispatches"
             );
         }
@@ -166,21 +171,27 @@ fn chunked_bindings_and_dispatches_give_identical_bits() {
 #[test]
 fn exact_window_boundaries() {
     let Some(gpu) = common::gpu() else { return };
-    // A window of 64 KiB holds 2048 vertices of slots (32 bytes) and 4096 faces of records: make
-    // the mesh land exactly on and one past those counts.
-    for (major, minor) in [(63, 31), (64, 32), (31, 63)] {
-        let mesh = generate::mirrored_torus(major, minor);
-        let reference = run(&gpu, "torus", &mesh, &LimitOverrides::default());
+    // The face scratch holds 8 words (32 bytes) per face: with windows of exactly half of it,
+    // a quarter of it, and 256 bytes either side of those, the faces land on, just inside and
+    // just past window edges.
+    let mesh = generate::mirrored_torus(40, 24);
+    let face_bytes = 32 * mesh.triangle_count() as u32;
+    let reference = run(&gpu, "torus", &mesh, &LimitOverrides::default());
+    for range in [
+        face_bytes / 2,
+        face_bytes / 2 + 256,
+        face_bytes / 2 - 256,
+        face_bytes / 3 + 256,
+    ] {
         let overrides = LimitOverrides {
-            max_storage_buffer_range: Some(64 * 1024),
+            max_storage_buffer_range: Some(range),
             max_work_group_count: Some(64),
             ..Default::default()
         };
-        assert_eq!(
-            reference,
-            run(&gpu, "torus", &mesh, &overrides),
-            "{major}x{minor}"
-        );
+        let (out, timings) = gpu.compute(&mesh, "torus", &overrides).unwrap();
+        common::assert_no_validation_messages(&gpu);
+        assert!(timings.windows >= 2, "{range}: {timings:?}");
+        assert_eq!(reference, out, "window of {range} bytes");
     }
 }
 
@@ -254,5 +265,8 @@ fn ten_million_triangles() {
         mesh.triangle_count(),
         out.tangents.len()
     );
-    assert!(timings.windows > 1 && timings.dispatches > 3, "{timings:?}");
+    assert!(
+        timings.windows > 1 && timings.dispatches > 14,
+        "{timings:?}"
+    );
 }

@@ -50,7 +50,7 @@ proptest! {
     #[test]
     fn invariants_hold_on_random_meshes(mesh in meshes()) {
         let out = tbn::lengyel::compute(&mesh, "random").unwrap();
-        let normals = tbn::lengyel::unit_normals(&mesh);
+        let normals = tbn::lengyel::prepare(&mesh, "t").unwrap().normals;
         for (v, t) in out.tangents.iter().enumerate() {
             prop_assert!(t.iter().all(|c| c.is_finite()), "{:?}", t);
             let xyz = Vec3::new(t[0], t[1], t[2]);

@@ -25,7 +25,7 @@ fn quad(uvs: [[f32; 2]; 4]) -> Mesh {
 
 /// Checks the invariants every output must satisfy, with the normals the math used.
 fn assert_invariants(mesh: &Mesh, out: &Tangents) {
-    let normals = lengyel::unit_normals(mesh);
+    let normals = lengyel::prepare(mesh, "t").unwrap().normals;
     assert_eq!(out.tangents.len(), out.source.len());
     for (v, t) in out.tangents.iter().enumerate() {
         assert!(
@@ -288,7 +288,10 @@ fn validation_names_the_problem() {
 fn zero_normals_are_replaced_by_smooth_ones() {
     let mut mesh = quad([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]);
     mesh.normals.as_mut().unwrap()[1] = [0.0, 0.0, 0.0];
-    assert_eq!(lengyel::unit_normals(&mesh)[1], [0.0, 0.0, 1.0]);
+    assert_eq!(
+        lengyel::prepare(&mesh, "t").unwrap().normals[1],
+        [0.0, 0.0, 1.0]
+    );
     let out = lengyel::compute(&mesh, "quad").unwrap();
     assert_invariants(&mesh, &out);
 }

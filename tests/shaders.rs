@@ -44,8 +44,5 @@ fn committed_spirv_matches_the_glsl() {
         );
         compared += 1;
     }
-    assert_eq!(
-        compared, 3,
-        "face_frames, resolve_orientation and vertex_frames"
-    );
+    assert_eq!(compared, 11, "one module per pass");
 }

@@ -1,91 +1,271 @@
-//! The embeddable GPU core of the lengyel algorithm: three compute pipelines over one descriptor
-//! layout. It borrows the caller's device and queue, owns only the pipelines, layouts, pools and
-//! buffers it creates, and destroys only those.
+//! The embeddable GPU core of the lengyel algorithm. It borrows the caller's device, records into
+//! the caller's command buffer, reads the caller's buffers and writes the caller's buffers; it
+//! owns (and destroys) only its pipelines, layouts, descriptor pools and scratch buffers.
 //!
-//! Pass diagram (one command buffer, one submit):
+//! Everything runs on the device, the adjacency included, so an engine needs no host round trip:
 //!
 //! ```text
-//! upload ─▶ face_frames (per face) ─▶ resolve_orientation (per face) ─▶ vertex_frames (per vertex) ─▶ download
-//!           records = t, orientation   orientations = ±1 / ±2            slots = plus, minus frames
+//! count_corners ─▶ scan ─▶ scatter_corners ─▶ sort_normals ─▶ face_frames ─▶ resolve_orientation
+//!   (per corner)            (per corner)       (per vertex)    (per face)     (per face)
+//!      ─▶ vertex_frames ─▶ scan of split flags ─▶ assemble_vertices + assemble_indices
+//!         (per vertex)                            (per vertex, per corner)
 //! ```
 //!
-//! Then [`crate::lengyel::assemble`] splits the mirror seams on the host, exactly as for the CPU.
+//! Each pass mirrors a function of [`crate::lengyel`] or [`crate::mesh::Adjacency`] operation for
+//! operation; on lavapipe the results are bit-identical to the CPU reference.
+//!
+//! # Contract of [`LengyelPipelines::record`]
+//! - **Before:** the caller's writes to the index, position, UV and normal buffers must be
+//!   visible to compute-shader reads: a barrier from the writing stage to
+//!   `COMPUTE_SHADER` / `SHADER_READ` (for a transfer upload: `TRANSFER` / `TRANSFER_WRITE` to
+//!   `COMPUTE_SHADER` / `SHADER_READ`). tbn does not touch the output buffers before its
+//!   passes write them, but any earlier use of them by the caller must be finished (a barrier
+//!   to `COMPUTE_SHADER` / `SHADER_WRITE`).
+//! - **After:** tbn's last writes to the tangent, index and info buffers are compute-shader
+//!   writes: put a barrier from `COMPUTE_SHADER` / `SHADER_WRITE` to the stage that reads them
+//!   (`VERTEX_ATTRIBUTE_INPUT` / `VERTEX_ATTRIBUTE_READ`, `INDEX_INPUT` / `INDEX_READ`,
+//!   `TRANSFER` / `TRANSFER_READ` or `HOST` / `HOST_READ`).
+//! - **Splits:** the output has at most `2 * V` vertices. Word 0 of the info buffer is the
+//!   number of split vertices `s`; the output vertex count is `V + s`. Vertex `V + k` copies
+//!   input vertex `info[4 + k]` (copy its other attributes from there); words 1, 2 and 3 count
+//!   fallback tangents, degenerate faces and mirrored faces. Engines that want no split keep
+//!   the old index buffer and the first `V` tangents.
+//! - **Lifetime:** the returned [`Recording`] owns the scratch buffers the commands use; drop it
+//!   only after the command buffer has completed.
 
 use crate::error::{Error, Result};
-use crate::lengyel::{assemble, Prepared, Tangents, VertexSlots};
+use crate::lengyel::{input_normals, Stats, Tangents};
 use crate::mesh::Mesh;
 use ash::vk;
+use std::cell::Cell;
 use std::time::Instant;
 
-/// Windows per logical buffer; `PARTS` in `shaders/common.glsl`.
+/// Windows per binding; `PARTS` in `shaders/common.glsl`.
 pub const PARTS: usize = 3;
+/// Bindings in the descriptor set layout; `shaders/common.glsl` declares them.
+pub const BINDINGS: usize = 9;
 const WORKGROUP_SIZE: u64 = 64;
+/// Words per scan chunk; `CHUNK` in `shaders/common.glsl`.
+const CHUNK: u64 = 256;
+/// Words of statistics at the start of the info buffer.
+pub const INFO_WORDS: u64 = 4;
 
-const FACE_FRAMES_SPV: &[u8] = include_bytes!("../../shaders/spv/face_frames.spv");
-const RESOLVE_SPV: &[u8] = include_bytes!("../../shaders/spv/resolve_orientation.spv");
-const VERTEX_FRAMES_SPV: &[u8] = include_bytes!("../../shaders/spv/vertex_frames.spv");
-
-/// The descriptor bindings, in the order of `shaders/common.glsl`.
+/// The passes, in recording order of first use; one SPIR-V module each.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Binding {
-    Indices = 0,
-    Positions,
-    Uvs,
-    Normals,
-    Records,
-    Orientations,
-    Offsets,
-    Corners,
-    Slots,
+enum Pass {
+    CountCorners,
+    ScanChunks,
+    ScanTotals,
+    ScanAdd,
+    ScatterCorners,
+    SortNormals,
+    FaceFrames,
+    ResolveOrientation,
+    VertexFrames,
+    AssembleVertices,
+    AssembleIndices,
 }
 
-const BINDINGS: [Binding; 9] = [
-    Binding::Indices,
-    Binding::Positions,
-    Binding::Uvs,
-    Binding::Normals,
-    Binding::Records,
-    Binding::Orientations,
-    Binding::Offsets,
-    Binding::Corners,
-    Binding::Slots,
+const PASSES: [(Pass, &[u8]); 11] = [
+    (
+        Pass::CountCorners,
+        include_bytes!("../../shaders/spv/count_corners.spv"),
+    ),
+    (
+        Pass::ScanChunks,
+        include_bytes!("../../shaders/spv/scan_chunks.spv"),
+    ),
+    (
+        Pass::ScanTotals,
+        include_bytes!("../../shaders/spv/scan_totals.spv"),
+    ),
+    (
+        Pass::ScanAdd,
+        include_bytes!("../../shaders/spv/scan_add.spv"),
+    ),
+    (
+        Pass::ScatterCorners,
+        include_bytes!("../../shaders/spv/scatter_corners.spv"),
+    ),
+    (
+        Pass::SortNormals,
+        include_bytes!("../../shaders/spv/sort_normals.spv"),
+    ),
+    (
+        Pass::FaceFrames,
+        include_bytes!("../../shaders/spv/face_frames.spv"),
+    ),
+    (
+        Pass::ResolveOrientation,
+        include_bytes!("../../shaders/spv/resolve_orientation.spv"),
+    ),
+    (
+        Pass::VertexFrames,
+        include_bytes!("../../shaders/spv/vertex_frames.spv"),
+    ),
+    (
+        Pass::AssembleVertices,
+        include_bytes!("../../shaders/spv/assemble_vertices.spv"),
+    ),
+    (
+        Pass::AssembleIndices,
+        include_bytes!("../../shaders/spv/assemble_indices.spv"),
+    ),
 ];
 
-/// What a window of each binding is counted in.
-#[derive(Clone, Copy, PartialEq, Eq)]
-enum Unit {
-    Vertex,
-    Face,
-    Corner,
+/// The bindings of `shaders/common.glsl`, in order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Binding {
+    IndexIn = 0,
+    PositionIn,
+    UvIn,
+    NormalIn,
+    VertexScratch,
+    FaceScratch,
+    TangentOut,
+    IndexOut,
+    InfoOut,
 }
 
-impl Binding {
-    /// Bytes per unit and the unit.
-    fn layout(self) -> (u64, Unit) {
-        match self {
-            Binding::Indices => (12, Unit::Face),
-            Binding::Positions => (12, Unit::Vertex),
-            Binding::Uvs => (8, Unit::Vertex),
-            Binding::Normals => (12, Unit::Vertex),
-            Binding::Records => (16, Unit::Face),
-            Binding::Orientations => (4, Unit::Face),
-            Binding::Offsets => (4, Unit::Vertex),
-            Binding::Corners => (4, Unit::Corner),
-            Binding::Slots => (32, Unit::Vertex),
+/// Push constants; `Params` in `shaders/common.glsl`. Offsets and strides are in 32-bit words.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, bytemuck::Pod, bytemuck::Zeroable)]
+struct Params {
+    base: u32,
+    count: u32,
+    vertices: u32,
+    faces: u32,
+    window: [u32; 9],
+    index_offset: u32,
+    position_offset: u32,
+    position_stride: u32,
+    uv_offset: u32,
+    uv_stride: u32,
+    normal_offset: u32,
+    normal_stride: u32,
+    tangent_offset: u32,
+    index_out_offset: u32,
+    info_offset: u32,
+    which: u32,
+}
+
+/// Sizes of the two scratch buffers, in words; the layout is in `shaders/common.glsl`.
+struct ScratchLayout {
+    vertex_words: u64,
+    face_words: u64,
+}
+
+impl ScratchLayout {
+    fn new(vertices: u64, faces: u64) -> Self {
+        let chunks = (vertices + 1).div_ceil(CHUNK);
+        ScratchLayout {
+            vertex_words: 14 * vertices + 2 + chunks,
+            face_words: 8 * faces,
         }
     }
 }
 
-/// Push constants; `Params` in `shaders/common.glsl`.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct Params {
-    base: u32,
-    count: u32,
-    total: u32,
-    vertex_part: u32,
-    face_part: u32,
-    corner_part: u32,
+/// A range of a buffer. Its offset and size must be multiples of 4.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BufferRange {
+    pub buffer: vk::Buffer,
+    pub offset: vk::DeviceSize,
+    pub size: vk::DeviceSize,
+}
+
+/// One vertex attribute: floats at `offset` bytes into `range`, `stride` bytes per vertex
+/// (both multiples of 4). Interleaved layouts use the same range with different offsets.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct VertexStream {
+    pub range: BufferRange,
+    pub offset: vk::DeviceSize,
+    pub stride: vk::DeviceSize,
+}
+
+/// What [`LengyelPipelines::record`] reads: `u32` indices (3 per triangle), `vec3` positions,
+/// `vec2` UVs (v-up, as everywhere in tbn) and `vec3` normals.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MeshInput {
+    pub vertex_count: u32,
+    pub triangle_count: u32,
+    pub indices: BufferRange,
+    pub positions: VertexStream,
+    pub uvs: VertexStream,
+    pub normals: VertexStream,
+}
+
+/// What [`LengyelPipelines::record`] writes (sizes from [`output_sizes`]): glTF `TANGENT`s
+/// (`vec4`, up to `2 V`), the new `u32` index buffer, and the info words (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MeshOutput {
+    pub tangents: BufferRange,
+    pub indices: BufferRange,
+    pub info: BufferRange,
+}
+
+/// Byte sizes of the three output ranges for a mesh.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct OutputSizes {
+    pub tangents: u64,
+    pub indices: u64,
+    pub info: u64,
+}
+
+/// The output sizes a mesh of `vertices` and `triangles` needs.
+pub fn output_sizes(vertices: u32, triangles: u32) -> OutputSizes {
+    OutputSizes {
+        tangents: 2 * vertices as u64 * 16,
+        indices: 3 * triangles as u64 * 4,
+        info: (INFO_WORDS + vertices as u64) * 4,
+    }
+}
+
+/// What the core needs from the device and the caller's buffers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Requirements {
+    /// Minimum device API version.
+    pub api_version: u32,
+    /// Optional device features and extensions: none.
+    pub device_extensions: &'static [&'static str],
+    /// Storage-buffer descriptors one compute stage binds.
+    pub storage_buffers_per_stage: u32,
+    /// Usage every input and output buffer needs.
+    pub buffer_usage: vk::BufferUsageFlags,
+    /// Alignment in bytes of every offset, size and stride the caller passes.
+    pub alignment: u64,
+    /// The queue must support compute.
+    pub queue_flags: vk::QueueFlags,
+}
+
+/// The requirements of this version of the core.
+pub const REQUIREMENTS: Requirements = Requirements {
+    api_version: vk::API_VERSION_1_2,
+    device_extensions: &[],
+    storage_buffers_per_stage: (PARTS * BINDINGS) as u32,
+    buffer_usage: vk::BufferUsageFlags::STORAGE_BUFFER,
+    alignment: 4,
+    queue_flags: vk::QueueFlags::COMPUTE,
+};
+
+/// Fails with a clear message when the device does not meet [`REQUIREMENTS`].
+pub fn check_support(
+    info: &super::DeviceInfo,
+    properties: &vk::PhysicalDeviceProperties,
+) -> Result<()> {
+    if properties.api_version < REQUIREMENTS.api_version {
+        return Err(Error::Gpu(format!(
+            "{} supports Vulkan {}, tbn needs 1.2",
+            info.name, info.api_version
+        )));
+    }
+    let storage_buffers = properties.limits.max_per_stage_descriptor_storage_buffers;
+    if storage_buffers < REQUIREMENTS.storage_buffers_per_stage {
+        return Err(Error::Gpu(format!(
+            "{} binds {storage_buffers} storage buffers per stage, tbn needs {}",
+            info.name, REQUIREMENTS.storage_buffers_per_stage
+        )));
+    }
+    Ok(())
 }
 
 /// Limits to use instead of the device's (lower only), to exercise chunking on small meshes.
@@ -93,7 +273,7 @@ struct Params {
 pub struct LimitOverrides {
     pub max_storage_buffer_range: Option<u32>,
     pub max_work_group_count: Option<u32>,
-    /// Use device-local buffers with staging copies even when memory is host-visible.
+    /// Standalone path: device-local buffers with staging copies even when memory is host-visible.
     pub force_staging: bool,
     /// Test hook: make one Vulkan call fail, to exercise error paths and teardown.
     pub fault: Option<InjectedFault>,
@@ -104,9 +284,9 @@ pub struct LimitOverrides {
 pub enum FaultPoint {
     /// The `nth` memory allocation of a run (0-based).
     Allocation,
-    /// The queue submit.
+    /// The queue submit (standalone path).
     Submit,
-    /// The fence wait (after the work really finished, so teardown stays valid).
+    /// The fence wait, after the work really finished, so teardown stays valid.
     Wait,
 }
 
@@ -119,6 +299,26 @@ pub struct InjectedFault {
     pub result: vk::Result,
 }
 
+/// Where the time went, in milliseconds. Pass times come from timestamp queries when the queue
+/// has them, else they are `None`.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct GpuTimings {
+    pub upload: f64,
+    /// Adjacency (count, scan, scatter, sort) and unit normals.
+    pub adjacency_pass: Option<f64>,
+    pub face_pass: Option<f64>,
+    pub resolve_pass: Option<f64>,
+    pub vertex_pass: Option<f64>,
+    /// Split scan and output assembly.
+    pub assemble_pass: Option<f64>,
+    pub download: f64,
+    pub total: f64,
+    /// Dispatches recorded (more than one per pass when the dispatch was chunked).
+    pub dispatches: u32,
+    /// Largest number of windows any binding needed.
+    pub windows: u32,
+}
+
 /// The library error for a failed Vulkan call.
 fn vulkan_error(call: &str, result: vk::Result) -> Error {
     match result {
@@ -129,65 +329,37 @@ fn vulkan_error(call: &str, result: vk::Result) -> Error {
     }
 }
 
-/// Where the time went, in milliseconds. Pass times come from timestamp queries when the queue
-/// has them, else they are `None` and only `total` (host clock) is known.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct GpuTimings {
-    pub upload: f64,
-    pub face_pass: Option<f64>,
-    pub resolve_pass: Option<f64>,
-    pub vertex_pass: Option<f64>,
-    pub download: f64,
-    pub total: f64,
-    /// Number of dispatches recorded (more than 3 when the dispatch was chunked).
-    pub dispatches: u32,
-    /// Largest number of windows any binding needed.
-    pub windows: u32,
+/// The fault plan of one run and how many allocations it has made.
+#[derive(Default)]
+struct Faults {
+    plan: Option<InjectedFault>,
+    allocations: Cell<u32>,
 }
 
-/// The Vulkan version the core needs on the device. The shaders use no optional feature: large
-/// buffers are split into windows selected with constant indices, and sums need no atomics.
-pub const REQUIRED_API_VERSION: u32 = vk::API_VERSION_1_2;
-
-/// Storage buffers one shader stage binds: `PARTS` windows for each binding.
-pub const REQUIRED_STORAGE_BUFFERS: u32 = (PARTS * BINDINGS.len()) as u32;
-
-/// Fails with a clear message when the device is older than [`REQUIRED_API_VERSION`] or cannot
-/// bind [`REQUIRED_STORAGE_BUFFERS`] storage buffers per stage.
-pub fn check_support(
-    info: &super::DeviceInfo,
-    properties: &vk::PhysicalDeviceProperties,
-) -> Result<()> {
-    if properties.api_version < REQUIRED_API_VERSION {
-        return Err(Error::Gpu(format!(
-            "{} supports Vulkan {}, tbn needs 1.2",
-            info.name, info.api_version
-        )));
+impl Faults {
+    fn check(&self, point: FaultPoint, occurrence: u32, call: &str) -> Result<()> {
+        match self.plan {
+            Some(f) if f.point == point && f.nth == occurrence => {
+                Err(vulkan_error(&format!("{call} (injected)"), f.result))
+            }
+            _ => Ok(()),
+        }
     }
-    let storage_buffers = properties.limits.max_per_stage_descriptor_storage_buffers;
-    if storage_buffers < REQUIRED_STORAGE_BUFFERS {
-        return Err(Error::Gpu(format!(
-            "{} binds {storage_buffers} storage buffers per stage, tbn needs {REQUIRED_STORAGE_BUFFERS}",
-            info.name
-        )));
-    }
-    Ok(())
 }
 
-/// The compiled pipelines. Create once per device, run on any number of meshes.
+/// The compiled pipelines. Create once per device, record any number of meshes.
 pub struct LengyelPipelines {
     device: ash::Device,
     memory_properties: vk::PhysicalDeviceMemoryProperties,
     limits: vk::PhysicalDeviceLimits,
     set_layout: vk::DescriptorSetLayout,
     pipeline_layout: vk::PipelineLayout,
-    /// face_frames, resolve_orientation, vertex_frames.
-    pipelines: [vk::Pipeline; 3],
+    pipelines: Vec<vk::Pipeline>,
 }
 
 impl LengyelPipelines {
-    /// Builds the pipelines on `device` (created from `instance` / `physical_device` with the
-    /// Vulkan 1.2). The device is borrowed: the caller destroys it, after this.
+    /// Builds the pipelines on `device`, created from `instance` and `physical_device` (Vulkan
+    /// 1.2, see [`REQUIREMENTS`]). The device is borrowed: the caller destroys it, after this.
     pub fn new(
         instance: &ash::Instance,
         physical_device: vk::PhysicalDevice,
@@ -200,20 +372,19 @@ impl LengyelPipelines {
                 instance.get_physical_device_properties(physical_device),
             )
         };
-        let mut pipelines = LengyelPipelines {
+        let mut core = LengyelPipelines {
             device: device.clone(),
             memory_properties,
             limits: properties.limits,
             set_layout: vk::DescriptorSetLayout::null(),
             pipeline_layout: vk::PipelineLayout::null(),
-            pipelines: [vk::Pipeline::null(); 3],
+            pipelines: Vec::new(),
         };
-        // On error `pipelines` is dropped and destroys whatever was already created.
-        let layout_bindings: Vec<vk::DescriptorSetLayoutBinding> = BINDINGS
-            .iter()
-            .map(|&b| {
+        // On error `core` is dropped and destroys whatever was already created.
+        let layout_bindings: Vec<vk::DescriptorSetLayoutBinding> = (0..BINDINGS as u32)
+            .map(|b| {
                 vk::DescriptorSetLayoutBinding::default()
-                    .binding(b as u32)
+                    .binding(b)
                     .descriptor_type(vk::DescriptorType::STORAGE_BUFFER)
                     .descriptor_count(PARTS as u32)
                     .stage_flags(vk::ShaderStageFlags::COMPUTE)
@@ -221,298 +392,463 @@ impl LengyelPipelines {
             .collect();
         let set_info = vk::DescriptorSetLayoutCreateInfo::default().bindings(&layout_bindings);
         // SAFETY: valid create info; the layout is destroyed in Drop.
-        pipelines.set_layout = unsafe { device.create_descriptor_set_layout(&set_info, None) }
-            .map_err(|e| Error::Gpu(format!("vkCreateDescriptorSetLayout: {e}")))?;
+        core.set_layout = unsafe { device.create_descriptor_set_layout(&set_info, None) }
+            .map_err(|e| vulkan_error("vkCreateDescriptorSetLayout", e))?;
         let push = [vk::PushConstantRange::default()
             .stage_flags(vk::ShaderStageFlags::COMPUTE)
             .size(std::mem::size_of::<Params>() as u32)];
-        let set_layouts = [pipelines.set_layout];
+        let set_layouts = [core.set_layout];
         let layout_info = vk::PipelineLayoutCreateInfo::default()
             .set_layouts(&set_layouts)
             .push_constant_ranges(&push);
         // SAFETY: valid create info referring to the layout just created.
-        pipelines.pipeline_layout = unsafe { device.create_pipeline_layout(&layout_info, None) }
-            .map_err(|e| Error::Gpu(format!("vkCreatePipelineLayout: {e}")))?;
-        for (slot, spv) in [FACE_FRAMES_SPV, RESOLVE_SPV, VERTEX_FRAMES_SPV]
-            .into_iter()
-            .enumerate()
-        {
+        core.pipeline_layout = unsafe { device.create_pipeline_layout(&layout_info, None) }
+            .map_err(|e| vulkan_error("vkCreatePipelineLayout", e))?;
+        for (_, spv) in PASSES {
             let code = ash::util::read_spv(&mut std::io::Cursor::new(spv))
                 .map_err(|e| Error::Gpu(format!("embedded SPIR-V: {e}")))?;
             let module_info = vk::ShaderModuleCreateInfo::default().code(&code);
             // SAFETY: the code is SPIR-V compiled from shaders/ (tests/shaders.rs proves it).
             let module = unsafe { device.create_shader_module(&module_info, None) }
-                .map_err(|e| Error::Gpu(format!("vkCreateShaderModule: {e}")))?;
+                .map_err(|e| vulkan_error("vkCreateShaderModule", e))?;
             let stage = vk::PipelineShaderStageCreateInfo::default()
                 .stage(vk::ShaderStageFlags::COMPUTE)
                 .module(module)
                 .name(c"main");
             let info = [vk::ComputePipelineCreateInfo::default()
                 .stage(stage)
-                .layout(pipelines.pipeline_layout)];
+                .layout(core.pipeline_layout)];
             // SAFETY: valid create info; the module may be destroyed once the pipeline exists.
             let created =
                 unsafe { device.create_compute_pipelines(vk::PipelineCache::null(), &info, None) };
             // SAFETY: the module is not used after pipeline creation.
             unsafe { device.destroy_shader_module(module, None) };
-            pipelines.pipelines[slot] =
-                created.map_err(|(_, e)| Error::Gpu(format!("vkCreateComputePipelines: {e}")))?[0];
+            core.pipelines
+                .push(created.map_err(|(_, e)| vulkan_error("vkCreateComputePipelines", e))?[0]);
         }
-        Ok(pipelines)
+        Ok(core)
     }
 
-    /// Runs the three passes on a validated, prepared mesh and assembles the result.
-    pub fn run(
-        &self,
-        queue: vk::Queue,
-        queue_family: u32,
-        timestamp_period: Option<f32>,
-        mesh: &Mesh,
-        prepared: &Prepared,
-        overrides: &LimitOverrides,
-    ) -> Result<(Tangents, GpuTimings)> {
-        let started = Instant::now();
-        let mut run = Run::new(self, queue_family, mesh, overrides)?;
-        run.timestamps_supported = timestamp_period.is_some();
-        let upload_started = Instant::now();
-        run.upload(mesh, prepared)?;
-        let host_upload = upload_started.elapsed().as_secs_f64() * 1e3;
-        let dispatches = run.record_and_submit(queue)?;
-        let download_started = Instant::now();
-        let (orientations, slots) = run.download()?;
-        let host_download = download_started.elapsed().as_secs_f64() * 1e3;
-        let ticks = run.timestamps()?;
-        let windows = run.windows;
-        drop(run);
-        let tangents = assemble(&mesh.indices, &orientations, &slots);
-        let ms = |a: usize, b: usize| {
-            ticks
-                .as_ref()
-                .zip(timestamp_period)
-                .map(|(t, period)| t[b].wrapping_sub(t[a]) as f64 * period as f64 / 1e6)
-        };
-        Ok((
-            tangents,
-            GpuTimings {
-                upload: host_upload + ms(0, 1).unwrap_or(0.0),
-                face_pass: ms(1, 2),
-                resolve_pass: ms(2, 3),
-                vertex_pass: ms(3, 4),
-                download: host_download + ms(4, 5).unwrap_or(0.0),
-                total: started.elapsed().as_secs_f64() * 1e3,
-                dispatches,
-                windows,
-            },
-        ))
-    }
-}
-
-impl Drop for LengyelPipelines {
-    fn drop(&mut self) {
-        // SAFETY: these objects were created by this struct on this device and no command
-        // buffer using them is pending (every run waits for its fence).
-        unsafe {
-            for pipeline in self.pipelines {
-                self.device.destroy_pipeline(pipeline, None);
-            }
-            self.device
-                .destroy_pipeline_layout(self.pipeline_layout, None);
-            self.device
-                .destroy_descriptor_set_layout(self.set_layout, None);
-        }
-    }
-}
-
-/// One buffer with its memory, optionally persistently mapped.
-#[derive(Clone, Copy)]
-struct Allocation {
-    buffer: vk::Buffer,
-    memory: vk::DeviceMemory,
-    size: u64,
-    mapped: *mut u8,
-}
-
-/// Everything one run creates; destroyed in `Drop` whatever happens.
-struct Run<'a> {
-    owner: &'a LengyelPipelines,
-    /// Device buffers, one per binding.
-    buffers: Vec<Allocation>,
-    /// Host-visible staging buffers (staging path only), one per binding.
-    staging: Vec<Option<Allocation>>,
-    direct: bool,
-    pool: vk::CommandPool,
-    descriptor_pool: vk::DescriptorPool,
-    query_pool: vk::QueryPool,
-    fence: vk::Fence,
-    params: Params,
-    faces: u64,
-    vertices: u64,
-    max_groups: u64,
-    windows: u32,
-    timestamps_supported: bool,
-    fault: Option<InjectedFault>,
-    allocations: std::cell::Cell<u32>,
-}
-
-impl<'a> Run<'a> {
-    fn new(
-        owner: &'a LengyelPipelines,
-        queue_family: u32,
-        mesh: &Mesh,
-        overrides: &LimitOverrides,
+    /// [`LengyelPipelines::new`] for C and C++ hosts, from raw handles and the loader's
+    /// `vkGetInstanceProcAddr`.
+    ///
+    /// # Safety
+    /// The handles must be valid and related (the device created from the physical device of
+    /// the instance), `get_instance_proc_addr` must be the loader's (or the layer chain's), and
+    /// all must outlive the returned value. tbn destroys none of them.
+    pub unsafe fn from_raw(
+        get_instance_proc_addr: vk::PFN_vkGetInstanceProcAddr,
+        instance: vk::Instance,
+        physical_device: vk::PhysicalDevice,
+        device: vk::Device,
     ) -> Result<Self> {
-        let device = &owner.device;
-        let faces = mesh.triangle_count() as u64;
-        let vertices = mesh.vertex_count() as u64;
-        let corners = faces * 3;
-        let range = overrides
+        let static_fn = ash::StaticFn {
+            get_instance_proc_addr,
+        };
+        // SAFETY: guaranteed by the caller (see above); loading function pointers does not
+        // take ownership of the handles.
+        let (instance, device) = unsafe {
+            let instance = ash::Instance::load(&static_fn, instance);
+            let device = ash::Device::load(instance.fp_v1_0(), device);
+            (instance, device)
+        };
+        Self::new(&instance, physical_device, &device)
+    }
+
+    /// Bytes of device memory one [`LengyelPipelines::record`] allocates for scratch.
+    pub fn scratch_size(vertices: u32, triangles: u32) -> u64 {
+        let layout = ScratchLayout::new(vertices as u64, triangles as u64);
+        4 * (layout.vertex_words + layout.face_words)
+    }
+
+    /// Records every pass for one mesh into `command_buffer` (which must be recording, on a
+    /// queue with compute). See the module documentation for the barriers the caller owes
+    /// before and after, and for how the splits are reported.
+    ///
+    /// # Safety
+    /// The buffers must be valid, created with [`Requirements::buffer_usage`], bound to memory,
+    /// and large enough; the command buffer must belong to the device the pipelines were made
+    /// on; the returned [`Recording`] must outlive the command buffer's execution.
+    pub unsafe fn record(
+        &self,
+        command_buffer: vk::CommandBuffer,
+        input: &MeshInput,
+        output: &MeshOutput,
+    ) -> Result<Recording<'_>> {
+        // SAFETY: guaranteed by the caller.
+        unsafe {
+            self.record_with(
+                command_buffer,
+                input,
+                output,
+                &LimitOverrides::default(),
+                &Faults::default(),
+                None,
+            )
+        }
+    }
+
+    /// [`LengyelPipelines::record`] with limit overrides, fault injection and timestamps.
+    ///
+    /// # Safety
+    /// As for [`LengyelPipelines::record`]; `timestamps`, if given, is a pool of at least
+    /// `first + 6` timestamp queries, reset before this command buffer runs.
+    unsafe fn record_with(
+        &self,
+        command_buffer: vk::CommandBuffer,
+        input: &MeshInput,
+        output: &MeshOutput,
+        overrides: &LimitOverrides,
+        faults: &Faults,
+        timestamps: Option<(vk::QueryPool, u32)>,
+    ) -> Result<Recording<'_>> {
+        let vertices = input.vertex_count as u64;
+        let faces = input.triangle_count as u64;
+        if vertices == 0 || faces == 0 {
+            return Err(Error::Usage(
+                "tbn::gpu: a mesh needs at least one triangle".into(),
+            ));
+        }
+        let max_range = overrides
             .max_storage_buffer_range
-            .map_or(owner.limits.max_storage_buffer_range, |r| {
-                r.min(owner.limits.max_storage_buffer_range)
+            .map_or(self.limits.max_storage_buffer_range, |r| {
+                r.min(self.limits.max_storage_buffer_range)
             }) as u64;
+        let alignment = self.limits.min_storage_buffer_offset_alignment.max(4);
+        let window_bytes = max_range / 256 * 256;
+        if window_bytes == 0 {
+            return Err(Error::Gpu(format!(
+                "maxStorageBufferRange {max_range} is too small"
+            )));
+        }
         let max_groups = overrides
             .max_work_group_count
-            .map_or(owner.limits.max_compute_work_group_count[0], |g| {
-                g.min(owner.limits.max_compute_work_group_count[0])
+            .map_or(self.limits.max_compute_work_group_count[0], |g| {
+                g.min(self.limits.max_compute_work_group_count[0])
             })
             .max(1) as u64;
-        // Units per window: the largest element of each unit decides, rounded down to a
-        // multiple of 64 so every window offset is a multiple of 256 bytes (the largest
-        // minStorageBufferOffsetAlignment the spec allows).
-        let per_window = |unit: Unit| -> u64 {
-            let widest = BINDINGS
-                .iter()
-                .map(|b| b.layout())
-                .filter(|(_, u)| *u == unit)
-                .map(|(s, _)| s)
-                .max()
-                .unwrap_or(4);
-            (range / widest) / 64 * 64
-        };
-        let (vertex_part, face_part, corner_part) = (
-            per_window(Unit::Vertex),
-            per_window(Unit::Face),
-            per_window(Unit::Corner),
-        );
-        if vertex_part == 0 || face_part == 0 || corner_part == 0 {
-            return Err(Error::Gpu(format!(
-                "maxStorageBufferRange {range} is too small"
-            )));
-        }
-        let units = |unit: Unit| match unit {
-            Unit::Vertex => (vertices + 1, vertex_part),
-            Unit::Face => (faces, face_part),
-            Unit::Corner => (corners, corner_part),
-        };
-        let windows = [Unit::Vertex, Unit::Face, Unit::Corner]
-            .iter()
-            .map(|&u| {
-                let (count, per) = units(u);
-                count.div_ceil(per)
-            })
-            .max()
-            .unwrap_or(1);
-        if windows > PARTS as u64 {
-            return Err(Error::Gpu(format!(
-                "the mesh needs {windows} windows of maxStorageBufferRange ({range} bytes), more than {PARTS}; use --backend cpu"
-            )));
-        }
-        let direct_type = (!overrides.force_staging)
-            .then(|| {
-                owner.memory_type(
-                    vk::MemoryPropertyFlags::DEVICE_LOCAL
-                        | vk::MemoryPropertyFlags::HOST_VISIBLE
-                        | vk::MemoryPropertyFlags::HOST_COHERENT,
-                )
-            })
-            .flatten();
-        let mut run = Run {
-            owner,
-            buffers: Vec::new(),
-            staging: Vec::new(),
-            direct: direct_type.is_some(),
-            pool: vk::CommandPool::null(),
+        let layout = ScratchLayout::new(vertices, faces);
+        let mut recording = Recording {
+            owner: self,
+            scratch: Vec::new(),
             descriptor_pool: vk::DescriptorPool::null(),
-            query_pool: vk::QueryPool::null(),
-            fence: vk::Fence::null(),
-            params: Params {
-                base: 0,
-                count: 0,
-                total: 0,
-                vertex_part: vertex_part as u32,
-                face_part: face_part as u32,
-                corner_part: corner_part as u32,
-            },
-            faces,
-            vertices,
-            max_groups,
-            windows: windows as u32,
-            timestamps_supported: false,
-            fault: overrides.fault,
-            allocations: std::cell::Cell::new(0),
+            dispatches: 0,
+            windows: 1,
         };
-        let usage = vk::BufferUsageFlags::STORAGE_BUFFER
-            | vk::BufferUsageFlags::TRANSFER_DST
-            | vk::BufferUsageFlags::TRANSFER_SRC;
-        for binding in BINDINGS {
-            let (bytes, unit) = binding.layout();
-            let size = (units(unit).0 * bytes).max(16);
-            let allocation = match direct_type {
-                Some(_) => run.allocate(
-                    size,
-                    usage,
-                    vk::MemoryPropertyFlags::DEVICE_LOCAL
-                        | vk::MemoryPropertyFlags::HOST_VISIBLE
-                        | vk::MemoryPropertyFlags::HOST_COHERENT,
-                )?,
-                None => run.allocate(size, usage, vk::MemoryPropertyFlags::DEVICE_LOCAL)?,
-            };
-            run.buffers.push(allocation);
-            let staged = !run.direct && binding != Binding::Records;
-            let staging = if staged {
-                Some(run.allocate(
-                    size,
-                    vk::BufferUsageFlags::TRANSFER_SRC | vk::BufferUsageFlags::TRANSFER_DST,
-                    vk::MemoryPropertyFlags::HOST_VISIBLE | vk::MemoryPropertyFlags::HOST_COHERENT,
-                )?)
-            } else {
-                None
-            };
-            run.staging.push(staging);
+        let device_local = vk::MemoryPropertyFlags::DEVICE_LOCAL;
+        let usage = vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_DST;
+        for words in [layout.vertex_words, layout.face_words] {
+            let allocation = self.allocate(4 * words, usage, device_local, faults)?;
+            recording.scratch.push(allocation);
         }
-        let pool_info = vk::CommandPoolCreateInfo::default().queue_family_index(queue_family);
+        let scratch_range = |a: &Allocation| BufferRange {
+            buffer: a.buffer,
+            offset: 0,
+            size: a.size,
+        };
+        let vertex_scratch = scratch_range(&recording.scratch[0]);
+        let face_scratch = scratch_range(&recording.scratch[1]);
+
+        // Each binding: a range, the word offset of its data inside the bound range, and the
+        // bytes that must be reachable.
+        let stream_end =
+            |s: &VertexStream, words: u64| s.offset + (vertices - 1) * s.stride + 4 * words;
+        let sizes = output_sizes(input.vertex_count, input.triangle_count);
+        let bindings: [(Binding, BufferRange, u64, &str); BINDINGS] = [
+            (Binding::IndexIn, input.indices, 12 * faces, "indices"),
+            (
+                Binding::PositionIn,
+                input.positions.range,
+                stream_end(&input.positions, 3),
+                "positions",
+            ),
+            (
+                Binding::UvIn,
+                input.uvs.range,
+                stream_end(&input.uvs, 2),
+                "uvs",
+            ),
+            (
+                Binding::NormalIn,
+                input.normals.range,
+                stream_end(&input.normals, 3),
+                "normals",
+            ),
+            (
+                Binding::VertexScratch,
+                vertex_scratch,
+                4 * layout.vertex_words,
+                "scratch",
+            ),
+            (
+                Binding::FaceScratch,
+                face_scratch,
+                4 * layout.face_words,
+                "scratch",
+            ),
+            (
+                Binding::TangentOut,
+                output.tangents,
+                sizes.tangents,
+                "tangents",
+            ),
+            (
+                Binding::IndexOut,
+                output.indices,
+                sizes.indices,
+                "output indices",
+            ),
+            (Binding::InfoOut, output.info, sizes.info, "info"),
+        ];
+        for stream in [&input.positions, &input.uvs, &input.normals] {
+            if stream.offset % 4 != 0 || stream.stride % 4 != 0 || stream.stride == 0 {
+                return Err(Error::Usage(
+                    "tbn::gpu: vertex stream offsets and strides must be non-zero multiples of 4"
+                        .into(),
+                ));
+            }
+        }
+        let mut params = Params {
+            vertices: vertices as u32,
+            faces: faces as u32,
+            position_stride: (input.positions.stride / 4) as u32,
+            uv_stride: (input.uvs.stride / 4) as u32,
+            normal_stride: (input.normals.stride / 4) as u32,
+            ..Params::default()
+        };
+        let mut infos: Vec<[vk::DescriptorBufferInfo; PARTS]> = Vec::new();
+        for (binding, range, needed, name) in bindings {
+            if range.offset % 4 != 0 || range.size < needed {
+                return Err(Error::Usage(format!(
+                    "tbn::gpu: the {name} range holds {} bytes at offset {}, {needed} needed (offsets multiples of 4)",
+                    range.size, range.offset
+                )));
+            }
+            // Bind from the aligned offset below the range; the data starts `lead` bytes in.
+            let bind_offset = range.offset / alignment * alignment;
+            let lead = range.offset - bind_offset;
+            let reach = lead + needed;
+            let windows = reach.div_ceil(window_bytes);
+            if windows > PARTS as u64 {
+                return Err(Error::Gpu(format!(
+                    "the {name} binding needs {windows} windows of maxStorageBufferRange ({window_bytes} bytes), more than {PARTS}; use --backend cpu"
+                )));
+            }
+            recording.windows = recording.windows.max(windows as u32);
+            let end = bind_offset + reach;
+            infos.push(std::array::from_fn(|p| {
+                let offset = bind_offset + (p as u64).min(windows - 1) * window_bytes;
+                vk::DescriptorBufferInfo::default()
+                    .buffer(range.buffer)
+                    .offset(offset)
+                    .range(window_bytes.min(end - offset))
+            }));
+            params.window[binding as usize] = (window_bytes / 4) as u32;
+            let lead_words = (lead / 4) as u32;
+            match binding {
+                Binding::IndexIn => params.index_offset = lead_words,
+                Binding::PositionIn => {
+                    params.position_offset = lead_words + (input.positions.offset / 4) as u32
+                }
+                Binding::UvIn => params.uv_offset = lead_words + (input.uvs.offset / 4) as u32,
+                Binding::NormalIn => {
+                    params.normal_offset = lead_words + (input.normals.offset / 4) as u32
+                }
+                Binding::TangentOut => params.tangent_offset = lead_words,
+                Binding::IndexOut => params.index_out_offset = lead_words,
+                Binding::InfoOut => params.info_offset = lead_words,
+                Binding::VertexScratch | Binding::FaceScratch => {}
+            }
+        }
+
+        let device = &self.device;
         let pool_sizes = [vk::DescriptorPoolSize::default()
             .ty(vk::DescriptorType::STORAGE_BUFFER)
-            .descriptor_count((PARTS * BINDINGS.len()) as u32)];
-        let descriptor_info = vk::DescriptorPoolCreateInfo::default()
+            .descriptor_count((PARTS * BINDINGS) as u32)];
+        let pool_info = vk::DescriptorPoolCreateInfo::default()
             .max_sets(1)
             .pool_sizes(&pool_sizes);
-        let query_info = vk::QueryPoolCreateInfo::default()
-            .query_type(vk::QueryType::TIMESTAMP)
-            .query_count(6);
-        // SAFETY: valid create infos; every object is destroyed in Drop.
+        // SAFETY: valid create info; the pool is destroyed with the recording.
+        recording.descriptor_pool = unsafe { device.create_descriptor_pool(&pool_info, None) }
+            .map_err(|e| vulkan_error("vkCreateDescriptorPool", e))?;
+        let set_layouts = [self.set_layout];
+        let set_info = vk::DescriptorSetAllocateInfo::default()
+            .descriptor_pool(recording.descriptor_pool)
+            .set_layouts(&set_layouts);
+        // SAFETY: the pool was sized for one set of this layout.
+        let set = unsafe { device.allocate_descriptor_sets(&set_info) }
+            .map_err(|e| vulkan_error("vkAllocateDescriptorSets", e))?[0];
+        let writes: Vec<vk::WriteDescriptorSet> = infos
+            .iter()
+            .enumerate()
+            .map(|(b, info)| {
+                vk::WriteDescriptorSet::default()
+                    .dst_set(set)
+                    .dst_binding(b as u32)
+                    .descriptor_type(vk::DescriptorType::STORAGE_BUFFER)
+                    .buffer_info(info)
+            })
+            .collect();
+        // SAFETY: the set is ours and not in use; the buffers are valid (caller's contract).
+        unsafe { device.update_descriptor_sets(&writes, &[]) };
+
+        let compute = vk::PipelineStageFlags::COMPUTE_SHADER;
+        let barrier = |src: vk::AccessFlags, dst: vk::AccessFlags| {
+            [vk::MemoryBarrier::default()
+                .src_access_mask(src)
+                .dst_access_mask(dst)]
+        };
+        let shader_rw = vk::AccessFlags::SHADER_READ | vk::AccessFlags::SHADER_WRITE;
+        let timestamp = |query: u32| {
+            if let Some((pool, first)) = timestamps {
+                // SAFETY: the command buffer is recording and the query was reset (caller).
+                unsafe {
+                    device.cmd_write_timestamp(
+                        command_buffer,
+                        vk::PipelineStageFlags::BOTTOM_OF_PIPE,
+                        pool,
+                        first + query,
+                    )
+                };
+            }
+        };
+        let chunks = (vertices + 1).div_ceil(CHUNK);
+        let mut dispatches = 0u32;
+        // SAFETY: recording into the caller's command buffer with objects that live as long as
+        // the returned recording (caller's contract); every barrier states its hazard.
         unsafe {
-            run.pool = device
-                .create_command_pool(&pool_info, None)
-                .map_err(|e| Error::Gpu(format!("vkCreateCommandPool: {e}")))?;
-            run.descriptor_pool = device
-                .create_descriptor_pool(&descriptor_info, None)
-                .map_err(|e| Error::Gpu(format!("vkCreateDescriptorPool: {e}")))?;
-            run.query_pool = device
-                .create_query_pool(&query_info, None)
-                .map_err(|e| Error::Gpu(format!("vkCreateQueryPool: {e}")))?;
-            run.fence = device
-                .create_fence(&vk::FenceCreateInfo::default(), None)
-                .map_err(|e| Error::Gpu(format!("vkCreateFence: {e}")))?;
+            // Barrier: earlier work of the caller on tbn's fresh scratch cannot exist, but the
+            // fill below must land before the passes accumulate into the zeroed counters.
+            device.cmd_fill_buffer(command_buffer, vertex_scratch.buffer, 0, vk::WHOLE_SIZE, 0);
+            device.cmd_pipeline_barrier(
+                command_buffer,
+                vk::PipelineStageFlags::TRANSFER,
+                compute,
+                vk::DependencyFlags::empty(),
+                &barrier(vk::AccessFlags::TRANSFER_WRITE, shader_rw),
+                &[],
+                &[],
+            );
+            device.cmd_bind_descriptor_sets(
+                command_buffer,
+                vk::PipelineBindPoint::COMPUTE,
+                self.pipeline_layout,
+                0,
+                &[set],
+                &[],
+            );
+            timestamp(0);
+            let mut pass = |pass: Pass, items: u64, which: u32| {
+                dispatches += self.dispatch(
+                    command_buffer,
+                    pass,
+                    items,
+                    max_groups,
+                    Params { which, ..params },
+                );
+                // Barrier: each pass reads (or atomically updates) what the previous one wrote.
+                device.cmd_pipeline_barrier(
+                    command_buffer,
+                    compute,
+                    compute,
+                    vk::DependencyFlags::empty(),
+                    &barrier(vk::AccessFlags::SHADER_WRITE, shader_rw),
+                    &[],
+                    &[],
+                );
+            };
+            let scan = |pass: &mut dyn FnMut(Pass, u64, u32), which: u32| {
+                pass(Pass::ScanChunks, chunks, which);
+                pass(Pass::ScanTotals, 1, which);
+                pass(Pass::ScanAdd, chunks, which);
+            };
+            pass(Pass::CountCorners, 3 * faces, 0);
+            scan(&mut pass, 0);
+            pass(Pass::ScatterCorners, 3 * faces, 0);
+            pass(Pass::SortNormals, vertices, 0);
+            timestamp(1);
+            pass(Pass::FaceFrames, faces, 0);
+            timestamp(2);
+            pass(Pass::ResolveOrientation, faces, 0);
+            timestamp(3);
+            pass(Pass::VertexFrames, vertices, 0);
+            timestamp(4);
+            scan(&mut pass, 1);
+            // The two assembly passes write disjoint outputs from data the barriers above made
+            // visible, so they need no barrier between them; the caller's barrier follows.
+            dispatches += self.dispatch(
+                command_buffer,
+                Pass::AssembleVertices,
+                vertices,
+                max_groups,
+                params,
+            );
+            dispatches += self.dispatch(
+                command_buffer,
+                Pass::AssembleIndices,
+                3 * faces,
+                max_groups,
+                params,
+            );
+            timestamp(5);
         }
-        Ok(run)
+        recording.dispatches = dispatches;
+        Ok(recording)
     }
 
-    /// The injected result for this occurrence of `point`, if the plan says so.
-    fn injected(&self, point: FaultPoint, occurrence: u32) -> Option<vk::Result> {
-        self.fault
-            .filter(|f| f.point == point && f.nth == occurrence)
-            .map(|f| f.result)
+    /// Records `pass` over `items` items in dispatches of at most `max_groups` workgroups; the
+    /// dispatches of one pass touch disjoint items, so they need no barrier between them.
+    ///
+    /// # Safety
+    /// `command_buffer` must be recording, with the descriptor set bound.
+    unsafe fn dispatch(
+        &self,
+        command_buffer: vk::CommandBuffer,
+        pass: Pass,
+        items: u64,
+        max_groups: u64,
+        params: Params,
+    ) -> u32 {
+        let per_dispatch = max_groups * WORKGROUP_SIZE;
+        let mut count = 0;
+        // SAFETY: guaranteed by the caller (see above).
+        unsafe {
+            self.device.cmd_bind_pipeline(
+                command_buffer,
+                vk::PipelineBindPoint::COMPUTE,
+                self.pipelines[pass as usize],
+            );
+            let mut base = 0u64;
+            while base < items {
+                let n = (items - base).min(per_dispatch);
+                let params = Params {
+                    base: base as u32,
+                    count: n as u32,
+                    ..params
+                };
+                self.device.cmd_push_constants(
+                    command_buffer,
+                    self.pipeline_layout,
+                    vk::ShaderStageFlags::COMPUTE,
+                    0,
+                    bytemuck::bytes_of(&params),
+                );
+                self.device
+                    .cmd_dispatch(command_buffer, n.div_ceil(WORKGROUP_SIZE) as u32, 1, 1);
+                base += n;
+                count += 1;
+            }
+        }
+        count
+    }
+
+    fn memory_type(&self, type_bits: u32, flags: vk::MemoryPropertyFlags) -> Option<u32> {
+        (0..self.memory_properties.memory_type_count).find(|&i| {
+            type_bits & (1 << i) != 0
+                && self.memory_properties.memory_types[i as usize]
+                    .property_flags
+                    .contains(flags)
+        })
     }
 
     fn allocate(
@@ -520,32 +856,30 @@ impl<'a> Run<'a> {
         size: u64,
         usage: vk::BufferUsageFlags,
         flags: vk::MemoryPropertyFlags,
+        faults: &Faults,
     ) -> Result<Allocation> {
-        let device = &self.owner.device;
-        let occurrence = self.allocations.get();
-        self.allocations.set(occurrence + 1);
-        if let Some(result) = self.injected(FaultPoint::Allocation, occurrence) {
-            return Err(vulkan_error("vkAllocateMemory (injected)", result));
-        }
+        let occurrence = faults.allocations.get();
+        faults.allocations.set(occurrence + 1);
+        faults.check(FaultPoint::Allocation, occurrence, "vkAllocateMemory")?;
+        let device = &self.device;
         let info = vk::BufferCreateInfo::default()
-            .size(size)
+            .size(size.max(16))
             .usage(usage)
             .sharing_mode(vk::SharingMode::EXCLUSIVE);
-        // SAFETY: valid create info; the buffer is destroyed by `free` (or in Drop via `buffers`).
+        // SAFETY: valid create info; the buffer is destroyed by `free`.
         let buffer = unsafe { device.create_buffer(&info, None) }
-            .map_err(|e| Error::Gpu(format!("vkCreateBuffer ({size} bytes): {e}")))?;
+            .map_err(|e| vulkan_error(&format!("vkCreateBuffer ({size} bytes)"), e))?;
         let mut allocation = Allocation {
             buffer,
             memory: vk::DeviceMemory::null(),
-            size,
+            size: size.max(16),
             mapped: std::ptr::null_mut(),
         };
         let result = (|| {
             // SAFETY: the buffer was just created on this device.
             let requirements = unsafe { device.get_buffer_memory_requirements(buffer) };
             let type_index = self
-                .owner
-                .memory_type_for(requirements.memory_type_bits, flags)
+                .memory_type(requirements.memory_type_bits, flags)
                 .ok_or_else(|| Error::Gpu(format!("no memory type with {flags:?}")))?;
             let alloc_info = vk::MemoryAllocateInfo::default()
                 .allocation_size(requirements.size)
@@ -560,10 +894,9 @@ impl<'a> Run<'a> {
                 })?;
             // SAFETY: the memory satisfies the buffer's requirements and is bound once.
             unsafe { device.bind_buffer_memory(buffer, allocation.memory, 0) }
-                .map_err(|e| Error::Gpu(format!("vkBindBufferMemory: {e}")))?;
+                .map_err(|e| vulkan_error("vkBindBufferMemory", e))?;
             if flags.contains(vk::MemoryPropertyFlags::HOST_VISIBLE) {
-                // SAFETY: host-visible memory, mapped once for its whole life and unmapped by
-                // vkFreeMemory.
+                // SAFETY: host-visible memory, mapped once for its life; vkFreeMemory unmaps it.
                 allocation.mapped = unsafe {
                     device.map_memory(
                         allocation.memory,
@@ -572,7 +905,7 @@ impl<'a> Run<'a> {
                         vk::MemoryMapFlags::empty(),
                     )
                 }
-                .map_err(|e| Error::Gpu(format!("vkMapMemory: {e}")))?
+                .map_err(|e| vulkan_error("vkMapMemory", e))?
                     as *mut u8;
             }
             Ok(())
@@ -585,70 +918,246 @@ impl<'a> Run<'a> {
             }
         }
     }
+}
 
-    /// The mapped memory an input is written to or an output read from.
-    fn host_side(&self, binding: Binding) -> Allocation {
-        match self.staging[binding as usize] {
-            Some(staging) => staging,
-            None => self.buffers[binding as usize],
+impl Drop for LengyelPipelines {
+    fn drop(&mut self) {
+        // SAFETY: these objects were created by this struct on this device; the caller's
+        // contract (and every standalone run's fence) ensures no command using them is pending.
+        unsafe {
+            for &pipeline in &self.pipelines {
+                self.device.destroy_pipeline(pipeline, None);
+            }
+            self.device
+                .destroy_pipeline_layout(self.pipeline_layout, None);
+            self.device
+                .destroy_descriptor_set_layout(self.set_layout, None);
         }
     }
+}
 
-    fn upload(&mut self, mesh: &Mesh, prepared: &Prepared) -> Result<()> {
-        let inputs: [(Binding, &[u8]); 6] = [
-            (Binding::Indices, bytemuck::cast_slice(&mesh.indices)),
-            (Binding::Positions, bytemuck::cast_slice(&mesh.positions)),
-            (Binding::Uvs, bytemuck::cast_slice(&mesh.uvs)),
-            (Binding::Normals, bytemuck::cast_slice(&prepared.normals)),
-            (
-                Binding::Offsets,
-                bytemuck::cast_slice(&prepared.adjacency.offsets),
-            ),
-            (
-                Binding::Corners,
-                bytemuck::cast_slice(&prepared.adjacency.corners),
-            ),
-        ];
-        for (binding, bytes) in inputs {
-            let target = self.host_side(binding);
-            assert!(
-                bytes.len() as u64 <= target.size,
-                "buffer sized for its input"
-            );
-            // SAFETY: `mapped` covers `size` bytes of host-coherent memory not in use by the
-            // device (nothing is submitted yet), and the source does not overlap it.
-            unsafe { std::ptr::copy_nonoverlapping(bytes.as_ptr(), target.mapped, bytes.len()) };
-        }
-        Ok(())
+/// The scratch buffers and descriptor pool of one recorded mesh. Keep it until the command
+/// buffer has completed; dropping it destroys them.
+pub struct Recording<'a> {
+    owner: &'a LengyelPipelines,
+    scratch: Vec<Allocation>,
+    descriptor_pool: vk::DescriptorPool,
+    dispatches: u32,
+    windows: u32,
+}
+
+impl Recording<'_> {
+    /// Dispatches recorded.
+    pub fn dispatches(&self) -> u32 {
+        self.dispatches
     }
+}
 
-    fn record_and_submit(&mut self, queue: vk::Queue) -> Result<u32> {
+impl Drop for Recording<'_> {
+    fn drop(&mut self) {
+        // SAFETY: the objects are ours; the caller's contract says the commands that use them
+        // have completed.
+        unsafe {
+            self.owner
+                .device
+                .destroy_descriptor_pool(self.descriptor_pool, None)
+        };
+        for allocation in self.scratch.drain(..) {
+            free(&self.owner.device, allocation);
+        }
+    }
+}
+
+/// One buffer with its memory, optionally persistently mapped.
+#[derive(Clone, Copy)]
+struct Allocation {
+    buffer: vk::Buffer,
+    memory: vk::DeviceMemory,
+    size: u64,
+    mapped: *mut u8,
+}
+
+fn free(device: &ash::Device, allocation: Allocation) {
+    // SAFETY: the buffer and memory were created on this device by `allocate` and no pending
+    // work uses them.
+    unsafe {
+        device.destroy_buffer(allocation.buffer, None);
+        if allocation.memory != vk::DeviceMemory::null() {
+            device.free_memory(allocation.memory, None);
+        }
+    }
+}
+
+/// The standalone path's own buffers, pools and fence for one run; destroyed in `Drop`.
+struct Standalone<'a> {
+    owner: &'a LengyelPipelines,
+    /// (device buffer, staging buffer if any): indices, positions, uvs, normals, then
+    /// tangents, indices out, info.
+    buffers: Vec<(Allocation, Option<Allocation>)>,
+    pool: vk::CommandPool,
+    query_pool: vk::QueryPool,
+    fence: vk::Fence,
+}
+
+impl Drop for Standalone<'_> {
+    fn drop(&mut self) {
         let device = &self.owner.device;
+        // SAFETY: the objects are ours; the run waited for its fence (or never submitted).
+        unsafe {
+            device.destroy_fence(self.fence, None);
+            device.destroy_query_pool(self.query_pool, None);
+            device.destroy_command_pool(self.pool, None);
+        }
+        for (buffer, staging) in self.buffers.drain(..) {
+            free(device, buffer);
+            if let Some(staging) = staging {
+                free(device, staging);
+            }
+        }
+    }
+}
+
+impl LengyelPipelines {
+    /// The standalone path: uploads a validated mesh into tbn's own buffers, records the passes
+    /// with [`LengyelPipelines::record`]'s machinery, submits on `queue`, waits, and downloads
+    /// the result. `timestamp_period` is `None` when the queue has no timestamps.
+    pub fn run(
+        &self,
+        queue: vk::Queue,
+        queue_family: u32,
+        timestamp_period: Option<f32>,
+        mesh: &Mesh,
+        overrides: &LimitOverrides,
+    ) -> Result<(Tangents, GpuTimings)> {
+        let started = Instant::now();
+        let device = &self.device;
+        let faults = Faults {
+            plan: overrides.fault,
+            allocations: Cell::new(0),
+        };
+        let vertices = mesh.vertex_count() as u32;
+        let triangles = mesh.triangle_count() as u32;
+        let normals = input_normals(mesh);
+        let inputs: [&[u8]; 4] = [
+            bytemuck::cast_slice(&mesh.indices),
+            bytemuck::cast_slice(&mesh.positions),
+            bytemuck::cast_slice(&mesh.uvs),
+            bytemuck::cast_slice(&normals),
+        ];
+        let sizes = output_sizes(vertices, triangles);
+        let host = vk::MemoryPropertyFlags::HOST_VISIBLE | vk::MemoryPropertyFlags::HOST_COHERENT;
+        let direct = !overrides.force_staging
+            && self
+                .memory_type(u32::MAX, vk::MemoryPropertyFlags::DEVICE_LOCAL | host)
+                .is_some();
+        let mut run = Standalone {
+            owner: self,
+            buffers: Vec::new(),
+            pool: vk::CommandPool::null(),
+            query_pool: vk::QueryPool::null(),
+            fence: vk::Fence::null(),
+        };
+        let usage = REQUIREMENTS.buffer_usage
+            | vk::BufferUsageFlags::TRANSFER_DST
+            | vk::BufferUsageFlags::TRANSFER_SRC;
+        for size in
+            inputs
+                .iter()
+                .map(|b| b.len() as u64)
+                .chain([sizes.tangents, sizes.indices, sizes.info])
+        {
+            let pair = if direct {
+                (
+                    self.allocate(
+                        size,
+                        usage,
+                        vk::MemoryPropertyFlags::DEVICE_LOCAL | host,
+                        &faults,
+                    )?,
+                    None,
+                )
+            } else {
+                let device_buffer =
+                    self.allocate(size, usage, vk::MemoryPropertyFlags::DEVICE_LOCAL, &faults)?;
+                run.buffers.push((device_buffer, None));
+                let staging = self.allocate(
+                    size,
+                    vk::BufferUsageFlags::TRANSFER_SRC | vk::BufferUsageFlags::TRANSFER_DST,
+                    host,
+                    &faults,
+                )?;
+                let (device_buffer, _) = run.buffers.pop().expect("just pushed");
+                (device_buffer, Some(staging))
+            };
+            run.buffers.push(pair);
+        }
+        let host_side = |i: usize| run.buffers[i].1.unwrap_or(run.buffers[i].0);
+        let upload_started = Instant::now();
+        for (i, bytes) in inputs.iter().enumerate() {
+            // SAFETY: `mapped` covers at least `bytes.len()` bytes of host-coherent memory that
+            // the device is not using (nothing is submitted yet).
+            unsafe {
+                std::ptr::copy_nonoverlapping(bytes.as_ptr(), host_side(i).mapped, bytes.len())
+            };
+        }
+        let host_upload = upload_started.elapsed().as_secs_f64() * 1e3;
+
+        let pool_info = vk::CommandPoolCreateInfo::default().queue_family_index(queue_family);
+        let query_info = vk::QueryPoolCreateInfo::default()
+            .query_type(vk::QueryType::TIMESTAMP)
+            .query_count(8);
+        // SAFETY: valid create infos; the objects are destroyed with `run`.
+        unsafe {
+            run.pool = device
+                .create_command_pool(&pool_info, None)
+                .map_err(|e| vulkan_error("vkCreateCommandPool", e))?;
+            run.query_pool = device
+                .create_query_pool(&query_info, None)
+                .map_err(|e| vulkan_error("vkCreateQueryPool", e))?;
+            run.fence = device
+                .create_fence(&vk::FenceCreateInfo::default(), None)
+                .map_err(|e| vulkan_error("vkCreateFence", e))?;
+        }
         let allocate_info = vk::CommandBufferAllocateInfo::default()
-            .command_pool(self.pool)
+            .command_pool(run.pool)
             .level(vk::CommandBufferLevel::PRIMARY)
             .command_buffer_count(1);
-        // SAFETY: the pool is ours; the command buffer is freed with the pool.
+        // SAFETY: the pool is ours; the command buffer is freed with it.
         let command_buffer = unsafe { device.allocate_command_buffers(&allocate_info) }
-            .map_err(|e| Error::Gpu(format!("vkAllocateCommandBuffers: {e}")))?[0];
-        let set_layouts = [self.owner.set_layout];
-        let set_info = vk::DescriptorSetAllocateInfo::default()
-            .descriptor_pool(self.descriptor_pool)
-            .set_layouts(&set_layouts);
-        // SAFETY: the pool was sized for one set of this layout.
-        let set = unsafe { device.allocate_descriptor_sets(&set_info) }
-            .map_err(|e| Error::Gpu(format!("vkAllocateDescriptorSets: {e}")))?[0];
-        self.write_descriptors(set);
-
-        let compute_stage = vk::PipelineStageFlags::COMPUTE_SHADER;
+            .map_err(|e| vulkan_error("vkAllocateCommandBuffers", e))?[0];
+        let range = |i: usize| BufferRange {
+            buffer: run.buffers[i].0.buffer,
+            offset: 0,
+            size: run.buffers[i].0.size,
+        };
+        let stream = |i: usize, floats: u64| VertexStream {
+            range: range(i),
+            offset: 0,
+            stride: 4 * floats,
+        };
+        let input = MeshInput {
+            vertex_count: vertices,
+            triangle_count: triangles,
+            indices: range(0),
+            positions: stream(1, 3),
+            uvs: stream(2, 2),
+            normals: stream(3, 3),
+        };
+        let output = MeshOutput {
+            tangents: range(4),
+            indices: range(5),
+            info: range(6),
+        };
+        let timestamps = timestamp_period.map(|_| (run.query_pool, 1));
         let barrier = |src: vk::AccessFlags, dst: vk::AccessFlags| {
             [vk::MemoryBarrier::default()
                 .src_access_mask(src)
                 .dst_access_mask(dst)]
         };
-        let mut dispatches = 0u32;
-        // SAFETY: recording into a command buffer we own, with objects that live until the
-        // fence below has signalled; every barrier states the hazard it resolves.
+        let compute = vk::PipelineStageFlags::COMPUTE_SHADER;
+        let recording;
+        // SAFETY: recording into our own command buffer; every object lives until the fence
+        // has signalled (`recording` and `run` are dropped after the wait).
         unsafe {
             device
                 .begin_command_buffer(
@@ -656,28 +1165,34 @@ impl<'a> Run<'a> {
                     &vk::CommandBufferBeginInfo::default()
                         .flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT),
                 )
-                .map_err(|e| Error::Gpu(format!("vkBeginCommandBuffer: {e}")))?;
-            if self.timestamps_supported {
-                device.cmd_reset_query_pool(command_buffer, self.query_pool, 0, 6);
+                .map_err(|e| vulkan_error("vkBeginCommandBuffer", e))?;
+            if timestamp_period.is_some() {
+                device.cmd_reset_query_pool(command_buffer, run.query_pool, 0, 8);
+                device.cmd_write_timestamp(
+                    command_buffer,
+                    vk::PipelineStageFlags::TOP_OF_PIPE,
+                    run.query_pool,
+                    0,
+                );
             }
-            self.timestamp(command_buffer, vk::PipelineStageFlags::TOP_OF_PIPE, 0);
-            if !self.direct {
-                for (binding, staging) in BINDINGS.iter().zip(&self.staging) {
-                    if let (Some(staging), true) = (staging, is_input(*binding)) {
-                        let region = [vk::BufferCopy::default().size(staging.size)];
-                        device.cmd_copy_buffer(
-                            command_buffer,
-                            staging.buffer,
-                            self.buffers[*binding as usize].buffer,
-                            &region,
-                        );
-                    }
+            if direct {
+                // Host writes to coherent memory before vkQueueSubmit are visible to the device
+                // without a barrier (the submit's implicit host-write ordering).
+            } else {
+                for (device_buffer, staging) in &run.buffers[..4] {
+                    let staging = staging.expect("staging path");
+                    device.cmd_copy_buffer(
+                        command_buffer,
+                        staging.buffer,
+                        device_buffer.buffer,
+                        &[vk::BufferCopy::default().size(staging.size)],
+                    );
                 }
                 // Barrier: the staging copies must land before the passes read the inputs.
                 device.cmd_pipeline_barrier(
                     command_buffer,
                     vk::PipelineStageFlags::TRANSFER,
-                    compute_stage,
+                    compute,
                     vk::DependencyFlags::empty(),
                     &barrier(
                         vk::AccessFlags::TRANSFER_WRITE,
@@ -687,52 +1202,19 @@ impl<'a> Run<'a> {
                     &[],
                 );
             }
-            // Direct path: host writes to coherent memory before vkQueueSubmit are visible to
-            // the device without a barrier (the submit's implicit host-write ordering).
-            self.timestamp(command_buffer, vk::PipelineStageFlags::BOTTOM_OF_PIPE, 1);
-            device.cmd_bind_descriptor_sets(
+            recording = self.record_with(
                 command_buffer,
-                vk::PipelineBindPoint::COMPUTE,
-                self.owner.pipeline_layout,
-                0,
-                &[set],
-                &[],
-            );
-
-            dispatches += self.dispatch(command_buffer, 0, self.faces);
-            self.timestamp(command_buffer, vk::PipelineStageFlags::BOTTOM_OF_PIPE, 2);
-            // Barrier: pass 1 writes the face records that the resolve pass reads (any face's).
-            device.cmd_pipeline_barrier(
-                command_buffer,
-                compute_stage,
-                compute_stage,
-                vk::DependencyFlags::empty(),
-                &barrier(vk::AccessFlags::SHADER_WRITE, vk::AccessFlags::SHADER_READ),
-                &[],
-                &[],
-            );
-
-            dispatches += self.dispatch(command_buffer, 1, self.faces);
-            self.timestamp(command_buffer, vk::PipelineStageFlags::BOTTOM_OF_PIPE, 3);
-            // Barrier: the resolve pass writes the orientations that the vertex pass reads.
-            device.cmd_pipeline_barrier(
-                command_buffer,
-                compute_stage,
-                compute_stage,
-                vk::DependencyFlags::empty(),
-                &barrier(vk::AccessFlags::SHADER_WRITE, vk::AccessFlags::SHADER_READ),
-                &[],
-                &[],
-            );
-
-            dispatches += self.dispatch(command_buffer, 2, self.vertices);
-            self.timestamp(command_buffer, vk::PipelineStageFlags::BOTTOM_OF_PIPE, 4);
-            if self.direct {
-                // Barrier: make the shader writes of orientations and slots visible to host reads
-                // after the fence.
+                &input,
+                &output,
+                overrides,
+                &faults,
+                timestamps,
+            )?;
+            if direct {
+                // Barrier: the passes' writes to the outputs must be visible to host reads after the fence.
                 device.cmd_pipeline_barrier(
                     command_buffer,
-                    compute_stage,
+                    compute,
                     vk::PipelineStageFlags::HOST,
                     vk::DependencyFlags::empty(),
                     &barrier(vk::AccessFlags::SHADER_WRITE, vk::AccessFlags::HOST_READ),
@@ -740,10 +1222,10 @@ impl<'a> Run<'a> {
                     &[],
                 );
             } else {
-                // Barrier: the shader writes must land before the copies back to staging read them.
+                // Barrier: the passes' writes must land before the copies back to staging read them.
                 device.cmd_pipeline_barrier(
                     command_buffer,
-                    compute_stage,
+                    compute,
                     vk::PipelineStageFlags::TRANSFER,
                     vk::DependencyFlags::empty(),
                     &barrier(
@@ -753,15 +1235,13 @@ impl<'a> Run<'a> {
                     &[],
                     &[],
                 );
-                for binding in [Binding::Orientations, Binding::Slots] {
-                    let staging =
-                        self.staging[binding as usize].expect("outputs have staging buffers");
-                    let region = [vk::BufferCopy::default().size(staging.size)];
+                for (device_buffer, staging) in &run.buffers[4..] {
+                    let staging = staging.expect("staging path");
                     device.cmd_copy_buffer(
                         command_buffer,
-                        self.buffers[binding as usize].buffer,
+                        device_buffer.buffer,
                         staging.buffer,
-                        &region,
+                        &[vk::BufferCopy::default().size(staging.size)],
                     );
                 }
                 // Barrier: the copies into staging must be visible to host reads after the fence.
@@ -775,230 +1255,108 @@ impl<'a> Run<'a> {
                     &[],
                 );
             }
-            self.timestamp(command_buffer, vk::PipelineStageFlags::BOTTOM_OF_PIPE, 5);
+            if timestamp_period.is_some() {
+                device.cmd_write_timestamp(
+                    command_buffer,
+                    vk::PipelineStageFlags::BOTTOM_OF_PIPE,
+                    run.query_pool,
+                    7,
+                );
+            }
             device
                 .end_command_buffer(command_buffer)
-                .map_err(|e| Error::Gpu(format!("vkEndCommandBuffer: {e}")))?;
+                .map_err(|e| vulkan_error("vkEndCommandBuffer", e))?;
+            faults.check(FaultPoint::Submit, 0, "vkQueueSubmit")?;
             let command_buffers = [command_buffer];
             let submit = [vk::SubmitInfo::default().command_buffers(&command_buffers)];
-            if let Some(result) = self.injected(FaultPoint::Submit, 0) {
-                return Err(vulkan_error("vkQueueSubmit (injected)", result));
-            }
             device
-                .queue_submit(queue, &submit, self.fence)
+                .queue_submit(queue, &submit, run.fence)
                 .map_err(|e| vulkan_error("vkQueueSubmit", e))?;
             device
-                .wait_for_fences(&[self.fence], true, u64::MAX)
+                .wait_for_fences(&[run.fence], true, u64::MAX)
                 .map_err(|e| vulkan_error("vkWaitForFences", e))?;
-            if let Some(result) = self.injected(FaultPoint::Wait, 0) {
-                return Err(vulkan_error("vkWaitForFences (injected)", result));
-            }
         }
-        Ok(dispatches)
-    }
+        faults.check(FaultPoint::Wait, 0, "vkWaitForFences")?;
 
-    /// Records pass `pipeline` over `items` items in dispatches of at most `max_groups`
-    /// workgroups; the dispatches write disjoint items, so they need no barrier between them.
-    ///
-    /// # Safety
-    /// `command_buffer` must be recording, with the descriptor set bound.
-    unsafe fn dispatch(
-        &self,
-        command_buffer: vk::CommandBuffer,
-        pipeline: usize,
-        items: u64,
-    ) -> u32 {
-        let device = &self.owner.device;
-        let per_dispatch = self.max_groups * WORKGROUP_SIZE;
-        let mut count = 0;
-        // SAFETY: guaranteed by the caller (see above).
-        unsafe {
-            device.cmd_bind_pipeline(
-                command_buffer,
-                vk::PipelineBindPoint::COMPUTE,
-                self.owner.pipelines[pipeline],
-            );
-            let mut base = 0u64;
-            while base < items {
-                let n = (items - base).min(per_dispatch);
-                let params = Params {
-                    base: base as u32,
-                    count: n as u32,
-                    total: items as u32,
-                    ..self.params
-                };
-                device.cmd_push_constants(
-                    command_buffer,
-                    self.owner.pipeline_layout,
-                    vk::ShaderStageFlags::COMPUTE,
-                    0,
-                    bytemuck::bytes_of(&params),
-                );
-                device.cmd_dispatch(command_buffer, n.div_ceil(WORKGROUP_SIZE) as u32, 1, 1);
-                base += n;
-                count += 1;
-            }
-        }
-        count
-    }
-
-    /// Writes timestamp `query` when the queue supports timestamps.
-    ///
-    /// # Safety
-    /// `command_buffer` must be recording.
-    unsafe fn timestamp(
-        &self,
-        command_buffer: vk::CommandBuffer,
-        stage: vk::PipelineStageFlags,
-        query: u32,
-    ) {
-        if self.timestamps_supported {
-            // SAFETY: guaranteed by the caller; the query was reset at the start of the buffer.
+        let download_started = Instant::now();
+        let read = |i: usize, words: usize| -> Vec<u32> {
+            let mut out = vec![0u32; words];
+            // SAFETY: the fence has signalled and the barriers made the writes host-visible;
+            // the mapping holds at least `words` words.
             unsafe {
-                self.owner
-                    .device
-                    .cmd_write_timestamp(command_buffer, stage, self.query_pool, query)
+                std::ptr::copy_nonoverlapping(
+                    host_side(i).mapped,
+                    out.as_mut_ptr() as *mut u8,
+                    words * 4,
+                )
             };
-        }
-    }
-
-    fn write_descriptors(&self, set: vk::DescriptorSet) {
-        let device = &self.owner.device;
-        let infos: Vec<Vec<vk::DescriptorBufferInfo>> = BINDINGS
-            .iter()
-            .map(|&binding| {
-                let (bytes, unit) = binding.layout();
-                let per = match unit {
-                    Unit::Vertex => self.params.vertex_part,
-                    Unit::Face => self.params.face_part,
-                    Unit::Corner => self.params.corner_part,
-                } as u64;
-                let window = per * bytes;
-                let buffer = self.buffers[binding as usize];
-                let last = (buffer.size - 1) / window;
-                (0..PARTS as u64)
-                    .map(|p| {
-                        // Windows past the end repeat the last one: bound but never read.
-                        let offset = p.min(last) * window;
-                        vk::DescriptorBufferInfo::default()
-                            .buffer(buffer.buffer)
-                            .offset(offset)
-                            .range(window.min(buffer.size - offset))
-                    })
-                    .collect()
-            })
-            .collect();
-        let writes: Vec<vk::WriteDescriptorSet> = BINDINGS
-            .iter()
-            .zip(&infos)
-            .map(|(&binding, info)| {
-                vk::WriteDescriptorSet::default()
-                    .dst_set(set)
-                    .dst_binding(binding as u32)
-                    .descriptor_type(vk::DescriptorType::STORAGE_BUFFER)
-                    .buffer_info(info)
-            })
-            .collect();
-        // SAFETY: the set and buffers are ours and no command using the set is pending.
-        unsafe { device.update_descriptor_sets(&writes, &[]) };
-    }
-
-    fn download(&self) -> Result<(Vec<f32>, Vec<VertexSlots>)> {
-        let orientations = self.host_side(Binding::Orientations);
-        let slots = self.host_side(Binding::Slots);
-        // SAFETY: the fence has signalled and the barriers made the writes host-visible; the
-        // mapped ranges hold at least `faces` floats and `vertices` slots.
-        unsafe {
-            let mut o = vec![0f32; self.faces as usize];
-            std::ptr::copy_nonoverlapping(
-                orientations.mapped,
-                o.as_mut_ptr() as *mut u8,
-                o.len() * 4,
-            );
-            let mut s = vec![
-                VertexSlots {
-                    plus: [0.0; 4],
-                    minus: [0.0; 4]
-                };
-                self.vertices as usize
-            ];
-            std::ptr::copy_nonoverlapping(slots.mapped, s.as_mut_ptr() as *mut u8, s.len() * 32);
-            Ok((o, s))
-        }
-    }
-
-    /// The six timestamps, or `None` when the queue does not support them.
-    fn timestamps(&self) -> Result<Option<[u64; 6]>> {
-        if !self.timestamps_supported {
-            return Ok(None);
-        }
-        let mut ticks = [0u64; 6];
-        // SAFETY: the queries were reset and written in the submitted command buffer, which
-        // has completed.
-        let result = unsafe {
-            self.owner.device.get_query_pool_results(
-                self.query_pool,
-                0,
-                &mut ticks,
-                vk::QueryResultFlags::TYPE_64,
-            )
+            out
         };
-        Ok(result.ok().map(|_| ticks))
-    }
-}
-
-fn is_input(binding: Binding) -> bool {
-    !matches!(
-        binding,
-        Binding::Records | Binding::Orientations | Binding::Slots
-    )
-}
-
-fn free(device: &ash::Device, allocation: Allocation) {
-    // SAFETY: the buffer and memory were created on this device by `Run::allocate` and no
-    // pending work uses them (runs wait for their fence before dropping).
-    unsafe {
-        device.destroy_buffer(allocation.buffer, None);
-        if allocation.memory != vk::DeviceMemory::null() {
-            device.free_memory(allocation.memory, None);
-        }
-    }
-}
-
-impl Drop for Run<'_> {
-    fn drop(&mut self) {
-        let device = &self.owner.device;
-        // SAFETY: the objects are ours; if a submit happened we waited on its fence, and if
-        // waiting failed (device lost) the device is idle by definition.
-        unsafe {
-            if self.fence != vk::Fence::null() {
-                device.destroy_fence(self.fence, None);
+        let info = read(6, INFO_WORDS as usize + vertices as usize);
+        let splits = info[0] as usize;
+        let tangent_words = read(4, 4 * (vertices as usize + splits));
+        let indices = read(5, 3 * triangles as usize);
+        let host_download = download_started.elapsed().as_secs_f64() * 1e3;
+        let ticks = match timestamp_period {
+            Some(_) => {
+                let mut ticks = [0u64; 8];
+                // SAFETY: the queries were reset and written in the completed command buffer.
+                unsafe {
+                    device.get_query_pool_results(
+                        run.query_pool,
+                        0,
+                        &mut ticks,
+                        vk::QueryResultFlags::TYPE_64,
+                    )
+                }
+                .ok()
+                .map(|_| ticks)
             }
-            device.destroy_query_pool(self.query_pool, None);
-            device.destroy_descriptor_pool(self.descriptor_pool, None);
-            device.destroy_command_pool(self.pool, None);
-        }
-        for allocation in self
-            .buffers
-            .drain(..)
-            .chain(self.staging.drain(..).flatten())
-        {
-            free(device, allocation);
-        }
-    }
-}
+            None => None,
+        };
+        let (dispatches, windows) = (recording.dispatches, recording.windows);
+        drop(recording);
+        drop(run);
 
-impl LengyelPipelines {
-    fn memory_type(&self, flags: vk::MemoryPropertyFlags) -> Option<u32> {
-        self.memory_type_for(u32::MAX, flags)
-    }
-
-    fn memory_type_for(&self, type_bits: u32, flags: vk::MemoryPropertyFlags) -> Option<u32> {
-        (0..self.memory_properties.memory_type_count).find(|&i| {
-            type_bits & (1 << i) != 0
-                && self.memory_properties.memory_types[i as usize]
-                    .property_flags
-                    .contains(flags)
-        })
+        let tangents: Vec<[f32; 4]> = tangent_words
+            .chunks_exact(4)
+            .map(|w| [0, 1, 2, 3].map(|k| f32::from_bits(w[k])))
+            .collect();
+        let mut source: Vec<u32> = (0..vertices).collect();
+        source.extend_from_slice(&info[INFO_WORDS as usize..INFO_WORDS as usize + splits]);
+        let ms = |a: usize, b: usize| {
+            ticks
+                .zip(timestamp_period)
+                .map(|(t, period)| t[b].wrapping_sub(t[a]) as f64 * period as f64 / 1e6)
+        };
+        let stats = Stats {
+            triangles: triangles as usize,
+            vertices_in: vertices as usize,
+            vertices_out: vertices as usize + splits,
+            split_vertices: splits,
+            degenerate_faces: info[2] as usize,
+            mirrored_faces: info[3] as usize,
+            fallback_vertices: info[1] as usize,
+        };
+        Ok((
+            Tangents {
+                tangents,
+                indices,
+                source,
+                stats,
+            },
+            GpuTimings {
+                upload: host_upload + ms(0, 1).unwrap_or(0.0),
+                adjacency_pass: ms(1, 2),
+                face_pass: ms(2, 3),
+                resolve_pass: ms(3, 4),
+                vertex_pass: ms(4, 5),
+                assemble_pass: ms(5, 6),
+                download: host_download + ms(6, 7).unwrap_or(0.0),
+                total: started.elapsed().as_secs_f64() * 1e3,
+                dispatches,
+                windows,
+            },
+        ))
     }
 }

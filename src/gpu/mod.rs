@@ -5,10 +5,14 @@ pub mod context;
 pub mod lengyel;
 
 pub use context::{list_devices, Context, ContextOptions, DeviceInfo, Validation};
-pub use lengyel::{FaultPoint, GpuTimings, InjectedFault, LengyelPipelines, LimitOverrides};
+pub use lengyel::{
+    output_sizes, BufferRange, FaultPoint, GpuTimings, InjectedFault, LengyelPipelines,
+    LimitOverrides, MeshInput, MeshOutput, OutputSizes, Recording, Requirements, VertexStream,
+    REQUIREMENTS,
+};
 
 use crate::error::Result;
-use crate::lengyel::{prepare, Tangents};
+use crate::lengyel::{validate, Tangents};
 use crate::mesh::Mesh;
 
 /// A ready-to-use GPU backend: its own context plus the compiled pipelines.
@@ -52,13 +56,12 @@ impl Gpu {
         context: &str,
         overrides: &LimitOverrides,
     ) -> Result<(Tangents, GpuTimings)> {
-        let prepared = prepare(mesh, context)?;
+        validate(mesh, context)?;
         self.pipelines.run(
             self.context.queue(),
             self.context.queue_family(),
             self.context.timestamp_period(),
             mesh,
-            &prepared,
             overrides,
         )
     }

@@ -361,6 +361,7 @@ pub(super) fn load(path: &Path, bytes: &[u8], limits: &Limits) -> Result<Scene> 
         .map_err(|e| Error::format(path, format!("invalid glTF JSON: {e}")))?;
     let root: gltf::json::Root = serde_json::from_value(json.clone())
         .map_err(|e| Error::format(path, format!("invalid glTF: {e}")))?;
+    check_primitive_references(path, &json)?;
     validate(path, &root)?;
     let version = json["asset"]["version"].as_str().unwrap_or("");
     if !version.starts_with("2.") {
@@ -431,6 +432,51 @@ pub(super) fn load(path: &Path, bytes: &[u8], limits: &Limits) -> Result<Scene> 
         primitives,
         warnings,
     })
+}
+
+/// Checks the accessor references of every primitive, which gltf-json's validation indexes
+/// without checking (it panics on a POSITION naming a missing accessor; found by fuzzing).
+fn check_primitive_references(path: &Path, json: &Value) -> Result<()> {
+    let accessors = json["accessors"].as_array().map_or(0, Vec::len) as u64;
+    for (m, mesh) in json["meshes"].as_array().into_iter().flatten().enumerate() {
+        for (p, primitive) in mesh["primitives"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .enumerate()
+        {
+            let here = format!("meshes[{m}].primitives[{p}]");
+            let mut references: Vec<(String, &Value)> = Vec::new();
+            for (semantic, index) in primitive["attributes"].as_object().into_iter().flatten() {
+                references.push((format!("attributes.{semantic}"), index));
+            }
+            for (t, target) in primitive["targets"]
+                .as_array()
+                .into_iter()
+                .flatten()
+                .enumerate()
+            {
+                for (semantic, index) in target.as_object().into_iter().flatten() {
+                    references.push((format!("targets[{t}].{semantic}"), index));
+                }
+            }
+            if let Some(index) = primitive.get("indices") {
+                references.push(("indices".into(), index));
+            }
+            for (what, index) in references {
+                match index.as_u64() {
+                    Some(i) if i < accessors => {}
+                    _ => {
+                        return Err(Error::format(
+                            path,
+                            format!("invalid glTF: {here}.{what}: accessor {index} does not exist"),
+                        ))
+                    }
+                }
+            }
+        }
+    }
+    Ok(())
 }
 
 /// The `gltf` crate's reference and enum checks; unknown required extensions are left to tbn's

@@ -1,0 +1,74 @@
+#version 460
+#extension GL_GOOGLE_include_directive : require
+#include "common.glsl"
+
+// Adjacency 5/5 and unit normals, one invocation per vertex: heapsorts the vertex's corners
+// ascending (the order mesh::Adjacency gives), then normalises its normal.
+// CPU twin: lengyel::unit_normal.
+
+uint corner_at(uint start, uint i) { return face_scratch_read(CORNERS() + start + i); }
+
+void swap_corners(uint start, uint i, uint j) {
+    uint a = corner_at(start, i);
+    face_scratch_write(CORNERS() + start + i, corner_at(start, j));
+    face_scratch_write(CORNERS() + start + j, a);
+}
+
+void sift_down(uint start, uint root, uint n) {
+    while (true) {
+        uint child = 2u * root + 1u;
+        if (child >= n) {
+            return;
+        }
+        if (child + 1u < n && corner_at(start, child) < corner_at(start, child + 1u)) {
+            child += 1u;
+        }
+        if (corner_at(start, root) >= corner_at(start, child)) {
+            return;
+        }
+        swap_corners(start, root, child);
+        root = child;
+    }
+}
+
+void main() {
+    uint item = gl_GlobalInvocationID.x;
+    if (item >= params.count) {
+        return;
+    }
+    uint v = params.base + item;
+    uint start = adjacency_offset(v);
+    uint n = adjacency_offset(v + 1u) - start;
+    for (uint s = n / 2u; s > 0u; s--) {
+        sift_down(start, s - 1u, n);
+    }
+    for (uint end = n; end > 1u; end--) {
+        swap_corners(start, 0u, end - 1u);
+        sift_down(start, 0u, end - 1u);
+    }
+
+    vec3 normal = input_normal(v);
+    precise float length_squared = dot3(normal, normal);
+    precise vec3 result;
+    if (length_squared > 0.0 && !isinf(length_squared) && !isnan(length_squared)) {
+        result = normal / sqrt(length_squared);
+    } else {
+        precise vec3 sum = vec3(0.0);
+        for (uint i = 0u; i < n; i++) {
+            uint face = corner_at(start, i) / 3u;
+            vec3 p0 = vertex_position(corner_vertex(3u * face));
+            vec3 p1 = vertex_position(corner_vertex(3u * face + 1u));
+            vec3 p2 = vertex_position(corner_vertex(3u * face + 2u));
+            precise vec3 e1 = p1 - p0;
+            precise vec3 e2 = p2 - p0;
+            sum += cross3(e1, e2);
+        }
+        precise float sum_squared = dot3(sum, sum);
+        if (sum_squared > 0.0 && !isinf(sum_squared) && !isnan(sum_squared)) {
+            result = sum / sqrt(sum_squared);
+        } else {
+            result = vec3(0.0, 0.0, 1.0);
+        }
+    }
+    write_vec(4u, NORMALS() + 3u * v, vec4(result, 0.0), 3u);
+}
