@@ -33,7 +33,6 @@
 use crate::error::{Error, MeshProblem, Result};
 use crate::mesh::{Adjacency, Mesh};
 use glam::{Mat3, Vec2, Vec3};
-use rayon::prelude::*;
 
 /// The seed's per-face frame: tangent, bitangent, (unnormalised) normal and the UV determinant.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -371,11 +370,9 @@ pub fn unit_normal(
 /// [`unit_normal`] for every vertex.
 pub fn unit_normals(mesh: &Mesh, adjacency: &Adjacency) -> Vec<[f32; 3]> {
     let normals = input_normals(mesh);
-    (0..mesh.vertex_count())
-        .into_par_iter()
-        .with_min_len(4096)
-        .map(|v| unit_normal(&mesh.positions, &mesh.indices, &normals, adjacency, v))
-        .collect()
+    map_indices(mesh.vertex_count(), |v| {
+        unit_normal(&mesh.positions, &mesh.indices, &normals, adjacency, v)
+    })
 }
 
 /// Everything a backend needs besides the mesh itself: unit normals and the adjacency.
@@ -419,37 +416,27 @@ pub fn compute(mesh: &Mesh, context: &str) -> Result<Tangents> {
 
 /// Steps 1-4 for an already prepared, validated mesh.
 pub fn compute_prepared(mesh: &Mesh, prepared: &Prepared) -> Tangents {
-    let records: Vec<FaceRecord> = (0..mesh.triangle_count())
-        .into_par_iter()
-        .with_min_len(4096)
-        .map(|f| {
-            face_record(
-                &mesh.positions,
-                &mesh.uvs,
-                &prepared.normals,
-                &mesh.indices,
-                f,
-            )
-        })
-        .collect();
-    let orientations: Vec<f32> = (0..records.len())
-        .into_par_iter()
-        .with_min_len(4096)
-        .map(|f| resolve_orientation(&records, &mesh.indices, &prepared.adjacency, f))
-        .collect();
-    let slots: Vec<VertexSlots> = (0..mesh.vertex_count())
-        .into_par_iter()
-        .with_min_len(4096)
-        .map(|v| {
-            vertex_slots(
-                &prepared.normals,
-                &records,
-                &orientations,
-                &prepared.adjacency,
-                v,
-            )
-        })
-        .collect();
+    let records: Vec<FaceRecord> = map_indices(mesh.triangle_count(), |f| {
+        face_record(
+            &mesh.positions,
+            &mesh.uvs,
+            &prepared.normals,
+            &mesh.indices,
+            f,
+        )
+    });
+    let orientations: Vec<f32> = map_indices(records.len(), |f| {
+        resolve_orientation(&records, &mesh.indices, &prepared.adjacency, f)
+    });
+    let slots: Vec<VertexSlots> = map_indices(mesh.vertex_count(), |v| {
+        vertex_slots(
+            &prepared.normals,
+            &records,
+            &orientations,
+            &prepared.adjacency,
+            v,
+        )
+    });
     assemble(&mesh.indices, &orientations, &slots)
 }
 
@@ -461,4 +448,18 @@ pub fn angle_degrees(a: [f32; 4], b: [f32; 4]) -> f64 {
         .clamp(-1.0, 1.0)
         .acos()
         .to_degrees()
+}
+
+/// `(0..n).map(f)` collected in order: across rayon's threads with the `parallel` feature,
+/// serially without. Each element depends only on its index, so the result is the same.
+fn map_indices<T: Send>(n: usize, f: impl Fn(usize) -> T + Sync + Send) -> Vec<T> {
+    #[cfg(feature = "parallel")]
+    {
+        use rayon::prelude::*;
+        (0..n).into_par_iter().with_min_len(4096).map(f).collect()
+    }
+    #[cfg(not(feature = "parallel"))]
+    {
+        (0..n).map(f).collect()
+    }
 }

@@ -774,15 +774,8 @@ impl LengyelPipelines {
             pass(Pass::VertexFrames, vertices, 0);
             timestamp(4);
             scan(&mut pass, 1);
-            // The two assembly passes write disjoint outputs from data the barriers above made
-            // visible, so they need no barrier between them; the caller's barrier follows.
-            dispatches += self.dispatch(
-                command_buffer,
-                Pass::AssembleVertices,
-                vertices,
-                max_groups,
-                params,
-            );
+            pass(Pass::AssembleVertices, vertices, 0);
+            // No barrier after the last pass: the caller's barrier follows (see the contract).
             dispatches += self.dispatch(
                 command_buffer,
                 Pass::AssembleIndices,
