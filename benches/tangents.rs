@@ -1,0 +1,320 @@
+//! `cargo bench`: tbn against the tools people use, in one run. Not part of the test suite.
+//!
+//! For generated meshes (a smooth sphere, a noisy grid, a mirrored grid) of 10k to 10M
+//! triangles and the corpus files, it measures the lengyel CPU reference single- and
+//! multi-threaded, the GPU backend (upload, each pass, download from timestamp queries), the
+//! peer `bevy_mikktspace` (a port of the MikkTSpace C code), and a floor (reading the inputs and
+//! writing the outputs once). Then the command line end to end on a 1M-triangle .glb next to
+//! `gltf-transform tangents` when `node_modules/.bin/gltf-transform` exists, with peak memory.
+//! Prints a table (million triangles per second, ratio to the peer, ratio to the floor) and
+//! writes it as JSON to target/bench.json. `TBN_BENCH_MAX=1000000` caps the sizes.
+
+use std::path::Path;
+use std::process::Command;
+use std::time::Instant;
+use tbn::Mesh;
+
+/// Best of `runs` wall-clock seconds.
+fn best<T>(runs: usize, mut f: impl FnMut() -> T) -> (f64, T) {
+    let mut best = f64::INFINITY;
+    let mut last = None;
+    for _ in 0..runs {
+        let started = Instant::now();
+        let out = f();
+        best = best.min(started.elapsed().as_secs_f64());
+        last = Some(out);
+    }
+    (best, last.expect("at least one run"))
+}
+
+/// MikkTSpace's view of an indexed mesh (corners in index order), recording the tangents.
+struct Peer<'a> {
+    mesh: &'a Mesh,
+    normals: &'a [[f32; 3]],
+    out: Vec<[f32; 4]>,
+}
+
+impl bevy_mikktspace::Geometry for Peer<'_> {
+    fn num_faces(&self) -> usize {
+        self.mesh.triangle_count()
+    }
+    fn num_vertices_of_face(&self, _face: usize) -> usize {
+        3
+    }
+    fn position(&self, face: usize, vert: usize) -> [f32; 3] {
+        self.mesh.positions[self.mesh.indices[face * 3 + vert] as usize]
+    }
+    fn normal(&self, face: usize, vert: usize) -> [f32; 3] {
+        self.normals[self.mesh.indices[face * 3 + vert] as usize]
+    }
+    fn tex_coord(&self, face: usize, vert: usize) -> [f32; 2] {
+        self.mesh.uvs[self.mesh.indices[face * 3 + vert] as usize]
+    }
+    fn set_tangent_encoded(&mut self, tangent: [f32; 4], face: usize, vert: usize) {
+        self.out[face * 3 + vert] = tangent;
+    }
+}
+
+/// Reading every input once and writing one tangent per vertex: the memory-bandwidth floor.
+fn floor(mesh: &Mesh) -> f32 {
+    let mut sum = 0f32;
+    for p in &mesh.positions {
+        sum += p[0];
+    }
+    for uv in &mesh.uvs {
+        sum += uv[0];
+    }
+    for n in mesh.normals.iter().flatten() {
+        sum += n[0];
+    }
+    sum += mesh.indices.iter().map(|&i| i as f32).sum::<f32>();
+    let out = vec![[sum, 0.0, 0.0, 1.0]; mesh.vertex_count()];
+    std::hint::black_box(&out);
+    sum
+}
+
+struct Row {
+    mesh: String,
+    triangles: usize,
+    cpu1: f64,
+    cpu: f64,
+    gpu: Option<(f64, tbn::gpu::GpuTimings)>,
+    peer: f64,
+    floor: f64,
+}
+
+fn measure(
+    name: &str,
+    mesh: &Mesh,
+    gpu: Option<&tbn::gpu::Gpu>,
+    single: &rayon::ThreadPool,
+) -> Row {
+    let runs = if mesh.triangle_count() > 2_000_000 {
+        1
+    } else {
+        3
+    };
+    let (cpu1, _) = best(runs, || {
+        single.install(|| tbn::lengyel::compute(mesh, name).unwrap())
+    });
+    let (cpu, _) = best(runs, || tbn::lengyel::compute(mesh, name).unwrap());
+    let gpu = gpu.map(|gpu| {
+        let (seconds, (_, timings)) = best(runs, || {
+            gpu.compute(mesh, name, &Default::default()).unwrap()
+        });
+        (seconds, timings)
+    });
+    let normals = tbn::lengyel::input_normals(mesh);
+    let (peer, _) = best(runs, || {
+        let mut peer = Peer {
+            mesh,
+            normals: &normals,
+            out: vec![[0.0; 4]; mesh.indices.len()],
+        };
+        bevy_mikktspace::generate_tangents(&mut peer);
+        peer.out
+    });
+    let (floor, _) = best(runs, || floor(mesh));
+    Row {
+        mesh: name.to_string(),
+        triangles: mesh.triangle_count(),
+        cpu1,
+        cpu,
+        gpu,
+        peer,
+        floor,
+    }
+}
+
+fn mtps(triangles: usize, seconds: f64) -> f64 {
+    triangles as f64 / seconds / 1e6
+}
+
+/// Runs a command under `/usr/bin/time -f %M`; returns (seconds, peak RSS in MB) or None.
+fn timed(program: &str, args: &[&str], dir: &Path) -> Option<(f64, f64)> {
+    let started = Instant::now();
+    let out = Command::new("/usr/bin/time")
+        .args(["-f", "%M", program])
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .ok()?;
+    let seconds = started.elapsed().as_secs_f64();
+    if !out.status.success() {
+        eprintln!(
+            "{program} failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+                .lines()
+                .last()
+                .unwrap_or("")
+        );
+        return None;
+    }
+    let kb: f64 = String::from_utf8_lossy(&out.stderr)
+        .lines()
+        .last()?
+        .trim()
+        .parse()
+        .ok()?;
+    Some((seconds, kb / 1024.0))
+}
+
+fn main() {
+    let max: usize = std::env::var("TBN_BENCH_MAX")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(10_000_000);
+    let gpu = tbn::gpu::Gpu::new(&Default::default())
+        .map_err(|e| eprintln!("no GPU backend: {e}"))
+        .ok();
+    let device = gpu
+        .as_ref()
+        .map_or("none".to_string(), |g| g.info().name.clone());
+    let single = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let mut rows = Vec::new();
+    for &size in [10_000usize, 100_000, 1_000_000, 4_000_000, 10_000_000]
+        .iter()
+        .filter(|&&s| s <= max)
+    {
+        let side = |per_cell: f64| ((size as f64 / per_cell).sqrt().round() as u32).max(2);
+        let shapes = [
+            ("sphere", tbn::generate::uv_sphere(side(1.0), side(4.0))),
+            (
+                "noisy grid",
+                tbn::generate::grid(side(2.0), 4.0, false).with_smooth_normals(),
+            ),
+            (
+                "mirrored grid",
+                tbn::generate::grid(side(2.0), 1.0, true).with_smooth_normals(),
+            ),
+        ];
+        for (shape, mesh) in shapes {
+            let row = measure(
+                &format!("{shape} {}k", size / 1000),
+                &mesh,
+                gpu.as_ref(),
+                &single,
+            );
+            eprintln!("measured {} ({} triangles)", row.mesh, row.triangles);
+            rows.push(row);
+        }
+    }
+    let corpus = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data");
+    for file in [
+        "NormalTangentMirrorTest/NormalTangentMirrorTest.glb",
+        "NormalTangentTest/NormalTangentTest.glb",
+        "obj/spot/spot_triangulated.obj",
+        "obj/materialx/teapot.obj",
+    ] {
+        if let Ok(scene) = tbn::io::load(&corpus.join(file), &Default::default()) {
+            let mesh = &scene.primitives[0].mesh;
+            rows.push(measure(
+                file.rsplit('/').next().unwrap_or(file),
+                mesh,
+                gpu.as_ref(),
+                &single,
+            ));
+        }
+    }
+
+    println!(
+        "\ntbn bench, lengyel algorithm, device: {device}, {} threads",
+        rayon::current_num_threads()
+    );
+    println!(
+        "{:<28} {:>10} | {:>9} {:>9} {:>9} {:>9} {:>9} | {:>8} {:>8} {:>8} | {:>8} {:>8}",
+        "mesh",
+        "triangles",
+        "cpu x1",
+        "cpu",
+        "gpu",
+        "peer",
+        "floor",
+        "cpu/peer",
+        "gpu/peer",
+        "cpu/flr",
+        "ns/tri",
+        "gpu ns"
+    );
+    let mut json_rows = Vec::new();
+    for r in &rows {
+        let gpu_s = r.gpu.map(|g| g.0);
+        println!(
+            "{:<28} {:>10} | {:>9.2} {:>9.2} {:>9} {:>9.2} {:>9.1} | {:>8.2} {:>8} {:>8.1} | {:>8.1} {:>8}",
+            r.mesh,
+            r.triangles,
+            mtps(r.triangles, r.cpu1),
+            mtps(r.triangles, r.cpu),
+            gpu_s.map_or("-".into(), |s| format!("{:.2}", mtps(r.triangles, s))),
+            mtps(r.triangles, r.peer),
+            mtps(r.triangles, r.floor),
+            r.peer / r.cpu,
+            gpu_s.map_or("-".into(), |s| format!("{:.2}", r.peer / s)),
+            r.cpu / r.floor,
+            r.cpu * 1e9 / r.triangles as f64,
+            gpu_s.map_or("-".into(), |s| format!("{:.0}", s * 1e9 / r.triangles as f64)),
+        );
+        json_rows.push(serde_json::json!({
+            "mesh": r.mesh, "triangles": r.triangles,
+            "seconds": { "cpu_single": r.cpu1, "cpu": r.cpu, "gpu": gpu_s, "bevy_mikktspace": r.peer, "floor": r.floor },
+            "gpu_passes_ms": r.gpu.map(|(_, t)| serde_json::json!({
+                "upload": t.upload, "adjacency": t.adjacency_pass, "face": t.face_pass, "resolve": t.resolve_pass,
+                "vertex": t.vertex_pass, "assemble": t.assemble_pass, "download": t.download })),
+        }));
+    }
+    println!("(columns cpu x1 .. floor: million triangles per second; cpu/peer, gpu/peer: speed-up over bevy_mikktspace; cpu/flr: CPU time over the floor)");
+
+    // End to end on a 1M-triangle .glb, next to gltf-transform.
+    let dir = tempfile::tempdir().unwrap();
+    let tbn = env!("CARGO_BIN_EXE_tbn");
+    let mut end_to_end = serde_json::Value::Null;
+    if max >= 1_000_000 {
+        let status = Command::new(tbn)
+            .args(["generate", "torus", "in.glb", "--triangles", "1000000"])
+            .current_dir(dir.path())
+            .output()
+            .unwrap();
+        assert!(status.status.success());
+        let ours_cpu = timed(
+            tbn,
+            &["in.glb", "out-cpu.glb", "--backend", "cpu", "-q"],
+            dir.path(),
+        );
+        let ours_gpu = timed(
+            tbn,
+            &["in.glb", "out-gpu.glb", "--backend", "gpu", "-q"],
+            dir.path(),
+        );
+        let gltf_transform =
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("node_modules/.bin/gltf-transform");
+        let theirs = gltf_transform
+            .exists()
+            .then(|| {
+                timed(
+                    gltf_transform.to_str().unwrap(),
+                    &["tangents", "in.glb", "out-gt.glb"],
+                    dir.path(),
+                )
+            })
+            .flatten();
+        println!("\nend to end, 1M-triangle torus .glb (parse, compute, write):");
+        for (name, m) in [
+            ("tbn --backend cpu", ours_cpu),
+            ("tbn --backend gpu", ours_gpu),
+            ("gltf-transform tangents", theirs),
+        ] {
+            match m {
+                Some((s, mb)) => println!("  {name:<26} {s:>7.2} s  {mb:>7.0} MB peak"),
+                None => println!("  {name:<26} not run (missing)"),
+            }
+        }
+        end_to_end = serde_json::json!({ "tbn_cpu": ours_cpu, "tbn_gpu": ours_gpu, "gltf_transform": theirs });
+    }
+    let report = serde_json::json!({ "device": device, "threads": rayon::current_num_threads(), "rows": json_rows, "end_to_end_1m": end_to_end });
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/bench.json");
+    std::fs::write(&path, serde_json::to_vec_pretty(&report).unwrap()).unwrap();
+    println!("\nwritten {}", path.display());
+}
