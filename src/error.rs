@@ -6,29 +6,49 @@ use std::path::PathBuf;
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum MeshProblem {
     #[error("the mesh has no triangles")]
+    /// The mesh has no triangles.
     NoTriangles,
     #[error("index count {0} is not a multiple of 3")]
+    /// The index count is not a multiple of 3.
     IndexCountNotMultipleOf3(usize),
     #[error("index {position} is {value}, but there are only {vertex_count} vertices")]
+    /// An index names a vertex that does not exist.
     IndexOutOfRange {
+        /// Position of the index in the index buffer.
         position: usize,
+        /// The index value.
         value: u32,
+        /// Vertices the mesh has.
         vertex_count: usize,
     },
     #[error("{attribute} of vertex {vertex} is not finite ({value})")]
+    /// A NaN or infinite coordinate.
     NonFinite {
+        /// `POSITION`, `TEXCOORD` or `NORMAL`.
         attribute: &'static str,
+        /// The vertex it belongs to.
         vertex: usize,
+        /// The offending value.
         value: f32,
     },
     #[error("{attribute} has {found} elements but POSITION has {expected}")]
+    /// An attribute has a different element count than POSITION.
     CountMismatch {
+        /// The attribute's name.
         attribute: String,
+        /// POSITION's count.
         expected: usize,
+        /// The attribute's count.
         found: usize,
     },
     #[error("{count} elements exceed the limit of {limit} (raise it with --max-elements)")]
-    TooLarge { count: usize, limit: usize },
+    /// More elements than the configured limit.
+    TooLarge {
+        /// The element count.
+        count: usize,
+        /// The limit.
+        limit: usize,
+    },
 }
 
 /// Every error tbn reports. The `Display` form is one line with its context.
@@ -37,17 +57,27 @@ pub enum Error {
     /// A mesh failed validation; `context` names the file and primitive.
     #[error("{context}: {problem}")]
     InvalidMesh {
+        /// The file and primitive.
         context: String,
+        /// What is wrong.
         problem: MeshProblem,
     },
     /// A file could not be parsed or breaks its format's rules.
     #[error("{}: {message}", path.display())]
-    Format { path: PathBuf, message: String },
+    /// The file, and what is wrong with it.
+    Format {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
     /// Reading or writing a file failed.
     #[error("{}: {source}", path.display())]
     Io {
+        /// The file.
         path: PathBuf,
         #[source]
+        /// The operating system's error.
         source: std::io::Error,
     },
     /// A Vulkan call failed or no suitable device exists.

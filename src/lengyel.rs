@@ -37,9 +37,13 @@ use glam::{Mat3, Vec2, Vec3};
 /// The seed's per-face frame: tangent, bitangent, (unnormalised) normal and the UV determinant.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FaceFrame {
+    /// The seed's tangent `(p t2 - q t1) / det`.
     pub t: Vec3,
+    /// The seed's bitangent `(q s1 - p s2) / det`.
     pub b: Vec3,
+    /// The unnormalised face normal `p × q`.
     pub n: Vec3,
+    /// The UV determinant `s1 t2 - s2 t1`.
     pub det: f32,
 }
 
@@ -114,7 +118,9 @@ pub struct FaceRecord {
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct VertexSlots {
+    /// The frame of the faces with orientation +1.
     pub plus: [f32; 4],
+    /// The frame of the faces with orientation -1.
     pub minus: [f32; 4],
 }
 
@@ -244,8 +250,11 @@ pub fn vertex_slots(
 /// Counts of what happened to a mesh.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct Stats {
+    /// Triangles processed.
     pub triangles: usize,
+    /// Vertices of the input.
     pub vertices_in: usize,
+    /// Vertices of the output (input plus split).
     pub vertices_out: usize,
     /// Vertices added at mirror seams.
     pub split_vertices: usize,
@@ -267,6 +276,7 @@ pub struct Tangents {
     /// For each output vertex, the input vertex it copies (identity for the first
     /// `vertices_in`, then the split vertices).
     pub source: Vec<u32>,
+    /// What happened.
     pub stats: Stats,
 }
 
@@ -378,7 +388,9 @@ pub fn unit_normals(mesh: &Mesh, adjacency: &Adjacency) -> Vec<[f32; 3]> {
 /// Everything a backend needs besides the mesh itself: unit normals and the adjacency.
 #[derive(Debug, Clone)]
 pub struct Prepared {
+    /// Unit vertex normals ([`unit_normal`]).
     pub normals: Vec<[f32; 3]>,
+    /// The vertex-to-corner adjacency.
     pub adjacency: Adjacency,
 }
 

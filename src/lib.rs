@@ -6,6 +6,8 @@
 //! Conventions: texture coordinates inside the library are v-up (OBJ); `TANGENT.w` follows glTF,
 //! `bitangent = cross(normal, tangent.xyz) * w`; the tangent-space matrix has rows `t`, `n`, `b`.
 
+#![warn(missing_docs)]
+
 pub mod error;
 pub mod generate;
 #[cfg(feature = "gpu")]

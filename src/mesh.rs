@@ -11,8 +11,11 @@ use glam::Vec3;
 /// [`Mesh::with_smooth_normals`] fills them in.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Mesh {
+    /// Vertex positions.
     pub positions: Vec<[f32; 3]>,
+    /// Texture coordinates, v-up.
     pub uvs: Vec<[f32; 2]>,
+    /// Vertex normals, if the mesh has them.
     pub normals: Option<Vec<[f32; 3]>>,
     /// Three per triangle, counter-clockwise.
     pub indices: Vec<u32>,
@@ -128,7 +131,9 @@ pub fn smooth_normals(positions: &[[f32; 3]], indices: &[u32]) -> Vec<[f32; 3]> 
 /// GPU twin: the `adjacency_offsets` / `adjacency_corners` buffers of `shaders/vertex_frames.comp`.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Adjacency {
+    /// Start of each vertex's corners in `corners`; `vertex_count + 1` entries.
     pub offsets: Vec<u32>,
+    /// Corner indices (face * 3 + k), grouped by vertex, ascending.
     pub corners: Vec<u32>,
 }
 

@@ -11,6 +11,7 @@ use std::sync::{Arc, Mutex};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Validation {
     #[default]
+    /// No validation layers.
     Off,
     /// `VK_LAYER_KHRONOS_validation` with its core checks.
     Core,
@@ -24,20 +25,30 @@ pub struct ContextOptions {
     /// A device index (as `tbn devices` lists) or a substring of its name; `None` picks the
     /// best: discrete, then integrated, then virtual, then CPU.
     pub device: Option<String>,
+    /// Which validation layers to enable.
     pub validation: Validation,
 }
 
 /// What `tbn devices` prints about one physical device.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DeviceInfo {
+    /// Index in the loader's device list (what `--device N` takes).
     pub index: usize,
+    /// The device name.
     pub name: String,
+    /// Discrete GPU, integrated GPU, virtual GPU, CPU or other.
     pub kind: &'static str,
+    /// Driver name and version string.
     pub driver: String,
+    /// Vulkan version the device supports.
     pub api_version: String,
+    /// Largest storage-buffer binding, in bytes.
     pub max_storage_buffer_range: u32,
+    /// Largest dispatch per dimension, in workgroups.
     pub max_compute_work_group_count: [u32; 3],
+    /// Largest single memory allocation, in bytes.
     pub max_memory_allocation_size: u64,
+    /// Alignment of storage-buffer binding offsets, in bytes.
     pub min_storage_buffer_offset_alignment: u64,
     /// Nanoseconds per timestamp tick.
     pub timestamp_period: f32,
@@ -328,22 +339,27 @@ impl Context {
         &self.info
     }
 
+    /// The logical device (owned by the context).
     pub fn device(&self) -> &ash::Device {
         &self.device
     }
 
+    /// The instance (owned by the context).
     pub fn instance(&self) -> &ash::Instance {
         &self.instance
     }
 
+    /// The physical device in use.
     pub fn physical_device(&self) -> vk::PhysicalDevice {
         self.physical_device
     }
 
+    /// The compute queue.
     pub fn queue(&self) -> vk::Queue {
         self.queue
     }
 
+    /// The compute queue's family index.
     pub fn queue_family(&self) -> u32 {
         self.queue_family
     }

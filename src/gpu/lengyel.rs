@@ -168,8 +168,11 @@ impl ScratchLayout {
 /// A range of a buffer. Its offset and size must be multiples of 4.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct BufferRange {
+    /// The buffer (not owned by tbn).
     pub buffer: vk::Buffer,
+    /// Start of the range, in bytes.
     pub offset: vk::DeviceSize,
+    /// Length of the range, in bytes.
     pub size: vk::DeviceSize,
 }
 
@@ -177,8 +180,11 @@ pub struct BufferRange {
 /// (both multiples of 4). Interleaved layouts use the same range with different offsets.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct VertexStream {
+    /// The buffer range holding the stream.
     pub range: BufferRange,
+    /// Bytes from the start of the range to the first vertex's value.
     pub offset: vk::DeviceSize,
+    /// Bytes from one vertex's value to the next.
     pub stride: vk::DeviceSize,
 }
 
@@ -186,11 +192,17 @@ pub struct VertexStream {
 /// `vec2` UVs (v-up, as everywhere in tbn) and `vec3` normals.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct MeshInput {
+    /// Vertices `V`.
     pub vertex_count: u32,
+    /// Triangles `F`.
     pub triangle_count: u32,
+    /// `3 F` `u32` indices, counter-clockwise.
     pub indices: BufferRange,
+    /// `vec3` positions.
     pub positions: VertexStream,
+    /// `vec2` texture coordinates, v-up.
     pub uvs: VertexStream,
+    /// `vec3` normals (normalised by tbn; zero ones replaced).
     pub normals: VertexStream,
 }
 
@@ -198,16 +210,22 @@ pub struct MeshInput {
 /// (`vec4`, up to `2 V`), the new `u32` index buffer, and the info words (see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct MeshOutput {
+    /// Up to `2 V` `vec4` tangents: the `V` input vertices, then the split copies.
     pub tangents: BufferRange,
+    /// `3 F` `u32` indices into the output vertices.
     pub indices: BufferRange,
+    /// `4 + V` `u32` words: split count, fallbacks, degenerate faces, mirrored faces, then the source vertex of each split copy.
     pub info: BufferRange,
 }
 
 /// Byte sizes of the three output ranges for a mesh.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct OutputSizes {
+    /// Bytes for [`MeshOutput::tangents`].
     pub tangents: u64,
+    /// Bytes for [`MeshOutput::indices`].
     pub indices: u64,
+    /// Bytes for [`MeshOutput::info`].
     pub info: u64,
 }
 
@@ -271,7 +289,9 @@ pub fn check_support(
 /// Limits to use instead of the device's (lower only), to exercise chunking on small meshes.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct LimitOverrides {
+    /// Use at most this `maxStorageBufferRange` (bytes).
     pub max_storage_buffer_range: Option<u32>,
+    /// Use at most this many workgroups per dispatch.
     pub max_work_group_count: Option<u32>,
     /// Standalone path: device-local buffers with staging copies even when memory is host-visible.
     pub force_staging: bool,
@@ -294,8 +314,11 @@ pub enum FaultPoint {
 /// `ERROR_OUT_OF_DEVICE_MEMORY`) returned at `point`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct InjectedFault {
+    /// Which call fails.
     pub point: FaultPoint,
+    /// Which occurrence of it (0-based; only allocations have more than one).
     pub nth: u32,
+    /// The result it returns.
     pub result: vk::Result,
 }
 
@@ -303,15 +326,21 @@ pub struct InjectedFault {
 /// has them, else they are `None`.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct GpuTimings {
+    /// Writing the inputs (host copy, plus the staging copy on the device).
     pub upload: f64,
     /// Adjacency (count, scan, scatter, sort) and unit normals.
     pub adjacency_pass: Option<f64>,
+    /// Per-face frames.
     pub face_pass: Option<f64>,
+    /// Orientation of degenerate faces.
     pub resolve_pass: Option<f64>,
+    /// Per-vertex frames.
     pub vertex_pass: Option<f64>,
     /// Split scan and output assembly.
     pub assemble_pass: Option<f64>,
+    /// Reading the outputs back.
     pub download: f64,
+    /// The whole run on the host clock.
     pub total: f64,
     /// Dispatches recorded (more than one per pass when the dispatch was chunked).
     pub dispatches: u32,

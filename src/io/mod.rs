@@ -36,8 +36,11 @@ impl Default for Limits {
 /// Where a scene came from; decides how UVs and materials are written back.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SourceFormat {
+    /// A Wavefront OBJ file.
     Obj,
+    /// A glTF 2.0 file (.gltf or .glb).
     Gltf,
+    /// A mesh tbn generated.
     Generated,
 }
 
@@ -51,9 +54,11 @@ pub struct RawAttribute {
     pub component_type: u32,
     /// glTF accessor type (`SCALAR`, `VEC2`, ...).
     pub kind: String,
+    /// glTF `normalized` (integers read as [0, 1] or [-1, 1]).
     pub normalized: bool,
     /// Bytes per element.
     pub element_size: usize,
+    /// The elements, tightly packed, little-endian.
     pub data: Vec<u8>,
 }
 
@@ -99,6 +104,7 @@ pub struct ScenePrimitive {
     pub label: String,
     /// Position of the primitive in the output's `meshes[mesh_index].primitives`.
     pub mesh_index: usize,
+    /// Index of the primitive in its mesh.
     pub primitive_index: usize,
     /// The math input (v-up UVs).
     pub mesh: Mesh,
@@ -115,10 +121,15 @@ pub struct ScenePrimitive {
 /// the triangle primitives to process.
 #[derive(Debug, Clone)]
 pub struct Scene {
+    /// The file it was read from.
     pub path: PathBuf,
+    /// The file's format.
     pub format: SourceFormat,
+    /// The glTF document to write back, complete (built fresh for OBJ).
     pub json: Value,
+    /// The document's binary buffers, in order.
     pub buffers: Vec<Vec<u8>>,
+    /// The triangle primitives to process.
     pub primitives: Vec<ScenePrimitive>,
     /// Things worth telling the user that are not errors.
     pub warnings: Vec<String>,
