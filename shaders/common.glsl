@@ -268,4 +268,22 @@ vec3 cross3(vec3 a, vec3 b) {
     return r;
 }
 
+// lengyel::max_abs.
+float max_abs3(vec3 v) { return max(max(abs(v.x), abs(v.y)), abs(v.z)); }
+
+// lengyel::normalized: divide by the largest component, then by the length; false for a zero or
+// non-finite vector.
+bool normalized(vec3 v, out vec3 result) {
+    float scale = max_abs3(v);
+    if (scale > 0.0 && !isinf(scale) && !isnan(scale)) {
+        precise vec3 s = v / scale;
+        precise float length_squared = dot3(s, s);
+        precise vec3 r = s / sqrt(length_squared);
+        result = r;
+        return true;
+    }
+    result = vec3(0.0);
+    return false;
+}
+
 bool finite3(vec3 v) { return !any(isinf(v)) && !any(isnan(v)); }

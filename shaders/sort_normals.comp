@@ -47,12 +47,8 @@ void main() {
         sift_down(start, 0u, end - 1u);
     }
 
-    vec3 normal = input_normal(v);
-    precise float length_squared = dot3(normal, normal);
-    precise vec3 result;
-    if (length_squared > 0.0 && !isinf(length_squared) && !isnan(length_squared)) {
-        result = normal / sqrt(length_squared);
-    } else {
+    vec3 result;
+    if (!normalized(input_normal(v), result)) {
         precise vec3 sum = vec3(0.0);
         for (uint i = 0u; i < n; i++) {
             uint face = corner_at(start, i) / 3u;
@@ -63,10 +59,7 @@ void main() {
             precise vec3 e2 = p2 - p0;
             sum += cross3(e1, e2);
         }
-        precise float sum_squared = dot3(sum, sum);
-        if (sum_squared > 0.0 && !isinf(sum_squared) && !isnan(sum_squared)) {
-            result = sum / sqrt(sum_squared);
-        } else {
+        if (!normalized(sum, result)) {
             result = vec3(0.0, 0.0, 1.0);
         }
     }

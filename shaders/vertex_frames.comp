@@ -17,13 +17,16 @@ vec3 fallback_tangent(vec3 n) {
 
 // lengyel::orthonormal_tangent: |w| = 2 marks the fallback.
 vec4 orthonormal_tangent(vec3 n, vec3 sum, float w) {
-    precise vec3 projected = sum - n * dot3(n, sum);
-    precise float length_squared = dot3(projected, projected);
-    precise float sum_squared = dot3(sum, sum);
-    precise float threshold = sum_squared * 1e-12;
-    if (sum_squared > 0.0 && length_squared > threshold && !isinf(length_squared) && !isnan(length_squared)) {
-        precise vec3 t = projected / sqrt(length_squared);
-        return vec4(t, w);
+    float scale = max_abs3(sum);
+    if (scale > 0.0 && !isinf(scale) && !isnan(scale)) {
+        precise vec3 s = sum / scale;
+        precise vec3 projected = s - n * dot3(n, s);
+        precise float length_squared = dot3(projected, projected);
+        precise float threshold = dot3(s, s) * 1e-12;
+        if (length_squared > threshold) {
+            precise vec3 t = projected / sqrt(length_squared);
+            return vec4(t, w);
+        }
     }
     return vec4(fallback_tangent(n), 2.0 * w);
 }

@@ -193,19 +193,41 @@ pub fn fallback_tangent(n: Vec3) -> Vec3 {
     Vec3::new(1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x)
 }
 
-/// Gram-Schmidt of the summed tangent against the unit normal, with the fallback.
+/// The largest absolute component; `max_abs3` in `shaders/common.glsl`.
+#[inline]
+pub fn max_abs(v: Vec3) -> f32 {
+    v.x.abs().max(v.y.abs()).max(v.z.abs())
+}
+
+/// `v` divided by its largest component first, so that tiny or huge vectors normalise without
+/// underflow or overflow: `s / sqrt(s · s)` with `s = v / max_abs(v)`; `None` for a zero or
+/// non-finite `v`. `normalized` in `shaders/common.glsl`.
+pub fn normalized(v: Vec3) -> Option<Vec3> {
+    let scale = max_abs(v);
+    if scale > 0.0 && scale.is_finite() {
+        let s = v / scale;
+        Some(s / dot(s, s).sqrt())
+    } else {
+        None
+    }
+}
+
+/// Gram-Schmidt of the summed tangent against the unit normal, with the fallback. The sum is
+/// scaled to a largest component of 1 first (tiny faces give sums near 1e-22).
 /// Returns `[x, y, z, w]` with `|w| = 2` when the fallback was used.
 fn orthonormal_tangent(n: Vec3, sum: Vec3, w: f32) -> [f32; 4] {
-    let projected = sum - n * dot(n, sum);
-    let length_squared = dot(projected, projected);
-    let sum_squared = dot(sum, sum);
-    if sum_squared > 0.0 && length_squared > sum_squared * 1e-12 && length_squared.is_finite() {
-        let t = projected / length_squared.sqrt();
-        [t.x, t.y, t.z, w]
-    } else {
-        let t = fallback_tangent(n);
-        [t.x, t.y, t.z, 2.0 * w]
+    let scale = max_abs(sum);
+    if scale > 0.0 && scale.is_finite() {
+        let s = sum / scale;
+        let projected = s - n * dot(n, s);
+        let length_squared = dot(projected, projected);
+        if length_squared > dot(s, s) * 1e-12 {
+            let t = projected / length_squared.sqrt();
+            return [t.x, t.y, t.z, w];
+        }
     }
+    let t = fallback_tangent(n);
+    [t.x, t.y, t.z, 2.0 * w]
 }
 
 /// Step 3 for vertex `vertex`.
@@ -358,10 +380,8 @@ pub fn unit_normal(
     adjacency: &Adjacency,
     vertex: usize,
 ) -> [f32; 3] {
-    let n = Vec3::from(normals[vertex]);
-    let length_squared = dot(n, n);
-    if length_squared > 0.0 && length_squared.is_finite() {
-        return (n / length_squared.sqrt()).to_array();
+    if let Some(n) = normalized(Vec3::from(normals[vertex])) {
+        return n.to_array();
     }
     let mut sum = Vec3::ZERO;
     for &corner in adjacency.corners_of(vertex) {
@@ -369,12 +389,7 @@ pub fn unit_normal(
         let p = [0, 1, 2].map(|k| Vec3::from(positions[indices[face * 3 + k] as usize]));
         sum += cross(p[1] - p[0], p[2] - p[0]);
     }
-    let length_squared = dot(sum, sum);
-    if length_squared > 0.0 && length_squared.is_finite() {
-        (sum / length_squared.sqrt()).to_array()
-    } else {
-        [0.0, 0.0, 1.0]
-    }
+    normalized(sum).unwrap_or(Vec3::Z).to_array()
 }
 
 /// [`unit_normal`] for every vertex.

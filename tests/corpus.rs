@@ -9,26 +9,6 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use tbn::io::{self, Limits};
 
-fn corpus_files() -> Vec<PathBuf> {
-    let mut files = Vec::new();
-    let mut stack = vec![common::corpus()];
-    while let Some(dir) = stack.pop() {
-        for entry in std::fs::read_dir(dir).unwrap() {
-            let path = entry.unwrap().path();
-            if path.is_dir() {
-                stack.push(path);
-            } else if matches!(
-                path.extension().and_then(|e| e.to_str()),
-                Some("obj" | "glb" | "gltf")
-            ) {
-                files.push(path);
-            }
-        }
-    }
-    files.sort();
-    files
-}
-
 fn convert(input: &Path, output: &Path) {
     let scene = io::load(input, &Limits::default()).unwrap_or_else(|e| panic!("{e}"));
     let results: Vec<_> = scene
@@ -93,7 +73,7 @@ fn every_corpus_file_converts_and_passes_the_validator() {
     let dir = tempfile::tempdir().unwrap();
     let mut outputs = Vec::new();
     let mut inputs = Vec::new();
-    for (i, input) in corpus_files().iter().enumerate() {
+    for (i, input) in common::corpus_mesh_files().iter().enumerate() {
         for extension in ["glb", "gltf"] {
             let output = dir.path().join(format!(
                 "{i:02}-{}.{extension}",

@@ -44,23 +44,7 @@ fn fixtures() -> Vec<(String, Mesh)> {
 }
 
 fn corpus_meshes() -> Vec<(String, Mesh)> {
-    let root = common::corpus();
-    let mut files = Vec::new();
-    let mut stack = vec![root];
-    while let Some(dir) = stack.pop() {
-        for entry in std::fs::read_dir(dir).unwrap() {
-            let path = entry.unwrap().path();
-            if path.is_dir() {
-                stack.push(path);
-            } else if matches!(
-                path.extension().and_then(|e| e.to_str()),
-                Some("obj" | "glb" | "gltf")
-            ) {
-                files.push(path);
-            }
-        }
-    }
-    files.sort();
+    let files = common::corpus_mesh_files();
     assert!(
         files.len() >= 15,
         "expected the corpus meshes, found {}",

@@ -432,3 +432,19 @@ fn corpus_mirror_test_agrees_with_blender_on_w_at_every_corner() {
         "the file has mirrored corners to check"
     );
 }
+
+/// Found by the mesh_reference fuzzer: faces around 1e-21 in size give tangent sums near 1e-21,
+/// whose squared length is a denormal; normalising those directly gave lengths of 1.011.
+#[test]
+fn tiny_faces_and_tiny_normals_still_give_unit_vectors() {
+    let mut mesh = generate::mirrored_torus(12, 8);
+    for p in &mut mesh.positions {
+        *p = p.map(|c| c * 1e-21);
+    }
+    for n in mesh.normals.as_mut().unwrap() {
+        *n = n.map(|c| c * 1e-30);
+    }
+    let out = lengyel::compute(&mesh, "tiny").unwrap();
+    assert_eq!(out.stats.fallback_vertices, 0);
+    assert_invariants(&mesh, &out);
+}

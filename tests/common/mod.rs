@@ -56,3 +56,24 @@ pub fn corpus() -> PathBuf {
 
 #[allow(unused_imports)]
 pub use tbn::lengyel::angle_degrees;
+
+/// Every .obj, .gltf and .glb under `../shared/data`, sorted.
+pub fn corpus_mesh_files() -> Vec<PathBuf> {
+    let mut files = Vec::new();
+    let mut stack = vec![corpus()];
+    while let Some(dir) = stack.pop() {
+        for entry in std::fs::read_dir(dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.is_dir() {
+                stack.push(path);
+            } else if matches!(
+                path.extension().and_then(|e| e.to_str()),
+                Some("obj" | "glb" | "gltf")
+            ) {
+                files.push(path);
+            }
+        }
+    }
+    files.sort();
+    files
+}
