@@ -268,6 +268,8 @@ vec3 cross3(vec3 a, vec3 b) {
     return r;
 }
 
+bool finite3(vec3 v) { return !any(isinf(v)) && !any(isnan(v)); }
+
 // lengyel::max_abs.
 float max_abs3(vec3 v) { return max(max(abs(v.x), abs(v.y)), abs(v.z)); }
 
@@ -275,7 +277,7 @@ float max_abs3(vec3 v) { return max(max(abs(v.x), abs(v.y)), abs(v.z)); }
 // non-finite vector.
 bool normalized(vec3 v, out vec3 result) {
     float scale = max_abs3(v);
-    if (scale > 0.0 && !isinf(scale) && !isnan(scale)) {
+    if (finite3(v) && scale > 0.0) {
         precise vec3 s = v / scale;
         precise float length_squared = dot3(s, s);
         precise vec3 r = s / sqrt(length_squared);
@@ -286,4 +288,3 @@ bool normalized(vec3 v, out vec3 result) {
     return false;
 }
 
-bool finite3(vec3 v) { return !any(isinf(v)) && !any(isnan(v)); }

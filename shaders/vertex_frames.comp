@@ -18,7 +18,7 @@ vec3 fallback_tangent(vec3 n) {
 // lengyel::orthonormal_tangent: |w| = 2 marks the fallback.
 vec4 orthonormal_tangent(vec3 n, vec3 sum, float w) {
     float scale = max_abs3(sum);
-    if (scale > 0.0 && !isinf(scale) && !isnan(scale)) {
+    if (finite3(sum) && scale > 0.0) {
         precise vec3 s = sum / scale;
         precise vec3 projected = s - n * dot3(n, s);
         precise float length_squared = dot3(projected, projected);

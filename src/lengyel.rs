@@ -201,10 +201,10 @@ pub fn max_abs(v: Vec3) -> f32 {
 
 /// `v` divided by its largest component first, so that tiny or huge vectors normalise without
 /// underflow or overflow: `s / sqrt(s · s)` with `s = v / max_abs(v)`; `None` for a zero or
-/// non-finite `v`. `normalized` in `shaders/common.glsl`.
+/// non-finite `v` (a sum of huge face normals can overflow to infinity or NaN). `normalized` in `shaders/common.glsl`.
 pub fn normalized(v: Vec3) -> Option<Vec3> {
     let scale = max_abs(v);
-    if scale > 0.0 && scale.is_finite() {
+    if v.is_finite() && scale > 0.0 {
         let s = v / scale;
         Some(s / dot(s, s).sqrt())
     } else {
@@ -217,7 +217,7 @@ pub fn normalized(v: Vec3) -> Option<Vec3> {
 /// Returns `[x, y, z, w]` with `|w| = 2` when the fallback was used.
 fn orthonormal_tangent(n: Vec3, sum: Vec3, w: f32) -> [f32; 4] {
     let scale = max_abs(sum);
-    if scale > 0.0 && scale.is_finite() {
+    if sum.is_finite() && scale > 0.0 {
         let s = sum / scale;
         let projected = s - n * dot(n, s);
         let length_squared = dot(projected, projected);

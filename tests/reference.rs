@@ -448,3 +448,22 @@ fn tiny_faces_and_tiny_normals_still_give_unit_vectors() {
     assert_eq!(out.stats.fallback_vertices, 0);
     assert_invariants(&mesh, &out);
 }
+
+/// Found by the mesh_reference fuzzer: finite positions near f32::MAX whose differences overflow
+/// made the smooth-normal fallback sum NaN, and the NaN slipped through to the tangent.
+#[test]
+fn overflowing_coordinates_never_give_nan() {
+    let mesh = Mesh {
+        positions: vec![
+            [3e38, 0.0, 0.0],
+            [-3e38, 1.0, 0.0],
+            [0.0, -3e38, 3e38],
+            [1.0, 1.0, 1.0],
+        ],
+        uvs: vec![[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.0]],
+        normals: Some(vec![[0.0; 3]; 4]),
+        indices: vec![0, 1, 2, 1, 3, 2, 0, 2, 3],
+    };
+    let out = lengyel::compute(&mesh, "huge").unwrap();
+    assert_invariants(&mesh, &out);
+}
