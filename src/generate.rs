@@ -90,7 +90,7 @@ pub fn uv_sphere(segments: u32, rings: u32) -> Mesh {
 
 /// A flat `cells` x `cells` grid in the xy plane with z noise of amplitude `noise` (a fixed
 /// hash, so the same every run); with `mirrored`, the u coordinate of the right half runs back
-/// towards 0. Normals are left out, for the loaders' and `unit_normals`' smooth normals.
+/// towards 0. Normals are left out (callers add smooth ones with `Mesh::with_smooth_normals`).
 pub fn grid(cells: u32, noise: f32, mirrored: bool) -> Mesh {
     let cells = cells.max(1);
     let mut mesh = Mesh::default();

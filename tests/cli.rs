@@ -354,6 +354,13 @@ fn bad_inputs() -> Vec<(&'static str, Vec<u8>, &'static str)> {
             "run past its bufferView",
         ),
         (
+            "offset-overflow.gltf",
+            with(base.clone(), |v| {
+                v["accessors"][0]["byteOffset"] = (u64::MAX - 4).into()
+            }),
+            "run past its bufferView",
+        ),
+        (
             "short-buffer.gltf",
             with(base.clone(), |v| {
                 v["buffers"][0]["byteLength"] = 4096.into()

@@ -161,14 +161,13 @@ fn create_instance(entry: &ash::Entry, validation: Validation) -> Result<ash::In
 
 fn describe(instance: &ash::Instance, index: usize, device: vk::PhysicalDevice) -> DeviceInfo {
     let mut driver = vk::PhysicalDeviceDriverProperties::default();
-    let mut properties2 = vk::PhysicalDeviceProperties2::default().push_next(&mut driver);
+    let mut maintenance3 = vk::PhysicalDeviceMaintenance3Properties::default();
+    let mut properties2 = vk::PhysicalDeviceProperties2::default()
+        .push_next(&mut driver)
+        .push_next(&mut maintenance3);
     // SAFETY: `device` came from this instance; the output structs are valid and chained.
     unsafe { instance.get_physical_device_properties2(device, &mut properties2) };
     let properties = properties2.properties;
-    let mut maintenance3 = vk::PhysicalDeviceMaintenance3Properties::default();
-    let mut properties_m3 = vk::PhysicalDeviceProperties2::default().push_next(&mut maintenance3);
-    // SAFETY: as above.
-    unsafe { instance.get_physical_device_properties2(device, &mut properties_m3) };
     let version = properties.api_version;
     DeviceInfo {
         index,

@@ -4,10 +4,7 @@
 //! animations, extras, extensions), its buffers merged into one, and new accessors for each
 //! processed primitive with every attribute and morph target remapped to the split vertices.
 
-use super::{
-    folder_of, read_capped, resolve_inside, Limits, RawAttribute, Scene, ScenePrimitive,
-    SourceFormat,
-};
+use super::{folder_of, read_capped, resolve_inside, Limits, RawAttribute, Scene, ScenePrimitive};
 use crate::error::{Error, Result};
 use crate::lengyel::Tangents;
 use crate::mesh::Mesh;
@@ -190,9 +187,9 @@ impl Source<'_> {
                 )));
             }
             let offset = get_usize(accessor, "byteOffset").unwrap_or(0);
-            let needed = (count - 1)
-                .checked_mul(stride)
-                .and_then(|n| n.checked_add(offset + element))
+            offset
+                .checked_add(element)
+                .and_then(|first| (count - 1).checked_mul(stride)?.checked_add(first))
                 .filter(|&n| n <= view.len())
                 .ok_or_else(|| {
                     self.error(format!(
@@ -200,7 +197,6 @@ impl Source<'_> {
                         view.len()
                     ))
                 })?;
-            debug_assert!(needed <= view.len());
             for (i, out) in bytes.chunks_exact_mut(element).enumerate() {
                 let at = offset + i * stride;
                 out.copy_from_slice(&view[at..at + element]);
@@ -426,7 +422,6 @@ pub(super) fn load(path: &Path, bytes: &[u8], limits: &Limits) -> Result<Scene> 
     }
     Ok(Scene {
         path: path.to_path_buf(),
-        format: SourceFormat::Gltf,
         json,
         buffers,
         primitives,

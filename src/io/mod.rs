@@ -33,17 +33,6 @@ impl Default for Limits {
     }
 }
 
-/// Where a scene came from; decides how UVs and materials are written back.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum SourceFormat {
-    /// A Wavefront OBJ file.
-    Obj,
-    /// A glTF 2.0 file (.gltf or .glb).
-    Gltf,
-    /// A mesh tbn generated.
-    Generated,
-}
-
 /// One vertex attribute as raw, tightly packed glTF elements, carried through untouched and
 /// remapped when vertices are split.
 #[derive(Debug, Clone, PartialEq)]
@@ -123,8 +112,6 @@ pub struct ScenePrimitive {
 pub struct Scene {
     /// The file it was read from.
     pub path: PathBuf,
-    /// The file's format.
-    pub format: SourceFormat,
     /// The glTF document to write back, complete (built fresh for OBJ).
     pub json: Value,
     /// The document's binary buffers, in order.
@@ -172,7 +159,6 @@ pub fn scene_from_mesh(name: &str, mesh: Mesh) -> Scene {
     attributes.push(RawAttribute::from_floats("TEXCOORD_0", &flip_v(&mesh.uvs)));
     Scene {
         path: PathBuf::from(name),
-        format: SourceFormat::Generated,
         json: new_gltf_json(&[(name.to_string(), None)], &[]),
         buffers: Vec::new(),
         primitives: vec![ScenePrimitive {

@@ -4,7 +4,7 @@
 
 use super::{
     folder_of, new_gltf_json, read_capped, resolve_inside, Limits, RawAttribute, Scene,
-    ScenePrimitive, SourceFormat,
+    ScenePrimitive,
 };
 use crate::error::{Error, MeshProblem, Result};
 use crate::mesh::{smooth_normals, Mesh};
@@ -124,7 +124,6 @@ pub(super) fn load(path: &Path, bytes: &[u8], limits: &Limits) -> Result<Scene> 
     }
     Ok(Scene {
         path: path.to_path_buf(),
-        format: SourceFormat::Obj,
         json: new_gltf_json(&entries, &material_json),
         buffers: Vec::new(),
         primitives,
