@@ -16,6 +16,7 @@ pub mod gpu;
 pub mod io;
 pub mod lengyel;
 pub mod mesh;
+pub mod mikktspace;
 
 pub use error::{Error, MeshProblem, Result};
 pub use lengyel::{Stats, Tangents};

@@ -77,3 +77,91 @@ pub fn corpus_mesh_files() -> Vec<PathBuf> {
     files.sort();
     files
 }
+
+/// MikkTSpace's view of an indexed mesh (corners in index order), recording what it outputs.
+struct Oracle<'a> {
+    mesh: &'a tbn::Mesh,
+    normals: &'a [[f32; 3]],
+    out: Vec<[f32; 4]>,
+}
+
+impl bevy_mikktspace::Geometry for Oracle<'_> {
+    fn num_faces(&self) -> usize {
+        self.mesh.triangle_count()
+    }
+    fn num_vertices_of_face(&self, _face: usize) -> usize {
+        3
+    }
+    fn position(&self, face: usize, vert: usize) -> [f32; 3] {
+        self.mesh.positions[self.mesh.indices[face * 3 + vert] as usize]
+    }
+    fn normal(&self, face: usize, vert: usize) -> [f32; 3] {
+        self.normals[self.mesh.indices[face * 3 + vert] as usize]
+    }
+    fn tex_coord(&self, face: usize, vert: usize) -> [f32; 2] {
+        self.mesh.uvs[self.mesh.indices[face * 3 + vert] as usize]
+    }
+    fn set_tangent_encoded(&mut self, tangent: [f32; 4], face: usize, vert: usize) {
+        self.out[face * 3 + vert] = tangent;
+    }
+}
+
+/// The `bevy_mikktspace` crate's tangent per corner (index order), fed the unit normals tbn
+/// uses and tbn's v-up UVs (so its `w` is glTF's directly).
+pub fn mikktspace_oracle(mesh: &tbn::Mesh) -> Vec<[f32; 4]> {
+    let adjacency = tbn::mesh::Adjacency::build(&mesh.indices, mesh.vertex_count());
+    let normals = tbn::lengyel::unit_normals(mesh, &adjacency);
+    let mut oracle = Oracle {
+        mesh,
+        normals: &normals,
+        out: vec![[0.0; 4]; mesh.indices.len()],
+    };
+    assert!(
+        bevy_mikktspace::generate_tangents(&mut oracle),
+        "bevy_mikktspace failed"
+    );
+    oracle.out
+}
+
+/// Agreement of per-corner tangents `ours` with `reference`: corners within 0.01 degrees, w
+/// agreement on the corners `counted` selects, and the largest angle.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct Agreement {
+    pub corners: usize,
+    pub within_001: usize,
+    pub w_counted: usize,
+    pub w_agree: usize,
+    pub max_angle: f64,
+}
+
+impl Agreement {
+    pub fn measure(
+        ours: &[[f32; 4]],
+        reference: &[[f32; 4]],
+        counted: impl Fn(usize) -> bool,
+    ) -> Self {
+        let mut a = Agreement {
+            corners: ours.len(),
+            ..Agreement::default()
+        };
+        for (c, (x, y)) in ours.iter().zip(reference).enumerate() {
+            let angle = angle_degrees(*x, *y);
+            let angle = if angle.is_nan() { 180.0 } else { angle };
+            a.max_angle = a.max_angle.max(angle);
+            if angle <= 0.01 {
+                a.within_001 += 1;
+            }
+            if counted(c) {
+                a.w_counted += 1;
+                if x[3] == y[3] {
+                    a.w_agree += 1;
+                }
+            }
+        }
+        a
+    }
+
+    pub fn share_within_001(&self) -> f64 {
+        self.within_001 as f64 / self.corners as f64
+    }
+}

@@ -1,0 +1,733 @@
+//! The CPU twin of the `mikktspace` algorithm: MikkTSpace's rules (Morten Mikkelsen's reference
+//! C code, as ported by the `bevy_mikktspace` crate) restated as independent per-face and
+//! per-vertex steps, so that the GPU backend runs the same steps as compute passes and every
+//! step gives the same result on both. Tangents match what normal-map bakers (Blender,
+//! Substance, xNormal, Marmoset, Unity) use.
+//!
+//! The steps (GPU pass in parentheses):
+//!
+//! 1. [`weld`] (`weld_insert`, `weld_resolve`): vertices with identical position, unit normal and
+//!    UV bits (`-0.0` taken as `0.0`) are one *welded* vertex, named by its lowest index. The
+//!    topology below is that of welded vertices ([`Adjacency`] over the welded index buffer).
+//! 2. [`face_info`] (`mikk_faces`): a face is *degenerate* when two of its corners share a
+//!    position; it takes no part in the math. Otherwise, with `d1 = p2 - p1`, `d2 = p3 - p1`
+//!    and UV edges `(s1, t1)`, `(s2, t2)`: `area = s1 t2 - t1 s2`, the face is *orientation
+//!    preserving* when `area > 0` and its tangent is `os = sign(area) * normalize(t2 d1 - t1 d2)`.
+//!    A face with `|area|` or the tangent/bitangent magnitudes at most `f32::MIN_POSITIVE`
+//!    *groups with any* (MikkTSpace's `GROUP_WITH_ANY`): it contributes nothing and joins
+//!    whichever group reaches it.
+//! 3. [`face_neighbors`] (`mikk_neighbors`): across each edge `a → b`, the neighbour is the
+//!    lowest face with the edge `b → a`, provided this face is the lowest with `a → b`
+//!    (so the relation is symmetric, and on manifold edges it is MikkTSpace's pairing).
+//! 4. [`face_orientation`] (`mikk_orientation`): a group-with-any face takes the orientation of
+//!    the lowest-numbered ordinary face reached by walking around each of its corners through
+//!    group-with-any faces; with none, it is orientation preserving.
+//! 5. [`vertex_groups`] (`mikk_groups`, one welded vertex each): the faces around the vertex
+//!    form *groups*: connected through shared edges, with equal orientation. Each group's
+//!    tangent is `normalize(Σ angle · normalize(os - n (n · os)))` over its ordinary faces,
+//!    where `angle` is the corner angle measured in the tangent plane of the vertex normal `n`;
+//!    `w` is +1 for orientation-preserving groups, -1 otherwise. A degenerate face's corner
+//!    copies the first ordinary corner of its welded vertex.
+//! 6. [`assemble`] (`mikk_assemble_count`, `mikk_assemble`): corners of one input vertex that
+//!    belong to one group share an output vertex; each further group of the vertex adds a
+//!    vertex after the `V` originals (vertex order, then order of first corner).
+//!
+//! **Fallback.** A group with no usable sum (only group-with-any faces, or sums that cancel),
+//! a degenerate face with no ordinary neighbour and an isolated vertex get Duff et al.'s
+//! orthonormal-basis tangent ([`crate::lengyel::fallback_tangent`]); the last two with `w = +1`.
+//!
+//! Known differences from the C code, all on faces without a tangent of their own or on
+//! non-manifold topology: MikkTSpace gives group-with-any faces the orientation of the first
+//! group (in face order) that reaches them, and leaves corners no group reaches at `(1, 0, 0)`,
+//! `w = -1`; it pairs the extra faces of a non-manifold edge among themselves; it splits a group
+//! into sub-groups when two face tangents point exactly opposite; it averages, where tbn takes
+//! the first, the donors of degenerate corners. Vector lengths are taken after scaling by the
+//! largest component (no underflow), and corner angles use `f32` `acos`.
+
+use crate::error::{Error, MeshProblem, Result};
+use crate::lengyel::{dot, fallback_tangent, max_abs, normalized, unit_normals, Stats, Tangents};
+use crate::mesh::{Adjacency, Mesh};
+use glam::{Vec2, Vec3};
+
+/// Face flag: the UV area is positive (MikkTSpace's `ORIENT_PRESERVING`).
+pub const PRESERVING: u32 = 1;
+/// Face flag: no usable tangent of its own; joins any group (`GROUP_WITH_ANY`).
+pub const GROUP_WITH_ANY: u32 = 2;
+/// Face flag: two corners share a position; excluded from everything.
+pub const DEGENERATE: u32 = 4;
+/// "No neighbour across this edge".
+pub const NO_NEIGHBOR: u32 = u32::MAX;
+/// Bits of [`CornerFrame::group`] that name the group (the welded-adjacency slot of its root).
+pub const GROUP_ID: u32 = 0x3FFF_FFFF;
+/// [`CornerFrame::group`] bit: `w = -1`.
+pub const W_NEGATIVE: u32 = 1 << 30;
+/// [`CornerFrame::group`] bit: the tangent is the fallback.
+pub const FALLBACK: u32 = 1 << 31;
+
+/// MikkTSpace's `NotZero`: larger in magnitude than the smallest normal `f32`.
+#[inline]
+fn not_zero(x: f32) -> bool {
+    x.abs() > f32::MIN_POSITIVE
+}
+
+/// The weld key of vertex `v`: its position, unit normal and UV bits, with `-0.0` as `0.0`.
+/// GPU twin: `weld_key` in `shaders/mikk_common.glsl`.
+pub fn weld_key(
+    positions: &[[f32; 3]],
+    normals: &[[f32; 3]],
+    uvs: &[[f32; 2]],
+    v: usize,
+) -> [u32; 8] {
+    let [px, py, pz] = positions[v];
+    let [nx, ny, nz] = normals[v];
+    let [u, w] = uvs[v];
+    [px, py, pz, nx, ny, nz, u, w].map(|x| (x + 0.0).to_bits())
+}
+
+/// Step 1: for each vertex, the lowest-numbered vertex with the same [`weld_key`].
+pub fn weld(positions: &[[f32; 3]], normals: &[[f32; 3]], uvs: &[[f32; 2]]) -> Vec<u32> {
+    let mut first: std::collections::HashMap<[u32; 8], u32, KeyHasher> =
+        std::collections::HashMap::with_capacity_and_hasher(positions.len(), KeyHasher);
+    (0..positions.len())
+        .map(|v| {
+            *first
+                .entry(weld_key(positions, normals, uvs, v))
+                .or_insert(v as u32)
+        })
+        .collect()
+}
+
+/// A fast multiplicative hasher for weld keys (HashDoS is not a concern for one mesh's keys:
+/// the worst case is slow, never wrong).
+#[derive(Clone, Copy, Default)]
+struct KeyHasher;
+
+impl std::hash::BuildHasher for KeyHasher {
+    type Hasher = KeyHash;
+    fn build_hasher(&self) -> KeyHash {
+        KeyHash(0)
+    }
+}
+
+struct KeyHash(u64);
+
+impl std::hash::Hasher for KeyHash {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u64(b as u64);
+        }
+    }
+    fn write_u32(&mut self, x: u32) {
+        self.write_u64(x as u64);
+    }
+    fn write_u64(&mut self, x: u64) {
+        self.0 = (self.0.rotate_left(5) ^ x).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+    }
+    fn write_usize(&mut self, x: usize) {
+        self.write_u64(x as u64);
+    }
+}
+
+/// Step 2's output for one face. GPU twin: `face_vectors` in `shaders/mikk_common.glsl`
+/// (the GPU keeps only the flags and recomputes the vectors where it needs them).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FaceInfo {
+    /// The normalised, orientation-signed face tangent; zero when the face has none.
+    pub os: [f32; 3],
+    /// The normalised, orientation-signed face bitangent; zero when the face has none.
+    pub ot: [f32; 3],
+    /// [`PRESERVING`], [`GROUP_WITH_ANY`], [`DEGENERATE`].
+    pub flags: u32,
+}
+
+/// Step 2 for face `face` (see the module docs).
+pub fn face_info(
+    positions: &[[f32; 3]],
+    uvs: &[[f32; 2]],
+    indices: &[u32],
+    face: usize,
+) -> FaceInfo {
+    let corner = [0, 1, 2].map(|k| indices[face * 3 + k] as usize);
+    let p = corner.map(|i| Vec3::from(positions[i]));
+    if p[0] == p[1] || p[0] == p[2] || p[1] == p[2] {
+        return FaceInfo {
+            os: [0.0; 3],
+            ot: [0.0; 3],
+            flags: DEGENERATE | GROUP_WITH_ANY,
+        };
+    }
+    let t = corner.map(|i| Vec2::from(uvs[i]));
+    let (s1, t1) = (t[1].x - t[0].x, t[1].y - t[0].y);
+    let (s2, t2) = (t[2].x - t[0].x, t[2].y - t[0].y);
+    let d1 = p[1] - p[0];
+    let d2 = p[2] - p[0];
+    let area = s1 * t2 - t1 * s2;
+    let os = d1 * t2 - d2 * t1;
+    let ot = d2 * s1 - d1 * s2;
+    let mut flags = if area > 0.0 { PRESERVING } else { 0 };
+    let (mut tangent, mut bitangent) = (Vec3::ZERO, Vec3::ZERO);
+    let usable = not_zero(area) && os.is_finite() && ot.is_finite();
+    if usable {
+        let sign = if area > 0.0 { 1.0 } else { -1.0 };
+        let (os_unit, ot_unit) = (normalized(os), normalized(ot));
+        // |os| / |area| and |ot| / |area| must be usable magnitudes; `normalized` is None only
+        // for zero vectors, and the ratio test mirrors MikkTSpace's `NotZero(fMagS)`.
+        let magnitude = |v: Vec3, unit: Option<Vec3>| match unit {
+            Some(u) => not_zero(dot(v, u) / area.abs()),
+            None => false,
+        };
+        if let Some(u) = os_unit {
+            tangent = u * sign;
+        }
+        if let Some(u) = ot_unit {
+            bitangent = u * sign;
+        }
+        if !(magnitude(os, os_unit) && magnitude(ot, ot_unit)) {
+            flags |= GROUP_WITH_ANY;
+        }
+    } else {
+        flags |= GROUP_WITH_ANY;
+    }
+    FaceInfo {
+        os: tangent.to_array(),
+        ot: bitangent.to_array(),
+        flags,
+    }
+}
+
+/// The welded vertex of each corner.
+fn welded_corners(indices: &[u32], welded: &[u32]) -> Vec<u32> {
+    indices.iter().map(|&v| welded[v as usize]).collect()
+}
+
+/// Step 3 for face `face`: its neighbour across edges 0→1, 1→2 and 2→0 (or [`NO_NEIGHBOR`]).
+/// `corners` are the welded corners, `adjacency` their vertex-to-corner adjacency.
+pub fn face_neighbors(
+    corners: &[u32],
+    infos: &[FaceInfo],
+    adjacency: &Adjacency,
+    face: usize,
+) -> [u32; 3] {
+    let mut result = [NO_NEIGHBOR; 3];
+    if infos[face].flags & DEGENERATE != 0 {
+        return result;
+    }
+    for (k, slot) in result.iter_mut().enumerate() {
+        let a = corners[face * 3 + k];
+        let b = corners[face * 3 + (k + 1) % 3];
+        let (list_a, list_b) = (
+            adjacency.corners_of(a as usize),
+            adjacency.corners_of(b as usize),
+        );
+        let list = if list_b.len() < list_a.len() {
+            list_b
+        } else {
+            list_a
+        };
+        let (mut lowest_ab, mut lowest_ba) = (NO_NEIGHBOR, NO_NEIGHBOR);
+        for &c in list {
+            let g = c / 3;
+            if infos[g as usize].flags & DEGENERATE != 0 {
+                continue;
+            }
+            for j in 0..3 {
+                let x = corners[g as usize * 3 + j];
+                let y = corners[g as usize * 3 + (j + 1) % 3];
+                if x == a && y == b {
+                    lowest_ab = lowest_ab.min(g);
+                }
+                if x == b && y == a {
+                    lowest_ba = lowest_ba.min(g);
+                }
+            }
+        }
+        if lowest_ab == face as u32 {
+            *slot = lowest_ba;
+        }
+    }
+    result
+}
+
+/// The corner (0, 1 or 2) of face `face` at welded vertex `vertex`.
+#[inline]
+fn corner_at(corners: &[u32], face: u32, vertex: u32) -> usize {
+    let base = face as usize * 3;
+    if corners[base] == vertex {
+        0
+    } else if corners[base + 1] == vertex {
+        1
+    } else {
+        2
+    }
+}
+
+/// Step 4 for face `face`: whether it is orientation preserving (see the module docs).
+pub fn face_orientation(
+    corners: &[u32],
+    infos: &[FaceInfo],
+    neighbors: &[[u32; 3]],
+    adjacency: &Adjacency,
+    face: usize,
+) -> bool {
+    let flags = infos[face].flags;
+    if flags & GROUP_WITH_ANY == 0 || flags & DEGENERATE != 0 {
+        return flags & PRESERVING != 0;
+    }
+    let mut best = NO_NEIGHBOR;
+    for k in 0..3 {
+        let vertex = corners[face * 3 + k];
+        let limit = adjacency.corners_of(vertex as usize).len();
+        for forward in [true, false] {
+            let (mut current, mut corner) = (face as u32, k);
+            for _ in 0..limit {
+                let edge = if forward { corner } else { (corner + 2) % 3 };
+                let next = neighbors[current as usize][edge];
+                if next == NO_NEIGHBOR || next == face as u32 {
+                    break;
+                }
+                if infos[next as usize].flags & GROUP_WITH_ANY == 0 {
+                    best = best.min(next);
+                    break;
+                }
+                corner = corner_at(corners, next, vertex);
+                current = next;
+            }
+        }
+    }
+    if best == NO_NEIGHBOR {
+        true
+    } else {
+        infos[best as usize].flags & PRESERVING != 0
+    }
+}
+
+/// Step 5's output for one corner: its group's tangent and the group word
+/// (id in [`GROUP_ID`], plus [`W_NEGATIVE`] and [`FALLBACK`]).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct CornerFrame {
+    /// Unit tangent, orthogonal to the vertex normal.
+    pub t: [f32; 3],
+    /// Group id and flags.
+    pub group: u32,
+}
+
+/// `v` projected onto the plane of unit `n` and normalised (left as it is when zero).
+/// GPU twin: `project` in `shaders/mikk_common.glsl`.
+pub fn project(n: Vec3, v: Vec3) -> Vec3 {
+    let projected = v - n * dot(n, v);
+    normalized(projected).unwrap_or(projected)
+}
+
+/// The angle-weighted, projected tangent of face `face`'s corner `k` at normal `n`.
+/// GPU twin: `corner_contribution` in `shaders/mikk_common.glsl`.
+pub fn corner_contribution(
+    positions: &[[f32; 3]],
+    indices: &[u32],
+    info: &FaceInfo,
+    n: Vec3,
+    face: usize,
+    k: usize,
+) -> Vec3 {
+    let project = |v: Vec3| project(n, v);
+    let position = |j: usize| Vec3::from(positions[indices[face * 3 + j] as usize]);
+    let p1 = position(k);
+    let v1 = project(position((k + 2) % 3) - p1);
+    let v2 = project(position((k + 1) % 3) - p1);
+    let cos = dot(v1, v2);
+    let cos = if cos.is_nan() {
+        0.0
+    } else {
+        cos.clamp(-1.0, 1.0)
+    };
+    let angle = cos.acos();
+    project(Vec3::from(info.os)) * angle
+}
+
+/// Everything steps 3-5 read.
+pub struct Topology<'a> {
+    /// Unit vertex normals.
+    pub normals: &'a [[f32; 3]],
+    /// Welded vertex of each corner.
+    pub corners: &'a [u32],
+    /// Adjacency of the welded vertices.
+    pub adjacency: &'a Adjacency,
+    /// Step 2 per face.
+    pub infos: &'a [FaceInfo],
+    /// Step 3 per face.
+    pub neighbors: &'a [[u32; 3]],
+    /// Step 4 per face.
+    pub preserving: &'a [bool],
+}
+
+/// Per-slot vectors of [`vertex_groups`] (scratch space).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct SlotVectors {
+    tangent: Vec3,
+    bitangent: Vec3,
+    contribution: Vec3,
+}
+
+/// How far inside the half-space of their sum every member of a *simple* group must lie,
+/// relative to the sum's largest component; `SIMPLE_MARGIN` in `shaders/mikk_common.glsl`.
+pub const SIMPLE_MARGIN: f32 = 1e-3;
+
+/// Step 5 for welded vertex `vertex`: the frames of its corners, in adjacency order.
+/// `parent` and `sums` are scratch space (reused between calls).
+pub fn vertex_groups(
+    mesh: &Mesh,
+    topology: &Topology,
+    vertex: usize,
+    parent: &mut Vec<u32>,
+    scratch: &mut Vec<SlotVectors>,
+) -> Vec<CornerFrame> {
+    let Topology {
+        normals,
+        corners,
+        adjacency,
+        infos,
+        neighbors,
+        preserving,
+    } = *topology;
+    let list = adjacency.corners_of(vertex);
+    let first_slot = adjacency.offsets[vertex];
+    let n = Vec3::from(normals[vertex]);
+    let degenerate = |s: usize| infos[list[s] as usize / 3].flags & DEGENERATE != 0;
+    parent.clear();
+    parent.extend(0..list.len() as u32);
+    fn find(parent: &mut [u32], mut s: u32) -> u32 {
+        while parent[s as usize] != s {
+            let up = parent[parent[s as usize] as usize];
+            parent[s as usize] = up;
+            s = up;
+        }
+        s
+    }
+    for (s, &c) in list.iter().enumerate() {
+        let face = c / 3;
+        if infos[face as usize].flags & DEGENERATE != 0 {
+            continue;
+        }
+        let next = neighbors[face as usize][(c % 3) as usize];
+        if next == NO_NEIGHBOR || preserving[next as usize] != preserving[face as usize] {
+            continue;
+        }
+        let next_corner = next * 3 + corner_at(corners, next, vertex as u32) as u32;
+        let t = list
+            .binary_search(&next_corner)
+            .expect("a neighbour across an edge at the vertex has a corner there")
+            as u32;
+        let (a, b) = (find(parent, s as u32), find(parent, t));
+        let (low, high) = (a.min(b), a.max(b));
+        parent[high as usize] = low;
+    }
+    // Per slot: the projected tangent and bitangent (sub-group test) and the contribution.
+    let ordinary = |s: usize| infos[list[s] as usize / 3].flags & GROUP_WITH_ANY == 0;
+    scratch.clear();
+    for &c in list {
+        let info = &infos[c as usize / 3];
+        scratch.push(SlotVectors {
+            tangent: project(n, Vec3::from(info.os)),
+            bitangent: project(n, Vec3::from(info.ot)),
+            contribution: if info.flags & GROUP_WITH_ANY == 0 {
+                corner_contribution(
+                    &mesh.positions,
+                    &mesh.indices,
+                    info,
+                    n,
+                    c as usize / 3,
+                    c as usize % 3,
+                )
+            } else {
+                Vec3::ZERO
+            },
+        });
+    }
+    let roots: Vec<u32> = (0..list.len() as u32).map(|s| find(parent, s)).collect();
+    // A group is *simple* when all its projected tangents (and bitangents) lie strictly on one
+    // side of their sum: then no two point exactly opposite and MikkTSpace's sub-groups are the
+    // whole group. Otherwise each corner sums only the faces not opposite to its own.
+    let mut group_sums = vec![(Vec3::ZERO, Vec3::ZERO, Vec3::ZERO); list.len()];
+    for s in 0..list.len() {
+        if ordinary(s) && !degenerate(s) {
+            let r = roots[s] as usize;
+            group_sums[r].0 += scratch[s].tangent;
+            group_sums[r].1 += scratch[s].bitangent;
+            group_sums[r].2 += scratch[s].contribution;
+        }
+    }
+    let mut simple = vec![true; list.len()];
+    for s in 0..list.len() {
+        if ordinary(s) && !degenerate(s) {
+            let r = roots[s] as usize;
+            let (mt, mb, _) = group_sums[r];
+            if !(dot(scratch[s].tangent, mt) > SIMPLE_MARGIN * max_abs(mt)
+                && dot(scratch[s].bitangent, mb) > SIMPLE_MARGIN * max_abs(mb))
+            {
+                simple[r] = false;
+            }
+        }
+    }
+    let mut frames = vec![
+        CornerFrame {
+            t: [0.0; 3],
+            group: 0,
+        };
+        list.len()
+    ];
+    for s in 0..list.len() {
+        if degenerate(s) {
+            continue;
+        }
+        let r = roots[s] as usize;
+        let sum = if simple[r] || !ordinary(s) {
+            group_sums[r].2
+        } else {
+            let mut sum = Vec3::ZERO;
+            for t in 0..list.len() {
+                let member = t == s
+                    || (dot(scratch[s].tangent, scratch[t].tangent) > -1.0
+                        && dot(scratch[s].bitangent, scratch[t].bitangent) > -1.0);
+                if roots[t] as usize == r && ordinary(t) && !degenerate(t) && member {
+                    sum += scratch[t].contribution;
+                }
+            }
+            sum
+        };
+        let w = if preserving[list[s] as usize / 3] {
+            0
+        } else {
+            W_NEGATIVE
+        };
+        let (t, fallback) = match normalized(sum) {
+            Some(t) => (t, 0),
+            None => (fallback_tangent(n), FALLBACK),
+        };
+        // The group word names the first corner of the group with the same tangent bits.
+        let first = (0..s)
+            .find(|&e| {
+                !degenerate(e)
+                    && roots[e] as usize == r
+                    && frames[e].t == t.to_array()
+                    && frames[e].group & FALLBACK == fallback
+            })
+            .map_or(first_slot + s as u32, |e| frames[e].group & GROUP_ID);
+        frames[s] = CornerFrame {
+            t: t.to_array(),
+            group: first | w | fallback,
+        };
+    }
+    let donor = (0..list.len()).find(|&s| !degenerate(s));
+    let donor = donor.map(|s| frames[s]).unwrap_or(CornerFrame {
+        t: fallback_tangent(n).to_array(),
+        group: GROUP_ID | FALLBACK,
+    });
+    for (s, &c) in list.iter().enumerate() {
+        if infos[c as usize / 3].flags & DEGENERATE != 0 {
+            frames[s] = donor;
+        }
+    }
+    frames
+}
+
+/// Step 6: output vertices per (input vertex, group), the new index buffer and the statistics.
+/// `frames` are the corner frames indexed by corner, `adjacency` that of the input vertices.
+pub fn assemble(
+    mesh: &Mesh,
+    normals: &[[f32; 3]],
+    adjacency: &Adjacency,
+    frames: &[CornerFrame],
+    infos: &[FaceInfo],
+    preserving: &[bool],
+) -> Tangents {
+    let vertex_count = mesh.vertex_count();
+    let mut tangents = vec![[0.0f32; 4]; vertex_count];
+    let mut source: Vec<u32> = (0..vertex_count as u32).collect();
+    let mut indices = vec![0u32; mesh.indices.len()];
+    let mut fallback_vertices = 0;
+    let mut distinct: Vec<(u32, u32)> = Vec::new();
+    let finish = |frame: &CornerFrame, fallbacks: &mut usize| {
+        if frame.group & FALLBACK != 0 {
+            *fallbacks += 1;
+        }
+        let w = if frame.group & W_NEGATIVE != 0 {
+            -1.0
+        } else {
+            1.0
+        };
+        [frame.t[0], frame.t[1], frame.t[2], w]
+    };
+    for v in 0..vertex_count {
+        let list = adjacency.corners_of(v);
+        if list.is_empty() {
+            let t = fallback_tangent(Vec3::from(normals[v]));
+            tangents[v] = [t.x, t.y, t.z, 1.0];
+            fallback_vertices += 1;
+            continue;
+        }
+        distinct.clear();
+        for &c in list {
+            let frame = &frames[c as usize];
+            let out = match distinct.iter().find(|(group, _)| *group == frame.group) {
+                Some(&(_, out)) => out,
+                None => {
+                    let out = if distinct.is_empty() {
+                        tangents[v] = finish(frame, &mut fallback_vertices);
+                        v as u32
+                    } else {
+                        tangents.push(finish(frame, &mut fallback_vertices));
+                        source.push(v as u32);
+                        (tangents.len() - 1) as u32
+                    };
+                    distinct.push((frame.group, out));
+                    out
+                }
+            };
+            indices[c as usize] = out;
+        }
+    }
+    let degenerate_faces = infos
+        .iter()
+        .filter(|i| i.flags & (GROUP_WITH_ANY | DEGENERATE) != 0)
+        .count();
+    let mirrored_faces = infos
+        .iter()
+        .zip(preserving)
+        .filter(|(i, &p)| i.flags & DEGENERATE == 0 && !p)
+        .count();
+    Tangents {
+        stats: Stats {
+            triangles: mesh.triangle_count(),
+            vertices_in: vertex_count,
+            vertices_out: tangents.len(),
+            split_vertices: tangents.len() - vertex_count,
+            degenerate_faces,
+            mirrored_faces,
+            fallback_vertices,
+        },
+        tangents,
+        indices,
+        source,
+    }
+}
+
+/// Validates the mesh and runs steps 1-6 on the CPU (rayon across faces and vertices; the
+/// result does not depend on the thread count). `context` names the mesh in errors.
+pub fn compute(mesh: &Mesh, context: &str) -> Result<Tangents> {
+    crate::lengyel::validate(mesh, context)?;
+    if mesh.indices.len() > GROUP_ID as usize {
+        return Err(Error::InvalidMesh {
+            context: context.to_string(),
+            problem: MeshProblem::TooLarge {
+                count: mesh.indices.len(),
+                limit: GROUP_ID as usize,
+            },
+        });
+    }
+    let vertex_adjacency = Adjacency::build(&mesh.indices, mesh.vertex_count());
+    let normals = unit_normals(mesh, &vertex_adjacency);
+    let welded = weld(&mesh.positions, &normals, &mesh.uvs);
+    let corners = welded_corners(&mesh.indices, &welded);
+    let adjacency = Adjacency::build(&corners, mesh.vertex_count());
+    let infos: Vec<FaceInfo> = map_indices(mesh.triangle_count(), |f| {
+        face_info(&mesh.positions, &mesh.uvs, &mesh.indices, f)
+    });
+    let neighbors: Vec<[u32; 3]> = map_indices(mesh.triangle_count(), |f| {
+        face_neighbors(&corners, &infos, &adjacency, f)
+    });
+    let preserving: Vec<bool> = map_indices(mesh.triangle_count(), |f| {
+        face_orientation(&corners, &infos, &neighbors, &adjacency, f)
+    });
+    let topology = Topology {
+        normals: &normals,
+        corners: &corners,
+        adjacency: &adjacency,
+        infos: &infos,
+        neighbors: &neighbors,
+        preserving: &preserving,
+    };
+    let slot_frames = map_rows(&adjacency.offsets, |range, frames| {
+        let (mut parent, mut scratch) = (Vec::new(), Vec::new());
+        for vertex in range {
+            frames.extend(vertex_groups(
+                mesh,
+                &topology,
+                vertex,
+                &mut parent,
+                &mut scratch,
+            ));
+        }
+    });
+    let mut frames = vec![
+        CornerFrame {
+            t: [0.0; 3],
+            group: 0
+        };
+        mesh.indices.len()
+    ];
+    for (slot, &corner) in adjacency.corners.iter().enumerate() {
+        frames[corner as usize] = slot_frames[slot];
+    }
+    Ok(assemble(
+        mesh,
+        &normals,
+        &vertex_adjacency,
+        &frames,
+        &infos,
+        &preserving,
+    ))
+}
+
+/// `(0..n).map(f)` collected in order, in parallel with the `parallel` feature.
+fn map_indices<T: Send>(n: usize, f: impl Fn(usize) -> T + Sync + Send) -> Vec<T> {
+    #[cfg(feature = "parallel")]
+    {
+        use rayon::prelude::*;
+        (0..n).into_par_iter().with_min_len(4096).map(f).collect()
+    }
+    #[cfg(not(feature = "parallel"))]
+    {
+        (0..n).map(f).collect()
+    }
+}
+
+/// Runs `fill(vertices, out)` over blocks of vertices (in parallel with the `parallel` feature)
+/// and concatenates the outputs in vertex order. Each block appends one item per adjacency slot.
+fn map_rows<T: Send>(
+    offsets: &[u32],
+    fill: impl Fn(std::ops::Range<usize>, &mut Vec<T>) + Sync + Send,
+) -> Vec<T> {
+    const BLOCK: usize = 2048;
+    let vertices = offsets.len() - 1;
+    let blocks = vertices.div_ceil(BLOCK);
+    let block = |b: usize| {
+        let range = b * BLOCK..((b + 1) * BLOCK).min(vertices);
+        let mut out = Vec::with_capacity((offsets[range.end] - offsets[range.start]) as usize);
+        fill(range, &mut out);
+        out
+    };
+    #[cfg(feature = "parallel")]
+    let parts: Vec<Vec<T>> = {
+        use rayon::prelude::*;
+        (0..blocks).into_par_iter().map(block).collect()
+    };
+    #[cfg(not(feature = "parallel"))]
+    let parts: Vec<Vec<T>> = (0..blocks).map(block).collect();
+    parts.into_iter().flatten().collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn weld_names_the_lowest_identical_vertex() {
+        let positions = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [-0.0, 0.0, 0.0]];
+        let normals = [[0.0, 0.0, 1.0]; 3];
+        let uvs = [[0.0, 0.0], [1.0, 0.0], [0.0, -0.0]];
+        assert_eq!(weld(&positions, &normals, &uvs), vec![0, 1, 0]);
+    }
+}

@@ -1,0 +1,241 @@
+//! The mikktspace CPU twin against the independent oracle (`bevy_mikktspace`, a port of the
+//! original C code) and the expected answers in ../shared/data.
+
+mod common;
+
+use common::{mikktspace_oracle, Agreement};
+use tbn::io::{self, Limits};
+use tbn::mikktspace::{self, DEGENERATE, GROUP_WITH_ANY};
+use tbn::Mesh;
+
+/// Output tangent of every corner (index order).
+fn per_corner(result: &tbn::Tangents) -> Vec<[f32; 4]> {
+    result
+        .indices
+        .iter()
+        .map(|&v| result.tangents[v as usize])
+        .collect()
+}
+
+/// Whether corner `c`'s face has a tangent of its own (w is only defined there).
+fn ordinary_corner(mesh: &Mesh) -> impl Fn(usize) -> bool + '_ {
+    let infos: Vec<_> = (0..mesh.triangle_count())
+        .map(|f| mikktspace::face_info(&mesh.positions, &mesh.uvs, &mesh.indices, f))
+        .collect();
+    move |c| infos[c / 3].flags & (DEGENERATE | GROUP_WITH_ANY) == 0
+}
+
+/// MikkTSpace's value for a corner that no group reached: `(1, 0, 0)`, `w = -1`, whatever the
+/// normal (not orthogonal to it in general). tbn gives the orthonormal fallback there, as it
+/// does where MikkTSpace returns a zero vector.
+const UNREACHED: [f32; 4] = [1.0, 0.0, 0.0, -1.0];
+
+/// Compares tbn's per-corner output with `reference`: corners the reference left unreached on
+/// faces without a tangent of their own must carry tbn's fallback; every other corner counts for
+/// the angle criterion, and corners of ordinary faces for w.
+fn agreement(
+    name: &str,
+    mesh: &Mesh,
+    reference: &[[f32; 4]],
+    unreached_value: [f32; 4],
+) -> Agreement {
+    let ours = per_corner(&mikktspace::compute(mesh, "test").unwrap());
+    let ordinary = ordinary_corner(mesh);
+    let adjacency = tbn::mesh::Adjacency::build(&mesh.indices, mesh.vertex_count());
+    let normals = tbn::lengyel::unit_normals(mesh, &adjacency);
+    // MikkTSpace's answer is no tangent at all: its default on corners no group reached, or a
+    // zero vector where every face tangent is parallel to the normal (inconsistent normals).
+    let unreached = |c: usize| {
+        let r = reference[c];
+        (!ordinary(c) && r == unreached_value) || r[..3] == [0.0; 3]
+    };
+    let mut kept_ours = Vec::new();
+    let mut kept_reference = Vec::new();
+    let mut kept_ordinary = Vec::new();
+    let mut unreached_count = 0;
+    for c in 0..ours.len() {
+        if unreached(c) {
+            unreached_count += 1;
+            let n = glam::Vec3::from(normals[mesh.indices[c] as usize]);
+            let t = glam::Vec3::new(ours[c][0], ours[c][1], ours[c][2]);
+            assert_eq!(t, tbn::lengyel::fallback_tangent(n), "{name} corner {c}");
+        } else {
+            kept_ours.push(ours[c]);
+            kept_reference.push(reference[c]);
+            kept_ordinary.push(ordinary(c));
+        }
+    }
+    let a = Agreement::measure(&kept_ours, &kept_reference, |k| kept_ordinary[k]);
+    eprintln!(
+        "| {name} | {} | {unreached_count} | {:.3} % | {:.6} | {}/{} |",
+        ours.len(),
+        100.0 * a.share_within_001(),
+        a.max_angle,
+        a.w_agree,
+        a.w_counted,
+    );
+    a
+}
+
+fn assert_agrees(name: &str, a: &Agreement) {
+    if a.corners > 0 {
+        assert!(a.share_within_001() >= 0.999, "{name}: {a:?}");
+    }
+    assert_eq!(a.w_agree, a.w_counted, "{name}: {a:?}");
+}
+
+#[test]
+fn corpus_meshes_agree_with_bevy_mikktspace() {
+    eprintln!("| mesh | corners | no MikkTSpace tangent | within 0.01 deg | max deg | w agree (ordinary faces) |");
+    for file in common::corpus_mesh_files() {
+        let scene = io::load(&file, &Limits::default()).unwrap();
+        for primitive in &scene.primitives {
+            let short = file.strip_prefix(common::corpus()).unwrap().display();
+            let name = format!(
+                "{short} ({} primitive {})",
+                primitive.mesh_index, primitive.primitive_index
+            );
+            let oracle = mikktspace_oracle(&primitive.mesh);
+            let a = agreement(&name, &primitive.mesh, &oracle, UNREACHED);
+            assert_agrees(&name, &a);
+        }
+    }
+}
+
+#[test]
+fn generated_meshes_agree_with_bevy_mikktspace() {
+    use tbn::generate;
+    let mut sliver = generate::grid(8, 0.0, false).with_smooth_normals();
+    // Squash some UVs onto lines (zero UV area) and collapse a few faces to slivers.
+    for v in (0..sliver.vertex_count()).step_by(7) {
+        sliver.uvs[v][1] = sliver.uvs[v.saturating_sub(1)][1];
+    }
+    for v in (0..sliver.vertex_count()).step_by(11) {
+        sliver.positions[v][0] += 1e-4;
+    }
+    // Scrambled UVs: tangents of neighbouring faces point every way (groups that are not
+    // "simple", orientation changes everywhere).
+    let mut scrambled = generate::grid(12, 0.3, false).with_smooth_normals();
+    let mut state = 12345u32;
+    for uv in &mut scrambled.uvs {
+        for x in uv.iter_mut() {
+            state = state.wrapping_mul(1664525).wrapping_add(1013904223);
+            *x = (state >> 8) as f32 / (1 << 24) as f32;
+        }
+    }
+    let meshes = [
+        ("scrambled UVs", scrambled),
+        ("mirrored torus", generate::mirrored_torus(48, 24)),
+        ("uv sphere with poles", generate::uv_sphere(32, 16)),
+        (
+            "mirrored grid",
+            generate::grid(20, 0.05, true).with_smooth_normals(),
+        ),
+        (
+            "noisy grid",
+            generate::grid(20, 0.2, false).with_smooth_normals(),
+        ),
+        ("slivers and degenerate UVs", sliver),
+    ];
+    for (name, mesh) in &meshes {
+        let oracle = mikktspace_oracle(mesh);
+        let a = agreement(name, mesh, &oracle, UNREACHED);
+        assert_agrees(name, &a);
+    }
+}
+
+/// `[x, y, z, w]` per corner from a JSON array of numbers.
+fn corners_from_flat(values: &serde_json::Value) -> Vec<[f32; 4]> {
+    let flat: Vec<f32> = values
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap() as f32)
+        .collect();
+    flat.chunks_exact(4)
+        .map(|c| [c[0], c[1], c[2], c[3]])
+        .collect()
+}
+
+fn read_json(path: &std::path::Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
+}
+
+#[test]
+fn avocado_matches_the_c_reference_output() {
+    let dir = common::corpus().join("Avocado/mikktspace-c-reference");
+    let scene = io::load(&dir.join("Avocado.obj"), &Limits::default()).unwrap();
+    let mesh = &scene.primitives[0].mesh;
+    let expected = read_json(&dir.join("Avocado.json"));
+    let vlist = expected["vlist"].as_array().unwrap();
+    assert_eq!(vlist.len(), mesh.indices.len());
+    let mut reference = Vec::new();
+    for (c, entry) in vlist.iter().enumerate() {
+        let p = mesh.positions[mesh.indices[c] as usize];
+        for k in 0..3 {
+            let stored = entry["v"][k].as_f64().unwrap() as f32;
+            assert!((stored - p[k]).abs() < 1e-5, "corner {c} is another vertex");
+        }
+        let vx: Vec<f32> = (0..4)
+            .map(|k| entry["vx"][k].as_f64().unwrap() as f32)
+            .collect();
+        reference.push([vx[0], vx[1], vx[2], vx[3]]);
+    }
+    // The reference is printed with 6 decimals: 0.01 degrees is about 1.7e-4, well above that.
+    let a = agreement("Avocado.json (C, 6 decimals)", mesh, &reference, UNREACHED);
+    assert_agrees("Avocado", &a);
+}
+
+#[test]
+fn cubes_match_their_expected_answers() {
+    let data = common::corpus();
+    let wasm = read_json(&data.join("mikktspace-wasm-cube/expected_tangents.json"));
+    let scene = io::load(
+        &data.join("mikktspace-wasm-cube/cube.glb"),
+        &Limits::default(),
+    )
+    .unwrap();
+    // Raw MikkTSpace output for the stored (v-down) UVs: w is glTF's negated (its constant
+    // default for unreached corners too).
+    let reference: Vec<[f32; 4]> = corners_from_flat(&wasm["tangents"])
+        .into_iter()
+        .map(|t| [t[0], t[1], t[2], -t[3]])
+        .collect();
+    let flipped_default = [1.0, 0.0, 0.0, 1.0];
+    let a = agreement(
+        "mikktspace-wasm-cube/cube.glb (expected_tangents.json)",
+        &scene.primitives[0].mesh,
+        &reference,
+        flipped_default,
+    );
+    assert_agrees("wasm cube", &a);
+
+    let crate_cube = read_json(&data.join("obj/mikktspace-crate-cube/expected_tangents.json"));
+    let scene = io::load(
+        &data.join("obj/mikktspace-crate-cube/cube.obj"),
+        &Limits::default(),
+    )
+    .unwrap();
+    let mesh = &scene.primitives[0].mesh;
+    let mut reference = vec![[0.0f32; 4]; mesh.indices.len()];
+    for entry in crate_cube["results"].as_array().unwrap() {
+        let corner =
+            entry["face"].as_u64().unwrap() as usize * 3 + entry["vert"].as_u64().unwrap() as usize;
+        let t: Vec<f32> = (0..3)
+            .map(|k| entry["tangent"][k].as_f64().unwrap() as f32)
+            .collect();
+        let w = if entry["bitangent_preserves_orientation"].as_bool().unwrap() {
+            1.0
+        } else {
+            -1.0
+        };
+        reference[corner] = [t[0], t[1], t[2], w];
+    }
+    let a = agreement(
+        "obj/mikktspace-crate-cube/cube.obj",
+        mesh,
+        &reference,
+        UNREACHED,
+    );
+    assert_agrees("crate cube", &a);
+}
