@@ -100,7 +100,8 @@ fn measure(
     let (cpu, _) = best(runs, || tbn::lengyel::compute(mesh, name).unwrap());
     let gpu = gpu.map(|gpu| {
         let (seconds, (_, timings)) = best(runs, || {
-            gpu.compute(mesh, name, &Default::default()).unwrap()
+            gpu.compute(mesh, tbn::Algorithm::Lengyel, name, &Default::default())
+                .unwrap()
         });
         (seconds, timings)
     });

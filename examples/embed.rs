@@ -16,7 +16,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let uploaded = engine::upload(&engine, &mesh, Layout::Interleaved);
     let outputs = engine::outputs(&engine, &uploaded.input);
     {
-        let core = tbn::gpu::LengyelPipelines::new(
+        let core = tbn::gpu::TangentPipelines::new(
             &engine.instance,
             engine.physical_device,
             &engine.device,
@@ -27,7 +27,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             engine::before_tbn(&engine, command_buffer);
             // SAFETY: the buffers are the engine's, alive and large enough; `recording` lives
             // until `submit` has waited on its fence.
-            match unsafe { core.record(command_buffer, &uploaded.input, &outputs.output) } {
+            match unsafe {
+                core.record(
+                    command_buffer,
+                    tbn::Algorithm::Mikktspace,
+                    &uploaded.input,
+                    &outputs.output,
+                )
+            } {
                 Ok(r) => recording = Some(r),
                 Err(e) => result = Err(e),
             }
@@ -37,7 +44,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         drop(recording);
     }
     let (tangents, indices, source) = engine::read_back(&engine, &outputs);
-    let reference = tbn::lengyel::compute(&mesh, "torus")?;
+    let reference = tbn::mikktspace::compute(&mesh, "torus")?;
     let identical = tangents
         .iter()
         .zip(&reference.tangents)

@@ -29,7 +29,8 @@ layout(push_constant) uniform Params {
     uint tangent_offset;  // words, binding 6
     uint index_out_offset;// words, binding 7
     uint info_offset;     // words, binding 8
-    uint which;           // scans: 0 = adjacency offsets, 1 = split prefix
+    uint which;           // 0 = adjacency of the input vertices, 1 = split prefix,
+                          // 2 = adjacency of the welded vertices (mikktspace)
 } params;
 
 layout(std430, set = 0, binding = 0) restrict buffer B0 { uint v[]; } index_in[PARTS];
@@ -111,6 +112,16 @@ void vertex_scratch_write(uint w, uint value) {
     uint p = w / params.window[4]; uint l = w - p * params.window[4];
     switch (p) { case 0u: vertex_scratch[0].v[l] = value; break; case 1u: vertex_scratch[1].v[l] = value; break; case 2u: vertex_scratch[2].v[l] = value; break; }
 }
+uint vertex_scratch_compare_swap(uint w, uint expected, uint value) {
+    uint p = w / params.window[4]; uint l = w - p * params.window[4];
+    switch (p) { case 0u: return atomicCompSwap(vertex_scratch[0].v[l], expected, value); case 1u: return atomicCompSwap(vertex_scratch[1].v[l], expected, value); case 2u: return atomicCompSwap(vertex_scratch[2].v[l], expected, value); }
+    return 0u;
+}
+uint vertex_scratch_min(uint w, uint value) {
+    uint p = w / params.window[4]; uint l = w - p * params.window[4];
+    switch (p) { case 0u: return atomicMin(vertex_scratch[0].v[l], value); case 1u: return atomicMin(vertex_scratch[1].v[l], value); case 2u: return atomicMin(vertex_scratch[2].v[l], value); }
+    return 0u;
+}
 uint vertex_scratch_add(uint w, uint value) {
     uint p = w / params.window[4]; uint l = w - p * params.window[4];
     switch (p) { case 0u: return atomicAdd(vertex_scratch[0].v[l], value); case 1u: return atomicAdd(vertex_scratch[1].v[l], value); case 2u: return atomicAdd(vertex_scratch[2].v[l], value); }
@@ -189,6 +200,28 @@ uint CHUNKS() { return 14u * params.vertices + 2u; }
 uint RECORDS() { return 0u; }
 uint ORIENTATIONS() { return 4u * params.faces; }
 uint CORNERS() { return 5u * params.faces; }
+// The mikktspace passes keep NORMALS, OFFSETS, PREFIX, CURSOR and CHUNKS (and CORNERS in the
+// face scratch) where lengyel has them and use the lengyel SLOTS region (8V words) for the weld
+// hash table (a power of two of at least 2V slots, under 4V), the welded vertex of each vertex and
+// the welded adjacency's offsets and cursor. Face scratch: flags F | orientation F | neighbours 3F
+// | CORNERS 3F | welded adjacency 3F | corner frames 4 per corner | group root and next member per
+// welded-adjacency slot. Rust twin: `gpu::core::ScratchLayout`.
+uint HASH() { return SLOTS(); }
+uint hash_size() {
+    uint x = 2u * params.vertices;
+    return x <= 1u ? 1u : (1u << uint(findMSB(x - 1u) + 1));
+}
+uint WELD() { return HASH() + hash_size(); }
+uint WELD_OFFSETS() { return WELD() + params.vertices; }
+uint WELD_CURSOR() { return WELD_OFFSETS() + params.vertices + 1u; }
+uint FLAGS() { return 0u; }
+uint ORIENT() { return params.faces; }
+uint NEIGHBORS() { return 2u * params.faces; }
+uint WELDED_CORNERS() { return 8u * params.faces; }
+uint FRAMES() { return 11u * params.faces; }
+uint ROOT() { return 23u * params.faces; }
+uint NEXT() { return 26u * params.faces; }
+
 // info_out (binding 8): split count, fallback vertices, degenerate faces, mirrored faces, then
 // for each split vertex the input vertex it copies.
 #define INFO_SPLITS 0u
@@ -288,3 +321,12 @@ bool normalized(vec3 v, out vec3 result) {
     return false;
 }
 
+
+// lengyel::fallback_tangent (Duff et al. 2017).
+vec3 fallback_tangent(vec3 n) {
+    float sign = n.z >= 0.0 ? 1.0 : -1.0;
+    precise float a = -1.0 / (sign + n.z);
+    precise float b = n.x * n.y * a;
+    precise vec3 r = vec3(1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x);
+    return r;
+}

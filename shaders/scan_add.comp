@@ -9,7 +9,7 @@ void main() {
         return;
     }
     uint chunk = params.base + item;
-    uint base = params.which == 0u ? OFFSETS() : PREFIX();
+    uint base = params.which == 0u ? OFFSETS() : params.which == 1u ? PREFIX() : WELD_OFFSETS();
     uint n = params.vertices + 1u;
     uint add = vertex_scratch_read(CHUNKS() + chunk);
     uint end = min(n, chunk * CHUNK + CHUNK);

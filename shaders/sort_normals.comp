@@ -4,14 +4,16 @@
 
 // Adjacency 5/5 and unit normals, one invocation per vertex: heapsorts the vertex's corners
 // ascending (the order mesh::Adjacency gives), then normalises its normal.
-// CPU twin: lengyel::unit_normal.
+// CPU twin: lengyel::unit_normal. With which = 2 it only sorts the welded vertex's row.
 
-uint corner_at(uint start, uint i) { return face_scratch_read(CORNERS() + start + i); }
+uint rows() { return params.which == 2u ? WELDED_CORNERS() : CORNERS(); }
+
+uint corner_at(uint start, uint i) { return face_scratch_read(rows() + start + i); }
 
 void swap_corners(uint start, uint i, uint j) {
     uint a = corner_at(start, i);
-    face_scratch_write(CORNERS() + start + i, corner_at(start, j));
-    face_scratch_write(CORNERS() + start + j, a);
+    face_scratch_write(rows() + start + i, corner_at(start, j));
+    face_scratch_write(rows() + start + j, a);
 }
 
 void sift_down(uint start, uint root, uint n) {
@@ -37,14 +39,18 @@ void main() {
         return;
     }
     uint v = params.base + item;
-    uint start = adjacency_offset(v);
-    uint n = adjacency_offset(v + 1u) - start;
+    uint offsets = params.which == 2u ? WELD_OFFSETS() : OFFSETS();
+    uint start = vertex_scratch_read(offsets + v);
+    uint n = vertex_scratch_read(offsets + v + 1u) - start;
     for (uint s = n / 2u; s > 0u; s--) {
         sift_down(start, s - 1u, n);
     }
     for (uint end = n; end > 1u; end--) {
         swap_corners(start, 0u, end - 1u);
         sift_down(start, 0u, end - 1u);
+    }
+    if (params.which == 2u) {
+        return;
     }
 
     vec3 result;

@@ -6,15 +6,6 @@
 // sums t per orientation group, Gram-Schmidt against the normal, fallback where needed, and
 // flags mirror-seam vertices for the split scan. CPU twin: lengyel::vertex_slots.
 
-// lengyel::fallback_tangent (Duff et al. 2017).
-vec3 fallback_tangent(vec3 n) {
-    float sign = n.z >= 0.0 ? 1.0 : -1.0;
-    precise float a = -1.0 / (sign + n.z);
-    precise float b = n.x * n.y * a;
-    precise vec3 r = vec3(1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x);
-    return r;
-}
-
 // lengyel::orthonormal_tangent: |w| = 2 marks the fallback.
 vec4 orthonormal_tangent(vec3 n, vec3 sum, float w) {
     float scale = max_abs3(sum);

@@ -71,7 +71,7 @@ struct RunArgs {
     /// glTF file to write (.glb or .gltf, by extension).
     output: Option<PathBuf>,
     /// Tangent algorithm.
-    #[arg(long, value_enum, default_value_t = Algorithm::Lengyel)]
+    #[arg(long, value_enum, default_value_t = Algorithm::Mikktspace)]
     algorithm: Algorithm,
     /// Where the math runs: the GPU when a Vulkan device exists (auto), or as named.
     #[arg(long, value_enum, default_value_t = Backend::Auto)]
@@ -118,8 +118,19 @@ impl LimitArgs {
 
 #[derive(Clone, Copy, ValueEnum)]
 enum Algorithm {
+    /// MikkTSpace's rules: what Blender, Substance, xNormal, Marmoset and Unity bake with.
+    Mikktspace,
     /// Lengyel's method from the seed's formula: summed face tangents, split at mirror seams.
     Lengyel,
+}
+
+impl From<Algorithm> for tbn::Algorithm {
+    fn from(a: Algorithm) -> Self {
+        match a {
+            Algorithm::Mikktspace => tbn::Algorithm::Mikktspace,
+            Algorithm::Lengyel => tbn::Algorithm::Lengyel,
+        }
+    }
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -239,11 +250,12 @@ fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         ),
     };
     let loaded = Instant::now();
-    let computed_scene = compute_scene(&scene, args.backend, &args.device)?;
+    let algorithm = tbn::Algorithm::from(args.algorithm);
+    let computed_scene = compute_scene(&scene, algorithm, args.backend, &args.device)?;
     let computed = Instant::now();
     let verification = match (args.verify, computed_scene.backend) {
         (false, _) => None,
-        (true, "gpu") => Some(verify(&scene, &computed_scene.results)?),
+        (true, "gpu") => Some(verify(&scene, algorithm, &computed_scene.results)?),
         (true, _) => bail!(Error::Usage(format!(
             "--verify needs the GPU backend ({})",
             computed_scene.notes.join("; ")
@@ -261,7 +273,7 @@ fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
     let report = json!({
         "input": scene.path.display().to_string(),
         "output": output.display().to_string(),
-        "algorithm": "lengyel",
+        "algorithm": algorithm.name(),
         "backend": computed_scene.backend,
         "device": computed_scene.device,
         "primitives": results.len(),
@@ -305,7 +317,7 @@ fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         writeln!(
             stdout,
             "{} -> {}: {} primitive(s), {} triangles, {} -> {} vertices ({} split at mirror seams), \
-             {} degenerate faces, {} fallback tangents; lengyel on {} ({}) in {:.1} ms (total {:.1} ms){}",
+             {} degenerate faces, {} fallback tangents; {} on {} ({}) in {:.1} ms (total {:.1} ms){}",
             report["input"].as_str().unwrap_or_default(),
             report["output"].as_str().unwrap_or_default(),
             results.len(),
@@ -315,6 +327,7 @@ fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
             report["split_vertices"],
             report["degenerate_faces"],
             report["fallback_vertices"],
+            algorithm.name(),
             computed_scene.backend,
             computed_scene.device,
             report["timings_ms"]["compute"].as_f64().unwrap_or(0.0),
@@ -352,11 +365,15 @@ struct Computed {
     notes: Vec<String>,
 }
 
-fn cpu_results(scene: &Scene) -> anyhow::Result<Vec<Tangents>> {
+fn cpu_results(scene: &Scene, algorithm: tbn::Algorithm) -> anyhow::Result<Vec<Tangents>> {
     scene
         .primitives
         .iter()
-        .map(|p| tbn::lengyel::compute(&p.mesh, &p.label).map_err(anyhow::Error::from))
+        .map(|p| {
+            algorithm
+                .compute_cpu(&p.mesh, &p.label)
+                .map_err(anyhow::Error::from)
+        })
         .collect()
 }
 
@@ -381,7 +398,11 @@ fn injected_fault() -> Option<tbn::gpu::InjectedFault> {
     Some(InjectedFault { point, nth, result })
 }
 
-fn gpu_results(gpu: &Gpu, scene: &Scene) -> anyhow::Result<(Vec<Tangents>, GpuTimings)> {
+fn gpu_results(
+    gpu: &Gpu,
+    scene: &Scene,
+    algorithm: tbn::Algorithm,
+) -> anyhow::Result<(Vec<Tangents>, GpuTimings)> {
     let overrides = LimitOverrides {
         fault: injected_fault(),
         ..Default::default()
@@ -393,7 +414,8 @@ fn gpu_results(gpu: &Gpu, scene: &Scene) -> anyhow::Result<(Vec<Tangents>, GpuTi
         (a, b) => Some(a.unwrap_or(0.0) + b.unwrap_or(0.0)),
     };
     for primitive in &scene.primitives {
-        let (tangents, t) = gpu.compute(&primitive.mesh, &primitive.label, &overrides)?;
+        let (tangents, t) =
+            gpu.compute(&primitive.mesh, algorithm, &primitive.label, &overrides)?;
         total = GpuTimings {
             upload: total.upload + t.upload,
             adjacency_pass: add(total.adjacency_pass, t.adjacency_pass),
@@ -421,21 +443,25 @@ fn gpu_results(gpu: &Gpu, scene: &Scene) -> anyhow::Result<(Vec<Tangents>, GpuTi
     Ok((results, total))
 }
 
-fn open_gpu(device: &Option<String>) -> tbn::Result<Gpu> {
-    Gpu::new(&ContextOptions {
-        device: device.clone(),
-        validation: validation_from_env(),
-    })
+fn open_gpu(device: &Option<String>, algorithm: tbn::Algorithm) -> tbn::Result<Gpu> {
+    Gpu::for_algorithms(
+        &ContextOptions {
+            device: device.clone(),
+            validation: validation_from_env(),
+        },
+        &[algorithm],
+    )
 }
 
 fn compute_scene(
     scene: &Scene,
+    algorithm: tbn::Algorithm,
     backend: Backend,
     device: &Option<String>,
 ) -> anyhow::Result<Computed> {
     let cpu = |notes: Vec<String>| -> anyhow::Result<Computed> {
         Ok(Computed {
-            results: cpu_results(scene)?,
+            results: cpu_results(scene, algorithm)?,
             backend: "cpu",
             device: format!("cpu ({} threads)", rayon::current_num_threads()),
             gpu_timings: None,
@@ -445,12 +471,12 @@ fn compute_scene(
     if backend == Backend::Cpu {
         return cpu(Vec::new());
     }
-    let gpu = match open_gpu(device) {
+    let gpu = match open_gpu(device, algorithm) {
         Ok(gpu) => gpu,
         Err(e) if backend == Backend::Auto => return cpu(vec![format!("{e}; used the CPU")]),
         Err(e) => return Err(e.into()),
     };
-    match gpu_results(&gpu, scene) {
+    match gpu_results(&gpu, scene, algorithm) {
         Ok((results, timings)) => Ok(Computed {
             results,
             backend: "gpu",
@@ -475,8 +501,12 @@ fn compute_scene(
 const VERIFY_MAX_DEGREES: f64 = 0.001;
 
 /// Compares GPU results with the CPU reference; `Err(Mismatch)` beyond the tolerance.
-fn verify(scene: &Scene, gpu: &[Tangents]) -> anyhow::Result<serde_json::Value> {
-    let cpu = cpu_results(scene)?;
+fn verify(
+    scene: &Scene,
+    algorithm: tbn::Algorithm,
+    gpu: &[Tangents],
+) -> anyhow::Result<serde_json::Value> {
+    let cpu = cpu_results(scene, algorithm)?;
     let (mut max_angle, mut max_length_error, mut w_mismatches, mut split_mismatches) =
         (0f64, 0f64, 0usize, 0usize);
     let mut identical = 0usize;

@@ -47,7 +47,7 @@
 use crate::error::{Error, MeshProblem, Result};
 use crate::lengyel::{dot, fallback_tangent, max_abs, normalized, unit_normals, Stats, Tangents};
 use crate::mesh::{Adjacency, Mesh};
-use glam::{Vec2, Vec3};
+use glam::{Vec2, Vec3, Vec4};
 
 /// Face flag: the UV area is positive (MikkTSpace's `ORIENT_PRESERVING`).
 pub const PRESERVING: u32 = 1;
@@ -322,8 +322,8 @@ pub fn project(n: Vec3, v: Vec3) -> Vec3 {
     normalized(projected).unwrap_or(projected)
 }
 
-/// The angle-weighted, projected tangent of face `face`'s corner `k` at normal `n`.
-/// GPU twin: `corner_contribution` in `shaders/mikk_common.glsl`.
+/// The angle-weighted, projected tangent of face `face`'s corner `k` at normal `n` (xyz) and
+/// the angle (w). GPU twin: `corner_contribution` in `shaders/mikk_common.glsl`.
 pub fn corner_contribution(
     positions: &[[f32; 3]],
     indices: &[u32],
@@ -331,7 +331,7 @@ pub fn corner_contribution(
     n: Vec3,
     face: usize,
     k: usize,
-) -> Vec3 {
+) -> Vec4 {
     let project = |v: Vec3| project(n, v);
     let position = |j: usize| Vec3::from(positions[indices[face * 3 + j] as usize]);
     let p1 = position(k);
@@ -343,8 +343,60 @@ pub fn corner_contribution(
     } else {
         cos.clamp(-1.0, 1.0)
     };
-    let angle = cos.acos();
-    project(Vec3::from(info.os)) * angle
+    let angle = arc_cosine(cos);
+    (project(Vec3::from(info.os)) * angle).extend(angle)
+}
+
+/// A group's sum is *cancelled* when its length is below this share of the summed angles: the
+/// direction left is rounding noise, and the fallback is used instead.
+pub const CANCELLED: f32 = 1e-4;
+
+/// The unit tangent from a group's summed contributions (xyz) and angles (w): re-projected onto
+/// the tangent plane, or `None` when the sum is zero, cancelled or parallel to `n`.
+/// GPU twin: `final_tangent` in `shaders/mikk_common.glsl`.
+pub fn final_tangent(n: Vec3, sum: Vec4) -> Option<Vec3> {
+    let t = sum.truncate();
+    let scale = max_abs(t);
+    if !(t.is_finite() && scale > 0.0 && scale > CANCELLED * sum.w) {
+        return None;
+    }
+    let s = t / scale;
+    let projected = s - n * dot(n, s);
+    if dot(projected, projected) > dot(s, s) * 1e-12 {
+        normalized(projected)
+    } else {
+        None
+    }
+}
+
+/// `acos(x)` for `x` in `[-1, 1]` from Abramowitz and Stegun 4.4.46 (error under 2e-8 before
+/// rounding): `sqrt(1 - |x|)` times a degree-7 polynomial, reflected for negative `x`. Plain
+/// `f32` operations only, so the GPU (`arc_cosine` in `shaders/mikk_common.glsl`) computes the
+/// same bits where its `sqrt` is correctly rounded (lavapipe), instead of its own `acos`.
+pub fn arc_cosine(x: f32) -> f32 {
+    // The published coefficients (a0 is 1.5707963050, not pi / 2).
+    #[allow(clippy::approx_constant)]
+    const A: [f32; 8] = [
+        1.570_796_3,
+        -0.214_598_8,
+        0.088_978_99,
+        -0.050_174_303,
+        0.030_891_88,
+        -0.017_088_126,
+        0.006_670_09,
+        -0.001_262_491_1,
+    ];
+    let a = x.abs();
+    let mut p = A[7];
+    for k in (0..7).rev() {
+        p = p * a + A[k];
+    }
+    let r = (1.0 - a).sqrt() * p;
+    if x < 0.0 {
+        std::f32::consts::PI - r
+    } else {
+        r
+    }
 }
 
 /// Everything steps 3-5 read.
@@ -368,7 +420,7 @@ pub struct Topology<'a> {
 pub struct SlotVectors {
     tangent: Vec3,
     bitangent: Vec3,
-    contribution: Vec3,
+    contribution: Vec4,
 }
 
 /// How far inside the half-space of their sum every member of a *simple* group must lie,
@@ -442,7 +494,7 @@ pub fn vertex_groups(
                     c as usize % 3,
                 )
             } else {
-                Vec3::ZERO
+                Vec4::ZERO
             },
         });
     }
@@ -450,7 +502,7 @@ pub fn vertex_groups(
     // A group is *simple* when all its projected tangents (and bitangents) lie strictly on one
     // side of their sum: then no two point exactly opposite and MikkTSpace's sub-groups are the
     // whole group. Otherwise each corner sums only the faces not opposite to its own.
-    let mut group_sums = vec![(Vec3::ZERO, Vec3::ZERO, Vec3::ZERO); list.len()];
+    let mut group_sums = vec![(Vec3::ZERO, Vec3::ZERO, Vec4::ZERO); list.len()];
     for s in 0..list.len() {
         if ordinary(s) && !degenerate(s) {
             let r = roots[s] as usize;
@@ -486,7 +538,7 @@ pub fn vertex_groups(
         let sum = if simple[r] || !ordinary(s) {
             group_sums[r].2
         } else {
-            let mut sum = Vec3::ZERO;
+            let mut sum = Vec4::ZERO;
             for t in 0..list.len() {
                 let member = t == s
                     || (dot(scratch[s].tangent, scratch[t].tangent) > -1.0
@@ -502,7 +554,7 @@ pub fn vertex_groups(
         } else {
             W_NEGATIVE
         };
-        let (t, fallback) = match normalized(sum) {
+        let (t, fallback) = match final_tangent(n, sum) {
             Some(t) => (t, 0),
             None => (fallback_tangent(n), FALLBACK),
         };

@@ -9,7 +9,8 @@ mod common;
 mod engine;
 
 use engine::{Engine, Layout};
-use tbn::gpu::LengyelPipelines;
+use tbn::gpu::TangentPipelines;
+use tbn::Algorithm;
 
 fn engine() -> Option<Engine> {
     let sync = common::validation() == tbn::gpu::Validation::Synchronization;
@@ -38,11 +39,11 @@ fn engine_buffers_several_meshes_two_instances_one_command_buffer() {
         (tbn::generate::mirrored_torus(20, 10), Layout::Separate),
     ];
     {
-        let first = LengyelPipelines::new(&engine.instance, engine.physical_device, &engine.device)
+        let first = TangentPipelines::new(&engine.instance, engine.physical_device, &engine.device)
             .unwrap();
         // SAFETY: the handles are the engine's, related, and outlive `second`.
         let second = unsafe {
-            LengyelPipelines::from_raw(
+            TangentPipelines::from_raw(
                 engine.entry.static_fn().get_instance_proc_addr,
                 engine.instance.handle(),
                 engine.physical_device,
@@ -66,7 +67,15 @@ fn engine_buffers_several_meshes_two_instances_one_command_buffer() {
                 // SAFETY: the engine's buffers are alive and sized by output_sizes; the
                 // recordings are kept until submit() has waited on the fence.
                 recordings.push(
-                    unsafe { core.record(command_buffer, &upload.input, &output.output) }.unwrap(),
+                    unsafe {
+                        core.record(
+                            command_buffer,
+                            Algorithm::Mikktspace,
+                            &upload.input,
+                            &output.output,
+                        )
+                    }
+                    .unwrap(),
                 );
             }
             engine::after_tbn(&engine, command_buffer);
@@ -75,7 +84,7 @@ fn engine_buffers_several_meshes_two_instances_one_command_buffer() {
         for ((mesh, layout), output) in meshes.iter().zip(&outputs) {
             let (tangents, indices, source) = engine::read_back(&engine, output);
             let (expected, _) = standalone
-                .compute(mesh, "mesh", &Default::default())
+                .compute(mesh, Algorithm::Mikktspace, "mesh", &Default::default())
                 .unwrap();
             let bits = |t: &[[f32; 4]]| t.iter().map(|v| v.map(f32::to_bits)).collect::<Vec<_>>();
             assert_eq!(
@@ -109,7 +118,7 @@ fn engine_buffers_several_meshes_two_instances_one_command_buffer() {
 fn too_small_outputs_and_bad_strides_are_errors_not_undefined_behaviour() {
     let Some(engine) = engine() else { return };
     {
-        let core = LengyelPipelines::new(&engine.instance, engine.physical_device, &engine.device)
+        let core = TangentPipelines::new(&engine.instance, engine.physical_device, &engine.device)
             .unwrap();
         let mesh = tbn::generate::mirrored_torus(8, 6);
         let upload = engine::upload(&engine, &mesh, Layout::Separate);
@@ -122,7 +131,7 @@ fn too_small_outputs_and_bad_strides_are_errors_not_undefined_behaviour() {
         engine.submit(|command_buffer| {
             for (input, output) in [(&upload.input, &short), (&odd, &outputs.output)] {
                 // SAFETY: valid engine buffers; both calls must fail before recording anything.
-                match unsafe { core.record(command_buffer, input, output) } {
+                match unsafe { core.record(command_buffer, Algorithm::Mikktspace, input, output) } {
                     Ok(_) => errors.push("accepted".to_string()),
                     Err(e) => errors.push(e.to_string()),
                 }

@@ -7,6 +7,7 @@ mod common;
 use ash::vk;
 use std::process::Command;
 use tbn::gpu::{FaultPoint, InjectedFault, LimitOverrides};
+use tbn::Algorithm;
 
 #[test]
 fn every_injected_fault_is_one_clean_error() {
@@ -14,7 +15,12 @@ fn every_injected_fault_is_one_clean_error() {
     let messages = gpu.messages();
     let mesh = tbn::generate::mirrored_torus(24, 12);
     let (reference, _) = gpu
-        .compute(&mesh, "torus", &LimitOverrides::default())
+        .compute(
+            &mesh,
+            Algorithm::Mikktspace,
+            "torus",
+            &LimitOverrides::default(),
+        )
         .unwrap();
     let mut injected = 0;
     for force_staging in [false, true] {
@@ -31,7 +37,7 @@ fn every_injected_fault_is_one_clean_error() {
                     fault: Some(InjectedFault { point, nth, result }),
                     ..Default::default()
                 };
-                match gpu.compute(&mesh, "torus", &overrides) {
+                match gpu.compute(&mesh, Algorithm::Mikktspace, "torus", &overrides) {
                     // Past the last allocation of a run the fault never fires.
                     Ok(_) => assert!(
                         point == FaultPoint::Allocation && nth >= 9,
@@ -57,6 +63,7 @@ fn every_injected_fault_is_one_clean_error() {
                 let (again, _) = gpu
                     .compute(
                         &mesh,
+                        Algorithm::Mikktspace,
                         "torus",
                         &LimitOverrides {
                             force_staging,

@@ -6,7 +6,17 @@ mod common;
 
 use tbn::generate;
 use tbn::gpu::{Gpu, LimitOverrides};
-use tbn::{Mesh, Tangents};
+use tbn::{Algorithm, Mesh, Tangents};
+
+const ALGORITHMS: [Algorithm; 2] = [Algorithm::Mikktspace, Algorithm::Lengyel];
+
+/// Dispatches of one unchunked run: 14 lengyel passes, 23 mikktspace passes.
+fn passes(algorithm: Algorithm) -> u32 {
+    match algorithm {
+        Algorithm::Lengyel => 14,
+        Algorithm::Mikktspace => 23,
+    }
+}
 
 /// The tolerance the README documents for `--verify`.
 const MAX_DEGREES: f64 = 0.001;
@@ -84,8 +94,14 @@ fn assert_agrees(name: &str, cpu: &Tangents, gpu: &Tangents) -> usize {
     identical
 }
 
-fn run(gpu: &Gpu, name: &str, mesh: &Mesh, overrides: &LimitOverrides) -> Tangents {
-    let (tangents, _) = gpu.compute(mesh, name, overrides).unwrap();
+fn run(
+    gpu: &Gpu,
+    algorithm: Algorithm,
+    name: &str,
+    mesh: &Mesh,
+    overrides: &LimitOverrides,
+) -> Tangents {
+    let (tangents, _) = gpu.compute(mesh, algorithm, name, overrides).unwrap();
     common::assert_no_validation_messages(gpu);
     tangents
 }
@@ -93,30 +109,43 @@ fn run(gpu: &Gpu, name: &str, mesh: &Mesh, overrides: &LimitOverrides) -> Tangen
 #[test]
 fn gpu_matches_cpu_on_every_fixture_and_corpus_mesh() {
     let Some(gpu) = common::gpu() else { return };
-    let (mut identical, mut total) = (0, 0);
-    for (name, mesh) in fixtures().into_iter().chain(corpus_meshes()) {
-        let cpu = tbn::lengyel::compute(&mesh, &name).unwrap();
-        let out = run(&gpu, &name, &mesh, &LimitOverrides::default());
-        identical += assert_agrees(&name, &cpu, &out);
-        total += cpu.tangents.len();
+    for algorithm in ALGORITHMS {
+        let (mut identical, mut total) = (0, 0);
+        for (name, mesh) in fixtures().into_iter().chain(corpus_meshes()) {
+            let cpu = algorithm.compute_cpu(&mesh, &name).unwrap();
+            let out = run(&gpu, algorithm, &name, &mesh, &LimitOverrides::default());
+            identical += assert_agrees(&format!("{name} ({algorithm:?})"), &cpu, &out);
+            total += cpu.tangents.len();
+        }
+        eprintln!(
+            "{}: {identical} of {total} vertices bit-identical on {}",
+            algorithm.name(),
+            gpu.info().name
+        );
     }
-    eprintln!(
-        "{identical} of {total} vertices bit-identical on {}",
-        gpu.info().name
-    );
 }
 
 #[test]
 fn chunked_bindings_and_dispatches_give_identical_bits() {
     let Some(gpu) = common::gpu() else { return };
-    let mesh = generate::mirrored_torus(90, 40);
+    // Sized so that every binding fits three windows of 96 KiB (mikktspace's face scratch is
+    // 116 bytes per face) and some need more than one.
+    chunked_runs(&gpu, Algorithm::Lengyel, &generate::mirrored_torus(90, 40));
+    chunked_runs(
+        &gpu,
+        Algorithm::Mikktspace,
+        &generate::mirrored_torus(40, 24),
+    );
+}
+
+fn chunked_runs(gpu: &Gpu, algorithm: Algorithm, mesh: &Mesh) {
     let (whole, whole_timings) = gpu
-        .compute(&mesh, "torus", &LimitOverrides::default())
+        .compute(mesh, algorithm, "torus", &LimitOverrides::default())
         .unwrap();
     assert_eq!(
         (whole_timings.windows, whole_timings.dispatches),
-        (1, 14),
-        "14 passes, one dispatch each"
+        (1, passes(algorithm)),
+        "one dispatch per pass"
     );
     for overrides in [
         LimitOverrides {
@@ -134,9 +163,9 @@ fn chunked_bindings_and_dispatches_give_identical_bits() {
             fault: None,
         },
     ] {
-        let (chunked, timings) = gpu.compute(&mesh, "torus", &overrides).unwrap();
-        common::assert_no_validation_messages(&gpu);
-        assert_eq!(whole, chunked, "{overrides:?}");
+        let (chunked, timings) = gpu.compute(mesh, algorithm, "torus", &overrides).unwrap();
+        common::assert_no_validation_messages(gpu);
+        assert_eq!(whole, chunked, "{algorithm:?} {overrides:?}");
         if overrides.max_storage_buffer_range.is_some() {
             assert!(
                 timings.windows > 1,
@@ -145,7 +174,7 @@ fn chunked_bindings_and_dispatches_give_identical_bits() {
         }
         if overrides.max_work_group_count.is_some() {
             assert!(
-                timings.dispatches > 14,
+                timings.dispatches > passes(algorithm),
                 "{overrides:?} should need several dispatches"
             );
         }
@@ -155,27 +184,29 @@ fn chunked_bindings_and_dispatches_give_identical_bits() {
 #[test]
 fn exact_window_boundaries() {
     let Some(gpu) = common::gpu() else { return };
-    // The face scratch holds 8 words (32 bytes) per face: with windows of exactly half of it,
-    // a quarter of it, and 256 bytes either side of those, the faces land on, just inside and
-    // just past window edges.
+    // The face scratch holds 8 words per face (lengyel) or 29 (mikktspace): with windows of
+    // exactly half of it, a third of it, and 256 bytes either side, the faces land on, just
+    // inside and just past window edges.
     let mesh = generate::mirrored_torus(40, 24);
-    let face_bytes = 32 * mesh.triangle_count() as u32;
-    let reference = run(&gpu, "torus", &mesh, &LimitOverrides::default());
-    for range in [
-        face_bytes / 2,
-        face_bytes / 2 + 256,
-        face_bytes / 2 - 256,
-        face_bytes / 3 + 256,
-    ] {
-        let overrides = LimitOverrides {
-            max_storage_buffer_range: Some(range),
-            max_work_group_count: Some(64),
-            ..Default::default()
-        };
-        let (out, timings) = gpu.compute(&mesh, "torus", &overrides).unwrap();
-        common::assert_no_validation_messages(&gpu);
-        assert!(timings.windows >= 2, "{range}: {timings:?}");
-        assert_eq!(reference, out, "window of {range} bytes");
+    for (algorithm, words) in [(Algorithm::Lengyel, 8), (Algorithm::Mikktspace, 29)] {
+        let face_bytes = 4 * words * mesh.triangle_count() as u32;
+        let reference = run(&gpu, algorithm, "torus", &mesh, &LimitOverrides::default());
+        for range in [
+            face_bytes / 2,
+            face_bytes / 2 + 256,
+            face_bytes / 2 - 256,
+            face_bytes / 3 + 256,
+        ] {
+            let overrides = LimitOverrides {
+                max_storage_buffer_range: Some(range),
+                max_work_group_count: Some(64),
+                ..Default::default()
+            };
+            let (out, timings) = gpu.compute(&mesh, algorithm, "torus", &overrides).unwrap();
+            common::assert_no_validation_messages(&gpu);
+            assert!(timings.windows >= 2, "{range}: {timings:?}");
+            assert_eq!(reference, out, "{algorithm:?}: window of {range} bytes");
+        }
     }
 }
 
@@ -183,30 +214,35 @@ fn exact_window_boundaries() {
 fn staging_path_gives_identical_bits() {
     let Some(gpu) = common::gpu() else { return };
     let mesh = generate::grid(60, 4.0, true);
-    let direct = run(&gpu, "grid", &mesh, &LimitOverrides::default());
-    let staged = run(
-        &gpu,
-        "grid",
-        &mesh,
-        &LimitOverrides {
-            force_staging: true,
-            ..Default::default()
-        },
-    );
-    assert_eq!(direct, staged);
+    for algorithm in ALGORITHMS {
+        let direct = run(&gpu, algorithm, "grid", &mesh, &LimitOverrides::default());
+        let staged = run(
+            &gpu,
+            algorithm,
+            "grid",
+            &mesh,
+            &LimitOverrides {
+                force_staging: true,
+                ..Default::default()
+            },
+        );
+        assert_eq!(direct, staged);
+    }
 }
 
 #[test]
 fn twenty_runs_are_bitwise_identical() {
     let Some(gpu) = common::gpu() else { return };
     let mesh = generate::uv_sphere(64, 32);
-    let first = run(&gpu, "sphere", &mesh, &LimitOverrides::default());
-    for i in 1..20 {
-        assert_eq!(
-            first,
-            run(&gpu, "sphere", &mesh, &LimitOverrides::default()),
-            "run {i}"
-        );
+    for algorithm in ALGORITHMS {
+        let first = run(&gpu, algorithm, "sphere", &mesh, &LimitOverrides::default());
+        for i in 1..20 {
+            assert_eq!(
+                first,
+                run(&gpu, algorithm, "sphere", &mesh, &LimitOverrides::default()),
+                "{algorithm:?} run {i}"
+            );
+        }
     }
 }
 
@@ -216,7 +252,12 @@ fn bad_meshes_are_refused_before_any_gpu_work() {
     let mut mesh = generate::grid(4, 0.0, false);
     mesh.indices[5] = 1_000;
     let error = gpu
-        .compute(&mesh, "bad.obj", &LimitOverrides::default())
+        .compute(
+            &mesh,
+            Algorithm::Mikktspace,
+            "bad.obj",
+            &LimitOverrides::default(),
+        )
         .unwrap_err()
         .to_string();
     assert_eq!(
@@ -226,8 +267,10 @@ fn bad_meshes_are_refused_before_any_gpu_work() {
     common::assert_no_validation_messages(&gpu);
 }
 
-/// Ten million triangles on lavapipe: needs several windows of 128 MiB and several dispatches of
-/// 65535 workgroups. Release builds only (a debug build of the CPU comparison takes minutes).
+/// Ten million triangles on lavapipe (lengyel: mikktspace's scratch of 29 words per face does not
+/// fit lavapipe's three 128 MiB windows past 3.4M triangles): needs several windows and several
+/// dispatches of 65535 workgroups. Release builds only (a debug build of the CPU comparison
+/// takes minutes).
 #[test]
 #[cfg_attr(debug_assertions, ignore = "run with cargo test --release")]
 fn ten_million_triangles() {
@@ -236,7 +279,12 @@ fn ten_million_triangles() {
     assert!(mesh.triangle_count() >= 10_000_000);
     let started = std::time::Instant::now();
     let (out, timings) = gpu
-        .compute(&mesh, "10M torus", &LimitOverrides::default())
+        .compute(
+            &mesh,
+            Algorithm::Lengyel,
+            "10M torus",
+            &LimitOverrides::default(),
+        )
         .unwrap();
     let gpu_seconds = started.elapsed().as_secs_f64();
     common::assert_no_validation_messages(&gpu);

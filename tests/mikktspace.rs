@@ -239,3 +239,47 @@ fn cubes_match_their_expected_answers() {
     );
     assert_agrees("crate cube", &a);
 }
+
+/// Found by the property test: two faces of one group with exactly opposite projected tangents
+/// (MikkTSpace's sub-groups keep them apart) and a group-with-any corner whose group sum cancels
+/// to rounding noise, which must take the fallback instead of a tangent off the tangent plane.
+#[test]
+fn opposite_members_and_cancelled_sums() {
+    let mesh = Mesh {
+        positions: vec![
+            [0.0, 439.04117, 814.7095],
+            [0.0, 0.0, 0.5],
+            [0.0, 0.0, 0.0],
+            [0.0, 0.5, 0.0],
+            [0.0, 0.5, 432.40793],
+        ],
+        uvs: vec![[1.0, 0.0], [1.0, 1.0], [0.0, 0.0], [0.0, 0.0], [0.0, 1.0]],
+        normals: Some(vec![
+            [0.0, -0.8479805, -0.9589411],
+            [0.0; 3],
+            [0.0; 3],
+            [0.0; 3],
+            [0.0; 3],
+        ]),
+        indices: vec![
+            0, 2, 0, 0, 4, 1, 0, 0, 0, 3, 0, 2, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 3, 4,
+        ],
+    };
+    let out = mikktspace::compute(&mesh, "regression").unwrap();
+    let normals = tbn::lengyel::prepare(&mesh, "regression").unwrap().normals;
+    for (v, t) in out.tangents.iter().enumerate() {
+        let n = glam::Vec3::from(normals[out.source[v] as usize]);
+        let xyz = glam::Vec3::new(t[0], t[1], t[2]);
+        assert!((xyz.length() - 1.0).abs() < 1e-5, "vertex {v}: {t:?}");
+        assert!(xyz.dot(n).abs() < 1e-5, "vertex {v}: {t:?} against {n}");
+    }
+    // Faces 1 and 7 meet at vertex 0 with opposite tangents: each keeps its own, so vertex 0
+    // has three output vertices (faces 1, 7 and the cancelled group-with-any face 3).
+    assert_eq!(out.source.iter().filter(|&&s| s == 0).count(), 3);
+    let f1 = out.tangents[out.indices[3] as usize];
+    let f7 = out.tangents[out.indices[21] as usize];
+    assert!(common::angle_degrees(f1, f7) > 179.9, "{f1:?} {f7:?}");
+    let oracle = mikktspace_oracle(&mesh);
+    assert!(common::angle_degrees(f1, oracle[3]) < 0.01);
+    assert!(common::angle_degrees(f7, oracle[21]) < 0.01);
+}

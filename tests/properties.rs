@@ -5,7 +5,7 @@ mod common;
 
 use glam::Vec3;
 use proptest::prelude::*;
-use tbn::Mesh;
+use tbn::{Algorithm, Mesh};
 
 /// Random meshes: coordinates from a small grid of values (so exact duplicates, zero-area and
 /// det = 0 triangles happen often), random winding, optional normals (some zero).
@@ -49,8 +49,18 @@ proptest! {
 
     #[test]
     fn invariants_hold_on_random_meshes(mesh in meshes()) {
-        let out = tbn::lengyel::compute(&mesh, "random").unwrap();
-        let normals = tbn::lengyel::prepare(&mesh, "t").unwrap().normals;
+        for algorithm in [Algorithm::Mikktspace, Algorithm::Lengyel] {
+            check_invariants(&mesh, algorithm)?;
+        }
+    }
+}
+
+/// Finite, unit, orthogonal to the normal, |w| = 1; each triangle's corners share w (for
+/// mikktspace: faces with a tangent of their own; degenerate faces copy a neighbour's corners).
+fn check_invariants(mesh: &Mesh, algorithm: Algorithm) -> Result<(), TestCaseError> {
+    {
+        let out = algorithm.compute_cpu(mesh, "random").unwrap();
+        let normals = tbn::lengyel::prepare(mesh, "t").unwrap().normals;
         for (v, t) in out.tangents.iter().enumerate() {
             prop_assert!(t.iter().all(|c| c.is_finite()), "{:?}", t);
             let xyz = Vec3::new(t[0], t[1], t[2]);
@@ -59,11 +69,16 @@ proptest! {
             prop_assert!(xyz.dot(n).abs() < 1e-3, "dot {}", xyz.dot(n));
             prop_assert!(t[3] == 1.0 || t[3] == -1.0);
         }
-        for tri in out.indices.chunks_exact(3) {
+        for (f, tri) in out.indices.chunks_exact(3).enumerate() {
+            let own = tbn::mikktspace::face_info(&mesh.positions, &mesh.uvs, &mesh.indices, f);
+            if algorithm == Algorithm::Mikktspace && own.flags & tbn::mikktspace::DEGENERATE != 0 {
+                continue;
+            }
             let w = out.tangents[tri[0] as usize][3];
             prop_assert!(tri.iter().all(|&i| out.tangents[i as usize][3] == w));
         }
     }
+    Ok(())
 }
 
 #[test]
@@ -75,12 +90,17 @@ fn gpu_agrees_with_cpu_on_random_meshes() {
     });
     runner
         .run(&meshes(), |mesh| {
-            let cpu = tbn::lengyel::compute(&mesh, "random").unwrap();
-            let (out, _) = gpu.compute(&mesh, "random", &Default::default()).unwrap();
-            prop_assert_eq!(&cpu.indices, &out.indices);
-            for (a, b) in cpu.tangents.iter().zip(&out.tangents) {
-                prop_assert_eq!(a[3], b[3]);
-                prop_assert!(common::angle_degrees(*a, *b) <= 0.001, "{:?} vs {:?}", a, b);
+            for algorithm in [Algorithm::Mikktspace, Algorithm::Lengyel] {
+                let cpu = algorithm.compute_cpu(&mesh, "random").unwrap();
+                let (out, _) = gpu
+                    .compute(&mesh, algorithm, "random", &Default::default())
+                    .unwrap();
+                prop_assert_eq!(&cpu.indices, &out.indices);
+                prop_assert_eq!(&cpu.source, &out.source);
+                for (a, b) in cpu.tangents.iter().zip(&out.tangents) {
+                    prop_assert_eq!(a[3], b[3]);
+                    prop_assert!(common::angle_degrees(*a, *b) <= 0.001, "{:?} vs {:?}", a, b);
+                }
             }
             Ok(())
         })

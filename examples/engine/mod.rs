@@ -402,10 +402,16 @@ pub fn upload(engine: &Engine, mesh: &tbn::Mesh, layout: Layout) -> Uploaded {
 pub struct Outputs {
     pub buffer: Buffer,
     pub output: tbn::gpu::MeshOutput,
+    pub vertex_count: u32,
 }
 
+/// Sized for mikktspace (room for `V + 3F` output vertices; lengyel needs less).
 pub fn outputs(engine: &Engine, input: &tbn::gpu::MeshInput) -> Outputs {
-    let sizes = tbn::gpu::output_sizes(input.vertex_count, input.triangle_count);
+    let sizes = tbn::gpu::output_sizes(
+        tbn::Algorithm::Mikktspace,
+        input.vertex_count,
+        input.triangle_count,
+    );
     let align = |x: u64| x.next_multiple_of(256);
     let (t, i) = (0, align(sizes.tangents));
     let info = i + align(sizes.indices);
@@ -427,7 +433,11 @@ pub fn outputs(engine: &Engine, input: &tbn::gpu::MeshInput) -> Outputs {
         indices: range(i, sizes.indices),
         info: range(info, sizes.info),
     };
-    Outputs { buffer, output }
+    Outputs {
+        buffer,
+        output,
+        vertex_count: input.vertex_count,
+    }
 }
 
 /// Reads the results back: tangents (V + splits), indices, and the source of every vertex.
@@ -435,7 +445,7 @@ pub fn read_back(engine: &Engine, outputs: &Outputs) -> (Vec<[f32; 4]>, Vec<u32>
     let o = &outputs.output;
     let info: Vec<u32> =
         bytemuck::pod_collect_to_vec(&engine.read(&outputs.buffer, o.info.offset, o.info.size));
-    let vertices = info.len() - 4;
+    let vertices = outputs.vertex_count as usize;
     let splits = info[0] as usize;
     let tangent_bytes = engine.read(
         &outputs.buffer,

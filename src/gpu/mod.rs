@@ -2,34 +2,40 @@
 //! device for the CLI and tests; [`lengyel`] is the embeddable core that borrows a device.
 
 pub mod context;
-pub mod lengyel;
+pub mod core;
 
-pub use context::{list_devices, Context, ContextOptions, DeviceInfo, Validation};
-pub use lengyel::{
-    output_sizes, BufferRange, FaultPoint, GpuTimings, InjectedFault, LengyelPipelines,
-    LimitOverrides, MeshInput, MeshOutput, OutputSizes, Recording, Requirements, VertexStream,
-    REQUIREMENTS,
+pub use self::core::{
+    output_sizes, BufferRange, FaultPoint, GpuTimings, InjectedFault, LimitOverrides, MeshInput,
+    MeshOutput, OutputSizes, Recording, Requirements, TangentPipelines, VertexStream, REQUIREMENTS,
 };
+pub use context::{list_devices, Context, ContextOptions, DeviceInfo, Validation};
 
 use crate::error::Result;
 use crate::lengyel::{validate, Tangents};
 use crate::mesh::Mesh;
+use crate::Algorithm;
 
 /// A ready-to-use GPU backend: its own context plus the compiled pipelines.
 pub struct Gpu {
     // Declared first so it is dropped before the context whose device it borrows.
-    pipelines: LengyelPipelines,
+    pipelines: TangentPipelines,
     context: Context,
 }
 
 impl Gpu {
-    /// Creates a context and the pipelines.
+    /// Creates a context and the pipelines of both algorithms.
     pub fn new(options: &ContextOptions) -> Result<Self> {
+        Self::for_algorithms(options, &[Algorithm::Mikktspace, Algorithm::Lengyel])
+    }
+
+    /// Creates a context and the pipelines of `algorithms` only (faster to start).
+    pub fn for_algorithms(options: &ContextOptions, algorithms: &[Algorithm]) -> Result<Self> {
         let context = Context::new(options)?;
-        let pipelines = LengyelPipelines::new(
+        let pipelines = TangentPipelines::for_algorithms(
             context.instance(),
             context.physical_device(),
             context.device(),
+            algorithms,
         )?;
         Ok(Gpu { pipelines, context })
     }
@@ -53,11 +59,13 @@ impl Gpu {
     pub fn compute(
         &self,
         mesh: &Mesh,
+        algorithm: Algorithm,
         context: &str,
         overrides: &LimitOverrides,
     ) -> Result<(Tangents, GpuTimings)> {
         validate(mesh, context)?;
         self.pipelines.run(
+            algorithm,
             self.context.queue(),
             self.context.queue_family(),
             self.context.timestamp_period(),

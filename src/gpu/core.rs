@@ -1,20 +1,29 @@
-//! The embeddable GPU core of the lengyel algorithm. It borrows the caller's device, records into
+//! The embeddable GPU core of both algorithms. It borrows the caller's device, records into
 //! the caller's command buffer, reads the caller's buffers and writes the caller's buffers; it
 //! owns (and destroys) only its pipelines, layouts, descriptor pools and scratch buffers.
 //!
-//! Everything runs on the device, the adjacency included, so an engine needs no host round trip:
+//! Everything runs on the device, the adjacency and the welding included, so an engine needs no
+//! host round trip. Both algorithms start with the adjacency of the input vertices and the unit
+//! normals:
 //!
 //! ```text
-//! count_corners ─▶ scan ─▶ scatter_corners ─▶ sort_normals ─▶ face_frames ─▶ resolve_orientation
-//!   (per corner)            (per corner)       (per vertex)    (per face)     (per face)
-//!      ─▶ vertex_frames ─▶ scan of split flags ─▶ assemble_vertices + assemble_indices
-//!         (per vertex)                            (per vertex, per corner)
+//! count_corners ─▶ scan ─▶ scatter_corners ─▶ sort_normals
+//!   (per corner)            (per corner)       (per vertex)
+//! lengyel:    face_frames ─▶ resolve_orientation ─▶ vertex_frames ─▶ scan ─▶ assemble_vertices
+//!             (per face)     (per face)             (per vertex)             + assemble_indices
+//! mikktspace: weld_insert ─▶ weld_resolve ─▶ welded adjacency (count, scan, scatter, sort)
+//!             (per vertex, hash table)       ─▶ mikk_faces ─▶ mikk_neighbors ─▶ mikk_orientation
+//!                                               (per face)    (per face)        (per face)
+//!             ─▶ mikk_groups ─▶ mikk_assemble_count ─▶ scan ─▶ mikk_assemble
+//!                (per welded vertex)  (per vertex)              (per vertex)
 //! ```
 //!
-//! Each pass mirrors a function of [`crate::lengyel`] or [`crate::mesh::Adjacency`] operation for
-//! operation; on lavapipe the results are bit-identical to the CPU reference.
+//! Each pass mirrors a function of [`crate::lengyel`], [`crate::mikktspace`] or
+//! [`crate::mesh::Adjacency`] operation for operation. On lavapipe lengyel is bit-identical to the
+//! CPU reference; mikktspace agrees in every split and `w`, and within 0.001 degrees (the GPU's
+//! `acos` is not Rust's).
 //!
-//! # Contract of [`LengyelPipelines::record`]
+//! # Contract of [`TangentPipelines::record`]
 //! - **Before:** the caller's writes to the index, position, UV and normal buffers must be
 //!   visible to compute-shader reads: a barrier from the writing stage to
 //!   `COMPUTE_SHADER` / `SHADER_READ` (for a transfer upload: `TRANSFER` / `TRANSFER_WRITE` to
@@ -25,17 +34,19 @@
 //!   writes: put a barrier from `COMPUTE_SHADER` / `SHADER_WRITE` to the stage that reads them
 //!   (`VERTEX_ATTRIBUTE_INPUT` / `VERTEX_ATTRIBUTE_READ`, `INDEX_INPUT` / `INDEX_READ`,
 //!   `TRANSFER` / `TRANSFER_READ` or `HOST` / `HOST_READ`).
-//! - **Splits:** the output has at most `2 * V` vertices. Word 0 of the info buffer is the
-//!   number of split vertices `s`; the output vertex count is `V + s`. Vertex `V + k` copies
-//!   input vertex `info[4 + k]` (copy its other attributes from there); words 1, 2 and 3 count
-//!   fallback tangents, degenerate faces and mirrored faces. Engines that want no split keep
-//!   the old index buffer and the first `V` tangents.
+//! - **Splits:** the output has at most `2 V` vertices (lengyel) or `V + 3 F` (mikktspace; see
+//!   [`output_sizes`]). Word 0 of the info buffer is the number of split vertices `s`; the
+//!   output vertex count is `V + s`. Vertex `V + k` copies input vertex `info[4 + k]` (copy its
+//!   other attributes from there); words 1, 2 and 3 count fallback tangents, degenerate faces
+//!   and mirrored faces. Engines that want no split keep the old index buffer and the first `V`
+//!   tangents.
 //! - **Lifetime:** the returned [`Recording`] owns the scratch buffers the commands use; drop it
 //!   only after the command buffer has completed.
 
 use crate::error::{Error, Result};
 use crate::lengyel::{input_normals, Stats, Tangents};
 use crate::mesh::Mesh;
+use crate::Algorithm;
 use ash::vk;
 use std::cell::Cell;
 use std::time::Instant;
@@ -64,9 +75,32 @@ enum Pass {
     VertexFrames,
     AssembleVertices,
     AssembleIndices,
+    WeldInsert,
+    WeldResolve,
+    MikkFaces,
+    MikkNeighbors,
+    MikkOrientation,
+    MikkGroups,
+    MikkAssembleCount,
+    MikkAssemble,
 }
 
-const PASSES: [(Pass, &[u8]); 11] = [
+impl Pass {
+    /// Whether `algorithm` records this pass.
+    fn used_by(self, algorithm: Algorithm) -> bool {
+        use Pass::*;
+        match self {
+            CountCorners | ScanChunks | ScanTotals | ScanAdd | ScatterCorners | SortNormals => true,
+            FaceFrames | ResolveOrientation | VertexFrames | AssembleVertices | AssembleIndices => {
+                algorithm == Algorithm::Lengyel
+            }
+            WeldInsert | WeldResolve | MikkFaces | MikkNeighbors | MikkOrientation | MikkGroups
+            | MikkAssembleCount | MikkAssemble => algorithm == Algorithm::Mikktspace,
+        }
+    }
+}
+
+const PASSES: [(Pass, &[u8]); 19] = [
     (
         Pass::CountCorners,
         include_bytes!("../../shaders/spv/count_corners.spv"),
@@ -110,6 +144,38 @@ const PASSES: [(Pass, &[u8]); 11] = [
     (
         Pass::AssembleIndices,
         include_bytes!("../../shaders/spv/assemble_indices.spv"),
+    ),
+    (
+        Pass::WeldInsert,
+        include_bytes!("../../shaders/spv/weld_insert.spv"),
+    ),
+    (
+        Pass::WeldResolve,
+        include_bytes!("../../shaders/spv/weld_resolve.spv"),
+    ),
+    (
+        Pass::MikkFaces,
+        include_bytes!("../../shaders/spv/mikk_faces.spv"),
+    ),
+    (
+        Pass::MikkNeighbors,
+        include_bytes!("../../shaders/spv/mikk_neighbors.spv"),
+    ),
+    (
+        Pass::MikkOrientation,
+        include_bytes!("../../shaders/spv/mikk_orientation.spv"),
+    ),
+    (
+        Pass::MikkGroups,
+        include_bytes!("../../shaders/spv/mikk_groups.spv"),
+    ),
+    (
+        Pass::MikkAssembleCount,
+        include_bytes!("../../shaders/spv/mikk_assemble_count.spv"),
+    ),
+    (
+        Pass::MikkAssemble,
+        include_bytes!("../../shaders/spv/mikk_assemble.spv"),
     ),
 ];
 
@@ -156,11 +222,14 @@ struct ScratchLayout {
 }
 
 impl ScratchLayout {
-    fn new(vertices: u64, faces: u64) -> Self {
+    fn new(algorithm: Algorithm, vertices: u64, faces: u64) -> Self {
         let chunks = (vertices + 1).div_ceil(CHUNK);
         ScratchLayout {
             vertex_words: 14 * vertices + 2 + chunks,
-            face_words: 8 * faces,
+            face_words: match algorithm {
+                Algorithm::Lengyel => 8 * faces,
+                Algorithm::Mikktspace => 29 * faces,
+            },
         }
     }
 }
@@ -188,7 +257,7 @@ pub struct VertexStream {
     pub stride: vk::DeviceSize,
 }
 
-/// What [`LengyelPipelines::record`] reads: `u32` indices (3 per triangle), `vec3` positions,
+/// What [`TangentPipelines::record`] reads: `u32` indices (3 per triangle), `vec3` positions,
 /// `vec2` UVs (v-up, as everywhere in tbn) and `vec3` normals.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct MeshInput {
@@ -206,7 +275,7 @@ pub struct MeshInput {
     pub normals: VertexStream,
 }
 
-/// What [`LengyelPipelines::record`] writes (sizes from [`output_sizes`]): glTF `TANGENT`s
+/// What [`TangentPipelines::record`] writes (sizes from [`output_sizes`]): glTF `TANGENT`s
 /// (`vec4`, up to `2 V`), the new `u32` index buffer, and the info words (see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct MeshOutput {
@@ -229,12 +298,17 @@ pub struct OutputSizes {
     pub info: u64,
 }
 
-/// The output sizes a mesh of `vertices` and `triangles` needs.
-pub fn output_sizes(vertices: u32, triangles: u32) -> OutputSizes {
+/// The output sizes a mesh of `vertices` and `triangles` needs: room for `2 V` output vertices
+/// with lengyel, `V + 3 F` with mikktspace (each corner can start a group of its own).
+pub fn output_sizes(algorithm: Algorithm, vertices: u32, triangles: u32) -> OutputSizes {
+    let extra = match algorithm {
+        Algorithm::Lengyel => vertices as u64,
+        Algorithm::Mikktspace => 3 * triangles as u64,
+    };
     OutputSizes {
-        tangents: 2 * vertices as u64 * 16,
+        tangents: (vertices as u64 + extra) * 16,
         indices: 3 * triangles as u64 * 4,
-        info: (INFO_WORDS + vertices as u64) * 4,
+        info: (INFO_WORDS + extra) * 4,
     }
 }
 
@@ -377,7 +451,7 @@ impl Faults {
 }
 
 /// The compiled pipelines. Create once per device, record any number of meshes.
-pub struct LengyelPipelines {
+pub struct TangentPipelines {
     device: ash::Device,
     memory_properties: vk::PhysicalDeviceMemoryProperties,
     limits: vk::PhysicalDeviceLimits,
@@ -386,13 +460,30 @@ pub struct LengyelPipelines {
     pipelines: Vec<vk::Pipeline>,
 }
 
-impl LengyelPipelines {
-    /// Builds the pipelines on `device`, created from `instance` and `physical_device` (Vulkan
-    /// 1.2, see [`REQUIREMENTS`]). The device is borrowed: the caller destroys it, after this.
+impl TangentPipelines {
+    /// Builds the pipelines of both algorithms on `device`, created from `instance` and
+    /// `physical_device` (Vulkan 1.2, see [`REQUIREMENTS`]). The device is borrowed: the caller
+    /// destroys it, after this.
     pub fn new(
         instance: &ash::Instance,
         physical_device: vk::PhysicalDevice,
         device: &ash::Device,
+    ) -> Result<Self> {
+        Self::for_algorithms(
+            instance,
+            physical_device,
+            device,
+            &[Algorithm::Mikktspace, Algorithm::Lengyel],
+        )
+    }
+
+    /// [`TangentPipelines::new`] for some algorithms only: fewer pipelines to compile (on
+    /// lavapipe, compiling is most of a small mesh's time). Recording another algorithm fails.
+    pub fn for_algorithms(
+        instance: &ash::Instance,
+        physical_device: vk::PhysicalDevice,
+        device: &ash::Device,
+        algorithms: &[Algorithm],
     ) -> Result<Self> {
         // SAFETY: the physical device belongs to `instance`.
         let (memory_properties, properties) = unsafe {
@@ -401,7 +492,7 @@ impl LengyelPipelines {
                 instance.get_physical_device_properties(physical_device),
             )
         };
-        let mut core = LengyelPipelines {
+        let mut core = TangentPipelines {
             device: device.clone(),
             memory_properties,
             limits: properties.limits,
@@ -433,7 +524,11 @@ impl LengyelPipelines {
         // SAFETY: valid create info referring to the layout just created.
         core.pipeline_layout = unsafe { device.create_pipeline_layout(&layout_info, None) }
             .map_err(|e| vulkan_error("vkCreatePipelineLayout", e))?;
-        for (_, spv) in PASSES {
+        for (pass, spv) in PASSES {
+            if !algorithms.iter().any(|&a| pass.used_by(a)) {
+                core.pipelines.push(vk::Pipeline::null());
+                continue;
+            }
             let code = ash::util::read_spv(&mut std::io::Cursor::new(spv))
                 .map_err(|e| Error::Gpu(format!("embedded SPIR-V: {e}")))?;
             let module_info = vk::ShaderModuleCreateInfo::default().code(&code);
@@ -458,7 +553,7 @@ impl LengyelPipelines {
         Ok(core)
     }
 
-    /// [`LengyelPipelines::new`] for C and C++ hosts, from raw handles and the loader's
+    /// [`TangentPipelines::new`] for C and C++ hosts, from raw handles and the loader's
     /// `vkGetInstanceProcAddr`.
     ///
     /// # Safety
@@ -484,9 +579,9 @@ impl LengyelPipelines {
         Self::new(&instance, physical_device, &device)
     }
 
-    /// Bytes of device memory one [`LengyelPipelines::record`] allocates for scratch.
-    pub fn scratch_size(vertices: u32, triangles: u32) -> u64 {
-        let layout = ScratchLayout::new(vertices as u64, triangles as u64);
+    /// Bytes of device memory one [`TangentPipelines::record`] allocates for scratch.
+    pub fn scratch_size(algorithm: Algorithm, vertices: u32, triangles: u32) -> u64 {
+        let layout = ScratchLayout::new(algorithm, vertices as u64, triangles as u64);
         4 * (layout.vertex_words + layout.face_words)
     }
 
@@ -501,6 +596,7 @@ impl LengyelPipelines {
     pub unsafe fn record(
         &self,
         command_buffer: vk::CommandBuffer,
+        algorithm: Algorithm,
         input: &MeshInput,
         output: &MeshOutput,
     ) -> Result<Recording<'_>> {
@@ -508,6 +604,7 @@ impl LengyelPipelines {
         unsafe {
             self.record_with(
                 command_buffer,
+                algorithm,
                 input,
                 output,
                 &LimitOverrides::default(),
@@ -517,14 +614,16 @@ impl LengyelPipelines {
         }
     }
 
-    /// [`LengyelPipelines::record`] with limit overrides, fault injection and timestamps.
+    /// [`TangentPipelines::record`] with limit overrides, fault injection and timestamps.
     ///
     /// # Safety
-    /// As for [`LengyelPipelines::record`]; `timestamps`, if given, is a pool of at least
+    /// As for [`TangentPipelines::record`]; `timestamps`, if given, is a pool of at least
     /// `first + 6` timestamp queries, reset before this command buffer runs.
+    #[allow(clippy::too_many_arguments)]
     unsafe fn record_with(
         &self,
         command_buffer: vk::CommandBuffer,
+        algorithm: Algorithm,
         input: &MeshInput,
         output: &MeshOutput,
         overrides: &LimitOverrides,
@@ -556,7 +655,21 @@ impl LengyelPipelines {
                 g.min(self.limits.max_compute_work_group_count[0])
             })
             .max(1) as u64;
-        let layout = ScratchLayout::new(vertices, faces);
+        if PASSES.iter().any(|(pass, _)| {
+            pass.used_by(algorithm) && self.pipelines[*pass as usize] == vk::Pipeline::null()
+        }) {
+            return Err(Error::Usage(format!(
+                "tbn::gpu: these pipelines were built without {}",
+                algorithm.name()
+            )));
+        }
+        if algorithm == Algorithm::Mikktspace && 3 * faces > crate::mikktspace::GROUP_ID as u64 {
+            return Err(Error::Usage(format!(
+                "tbn::gpu: mikktspace handles at most {} corners per mesh",
+                crate::mikktspace::GROUP_ID
+            )));
+        }
+        let layout = ScratchLayout::new(algorithm, vertices, faces);
         let mut recording = Recording {
             owner: self,
             scratch: Vec::new(),
@@ -582,7 +695,7 @@ impl LengyelPipelines {
         // bytes that must be reachable.
         let stream_end =
             |s: &VertexStream, words: u64| s.offset + (vertices - 1) * s.stride + 4 * words;
-        let sizes = output_sizes(input.vertex_count, input.triangle_count);
+        let sizes = output_sizes(algorithm, input.vertex_count, input.triangle_count);
         let bindings: [(Binding, BufferRange, u64, &str); BINDINGS] = [
             (Binding::IndexIn, input.indices, 12 * faces, "indices"),
             (
@@ -795,23 +908,41 @@ impl LengyelPipelines {
             scan(&mut pass, 0);
             pass(Pass::ScatterCorners, 3 * faces, 0);
             pass(Pass::SortNormals, vertices, 0);
-            timestamp(1);
-            pass(Pass::FaceFrames, faces, 0);
-            timestamp(2);
-            pass(Pass::ResolveOrientation, faces, 0);
-            timestamp(3);
-            pass(Pass::VertexFrames, vertices, 0);
-            timestamp(4);
-            scan(&mut pass, 1);
-            pass(Pass::AssembleVertices, vertices, 0);
+            let last = match algorithm {
+                Algorithm::Lengyel => {
+                    timestamp(1);
+                    pass(Pass::FaceFrames, faces, 0);
+                    timestamp(2);
+                    pass(Pass::ResolveOrientation, faces, 0);
+                    timestamp(3);
+                    pass(Pass::VertexFrames, vertices, 0);
+                    timestamp(4);
+                    scan(&mut pass, 1);
+                    pass(Pass::AssembleVertices, vertices, 0);
+                    (Pass::AssembleIndices, 3 * faces)
+                }
+                Algorithm::Mikktspace => {
+                    pass(Pass::WeldInsert, vertices, 0);
+                    pass(Pass::WeldResolve, vertices, 0);
+                    pass(Pass::CountCorners, 3 * faces, 2);
+                    scan(&mut pass, 2);
+                    pass(Pass::ScatterCorners, 3 * faces, 2);
+                    pass(Pass::SortNormals, vertices, 2);
+                    timestamp(1);
+                    pass(Pass::MikkFaces, faces, 0);
+                    pass(Pass::MikkNeighbors, faces, 0);
+                    timestamp(2);
+                    pass(Pass::MikkOrientation, faces, 0);
+                    timestamp(3);
+                    pass(Pass::MikkGroups, vertices, 0);
+                    timestamp(4);
+                    pass(Pass::MikkAssembleCount, vertices, 0);
+                    scan(&mut pass, 1);
+                    (Pass::MikkAssemble, vertices)
+                }
+            };
             // No barrier after the last pass: the caller's barrier follows (see the contract).
-            dispatches += self.dispatch(
-                command_buffer,
-                Pass::AssembleIndices,
-                3 * faces,
-                max_groups,
-                params,
-            );
+            dispatches += self.dispatch(command_buffer, last.0, last.1, max_groups, params);
             timestamp(5);
         }
         recording.dispatches = dispatches;
@@ -942,7 +1073,7 @@ impl LengyelPipelines {
     }
 }
 
-impl Drop for LengyelPipelines {
+impl Drop for TangentPipelines {
     fn drop(&mut self) {
         // SAFETY: these objects were created by this struct on this device; the caller's
         // contract (and every standalone run's fence) ensures no command using them is pending.
@@ -961,7 +1092,7 @@ impl Drop for LengyelPipelines {
 /// The scratch buffers and descriptor pool of one recorded mesh. Keep it until the command
 /// buffer has completed; dropping it destroys them.
 pub struct Recording<'a> {
-    owner: &'a LengyelPipelines,
+    owner: &'a TangentPipelines,
     scratch: Vec<Allocation>,
     descriptor_pool: vk::DescriptorPool,
     dispatches: u32,
@@ -1012,7 +1143,7 @@ fn free(device: &ash::Device, allocation: Allocation) {
 
 /// The standalone path's own buffers, pools and fence for one run; destroyed in `Drop`.
 struct Standalone<'a> {
-    owner: &'a LengyelPipelines,
+    owner: &'a TangentPipelines,
     /// (device buffer, staging buffer if any): indices, positions, uvs, normals, then
     /// tangents, indices out, info.
     buffers: Vec<(Allocation, Option<Allocation>)>,
@@ -1039,12 +1170,13 @@ impl Drop for Standalone<'_> {
     }
 }
 
-impl LengyelPipelines {
+impl TangentPipelines {
     /// The standalone path: uploads a validated mesh into tbn's own buffers, records the passes
-    /// with [`LengyelPipelines::record`]'s machinery, submits on `queue`, waits, and downloads
+    /// with [`TangentPipelines::record`]'s machinery, submits on `queue`, waits, and downloads
     /// the result. `timestamp_period` is `None` when the queue has no timestamps.
     pub fn run(
         &self,
+        algorithm: Algorithm,
         queue: vk::Queue,
         queue_family: u32,
         timestamp_period: Option<f32>,
@@ -1066,7 +1198,7 @@ impl LengyelPipelines {
             bytemuck::cast_slice(&mesh.uvs),
             bytemuck::cast_slice(&normals),
         ];
-        let sizes = output_sizes(vertices, triangles);
+        let sizes = output_sizes(algorithm, vertices, triangles);
         let host = vk::MemoryPropertyFlags::HOST_VISIBLE | vk::MemoryPropertyFlags::HOST_COHERENT;
         let direct = !overrides.force_staging
             && self
@@ -1226,6 +1358,7 @@ impl LengyelPipelines {
             }
             recording = self.record_with(
                 command_buffer,
+                algorithm,
                 &input,
                 &output,
                 overrides,
@@ -1314,8 +1447,9 @@ impl LengyelPipelines {
             };
             out
         };
-        let info = read(6, INFO_WORDS as usize + vertices as usize);
-        let splits = info[0] as usize;
+        let header = read(6, INFO_WORDS as usize);
+        let splits = header[0] as usize;
+        let info = read(6, INFO_WORDS as usize + splits);
         let tangent_words = read(4, 4 * (vertices as usize + splits));
         let indices = read(5, 3 * triangles as usize);
         let host_download = download_started.elapsed().as_secs_f64() * 1e3;

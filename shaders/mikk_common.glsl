@@ -1,0 +1,180 @@
+// Shared by the mikktspace passes (after common.glsl): face flags, the weld key, the face
+// vectors and the corner contribution. Rust twins in src/mikktspace.rs, operation for operation.
+
+#define PRESERVING 1u
+#define GROUP_WITH_ANY 2u
+#define DEGENERATE 4u
+#define NO_NEIGHBOR 0xFFFFFFFFu
+#define GROUP_ID 0x3FFFFFFFu
+#define W_NEGATIVE 0x40000000u
+#define FALLBACK 0x80000000u
+// mikktspace::SIMPLE_MARGIN.
+#define SIMPLE_MARGIN 1e-3
+// f32::MIN_POSITIVE: mikktspace::not_zero.
+#define FLT_MIN_NORMAL 1.17549435e-38
+
+bool not_zero(float x) { return abs(x) > FLT_MIN_NORMAL; }
+
+// mikktspace::weld_key word k: -0.0 counts as 0.0.
+uint canonical(float x) {
+    uint bits = floatBitsToUint(x);
+    return bits == 0x80000000u ? 0u : bits;
+}
+
+uint weld_key(uint v, uint k) {
+    if (k < 3u) {
+        return canonical(vertex_position(v)[k]);
+    }
+    if (k < 6u) {
+        return canonical(unit_normal(v)[k - 3u]);
+    }
+    return canonical(vertex_uv(v)[k - 6u]);
+}
+
+bool same_key(uint a, uint b) {
+    for (uint k = 0u; k < 8u; k++) {
+        if (weld_key(a, k) != weld_key(b, k)) {
+            return false;
+        }
+    }
+    return true;
+}
+
+// The hash of a weld key (FNV-style mixing of its eight words).
+uint key_hash(uint v) {
+    uint h = 0x811C9DC5u;
+    for (uint k = 0u; k < 8u; k++) {
+        h = (h ^ weld_key(v, k)) * 0x9E3779B1u;
+        h ^= h >> 15;
+    }
+    return h;
+}
+
+uint welded(uint v) { return vertex_scratch_read(WELD() + v); }
+uint welded_corner(uint c) { return welded(corner_vertex(c)); }
+uint welded_offset(uint w) { return vertex_scratch_read(WELD_OFFSETS() + w); }
+uint welded_adjacent(uint slot) { return face_scratch_read(WELDED_CORNERS() + slot); }
+uint face_flags(uint f) { return face_scratch_read(FLAGS() + f); }
+bool face_preserving(uint f) { return face_scratch_read(ORIENT() + f) != 0u; }
+uint neighbor(uint f, uint edge) { return face_scratch_read(NEIGHBORS() + 3u * f + edge); }
+
+// The corner (0, 1 or 2) of face f at welded vertex w: mikktspace::corner_at.
+uint corner_at(uint f, uint w) {
+    if (welded_corner(3u * f) == w) {
+        return 0u;
+    }
+    return welded_corner(3u * f + 1u) == w ? 1u : 2u;
+}
+
+// mikktspace::face_info: flags, and the signed unit tangent and bitangent (zero when absent).
+uint face_vectors(uint f, out vec3 os_out, out vec3 ot_out) {
+    os_out = vec3(0.0);
+    ot_out = vec3(0.0);
+    vec3 p0 = vertex_position(corner_vertex(3u * f));
+    vec3 p1 = vertex_position(corner_vertex(3u * f + 1u));
+    vec3 p2 = vertex_position(corner_vertex(3u * f + 2u));
+    if (p0 == p1 || p0 == p2 || p1 == p2) {
+        return DEGENERATE | GROUP_WITH_ANY;
+    }
+    vec2 t0 = vertex_uv(corner_vertex(3u * f));
+    vec2 t1v = vertex_uv(corner_vertex(3u * f + 1u));
+    vec2 t2v = vertex_uv(corner_vertex(3u * f + 2u));
+    precise float s1 = t1v.x - t0.x;
+    precise float t1 = t1v.y - t0.y;
+    precise float s2 = t2v.x - t0.x;
+    precise float t2 = t2v.y - t0.y;
+    precise vec3 d1 = p1 - p0;
+    precise vec3 d2 = p2 - p0;
+    precise float area = s1 * t2 - t1 * s2;
+    precise vec3 os = d1 * t2 - d2 * t1;
+    precise vec3 ot = d2 * s1 - d1 * s2;
+    uint flags = area > 0.0 ? PRESERVING : 0u;
+    if (!(not_zero(area) && finite3(os) && finite3(ot))) {
+        return flags | GROUP_WITH_ANY;
+    }
+    float sign = area > 0.0 ? 1.0 : -1.0;
+    vec3 os_unit;
+    vec3 ot_unit;
+    bool has_os = normalized(os, os_unit);
+    bool has_ot = normalized(ot, ot_unit);
+    if (has_os) {
+        os_out = os_unit * sign;
+    }
+    if (has_ot) {
+        ot_out = ot_unit * sign;
+    }
+    precise float magnitude_s = dot3(os, os_unit) / abs(area);
+    precise float magnitude_t = dot3(ot, ot_unit) / abs(area);
+    if (!(has_os && not_zero(magnitude_s) && has_ot && not_zero(magnitude_t))) {
+        flags |= GROUP_WITH_ANY;
+    }
+    return flags;
+}
+
+// mikktspace::project.
+vec3 project(vec3 n, vec3 v) {
+    precise vec3 projected = v - n * dot3(n, v);
+    vec3 unit;
+    return normalized(projected, unit) ? unit : projected;
+}
+
+// mikktspace::arc_cosine (Abramowitz and Stegun 4.4.46), in place of the device's acos.
+float arc_cosine(float x) {
+    const float A[8] = float[8](1.5707963, -0.2145988, 0.08897899, -0.050174303, 0.03089188,
+                                -0.017088126, 0.00667009, -0.0012624911);
+    float a = abs(x);
+    precise float p = A[7];
+    for (int k = 6; k >= 0; k--) {
+        p = p * a + A[k];
+    }
+    precise float r = sqrt(1.0 - a) * p;
+    return x < 0.0 ? 3.14159265 - r : r;
+}
+
+// mikktspace::corner_contribution: the projected tangent os weighted by the corner angle of
+// face f's corner k, measured in the plane of n (xyz), and the angle (w).
+vec4 corner_contribution(vec3 os, vec3 n, uint f, uint k) {
+    vec3 p1 = vertex_position(corner_vertex(3u * f + k));
+    vec3 p0 = vertex_position(corner_vertex(3u * f + (k + 2u) % 3u));
+    vec3 p2 = vertex_position(corner_vertex(3u * f + (k + 1u) % 3u));
+    precise vec3 e1 = p0 - p1;
+    precise vec3 e2 = p2 - p1;
+    vec3 v1 = project(n, e1);
+    vec3 v2 = project(n, e2);
+    float c = dot3(v1, v2);
+    c = isnan(c) ? 0.0 : clamp(c, -1.0, 1.0);
+    float angle = arc_cosine(c);
+    precise vec3 r = project(n, os) * angle;
+    return vec4(r, angle);
+}
+
+// mikktspace::CANCELLED.
+#define CANCELLED 1e-4
+
+// mikktspace::final_tangent.
+bool final_tangent(vec3 n, vec4 sum, out vec3 result) {
+    result = vec3(0.0);
+    vec3 t = sum.xyz;
+    float scale = max_abs3(t);
+    precise float limit = CANCELLED * sum.w;
+    if (!(finite3(t) && scale > 0.0 && scale > limit)) {
+        return false;
+    }
+    precise vec3 s = t / scale;
+    precise vec3 projected = s - n * dot3(n, s);
+    precise float threshold = dot3(s, s) * 1e-12;
+    if (dot3(projected, projected) > threshold) {
+        return normalized(projected, result);
+    }
+    return false;
+}
+
+vec4 corner_frame(uint c) {
+    uint w = FRAMES() + 4u * c;
+    return vec4(read_float(5u, w), read_float(5u, w + 1u), read_float(5u, w + 2u), read_float(5u, w + 3u));
+}
+uint corner_group(uint c) { return face_scratch_read(FRAMES() + 4u * c + 3u); }
+void write_frame(uint c, vec3 t, uint group) {
+    write_vec(5u, FRAMES() + 4u * c, vec4(t, 0.0), 3u);
+    face_scratch_write(FRAMES() + 4u * c + 3u, group);
+}

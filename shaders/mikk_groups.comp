@@ -1,0 +1,196 @@
+#version 460
+#extension GL_GOOGLE_include_directive : require
+#include "common.glsl"
+#include "mikk_common.glsl"
+
+// Groups, one invocation per welded vertex (empty rows return at once): union-find over the
+// faces around the vertex (edge neighbours of equal orientation), a linked list of each group's
+// members in row order, then each group's angle-weighted sum of projected face tangents, with
+// MikkTSpace's sub-groups when two members point exactly opposite, written to every member
+// corner. Degenerate faces' corners copy the first ordinary corner. Fixed order throughout, no
+// atomics. CPU twin: mikktspace::vertex_groups.
+
+uint row_start;
+
+uint slot_corner(uint s) { return welded_adjacent(row_start + s); }
+uint parent(uint s) { return face_scratch_read(ROOT() + row_start + s); }
+void set_parent(uint s, uint p) { face_scratch_write(ROOT() + row_start + s, p); }
+uint next_member(uint s) { return face_scratch_read(NEXT() + row_start + s); }
+bool slot_degenerate(uint s) { return (face_flags(slot_corner(s) / 3u) & DEGENERATE) != 0u; }
+bool slot_ordinary(uint s) { return (face_flags(slot_corner(s) / 3u) & GROUP_WITH_ANY) == 0u; }
+// The group's first member, kept in the root corner's first frame word until it is written.
+uint head(uint r) { return face_scratch_read(FRAMES() + 4u * slot_corner(r)); }
+void set_head(uint r, uint s) { face_scratch_write(FRAMES() + 4u * slot_corner(r), s); }
+
+// Path halving, as the CPU's `find`.
+uint find(uint s) {
+    while (parent(s) != s) {
+        uint up = parent(parent(s));
+        set_parent(s, up);
+        s = up;
+    }
+    return s;
+}
+
+// The position of corner c in the (ascending) row of n slots.
+uint slot_of(uint c, uint n) {
+    uint low = 0u;
+    uint high = n;
+    while (low < high) {
+        uint middle = (low + high) / 2u;
+        if (slot_corner(middle) < c) {
+            low = middle + 1u;
+        } else {
+            high = middle;
+        }
+    }
+    return low;
+}
+
+// The projected unit tangent and bitangent of slot s's face.
+void slot_vectors(uint s, vec3 n, out vec3 tangent, out vec3 bitangent, out vec4 contribution) {
+    uint c = slot_corner(s);
+    vec3 os;
+    vec3 ot;
+    face_vectors(c / 3u, os, ot);
+    tangent = project(n, os);
+    bitangent = project(n, ot);
+    contribution = corner_contribution(os, n, c / 3u, c % 3u);
+}
+
+void main() {
+    uint item = gl_GlobalInvocationID.x;
+    if (item >= params.count) {
+        return;
+    }
+    uint w = params.base + item;
+    row_start = welded_offset(w);
+    uint n_slots = welded_offset(w + 1u) - row_start;
+    if (n_slots == 0u) {
+        return;
+    }
+    vec3 n = unit_normal(w);
+    for (uint s = 0u; s < n_slots; s++) {
+        set_parent(s, s);
+    }
+    for (uint s = 0u; s < n_slots; s++) {
+        uint c = slot_corner(s);
+        uint f = c / 3u;
+        if ((face_flags(f) & DEGENERATE) != 0u) {
+            continue;
+        }
+        uint next = neighbor(f, c % 3u);
+        if (next == NO_NEIGHBOR || face_preserving(next) != face_preserving(f)) {
+            continue;
+        }
+        uint t = slot_of(3u * next + corner_at(next, w), n_slots);
+        uint a = find(s);
+        uint b = find(t);
+        set_parent(max(a, b), min(a, b));
+    }
+    // Roots for every slot, empty member lists, then the lists in ascending order.
+    for (uint s = 0u; s < n_slots; s++) {
+        uint r = find(s);
+        set_parent(s, r);
+        if (r == s && !slot_degenerate(s)) {
+            set_head(s, NO_NEIGHBOR);
+        }
+    }
+    for (uint i = n_slots; i > 0u; i--) {
+        uint s = i - 1u;
+        if (!slot_degenerate(s)) {
+            uint r = parent(s);
+            face_scratch_write(NEXT() + row_start + s, head(r));
+            set_head(r, s);
+        }
+    }
+    for (uint r = 0u; r < n_slots; r++) {
+        if (parent(r) != r || slot_degenerate(r)) {
+            continue;
+        }
+        uint first = head(r);
+        precise vec3 sum_tangent = vec3(0.0);
+        precise vec3 sum_bitangent = vec3(0.0);
+        precise vec4 sum = vec4(0.0);
+        for (uint m = first; m != NO_NEIGHBOR; m = next_member(m)) {
+            if (slot_ordinary(m)) {
+                vec3 t;
+                vec3 b;
+                vec4 contribution;
+                slot_vectors(m, n, t, b, contribution);
+                sum_tangent += t;
+                sum_bitangent += b;
+                sum += contribution;
+            }
+        }
+        bool simple = true;
+        for (uint m = first; m != NO_NEIGHBOR; m = next_member(m)) {
+            if (slot_ordinary(m)) {
+                vec3 t;
+                vec3 b;
+                vec4 contribution;
+                slot_vectors(m, n, t, b, contribution);
+                precise float limit_t = SIMPLE_MARGIN * max_abs3(sum_tangent);
+                precise float limit_b = SIMPLE_MARGIN * max_abs3(sum_bitangent);
+                if (!(dot3(t, sum_tangent) > limit_t && dot3(b, sum_bitangent) > limit_b)) {
+                    simple = false;
+                }
+            }
+        }
+        for (uint m = first; m != NO_NEIGHBOR; m = next_member(m)) {
+            uint c = slot_corner(m);
+            precise vec4 member_sum = sum;
+            if (!simple && slot_ordinary(m)) {
+                vec3 tm;
+                vec3 bm;
+                vec4 cm;
+                slot_vectors(m, n, tm, bm, cm);
+                member_sum = vec4(0.0);
+                for (uint e = first; e != NO_NEIGHBOR; e = next_member(e)) {
+                    if (!slot_ordinary(e)) {
+                        continue;
+                    }
+                    vec3 te;
+                    vec3 be;
+                    vec4 ce;
+                    slot_vectors(e, n, te, be, ce);
+                    if (e == m || (dot3(tm, te) > -1.0 && dot3(bm, be) > -1.0)) {
+                        member_sum += ce;
+                    }
+                }
+            }
+            uint bits = face_preserving(c / 3u) ? 0u : W_NEGATIVE;
+            vec3 tangent;
+            if (!final_tangent(n, member_sum, tangent)) {
+                tangent = fallback_tangent(n);
+                bits |= FALLBACK;
+            }
+            // The group word names the first member with the same tangent.
+            uint id = row_start + m;
+            for (uint e = first; e != m; e = next_member(e)) {
+                vec4 earlier = corner_frame(slot_corner(e));
+                if (earlier.xyz == tangent && (corner_group(slot_corner(e)) & FALLBACK) == (bits & FALLBACK)) {
+                    id = corner_group(slot_corner(e)) & GROUP_ID;
+                    break;
+                }
+            }
+            write_frame(c, tangent, id | bits);
+        }
+    }
+    // Degenerate faces' corners: the first ordinary corner of the row, else the fallback.
+    vec3 donor_tangent = fallback_tangent(n);
+    uint donor_group = GROUP_ID | FALLBACK;
+    for (uint s = 0u; s < n_slots; s++) {
+        if (!slot_degenerate(s)) {
+            vec4 frame = corner_frame(slot_corner(s));
+            donor_tangent = frame.xyz;
+            donor_group = corner_group(slot_corner(s));
+            break;
+        }
+    }
+    for (uint s = 0u; s < n_slots; s++) {
+        if (slot_degenerate(s)) {
+            write_frame(slot_corner(s), donor_tangent, donor_group);
+        }
+    }
+}
