@@ -44,5 +44,5 @@ fn committed_spirv_matches_the_glsl() {
         );
         compared += 1;
     }
-    assert_eq!(compared, 11, "one module per pass");
+    assert_eq!(compared, 19, "one module per pass");
 }
