@@ -24,18 +24,15 @@ void main() {
     }
     uint extra = vertex_scratch_read(PREFIX() + v);
     uint distinct = 0u;
+    bool alone = welded_alone(v);
     for (uint j = 0u; j < n; j++) {
         uint c = adjacency_corner(start + j);
         uint group = corner_group(c);
         uint out_vertex = 0xFFFFFFFFu;
-        for (uint i = 0u; i < j; i++) {
-            uint earlier = adjacency_corner(start + i);
-            if (corner_group(earlier) == group) {
-                out_vertex = index_out_read(params.index_out_offset + earlier);
-                break;
-            }
-        }
-        if (out_vertex == 0xFFFFFFFFu) {
+        uint earlier = earlier_in_group(v, alone, start, j);
+        if (earlier != 0xFFFFFFFFu) {
+            out_vertex = index_out_read(params.index_out_offset + earlier);
+        } else {
             if (distinct == 0u) {
                 out_vertex = v;
             } else {

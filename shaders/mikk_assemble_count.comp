@@ -7,17 +7,6 @@
 // to; every group after the first becomes an extra output vertex (counted for the scan).
 // CPU twin: mikktspace::assemble.
 
-// Whether the corner at row position j is the first of the vertex's corners in its group.
-bool first_of_group(uint start, uint j) {
-    uint group = corner_group(adjacency_corner(start + j));
-    for (uint i = 0u; i < j; i++) {
-        if (corner_group(adjacency_corner(start + i)) == group) {
-            return false;
-        }
-    }
-    return true;
-}
-
 void main() {
     uint item = gl_GlobalInvocationID.x;
     if (item >= params.count) {
@@ -28,8 +17,9 @@ void main() {
     uint n = adjacency_offset(v + 1u) - start;
     uint distinct = 0u;
     uint fallbacks = n == 0u ? 1u : 0u;
+    bool alone = welded_alone(v);
     for (uint j = 0u; j < n; j++) {
-        if (first_of_group(start, j)) {
+        if (earlier_in_group(v, alone, start, j) == 0xFFFFFFFFu) {
             distinct += 1u;
             if ((corner_group(adjacency_corner(start + j)) & FALLBACK) != 0u) {
                 fallbacks += 1u;

@@ -8,6 +8,8 @@
 #define GROUP_ID 0x3FFFFFFFu
 #define W_NEGATIVE 0x40000000u
 #define FALLBACK 0x80000000u
+// mikktspace::EXACT_LIMIT.
+#define EXACT_LIMIT 64u
 // mikktspace::SIMPLE_MARGIN.
 #define SIMPLE_MARGIN 1e-3
 // f32::MIN_POSITIVE: mikktspace::not_zero.
@@ -177,4 +179,31 @@ uint corner_group(uint c) { return face_scratch_read(FRAMES() + 4u * c + 3u); }
 void write_frame(uint c, vec3 t, uint group) {
     write_vec(5u, FRAMES() + 4u * c, vec4(t, 0.0), 3u);
     face_scratch_write(FRAMES() + 4u * c + 3u, group);
+}
+
+// Whether input vertex v is the only member of its welded vertex (mikktspace::assemble).
+bool welded_alone(uint v) {
+    return welded(v) == v
+        && welded_offset(v + 1u) - welded_offset(v) == adjacency_offset(v + 1u) - adjacency_offset(v);
+}
+
+// The earlier corner of vertex v (row position j of its adjacency row at start) in the same
+// group as that corner, or 0xFFFFFFFF. A group word names its first corner's welded slot, so a
+// vertex alone in its welded vertex finds it at once; degenerate corners (GROUP_ID) compare
+// with the first earlier degenerate corner; otherwise the earlier corners are searched.
+uint earlier_in_group(uint v, bool alone, uint start, uint j) {
+    uint c = adjacency_corner(start + j);
+    uint group = corner_group(c);
+    uint id = group & GROUP_ID;
+    if (alone && id != GROUP_ID) {
+        uint leader = welded_adjacent(id);
+        return leader != c ? leader : 0xFFFFFFFFu;
+    }
+    for (uint i = 0u; i < j; i++) {
+        uint earlier = adjacency_corner(start + i);
+        if (corner_group(earlier) == group) {
+            return earlier;
+        }
+    }
+    return 0xFFFFFFFFu;
 }

@@ -112,7 +112,9 @@ void main() {
         precise vec3 sum_tangent = vec3(0.0);
         precise vec3 sum_bitangent = vec3(0.0);
         precise vec4 sum = vec4(0.0);
+        uint members = 0u;
         for (uint m = first; m != NO_NEIGHBOR; m = next_member(m)) {
+            members += 1u;
             if (slot_ordinary(m)) {
                 vec3 t;
                 vec3 b;
@@ -124,7 +126,7 @@ void main() {
             }
         }
         bool simple = true;
-        for (uint m = first; m != NO_NEIGHBOR; m = next_member(m)) {
+        for (uint m = first; members <= EXACT_LIMIT && m != NO_NEIGHBOR; m = next_member(m)) {
             if (slot_ordinary(m)) {
                 vec3 t;
                 vec3 b;
@@ -177,14 +179,15 @@ void main() {
             write_frame(c, tangent, id | bits);
         }
     }
-    // Degenerate faces' corners: the first ordinary corner of the row, else the fallback.
+    // Degenerate faces' corners: the first ordinary corner's frame, else the fallback, in a
+    // group of their own (GROUP_ID).
     vec3 donor_tangent = fallback_tangent(n);
     uint donor_group = GROUP_ID | FALLBACK;
     for (uint s = 0u; s < n_slots; s++) {
         if (!slot_degenerate(s)) {
             vec4 frame = corner_frame(slot_corner(s));
             donor_tangent = frame.xyz;
-            donor_group = corner_group(slot_corner(s));
+            donor_group = GROUP_ID | (corner_group(slot_corner(s)) & (W_NEGATIVE | FALLBACK));
             break;
         }
     }

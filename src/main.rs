@@ -41,6 +41,26 @@ enum Command {
     },
     /// List the Vulkan devices tbn can use.
     Devices,
+    /// Compare the TANGENTs of two glTF files with the same triangles (tbn's output and a
+    /// baker's export, say): share of corners within 0.1, 1 and 5 degrees, the largest angle
+    /// and the w agreement. Exit 1 when beyond --max-angle or --min-w-agreement.
+    Compare {
+        /// The file to check.
+        a: PathBuf,
+        /// The reference.
+        b: PathBuf,
+        /// Largest angle (degrees) allowed between corresponding tangents.
+        #[arg(long, default_value_t = 1.0)]
+        max_angle: f64,
+        /// Smallest share of corners (percent) whose w must agree.
+        #[arg(long, default_value_t = 100.0)]
+        min_w_agreement: f64,
+        /// Machine-readable output on stdout.
+        #[arg(long)]
+        json: bool,
+        #[command(flatten)]
+        limits: LimitArgs,
+    },
     /// Write a generated test mesh (no tangents) to a .glb or .gltf file.
     Generate {
         #[arg(value_enum)]
@@ -153,6 +173,14 @@ fn main() -> ExitCode {
             limits,
         }) => info(input, *json, &limits.limits()),
         Some(Command::Devices) => devices(),
+        Some(Command::Compare {
+            a,
+            b,
+            max_angle,
+            min_w_agreement,
+            json,
+            limits,
+        }) => compare(a, b, *max_angle, *min_w_agreement, *json, &limits.limits()),
         Some(Command::Generate {
             kind,
             output,
@@ -556,6 +584,129 @@ fn generate(kind: MeshKind, output: &Path, triangles: u64) -> anyhow::Result<Exi
     tbn::io::write_gltf_without_tangents(&scene, output)?;
     println!("{}: {name}, {count} triangles", output.display());
     Ok(ExitCode::SUCCESS)
+}
+
+/// Per-corner tangents of every triangle primitive of a glTF file, in index order.
+fn corner_tangents(scene: &Scene) -> anyhow::Result<Vec<(String, Vec<[f32; 3]>, Vec<[f32; 4]>)>> {
+    scene
+        .primitives
+        .iter()
+        .map(|p| {
+            let Some(tangents) = &p.tangents else {
+                bail!(Error::Usage(format!("{}: no float VEC4 TANGENT", p.label)));
+            };
+            let corners = |i: &u32| (p.mesh.positions[*i as usize], tangents[*i as usize]);
+            let (positions, tangents) = p.mesh.indices.iter().map(corners).unzip();
+            Ok((p.label.clone(), positions, tangents))
+        })
+        .collect()
+}
+
+fn compare(
+    a: &Path,
+    b: &Path,
+    max_angle: f64,
+    min_w_agreement: f64,
+    as_json: bool,
+    limits: &Limits,
+) -> anyhow::Result<ExitCode> {
+    let (scene_a, scene_b) = (tbn::io::load(a, limits)?, tbn::io::load(b, limits)?);
+    let (corners_a, corners_b) = (corner_tangents(&scene_a)?, corner_tangents(&scene_b)?);
+    if corners_a.len() != corners_b.len() {
+        bail!(Error::Usage(format!(
+            "{} has {} triangle primitives, {} has {}: not the same triangles",
+            a.display(),
+            corners_a.len(),
+            b.display(),
+            corners_b.len()
+        )));
+    }
+    let thresholds = [0.1, 1.0, 5.0];
+    let mut within = [0usize; 3];
+    let (mut corners, mut w_agree) = (0usize, 0usize);
+    let mut largest = (0f64, String::new(), 0usize);
+    for ((label, positions_a, tangents_a), (_, positions_b, tangents_b)) in
+        corners_a.iter().zip(&corners_b)
+    {
+        if positions_a.len() != positions_b.len() {
+            bail!(Error::Usage(format!(
+                "{label}: {} corners against {}: not the same triangles",
+                positions_a.len(),
+                positions_b.len()
+            )));
+        }
+        let extent = positions_b
+            .iter()
+            .flatten()
+            .fold(0f32, |m, x| m.max(x.abs()))
+            .max(1e-30);
+        for (c, (pa, pb)) in positions_a.iter().zip(positions_b).enumerate() {
+            if (0..3).any(|k| (pa[k] - pb[k]).abs() > 1e-5 * extent) {
+                bail!(Error::Usage(format!(
+                    "{label}: corner {c} is at {pa:?} in one file and {pb:?} in the other: not the same triangles"
+                )));
+            }
+        }
+        for (c, (ta, tb)) in tangents_a.iter().zip(tangents_b).enumerate() {
+            let angle = tbn::lengyel::angle_degrees(*ta, *tb);
+            let angle = if angle.is_nan() { 180.0 } else { angle };
+            for (count, limit) in within.iter_mut().zip(thresholds) {
+                *count += usize::from(angle <= limit);
+            }
+            w_agree += usize::from(ta[3].signum() == tb[3].signum());
+            if angle > largest.0 || corners == 0 {
+                largest = (angle, label.clone(), c);
+            }
+            corners += 1;
+        }
+    }
+    let percent = |n: usize| 100.0 * n as f64 / corners.max(1) as f64;
+    let passed = largest.0 <= max_angle && percent(w_agree) >= min_w_agreement;
+    let report = json!({
+        "a": a.display().to_string(),
+        "b": b.display().to_string(),
+        "corners": corners,
+        "within_0_1_degrees_percent": percent(within[0]),
+        "within_1_degree_percent": percent(within[1]),
+        "within_5_degrees_percent": percent(within[2]),
+        "largest_angle_degrees": largest.0,
+        "largest_at": { "primitive": largest.1, "corner": largest.2 },
+        "w_agreement_percent": percent(w_agree),
+        "w_agreeing_corners": w_agree,
+        "max_angle": max_angle,
+        "min_w_agreement": min_w_agreement,
+        "passed": passed,
+    });
+    let mut stdout = std::io::stdout().lock();
+    if as_json {
+        writeln!(stdout, "{}", serde_json::to_string_pretty(&report)?)?;
+    } else {
+        writeln!(
+            stdout,
+            "{} vs {}: {corners} corners in {} primitive(s)\n  within 0.1 deg: {:.2} %, within 1 deg: {:.2} %, within 5 deg: {:.2} %\n  \
+             largest angle {:.4} deg ({} corner {})\n  w agrees on {w_agree}/{corners} corners ({:.2} %)\n  {}",
+            a.display(),
+            b.display(),
+            corners_a.len(),
+            percent(within[0]),
+            percent(within[1]),
+            percent(within[2]),
+            largest.0,
+            largest.1,
+            largest.2,
+            percent(w_agree),
+            if passed {
+                "within tolerance".to_string()
+            } else {
+                format!("BEYOND TOLERANCE (--max-angle {max_angle}, --min-w-agreement {min_w_agreement})")
+            }
+        )?;
+    }
+    Ok(if passed {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
 }
 
 fn devices() -> anyhow::Result<ExitCode> {

@@ -427,6 +427,10 @@ pub struct SlotVectors {
 /// relative to the sum's largest component; `SIMPLE_MARGIN` in `shaders/mikk_common.glsl`.
 pub const SIMPLE_MARGIN: f32 = 1e-3;
 
+/// Groups with more members than this skip the sub-group test (it is quadratic) and sum all
+/// their members, as a simple group does; `EXACT_LIMIT` in `shaders/mikk_common.glsl`.
+pub const EXACT_LIMIT: usize = 64;
+
 /// Step 5 for welded vertex `vertex`: the frames of its corners, in adjacency order.
 /// `parent` and `sums` are scratch space (reused between calls).
 pub fn vertex_groups(
@@ -501,7 +505,8 @@ pub fn vertex_groups(
     let roots: Vec<u32> = (0..list.len() as u32).map(|s| find(parent, s)).collect();
     // A group is *simple* when all its projected tangents (and bitangents) lie strictly on one
     // side of their sum: then no two point exactly opposite and MikkTSpace's sub-groups are the
-    // whole group. Otherwise each corner sums only the faces not opposite to its own.
+    // whole group. Otherwise each corner sums only the faces not opposite to its own (up to
+    // EXACT_LIMIT members; larger groups are treated as simple).
     let mut group_sums = vec![(Vec3::ZERO, Vec3::ZERO, Vec4::ZERO); list.len()];
     for s in 0..list.len() {
         if ordinary(s) && !degenerate(s) {
@@ -511,9 +516,28 @@ pub fn vertex_groups(
             group_sums[r].2 += scratch[s].contribution;
         }
     }
+    // Each group's members in ascending order, as a linked list (GPU: ROOT and NEXT).
+    let mut members = vec![0usize; list.len()];
+    let mut head = vec![NO_NEIGHBOR; list.len()];
+    let mut next = vec![NO_NEIGHBOR; list.len()];
+    for s in (0..list.len()).rev() {
+        if !degenerate(s) {
+            let r = roots[s] as usize;
+            members[r] += 1;
+            next[s] = head[r];
+            head[r] = s as u32;
+        }
+    }
+    let group = |r: usize| {
+        let first = Some(head[r]).filter(|&m| m != NO_NEIGHBOR);
+        std::iter::successors(first, |&m| {
+            Some(next[m as usize]).filter(|&n| n != NO_NEIGHBOR)
+        })
+        .map(|m| m as usize)
+    };
     let mut simple = vec![true; list.len()];
     for s in 0..list.len() {
-        if ordinary(s) && !degenerate(s) {
+        if ordinary(s) && !degenerate(s) && members[roots[s] as usize] <= EXACT_LIMIT {
             let r = roots[s] as usize;
             let (mt, mb, _) = group_sums[r];
             if !(dot(scratch[s].tangent, mt) > SIMPLE_MARGIN * max_abs(mt)
@@ -539,11 +563,11 @@ pub fn vertex_groups(
             group_sums[r].2
         } else {
             let mut sum = Vec4::ZERO;
-            for t in 0..list.len() {
+            for t in group(r) {
                 let member = t == s
                     || (dot(scratch[s].tangent, scratch[t].tangent) > -1.0
                         && dot(scratch[s].bitangent, scratch[t].bitangent) > -1.0);
-                if roots[t] as usize == r && ordinary(t) && !degenerate(t) && member {
+                if ordinary(t) && member {
                     sum += scratch[t].contribution;
                 }
             }
@@ -558,25 +582,28 @@ pub fn vertex_groups(
             Some(t) => (t, 0),
             None => (fallback_tangent(n), FALLBACK),
         };
-        // The group word names the first corner of the group with the same tangent bits.
-        let first = (0..s)
-            .find(|&e| {
-                !degenerate(e)
-                    && roots[e] as usize == r
-                    && frames[e].t == t.to_array()
-                    && frames[e].group & FALLBACK == fallback
-            })
+        // The group word names the first member of the group with the same tangent bits.
+        let first = group(r)
+            .take_while(|&e| e != s)
+            .find(|&e| frames[e].t == t.to_array() && frames[e].group & FALLBACK == fallback)
             .map_or(first_slot + s as u32, |e| frames[e].group & GROUP_ID);
         frames[s] = CornerFrame {
             t: t.to_array(),
             group: first | w | fallback,
         };
     }
+    // Degenerate corners copy the first ordinary corner's frame but form their own group
+    // (GROUP_ID), so that a group word's first slot is always its first corner.
     let donor = (0..list.len()).find(|&s| !degenerate(s));
-    let donor = donor.map(|s| frames[s]).unwrap_or(CornerFrame {
-        t: fallback_tangent(n).to_array(),
-        group: GROUP_ID | FALLBACK,
-    });
+    let donor = donor
+        .map(|s| CornerFrame {
+            t: frames[s].t,
+            group: GROUP_ID | (frames[s].group & (W_NEGATIVE | FALLBACK)),
+        })
+        .unwrap_or(CornerFrame {
+            t: fallback_tangent(n).to_array(),
+            group: GROUP_ID | FALLBACK,
+        });
     for (s, &c) in list.iter().enumerate() {
         if infos[c as usize / 3].flags & DEGENERATE != 0 {
             frames[s] = donor;
@@ -587,14 +614,22 @@ pub fn vertex_groups(
 
 /// Step 6: output vertices per (input vertex, group), the new index buffer and the statistics.
 /// `frames` are the corner frames indexed by corner, `adjacency` that of the input vertices.
+#[allow(clippy::too_many_arguments)]
 pub fn assemble(
     mesh: &Mesh,
     normals: &[[f32; 3]],
     adjacency: &Adjacency,
+    welded: &[u32],
+    welded_adjacency: &Adjacency,
     frames: &[CornerFrame],
     infos: &[FaceInfo],
     preserving: &[bool],
 ) -> Tangents {
+    // Whether vertex v is the only member of its welded vertex (its rows are the same).
+    let welded_alone = |v: usize| {
+        welded[v] as usize == v
+            && welded_adjacency.corners_of(v).len() == adjacency.corners_of(v).len()
+    };
     let vertex_count = mesh.vertex_count();
     let mut tangents = vec![[0.0f32; 4]; vertex_count];
     let mut source: Vec<u32> = (0..vertex_count as u32).collect();
@@ -621,10 +656,28 @@ pub fn assemble(
             continue;
         }
         distinct.clear();
+        // A group word names the slot of its first corner in the welded row (degenerate
+        // corners: GROUP_ID, one vertex for all of them); when the vertex is its welded
+        // vertex's only member that corner is found at once, as `mikk_assemble.comp` does,
+        // else by a search of the vertex's earlier groups.
+        let alone = welded_alone(v);
+        let mut degenerate_out = None;
         for &c in list {
             let frame = &frames[c as usize];
-            let out = match distinct.iter().find(|(group, _)| *group == frame.group) {
-                Some(&(_, out)) => out,
+            let id = frame.group & GROUP_ID;
+            let earlier = if id == GROUP_ID {
+                degenerate_out
+            } else if alone {
+                let leader = welded_adjacency.corners[id as usize];
+                (leader != c).then(|| indices[leader as usize])
+            } else {
+                distinct
+                    .iter()
+                    .find(|(group, _)| *group == frame.group)
+                    .map(|&(_, out)| out)
+            };
+            let out = match earlier {
+                Some(out) => out,
                 None => {
                     let out = if distinct.is_empty() {
                         tangents[v] = finish(frame, &mut fallback_vertices);
@@ -638,6 +691,9 @@ pub fn assemble(
                     out
                 }
             };
+            if id == GROUP_ID {
+                degenerate_out = Some(out);
+            }
             indices[c as usize] = out;
         }
     }
@@ -727,6 +783,8 @@ pub fn compute(mesh: &Mesh, context: &str) -> Result<Tangents> {
         mesh,
         &normals,
         &vertex_adjacency,
+        &welded,
+        &adjacency,
         &frames,
         &infos,
         &preserving,

@@ -915,3 +915,88 @@ fn crlf_non_utf8_names_and_missing_texcoords_are_accepted() {
         }
     }
 }
+
+#[test]
+fn compare_measures_agreement_with_the_blender_tangents() {
+    let dir = tempfile::tempdir().unwrap();
+    let reference = common::corpus().join("NormalTangentMirrorTest/NormalTangentMirrorTest.glb");
+    let reference = reference.to_str().unwrap();
+    for (algorithm, output) in [("mikktspace", "mikk.glb"), ("lengyel", "lengyel.glb")] {
+        let out = tbn_in(
+            dir.path(),
+            &[
+                reference,
+                output,
+                "--algorithm",
+                algorithm,
+                "--backend",
+                "cpu",
+                "-q",
+            ],
+        );
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    // tbn's default matches the TANGENT Blender stored within 0.05 degrees, w on every corner.
+    let out = tbn_in(
+        dir.path(),
+        &[
+            "compare",
+            "mikk.glb",
+            reference,
+            "--max-angle",
+            "0.05",
+            "--json",
+        ],
+    );
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    let report: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(report["corners"], 15720);
+    assert_eq!(report["w_agreement_percent"], 100.0);
+    assert!(
+        report["largest_angle_degrees"].as_f64().unwrap() < 0.05,
+        "{report}"
+    );
+    assert_eq!(report["within_0_1_degrees_percent"], 100.0);
+    // Lengyel's tangents are not what the baker used: beyond the tolerance, exit 1.
+    let out = tbn_in(
+        dir.path(),
+        &["compare", "lengyel.glb", reference, "--max-angle", "0.05"],
+    );
+    assert_eq!(out.status.code(), Some(1));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("within 0.1 deg") && text.contains("BEYOND TOLERANCE"),
+        "{text}"
+    );
+    // A file without TANGENT, or other triangles: one line, exit 2.
+    let out = tbn_in(
+        dir.path(),
+        &["generate", "torus", "plain.glb", "--triangles", "2000"],
+    );
+    assert!(out.status.success());
+    let other = common::corpus().join("NormalTangentTest/NormalTangentTest.glb");
+    let other = other.to_str().unwrap();
+    let out = tbn_in(dir.path(), &[other, "other.glb", "--backend", "cpu", "-q"]);
+    assert!(out.status.success());
+    for (a, b, expected) in [
+        ("plain.glb", reference, "no float VEC4 TANGENT"),
+        ("other.glb", reference, "not the same triangles"),
+    ] {
+        let out = tbn_in(dir.path(), &["compare", a, b]);
+        assert_eq!(out.status.code(), Some(2), "{a} {b}");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            stderr.contains(expected) && stderr.lines().count() == 1,
+            "{stderr}"
+        );
+    }
+}

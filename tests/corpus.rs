@@ -8,13 +8,18 @@ use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use tbn::io::{self, Limits};
+use tbn::Algorithm;
 
-fn convert(input: &Path, output: &Path) {
+fn convert(input: &Path, output: &Path, algorithm: Algorithm) {
     let scene = io::load(input, &Limits::default()).unwrap_or_else(|e| panic!("{e}"));
     let results: Vec<_> = scene
         .primitives
         .iter()
-        .map(|p| tbn::lengyel::compute(&p.mesh, &p.label).unwrap_or_else(|e| panic!("{e}")))
+        .map(|p| {
+            algorithm
+                .compute_cpu(&p.mesh, &p.label)
+                .unwrap_or_else(|e| panic!("{e}"))
+        })
         .collect();
     io::write_gltf(&scene, &results, output).unwrap();
 }
@@ -74,12 +79,17 @@ fn every_corpus_file_converts_and_passes_the_validator() {
     let mut outputs = Vec::new();
     let mut inputs = Vec::new();
     for (i, input) in common::corpus_mesh_files().iter().enumerate() {
-        for extension in ["glb", "gltf"] {
+        for (algorithm, extension) in [
+            (Algorithm::Mikktspace, "glb"),
+            (Algorithm::Mikktspace, "gltf"),
+            (Algorithm::Lengyel, "glb"),
+        ] {
             let output = dir.path().join(format!(
-                "{i:02}-{}.{extension}",
-                input.file_stem().unwrap().to_string_lossy()
+                "{i:02}-{}-{}.{extension}",
+                input.file_stem().unwrap().to_string_lossy(),
+                algorithm.name()
             ));
-            convert(input, &output);
+            convert(input, &output, algorithm);
             outputs.push(output);
             inputs.push(input.clone());
         }
@@ -90,13 +100,19 @@ fn every_corpus_file_converts_and_passes_the_validator() {
         ("grid", tbn::generate::grid(20, 4.0, true)),
     ] {
         let scene = io::scene_from_mesh(name, mesh);
-        let results = vec![tbn::lengyel::compute(&scene.primitives[0].mesh, name).unwrap()];
-        let output = dir.path().join(format!("generated-{name}.glb"));
-        io::write_gltf(&scene, &results, &output).unwrap();
-        outputs.push(output);
-        inputs.push(PathBuf::new());
+        for algorithm in [Algorithm::Mikktspace, Algorithm::Lengyel] {
+            let results = vec![algorithm
+                .compute_cpu(&scene.primitives[0].mesh, name)
+                .unwrap()];
+            let output = dir
+                .path()
+                .join(format!("generated-{name}-{}.glb", algorithm.name()));
+            io::write_gltf(&scene, &results, &output).unwrap();
+            outputs.push(output);
+            inputs.push(PathBuf::new());
+        }
     }
-    assert!(outputs.len() >= 40, "{} outputs", outputs.len());
+    assert!(outputs.len() >= 60, "{} outputs", outputs.len());
     let Some(reports) = validate(&outputs) else {
         return;
     };
@@ -204,7 +220,7 @@ fn nothing_is_lost_and_split_vertices_carry_every_attribute() {
     let scene = io::load(&input, &Limits::default()).unwrap();
     let primitive = &scene.primitives[0];
     // The normal texture names TEXCOORD_1, whose right quad is mirrored.
-    let result = tbn::lengyel::compute(&primitive.mesh, &primitive.label).unwrap();
+    let result = tbn::mikktspace::compute(&primitive.mesh, &primitive.label).unwrap();
     assert_eq!(
         result.stats.split_vertices, 2,
         "the two vertices on the mirror seam"
@@ -304,7 +320,7 @@ fn strips_and_fans_become_triangles_and_points_pass_through() {
     let results: Vec<_> = scene
         .primitives
         .iter()
-        .map(|p| tbn::lengyel::compute(&p.mesh, &p.label).unwrap())
+        .map(|p| tbn::mikktspace::compute(&p.mesh, &p.label).unwrap())
         .collect();
     let output = dir.path().join("modes.glb");
     io::write_gltf(&scene, &results, &output).unwrap();
@@ -364,7 +380,7 @@ fn obj_objects_become_meshes_with_material_names() {
     let results: Vec<_> = scene
         .primitives
         .iter()
-        .map(|p| tbn::lengyel::compute(&p.mesh, &p.label).unwrap())
+        .map(|p| tbn::mikktspace::compute(&p.mesh, &p.label).unwrap())
         .collect();
     let output = dir.path().join("two.glb");
     io::write_gltf(&scene, &results, &output).unwrap();

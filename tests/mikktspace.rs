@@ -274,8 +274,9 @@ fn opposite_members_and_cancelled_sums() {
         assert!(xyz.dot(n).abs() < 1e-5, "vertex {v}: {t:?} against {n}");
     }
     // Faces 1 and 7 meet at vertex 0 with opposite tangents: each keeps its own, so vertex 0
-    // has three output vertices (faces 1, 7 and the cancelled group-with-any face 3).
-    assert_eq!(out.source.iter().filter(|&&s| s == 0).count(), 3);
+    // has four output vertices (faces 1, 7, the cancelled group-with-any face 3, and the
+    // degenerate faces' corners, which copy face 1's frame in a group of their own).
+    assert_eq!(out.source.iter().filter(|&&s| s == 0).count(), 4);
     let f1 = out.tangents[out.indices[3] as usize];
     let f7 = out.tangents[out.indices[21] as usize];
     assert!(common::angle_degrees(f1, f7) > 179.9, "{f1:?} {f7:?}");

@@ -414,6 +414,7 @@ pub(super) fn load(path: &Path, bytes: &[u8], limits: &Limits) -> Result<Scene> 
                 normals_generated: loaded.normals_generated,
                 attributes: loaded.attributes,
                 targets: loaded.targets,
+                tangents: loaded.tangents,
             });
         }
     }
@@ -582,6 +583,7 @@ fn percent_decode(uri: &str) -> Option<String> {
 
 struct LoadedPrimitive {
     mesh: Mesh,
+    tangents: Option<Vec<[f32; 4]>>,
     normals_generated: bool,
     missing_uvs: bool,
     attributes: Vec<RawAttribute>,
@@ -610,6 +612,19 @@ fn load_primitive(
             .collect()
     };
     let mut attributes = read_all(attribute_map, "")?;
+    let tangents = attributes
+        .iter()
+        .find(|a| a.semantic == "TANGENT" && a.component_type == 5126 && a.kind == "VEC4")
+        .map(|a| {
+            a.data
+                .chunks_exact(16)
+                .map(|e| {
+                    std::array::from_fn(|k| {
+                        f32::from_le_bytes(e[4 * k..4 * k + 4].try_into().expect("4 bytes"))
+                    })
+                })
+                .collect::<Vec<[f32; 4]>>()
+        });
     attributes.retain(|a| a.semantic != "TANGENT");
     let position = attributes
         .iter()
@@ -700,8 +715,22 @@ fn load_primitive(
         context: label.to_string(),
         problem,
     })?;
+    if tangents
+        .as_ref()
+        .is_some_and(|t| t.len() != mesh.vertex_count())
+    {
+        return Err(Error::InvalidMesh {
+            context: format!("{}: {label}", path.display()),
+            problem: crate::MeshProblem::CountMismatch {
+                attribute: "TANGENT".into(),
+                expected: mesh.vertex_count(),
+                found: tangents.as_ref().map_or(0, Vec::len),
+            },
+        });
+    }
     let loaded = LoadedPrimitive {
         normals_generated: mesh.normals.is_none(),
+        tangents,
         mesh,
         missing_uvs,
         attributes,
@@ -747,8 +776,13 @@ fn with_flat_normals(loaded: LoadedPrimitive) -> LoadedPrimitive {
         normals: Some(normals),
         indices: (0..corners.len() as u32).collect(),
     };
+    let tangents = loaded
+        .tangents
+        .as_ref()
+        .map(|t| corners.iter().map(|&v| t[v as usize]).collect());
     LoadedPrimitive {
         mesh,
+        tangents,
         attributes,
         targets: loaded
             .targets

@@ -104,6 +104,8 @@ pub struct ScenePrimitive {
     pub attributes: Vec<RawAttribute>,
     /// Morph targets, each a list of attributes like `attributes`.
     pub targets: Vec<Vec<RawAttribute>>,
+    /// The file's own `TANGENT` (float `VEC4`), one per mesh vertex, if it has one.
+    pub tangents: Option<Vec<[f32; 4]>>,
 }
 
 /// A loaded file: the glTF JSON to write back (built fresh for OBJ), its binary buffers, and
@@ -169,6 +171,7 @@ pub fn scene_from_mesh(name: &str, mesh: Mesh) -> Scene {
             mesh,
             attributes,
             targets: Vec::new(),
+            tangents: None,
         }],
         warnings: Vec::new(),
     }

@@ -117,6 +117,7 @@ pub(super) fn load(path: &Path, bytes: &[u8], limits: &Limits) -> Result<Scene> 
             normals_generated,
             attributes,
             targets: Vec::new(),
+            tangents: None,
         });
     }
     if primitives.is_empty() {
