@@ -586,8 +586,11 @@ fn generate(kind: MeshKind, output: &Path, triangles: u64) -> anyhow::Result<Exi
     Ok(ExitCode::SUCCESS)
 }
 
+/// One primitive's label, corner positions and corner tangents (index order).
+type Corners = (String, Vec<[f32; 3]>, Vec<[f32; 4]>);
+
 /// Per-corner tangents of every triangle primitive of a glTF file, in index order.
-fn corner_tangents(scene: &Scene) -> anyhow::Result<Vec<(String, Vec<[f32; 3]>, Vec<[f32; 4]>)>> {
+fn corner_tangents(scene: &Scene) -> anyhow::Result<Vec<Corners>> {
     scene
         .primitives
         .iter()
