@@ -12,6 +12,8 @@ use tbn::gpu::{ContextOptions, Gpu, GpuTimings, LimitOverrides, Validation};
 use tbn::io::{Limits, Scene};
 use tbn::{Error, Tangents};
 
+mod batch;
+
 #[derive(Parser)]
 #[command(
     name = "tbn",
@@ -86,10 +88,14 @@ enum MeshKind {
 
 #[derive(clap::Args)]
 struct RunArgs {
-    /// Mesh to read (.obj, .gltf, .glb).
-    input: Option<PathBuf>,
-    /// glTF file to write (.glb or .gltf, by extension).
-    output: Option<PathBuf>,
+    /// INPUT OUTPUT: the mesh to read (.obj, .gltf, .glb) and the glTF file to write (.glb or
+    /// .gltf, by extension). With --out-dir: any number of meshes and folders of meshes.
+    paths: Vec<PathBuf>,
+    /// Batch mode: write OUT_DIR/<name>.glb for every input (folders are searched for .obj,
+    /// .gltf and .glb files), processing files in parallel on one shared device, and print a
+    /// summary. One bad file is reported and the rest go on; the exit code is 2 if any failed.
+    #[arg(long)]
+    out_dir: Option<PathBuf>,
     /// Tangent algorithm.
     #[arg(long, value_enum, default_value_t = Algorithm::Mikktspace)]
     algorithm: Algorithm,
@@ -263,23 +269,36 @@ fn check_not_input(input: &Path, output: &Path) -> anyhow::Result<()> {
 }
 
 fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
+    if let Some(out_dir) = &args.out_dir {
+        return batch::run(args, out_dir);
+    }
     let started = Instant::now();
-    let (scene, output) = match (&args.input, &args.output) {
-        (Some(input), Some(output)) => {
+    let (scene, output) = match args.paths.as_slice() {
+        [input, output] => {
             check_not_input(input, output)?;
             (tbn::io::load(input, &args.limits.limits())?, output.clone())
         }
-        (Some(_), None) => bail!(Error::Usage(
+        [_] => bail!(Error::Usage(
             "missing OUTPUT: tbn INPUT OUTPUT.glb (see tbn --help)".into()
         )),
-        (None, _) => (
+        [] => (
             tbn::io::scene_from_mesh("mirrored-torus", tbn::generate::mirrored_torus(96, 48)),
             PathBuf::from("tbn-demo.glb"),
         ),
+        _ => bail!(Error::Usage(
+            "several inputs need --out-dir: tbn A.obj B.gltf DIR --out-dir OUT".into()
+        )),
     };
     let loaded = Instant::now();
     let algorithm = tbn::Algorithm::from(args.algorithm);
+    let triangles: usize = scene
+        .primitives
+        .iter()
+        .map(|p| p.mesh.triangle_count())
+        .sum();
+    let spinner = batch::spinner_for(triangles, &scene.path);
     let computed_scene = compute_scene(&scene, algorithm, args.backend, &args.device)?;
+    spinner.set_message(format!("{}: writing", scene.path.display()));
     let computed = Instant::now();
     let verification = match (args.verify, computed_scene.backend) {
         (false, _) => None,
@@ -295,6 +314,7 @@ fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
     warnings.extend(computed_scene.notes.iter().cloned());
     warnings.extend(tbn::io::write_gltf(&scene, results, &output)?);
     let written = Instant::now();
+    spinner.finish_and_clear();
 
     let sum = |f: fn(&tbn::Stats) -> usize| results.iter().map(|r| f(&r.stats)).sum::<usize>();
     let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
@@ -487,6 +507,25 @@ fn compute_scene(
     backend: Backend,
     device: &Option<String>,
 ) -> anyhow::Result<Computed> {
+    if backend == Backend::Cpu {
+        return compute_scene_on(scene, algorithm, backend, Err(String::new()));
+    }
+    match open_gpu(device, algorithm) {
+        Ok(gpu) => compute_scene_on(scene, algorithm, backend, Ok(&gpu)),
+        Err(e) if backend == Backend::Auto => {
+            compute_scene_on(scene, algorithm, backend, Err(e.to_string()))
+        }
+        Err(e) => Err(e.into()),
+    }
+}
+
+/// [`compute_scene`] with the device already opened (or the reason there is none).
+fn compute_scene_on(
+    scene: &Scene,
+    algorithm: tbn::Algorithm,
+    backend: Backend,
+    gpu: Result<&Gpu, String>,
+) -> anyhow::Result<Computed> {
     let cpu = |notes: Vec<String>| -> anyhow::Result<Computed> {
         Ok(Computed {
             results: cpu_results(scene, algorithm)?,
@@ -499,12 +538,11 @@ fn compute_scene(
     if backend == Backend::Cpu {
         return cpu(Vec::new());
     }
-    let gpu = match open_gpu(device, algorithm) {
+    let gpu = match gpu {
         Ok(gpu) => gpu,
-        Err(e) if backend == Backend::Auto => return cpu(vec![format!("{e}; used the CPU")]),
-        Err(e) => return Err(e.into()),
+        Err(e) => return cpu(vec![format!("{e}; used the CPU")]),
     };
-    match gpu_results(&gpu, scene, algorithm) {
+    match gpu_results(gpu, scene, algorithm) {
         Ok((results, timings)) => Ok(Computed {
             results,
             backend: "gpu",

@@ -1000,3 +1000,83 @@ fn compare_measures_agreement_with_the_blender_tangents() {
         );
     }
 }
+
+#[test]
+fn batch_runs_report_every_file_and_go_on_after_a_bad_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("in");
+    std::fs::create_dir_all(input.join("nested")).unwrap();
+    std::fs::write(input.join("cube.obj"), CUBE_OBJ).unwrap();
+    std::fs::write(input.join("broken.gltf"), b"{ not json").unwrap();
+    std::fs::write(input.join("empty.obj"), b"# nothing here\n").unwrap();
+    std::fs::write(input.join("notes.txt"), b"not a mesh").unwrap();
+    let out = tbn_in(
+        dir.path(),
+        &[
+            "generate",
+            "sphere",
+            "in/nested/sphere.glb",
+            "--triangles",
+            "5000",
+        ],
+    );
+    assert!(out.status.success());
+    let out = tbn_in(dir.path(), &["in", "--out-dir", "out", "--backend", "cpu"]);
+    assert_eq!(out.status.code(), Some(2), "one bad file: exit 2");
+    let table = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        table.contains("4 files") && table.contains("2 ok, 2 failed"),
+        "{table}"
+    );
+    assert!(
+        table.contains("in/nested/sphere.glb") && table.contains("FAILED"),
+        "{table}"
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(stderr.lines().count(), 2, "one line per bad file: {stderr}");
+    assert!(
+        stderr.contains("broken.gltf") && stderr.contains("empty.obj"),
+        "{stderr}"
+    );
+    // Outputs for the good files only, keeping the folder structure.
+    let mut written: Vec<String> = Vec::new();
+    for path in [dir.path().join("out"), dir.path().join("out/nested")] {
+        written.extend(
+            files_in(&path)
+                .into_iter()
+                .map(|f| format!("{}/{f}", path.file_name().unwrap().to_string_lossy())),
+        );
+    }
+    assert_eq!(written, ["out/cube.glb", "out/nested", "nested/sphere.glb"]);
+    // JSON: one entry per file; all good files: exit 0.
+    std::fs::remove_file(input.join("broken.gltf")).unwrap();
+    std::fs::remove_file(input.join("empty.obj")).unwrap();
+    let out = tbn_in(dir.path(), &["in", "--out-dir", "out2", "--json"]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(report["files"].as_array().unwrap().len(), 2);
+    assert_eq!(report["failed"], 0);
+    assert!(report["files"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|f| f["ok"] == true && f["triangles"].as_u64().unwrap() > 0));
+    // Two inputs that would write the same file are refused before anything runs.
+    std::fs::write(input.join("cube.gltf"), b"{}").unwrap();
+    let out = tbn_in(
+        dir.path(),
+        &["in/cube.obj", "in/cube.gltf", "--out-dir", "out3"],
+    );
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("would both write"));
+    assert!(!dir.path().join("out3").exists());
+    // Several inputs without --out-dir are a usage error.
+    let out = tbn_in(dir.path(), &["in/cube.obj", "in/cube.gltf", "x.glb"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--out-dir"));
+}
