@@ -3,6 +3,6 @@
 # Debian package glslang-tools). tests/shaders.rs runs the same command and fails on any difference.
 set -euo pipefail
 cd "$(dirname "$0")"
-for shader in *.comp; do
-    glslangValidator --quiet --target-env vulkan1.2 -o "spv/${shader%.comp}.spv" "$shader"
+for shader in *.comp *.vert *.frag; do
+    glslangValidator --quiet --target-env vulkan1.2 -o "spv/${shader%.*}.spv" "$shader"
 done

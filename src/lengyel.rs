@@ -298,6 +298,9 @@ pub struct Tangents {
     /// For each output vertex, the input vertex it copies (identity for the first
     /// `vertices_in`, then the split vertices).
     pub source: Vec<u32>,
+    /// For each output vertex, whether its tangent is the fallback frame. Filled by the CPU
+    /// backends; empty from the GPU backend, which reports only the count.
+    pub fallback: Vec<bool>,
     /// What happened.
     pub stats: Stats,
 }
@@ -324,13 +327,14 @@ pub fn assemble(indices: &[u32], orientations: &[f32], slots: &[VertexSlots]) ->
     }
     let split_vertices = split.len();
     tangents.extend(split);
-    let mut fallback_vertices = 0;
-    for t in &mut tangents {
+    let mut fallback = vec![false; tangents.len()];
+    for (t, flag) in tangents.iter_mut().zip(&mut fallback) {
         if t[3].abs() == 2.0 {
             t[3] *= 0.5;
-            fallback_vertices += 1;
+            *flag = true;
         }
     }
+    let fallback_vertices = fallback.iter().filter(|&&f| f).count();
     let new_indices = indices
         .iter()
         .enumerate()
@@ -356,6 +360,7 @@ pub fn assemble(indices: &[u32], orientations: &[f32], slots: &[VertexSlots]) ->
         tangents,
         indices: new_indices,
         source,
+        fallback,
     }
 }
 

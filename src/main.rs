@@ -43,6 +43,34 @@ enum Command {
     },
     /// List the Vulkan devices tbn can use.
     Devices,
+    /// Render the mesh and its tangents to a PNG (needs a Vulkan device; lavapipe works): a
+    /// 2 x 2 grid lit with the file's normal map (or a procedural bump pattern, so wrong
+    /// tangents show as wrong lighting), tangents as colours, w as colour (mirrored regions
+    /// orange), split vertices (yellow) and fallback tangents (magenta). The tangents come from
+    /// the CPU reference (which the GPU backend matches), so the markers are exact.
+    Preview {
+        input: PathBuf,
+        /// The PNG to write.
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Image size, WIDTHxHEIGHT (each view is a quarter).
+        #[arg(long, default_value = "1024x1024", value_parser = parse_size)]
+        size: (u32, u32),
+        /// Camera angle around the vertical axis, degrees.
+        #[arg(long, default_value_t = 35.0, allow_negative_numbers = true)]
+        yaw: f32,
+        /// Camera angle above the horizon, degrees.
+        #[arg(long, default_value_t = 25.0, allow_negative_numbers = true)]
+        pitch: f32,
+        /// Tangent algorithm.
+        #[arg(long, value_enum, default_value_t = Algorithm::Mikktspace)]
+        algorithm: Algorithm,
+        /// Vulkan device that renders: an index from `tbn devices` or part of its name.
+        #[arg(long)]
+        device: Option<String>,
+        #[command(flatten)]
+        limits: LimitArgs,
+    },
     /// Compare the TANGENTs of two glTF files with the same triangles (tbn's output and a
     /// baker's export, say): share of corners within 0.1, 1 and 5 degrees, the largest angle
     /// and the w agreement. Exit 1 when beyond --max-angle or --min-w-agreement.
@@ -179,6 +207,24 @@ fn main() -> ExitCode {
             limits,
         }) => info(input, *json, &limits.limits()),
         Some(Command::Devices) => devices(),
+        Some(Command::Preview {
+            input,
+            output,
+            size,
+            yaw,
+            pitch,
+            algorithm,
+            device,
+            limits,
+        }) => preview(
+            input,
+            output,
+            *size,
+            (*yaw, *pitch),
+            (*algorithm).into(),
+            device,
+            &limits.limits(),
+        ),
         Some(Command::Compare {
             a,
             b,
@@ -496,6 +542,7 @@ fn open_gpu(device: &Option<String>, algorithm: tbn::Algorithm) -> tbn::Result<G
         &ContextOptions {
             device: device.clone(),
             validation: validation_from_env(),
+            graphics: false,
         },
         &[algorithm],
     )
@@ -748,6 +795,129 @@ fn compare(
     } else {
         ExitCode::from(1)
     })
+}
+
+fn parse_size(text: &str) -> Result<(u32, u32), String> {
+    let (w, h) = text
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("'{text}' is not WIDTHxHEIGHT"))?;
+    let parse = |s: &str| match s.trim().parse::<u32>() {
+        Ok(v) if (16..=8192).contains(&v) => Ok(v),
+        _ => Err(format!("'{s}' is not a size from 16 to 8192")),
+    };
+    Ok((parse(w)?, parse(h)?))
+}
+
+/// Decodes a PNG normal map to RGBA8 (other formats: `None`, and the procedural pattern).
+fn decode_normal_map(bytes: &[u8]) -> Option<tbn::gpu::preview::Image> {
+    let mut decoder = png::Decoder::new(std::io::Cursor::new(bytes));
+    decoder.set_transformations(png::Transformations::normalize_to_color8());
+    let mut reader = decoder.read_info().ok()?;
+    let mut buffer = vec![0; reader.output_buffer_size()?];
+    let info = reader.next_frame(&mut buffer).ok()?;
+    let pixels = &buffer[..info.buffer_size()];
+    let rgba = match info.color_type {
+        png::ColorType::Rgba => pixels.to_vec(),
+        png::ColorType::Rgb => pixels
+            .chunks_exact(3)
+            .flat_map(|p| [p[0], p[1], p[2], 255])
+            .collect(),
+        _ => return None,
+    };
+    Some(tbn::gpu::preview::Image {
+        width: info.width,
+        height: info.height,
+        rgba,
+    })
+}
+
+/// Encodes RGBA8 pixels as PNG.
+fn encode_png(image: &tbn::gpu::preview::Image) -> anyhow::Result<Vec<u8>> {
+    let mut bytes = Vec::new();
+    let mut encoder = png::Encoder::new(&mut bytes, image.width, image.height);
+    encoder.set_color(png::ColorType::Rgba);
+    encoder.set_depth(png::BitDepth::Eight);
+    let mut writer = encoder.write_header()?;
+    writer.write_image_data(&image.rgba)?;
+    writer.finish()?;
+    Ok(bytes)
+}
+
+fn preview(
+    input: &Path,
+    output: &Path,
+    (width, height): (u32, u32),
+    (yaw, pitch): (f32, f32),
+    algorithm: tbn::Algorithm,
+    device: &Option<String>,
+    limits: &Limits,
+) -> anyhow::Result<ExitCode> {
+    if !output
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("png"))
+    {
+        bail!(Error::Usage(format!(
+            "{}: the preview must end in .png",
+            output.display()
+        )));
+    }
+    let scene = tbn::io::load(input, limits)?;
+    let results = cpu_results(&scene, algorithm)?;
+    let mut vertices = Vec::new();
+    let mut indices = Vec::new();
+    for (primitive, result) in scene.primitives.iter().zip(&results) {
+        let base = vertices.len() as u32;
+        vertices.extend(tbn::gpu::preview::vertices(&primitive.mesh, result));
+        indices.extend(result.indices.iter().map(|&i| base + i));
+    }
+    let normal_map = match scene.primitives.as_slice() {
+        [only] => tbn::io::normal_texture_bytes(&scene, only).and_then(|b| decode_normal_map(&b)),
+        _ => None,
+    };
+    let context = tbn::gpu::Context::new(&ContextOptions {
+        device: device.clone(),
+        validation: validation_from_env(),
+        graphics: true,
+    })?;
+    let image = tbn::gpu::preview::render(
+        &context,
+        &tbn::gpu::preview::PreviewRequest {
+            vertices: &vertices,
+            indices: &indices,
+            normal_map: normal_map.as_ref(),
+            width,
+            height,
+            yaw_degrees: yaw,
+            pitch_degrees: pitch,
+        },
+    )?;
+    let messages = context.take_messages();
+    if !messages.is_empty() {
+        for message in &messages {
+            eprintln!("tbn: validation: {}", message.replace('\n', " "));
+        }
+        bail!(Error::Gpu(format!(
+            "{} validation message(s)",
+            messages.len()
+        )));
+    }
+    tbn::io::write_atomically(&[(output.to_path_buf(), encode_png(&image)?)])?;
+    println!(
+        "{} -> {}: {}x{} preview of {} triangles ({} tangents, rendered on {}), normal map: {}",
+        input.display(),
+        output.display(),
+        image.width,
+        image.height,
+        indices.len() / 3,
+        algorithm.name(),
+        context.info().name,
+        if normal_map.is_some() {
+            "the file's"
+        } else {
+            "procedural"
+        }
+    );
+    Ok(ExitCode::SUCCESS)
 }
 
 fn devices() -> anyhow::Result<ExitCode> {

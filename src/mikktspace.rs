@@ -634,12 +634,9 @@ pub fn assemble(
     let mut tangents = vec![[0.0f32; 4]; vertex_count];
     let mut source: Vec<u32> = (0..vertex_count as u32).collect();
     let mut indices = vec![0u32; mesh.indices.len()];
-    let mut fallback_vertices = 0;
+    let mut fallback = vec![false; vertex_count];
     let mut distinct: Vec<(u32, u32)> = Vec::new();
-    let finish = |frame: &CornerFrame, fallbacks: &mut usize| {
-        if frame.group & FALLBACK != 0 {
-            *fallbacks += 1;
-        }
+    let finish = |frame: &CornerFrame| {
         let w = if frame.group & W_NEGATIVE != 0 {
             -1.0
         } else {
@@ -652,7 +649,7 @@ pub fn assemble(
         if list.is_empty() {
             let t = fallback_tangent(Vec3::from(normals[v]));
             tangents[v] = [t.x, t.y, t.z, 1.0];
-            fallback_vertices += 1;
+            fallback[v] = true;
             continue;
         }
         distinct.clear();
@@ -679,11 +676,14 @@ pub fn assemble(
             let out = match earlier {
                 Some(out) => out,
                 None => {
+                    let is_fallback = frame.group & FALLBACK != 0;
                     let out = if distinct.is_empty() {
-                        tangents[v] = finish(frame, &mut fallback_vertices);
+                        tangents[v] = finish(frame);
+                        fallback[v] = is_fallback;
                         v as u32
                     } else {
-                        tangents.push(finish(frame, &mut fallback_vertices));
+                        tangents.push(finish(frame));
+                        fallback.push(is_fallback);
                         source.push(v as u32);
                         (tangents.len() - 1) as u32
                     };
@@ -706,6 +706,7 @@ pub fn assemble(
         .zip(preserving)
         .filter(|(i, &p)| i.flags & DEGENERATE == 0 && !p)
         .count();
+    let fallback_vertices = fallback.iter().filter(|&&f| f).count();
     Tangents {
         stats: Stats {
             triangles: mesh.triangle_count(),
@@ -719,6 +720,7 @@ pub fn assemble(
         tangents,
         indices,
         source,
+        fallback,
     }
 }
 

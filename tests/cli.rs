@@ -1080,3 +1080,36 @@ fn batch_runs_report_every_file_and_go_on_after_a_bad_one() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--out-dir"));
 }
+
+#[test]
+fn preview_writes_a_png_and_refuses_other_names() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = tbn_in(
+        dir.path(),
+        &["generate", "torus", "t.glb", "--triangles", "3000"],
+    );
+    assert!(out.status.success());
+    let out = tbn_in(
+        dir.path(),
+        &["preview", "t.glb", "-o", "t.png", "--size", "128x96"],
+    );
+    if !out.status.success() && common::gpu().is_none() {
+        return; // no Vulkan device: said by common::gpu()
+    }
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let png = std::fs::read(dir.path().join("t.png")).unwrap();
+    assert!(png.starts_with(b"\x89PNG"));
+    assert_eq!(
+        &png[16..24],
+        &[0, 0, 0, 128, 0, 0, 0, 96],
+        "IHDR width and height"
+    );
+    let out = tbn_in(dir.path(), &["preview", "t.glb", "-o", "t.jpg"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains(".png"));
+    assert!(!dir.path().join("t.jpg").exists());
+}

@@ -11,7 +11,10 @@ fn committed_spirv_matches_the_glsl() {
     let mut compared = 0;
     for entry in std::fs::read_dir(&shaders).unwrap() {
         let path = entry.unwrap().path();
-        if path.extension().and_then(|e| e.to_str()) != Some("comp") {
+        if !matches!(
+            path.extension().and_then(|e| e.to_str()),
+            Some("comp" | "vert" | "frag")
+        ) {
             continue;
         }
         let name = path.file_stem().unwrap().to_str().unwrap().to_string();
@@ -44,5 +47,5 @@ fn committed_spirv_matches_the_glsl() {
         );
         compared += 1;
     }
-    assert_eq!(compared, 19, "one module per pass");
+    assert_eq!(compared, 21, "one module per pass, two for the preview");
 }

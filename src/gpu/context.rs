@@ -27,6 +27,8 @@ pub struct ContextOptions {
     pub device: Option<String>,
     /// Which validation layers to enable.
     pub validation: Validation,
+    /// Pick a queue that also does graphics (for [`super::preview`]).
+    pub graphics: bool,
 }
 
 /// What `tbn devices` prints about one physical device.
@@ -295,7 +297,10 @@ impl Context {
         let queue_family = families
             .iter()
             .enumerate()
-            .filter(|(_, f)| f.queue_flags.contains(vk::QueueFlags::COMPUTE))
+            .filter(|(_, f)| {
+                f.queue_flags.contains(vk::QueueFlags::COMPUTE)
+                    && (!options.graphics || f.queue_flags.contains(vk::QueueFlags::GRAPHICS))
+            })
             .max_by_key(|(_, f)| {
                 (
                     f.timestamp_valid_bits > 0,

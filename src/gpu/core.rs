@@ -1499,6 +1499,7 @@ impl TangentPipelines {
                 tangents,
                 indices,
                 source,
+                fallback: Vec::new(),
                 stats,
             },
             GpuTimings {

@@ -3,6 +3,7 @@
 
 pub mod context;
 pub mod core;
+pub mod preview;
 
 pub use self::core::{
     output_sizes, BufferRange, FaultPoint, GpuTimings, InjectedFault, LimitOverrides, MeshInput,

@@ -875,6 +875,7 @@ pub fn write_gltf_without_tangents(scene: &Scene, output: &Path) -> Result<Vec<S
             tangents: Vec::new(),
             indices: p.mesh.indices.clone(),
             source: (0..p.mesh.vertex_count() as u32).collect(),
+            fallback: Vec::new(),
             stats: Default::default(),
         })
         .collect();
@@ -1083,4 +1084,32 @@ fn glb_bytes(json: &[u8], bin: &[u8]) -> Option<Vec<u8>> {
         out.resize(total, 0);
     }
     Some(out)
+}
+
+/// The encoded bytes (PNG, JPEG, ...) of the normal texture of `primitive`'s material, if it
+/// has one that can be read: a bufferView, a base64 `data:` uri, or a file beside the input.
+pub fn normal_texture_bytes(scene: &Scene, primitive: &ScenePrimitive) -> Option<Vec<u8>> {
+    let json = &scene.json;
+    let material = json["meshes"][primitive.mesh_index]["primitives"][primitive.primitive_index]
+        ["material"]
+        .as_u64()?;
+    let texture = json["materials"][material as usize]["normalTexture"]["index"].as_u64()?;
+    let image = json["textures"][texture as usize]["source"].as_u64()?;
+    let image = &json["images"][image as usize];
+    if let Some(view) = image["bufferView"].as_u64() {
+        let view = &json["bufferViews"][view as usize];
+        let buffer = scene.buffers.get(view["buffer"].as_u64()? as usize)?;
+        let offset = view["byteOffset"].as_u64().unwrap_or(0) as usize;
+        let length = view["byteLength"].as_u64()? as usize;
+        return buffer
+            .get(offset..offset.checked_add(length)?)
+            .map(<[u8]>::to_vec);
+    }
+    let uri = image["uri"].as_str()?;
+    if uri.starts_with("data:") {
+        return decode_data_uri(uri);
+    }
+    let decoded = percent_decode(uri)?;
+    let file = resolve_inside(&folder_of(&scene.path), &decoded, &scene.path, "image").ok()?;
+    read_capped(&file, 1 << 28).ok()
 }

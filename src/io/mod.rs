@@ -10,7 +10,7 @@ use serde_json::Value;
 use std::io::Write;
 use std::path::{Component, Path, PathBuf};
 
-pub use self::gltf::{write_gltf, write_gltf_without_tangents};
+pub use self::gltf::{normal_texture_bytes, write_gltf, write_gltf_without_tangents};
 
 /// Caps on what a loader accepts, so a hostile file cannot exhaust memory.
 #[derive(Debug, Clone, Copy)]

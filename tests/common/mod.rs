@@ -20,6 +20,7 @@ pub fn gpu() -> Option<Gpu> {
     match Gpu::new(&ContextOptions {
         device: None,
         validation: validation(),
+        graphics: false,
     }) {
         Ok(gpu) => Some(gpu),
         Err(e) => {

@@ -1,0 +1,148 @@
+//! `tbn preview`'s renderer on lavapipe under the validation layers: a generated mesh against a
+//! stored image (regenerate with TBN_UPDATE_GOLDEN=1), and deliberately broken tangents showing
+//! as different lighting.
+
+mod common;
+
+use tbn::gpu::preview::{self, Image, PreviewRequest};
+use tbn::gpu::{Context, ContextOptions};
+
+const GOLDEN: &str = "tests/golden/preview-torus.png";
+
+/// A context with a graphics queue and the suite's validation, or `None` (said out loud).
+fn context() -> Option<Context> {
+    match Context::new(&ContextOptions {
+        device: None,
+        validation: common::validation(),
+        graphics: true,
+    }) {
+        Ok(context) => Some(context),
+        Err(e) => {
+            if std::env::var("TBN_REQUIRE_GPU").is_ok_and(|v| v == "1") {
+                panic!("TBN_REQUIRE_GPU=1 but no Vulkan device with graphics: {e}");
+            }
+            eprintln!("SKIPPED: no Vulkan device with graphics ({e})");
+            None
+        }
+    }
+}
+
+fn render(context: &Context, mesh: &tbn::Mesh, tangents: &tbn::Tangents) -> Image {
+    let vertices = preview::vertices(mesh, tangents);
+    let image = preview::render(
+        context,
+        &PreviewRequest {
+            vertices: &vertices,
+            indices: &tangents.indices,
+            normal_map: None,
+            width: 256,
+            height: 256,
+            yaw_degrees: 35.0,
+            pitch_degrees: 25.0,
+        },
+    )
+    .unwrap();
+    let messages = context.take_messages();
+    assert!(messages.is_empty(), "validation: {messages:?}");
+    image
+}
+
+fn decode(path: &str) -> Image {
+    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
+    let mut reader = decoder.read_info().unwrap();
+    let mut rgba = vec![0; reader.output_buffer_size().unwrap()];
+    let info = reader.next_frame(&mut rgba).unwrap();
+    assert_eq!(info.color_type, png::ColorType::Rgba);
+    Image {
+        width: info.width,
+        height: info.height,
+        rgba,
+    }
+}
+
+fn encode(path: &str, image: &Image) {
+    let file = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
+    let mut encoder = png::Encoder::new(file, image.width, image.height);
+    encoder.set_color(png::ColorType::Rgba);
+    encoder.set_depth(png::BitDepth::Eight);
+    encoder
+        .write_header()
+        .unwrap()
+        .write_image_data(&image.rgba)
+        .unwrap();
+}
+
+/// Mean and largest per-channel difference over the quadrant (0..4, row-major) or all.
+fn difference(a: &Image, b: &Image, quadrant: Option<u32>) -> (f64, u8) {
+    assert_eq!((a.width, a.height), (b.width, b.height));
+    let (mut sum, mut count, mut largest) = (0u64, 0u64, 0u8);
+    for y in 0..a.height {
+        for x in 0..a.width {
+            let q = (x >= a.width / 2) as u32 + 2 * (y >= a.height / 2) as u32;
+            if quadrant.is_some_and(|want| want != q) {
+                continue;
+            }
+            let i = 4 * (y * a.width + x) as usize;
+            for k in 0..3 {
+                let d = a.rgba[i + k].abs_diff(b.rgba[i + k]);
+                sum += d as u64;
+                largest = largest.max(d);
+                count += 1;
+            }
+        }
+    }
+    (sum as f64 / count as f64, largest)
+}
+
+#[test]
+fn torus_matches_the_stored_image() {
+    let Some(context) = context() else { return };
+    let mesh = tbn::generate::mirrored_torus(48, 24);
+    let tangents = tbn::mikktspace::compute(&mesh, "torus").unwrap();
+    let image = render(&context, &mesh, &tangents);
+    if std::env::var("TBN_UPDATE_GOLDEN").is_ok_and(|v| v == "1") {
+        encode(GOLDEN, &image);
+        eprintln!("wrote {GOLDEN}");
+        return;
+    }
+    let stored = decode(GOLDEN);
+    let (mean, largest) = difference(&image, &stored, None);
+    eprintln!("against {GOLDEN}: mean difference {mean:.4}, largest {largest}");
+    // Rasterisation is deterministic on one driver; the tolerance allows for another LLVM.
+    assert!(
+        mean < 0.5 && largest <= 24,
+        "mean {mean}, largest {largest}"
+    );
+    // The same render twice is the same image.
+    let again = render(&context, &mesh, &tangents);
+    assert_eq!(image, again);
+}
+
+#[test]
+fn broken_tangents_change_the_lighting() {
+    let Some(context) = context() else { return };
+    let mesh = tbn::generate::mirrored_torus(48, 24);
+    let correct = tbn::mikktspace::compute(&mesh, "torus").unwrap();
+    // Tangents turned 90 degrees about the normal: still unit and orthogonal, but wrong.
+    let mut broken = correct.clone();
+    let normals = tbn::lengyel::prepare(&mesh, "torus").unwrap().normals;
+    for (t, &s) in broken.tangents.iter_mut().zip(&broken.source) {
+        let n = glam::Vec3::from(normals[s as usize]);
+        let turned = n.cross(glam::Vec3::new(t[0], t[1], t[2]));
+        *t = [turned.x, turned.y, turned.z, t[3]];
+    }
+    let good = render(&context, &mesh, &correct);
+    let bad = render(&context, &mesh, &broken);
+    let (shaded_mean, _) = difference(&good, &bad, Some(0));
+    let (w_mean, w_largest) = difference(&good, &bad, Some(2));
+    eprintln!("shaded view: mean difference {shaded_mean:.3}; w view: {w_mean:.3}");
+    assert!(
+        shaded_mean > 2.0,
+        "the lit view barely changed: {shaded_mean}"
+    );
+    assert_eq!(
+        (w_mean, w_largest),
+        (0.0, 0),
+        "w did not change, nor may its view"
+    );
+}
