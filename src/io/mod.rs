@@ -281,9 +281,18 @@ pub fn write_atomically(parts: &[(PathBuf, Vec<u8>)]) -> Result<()> {
     let mut staged = Vec::with_capacity(parts.len());
     for (path, bytes) in parts {
         let folder = folder_of(path);
+        // A new file gets the usual 0666 less the umask (tempfile's default is 0600); a
+        // replaced one keeps its permissions.
+        let permissions = std::fs::metadata(path)
+            .map(|m| m.permissions())
+            .unwrap_or_else(|_| {
+                use std::os::unix::fs::PermissionsExt;
+                std::fs::Permissions::from_mode(0o666)
+            });
         let mut file = tempfile::Builder::new()
             .prefix(".tbn-")
             .suffix(".tmp")
+            .permissions(permissions)
             .tempfile_in(&folder)
             .map_err(|e| Error::io(path, e))?;
         file.write_all(bytes)
