@@ -1,7 +1,7 @@
 //! `cargo bench`: tbn against the tools people use, in one run. Not part of the test suite.
 //!
 //! For generated meshes (a smooth sphere, a noisy grid, a mirrored grid) of 10k to 10M
-//! triangles and the corpus files, it measures the lengyel CPU reference single- and
+//! triangles and the corpus files, it measures for both algorithms the CPU reference single- and
 //! multi-threaded, the GPU backend (upload, each pass, download from timestamp queries), the
 //! peer `bevy_mikktspace` (a port of the MikkTSpace C code), and a floor (reading the inputs and
 //! writing the outputs once). Then the command line end to end on a 1M-triangle .glb next to
@@ -74,6 +74,7 @@ fn floor(mesh: &Mesh) -> f32 {
 }
 
 struct Row {
+    algorithm: tbn::Algorithm,
     mesh: String,
     triangles: usize,
     cpu1: f64,
@@ -83,28 +84,18 @@ struct Row {
     floor: f64,
 }
 
+/// Both algorithms' rows for one mesh (the peer and the floor measured once, shared).
 fn measure(
     name: &str,
     mesh: &Mesh,
     gpu: Option<&tbn::gpu::Gpu>,
     single: &rayon::ThreadPool,
-) -> Row {
-    let runs = if mesh.triangle_count() > 2_000_000 {
+) -> Vec<Row> {
+    let runs = if mesh.triangle_count() >= 1_000_000 {
         1
     } else {
         3
     };
-    let (cpu1, _) = best(runs, || {
-        single.install(|| tbn::lengyel::compute(mesh, name).unwrap())
-    });
-    let (cpu, _) = best(runs, || tbn::lengyel::compute(mesh, name).unwrap());
-    let gpu = gpu.map(|gpu| {
-        let (seconds, (_, timings)) = best(runs, || {
-            gpu.compute(mesh, tbn::Algorithm::Lengyel, name, &Default::default())
-                .unwrap()
-        });
-        (seconds, timings)
-    });
     let normals = tbn::lengyel::input_normals(mesh);
     let (peer, _) = best(runs, || {
         let mut peer = Peer {
@@ -116,15 +107,39 @@ fn measure(
         peer.out
     });
     let (floor, _) = best(runs, || floor(mesh));
-    Row {
-        mesh: name.to_string(),
-        triangles: mesh.triangle_count(),
-        cpu1,
-        cpu,
-        gpu,
-        peer,
-        floor,
-    }
+    [tbn::Algorithm::Mikktspace, tbn::Algorithm::Lengyel]
+        .into_iter()
+        .map(|algorithm| {
+            let (cpu1, _) = best(runs, || {
+                single.install(|| algorithm.compute_cpu(mesh, name).unwrap())
+            });
+            let (cpu, _) = best(runs, || algorithm.compute_cpu(mesh, name).unwrap());
+            // A mesh past the device's limits (mikktspace on lavapipe past about 3.4M
+            // triangles: 29 scratch words per face in three 128 MiB windows) has no GPU figure.
+            let gpu = gpu.and_then(|gpu| {
+                let mut failure = None;
+                let (seconds, result) = best(runs, || {
+                    gpu.compute(mesh, algorithm, name, &Default::default())
+                        .map_err(|e| failure = Some(e.to_string()))
+                        .ok()
+                });
+                if let Some(e) = failure {
+                    eprintln!("{name} {}: no GPU figure: {e}", algorithm.name());
+                }
+                result.map(|(_, timings)| (seconds, timings))
+            });
+            Row {
+                algorithm,
+                mesh: name.to_string(),
+                triangles: mesh.triangle_count(),
+                cpu1,
+                cpu,
+                gpu,
+                peer,
+                floor,
+            }
+        })
+        .collect()
 }
 
 fn mtps(triangles: usize, seconds: f64) -> f64 {
@@ -193,14 +208,18 @@ fn main() {
             ),
         ];
         for (shape, mesh) in shapes {
-            let row = measure(
+            let measured = measure(
                 &format!("{shape} {}k", size / 1000),
                 &mesh,
                 gpu.as_ref(),
                 &single,
             );
-            eprintln!("measured {} ({} triangles)", row.mesh, row.triangles);
-            rows.push(row);
+            eprintln!(
+                "measured {} ({} triangles)",
+                measured[0].mesh,
+                mesh.triangle_count()
+            );
+            rows.extend(measured);
         }
     }
     let corpus = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data");
@@ -212,7 +231,7 @@ fn main() {
     ] {
         if let Ok(scene) = tbn::io::load(&corpus.join(file), &Default::default()) {
             let mesh = &scene.primitives[0].mesh;
-            rows.push(measure(
+            rows.extend(measure(
                 file.rsplit('/').next().unwrap_or(file),
                 mesh,
                 gpu.as_ref(),
@@ -221,29 +240,31 @@ fn main() {
         }
     }
 
-    println!(
-        "\ntbn bench, lengyel algorithm, device: {device}, {} threads",
-        rayon::current_num_threads()
-    );
-    println!(
-        "{:<28} {:>10} | {:>9} {:>9} {:>9} {:>9} {:>9} | {:>8} {:>8} {:>8} | {:>8} {:>8}",
-        "mesh",
-        "triangles",
-        "cpu x1",
-        "cpu",
-        "gpu",
-        "peer",
-        "floor",
-        "cpu/peer",
-        "gpu/peer",
-        "cpu/flr",
-        "ns/tri",
-        "gpu ns"
-    );
     let mut json_rows = Vec::new();
-    for r in &rows {
-        let gpu_s = r.gpu.map(|g| g.0);
+    for algorithm in [tbn::Algorithm::Mikktspace, tbn::Algorithm::Lengyel] {
         println!(
+            "\ntbn bench, {} algorithm, device: {device}, {} threads",
+            algorithm.name(),
+            rayon::current_num_threads()
+        );
+        println!(
+            "{:<28} {:>10} | {:>9} {:>9} {:>9} {:>9} {:>9} | {:>8} {:>8} {:>8} | {:>8} {:>8}",
+            "mesh",
+            "triangles",
+            "cpu x1",
+            "cpu",
+            "gpu",
+            "peer",
+            "floor",
+            "cpu/peer",
+            "gpu/peer",
+            "cpu/flr",
+            "ns/tri",
+            "gpu ns"
+        );
+        for r in rows.iter().filter(|r| r.algorithm == algorithm) {
+            let gpu_s = r.gpu.map(|g| g.0);
+            println!(
             "{:<28} {:>10} | {:>9.2} {:>9.2} {:>9} {:>9.2} {:>9.1} | {:>8.2} {:>8} {:>8.1} | {:>8.1} {:>8}",
             r.mesh,
             r.triangles,
@@ -258,15 +279,16 @@ fn main() {
             r.cpu * 1e9 / r.triangles as f64,
             gpu_s.map_or("-".into(), |s| format!("{:.0}", s * 1e9 / r.triangles as f64)),
         );
-        json_rows.push(serde_json::json!({
-            "mesh": r.mesh, "triangles": r.triangles,
+            json_rows.push(serde_json::json!({
+            "algorithm": r.algorithm.name(), "mesh": r.mesh, "triangles": r.triangles,
             "seconds": { "cpu_single": r.cpu1, "cpu": r.cpu, "gpu": gpu_s, "bevy_mikktspace": r.peer, "floor": r.floor },
             "gpu_passes_ms": r.gpu.map(|(_, t)| serde_json::json!({
                 "upload": t.upload, "adjacency": t.adjacency_pass, "face": t.face_pass, "resolve": t.resolve_pass,
                 "vertex": t.vertex_pass, "assemble": t.assemble_pass, "download": t.download })),
         }));
+        }
     }
-    println!("(columns cpu x1 .. floor: million triangles per second; cpu/peer, gpu/peer: speed-up over bevy_mikktspace; cpu/flr: CPU time over the floor)");
+    println!("(columns cpu x1 .. floor: million triangles per second; cpu/peer, gpu/peer: speed-up over bevy_mikktspace; cpu/flr: CPU time over the floor; gpu: compute including transfers)");
 
     // End to end on a 1M-triangle .glb, next to gltf-transform.
     let dir = tempfile::tempdir().unwrap();
@@ -289,6 +311,19 @@ fn main() {
             &["in.glb", "out-gpu.glb", "--backend", "gpu", "-q"],
             dir.path(),
         );
+        let ours_lengyel = timed(
+            tbn,
+            &[
+                "in.glb",
+                "out-l.glb",
+                "--backend",
+                "cpu",
+                "--algorithm",
+                "lengyel",
+                "-q",
+            ],
+            dir.path(),
+        );
         let gltf_transform =
             Path::new(env!("CARGO_MANIFEST_DIR")).join("node_modules/.bin/gltf-transform");
         let theirs = gltf_transform
@@ -305,6 +340,7 @@ fn main() {
         for (name, m) in [
             ("tbn --backend cpu", ours_cpu),
             ("tbn --backend gpu", ours_gpu),
+            ("tbn cpu, lengyel", ours_lengyel),
             ("gltf-transform tangents", theirs),
         ] {
             match m {
@@ -312,7 +348,7 @@ fn main() {
                 None => println!("  {name:<26} not run (missing)"),
             }
         }
-        end_to_end = serde_json::json!({ "tbn_cpu": ours_cpu, "tbn_gpu": ours_gpu, "gltf_transform": theirs });
+        end_to_end = serde_json::json!({ "tbn_cpu": ours_cpu, "tbn_gpu": ours_gpu, "tbn_cpu_lengyel": ours_lengyel, "gltf_transform": theirs });
     }
     let report = serde_json::json!({ "device": device, "threads": rayon::current_num_threads(), "rows": json_rows, "end_to_end_1m": end_to_end });
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/bench.json");

@@ -431,15 +431,39 @@ pub const SIMPLE_MARGIN: f32 = 1e-3;
 /// their members, as a simple group does; `EXACT_LIMIT` in `shaders/mikk_common.glsl`.
 pub const EXACT_LIMIT: usize = 64;
 
-/// Step 5 for welded vertex `vertex`: the frames of its corners, in adjacency order.
-/// `parent` and `sums` are scratch space (reused between calls).
+/// Scratch space of [`vertex_groups`], reused from one vertex to the next (no allocation per
+/// vertex).
+#[derive(Debug, Default)]
+pub struct GroupScratch {
+    parent: Vec<u32>,
+    slots: Vec<SlotVectors>,
+    roots: Vec<u32>,
+    group_sums: Vec<(Vec3, Vec3, Vec4)>,
+    members: Vec<usize>,
+    head: Vec<u32>,
+    next: Vec<u32>,
+    simple: Vec<bool>,
+}
+
+/// Step 5 for welded vertex `vertex`: appends the frames of its corners, in adjacency order,
+/// to `out`.
 pub fn vertex_groups(
     mesh: &Mesh,
     topology: &Topology,
     vertex: usize,
-    parent: &mut Vec<u32>,
-    scratch: &mut Vec<SlotVectors>,
-) -> Vec<CornerFrame> {
+    work: &mut GroupScratch,
+    out: &mut Vec<CornerFrame>,
+) {
+    let GroupScratch {
+        parent,
+        slots: scratch,
+        roots,
+        group_sums,
+        members,
+        head,
+        next,
+        simple,
+    } = work;
     let Topology {
         normals,
         corners,
@@ -502,12 +526,14 @@ pub fn vertex_groups(
             },
         });
     }
-    let roots: Vec<u32> = (0..list.len() as u32).map(|s| find(parent, s)).collect();
+    roots.clear();
+    roots.extend((0..list.len() as u32).map(|s| find(parent, s)));
     // A group is *simple* when all its projected tangents (and bitangents) lie strictly on one
     // side of their sum: then no two point exactly opposite and MikkTSpace's sub-groups are the
     // whole group. Otherwise each corner sums only the faces not opposite to its own (up to
     // EXACT_LIMIT members; larger groups are treated as simple).
-    let mut group_sums = vec![(Vec3::ZERO, Vec3::ZERO, Vec4::ZERO); list.len()];
+    group_sums.clear();
+    group_sums.resize(list.len(), (Vec3::ZERO, Vec3::ZERO, Vec4::ZERO));
     for s in 0..list.len() {
         if ordinary(s) && !degenerate(s) {
             let r = roots[s] as usize;
@@ -517,9 +543,12 @@ pub fn vertex_groups(
         }
     }
     // Each group's members in ascending order, as a linked list (GPU: ROOT and NEXT).
-    let mut members = vec![0usize; list.len()];
-    let mut head = vec![NO_NEIGHBOR; list.len()];
-    let mut next = vec![NO_NEIGHBOR; list.len()];
+    members.clear();
+    members.resize(list.len(), 0);
+    head.clear();
+    head.resize(list.len(), NO_NEIGHBOR);
+    next.clear();
+    next.resize(list.len(), NO_NEIGHBOR);
     for s in (0..list.len()).rev() {
         if !degenerate(s) {
             let r = roots[s] as usize;
@@ -528,6 +557,7 @@ pub fn vertex_groups(
             head[r] = s as u32;
         }
     }
+    let (head, next) = (&*head, &*next);
     let group = |r: usize| {
         let first = Some(head[r]).filter(|&m| m != NO_NEIGHBOR);
         std::iter::successors(first, |&m| {
@@ -535,7 +565,8 @@ pub fn vertex_groups(
         })
         .map(|m| m as usize)
     };
-    let mut simple = vec![true; list.len()];
+    simple.clear();
+    simple.resize(list.len(), true);
     for s in 0..list.len() {
         if ordinary(s) && !degenerate(s) && members[roots[s] as usize] <= EXACT_LIMIT {
             let r = roots[s] as usize;
@@ -547,18 +578,25 @@ pub fn vertex_groups(
             }
         }
     }
-    let mut frames = vec![
+    let base = out.len();
+    out.resize(
+        base + list.len(),
         CornerFrame {
             t: [0.0; 3],
             group: 0,
-        };
-        list.len()
-    ];
+        },
+    );
+    let frames = &mut out[base..];
     for s in 0..list.len() {
         if degenerate(s) {
             continue;
         }
         let r = roots[s] as usize;
+        if simple[r] && r != s {
+            // Every member of a simple group has the root's frame (same sum, same word).
+            frames[s] = frames[r];
+            continue;
+        }
         let sum = if simple[r] || !ordinary(s) {
             group_sums[r].2
         } else {
@@ -609,7 +647,6 @@ pub fn vertex_groups(
             frames[s] = donor;
         }
     }
-    frames
 }
 
 /// Step 6: output vertices per (input vertex, group), the new index buffer and the statistics.
@@ -760,15 +797,9 @@ pub fn compute(mesh: &Mesh, context: &str) -> Result<Tangents> {
         preserving: &preserving,
     };
     let slot_frames = map_rows(&adjacency.offsets, |range, frames| {
-        let (mut parent, mut scratch) = (Vec::new(), Vec::new());
+        let mut work = GroupScratch::default();
         for vertex in range {
-            frames.extend(vertex_groups(
-                mesh,
-                &topology,
-                vertex,
-                &mut parent,
-                &mut scratch,
-            ));
+            vertex_groups(mesh, &topology, vertex, &mut work, frames);
         }
     });
     let mut frames = vec![

@@ -164,7 +164,10 @@ fn new_outputs_get_the_usual_permissions_and_replaced_ones_keep_theirs() {
     let run = || {
         std::process::Command::new("bash")
             .arg("-c")
-            .arg(format!("umask 022; exec '{}' -q", env!("CARGO_BIN_EXE_tbn")))
+            .arg(format!(
+                "umask 022; exec '{}' -q",
+                env!("CARGO_BIN_EXE_tbn")
+            ))
             .current_dir(dir.path())
             .status()
             .unwrap()
@@ -172,7 +175,11 @@ fn new_outputs_get_the_usual_permissions_and_replaced_ones_keep_theirs() {
     assert!(run().success());
     let demo = dir.path().join("tbn-demo.glb");
     let mode = || std::fs::metadata(&demo).unwrap().permissions().mode() & 0o777;
-    assert_eq!(mode(), 0o644, "0666 less the umask, not the temporary file's 0600");
+    assert_eq!(
+        mode(),
+        0o644,
+        "0666 less the umask, not the temporary file's 0600"
+    );
     std::fs::set_permissions(&demo, std::fs::Permissions::from_mode(0o640)).unwrap();
     assert!(run().success());
     assert_eq!(mode(), 0o640);
