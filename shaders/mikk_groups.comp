@@ -48,6 +48,16 @@ uint slot_of(uint c, uint n) {
 }
 
 // The projected unit tangent and bitangent of slot s's face.
+void slot_directions(uint s, vec3 n, out vec3 tangent, out vec3 bitangent) {
+    uint c = slot_corner(s);
+    vec3 os;
+    vec3 ot;
+    face_vectors(c / 3u, os, ot);
+    tangent = project(n, os);
+    bitangent = project(n, ot);
+}
+
+// slot_directions and the slot's angle-weighted contribution.
 void slot_vectors(uint s, vec3 n, out vec3 tangent, out vec3 bitangent, out vec4 contribution) {
     uint c = slot_corner(s);
     vec3 os;
@@ -130,8 +140,7 @@ void main() {
             if (slot_ordinary(m)) {
                 vec3 t;
                 vec3 b;
-                vec4 contribution;
-                slot_vectors(m, n, t, b, contribution);
+                slot_directions(m, n, t, b);
                 precise float limit_t = SIMPLE_MARGIN * max_abs3(sum_tangent);
                 precise float limit_b = SIMPLE_MARGIN * max_abs3(sum_bitangent);
                 if (!(dot3(t, sum_tangent) > limit_t && dot3(b, sum_bitangent) > limit_b)) {
@@ -145,8 +154,7 @@ void main() {
             if (!simple && slot_ordinary(m)) {
                 vec3 tm;
                 vec3 bm;
-                vec4 cm;
-                slot_vectors(m, n, tm, bm, cm);
+                slot_directions(m, n, tm, bm);
                 member_sum = vec4(0.0);
                 for (uint e = first; e != NO_NEIGHBOR; e = next_member(e)) {
                     if (!slot_ordinary(e)) {

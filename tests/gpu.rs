@@ -302,3 +302,33 @@ fn ten_million_triangles() {
         "{timings:?}"
     );
 }
+
+/// Three million triangles with mikktspace on lavapipe, near its three-window limit (29 scratch
+/// words per face): several windows and chunked dispatches, against the CPU twin. Release only.
+#[test]
+#[cfg_attr(debug_assertions, ignore = "run with cargo test --release")]
+fn three_million_triangles_mikktspace() {
+    let Some(gpu) = common::gpu() else { return };
+    let mesh = generate::torus_with_triangles(3_000_000);
+    let started = std::time::Instant::now();
+    let (out, timings) = gpu
+        .compute(
+            &mesh,
+            Algorithm::Mikktspace,
+            "3M torus",
+            &LimitOverrides::default(),
+        )
+        .unwrap();
+    let gpu_seconds = started.elapsed().as_secs_f64();
+    common::assert_no_validation_messages(&gpu);
+    let started = std::time::Instant::now();
+    let cpu = tbn::mikktspace::compute(&mesh, "3M torus").unwrap();
+    let cpu_seconds = started.elapsed().as_secs_f64();
+    let identical = assert_agrees("3M torus", &cpu, &out);
+    eprintln!(
+        "3M mikktspace: {} triangles, GPU {gpu_seconds:.2} s ({timings:?}), CPU {cpu_seconds:.2} s, {identical}/{} bit-identical",
+        mesh.triangle_count(),
+        out.tangents.len()
+    );
+    assert!(timings.windows > 1, "{timings:?}");
+}

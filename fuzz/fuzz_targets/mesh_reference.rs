@@ -1,5 +1,5 @@
 //! Any bytes as a mesh (counts, then floats and indices): validation accepts or rejects it, and
-//! whatever it accepts gives finite, unit, orthogonal tangents with |w| = 1.
+//! whatever it accepts gives, with both algorithms, finite unit tangents with |w| = 1.
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
@@ -21,12 +21,14 @@ fuzz_target!(|data: &[u8]| {
     let normals = with_normals.then(|| (0..vertices).map(|_| [float(), float(), float()]).collect());
     let indices: Vec<u32> = words.iter().map(|w| w % (vertices as u32 + 1)).take(3 * 64).collect();
     let mesh = tbn::Mesh { positions, uvs, normals, indices };
-    if let Ok(out) = tbn::lengyel::compute(&mesh, "fuzz") {
-        for t in &out.tangents {
-            assert!(t.iter().all(|c| c.is_finite()), "{t:?}");
-            let length = (t[0] * t[0] + t[1] * t[1] + t[2] * t[2]).sqrt();
-            assert!((length - 1.0).abs() < 1e-3, "length {length}");
-            assert!(t[3] == 1.0 || t[3] == -1.0);
+    for algorithm in [tbn::Algorithm::Mikktspace, tbn::Algorithm::Lengyel] {
+        if let Ok(out) = algorithm.compute_cpu(&mesh, "fuzz") {
+            for t in &out.tangents {
+                assert!(t.iter().all(|c| c.is_finite()), "{algorithm:?} {t:?}");
+                let length = (t[0] * t[0] + t[1] * t[1] + t[2] * t[2]).sqrt();
+                assert!((length - 1.0).abs() < 1e-3, "{algorithm:?} length {length}");
+                assert!(t[3] == 1.0 || t[3] == -1.0);
+            }
         }
     }
 });
