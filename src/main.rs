@@ -32,7 +32,7 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Print mesh statistics and diagnostics without writing anything.
+    /// Print mesh statistics and diagnostics (mikktspace groups and seams) without writing anything.
     Info {
         input: PathBuf,
         /// Machine-readable output on stdout.
@@ -950,7 +950,7 @@ fn info(input: &Path, as_json: bool, limits: &Limits) -> anyhow::Result<ExitCode
     let scene = tbn::io::load(input, limits)?;
     let mut rows = Vec::new();
     for primitive in &scene.primitives {
-        let tangents = tbn::lengyel::compute(&primitive.mesh, &primitive.label)?;
+        let tangents = tbn::mikktspace::compute(&primitive.mesh, &primitive.label)?;
         let stats = tangents.stats;
         rows.push(json!({
             "primitive": primitive.label,

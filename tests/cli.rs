@@ -829,15 +829,7 @@ fn size_limits_are_enforced_and_can_be_raised() {
 
 /// Runs tbn under a 2 GiB address-space limit.
 fn tbn_bounded(dir: &Path, args: &str) -> Output {
-    Command::new("bash")
-        .arg("-c")
-        .arg(format!(
-            "ulimit -v 2097152; exec '{}' {args}",
-            env!("CARGO_BIN_EXE_tbn")
-        ))
-        .current_dir(dir)
-        .output()
-        .unwrap()
+    tbn_bounded_to(dir, 2_097_152, args)
 }
 
 #[test]
@@ -1112,4 +1104,50 @@ fn preview_writes_a_png_and_refuses_other_names() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains(".png"));
     assert!(!dir.path().join("t.jpg").exists());
+}
+
+#[test]
+fn an_address_space_limit_too_small_for_lavapipe_falls_back_to_the_cpu() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = tbn_in(
+        dir.path(),
+        &["generate", "torus", "t.glb", "--triangles", "20000"],
+    );
+    assert!(out.status.success());
+    let lavapipe_only = std::env::var("VK_ICD_FILENAMES").is_ok_and(|v| v.contains("lvp"));
+    // 976 MiB: enough for tbn on the CPU, too little for lavapipe to compile its pipelines.
+    let auto = tbn_bounded_to(dir.path(), 1_000_000, "t.glb auto.glb");
+    assert!(
+        auto.status.success(),
+        "{}",
+        String::from_utf8_lossy(&auto.stderr)
+    );
+    let gpu = tbn_bounded_to(dir.path(), 1_000_000, "t.glb gpu.glb --backend gpu");
+    if lavapipe_only {
+        let stderr = String::from_utf8_lossy(&auto.stderr);
+        assert!(
+            stderr.contains("address-space limit") && stderr.contains("used the CPU"),
+            "{stderr}"
+        );
+        assert_eq!(gpu.status.code(), Some(2));
+        let stderr = String::from_utf8_lossy(&gpu.stderr);
+        assert!(
+            stderr.contains("address-space limit") && stderr.lines().count() == 1,
+            "{stderr}"
+        );
+        assert!(!dir.path().join("gpu.glb").exists());
+    }
+}
+
+fn tbn_bounded_to(dir: &Path, kib: u64, args: &str) -> Output {
+    Command::new("bash")
+        .arg("-c")
+        .arg(format!(
+            "ulimit -v {kib}; exec '{}' {args}",
+            env!("CARGO_BIN_EXE_tbn")
+        ))
+        .current_dir(dir)
+        .env("RUST_BACKTRACE", "0")
+        .output()
+        .unwrap()
 }

@@ -75,6 +75,23 @@ fn vk_error(what: &str) -> impl Fn(vk::Result) -> Error + '_ {
     move |result| Error::Gpu(format!("{what}: {result}"))
 }
 
+/// The address space a software Vulkan driver (lavapipe) needs to compile tbn's pipelines.
+const SOFTWARE_DRIVER_ADDRESS_SPACE: u64 = 1536 << 20;
+
+/// This process's address-space limit (`ulimit -v`) in bytes, if it has one, from
+/// `/proc/self/limits` ("Max address space  <soft>  <hard>  bytes").
+fn address_space_limit() -> Option<u64> {
+    let limits = std::fs::read_to_string("/proc/self/limits").ok()?;
+    let line = limits
+        .lines()
+        .find(|l| l.starts_with("Max address space"))?;
+    line["Max address space".len()..]
+        .split_whitespace()
+        .next()?
+        .parse()
+        .ok()
+}
+
 fn kind_name(kind: vk::PhysicalDeviceType) -> &'static str {
     match kind {
         vk::PhysicalDeviceType::DISCRETE_GPU => "discrete GPU",
@@ -280,7 +297,7 @@ impl Context {
                     .find(|(_, info, _)| info.name.to_lowercase().contains(&wanted.to_lowercase())),
             },
         };
-        let Some((physical_device, info, _)) = chosen.cloned() else {
+        let Some((physical_device, info, kind)) = chosen.cloned() else {
             let names: Vec<String> = candidates
                 .iter()
                 .map(|(_, i, _)| format!("{} '{}'", i.index, i.name))
@@ -291,6 +308,21 @@ impl Context {
                 names.join(", ")
             )));
         };
+        // A software driver compiles shaders with LLVM inside this process and does not survive
+        // an address-space limit too small for that (lavapipe crashes compiling pipelines under
+        // `ulimit -v` below about 1 GiB): refuse it cleanly instead.
+        if kind == vk::PhysicalDeviceType::CPU {
+            if let Some(limit) = address_space_limit() {
+                if limit < SOFTWARE_DRIVER_ADDRESS_SPACE {
+                    return Err(Error::GpuOutOfMemory(format!(
+                        "{}: the address-space limit ({} MiB, ulimit -v) is below the {} MiB a software Vulkan driver needs",
+                        info.name,
+                        limit >> 20,
+                        SOFTWARE_DRIVER_ADDRESS_SPACE >> 20
+                    )));
+                }
+            }
+        }
         // SAFETY: the physical device belongs to this instance.
         let families =
             unsafe { instance_ref.get_physical_device_queue_family_properties(physical_device) };
