@@ -66,10 +66,14 @@ fn agreement(
         }
     }
     let a = Agreement::measure(&kept_ours, &kept_reference, |k| kept_ordinary[k]);
+    let share = if a.corners == 0 {
+        "-".to_string()
+    } else {
+        format!("{:.3} %", 100.0 * a.share_within_001())
+    };
     eprintln!(
-        "| {name} | {} | {unreached_count} | {:.3} % | {:.6} | {}/{} |",
+        "| {name} | {} | {unreached_count} | {share} | {:.6} | {}/{} |",
         ours.len(),
-        100.0 * a.share_within_001(),
         a.max_angle,
         a.w_agree,
         a.w_counted,
