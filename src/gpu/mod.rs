@@ -1,5 +1,6 @@
 //! The Vulkan backend: the only module with `unsafe`. [`context`] is the standalone instance and
-//! device for the CLI and tests; [`lengyel`] is the embeddable core that borrows a device.
+//! device for the CLI and tests; [`core`] is the embeddable core (both algorithms) that borrows
+//! a device; [`preview`] renders a mesh's tangents headless.
 
 pub mod context;
 pub mod core;
