@@ -26,8 +26,13 @@
 //!    form *groups*: connected through shared edges, with equal orientation. Each group's
 //!    tangent is `normalize(Σ angle · normalize(os - n (n · os)))` over its ordinary faces,
 //!    where `angle` is the corner angle measured in the tangent plane of the vertex normal `n`;
-//!    `w` is +1 for orientation-preserving groups, -1 otherwise. A degenerate face's corner
-//!    copies the first ordinary corner of its welded vertex.
+//!    `w` is +1 for orientation-preserving groups, -1 otherwise. As in MikkTSpace's
+//!    *sub-groups*, a face whose projected tangent or bitangent points exactly opposite to this
+//!    corner's face's is left out of this corner's sum (tested only in groups of at most
+//!    [`EXACT_LIMIT`] members whose directions do not all lie on one side of their sum). A sum
+//!    below [`CANCELLED`] of its summed angles is noise and takes the fallback. A degenerate
+//!    face's corner copies the frame of the first ordinary corner of its welded vertex, in a
+//!    group of its own.
 //! 6. [`assemble`] (`mikk_assemble_count`, `mikk_assemble`): corners of one input vertex that
 //!    belong to one group share an output vertex; each further group of the vertex adds a
 //!    vertex after the `V` originals (vertex order, then order of first corner).
@@ -39,10 +44,12 @@
 //! Known differences from the C code, all on faces without a tangent of their own or on
 //! non-manifold topology: MikkTSpace gives group-with-any faces the orientation of the first
 //! group (in face order) that reaches them, and leaves corners no group reaches at `(1, 0, 0)`,
-//! `w = -1`; it pairs the extra faces of a non-manifold edge among themselves; it splits a group
-//! into sub-groups when two face tangents point exactly opposite; it averages, where tbn takes
-//! the first, the donors of degenerate corners. Vector lengths are taken after scaling by the
-//! largest component (no underflow), and corner angles use `f32` `acos`.
+//! `w = -1` (tbn: the fallback), as it returns a zero vector where every face tangent is
+//! parallel to the normal; it pairs the extra faces of a non-manifold edge among themselves;
+//! it takes a degenerate corner's donor in its own reordered face list. Vector lengths are
+//! taken after scaling by the largest component (no underflow), the final sum is re-projected
+//! onto the tangent plane, and corner angles use [`arc_cosine`] (a polynomial, so that the GPU
+//! computes the same bits).
 
 use crate::error::{Error, MeshProblem, Result};
 use crate::lengyel::{dot, fallback_tangent, max_abs, normalized, unit_normals, Stats, Tangents};
