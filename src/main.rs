@@ -492,15 +492,23 @@ fn injected_fault() -> Option<tbn::gpu::InjectedFault> {
     Some(InjectedFault { point, nth, result })
 }
 
+/// Results of the GPU backend, with notes. With `chunks`, a primitive the device has no memory
+/// for runs again in smaller chunks of whole pieces (see `tbn::gpu::chunks`).
 fn gpu_results(
     gpu: &Gpu,
     scene: &Scene,
     algorithm: tbn::Algorithm,
-) -> anyhow::Result<(Vec<Tangents>, GpuTimings)> {
+    chunks: bool,
+) -> anyhow::Result<(Vec<Tangents>, GpuTimings, Vec<String>)> {
     let overrides = LimitOverrides {
         fault: injected_fault(),
+        // Test hook: `TBN_DEVICE_MEMORY=bytes` behaves like a device with that much memory.
+        device_memory: std::env::var("TBN_DEVICE_MEMORY")
+            .ok()
+            .and_then(|v| v.parse().ok()),
         ..Default::default()
     };
+    let mut notes = Vec::new();
     let mut total = GpuTimings::default();
     let mut results = Vec::new();
     let add = |a: Option<f64>, b: Option<f64>| match (a, b) {
@@ -508,8 +516,24 @@ fn gpu_results(
         (a, b) => Some(a.unwrap_or(0.0) + b.unwrap_or(0.0)),
     };
     for primitive in &scene.primitives {
-        let (tangents, t) =
-            gpu.compute(&primitive.mesh, algorithm, &primitive.label, &overrides)?;
+        let (mesh, label) = (&primitive.mesh, &primitive.label);
+        let (tangents, t) = match gpu.compute(mesh, algorithm, label, &overrides) {
+            Err(Error::GpuOutOfMemory(message)) if chunks => {
+                let (tangents, t, count) = gpu
+                    .compute_in_chunks(mesh, algorithm, label, &overrides)
+                    .map_err(|e| match e {
+                        Error::GpuOutOfMemory(why) => {
+                            Error::GpuOutOfMemory(format!("{message}; {why}"))
+                        }
+                        other => other,
+                    })?;
+                notes.push(format!(
+                    "{message}; ran {label} in {count} smaller chunks instead"
+                ));
+                (tangents, t)
+            }
+            other => other?,
+        };
         total = GpuTimings {
             upload: total.upload + t.upload,
             adjacency_pass: add(total.adjacency_pass, t.adjacency_pass),
@@ -534,7 +558,7 @@ fn gpu_results(
             messages.len()
         )));
     }
-    Ok((results, total))
+    Ok((results, total, notes))
 }
 
 fn open_gpu(device: &Option<String>, algorithm: tbn::Algorithm) -> tbn::Result<Gpu> {
@@ -589,13 +613,13 @@ fn compute_scene_on(
         Ok(gpu) => gpu,
         Err(e) => return cpu(vec![format!("{e}; used the CPU")]),
     };
-    match gpu_results(gpu, scene, algorithm) {
-        Ok((results, timings)) => Ok(Computed {
+    match gpu_results(gpu, scene, algorithm, backend == Backend::Auto) {
+        Ok((results, timings, notes)) => Ok(Computed {
             results,
             backend: "gpu",
             device: gpu.info().name.clone(),
             gpu_timings: Some(timings),
-            notes: Vec::new(),
+            notes,
         }),
         Err(e)
             if backend == Backend::Auto

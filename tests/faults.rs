@@ -145,3 +145,111 @@ fn auto_falls_back_to_the_cpu_and_says_so() {
         assert!(dir.path().join("out.glb").exists());
     }
 }
+
+/// Bytes the standalone path allocates for `mesh` (inputs, outputs, scratch), from the public
+/// size functions.
+fn device_bytes(mesh: &tbn::Mesh, algorithm: Algorithm) -> u64 {
+    let (v, f) = (mesh.vertex_count() as u32, mesh.triangle_count() as u32);
+    let sizes = tbn::gpu::output_sizes(algorithm, v, f);
+    let inputs = 12 * f as u64 + 32 * v as u64;
+    inputs
+        + sizes.tangents
+        + sizes.indices
+        + sizes.info
+        + tbn::gpu::TangentPipelines::scratch_size(algorithm, v, f)
+}
+
+#[test]
+fn a_mesh_the_device_has_no_memory_for_runs_in_smaller_chunks() {
+    let Some(gpu) = common::gpu() else { return };
+    // Three separate tori and an isolated vertex: independent pieces.
+    let mut mesh = tbn::generate::mirrored_torus(40, 20);
+    for k in 1..3 {
+        let next = tbn::generate::mirrored_torus(30 + 4 * k, 16);
+        let base = mesh.vertex_count() as u32;
+        mesh.positions.extend(
+            next.positions
+                .iter()
+                .map(|p| [p[0] + 5.0 * k as f32, p[1], p[2]]),
+        );
+        mesh.uvs.extend(&next.uvs);
+        mesh.normals.as_mut().unwrap().extend(next.normals.unwrap());
+        mesh.indices.extend(next.indices.iter().map(|i| i + base));
+    }
+    mesh.positions.push([9.0, 9.0, 9.0]);
+    mesh.uvs.push([0.5, 0.5]);
+    mesh.normals.as_mut().unwrap().push([0.0, 0.0, 1.0]);
+    for algorithm in [Algorithm::Mikktspace, Algorithm::Lengyel] {
+        let overrides = LimitOverrides {
+            device_memory: Some(device_bytes(&mesh, algorithm) * 6 / 10),
+            ..Default::default()
+        };
+        let whole = gpu.compute(&mesh, algorithm, "tori", &overrides);
+        assert!(
+            matches!(whole, Err(tbn::Error::GpuOutOfMemory(_))),
+            "{algorithm:?}: the whole mesh should not fit: {whole:?}"
+        );
+        let (chunked, _, chunks) = gpu
+            .compute_in_chunks(&mesh, algorithm, "tori", &overrides)
+            .unwrap();
+        common::assert_no_validation_messages(&gpu);
+        assert!(chunks >= 2, "{chunks} chunks");
+        let cpu = algorithm.compute_cpu(&mesh, "tori").unwrap();
+        assert_eq!(chunked.indices, cpu.indices, "{algorithm:?}");
+        assert_eq!(chunked.source, cpu.source, "{algorithm:?}");
+        assert_eq!(chunked.stats, cpu.stats, "{algorithm:?}");
+        let bits = |t: &[[f32; 4]]| t.iter().map(|v| v.map(f32::to_bits)).collect::<Vec<_>>();
+        assert_eq!(
+            bits(&chunked.tangents),
+            bits(&cpu.tangents),
+            "{algorithm:?}"
+        );
+        eprintln!("{algorithm:?}: {chunks} chunks, identical to the whole mesh on the CPU");
+        // One piece cannot be split: a clear out-of-memory error.
+        let torus = tbn::generate::mirrored_torus(40, 20);
+        let tight = LimitOverrides {
+            device_memory: Some(device_bytes(&torus, algorithm) / 2),
+            ..Default::default()
+        };
+        let error = gpu
+            .compute_in_chunks(&torus, algorithm, "torus", &tight)
+            .unwrap_err();
+        assert!(error.to_string().contains("one connected piece"), "{error}");
+    }
+}
+
+#[test]
+fn auto_backend_says_it_used_smaller_chunks() {
+    if common::gpu().is_none() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let scene_mesh = {
+        let mut a = tbn::generate::mirrored_torus(30, 16);
+        let b = tbn::generate::mirrored_torus(30, 16);
+        let base = a.vertex_count() as u32;
+        a.positions
+            .extend(b.positions.iter().map(|p| [p[0] + 5.0, p[1], p[2]]));
+        a.uvs.extend(&b.uvs);
+        a.normals.as_mut().unwrap().extend(b.normals.unwrap());
+        a.indices.extend(b.indices.iter().map(|i| i + base));
+        a
+    };
+    let budget = device_bytes(&scene_mesh, Algorithm::Mikktspace) * 7 / 10;
+    let scene = tbn::io::scene_from_mesh("two-tori", scene_mesh);
+    tbn::io::write_gltf_without_tangents(&scene, &dir.path().join("two.glb")).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_tbn"))
+        .args(["two.glb", "out.glb"])
+        .env("TBN_DEVICE_MEMORY", budget.to_string())
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("smaller chunks instead"), "{stderr}");
+    assert!(String::from_utf8_lossy(&out.stdout).contains("on gpu"));
+}

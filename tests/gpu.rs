@@ -160,7 +160,7 @@ fn chunked_runs(gpu: &Gpu, algorithm: Algorithm, mesh: &Mesh) {
             max_storage_buffer_range: Some(96 * 1024),
             max_work_group_count: Some(1),
             force_staging: true,
-            fault: None,
+            ..Default::default()
         },
     ] {
         let (chunked, timings) = gpu.compute(mesh, algorithm, "torus", &overrides).unwrap();

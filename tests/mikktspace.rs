@@ -130,6 +130,10 @@ fn generated_meshes_agree_with_bevy_mikktspace() {
     let meshes = [
         ("scrambled UVs", scrambled),
         ("mirrored torus", generate::mirrored_torus(48, 24)),
+        (
+            "generated torus (tbn generate)",
+            generate::torus_with_triangles(20_000),
+        ),
         ("uv sphere with poles", generate::uv_sphere(32, 16)),
         (
             "mirrored grid",

@@ -371,6 +371,9 @@ pub struct LimitOverrides {
     pub force_staging: bool,
     /// Test hook: make one Vulkan call fail, to exercise error paths and teardown.
     pub fault: Option<InjectedFault>,
+    /// Test hook: behave like a device with only this many bytes for one run: an allocation
+    /// that would pass it fails with `ERROR_OUT_OF_DEVICE_MEMORY` (see [`super::chunks`]).
+    pub device_memory: Option<u64>,
 }
 
 /// Where an [`InjectedFault`] strikes.
@@ -437,6 +440,8 @@ fn vulkan_error(call: &str, result: vk::Result) -> Error {
 struct Faults {
     plan: Option<InjectedFault>,
     allocations: Cell<u32>,
+    budget: Option<u64>,
+    allocated: Cell<u64>,
 }
 
 impl Faults {
@@ -1014,6 +1019,14 @@ impl TangentPipelines {
         let occurrence = faults.allocations.get();
         faults.allocations.set(occurrence + 1);
         faults.check(FaultPoint::Allocation, occurrence, "vkAllocateMemory")?;
+        let allocated = faults.allocated.get() + size;
+        if faults.budget.is_some_and(|budget| allocated > budget) {
+            return Err(vulkan_error(
+                &format!("vkAllocateMemory ({size} bytes, past the simulated device memory)"),
+                vk::Result::ERROR_OUT_OF_DEVICE_MEMORY,
+            ));
+        }
+        faults.allocated.set(allocated);
         let device = &self.device;
         let info = vk::BufferCreateInfo::default()
             .size(size.max(16))
@@ -1187,7 +1200,8 @@ impl TangentPipelines {
         let device = &self.device;
         let faults = Faults {
             plan: overrides.fault,
-            allocations: Cell::new(0),
+            budget: overrides.device_memory,
+            ..Faults::default()
         };
         let vertices = mesh.vertex_count() as u32;
         let triangles = mesh.triangle_count() as u32;

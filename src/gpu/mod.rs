@@ -2,6 +2,7 @@
 //! device for the CLI and tests; [`core`] is the embeddable core (both algorithms) that borrows
 //! a device; [`preview`] renders a mesh's tangents headless.
 
+pub mod chunks;
 pub mod context;
 pub mod core;
 pub mod preview;
