@@ -9,6 +9,9 @@
 //! Prints a table (million triangles per second, ratio to the peer, ratio to the floor) and
 //! writes it as JSON to target/bench.json. `TBN_BENCH_MAX=1000000` caps the sizes.
 
+#[path = "../tests/common/mod.rs"]
+mod common;
+
 use std::path::Path;
 use std::process::Command;
 use std::time::Instant;
@@ -25,34 +28,6 @@ fn best<T>(runs: usize, mut f: impl FnMut() -> T) -> (f64, T) {
         last = Some(out);
     }
     (best, last.expect("at least one run"))
-}
-
-/// MikkTSpace's view of an indexed mesh (corners in index order), recording the tangents.
-struct Peer<'a> {
-    mesh: &'a Mesh,
-    normals: &'a [[f32; 3]],
-    out: Vec<[f32; 4]>,
-}
-
-impl bevy_mikktspace::Geometry for Peer<'_> {
-    fn num_faces(&self) -> usize {
-        self.mesh.triangle_count()
-    }
-    fn num_vertices_of_face(&self, _face: usize) -> usize {
-        3
-    }
-    fn position(&self, face: usize, vert: usize) -> [f32; 3] {
-        self.mesh.positions[self.mesh.indices[face * 3 + vert] as usize]
-    }
-    fn normal(&self, face: usize, vert: usize) -> [f32; 3] {
-        self.normals[self.mesh.indices[face * 3 + vert] as usize]
-    }
-    fn tex_coord(&self, face: usize, vert: usize) -> [f32; 2] {
-        self.mesh.uvs[self.mesh.indices[face * 3 + vert] as usize]
-    }
-    fn set_tangent_encoded(&mut self, tangent: [f32; 4], face: usize, vert: usize) {
-        self.out[face * 3 + vert] = tangent;
-    }
 }
 
 /// Reading every input once and writing one tangent per vertex: the memory-bandwidth floor.
@@ -97,15 +72,7 @@ fn measure(
         3
     };
     let normals = tbn::lengyel::input_normals(mesh);
-    let (peer, _) = best(runs, || {
-        let mut peer = Peer {
-            mesh,
-            normals: &normals,
-            out: vec![[0.0; 4]; mesh.indices.len()],
-        };
-        bevy_mikktspace::generate_tangents(&mut peer);
-        peer.out
-    });
+    let (peer, _) = best(runs, || common::bevy_tangents(mesh, &normals));
     let (floor, _) = best(runs, || floor(mesh));
     [tbn::Algorithm::Mikktspace, tbn::Algorithm::Lengyel]
         .into_iter()

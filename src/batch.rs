@@ -156,14 +156,7 @@ fn process(args: &RunArgs, job: &Job, gpu: Result<&Mutex<Gpu>, String>) -> anyho
     tbn::io::write_gltf(&scene, &computed.results, &job.output)?;
     let mut stats = tbn::Stats::default();
     for r in &computed.results {
-        let s = r.stats;
-        stats.triangles += s.triangles;
-        stats.vertices_in += s.vertices_in;
-        stats.vertices_out += s.vertices_out;
-        stats.split_vertices += s.split_vertices;
-        stats.degenerate_faces += s.degenerate_faces;
-        stats.mirrored_faces += s.mirrored_faces;
-        stats.fallback_vertices += s.fallback_vertices;
+        stats += r.stats;
     }
     Ok(Done {
         stats,

@@ -288,6 +288,19 @@ pub struct Stats {
     pub fallback_vertices: usize,
 }
 
+impl std::ops::AddAssign for Stats {
+    /// Adds another mesh's counts (for scenes, batches and chunks).
+    fn add_assign(&mut self, other: Stats) {
+        self.triangles += other.triangles;
+        self.vertices_in += other.vertices_in;
+        self.vertices_out += other.vertices_out;
+        self.split_vertices += other.split_vertices;
+        self.degenerate_faces += other.degenerate_faces;
+        self.mirrored_faces += other.mirrored_faces;
+        self.fallback_vertices += other.fallback_vertices;
+    }
+}
+
 /// Per-vertex tangents of a mesh, after splitting at mirror seams.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Tangents {

@@ -362,7 +362,10 @@ fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
     let written = Instant::now();
     spinner.finish_and_clear();
 
-    let sum = |f: fn(&tbn::Stats) -> usize| results.iter().map(|r| f(&r.stats)).sum::<usize>();
+    let mut total = tbn::Stats::default();
+    for r in results {
+        total += r.stats;
+    }
     let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
     let report = json!({
         "input": scene.path.display().to_string(),
@@ -371,13 +374,13 @@ fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         "backend": computed_scene.backend,
         "device": computed_scene.device,
         "primitives": results.len(),
-        "triangles": sum(|s| s.triangles),
-        "vertices_in": sum(|s| s.vertices_in),
-        "vertices_out": sum(|s| s.vertices_out),
-        "split_vertices": sum(|s| s.split_vertices),
-        "degenerate_faces": sum(|s| s.degenerate_faces),
-        "mirrored_faces": sum(|s| s.mirrored_faces),
-        "fallback_vertices": sum(|s| s.fallback_vertices),
+        "triangles": total.triangles,
+        "vertices_in": total.vertices_in,
+        "vertices_out": total.vertices_out,
+        "split_vertices": total.split_vertices,
+        "degenerate_faces": total.degenerate_faces,
+        "mirrored_faces": total.mirrored_faces,
+        "fallback_vertices": total.fallback_vertices,
         "generated_normals": scene.primitives.iter().filter(|p| p.normals_generated).count(),
         "timings_ms": {
             "load": ms(started, loaded),

@@ -159,23 +159,33 @@ fn device_bytes(mesh: &tbn::Mesh, algorithm: Algorithm) -> u64 {
         + tbn::gpu::TangentPipelines::scratch_size(algorithm, v, f)
 }
 
+/// The meshes as one, each moved 5 units further along x: independent pieces.
+fn side_by_side(meshes: Vec<tbn::Mesh>) -> tbn::Mesh {
+    let mut all = tbn::Mesh {
+        normals: Some(Vec::new()),
+        ..Default::default()
+    };
+    for (k, mesh) in meshes.into_iter().enumerate() {
+        let base = all.vertex_count() as u32;
+        let shift = 5.0 * k as f32;
+        all.positions
+            .extend(mesh.positions.iter().map(|p| [p[0] + shift, p[1], p[2]]));
+        all.uvs.extend(&mesh.uvs);
+        all.normals.as_mut().unwrap().extend(mesh.normals.unwrap());
+        all.indices.extend(mesh.indices.iter().map(|i| i + base));
+    }
+    all
+}
+
 #[test]
 fn a_mesh_the_device_has_no_memory_for_runs_in_smaller_chunks() {
     let Some(gpu) = common::gpu() else { return };
     // Three separate tori and an isolated vertex: independent pieces.
-    let mut mesh = tbn::generate::mirrored_torus(40, 20);
-    for k in 1..3 {
-        let next = tbn::generate::mirrored_torus(30 + 4 * k, 16);
-        let base = mesh.vertex_count() as u32;
-        mesh.positions.extend(
-            next.positions
-                .iter()
-                .map(|p| [p[0] + 5.0 * k as f32, p[1], p[2]]),
-        );
-        mesh.uvs.extend(&next.uvs);
-        mesh.normals.as_mut().unwrap().extend(next.normals.unwrap());
-        mesh.indices.extend(next.indices.iter().map(|i| i + base));
-    }
+    let mut mesh = side_by_side(vec![
+        tbn::generate::mirrored_torus(40, 20),
+        tbn::generate::mirrored_torus(34, 16),
+        tbn::generate::mirrored_torus(38, 16),
+    ]);
     mesh.positions.push([9.0, 9.0, 9.0]);
     mesh.uvs.push([0.5, 0.5]);
     mesh.normals.as_mut().unwrap().push([0.0, 0.0, 1.0]);
@@ -224,17 +234,10 @@ fn auto_backend_says_it_used_smaller_chunks() {
         return;
     }
     let dir = tempfile::tempdir().unwrap();
-    let scene_mesh = {
-        let mut a = tbn::generate::mirrored_torus(30, 16);
-        let b = tbn::generate::mirrored_torus(30, 16);
-        let base = a.vertex_count() as u32;
-        a.positions
-            .extend(b.positions.iter().map(|p| [p[0] + 5.0, p[1], p[2]]));
-        a.uvs.extend(&b.uvs);
-        a.normals.as_mut().unwrap().extend(b.normals.unwrap());
-        a.indices.extend(b.indices.iter().map(|i| i + base));
-        a
-    };
+    let scene_mesh = side_by_side(vec![
+        tbn::generate::mirrored_torus(30, 16),
+        tbn::generate::mirrored_torus(30, 16),
+    ]);
     let budget = device_bytes(&scene_mesh, Algorithm::Mikktspace) * 7 / 10;
     let scene = tbn::io::scene_from_mesh("two-tori", scene_mesh);
     tbn::io::write_gltf_without_tangents(&scene, &dir.path().join("two.glb")).unwrap();

@@ -149,12 +149,7 @@ fn merge(mesh: &Mesh, chunks: &[Chunk], results: &[Tangents]) -> Tangents {
         global_extra.insert((c, o), (vertex_count + k) as u32);
     }
     let mut indices = vec![0u32; mesh.indices.len()];
-    let mut stats = Stats {
-        vertices_in: vertex_count,
-        vertices_out: tangents.len(),
-        split_vertices: extras.len(),
-        ..Stats::default()
-    };
+    let mut stats = Stats::default();
     for (c, (chunk, result)) in chunks.iter().zip(results).enumerate() {
         for (j, &f) in chunk.faces.iter().enumerate() {
             for k in 0..3 {
@@ -166,10 +161,8 @@ fn merge(mesh: &Mesh, chunks: &[Chunk], results: &[Tangents]) -> Tangents {
                 };
             }
         }
-        stats.triangles += result.stats.triangles;
-        stats.degenerate_faces += result.stats.degenerate_faces;
-        stats.mirrored_faces += result.stats.mirrored_faces;
-        stats.fallback_vertices += result.stats.fallback_vertices;
+        // Every input vertex is in exactly one chunk, so the counts simply add up.
+        stats += result.stats;
     }
     Tangents {
         tangents,

@@ -107,14 +107,12 @@ impl bevy_mikktspace::Geometry for Oracle<'_> {
     }
 }
 
-/// The `bevy_mikktspace` crate's tangent per corner (index order), fed the unit normals tbn
-/// uses and tbn's v-up UVs (so its `w` is glTF's directly).
-pub fn mikktspace_oracle(mesh: &tbn::Mesh) -> Vec<[f32; 4]> {
-    let adjacency = tbn::mesh::Adjacency::build(&mesh.indices, mesh.vertex_count());
-    let normals = tbn::lengyel::unit_normals(mesh, &adjacency);
+/// The `bevy_mikktspace` crate's tangent per corner (index order) for `normals` and tbn's v-up
+/// UVs (so its `w` is glTF's directly). The benchmark times this as the peer.
+pub fn bevy_tangents(mesh: &tbn::Mesh, normals: &[[f32; 3]]) -> Vec<[f32; 4]> {
     let mut oracle = Oracle {
         mesh,
-        normals: &normals,
+        normals,
         out: vec![[0.0; 4]; mesh.indices.len()],
     };
     assert!(
@@ -122,6 +120,12 @@ pub fn mikktspace_oracle(mesh: &tbn::Mesh) -> Vec<[f32; 4]> {
         "bevy_mikktspace failed"
     );
     oracle.out
+}
+
+/// [`bevy_tangents`] fed the unit normals tbn uses.
+pub fn mikktspace_oracle(mesh: &tbn::Mesh) -> Vec<[f32; 4]> {
+    let adjacency = tbn::mesh::Adjacency::build(&mesh.indices, mesh.vertex_count());
+    bevy_tangents(mesh, &tbn::lengyel::unit_normals(mesh, &adjacency))
 }
 
 /// Agreement of per-corner tangents `ours` with `reference`: corners within 0.01 degrees, w
