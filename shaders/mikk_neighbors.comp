@@ -23,24 +23,30 @@ void main() {
             uint count_a = welded_offset(a + 1u) - start_a;
             uint start_b = welded_offset(b);
             uint count_b = welded_offset(b + 1u) - start_b;
-            uint start = count_b < count_a ? start_b : start_a;
-            uint count = count_b < count_a ? count_b : count_a;
+            // Scan the shorter row; each of its corners sits at `at` (a or b), so only the
+            // face's two edges through that corner can be a -> b or b -> a.
+            bool at_a = !(count_b < count_a);
+            uint start = at_a ? start_a : start_b;
+            uint count = at_a ? count_a : count_b;
+            uint other = at_a ? b : a;
             uint lowest_ab = NO_NEIGHBOR;
             uint lowest_ba = NO_NEIGHBOR;
             for (uint i = 0u; i < count; i++) {
-                uint g = welded_adjacent(start + i) / 3u;
+                uint c = welded_adjacent(start + i);
+                uint g = c / 3u;
                 if ((face_flags(g) & DEGENERATE) != 0u) {
                     continue;
                 }
-                for (uint j = 0u; j < 3u; j++) {
-                    uint x = welded_corner(3u * g + j);
-                    uint y = welded_corner(3u * g + (j + 1u) % 3u);
-                    if (x == a && y == b) {
-                        lowest_ab = min(lowest_ab, g);
-                    }
-                    if (x == b && y == a) {
-                        lowest_ba = min(lowest_ba, g);
-                    }
+                uint j = c % 3u;
+                bool forward = welded_corner(3u * g + (j + 1u) % 3u) == other;
+                bool backward = welded_corner(3u * g + (j + 2u) % 3u) == other;
+                bool ab = at_a ? forward : backward;
+                bool ba = at_a ? backward : forward;
+                if (ab) {
+                    lowest_ab = min(lowest_ab, g);
+                }
+                if (ba) {
+                    lowest_ba = min(lowest_ba, g);
                 }
             }
             if (lowest_ab == f) {

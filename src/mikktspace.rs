@@ -229,26 +229,34 @@ pub fn face_neighbors(
             adjacency.corners_of(a as usize),
             adjacency.corners_of(b as usize),
         );
-        let list = if list_b.len() < list_a.len() {
-            list_b
+        // Scan the shorter row; each of its corners sits at `at` (a or b), so only the face's
+        // two edges through that corner can be a -> b or b -> a.
+        let (list, at_a) = if list_b.len() < list_a.len() {
+            (list_b, false)
         } else {
-            list_a
+            (list_a, true)
         };
+        let other = if at_a { b } else { a };
         let (mut lowest_ab, mut lowest_ba) = (NO_NEIGHBOR, NO_NEIGHBOR);
         for &c in list {
             let g = c / 3;
             if infos[g as usize].flags & DEGENERATE != 0 {
                 continue;
             }
-            for j in 0..3 {
-                let x = corners[g as usize * 3 + j];
-                let y = corners[g as usize * 3 + (j + 1) % 3];
-                if x == a && y == b {
-                    lowest_ab = lowest_ab.min(g);
-                }
-                if x == b && y == a {
-                    lowest_ba = lowest_ba.min(g);
-                }
+            let j = c as usize % 3;
+            // The edges at -> next and previous -> at.
+            let forward = corners[g as usize * 3 + (j + 1) % 3] == other;
+            let backward = corners[g as usize * 3 + (j + 2) % 3] == other;
+            let (ab, ba) = if at_a {
+                (forward, backward)
+            } else {
+                (backward, forward)
+            };
+            if ab {
+                lowest_ab = lowest_ab.min(g);
+            }
+            if ba {
+                lowest_ba = lowest_ba.min(g);
             }
         }
         if lowest_ab == face as u32 {
