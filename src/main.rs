@@ -551,17 +551,22 @@ fn gpu_results(
         };
         results.push(tangents);
     }
-    let messages = gpu.take_messages();
+    fail_on_validation(gpu.take_messages())?;
+    Ok((results, total, notes))
+}
+
+/// Prints the validation layers' messages (TBN_VALIDATION) and fails when there are any.
+fn fail_on_validation(messages: Vec<String>) -> anyhow::Result<()> {
+    for message in &messages {
+        eprintln!("tbn: validation: {}", message.replace('\n', " "));
+    }
     if !messages.is_empty() {
-        for message in &messages {
-            eprintln!("tbn: validation: {}", message.replace('\n', " "));
-        }
         bail!(Error::Gpu(format!(
             "{} validation message(s)",
             messages.len()
         )));
     }
-    Ok((results, total, notes))
+    Ok(())
 }
 
 fn open_gpu(device: &Option<String>, algorithm: tbn::Algorithm) -> tbn::Result<Gpu> {
@@ -918,16 +923,7 @@ fn preview(
             pitch_degrees: pitch,
         },
     )?;
-    let messages = context.take_messages();
-    if !messages.is_empty() {
-        for message in &messages {
-            eprintln!("tbn: validation: {}", message.replace('\n', " "));
-        }
-        bail!(Error::Gpu(format!(
-            "{} validation message(s)",
-            messages.len()
-        )));
-    }
+    fail_on_validation(context.take_messages())?;
     tbn::io::write_atomically(&[(output.to_path_buf(), encode_png(&image)?)])?;
     println!(
         "{} -> {}: {}x{} preview of {} triangles ({} tangents, rendered on {}), normal map: {}",
