@@ -267,6 +267,31 @@ fn bad_meshes_are_refused_before_any_gpu_work() {
     common::assert_no_validation_messages(&gpu);
 }
 
+/// Runs a generated torus of about `triangles` triangles on the GPU under validation and
+/// against the CPU reference; prints the figures and returns the GPU timings.
+fn large_torus(algorithm: Algorithm, triangles: u64) -> Option<tbn::gpu::GpuTimings> {
+    let gpu = common::gpu()?;
+    let mesh = generate::torus_with_triangles(triangles);
+    assert!(mesh.triangle_count() as u64 >= triangles);
+    let name = format!("{}M torus ({})", triangles / 1_000_000, algorithm.name());
+    let started = std::time::Instant::now();
+    let (out, timings) = gpu
+        .compute(&mesh, algorithm, &name, &LimitOverrides::default())
+        .unwrap();
+    let gpu_seconds = started.elapsed().as_secs_f64();
+    common::assert_no_validation_messages(&gpu);
+    let started = std::time::Instant::now();
+    let cpu = algorithm.compute_cpu(&mesh, &name).unwrap();
+    let cpu_seconds = started.elapsed().as_secs_f64();
+    let identical = assert_agrees(&name, &cpu, &out);
+    eprintln!(
+        "{name}: {} triangles, GPU {gpu_seconds:.2} s ({timings:?}), CPU {cpu_seconds:.2} s, {identical}/{} bit-identical",
+        mesh.triangle_count(),
+        out.tangents.len()
+    );
+    Some(timings)
+}
+
 /// Ten million triangles on lavapipe (lengyel: mikktspace's scratch of 29 words per face does not
 /// fit lavapipe's three 128 MiB windows past 3.4M triangles): needs several windows and several
 /// dispatches of 65535 workgroups. Release builds only (a debug build of the CPU comparison
@@ -274,31 +299,11 @@ fn bad_meshes_are_refused_before_any_gpu_work() {
 #[test]
 #[cfg_attr(debug_assertions, ignore = "run with cargo test --release")]
 fn ten_million_triangles() {
-    let Some(gpu) = common::gpu() else { return };
-    let mesh = generate::torus_with_triangles(10_000_000);
-    assert!(mesh.triangle_count() >= 10_000_000);
-    let started = std::time::Instant::now();
-    let (out, timings) = gpu
-        .compute(
-            &mesh,
-            Algorithm::Lengyel,
-            "10M torus",
-            &LimitOverrides::default(),
-        )
-        .unwrap();
-    let gpu_seconds = started.elapsed().as_secs_f64();
-    common::assert_no_validation_messages(&gpu);
-    let started = std::time::Instant::now();
-    let cpu = tbn::lengyel::compute(&mesh, "10M torus").unwrap();
-    let cpu_seconds = started.elapsed().as_secs_f64();
-    let identical = assert_agrees("10M torus", &cpu, &out);
-    eprintln!(
-        "10M: {} triangles, GPU {gpu_seconds:.2} s ({timings:?}), CPU {cpu_seconds:.2} s, {identical}/{} bit-identical",
-        mesh.triangle_count(),
-        out.tangents.len()
-    );
+    let Some(timings) = large_torus(Algorithm::Lengyel, 10_000_000) else {
+        return;
+    };
     assert!(
-        timings.windows > 1 && timings.dispatches > 14,
+        timings.windows > 1 && timings.dispatches > passes(Algorithm::Lengyel),
         "{timings:?}"
     );
 }
@@ -308,27 +313,11 @@ fn ten_million_triangles() {
 #[test]
 #[cfg_attr(debug_assertions, ignore = "run with cargo test --release")]
 fn three_million_triangles_mikktspace() {
-    let Some(gpu) = common::gpu() else { return };
-    let mesh = generate::torus_with_triangles(3_000_000);
-    let started = std::time::Instant::now();
-    let (out, timings) = gpu
-        .compute(
-            &mesh,
-            Algorithm::Mikktspace,
-            "3M torus",
-            &LimitOverrides::default(),
-        )
-        .unwrap();
-    let gpu_seconds = started.elapsed().as_secs_f64();
-    common::assert_no_validation_messages(&gpu);
-    let started = std::time::Instant::now();
-    let cpu = tbn::mikktspace::compute(&mesh, "3M torus").unwrap();
-    let cpu_seconds = started.elapsed().as_secs_f64();
-    let identical = assert_agrees("3M torus", &cpu, &out);
-    eprintln!(
-        "3M mikktspace: {} triangles, GPU {gpu_seconds:.2} s ({timings:?}), CPU {cpu_seconds:.2} s, {identical}/{} bit-identical",
-        mesh.triangle_count(),
-        out.tangents.len()
+    let Some(timings) = large_torus(Algorithm::Mikktspace, 3_000_000) else {
+        return;
+    };
+    assert!(
+        timings.windows > 1 && timings.dispatches > passes(Algorithm::Mikktspace),
+        "{timings:?}"
     );
-    assert!(timings.windows > 1, "{timings:?}");
 }
