@@ -269,6 +269,23 @@ fn subresource(aspect: vk::ImageAspectFlags) -> vk::ImageSubresourceRange {
         .layer_count(1)
 }
 
+/// A layout transition of the whole colour image `image`: (access, layout) before and after.
+fn texture_transition(
+    image: vk::Image,
+    (src_access, old_layout): (vk::AccessFlags, vk::ImageLayout),
+    (dst_access, new_layout): (vk::AccessFlags, vk::ImageLayout),
+) -> vk::ImageMemoryBarrier<'static> {
+    vk::ImageMemoryBarrier::default()
+        .src_access_mask(src_access)
+        .dst_access_mask(dst_access)
+        .old_layout(old_layout)
+        .new_layout(new_layout)
+        .src_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
+        .dst_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
+        .image(image)
+        .subresource_range(subresource(vk::ImageAspectFlags::COLOR))
+}
+
 fn shader_module(device: &ash::Device, spv: &[u8]) -> Result<vk::ShaderModule> {
     let code = ash::util::read_spv(&mut std::io::Cursor::new(spv))
         .map_err(|e| Error::Gpu(format!("embedded SPIR-V: {e}")))?;
@@ -623,15 +640,14 @@ pub fn render(context: &Context, request: &PreviewRequest) -> Result<Image> {
                 .flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT),
         )
         .map_err(vk_error("vkBeginCommandBuffer"))?;
-        let to_transfer = [vk::ImageMemoryBarrier::default()
-            .src_access_mask(vk::AccessFlags::empty())
-            .dst_access_mask(vk::AccessFlags::TRANSFER_WRITE)
-            .old_layout(vk::ImageLayout::UNDEFINED)
-            .new_layout(vk::ImageLayout::TRANSFER_DST_OPTIMAL)
-            .src_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
-            .dst_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
-            .image(texture)
-            .subresource_range(subresource(vk::ImageAspectFlags::COLOR))];
+        let to_transfer = [texture_transition(
+            texture,
+            (vk::AccessFlags::empty(), vk::ImageLayout::UNDEFINED),
+            (
+                vk::AccessFlags::TRANSFER_WRITE,
+                vk::ImageLayout::TRANSFER_DST_OPTIMAL,
+            ),
+        )];
         // Barrier: the texture leaves UNDEFINED for TRANSFER_DST before the upload copy writes it.
         d.cmd_pipeline_barrier(
             command_buffer,
@@ -654,15 +670,17 @@ pub fn render(context: &Context, request: &PreviewRequest) -> Result<Image> {
                 .image_subresource(layers)
                 .image_extent(map_extent.into())],
         );
-        let to_shader = [vk::ImageMemoryBarrier::default()
-            .src_access_mask(vk::AccessFlags::TRANSFER_WRITE)
-            .dst_access_mask(vk::AccessFlags::SHADER_READ)
-            .old_layout(vk::ImageLayout::TRANSFER_DST_OPTIMAL)
-            .new_layout(vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL)
-            .src_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
-            .dst_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
-            .image(texture)
-            .subresource_range(subresource(vk::ImageAspectFlags::COLOR))];
+        let to_shader = [texture_transition(
+            texture,
+            (
+                vk::AccessFlags::TRANSFER_WRITE,
+                vk::ImageLayout::TRANSFER_DST_OPTIMAL,
+            ),
+            (
+                vk::AccessFlags::SHADER_READ,
+                vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
+            ),
+        )];
         // Barrier: the upload lands (and the layout changes) before the fragment shader samples.
         d.cmd_pipeline_barrier(
             command_buffer,
