@@ -924,7 +924,7 @@ fn preview(
         },
     )?;
     fail_on_validation(context.take_messages())?;
-    tbn::io::write_atomically(&[(output.to_path_buf(), encode_png(&image)?)])?;
+    tbn::io::write_atomically(&[(output.to_path_buf(), &[&encode_png(&image)?])])?;
     println!(
         "{} -> {}: {}x{} preview of {} triangles ({} tangents, rendered on {}), normal map: {}",
         input.display(),

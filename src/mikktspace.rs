@@ -55,6 +55,7 @@ use crate::error::{Error, MeshProblem, Result};
 use crate::lengyel::{dot, fallback_tangent, max_abs, normalized, unit_normals, Stats, Tangents};
 use crate::mesh::{Adjacency, Mesh};
 use glam::{Vec2, Vec3, Vec4};
+use std::borrow::Cow;
 
 /// Face flag: the UV area is positive (MikkTSpace's `ORIENT_PRESERVING`).
 pub const PRESERVING: u32 = 1;
@@ -92,50 +93,50 @@ pub fn weld_key(
 }
 
 /// Step 1: for each vertex, the lowest-numbered vertex with the same [`weld_key`].
+///
+/// The vertices are sorted by a hash of their key (in parallel with the `parallel` feature);
+/// within a run of equal hashes, by key, so equal keys are adjacent and the first of each is
+/// the lowest vertex. Sorting keeps the cost `n log n` whatever the keys (no hash-table worst
+/// case) and gives the same answer on any thread count.
 pub fn weld(positions: &[[f32; 3]], normals: &[[f32; 3]], uvs: &[[f32; 2]]) -> Vec<u32> {
-    let mut first: std::collections::HashMap<[u32; 8], u32, KeyHasher> =
-        std::collections::HashMap::with_capacity_and_hasher(positions.len(), KeyHasher);
-    (0..positions.len())
-        .map(|v| {
-            *first
-                .entry(weld_key(positions, normals, uvs, v))
-                .or_insert(v as u32)
-        })
-        .collect()
-}
-
-/// A fast multiplicative hasher for weld keys (HashDoS is not a concern for one mesh's keys:
-/// the worst case is slow, never wrong).
-#[derive(Clone, Copy, Default)]
-struct KeyHasher;
-
-impl std::hash::BuildHasher for KeyHasher {
-    type Hasher = KeyHash;
-    fn build_hasher(&self) -> KeyHash {
-        KeyHash(0)
-    }
-}
-
-struct KeyHash(u64);
-
-impl std::hash::Hasher for KeyHash {
-    fn finish(&self) -> u64 {
-        self.0
-    }
-    fn write(&mut self, bytes: &[u8]) {
-        for &b in bytes {
-            self.write_u64(b as u64);
+    let key = |v: u32| weld_key(positions, normals, uvs, v as usize);
+    let mut order: Vec<(u64, u32)> =
+        map_indices(positions.len(), |v| (key_hash(&key(v as u32)), v as u32));
+    #[cfg(feature = "parallel")]
+    rayon::slice::ParallelSliceMut::par_sort_unstable(&mut order[..]);
+    #[cfg(not(feature = "parallel"))]
+    order.sort_unstable();
+    let mut welded = vec![0u32; positions.len()];
+    let mut run: Vec<([u32; 8], u32)> = Vec::new();
+    for same_hash in order.chunk_by(|a, b| a.0 == b.0) {
+        if let [(_, v)] = same_hash {
+            welded[*v as usize] = *v;
+            continue;
+        }
+        run.clear();
+        run.extend(same_hash.iter().map(|&(_, v)| (key(v), v)));
+        run.sort_unstable();
+        for same_key in run.chunk_by(|a, b| a.0 == b.0) {
+            for &(_, v) in same_key {
+                welded[v as usize] = same_key[0].1;
+            }
         }
     }
-    fn write_u32(&mut self, x: u32) {
-        self.write_u64(x as u64);
+    welded
+}
+
+/// A 64-bit hash of a weld key (multiply-rotate per word, then a final avalanche). Collisions
+/// cost time, never correctness: [`weld`] compares whole keys within a run of equal hashes.
+fn key_hash(key: &[u32; 8]) -> u64 {
+    let mut h = 0x9E37_79B9_7F4A_7C15u64;
+    for &word in key {
+        h = (h ^ word as u64)
+            .wrapping_mul(0x51_7c_c1_b7_27_22_0a_95)
+            .rotate_left(29);
     }
-    fn write_u64(&mut self, x: u64) {
-        self.0 = (self.0.rotate_left(5) ^ x).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
-    }
-    fn write_usize(&mut self, x: usize) {
-        self.write_u64(x as u64);
-    }
+    h ^= h >> 33;
+    h = h.wrapping_mul(0xff51_afd7_ed55_8ccd);
+    h ^ (h >> 33)
 }
 
 /// Step 2's output for one face. GPU twin: `face_vectors` in `shaders/mikk_common.glsl`
@@ -460,14 +461,14 @@ pub struct GroupScratch {
     simple: Vec<bool>,
 }
 
-/// Step 5 for welded vertex `vertex`: appends the frames of its corners, in adjacency order,
-/// to `out`.
+/// Step 5 for welded vertex `vertex`: writes the frames of its corners, in adjacency order, to
+/// `frames` (one per corner of its row).
 pub fn vertex_groups(
     mesh: &Mesh,
     topology: &Topology,
     vertex: usize,
     work: &mut GroupScratch,
-    out: &mut Vec<CornerFrame>,
+    frames: &mut [CornerFrame],
 ) {
     let GroupScratch {
         parent,
@@ -593,15 +594,7 @@ pub fn vertex_groups(
             }
         }
     }
-    let base = out.len();
-    out.resize(
-        base + list.len(),
-        CornerFrame {
-            t: [0.0; 3],
-            group: 0,
-        },
-    );
-    let frames = &mut out[base..];
+    debug_assert_eq!(frames.len(), list.len());
     for s in 0..list.len() {
         if degenerate(s) {
             continue;
@@ -665,7 +658,8 @@ pub fn vertex_groups(
 }
 
 /// Step 6: output vertices per (input vertex, group), the new index buffer and the statistics.
-/// `frames` are the corner frames indexed by corner, `adjacency` that of the input vertices.
+/// `slot_frames` are the corner frames in the order of `welded_adjacency`'s slots (as
+/// [`vertex_groups`] writes them), `adjacency` that of the input vertices.
 #[allow(clippy::too_many_arguments)]
 pub fn assemble(
     mesh: &Mesh,
@@ -673,7 +667,7 @@ pub fn assemble(
     adjacency: &Adjacency,
     welded: &[u32],
     welded_adjacency: &Adjacency,
-    frames: &[CornerFrame],
+    slot_frames: &[CornerFrame],
     infos: &[FaceInfo],
     preserving: &[bool],
 ) -> Tangents {
@@ -710,9 +704,20 @@ pub fn assemble(
         // vertex's only member that corner is found at once, as `mikk_assemble.comp` does,
         // else by a search of the vertex's earlier groups.
         let alone = welded_alone(v);
+        let welded_row = welded_adjacency.offsets[welded[v] as usize] as usize;
+        let welded_list = welded_adjacency.corners_of(welded[v] as usize);
         let mut degenerate_out = None;
-        for &c in list {
-            let frame = &frames[c as usize];
+        for (i, &c) in list.iter().enumerate() {
+            // The corner's slot in its welded row: the same position when the rows are one.
+            let slot = if alone {
+                welded_row + i
+            } else {
+                welded_row
+                    + welded_list
+                        .binary_search(&c)
+                        .expect("every corner of a vertex is in its welded vertex's row")
+            };
+            let frame = &slot_frames[slot];
             let id = frame.group & GROUP_ID;
             let earlier = if id == GROUP_ID {
                 degenerate_out
@@ -792,8 +797,18 @@ pub fn compute(mesh: &Mesh, context: &str) -> Result<Tangents> {
     let vertex_adjacency = Adjacency::build(&mesh.indices, mesh.vertex_count());
     let normals = unit_normals(mesh, &vertex_adjacency);
     let welded = weld(&mesh.positions, &normals, &mesh.uvs);
-    let corners = welded_corners(&mesh.indices, &welded);
-    let adjacency = Adjacency::build(&corners, mesh.vertex_count());
+    // Most files are already welded: then the welded topology is the input's.
+    let nothing_welded = welded.iter().enumerate().all(|(v, &w)| w as usize == v);
+    let (corners, adjacency) = if nothing_welded {
+        (
+            Cow::Borrowed(&mesh.indices[..]),
+            Cow::Borrowed(&vertex_adjacency),
+        )
+    } else {
+        let corners = welded_corners(&mesh.indices, &welded);
+        let adjacency = Adjacency::build(&corners, mesh.vertex_count());
+        (Cow::Owned(corners), Cow::Owned(adjacency))
+    };
     let infos: Vec<FaceInfo> = map_indices(mesh.triangle_count(), |f| {
         face_info(&mesh.positions, &mesh.uvs, &mesh.indices, f)
     });
@@ -811,29 +826,22 @@ pub fn compute(mesh: &Mesh, context: &str) -> Result<Tangents> {
         neighbors: &neighbors,
         preserving: &preserving,
     };
-    let slot_frames = map_rows(&adjacency.offsets, |range, frames| {
+    let offsets = &adjacency.offsets;
+    let slot_frames = fill_rows(offsets, |range, frames: &mut [CornerFrame]| {
         let mut work = GroupScratch::default();
+        let first = offsets[range.start] as usize;
         for vertex in range {
-            vertex_groups(mesh, &topology, vertex, &mut work, frames);
+            let row = offsets[vertex] as usize - first..offsets[vertex + 1] as usize - first;
+            vertex_groups(mesh, &topology, vertex, &mut work, &mut frames[row]);
         }
     });
-    let mut frames = vec![
-        CornerFrame {
-            t: [0.0; 3],
-            group: 0
-        };
-        mesh.indices.len()
-    ];
-    for (slot, &corner) in adjacency.corners.iter().enumerate() {
-        frames[corner as usize] = slot_frames[slot];
-    }
     Ok(assemble(
         mesh,
         &normals,
         &vertex_adjacency,
         &welded,
         &adjacency,
-        &frames,
+        &slot_frames,
         &infos,
         &preserving,
     ))
@@ -852,29 +860,36 @@ fn map_indices<T: Send>(n: usize, f: impl Fn(usize) -> T + Sync + Send) -> Vec<T
     }
 }
 
-/// Runs `fill(vertices, out)` over blocks of vertices (in parallel with the `parallel` feature)
-/// and concatenates the outputs in vertex order. Each block appends one item per adjacency slot.
-fn map_rows<T: Send>(
+/// One item per adjacency slot: runs `fill(vertices, items)` over blocks of vertices (in
+/// parallel with the `parallel` feature), `items` being the block's slots of the one output
+/// array.
+fn fill_rows<T: Send + bytemuck::Zeroable + Clone>(
     offsets: &[u32],
-    fill: impl Fn(std::ops::Range<usize>, &mut Vec<T>) + Sync + Send,
+    fill: impl Fn(std::ops::Range<usize>, &mut [T]) + Sync + Send,
 ) -> Vec<T> {
     const BLOCK: usize = 2048;
     let vertices = offsets.len() - 1;
-    let blocks = vertices.div_ceil(BLOCK);
-    let block = |b: usize| {
-        let range = b * BLOCK..((b + 1) * BLOCK).min(vertices);
-        let mut out = Vec::with_capacity((offsets[range.end] - offsets[range.start]) as usize);
-        fill(range, &mut out);
-        out
-    };
+    let mut out = vec![T::zeroed(); offsets[vertices] as usize];
+    let mut blocks = Vec::with_capacity(vertices.div_ceil(BLOCK));
+    let mut rest = &mut out[..];
+    for start in (0..vertices).step_by(BLOCK) {
+        let range = start..(start + BLOCK).min(vertices);
+        let (items, tail) = rest.split_at_mut((offsets[range.end] - offsets[range.start]) as usize);
+        rest = tail;
+        blocks.push((range, items));
+    }
     #[cfg(feature = "parallel")]
-    let parts: Vec<Vec<T>> = {
+    {
         use rayon::prelude::*;
-        (0..blocks).into_par_iter().map(block).collect()
-    };
+        blocks
+            .into_par_iter()
+            .for_each(|(range, items)| fill(range, items));
+    }
     #[cfg(not(feature = "parallel"))]
-    let parts: Vec<Vec<T>> = (0..blocks).map(block).collect();
-    parts.into_iter().flatten().collect()
+    blocks
+        .into_iter()
+        .for_each(|(range, items)| fill(range, items));
+    out
 }
 
 #[cfg(test)]

@@ -802,18 +802,29 @@ struct Assembly {
 
 impl Assembly {
     fn push_view(&mut self, bytes: &[u8], target: Option<u32>, stride: Option<usize>) -> usize {
-        while self.blob.len() % 4 != 0 {
-            self.blob.push(0);
-        }
-        let mut view =
-            json!({ "buffer": 0, "byteOffset": self.blob.len(), "byteLength": bytes.len() });
+        self.push_view_with(bytes.len(), target, stride, |view| {
+            view.copy_from_slice(bytes)
+        })
+    }
+
+    /// Appends a bufferView of `length` bytes (4-aligned) that `fill` writes in place.
+    fn push_view_with(
+        &mut self,
+        length: usize,
+        target: Option<u32>,
+        stride: Option<usize>,
+        fill: impl FnOnce(&mut [u8]),
+    ) -> usize {
+        let start = self.blob.len().next_multiple_of(4);
+        self.blob.resize(start + length, 0);
+        fill(&mut self.blob[start..]);
+        let mut view = json!({ "buffer": 0, "byteOffset": start, "byteLength": length });
         if let Some(target) = target {
             view["target"] = target.into();
         }
         if let Some(stride) = stride {
             view["byteStride"] = stride.into();
         }
-        self.blob.extend_from_slice(bytes);
         self.views.push(view);
         self.views.len() - 1
     }
@@ -822,12 +833,13 @@ impl Assembly {
     /// 4 bytes as glTF requires of vertex data. POSITION gets its min and max.
     fn push_attribute(&mut self, attribute: &RawAttribute, source: &[u32]) -> usize {
         let stride = attribute.element_size.next_multiple_of(4);
-        let data = attribute.gather(source, stride);
-        let view = self.push_view(
-            &data,
+        let view = self.push_view_with(
+            source.len() * stride,
             Some(ARRAY_BUFFER),
             (stride != attribute.element_size).then_some(stride),
+            |out| attribute.gather_into(source, stride, out),
         );
+        let data = &self.blob[self.blob.len() - source.len() * stride..];
         let mut accessor = json!({
             "bufferView": view,
             "componentType": attribute.component_type,
@@ -893,28 +905,32 @@ fn write(
         .map(|e| e.eq_ignore_ascii_case("glb"))
         .unwrap_or(false);
     let mut json = scene.json.clone();
-    let mut assembly = Assembly {
-        blob: Vec::new(),
-        views: Vec::new(),
-        accessors: json["accessors"].as_array().cloned().unwrap_or_default(),
-    };
-    // The input's buffers, merged into buffer 0; their bufferViews move with them.
-    let mut bases = Vec::with_capacity(scene.buffers.len());
-    for data in &scene.buffers {
-        while assembly.blob.len() % 16 != 0 {
-            assembly.blob.push(0);
+    // The processed primitives get new data; their old accessors are referenced no more.
+    for primitive in &scene.primitives {
+        if let Some(slot) = json["meshes"][primitive.mesh_index]["primitives"]
+            [primitive.primitive_index]
+            .as_object_mut()
+        {
+            for key in ["attributes", "indices", "targets"] {
+                slot.remove(key);
+            }
         }
-        bases.push(assembly.blob.len());
-        assembly.blob.extend_from_slice(data);
     }
-    for view in json["bufferViews"].as_array().cloned().unwrap_or_default() {
-        let mut view = view;
-        let buffer = get_usize(&view, "buffer").unwrap_or(0);
-        let offset = get_usize(&view, "byteOffset").unwrap_or(0);
-        view["buffer"] = 0.into();
-        view["byteOffset"] = (bases.get(buffer).copied().unwrap_or(0) + offset).into();
-        assembly.views.push(view);
-    }
+    let new_bytes: usize = scene
+        .primitives
+        .iter()
+        .zip(results)
+        .map(|(primitive, result)| {
+            let per_vertex: usize = primitive
+                .attributes
+                .iter()
+                .chain(primitive.targets.iter().flatten())
+                .map(|a| a.element_size.next_multiple_of(4) + 4)
+                .sum();
+            per_vertex * result.source.len() + 20 * result.tangents.len() + 4 * result.indices.len()
+        })
+        .sum();
+    let mut assembly = keep_input_data(scene, &mut json, new_bytes)?;
     let mut warnings = Vec::new();
     embed_images(scene, &mut json, &mut assembly, &mut warnings);
 
@@ -925,12 +941,15 @@ fn write(
             attributes.insert(attribute.semantic.clone(), accessor.into());
         }
         if with_tangents {
-            let tangent = RawAttribute::from_floats("TANGENT", &result.tangents);
-            let identity: Vec<u32> = (0..result.tangents.len() as u32).collect();
-            attributes.insert(
-                "TANGENT".into(),
-                assembly.push_attribute(&tangent, &identity).into(),
+            let view = assembly.push_view(
+                bytemuck::cast_slice(&result.tangents),
+                Some(ARRAY_BUFFER),
+                None,
             );
+            assembly.accessors.push(json!({
+                "bufferView": view, "componentType": FLOAT, "count": result.tangents.len(), "type": "VEC4",
+            }));
+            attributes.insert("TANGENT".into(), (assembly.accessors.len() - 1).into());
         }
         let index_view = assembly.push_view(
             bytemuck::cast_slice(&result.indices),
@@ -969,7 +988,8 @@ fn write(
 
     json["accessors"] = Value::Array(assembly.accessors);
     json["bufferViews"] = Value::Array(assembly.views);
-    let mut buffer = json!({ "byteLength": assembly.blob.len() });
+    let mut blob = assembly.blob;
+    let mut buffer = json!({ "byteLength": blob.len() });
     let bin_path = output.with_extension("bin");
     if !binary {
         let name = bin_path
@@ -979,15 +999,21 @@ fn write(
         buffer["uri"] = percent_encode(&name).into();
     }
     json["buffers"] = json!([buffer]);
-    let text = serde_json::to_vec(&json).map_err(|e| Error::format(output, e.to_string()))?;
+    let mut text = serde_json::to_vec(&json).map_err(|e| Error::format(output, e.to_string()))?;
     if binary {
-        let glb = glb_bytes(&text, &assembly.blob).ok_or_else(|| {
+        let header = glb_header(&mut text, &mut blob).ok_or_else(|| {
             Error::format(
                 output,
                 "the output would pass the 4 GiB limit of a .glb; write .gltf instead",
             )
         })?;
-        super::write_atomically(&[(output.to_path_buf(), glb)])?;
+        let bin_header = &header[20..];
+        let pieces: &[&[u8]] = if blob.is_empty() {
+            &[&header[..20], &text]
+        } else {
+            &[&header[..20], &text, bin_header, &blob]
+        };
+        super::write_atomically(&[(output.to_path_buf(), pieces)])?;
     } else {
         if bin_path == scene.path {
             return Err(Error::Usage(format!(
@@ -995,9 +1021,231 @@ fn write(
                 bin_path.display()
             )));
         }
-        super::write_atomically(&[(bin_path, assembly.blob), (output.to_path_buf(), text)])?;
+        super::write_atomically(&[(bin_path, &[&blob]), (output.to_path_buf(), &[&text])])?;
     }
     Ok(warnings)
+}
+
+/// Extensions that name no accessor, bufferView or buffer: a file using only these has all its
+/// references to binary data in the places [`visit_accessor_references`] and
+/// [`visit_view_references`] know.
+fn names_no_binary_data(extension: &str) -> bool {
+    extension.starts_with("KHR_materials_")
+        || [
+            "KHR_texture_transform",
+            "KHR_lights_punctual",
+            "KHR_mesh_quantization",
+            "KHR_texture_basisu",
+            "KHR_xmp_json_ld",
+            "EXT_texture_webp",
+            "EXT_texture_avif",
+        ]
+        .contains(&extension)
+}
+
+/// Calls `visit` on every accessor reference of the core glTF schema: primitive attributes,
+/// indices and morph targets, skins' inverse bind matrices, animation samplers.
+fn visit_accessor_references(json: &mut Value, visit: &mut impl FnMut(&mut Value)) {
+    if let Some(meshes) = json.get_mut("meshes").and_then(Value::as_array_mut) {
+        for primitive in meshes
+            .iter_mut()
+            .filter_map(|m| m.get_mut("primitives").and_then(Value::as_array_mut))
+            .flatten()
+        {
+            if let Some(attributes) = primitive
+                .get_mut("attributes")
+                .and_then(Value::as_object_mut)
+            {
+                attributes.values_mut().for_each(&mut *visit);
+            }
+            if let Some(indices) = primitive.get_mut("indices") {
+                visit(indices);
+            }
+            if let Some(targets) = primitive.get_mut("targets").and_then(Value::as_array_mut) {
+                targets
+                    .iter_mut()
+                    .filter_map(Value::as_object_mut)
+                    .for_each(|t| t.values_mut().for_each(&mut *visit));
+            }
+        }
+    }
+    if let Some(skins) = json.get_mut("skins").and_then(Value::as_array_mut) {
+        skins
+            .iter_mut()
+            .filter_map(|s| s.get_mut("inverseBindMatrices"))
+            .for_each(&mut *visit);
+    }
+    if let Some(animations) = json.get_mut("animations").and_then(Value::as_array_mut) {
+        for sampler in animations
+            .iter_mut()
+            .filter_map(|a| a.get_mut("samplers").and_then(Value::as_array_mut))
+            .flatten()
+        {
+            for key in ["input", "output"] {
+                if let Some(reference) = sampler.get_mut(key) {
+                    visit(reference);
+                }
+            }
+        }
+    }
+}
+
+/// Calls `visit` on every bufferView reference of `accessors` (including sparse ones) and of
+/// the document's images.
+fn visit_view_references(
+    accessors: &mut [Value],
+    json: &mut Value,
+    visit: &mut impl FnMut(&mut Value),
+) {
+    for accessor in accessors.iter_mut() {
+        if let Some(view) = accessor.get_mut("bufferView") {
+            visit(view);
+        }
+        if let Some(sparse) = accessor.get_mut("sparse") {
+            for part in ["indices", "values"] {
+                if let Some(view) = sparse.get_mut(part).and_then(|p| p.get_mut("bufferView")) {
+                    visit(view);
+                }
+            }
+        }
+    }
+    if let Some(images) = json.get_mut("images").and_then(Value::as_array_mut) {
+        images
+            .iter_mut()
+            .filter_map(|i| i.get_mut("bufferView"))
+            .for_each(&mut *visit);
+    }
+}
+
+/// Which of `count` items the references that `visit_all` reaches name.
+fn referenced(count: usize, visit_all: impl FnOnce(&mut dyn FnMut(&mut Value))) -> Vec<bool> {
+    let mut used = vec![false; count];
+    visit_all(&mut |reference: &mut Value| {
+        if let Some(index) = reference.as_u64().filter(|&i| (i as usize) < count) {
+            used[index as usize] = true;
+        }
+    });
+    used
+}
+
+/// New indices for the items marked in `used`, in their old order.
+fn renumbering(used: &[bool]) -> Vec<Option<usize>> {
+    let mut next = 0;
+    used.iter()
+        .map(|&u| {
+            u.then(|| {
+                next += 1;
+                next - 1
+            })
+        })
+        .collect()
+}
+
+/// Rewrites a reference through `map` (references that were already invalid stay as they are;
+/// the loader refused files whose primitives have them).
+fn renumber(reference: &mut Value, map: &[Option<usize>]) {
+    if let Some(Some(new)) = reference.as_u64().and_then(|i| map.get(i as usize)) {
+        *reference = (*new).into();
+    }
+}
+
+/// Starts the output's buffer with the input data it still needs, and `json`'s accessors and
+/// bufferViews with theirs, renumbered. When the document uses only extensions that
+/// [`names_no_binary_data`], that is the bufferViews still referenced (by accessors other than
+/// the replaced primitives' and by images), each at its old offset modulo 16 so every accessor
+/// keeps its alignment; the replaced attributes are dropped. Otherwise every input buffer is
+/// copied whole, as it is. `extra` is the room to reserve for the new data.
+fn keep_input_data(scene: &Scene, json: &mut Value, extra: usize) -> Result<Assembly> {
+    let mut accessors = json
+        .get_mut("accessors")
+        .and_then(Value::as_array_mut)
+        .map(std::mem::take)
+        .unwrap_or_default();
+    let views = json
+        .get_mut("bufferViews")
+        .and_then(Value::as_array_mut)
+        .map(std::mem::take)
+        .unwrap_or_default();
+    let prunable = json["extensionsUsed"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .all(|e| e.as_str().is_some_and(names_no_binary_data));
+    if !prunable {
+        let mut assembly = Assembly {
+            blob: Vec::with_capacity(
+                scene.buffers.iter().map(|b| b.len() + 16).sum::<usize>() + extra,
+            ),
+            views: Vec::with_capacity(views.len()),
+            accessors,
+        };
+        let mut bases = Vec::with_capacity(scene.buffers.len());
+        for data in &scene.buffers {
+            while assembly.blob.len() % 16 != 0 {
+                assembly.blob.push(0);
+            }
+            bases.push(assembly.blob.len());
+            assembly.blob.extend_from_slice(data);
+        }
+        for mut view in views {
+            let buffer = get_usize(&view, "buffer").unwrap_or(0);
+            let offset = get_usize(&view, "byteOffset").unwrap_or(0);
+            view["buffer"] = 0.into();
+            view["byteOffset"] = (bases.get(buffer).copied().unwrap_or(0) + offset).into();
+            assembly.views.push(view);
+        }
+        return Ok(assembly);
+    }
+    let accessor_map = renumbering(&referenced(accessors.len(), |visit| {
+        visit_accessor_references(json, &mut |r| visit(r))
+    }));
+    visit_accessor_references(json, &mut |r| renumber(r, &accessor_map));
+    let mut accessors: Vec<Value> = accessors
+        .drain(..)
+        .zip(&accessor_map)
+        .filter_map(|(accessor, new)| new.map(|_| accessor))
+        .collect();
+    let view_map = renumbering(&referenced(views.len(), |visit| {
+        visit_view_references(&mut accessors, json, &mut |r| visit(r))
+    }));
+    visit_view_references(&mut accessors, json, &mut |r| renumber(r, &view_map));
+    let kept: Vec<(Value, &[u8], usize)> = views
+        .into_iter()
+        .zip(&view_map)
+        .enumerate()
+        .filter(|(_, (_, new))| new.is_some())
+        .map(|(index, (view, _))| {
+            let buffer = get_usize(&view, "buffer").unwrap_or(0);
+            let offset = get_usize(&view, "byteOffset").unwrap_or(0);
+            let length = get_usize(&view, "byteLength").unwrap_or(0);
+            let bytes = scene
+                .buffers
+                .get(buffer)
+                .and_then(|b| b.get(offset..offset.checked_add(length)?))
+                .ok_or_else(|| {
+                    Error::format(
+                        &scene.path,
+                        format!("bufferViews[{index}]: bytes {offset}..+{length} lie outside buffer {buffer}"),
+                    )
+                })?;
+            Ok((view, bytes, offset))
+        })
+        .collect::<Result<_>>()?;
+    let mut assembly = Assembly {
+        blob: Vec::with_capacity(kept.iter().map(|(_, b, _)| b.len() + 16).sum::<usize>() + extra),
+        views: Vec::with_capacity(kept.len()),
+        accessors,
+    };
+    for (mut view, bytes, offset) in kept {
+        while assembly.blob.len() % 16 != offset % 16 {
+            assembly.blob.push(0);
+        }
+        view["buffer"] = 0.into();
+        view["byteOffset"] = assembly.blob.len().into();
+        assembly.blob.extend_from_slice(bytes);
+        assembly.views.push(view);
+    }
+    Ok(assembly)
 }
 
 /// Moves images that name a file beside the input into the output buffer, so the output is
@@ -1063,27 +1311,28 @@ fn percent_encode(name: &str) -> String {
         .collect()
 }
 
-/// A GLB container, or `None` when it would not fit the format's 32-bit length.
-fn glb_bytes(json: &[u8], bin: &[u8]) -> Option<Vec<u8>> {
-    let json_length = json.len().next_multiple_of(4);
-    let bin_length = bin.len().next_multiple_of(4);
-    let total = 12 + 8 + json_length + if bin.is_empty() { 0 } else { 8 + bin_length };
-    let total_u32 = u32::try_from(total).ok()?;
-    let mut out = Vec::with_capacity(total);
-    out.extend_from_slice(GLB_MAGIC);
-    out.extend_from_slice(&2u32.to_le_bytes());
-    out.extend_from_slice(&total_u32.to_le_bytes());
-    out.extend_from_slice(&(json_length as u32).to_le_bytes());
-    out.extend_from_slice(&CHUNK_JSON.to_le_bytes());
-    out.extend_from_slice(json);
-    out.resize(20 + json_length, b' ');
-    if !bin.is_empty() {
-        out.extend_from_slice(&(bin_length as u32).to_le_bytes());
-        out.extend_from_slice(&CHUNK_BIN.to_le_bytes());
-        out.extend_from_slice(bin);
-        out.resize(total, 0);
+/// Pads `json` (spaces) and `bin` (zeros) to 4 bytes and returns the GLB header (12 bytes),
+/// the JSON chunk header (8) and the BIN chunk header (8) for them, or `None` when the file
+/// would not fit the format's 32-bit length. The file is header, `json`, BIN header, `bin`
+/// (the last two only when `bin` is not empty).
+fn glb_header(json: &mut Vec<u8>, bin: &mut Vec<u8>) -> Option<[u8; 28]> {
+    json.resize(json.len().next_multiple_of(4), b' ');
+    bin.resize(bin.len().next_multiple_of(4), 0);
+    let total = 12 + 8 + json.len() + if bin.is_empty() { 0 } else { 8 + bin.len() };
+    let mut header = [0u8; 28];
+    let words = [
+        u32::from_le_bytes(*GLB_MAGIC),
+        2,
+        u32::try_from(total).ok()?,
+        json.len() as u32,
+        CHUNK_JSON,
+        bin.len() as u32,
+        CHUNK_BIN,
+    ];
+    for (slot, word) in header.chunks_exact_mut(4).zip(words) {
+        slot.copy_from_slice(&word.to_le_bytes());
     }
-    Some(out)
+    Some(header)
 }
 
 /// The encoded bytes (PNG, JPEG, ...) of the normal texture of `primitive`'s material, if it

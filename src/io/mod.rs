@@ -78,11 +78,16 @@ impl RawAttribute {
     /// The elements `source[0], source[1], ...`, each padded to `stride` bytes.
     pub fn gather(&self, source: &[u32], stride: usize) -> Vec<u8> {
         let mut out = vec![0u8; source.len() * stride];
+        self.gather_into(source, stride, &mut out);
+        out
+    }
+
+    /// [`RawAttribute::gather`] into `out` (`source.len() * stride` zeroed bytes).
+    pub fn gather_into(&self, source: &[u32], stride: usize, out: &mut [u8]) {
         for (slot, &s) in out.chunks_exact_mut(stride).zip(source) {
             let start = s as usize * self.element_size;
             slot[..self.element_size].copy_from_slice(&self.data[start..start + self.element_size]);
         }
-        out
     }
 }
 
@@ -274,12 +279,12 @@ pub(crate) fn folder_of(path: &Path) -> PathBuf {
     }
 }
 
-/// Writes `parts` (path, bytes) so that each target holds either its old content or the
-/// complete new one: all temporary files are written and synced first, in the target's folder,
-/// then renamed. Nothing is left behind on failure.
-pub fn write_atomically(parts: &[(PathBuf, Vec<u8>)]) -> Result<()> {
+/// Writes `parts` (path, the file's bytes as consecutive pieces) so that each target holds
+/// either its old content or the complete new one: all temporary files are written and synced
+/// first, in the target's folder, then renamed. Nothing is left behind on failure.
+pub fn write_atomically(parts: &[(PathBuf, &[&[u8]])]) -> Result<()> {
     let mut staged = Vec::with_capacity(parts.len());
-    for (path, bytes) in parts {
+    for (path, pieces) in parts {
         let folder = folder_of(path);
         // A new file gets the usual 0666 less the umask (tempfile's default is 0600); a
         // replaced one keeps its permissions.
@@ -295,7 +300,9 @@ pub fn write_atomically(parts: &[(PathBuf, Vec<u8>)]) -> Result<()> {
             .permissions(permissions)
             .tempfile_in(&folder)
             .map_err(|e| Error::io(path, e))?;
-        file.write_all(bytes)
+        pieces
+            .iter()
+            .try_for_each(|piece| file.write_all(piece))
             .and_then(|_| file.as_file().sync_all())
             .map_err(|e| Error::io(path, e))?;
         staged.push((file, path));
