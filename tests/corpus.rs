@@ -298,6 +298,117 @@ fn nothing_is_lost_and_split_vertices_carry_every_attribute() {
     }
 }
 
+/// The bytes of accessor `index` of a loaded document (tightly packed views only).
+fn accessor_bytes(scene: &tbn::io::Scene, index: usize) -> Vec<u8> {
+    let accessor = &scene.json["accessors"][index];
+    let view = &scene.json["bufferViews"][accessor["bufferView"].as_u64().unwrap() as usize];
+    let start = view["byteOffset"].as_u64().unwrap_or(0) as usize
+        + accessor["byteOffset"].as_u64().unwrap_or(0) as usize;
+    let length = view["byteLength"].as_u64().unwrap() as usize;
+    scene.buffers[view["buffer"].as_u64().unwrap() as usize][start..start + length].to_vec()
+}
+
+#[test]
+fn replaced_attributes_are_dropped_and_every_other_reference_is_renumbered() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = rich_gltf(dir.path());
+    let mut document: Value = serde_json::from_slice(&std::fs::read(&input).unwrap()).unwrap();
+    // No unknown extension: the writer may drop data. An animation and a skin with data of
+    // their own after the mesh's, and a points primitive sharing the mesh's POSITION.
+    document.as_object_mut().unwrap().remove("extensionsUsed");
+    document["nodes"][1]
+        .as_object_mut()
+        .unwrap()
+        .remove("extensions");
+    let bin_path = dir.path().join("rich.bin");
+    let mut bin = std::fs::read(&bin_path).unwrap();
+    let times = [0f32, 1.0];
+    let moves = [0f32, 0., 0., 1., 2., 3.];
+    let matrices: Vec<f32> = (0..16)
+        .map(|i| if i % 5 == 0 { 1.0 } else { 0.0 })
+        .collect();
+    for (bytes, accessor) in [
+        (
+            bytemuck::cast_slice::<f32, u8>(&times).to_vec(),
+            json!({ "componentType": 5126, "count": 2, "type": "SCALAR", "min": [0], "max": [1] }),
+        ),
+        (
+            bytemuck::cast_slice(&moves).to_vec(),
+            json!({ "componentType": 5126, "count": 2, "type": "VEC3" }),
+        ),
+        (
+            bytemuck::cast_slice(&matrices).to_vec(),
+            json!({ "componentType": 5126, "count": 1, "type": "MAT4" }),
+        ),
+    ] {
+        let views = document["bufferViews"].as_array_mut().unwrap();
+        views.push(json!({ "buffer": 0, "byteOffset": bin.len(), "byteLength": bytes.len() }));
+        let mut accessor = accessor;
+        accessor["bufferView"] = (views.len() - 1).into();
+        document["accessors"].as_array_mut().unwrap().push(accessor);
+        bin.extend_from_slice(&bytes);
+    }
+    std::fs::write(&bin_path, &bin).unwrap();
+    document["buffers"][0]["byteLength"] = bin.len().into();
+    document["animations"] = json!([{ "samplers": [{ "input": 7, "output": 8 }],
+        "channels": [{ "sampler": 0, "target": { "node": 1, "path": "translation" } }] }]);
+    document["skins"] = json!([{ "joints": [0], "inverseBindMatrices": 9 }]);
+    document["meshes"]
+        .as_array_mut()
+        .unwrap()
+        .push(json!({ "primitives": [{ "attributes": { "POSITION": 0 }, "mode": 0 }] }));
+    document["nodes"]
+        .as_array_mut()
+        .unwrap()
+        .push(json!({ "mesh": 1 }));
+    document["scenes"][0]["nodes"] = json!([0, 2]);
+    std::fs::write(&input, serde_json::to_vec(&document).unwrap()).unwrap();
+
+    let scene = io::load(&input, &Limits::default()).unwrap();
+    let primitive = &scene.primitives[0];
+    let result = tbn::mikktspace::compute(&primitive.mesh, &primitive.label).unwrap();
+    let output = dir.path().join("pruned.glb");
+    io::write_gltf(&scene, std::slice::from_ref(&result), &output).unwrap();
+    let written = io::load(&output, &Limits::default()).unwrap();
+    let json = &written.json;
+    // Kept: POSITION (the points use it) and the three animation and skin accessors, in their
+    // old order; then the new primitive's five attributes, TANGENT, indices and target.
+    assert_eq!(json["accessors"].as_array().unwrap().len(), 4 + 8);
+    assert_eq!(
+        json["meshes"][1]["primitives"][0]["attributes"]["POSITION"],
+        0
+    );
+    assert_eq!(
+        json["animations"][0]["samplers"][0],
+        json!({ "input": 1, "output": 2 })
+    );
+    assert_eq!(json["skins"][0]["inverseBindMatrices"], 3);
+    assert_eq!(accessor_bytes(&written, 0), accessor_bytes(&scene, 0));
+    assert_eq!(accessor_bytes(&written, 1), accessor_bytes(&scene, 7));
+    assert_eq!(accessor_bytes(&written, 2), accessor_bytes(&scene, 8));
+    assert_eq!(accessor_bytes(&written, 3), accessor_bytes(&scene, 9));
+    // Views: the four kept, the embedded image, then the new data.
+    let old_views = json["bufferViews"].as_array().unwrap().len();
+    assert_eq!(old_views, 4 + 1 + 8);
+    // The new buffer holds the kept views, the image and the new attributes, not the old ones.
+    let image = std::fs::metadata(dir.path().join("normal.png"))
+        .unwrap()
+        .len() as usize;
+    let vertices = result.tangents.len();
+    let new_data = vertices * (12 + 12 + 8 + 8 + 4 + 12 + 16) + 4 * result.indices.len();
+    let kept = 72 + 8 + 24 + 64;
+    assert!(
+        written.buffers[0].len() <= kept + image + new_data + 16 * 14,
+        "{} bytes",
+        written.buffers[0].len()
+    );
+    if let Some(reports) = validate(&[output]) {
+        for (file, errors, messages) in reports {
+            assert_eq!(errors, 0, "{file}: {messages:?}");
+        }
+    }
+}
+
 #[test]
 fn strips_and_fans_become_triangles_and_points_pass_through() {
     let dir = tempfile::tempdir().unwrap();
