@@ -86,6 +86,9 @@ pub enum Error {
     /// The device (or the driver's host side) ran out of memory.
     #[error("Vulkan: out of memory: {0}")]
     GpuOutOfMemory(String),
+    /// The system refused the memory a step needs (an address-space limit, or no memory left).
+    #[error("out of memory: {0}")]
+    OutOfMemory(String),
     /// Two results that should agree do not (CPU versus GPU verification).
     #[error("verification failed: {0}")]
     Mismatch(String),
@@ -110,6 +113,19 @@ impl Error {
             source,
         }
     }
+}
+
+/// Checks that `bytes` of memory can be had now, by reserving and releasing them, so that a
+/// step too large for the address space or the memory left fails with [`Error::OutOfMemory`]
+/// (naming `what`) before it starts, instead of aborting the process halfway.
+pub fn ensure_memory(bytes: usize, what: &str) -> Result<()> {
+    let mut probe: Vec<u8> = Vec::new();
+    probe.try_reserve_exact(bytes).map_err(|_| {
+        Error::OutOfMemory(format!(
+            "{what} needs about {} MiB, which the system refused",
+            bytes.div_ceil(1 << 20)
+        ))
+    })
 }
 
 /// Shorthand for results with [`Error`].

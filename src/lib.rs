@@ -20,7 +20,7 @@ pub mod lengyel;
 pub mod mesh;
 pub mod mikktspace;
 
-pub use error::{Error, MeshProblem, Result};
+pub use error::{ensure_memory, Error, MeshProblem, Result};
 
 /// Which tangent algorithm to run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
@@ -42,8 +42,33 @@ impl Algorithm {
         }
     }
 
-    /// Validates `mesh` and computes its tangents on the CPU. `context` names it in errors.
+    /// An upper bound on the memory the CPU backend allocates for a mesh (the sum of its
+    /// per-face and per-vertex arrays, inputs excluded).
+    pub fn cpu_working_memory(self, triangles: usize, vertices: usize) -> usize {
+        let (per_triangle, per_vertex) = match self {
+            // Adjacency (twice when vertices weld), face infos, neighbours, orientation, corner
+            // frames, output indices; offsets, normals, weld order, output vertices.
+            Algorithm::Mikktspace => (140, 64),
+            // Adjacency, face records, orientations, output indices; offsets, normals, vertex
+            // slots, output vertices.
+            Algorithm::Lengyel => (48, 72),
+        };
+        triangles
+            .saturating_mul(per_triangle)
+            .saturating_add(vertices.saturating_mul(per_vertex))
+    }
+
+    /// Validates `mesh` and computes its tangents on the CPU. `context` names it in errors;
+    /// [`Error::OutOfMemory`] when the system refuses [`Algorithm::cpu_working_memory`].
     pub fn compute_cpu(self, mesh: &Mesh, context: &str) -> Result<Tangents> {
+        // Each worker thread's first allocation reserves its own heap (64 MiB of address space
+        // with glibc); have that happen before the check, not after it.
+        #[cfg(feature = "parallel")]
+        rayon::broadcast(|_| drop(std::hint::black_box(Box::new(0u8))));
+        error::ensure_memory(
+            self.cpu_working_memory(mesh.triangle_count(), mesh.vertex_count()),
+            &format!("{context}: {} on the CPU", self.name()),
+        )?;
         match self {
             Algorithm::Mikktspace => mikktspace::compute(mesh, context),
             Algorithm::Lengyel => lengyel::compute(mesh, context),

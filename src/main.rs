@@ -587,56 +587,80 @@ fn compute_scene(
     device: &Option<String>,
 ) -> anyhow::Result<Computed> {
     if backend == Backend::Cpu {
-        return compute_scene_on(scene, algorithm, backend, Err(String::new()));
+        return cpu_computed(scene, algorithm, Vec::new());
     }
-    match open_gpu(device, algorithm) {
-        Ok(gpu) => compute_scene_on(scene, algorithm, backend, Ok(&gpu)),
-        Err(e) if backend == Backend::Auto => {
-            compute_scene_on(scene, algorithm, backend, Err(e.to_string()))
-        }
-        Err(e) => Err(e.into()),
-    }
+    let note = match open_gpu(device, algorithm) {
+        Ok(gpu) => match try_gpu(scene, algorithm, backend, &gpu)? {
+            Ok(computed) => return Ok(computed),
+            // The device is closed here, so its memory is free again before the CPU starts.
+            Err(note) => note,
+        },
+        Err(e) if backend == Backend::Auto => format!("{e}; used the CPU"),
+        Err(e) => return Err(e.into()),
+    };
+    cpu_computed(scene, algorithm, vec![note])
 }
 
-/// [`compute_scene`] with the device already opened (or the reason there is none).
+/// [`compute_scene`] with the device already opened and kept open (or the reason there is
+/// none), for batches.
 fn compute_scene_on(
     scene: &Scene,
     algorithm: tbn::Algorithm,
     backend: Backend,
     gpu: Result<&Gpu, String>,
 ) -> anyhow::Result<Computed> {
-    let cpu = |notes: Vec<String>| -> anyhow::Result<Computed> {
-        Ok(Computed {
-            results: cpu_results(scene, algorithm)?,
-            backend: "cpu",
-            device: format!("cpu ({} threads)", rayon::current_num_threads()),
-            gpu_timings: None,
-            notes,
-        })
-    };
     if backend == Backend::Cpu {
-        return cpu(Vec::new());
+        return cpu_computed(scene, algorithm, Vec::new());
     }
-    let gpu = match gpu {
-        Ok(gpu) => gpu,
-        Err(e) => return cpu(vec![format!("{e}; used the CPU")]),
+    let note = match gpu {
+        Ok(gpu) => match try_gpu(scene, algorithm, backend, gpu)? {
+            Ok(computed) => return Ok(computed),
+            Err(note) => note,
+        },
+        Err(e) => format!("{e}; used the CPU"),
     };
+    cpu_computed(scene, algorithm, vec![note])
+}
+
+/// The CPU backend's results, with `notes` for the report.
+fn cpu_computed(
+    scene: &Scene,
+    algorithm: tbn::Algorithm,
+    notes: Vec<String>,
+) -> anyhow::Result<Computed> {
+    Ok(Computed {
+        results: cpu_results(scene, algorithm)?,
+        backend: "cpu",
+        device: format!("cpu ({} threads)", rayon::current_num_threads()),
+        gpu_timings: None,
+        notes,
+    })
+}
+
+/// The GPU backend's results; `Ok(Err(note))` when `--backend auto` should use the CPU instead
+/// (a device error or out-of-memory that smaller chunks did not cure).
+fn try_gpu(
+    scene: &Scene,
+    algorithm: tbn::Algorithm,
+    backend: Backend,
+    gpu: &Gpu,
+) -> anyhow::Result<Result<Computed, String>> {
     match gpu_results(gpu, scene, algorithm, backend == Backend::Auto) {
-        Ok((results, timings, notes)) => Ok(Computed {
+        Ok((results, timings, notes)) => Ok(Ok(Computed {
             results,
             backend: "gpu",
             device: gpu.info().name.clone(),
             gpu_timings: Some(timings),
             notes,
-        }),
+        })),
         Err(e)
             if backend == Backend::Auto
                 && matches!(
                     e.downcast_ref::<Error>(),
-                    Some(Error::Gpu(_) | Error::GpuOutOfMemory(_))
+                    Some(Error::Gpu(_) | Error::GpuOutOfMemory(_) | Error::OutOfMemory(_))
                 ) =>
         {
-            cpu(vec![format!("{}; used the CPU", one_line(&e))])
+            Ok(Err(format!("{}; used the CPU", one_line(&e))))
         }
         Err(e) => Err(e),
     }

@@ -1107,6 +1107,48 @@ fn preview_writes_a_png_and_refuses_other_names() {
 }
 
 #[test]
+fn no_address_space_limit_aborts_the_process() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = tbn_in(
+        dir.path(),
+        &["generate", "torus", "t.glb", "--triangles", "200000"],
+    );
+    assert!(out.status.success());
+    let (mut refused, mut finished) = (0, 0);
+    for algorithm in ["mikktspace", "lengyel"] {
+        for mib in [8, 16, 24, 32, 48, 64, 96, 128, 160, 200, 256] {
+            let output = dir.path().join("out.glb");
+            let _ = std::fs::remove_file(&output);
+            let run = tbn_bounded_to(
+                dir.path(),
+                mib * 1024,
+                &format!("t.glb out.glb --backend cpu --algorithm {algorithm}"),
+            );
+            let stderr = String::from_utf8_lossy(&run.stderr);
+            match run.status.code() {
+                Some(0) => {
+                    finished += 1;
+                    tbn::io::load(&output, &tbn::io::Limits::default()).unwrap();
+                }
+                Some(2) => {
+                    refused += 1;
+                    assert!(
+                        stderr.starts_with("tbn: out of memory: ") && stderr.lines().count() == 1,
+                        "{algorithm} at {mib} MiB: {stderr}"
+                    );
+                    assert!(!output.exists(), "{algorithm} at {mib} MiB left an output");
+                }
+                code => panic!("{algorithm} at {mib} MiB: exit {code:?}: {stderr}"),
+            }
+        }
+    }
+    assert!(
+        refused > 0 && finished > 0,
+        "{refused} refused, {finished} finished"
+    );
+}
+
+#[test]
 fn an_address_space_limit_too_small_for_lavapipe_falls_back_to_the_cpu() {
     let dir = tempfile::tempdir().unwrap();
     let out = tbn_in(

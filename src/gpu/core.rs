@@ -1463,6 +1463,11 @@ impl TangentPipelines {
         };
         let header = read(6, INFO_WORDS as usize);
         let splits = header[0] as usize;
+        // The words read back, then the tangents and source built from them.
+        crate::error::ensure_memory(
+            4 * (9 * (vertices as usize + splits) + 3 * triangles as usize),
+            "reading the results back from the device",
+        )?;
         let info = read(6, INFO_WORDS as usize + splits);
         let tangent_words = read(4, 4 * (vertices as usize + splits));
         let indices = read(5, 3 * triangles as usize);

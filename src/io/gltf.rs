@@ -1149,6 +1149,19 @@ fn renumber(reference: &mut Value, map: &[Option<usize>]) {
     }
 }
 
+/// An empty output buffer with room for `bytes`, or [`Error::OutOfMemory`].
+fn output_buffer(scene: &Scene, bytes: usize) -> Result<Vec<u8>> {
+    let mut blob = Vec::new();
+    blob.try_reserve_exact(bytes).map_err(|_| {
+        Error::OutOfMemory(format!(
+            "{}: the output buffer needs {} MiB",
+            scene.path.display(),
+            bytes.div_ceil(1 << 20)
+        ))
+    })?;
+    Ok(blob)
+}
+
 /// Starts the output's buffer with the input data it still needs, and `json`'s accessors and
 /// bufferViews with theirs, renumbered. When the document uses only extensions that
 /// [`names_no_binary_data`], that is the bufferViews still referenced (by accessors other than
@@ -1173,9 +1186,10 @@ fn keep_input_data(scene: &Scene, json: &mut Value, extra: usize) -> Result<Asse
         .all(|e| e.as_str().is_some_and(names_no_binary_data));
     if !prunable {
         let mut assembly = Assembly {
-            blob: Vec::with_capacity(
+            blob: output_buffer(
+                scene,
                 scene.buffers.iter().map(|b| b.len() + 16).sum::<usize>() + extra,
-            ),
+            )?,
             views: Vec::with_capacity(views.len()),
             accessors,
         };
@@ -1232,7 +1246,10 @@ fn keep_input_data(scene: &Scene, json: &mut Value, extra: usize) -> Result<Asse
         })
         .collect::<Result<_>>()?;
     let mut assembly = Assembly {
-        blob: Vec::with_capacity(kept.iter().map(|(_, b, _)| b.len() + 16).sum::<usize>() + extra),
+        blob: output_buffer(
+            scene,
+            kept.iter().map(|(_, b, _)| b.len() + 16).sum::<usize>() + extra,
+        )?,
         views: Vec::with_capacity(kept.len()),
         accessors,
     };

@@ -138,6 +138,12 @@ pub fn load(path: &Path, limits: &Limits) -> Result<Scene> {
 /// Loads a file's contents already in memory; `path` names it in errors, picks the format by
 /// extension, and its folder is where referenced files (buffers, MTL) are looked up.
 pub fn load_bytes(path: &Path, bytes: &[u8], limits: &Limits) -> Result<Scene> {
+    // The scene holds the file's data about three times over while it is built (buffers,
+    // attributes, the math input).
+    crate::ensure_memory(
+        bytes.len().saturating_mul(3),
+        &format!("{}: loading", path.display()),
+    )?;
     let extension = path
         .extension()
         .and_then(|e| e.to_str())
@@ -233,7 +239,19 @@ pub(crate) fn read_capped(path: &Path, cap: u64) -> Result<Vec<u8>> {
             ),
         ));
     }
-    std::fs::read(path).map_err(|e| Error::io(path, e))
+    let mut bytes = Vec::new();
+    bytes
+        .try_reserve_exact(metadata.len() as usize)
+        .map_err(|_| {
+            Error::OutOfMemory(format!(
+                "{}: reading the file needs {} MiB, which the system refused",
+                path.display(),
+                metadata.len().div_ceil(1 << 20)
+            ))
+        })?;
+    let mut file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    std::io::Read::read_to_end(&mut file, &mut bytes).map_err(|e| Error::io(path, e))?;
+    Ok(bytes)
 }
 
 /// Resolves a file reference from inside a mesh file (buffer uri, image uri, mtllib) to a
