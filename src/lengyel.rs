@@ -348,18 +348,15 @@ pub fn assemble(indices: &[u32], orientations: &[f32], slots: &[VertexSlots]) ->
         }
     }
     let fallback_vertices = fallback.iter().filter(|&&f| f).count();
-    let new_indices = indices
-        .iter()
-        .enumerate()
-        .map(|(corner, &v)| {
-            let replacement = minus_vertex[v as usize];
-            if orientations[corner / 3] < 0.0 && replacement != u32::MAX {
-                replacement
-            } else {
-                v
-            }
-        })
-        .collect();
+    let new_indices = map_indices(indices.len(), |corner| {
+        let v = indices[corner];
+        let replacement = minus_vertex[v as usize];
+        if orientations[corner / 3] < 0.0 && replacement != u32::MAX {
+            replacement
+        } else {
+            v
+        }
+    });
     Tangents {
         stats: Stats {
             triangles: indices.len() / 3,

@@ -55,11 +55,16 @@ impl Mesh {
                 });
             }
         }
+        // A branch-free pass first (it vectorises); the search only when it fails.
+        let all_in_range = self
+            .indices
+            .iter()
+            .fold(true, |ok, &i| ok & ((i as usize) < vertex_count));
         if let Some((position, &value)) = self
             .indices
             .iter()
             .enumerate()
-            .find(|(_, &i)| i as usize >= vertex_count)
+            .find(|(_, &i)| !all_in_range && i as usize >= vertex_count)
         {
             return Err(MeshProblem::IndexOutOfRange {
                 position,
@@ -86,8 +91,16 @@ impl Mesh {
 
 fn check_finite<'a>(
     attribute: &'static str,
-    elements: impl Iterator<Item = &'a [f32]>,
+    elements: impl Iterator<Item = &'a [f32]> + Clone,
 ) -> Result<(), MeshProblem> {
+    // A branch-free pass first (it vectorises); the search only when it fails.
+    let all_finite = elements
+        .clone()
+        .flatten()
+        .fold(true, |ok, v| ok & v.is_finite());
+    if all_finite {
+        return Ok(());
+    }
     for (vertex, element) in elements.enumerate() {
         if let Some(&value) = element.iter().find(|v| !v.is_finite()) {
             return Err(MeshProblem::NonFinite {
@@ -140,25 +153,111 @@ pub struct Adjacency {
 impl Adjacency {
     /// Builds the adjacency for `vertex_count` vertices. Indices must be validated.
     pub fn build(indices: &[u32], vertex_count: usize) -> Self {
+        #[cfg(feature = "parallel")]
+        let parts = rayon::current_num_threads().clamp(1, 8);
+        #[cfg(not(feature = "parallel"))]
+        let parts = 1;
+        Self::build_in_parts(indices, vertex_count, parts)
+    }
+
+    /// [`Adjacency::build`] over `parts` ranges of vertices (the result does not depend on it).
+    fn build_in_parts(indices: &[u32], vertex_count: usize, parts: usize) -> Self {
+        // Each part owns a range of vertices, scans every index and counts, then places, only
+        // the corners of its own vertices: disjoint writes, the same result for any part count.
+        let bounds: Vec<usize> = (0..=parts).map(|k| vertex_count * k / parts).collect();
         let mut offsets = vec![0u32; vertex_count + 1];
-        for &i in indices {
-            offsets[i as usize + 1] += 1;
-        }
+        for_each_part(&mut offsets[1..], &bounds, |part, counts| {
+            let first = bounds[part];
+            for &i in indices {
+                if let Some(count) = (i as usize)
+                    .checked_sub(first)
+                    .and_then(|v| counts.get_mut(v))
+                {
+                    *count += 1;
+                }
+            }
+        });
         for v in 0..vertex_count {
             offsets[v + 1] += offsets[v];
         }
-        let mut cursor = offsets.clone();
         let mut corners = vec![0u32; indices.len()];
-        for (corner, &i) in indices.iter().enumerate() {
-            let slot = &mut cursor[i as usize];
-            corners[*slot as usize] = corner as u32;
-            *slot += 1;
-        }
+        let corner_bounds: Vec<usize> = bounds.iter().map(|&v| offsets[v] as usize).collect();
+        for_each_part(&mut corners, &corner_bounds, |part, slots| {
+            let start = corner_bounds[part];
+            let (first, last) = (bounds[part], bounds[part + 1]);
+            let mut cursor: Vec<u32> = offsets[first..last]
+                .iter()
+                .map(|&o| o - start as u32)
+                .collect();
+            for (corner, &i) in indices.iter().enumerate() {
+                let v = i as usize;
+                if (first..last).contains(&v) {
+                    let slot = &mut cursor[v - first];
+                    slots[*slot as usize] = corner as u32;
+                    *slot += 1;
+                }
+            }
+        });
         Adjacency { offsets, corners }
     }
 
     /// The corners (index-buffer positions) around vertex `v`.
     pub fn corners_of(&self, v: usize) -> &[u32] {
         &self.corners[self.offsets[v] as usize..self.offsets[v + 1] as usize]
+    }
+}
+
+/// Runs `work(k, items)` on each part `k` of `items`, from `bounds[k]` to `bounds[k + 1]` (in
+/// parallel with the `parallel` feature).
+fn for_each_part(items: &mut [u32], bounds: &[usize], work: impl Fn(usize, &mut [u32]) + Sync) {
+    let mut pieces = Vec::with_capacity(bounds.len());
+    let mut rest = items;
+    for pair in bounds.windows(2) {
+        let (piece, tail) = rest.split_at_mut(pair[1] - pair[0]);
+        pieces.push((pieces.len(), piece));
+        rest = tail;
+    }
+    #[cfg(feature = "parallel")]
+    {
+        use rayon::prelude::*;
+        pieces
+            .into_par_iter()
+            .for_each(|(part, piece)| work(part, piece));
+    }
+    #[cfg(not(feature = "parallel"))]
+    pieces
+        .into_iter()
+        .for_each(|(part, piece)| work(part, piece));
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn adjacency_rows_list_corners_in_order_whatever_the_part_count() {
+        // Scattered indices and an unused vertex at each end.
+        let vertex_count = 41;
+        let indices: Vec<u32> = (0..300u32)
+            .map(|k| 1 + (k * 7919 + k * k * 31) % 38 + u32::from((k * 13) % 38 >= 19))
+            .collect();
+        let expected: Vec<Vec<u32>> = (0..vertex_count as u32)
+            .map(|v| {
+                (0..indices.len() as u32)
+                    .filter(|&c| indices[c as usize] == v)
+                    .collect()
+            })
+            .collect();
+        assert!(expected[0].is_empty() && expected[40].is_empty());
+        for parts in 1..=6 {
+            let adjacency = Adjacency::build_in_parts(&indices, vertex_count, parts);
+            for (v, row) in expected.iter().enumerate() {
+                assert_eq!(
+                    adjacency.corners_of(v),
+                    &row[..],
+                    "vertex {v}, {parts} parts"
+                );
+            }
+        }
     }
 }

@@ -263,12 +263,17 @@ impl Source<'_> {
     fn raw_attribute(&self, semantic: &str, index: usize, what: &str) -> Result<RawAttribute> {
         let data = self.accessor(index, what)?;
         if data.component_type == FLOAT {
-            let floats: Vec<f32> = bytemuck::pod_collect_to_vec(&data.bytes);
-            if let Some(position) = floats.iter().position(|v| !v.is_finite()) {
+            let float = |b: &[u8]| f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+            if let Some((position, value)) = data
+                .bytes
+                .chunks_exact(4)
+                .map(float)
+                .enumerate()
+                .find(|(_, v)| !v.is_finite())
+            {
                 return Err(self.error(format!(
-                    "{what} (accessor {index}): element {} is not finite ({})",
+                    "{what} (accessor {index}): element {} is not finite ({value})",
                     position / data.components,
-                    floats[position]
                 )));
             }
         }
