@@ -385,23 +385,25 @@ pub fn final_tangent(n: Vec3, sum: Vec4) -> Option<Vec3> {
     }
 }
 
+/// The polynomial of [`arc_cosine`], as published (a0 is 1.5707963050, not pi / 2).
+#[allow(clippy::approx_constant)]
+const ARC_COSINE_COEFFICIENTS: [f32; 8] = [
+    1.570_796_3,
+    -0.214_598_8,
+    0.088_978_99,
+    -0.050_174_303,
+    0.030_891_88,
+    -0.017_088_126,
+    0.006_670_09,
+    -0.001_262_491_1,
+];
+
 /// `acos(x)` for `x` in `[-1, 1]` from Abramowitz and Stegun 4.4.46 (error under 2e-8 before
 /// rounding): `sqrt(1 - |x|)` times a degree-7 polynomial, reflected for negative `x`. Plain
 /// `f32` operations only, so the GPU (`arc_cosine` in `shaders/mikk_common.glsl`) computes the
 /// same bits where its `sqrt` is correctly rounded (lavapipe), instead of its own `acos`.
 pub fn arc_cosine(x: f32) -> f32 {
-    // The published coefficients (a0 is 1.5707963050, not pi / 2).
-    #[allow(clippy::approx_constant)]
-    const A: [f32; 8] = [
-        1.570_796_3,
-        -0.214_598_8,
-        0.088_978_99,
-        -0.050_174_303,
-        0.030_891_88,
-        -0.017_088_126,
-        0.006_670_09,
-        -0.001_262_491_1,
-    ];
+    const A: [f32; 8] = ARC_COSINE_COEFFICIENTS;
     let a = x.abs();
     let mut p = A[7];
     for k in (0..7).rev() {
@@ -431,12 +433,145 @@ pub struct Topology<'a> {
     pub preserving: &'a [bool],
 }
 
-/// Per-slot vectors of [`vertex_groups`] (scratch space).
-#[derive(Debug, Clone, Copy, Default)]
+/// What [`vertex_groups`] needs of each slot (corner) of a welded vertex with normal `n`: the
+/// face's tangent and bitangent projected on the tangent plane ([`project`]), and for an
+/// ordinary face the [`corner_contribution`] (zero otherwise). See [`slot_vectors`].
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct SlotVectors {
-    tangent: Vec3,
-    bitangent: Vec3,
-    contribution: Vec4,
+    /// `project(n, os)`.
+    pub tangent: Vec3,
+    /// `project(n, ot)`.
+    pub bitangent: Vec3,
+    /// The angle-weighted projected tangent (xyz) and the angle (w).
+    pub contribution: Vec4,
+}
+
+/// The [`SlotVectors`] of welded vertex `vertex`'s slots, in row order, appended to `out`.
+pub fn slot_vectors(mesh: &Mesh, topology: &Topology, vertex: usize, out: &mut Vec<SlotVectors>) {
+    let n = Vec3::from(topology.normals[vertex]);
+    for &c in topology.adjacency.corners_of(vertex) {
+        let info = &topology.infos[c as usize / 3];
+        out.push(SlotVectors {
+            tangent: project(n, Vec3::from(info.os)),
+            bitangent: project(n, Vec3::from(info.ot)),
+            contribution: if info.flags & GROUP_WITH_ANY == 0 {
+                corner_contribution(
+                    &mesh.positions,
+                    &mesh.indices,
+                    info,
+                    n,
+                    c as usize / 3,
+                    c as usize % 3,
+                )
+            } else {
+                Vec4::ZERO
+            },
+        });
+    }
+}
+
+/// Lanes of [`slot_vectors_batch`].
+const LANES: usize = 8;
+
+/// [`slot_vectors`] for every welded vertex in `vertices`, appended to `out` in row order,
+/// computed [`LANES`] slots at a time: the same IEEE operations in the same order as the scalar
+/// functions, lane by lane, so the same bits (lanes whose scalar code would take another branch
+/// are computed anyway and replaced by that branch's value).
+pub fn slot_vectors_batch(
+    mesh: &Mesh,
+    topology: &Topology,
+    vertices: std::ops::Range<usize>,
+    out: &mut Vec<SlotVectors>,
+) {
+    use wide::f32x8;
+    let adjacency = topology.adjacency;
+    let (first, last) = (
+        adjacency.offsets[vertices.start] as usize,
+        adjacency.offsets[vertices.end] as usize,
+    );
+    let count = last - first;
+    let padded = count.next_multiple_of(LANES);
+    // Structure of arrays, one per input component: normal, os, ot, the edges to the previous
+    // and next corner, and whether the face is ordinary (1) or groups with any (0).
+    let mut inputs = vec![[0.0f32; 16]; 0];
+    inputs.reserve(padded);
+    for vertex in vertices {
+        let n = topology.normals[vertex];
+        for &c in adjacency.corners_of(vertex) {
+            let (face, k) = (c as usize / 3, c as usize % 3);
+            let info = &topology.infos[face];
+            let position =
+                |j: usize| Vec3::from(mesh.positions[mesh.indices[face * 3 + j] as usize]);
+            let p1 = position(k);
+            let e1 = position((k + 2) % 3) - p1;
+            let e2 = position((k + 1) % 3) - p1;
+            let ordinary = if info.flags & GROUP_WITH_ANY == 0 {
+                1.0
+            } else {
+                0.0
+            };
+            inputs.push([
+                n[0], n[1], n[2], info.os[0], info.os[1], info.os[2], info.ot[0], info.ot[1],
+                info.ot[2], e1.x, e1.y, e1.z, e2.x, e2.y, e2.z, ordinary,
+            ]);
+        }
+    }
+    inputs.resize(padded, [0.0; 16]);
+    type V = [f32x8; 3];
+    let dot = |a: &V, b: &V| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+    // `project`: `v - n (n . v)`, normalised as `normalized` does, else left as it is.
+    let project = |n: &V, v: &V| -> V {
+        let d = dot(n, v);
+        let p = [v[0] - n[0] * d, v[1] - n[1] * d, v[2] - n[2] * d];
+        let a = p.map(|x| x.abs());
+        let scale = a[0].max(a[1]).max(a[2]);
+        let infinity = f32x8::splat(f32::INFINITY);
+        let usable = a[0].simd_lt(infinity)
+            & a[1].simd_lt(infinity)
+            & a[2].simd_lt(infinity)
+            & scale.simd_gt(f32x8::ZERO);
+        let s = p.map(|x| x / scale);
+        let length = dot(&s, &s).sqrt();
+        [0, 1, 2].map(|i| usable.bitselect(s[i] / length, p[i]))
+    };
+    const A: [f32; 8] = ARC_COSINE_COEFFICIENTS;
+    out.reserve(count);
+    for chunk in inputs.chunks_exact(LANES) {
+        let lane = |i: usize| f32x8::new(std::array::from_fn(|l| chunk[l][i]));
+        let n = [lane(0), lane(1), lane(2)];
+        let tangent = project(&n, &[lane(3), lane(4), lane(5)]);
+        let bitangent = project(&n, &[lane(6), lane(7), lane(8)]);
+        // corner_contribution and arc_cosine.
+        let v1 = project(&n, &[lane(9), lane(10), lane(11)]);
+        let v2 = project(&n, &[lane(12), lane(13), lane(14)]);
+        let cos = dot(&v1, &v2);
+        let cos = cos
+            .is_nan()
+            .bitselect(f32x8::ZERO, cos.max(f32x8::splat(-1.0)).min(f32x8::ONE));
+        let a = cos.abs();
+        let mut p = f32x8::splat(A[7]);
+        for k in (0..7).rev() {
+            p = p * a + f32x8::splat(A[k]);
+        }
+        let r = (f32x8::ONE - a).sqrt() * p;
+        let angle = cos
+            .simd_lt(f32x8::ZERO)
+            .bitselect(f32x8::splat(std::f32::consts::PI) - r, r);
+        let ordinary = lane(15).simd_gt(f32x8::ZERO);
+        let weighted = tangent.map(|t| ordinary.bitselect(t * angle, f32x8::ZERO));
+        let angle = ordinary.bitselect(angle, f32x8::ZERO);
+        let columns = |v: &V| v.map(|x| x.to_array());
+        let (t, b, w) = (columns(&tangent), columns(&bitangent), columns(&weighted));
+        let angle = angle.to_array();
+        for l in 0..LANES {
+            out.push(SlotVectors {
+                tangent: Vec3::new(t[0][l], t[1][l], t[2][l]),
+                bitangent: Vec3::new(b[0][l], b[1][l], b[2][l]),
+                contribution: Vec4::new(w[0][l], w[1][l], w[2][l], angle[l]),
+            });
+        }
+    }
+    out.truncate(out.len() - (padded - count));
 }
 
 /// How far inside the half-space of their sum every member of a *simple* group must lie,
@@ -452,7 +587,6 @@ pub const EXACT_LIMIT: usize = 64;
 #[derive(Debug, Default)]
 pub struct GroupScratch {
     parent: Vec<u32>,
-    slots: Vec<SlotVectors>,
     roots: Vec<u32>,
     group_sums: Vec<(Vec3, Vec3, Vec4)>,
     members: Vec<usize>,
@@ -462,17 +596,17 @@ pub struct GroupScratch {
 }
 
 /// Step 5 for welded vertex `vertex`: writes the frames of its corners, in adjacency order, to
-/// `frames` (one per corner of its row).
+/// `frames` (one per corner of its row), from its slots' `vectors` ([`slot_vectors`]).
 pub fn vertex_groups(
-    mesh: &Mesh,
     topology: &Topology,
     vertex: usize,
+    vectors: &[SlotVectors],
     work: &mut GroupScratch,
     frames: &mut [CornerFrame],
 ) {
+    let scratch = vectors;
     let GroupScratch {
         parent,
-        slots: scratch,
         roots,
         group_sums,
         members,
@@ -520,28 +654,7 @@ pub fn vertex_groups(
         let (low, high) = (a.min(b), a.max(b));
         parent[high as usize] = low;
     }
-    // Per slot: the projected tangent and bitangent (sub-group test) and the contribution.
     let ordinary = |s: usize| infos[list[s] as usize / 3].flags & GROUP_WITH_ANY == 0;
-    scratch.clear();
-    for &c in list {
-        let info = &infos[c as usize / 3];
-        scratch.push(SlotVectors {
-            tangent: project(n, Vec3::from(info.os)),
-            bitangent: project(n, Vec3::from(info.ot)),
-            contribution: if info.flags & GROUP_WITH_ANY == 0 {
-                corner_contribution(
-                    &mesh.positions,
-                    &mesh.indices,
-                    info,
-                    n,
-                    c as usize / 3,
-                    c as usize % 3,
-                )
-            } else {
-                Vec4::ZERO
-            },
-        });
-    }
     roots.clear();
     roots.extend((0..list.len() as u32).map(|s| find(parent, s)));
     // A group is *simple* when all its projected tangents (and bitangents) lie strictly on one
@@ -594,7 +707,7 @@ pub fn vertex_groups(
             }
         }
     }
-    debug_assert_eq!(frames.len(), list.len());
+    debug_assert_eq!((frames.len(), vectors.len()), (list.len(), list.len()));
     for s in 0..list.len() {
         if degenerate(s) {
             continue;
@@ -829,10 +942,18 @@ pub fn compute(mesh: &Mesh, context: &str) -> Result<Tangents> {
     let offsets = &adjacency.offsets;
     let slot_frames = fill_rows(offsets, |range, frames: &mut [CornerFrame]| {
         let mut work = GroupScratch::default();
+        let mut vectors = Vec::new();
+        slot_vectors_batch(mesh, &topology, range.clone(), &mut vectors);
         let first = offsets[range.start] as usize;
         for vertex in range {
             let row = offsets[vertex] as usize - first..offsets[vertex + 1] as usize - first;
-            vertex_groups(mesh, &topology, vertex, &mut work, &mut frames[row]);
+            vertex_groups(
+                &topology,
+                vertex,
+                &vectors[row.clone()],
+                &mut work,
+                &mut frames[row],
+            );
         }
     });
     Ok(assemble(
@@ -895,6 +1016,68 @@ fn fill_rows<T: Send + bytemuck::Zeroable + Clone>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn batched_slot_vectors_have_the_scalar_bits() {
+        let scaled = |mut mesh: Mesh, factor: f32| {
+            mesh.positions
+                .iter_mut()
+                .flatten()
+                .for_each(|x| *x *= factor);
+            mesh
+        };
+        let mut degenerate = crate::generate::mirrored_torus(12, 6);
+        // Collapse some faces (two corners at one position) and flatten some UVs.
+        for f in (0..degenerate.triangle_count()).step_by(5) {
+            let [a, b] = [0, 1].map(|k| degenerate.indices[f * 3 + k] as usize);
+            degenerate.positions[b] = degenerate.positions[a];
+        }
+        for uv in degenerate.uvs.iter_mut().step_by(7) {
+            *uv = [0.25, 0.25];
+        }
+        for mesh in [
+            crate::generate::mirrored_torus(16, 8),
+            crate::generate::uv_sphere(12, 7),
+            crate::generate::grid(9, 4.0, false).with_smooth_normals(),
+            scaled(crate::generate::uv_sphere(9, 5), 1e-20),
+            scaled(
+                crate::generate::grid(7, 1.0, true).with_smooth_normals(),
+                1e18,
+            ),
+            degenerate,
+        ] {
+            let adjacency = Adjacency::build(&mesh.indices, mesh.vertex_count());
+            let normals = unit_normals(&mesh, &adjacency);
+            let infos: Vec<FaceInfo> = (0..mesh.triangle_count())
+                .map(|f| face_info(&mesh.positions, &mesh.uvs, &mesh.indices, f))
+                .collect();
+            let topology = Topology {
+                normals: &normals,
+                corners: &mesh.indices,
+                adjacency: &adjacency,
+                infos: &infos,
+                neighbors: &[],
+                preserving: &[],
+            };
+            let (mut scalar, mut batched) = (Vec::new(), Vec::new());
+            for vertex in 0..mesh.vertex_count() {
+                slot_vectors(&mesh, &topology, vertex, &mut scalar);
+            }
+            // Ranges that start and end inside a lane group.
+            for start in (0..mesh.vertex_count()).step_by(13) {
+                let end = (start + 13).min(mesh.vertex_count());
+                slot_vectors_batch(&mesh, &topology, start..end, &mut batched);
+            }
+            let bits = |v: &SlotVectors| {
+                let [t, b] = [v.tangent, v.bitangent].map(|x| x.to_array().map(f32::to_bits));
+                (t, b, v.contribution.to_array().map(f32::to_bits))
+            };
+            assert_eq!(scalar.len(), batched.len());
+            for (slot, (a, b)) in scalar.iter().zip(&batched).enumerate() {
+                assert_eq!(bits(a), bits(b), "slot {slot}: {a:?} vs {b:?}");
+            }
+        }
+    }
 
     #[test]
     fn weld_names_the_lowest_identical_vertex() {
