@@ -212,15 +212,16 @@ fn welded_corners(indices: &[u32], welded: &[u32]) -> Vec<u32> {
 }
 
 /// Step 3 for face `face`: its neighbour across edges 0→1, 1→2 and 2→0 (or [`NO_NEIGHBOR`]).
-/// `corners` are the welded corners, `adjacency` their vertex-to-corner adjacency.
+/// `corners` are the welded corners, `adjacency` their vertex-to-corner adjacency, `degenerate`
+/// the [`DEGENERATE`] flag of each face.
 pub fn face_neighbors(
     corners: &[u32],
-    infos: &[FaceInfo],
+    degenerate: &[bool],
     adjacency: &Adjacency,
     face: usize,
 ) -> [u32; 3] {
     let mut result = [NO_NEIGHBOR; 3];
-    if infos[face].flags & DEGENERATE != 0 {
+    if degenerate[face] {
         return result;
     }
     for (k, slot) in result.iter_mut().enumerate() {
@@ -239,9 +240,14 @@ pub fn face_neighbors(
         };
         let other = if at_a { b } else { a };
         let (mut lowest_ab, mut lowest_ba) = (NO_NEIGHBOR, NO_NEIGHBOR);
+        // Rows list corners, so faces, in ascending order: the first match is the lowest, and
+        // the answer is known once a -> b is found on another face, or both are found.
         for &c in list {
+            if lowest_ab != NO_NEIGHBOR && (lowest_ab != face as u32 || lowest_ba != NO_NEIGHBOR) {
+                break;
+            }
             let g = c / 3;
-            if infos[g as usize].flags & DEGENERATE != 0 {
+            if degenerate[g as usize] {
                 continue;
             }
             let j = c as usize % 3;
@@ -586,6 +592,7 @@ pub const EXACT_LIMIT: usize = 64;
 /// vertex).
 #[derive(Debug, Default)]
 pub struct GroupScratch {
+    slot_flags: Vec<u32>,
     parent: Vec<u32>,
     roots: Vec<u32>,
     group_sums: Vec<(Vec3, Vec3, Vec4)>,
@@ -606,6 +613,7 @@ pub fn vertex_groups(
 ) {
     let scratch = vectors;
     let GroupScratch {
+        slot_flags,
         parent,
         roots,
         group_sums,
@@ -625,7 +633,10 @@ pub fn vertex_groups(
     let list = adjacency.corners_of(vertex);
     let first_slot = adjacency.offsets[vertex];
     let n = Vec3::from(normals[vertex]);
-    let degenerate = |s: usize| infos[list[s] as usize / 3].flags & DEGENERATE != 0;
+    slot_flags.clear();
+    slot_flags.extend(list.iter().map(|&c| infos[c as usize / 3].flags));
+    let slot_flags = &*slot_flags;
+    let degenerate = |s: usize| slot_flags[s] & DEGENERATE != 0;
     parent.clear();
     parent.extend(0..list.len() as u32);
     fn find(parent: &mut [u32], mut s: u32) -> u32 {
@@ -638,7 +649,7 @@ pub fn vertex_groups(
     }
     for (s, &c) in list.iter().enumerate() {
         let face = c / 3;
-        if infos[face as usize].flags & DEGENERATE != 0 {
+        if degenerate(s) {
             continue;
         }
         let next = neighbors[face as usize][(c % 3) as usize];
@@ -654,7 +665,7 @@ pub fn vertex_groups(
         let (low, high) = (a.min(b), a.max(b));
         parent[high as usize] = low;
     }
-    let ordinary = |s: usize| infos[list[s] as usize / 3].flags & GROUP_WITH_ANY == 0;
+    let ordinary = |s: usize| slot_flags[s] & GROUP_WITH_ANY == 0;
     roots.clear();
     roots.extend((0..list.len() as u32).map(|s| find(parent, s)));
     // A group is *simple* when all its projected tangents (and bitangents) lie strictly on one
@@ -763,9 +774,9 @@ pub fn vertex_groups(
             t: fallback_tangent(n).to_array(),
             group: GROUP_ID | FALLBACK,
         });
-    for (s, &c) in list.iter().enumerate() {
-        if infos[c as usize / 3].flags & DEGENERATE != 0 {
-            frames[s] = donor;
+    for (s, frame) in frames.iter_mut().enumerate() {
+        if degenerate(s) {
+            *frame = donor;
         }
     }
 }
@@ -925,9 +936,11 @@ pub fn compute(mesh: &Mesh, context: &str) -> Result<Tangents> {
     let infos: Vec<FaceInfo> = map_indices(mesh.triangle_count(), |f| {
         face_info(&mesh.positions, &mesh.uvs, &mesh.indices, f)
     });
+    let degenerate: Vec<bool> = infos.iter().map(|i| i.flags & DEGENERATE != 0).collect();
     let neighbors: Vec<[u32; 3]> = map_indices(mesh.triangle_count(), |f| {
-        face_neighbors(&corners, &infos, &adjacency, f)
+        face_neighbors(&corners, &degenerate, &adjacency, f)
     });
+    drop(degenerate);
     let preserving: Vec<bool> = map_indices(mesh.triangle_count(), |f| {
         face_orientation(&corners, &infos, &neighbors, &adjacency, f)
     });
