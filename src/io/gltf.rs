@@ -10,6 +10,8 @@ use crate::lengyel::Tangents;
 use crate::mesh::Mesh;
 use base64::Engine as _;
 use serde_json::{json, Map, Value};
+use std::borrow::Cow;
+use std::ops::Range;
 use std::path::Path;
 
 const GLB_MAGIC: &[u8; 4] = b"glTF";
@@ -25,8 +27,9 @@ const UNREADABLE_EXTENSIONS: &[&str] = &[
     "KHR_mesh_quantization",
 ];
 
-/// Splits a GLB into its JSON and BIN chunks, checking every length against the file.
-fn parse_glb<'a>(path: &Path, bytes: &'a [u8]) -> Result<(&'a [u8], Option<&'a [u8]>)> {
+/// Splits a GLB into its JSON and BIN chunks (byte ranges of the file), checking every length
+/// against the file.
+fn parse_glb(path: &Path, bytes: &[u8]) -> Result<(Range<usize>, Option<Range<usize>>)> {
     let bad = |why: String| Error::format(path, format!("invalid GLB: {why}"));
     let word = |at: usize| -> Option<u32> {
         bytes
@@ -63,7 +66,7 @@ fn parse_glb<'a>(path: &Path, bytes: &'a [u8]) -> Result<(&'a [u8], Option<&'a [
                     "chunk at byte {at} claims {chunk_length} bytes, past the end"
                 ))
             })?;
-        chunks.push((chunk_type, &bytes[start..end]));
+        chunks.push((chunk_type, start..end));
         at = end;
     }
     match chunks.as_slice() {
@@ -71,8 +74,8 @@ fn parse_glb<'a>(path: &Path, bytes: &'a [u8]) -> Result<(&'a [u8], Option<&'a [
             let bin = rest
                 .iter()
                 .find(|(t, _)| *t == CHUNK_BIN)
-                .map(|(_, data)| *data);
-            Ok((json, bin))
+                .map(|(_, data)| data.clone());
+            Ok((json.clone(), bin))
         }
         _ => Err(bad("the first chunk is not JSON".into())),
     }
@@ -197,9 +200,13 @@ impl Source<'_> {
                         view.len()
                     ))
                 })?;
-            for (i, out) in bytes.chunks_exact_mut(element).enumerate() {
-                let at = offset + i * stride;
-                out.copy_from_slice(&view[at..at + element]);
+            if stride == element {
+                bytes.copy_from_slice(&view[offset..offset + count * element]);
+            } else {
+                for (i, out) in bytes.chunks_exact_mut(element).enumerate() {
+                    let at = offset + i * stride;
+                    out.copy_from_slice(&view[at..at + element]);
+                }
             }
         }
         if let Some(sparse) = accessor.get("sparse") {
@@ -316,6 +323,10 @@ fn to_vectors<const N: usize>(
             format!("{what}: type {} where VEC{N} is required", attribute.kind),
         ));
     }
+    if attribute.component_type == FLOAT && cfg!(target_endian = "little") {
+        // Tightly packed little-endian floats: the bytes are the vectors.
+        return Ok(bytemuck::pod_collect_to_vec(&attribute.data));
+    }
     Ok(attribute
         .data
         .chunks_exact(attribute.element_size)
@@ -342,12 +353,15 @@ fn triangle_indices(mode: u64, list: Vec<u32>) -> Vec<u32> {
     }
 }
 
-pub(super) fn load(path: &Path, bytes: &[u8], limits: &Limits) -> Result<Scene> {
-    let (json_bytes, bin) = if bytes.starts_with(GLB_MAGIC) {
-        parse_glb(path, bytes)?
+/// Loads a glTF or GLB file's contents; owned contents give their BIN chunk to the scene
+/// without a copy.
+pub(super) fn load(path: &Path, bytes: Cow<'_, [u8]>, limits: &Limits) -> Result<Scene> {
+    let (json_range, bin_range) = if bytes.starts_with(GLB_MAGIC) {
+        parse_glb(path, &bytes)?
     } else {
-        (bytes, None)
+        (0..bytes.len(), None)
     };
+    let json_bytes = &bytes[json_range];
     if json_bytes.len() as u64 > limits.max_json_bytes {
         return Err(Error::format(
             path,
@@ -379,6 +393,14 @@ pub(super) fn load(path: &Path, bytes: &[u8], limits: &Limits) -> Result<Scene> 
             ));
         }
     }
+    let bin = bin_range.map(|range| match bytes {
+        Cow::Owned(mut file) => {
+            file.truncate(range.end);
+            file.drain(..range.start);
+            file
+        }
+        Cow::Borrowed(file) => file[range].to_vec(),
+    });
     let buffers = load_buffers(path, &json, bin, limits)?;
     let source = Source {
         path,
@@ -509,7 +531,7 @@ fn validate(path: &Path, root: &gltf::json::Root) -> Result<()> {
 fn load_buffers(
     path: &Path,
     json: &Value,
-    bin: Option<&[u8]>,
+    mut bin: Option<Vec<u8>>,
     limits: &Limits,
 ) -> Result<Vec<Vec<u8>>> {
     let folder = folder_of(path);
@@ -518,8 +540,8 @@ fn load_buffers(
         let declared = get_usize(buffer, "byteLength").unwrap_or(0);
         let what = format!("buffers[{index}]");
         let mut data = match buffer["uri"].as_str() {
-            None => match (index, bin) {
-                (0, Some(bin)) => bin.to_vec(),
+            None => match (index, if index == 0 { bin.take() } else { None }) {
+                (0, Some(bin)) => bin,
                 _ => {
                     return Err(Error::format(
                         path,

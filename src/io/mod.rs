@@ -132,12 +132,16 @@ pub struct Scene {
 /// Loads an OBJ, glTF or GLB file (by extension, then by content).
 pub fn load(path: &Path, limits: &Limits) -> Result<Scene> {
     let bytes = read_capped(path, limits.max_file_bytes)?;
-    load_bytes(path, &bytes, limits)
+    load_contents(path, std::borrow::Cow::Owned(bytes), limits)
 }
 
 /// Loads a file's contents already in memory; `path` names it in errors, picks the format by
 /// extension, and its folder is where referenced files (buffers, MTL) are looked up.
 pub fn load_bytes(path: &Path, bytes: &[u8], limits: &Limits) -> Result<Scene> {
+    load_contents(path, std::borrow::Cow::Borrowed(bytes), limits)
+}
+
+fn load_contents(path: &Path, bytes: std::borrow::Cow<'_, [u8]>, limits: &Limits) -> Result<Scene> {
     // The scene holds the file's data about three times over while it is built (buffers,
     // attributes, the math input).
     crate::ensure_memory(
@@ -150,7 +154,7 @@ pub fn load_bytes(path: &Path, bytes: &[u8], limits: &Limits) -> Result<Scene> {
         .unwrap_or("")
         .to_ascii_lowercase();
     match extension.as_str() {
-        "obj" => obj::load(path, bytes, limits),
+        "obj" => obj::load(path, &bytes, limits),
         "gltf" | "glb" => gltf::load(path, bytes, limits),
         _ if bytes.starts_with(b"glTF") || bytes.trim_ascii_start().starts_with(b"{") => {
             gltf::load(path, bytes, limits)
