@@ -55,16 +55,14 @@ impl Mesh {
                 });
             }
         }
-        // A branch-free pass first (it vectorises); the search only when it fails.
-        let all_in_range = self
-            .indices
-            .iter()
-            .fold(true, |ok, &i| ok & ((i as usize) < vertex_count));
+        // A fast pass first; the search only when it fails.
+        let all_in_range = all_of(&self.indices, |&i| (i as usize) < vertex_count);
         if let Some((position, &value)) = self
             .indices
             .iter()
             .enumerate()
-            .find(|(_, &i)| !all_in_range && i as usize >= vertex_count)
+            .take(if all_in_range { 0 } else { usize::MAX })
+            .find(|(_, &i)| i as usize >= vertex_count)
         {
             return Err(MeshProblem::IndexOutOfRange {
                 position,
@@ -72,10 +70,10 @@ impl Mesh {
                 vertex_count,
             });
         }
-        check_finite("POSITION", self.positions.iter().map(|p| p.as_slice()))?;
-        check_finite("TEXCOORD", self.uvs.iter().map(|p| p.as_slice()))?;
+        check_finite("POSITION", self.positions.as_flattened(), 3)?;
+        check_finite("TEXCOORD", self.uvs.as_flattened(), 2)?;
         if let Some(normals) = &self.normals {
-            check_finite("NORMAL", normals.iter().map(|p| p.as_slice()))?;
+            check_finite("NORMAL", normals.as_flattened(), 3)?;
         }
         Ok(())
     }
@@ -89,28 +87,39 @@ impl Mesh {
     }
 }
 
-fn check_finite<'a>(
+/// Whether `test` holds for every item: a branch-free fold (it vectorises) over chunks, in
+/// parallel with the `parallel` feature.
+fn all_of<T: Sync>(items: &[T], test: impl Fn(&T) -> bool + Sync) -> bool {
+    let chunk = |part: &[T]| part.iter().fold(true, |ok, item| ok & test(item));
+    #[cfg(feature = "parallel")]
+    {
+        use rayon::prelude::*;
+        items.par_chunks(1 << 16).all(chunk)
+    }
+    #[cfg(not(feature = "parallel"))]
+    {
+        chunk(items)
+    }
+}
+
+/// The first non-finite component of `values` (`components` per vertex) as an error.
+fn check_finite(
     attribute: &'static str,
-    elements: impl Iterator<Item = &'a [f32]> + Clone,
+    values: &[f32],
+    components: usize,
 ) -> Result<(), MeshProblem> {
-    // A branch-free pass first (it vectorises); the search only when it fails.
-    let all_finite = elements
-        .clone()
-        .flatten()
-        .fold(true, |ok, v| ok & v.is_finite());
-    if all_finite {
+    // A fast pass first; the search only when it fails.
+    if all_of(values, |v| v.is_finite()) {
         return Ok(());
     }
-    for (vertex, element) in elements.enumerate() {
-        if let Some(&value) = element.iter().find(|v| !v.is_finite()) {
-            return Err(MeshProblem::NonFinite {
-                attribute,
-                vertex,
-                value,
-            });
-        }
+    match values.iter().position(|v| !v.is_finite()) {
+        Some(at) => Err(MeshProblem::NonFinite {
+            attribute,
+            vertex: at / components,
+            value: values[at],
+        }),
+        None => Ok(()),
     }
-    Ok(())
 }
 
 /// Angle-weighted vertex normals (Thürmer and Wüthrich 1998): each triangle adds its unit normal
