@@ -148,6 +148,21 @@ void main() {
                 }
             }
         }
+        if (simple) {
+            // Every member has the group's sum, so the same tangent, named by the first member.
+            vec3 tangent;
+            uint fallback = 0u;
+            if (!final_tangent(n, sum, tangent)) {
+                tangent = fallback_tangent(n);
+                fallback = FALLBACK;
+            }
+            for (uint m = first; m != NO_NEIGHBOR; m = next_member(m)) {
+                uint c = slot_corner(m);
+                uint bits = (face_preserving(c / 3u) ? 0u : W_NEGATIVE) | fallback;
+                write_frame(c, tangent, (row_start + first) | bits);
+            }
+            continue;
+        }
         for (uint m = first; m != NO_NEIGHBOR; m = next_member(m)) {
             uint c = slot_corner(m);
             precise vec4 member_sum = sum;
