@@ -3,7 +3,10 @@
 //! share one Vulkan device, whose queue takes one mesh at a time. A bad file is reported and
 //! the others go on; a summary table ends the run. Progress bars go to stderr, only on a terminal.
 
-use crate::{check_not_input, compute_scene_on, one_line, open_gpu, verify, Backend, RunArgs};
+use crate::{
+    check_not_input, compute_scene_on, effective_backend, one_line, open_gpu, verify, Backend,
+    RunArgs,
+};
 use anyhow::bail;
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
@@ -128,7 +131,12 @@ fn jobs(paths: &[PathBuf], out_dir: &Path) -> anyhow::Result<Vec<Job>> {
     Ok(jobs)
 }
 
-fn process(args: &RunArgs, job: &Job, gpu: Result<&Mutex<Gpu>, String>) -> anyhow::Result<Done> {
+fn process(
+    args: &RunArgs,
+    backend: Backend,
+    job: &Job,
+    gpu: Result<&Mutex<Gpu>, String>,
+) -> anyhow::Result<Done> {
     let started = Instant::now();
     check_not_input(&job.input, &job.output)?;
     let scene = tbn::io::load(&job.input, &args.limits.limits())?;
@@ -137,9 +145,9 @@ fn process(args: &RunArgs, job: &Job, gpu: Result<&Mutex<Gpu>, String>) -> anyho
         // The device's queue takes one mesh at a time; loading and writing run in parallel.
         Ok(gpu) => {
             let gpu = gpu.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
-            compute_scene_on(&scene, algorithm, args.backend, Ok(&gpu))?
+            compute_scene_on(&scene, algorithm, backend, Ok(&gpu))?
         }
-        Err(reason) => compute_scene_on(&scene, algorithm, args.backend, Err(reason))?,
+        Err(reason) => compute_scene_on(&scene, algorithm, backend, Err(reason))?,
     };
     let mismatch = if args.verify && computed.backend == "gpu" {
         match verify(&scene, algorithm, &computed.results) {
@@ -172,7 +180,8 @@ pub fn run(args: &RunArgs, out_dir: &Path) -> anyhow::Result<ExitCode> {
     let jobs = jobs(&args.paths, out_dir)?;
     std::fs::create_dir_all(out_dir).map_err(|e| Error::io(out_dir, e))?;
     let algorithm = tbn::Algorithm::from(args.algorithm);
-    let gpu = match args.backend {
+    let backend = effective_backend(args);
+    let gpu = match backend {
         Backend::Cpu => Err(String::new()),
         backend => match open_gpu(&args.device, algorithm) {
             Ok(gpu) => Ok(Mutex::new(gpu)),
@@ -192,8 +201,8 @@ pub fn run(args: &RunArgs, out_dir: &Path) -> anyhow::Result<ExitCode> {
     let rows: Vec<Row> = jobs
         .par_iter()
         .map(|job| {
-            let outcome =
-                process(args, job, gpu.as_ref().map_err(Clone::clone)).map_err(|e| one_line(&e));
+            let outcome = process(args, backend, job, gpu.as_ref().map_err(Clone::clone))
+                .map_err(|e| one_line(&e));
             bar.inc(1);
             if let Some(name) = job.input.file_name() {
                 bar.set_message(name.to_string_lossy().into_owned());
@@ -247,7 +256,7 @@ pub fn run(args: &RunArgs, out_dir: &Path) -> anyhow::Result<ExitCode> {
         writeln!(stdout, "{}", serde_json::to_string_pretty(&report)?)?;
     } else if !args.quiet {
         if let Err(reason) = &gpu {
-            if args.backend == Backend::Auto {
+            if backend == Backend::Auto {
                 eprintln!("tbn: warning: {reason}; used the CPU");
             }
         }

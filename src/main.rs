@@ -127,7 +127,9 @@ struct RunArgs {
     /// Tangent algorithm.
     #[arg(long, value_enum, default_value_t = Algorithm::Mikktspace)]
     algorithm: Algorithm,
-    /// Where the math runs: the GPU when a Vulkan device exists (auto), or as named.
+    /// Where the math runs: auto takes a hardware GPU when there is one and otherwise the CPU
+    /// (a software Vulkan driver such as lavapipe is slower than the CPU backend; --device or
+    /// --verify makes auto use it), or as named.
     #[arg(long, value_enum, default_value_t = Backend::Auto)]
     backend: Backend,
     /// Vulkan device: an index from `tbn devices` or part of its name.
@@ -189,7 +191,7 @@ impl From<Algorithm> for tbn::Algorithm {
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum Backend {
-    /// The GPU if a Vulkan device exists, else the CPU.
+    /// A hardware GPU if there is one (or the --device named), else the CPU.
     Auto,
     /// Vulkan compute.
     Gpu,
@@ -343,7 +345,8 @@ fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         .map(|p| p.mesh.triangle_count())
         .sum();
     let spinner = batch::spinner_for(triangles, &scene.path);
-    let computed_scene = compute_scene(&scene, algorithm, args.backend, &args.device)?;
+    let backend = effective_backend(args);
+    let computed_scene = compute_scene(&scene, algorithm, backend, &args.device)?;
     spinner.set_message(format!("{}: writing", scene.path.display()));
     let computed = Instant::now();
     let verification = match (args.verify, computed_scene.backend) {
@@ -567,6 +570,18 @@ fn fail_on_validation(messages: Vec<String>) -> anyhow::Result<()> {
         )));
     }
     Ok(())
+}
+
+/// `--backend auto` without `--device` or `--verify` runs on the CPU when the only Vulkan
+/// devices are software drivers (lavapipe): they run the same math on the same cores, slower.
+fn effective_backend(args: &RunArgs) -> Backend {
+    let software_only =
+        || tbn::gpu::list_devices().map_or(true, |devices| devices.iter().all(|d| d.kind == "CPU"));
+    if args.backend == Backend::Auto && args.device.is_none() && !args.verify && software_only() {
+        Backend::Cpu
+    } else {
+        args.backend
+    }
 }
 
 fn open_gpu(device: &Option<String>, algorithm: tbn::Algorithm) -> tbn::Result<Gpu> {

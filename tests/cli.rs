@@ -1107,6 +1107,30 @@ fn preview_writes_a_png_and_refuses_other_names() {
 }
 
 #[test]
+fn auto_uses_the_cpu_rather_than_a_software_driver_unless_asked() {
+    let Some(gpu) = common::gpu() else { return };
+    let software = gpu.info().kind == "CPU";
+    drop(gpu);
+    let dir = tempfile::tempdir().unwrap();
+    let out = tbn_in(dir.path(), &["--json"]);
+    assert!(out.status.success());
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let only_software = tbn::gpu::list_devices()
+        .unwrap()
+        .iter()
+        .all(|d| d.kind == "CPU");
+    let expected = if only_software { "cpu" } else { "gpu" };
+    assert_eq!(report["backend"], expected, "{report}");
+    assert_eq!(report["warnings"], serde_json::json!([]), "no warning for the choice");
+    if software {
+        // Named, the software driver runs.
+        let out = tbn_in(dir.path(), &["--json", "--device", "0"]);
+        let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert_eq!(report["backend"], "gpu", "{report}");
+    }
+}
+
+#[test]
 fn no_address_space_limit_aborts_the_process() {
     let dir = tempfile::tempdir().unwrap();
     let out = tbn_in(
@@ -1158,7 +1182,7 @@ fn an_address_space_limit_too_small_for_lavapipe_falls_back_to_the_cpu() {
     assert!(out.status.success());
     let lavapipe_only = std::env::var("VK_ICD_FILENAMES").is_ok_and(|v| v.contains("lvp"));
     // 976 MiB: enough for tbn on the CPU, too little for lavapipe to compile its pipelines.
-    let auto = tbn_bounded_to(dir.path(), 1_000_000, "t.glb auto.glb");
+    let auto = tbn_bounded_to(dir.path(), 1_000_000, "t.glb auto.glb --device 0");
     assert!(
         auto.status.success(),
         "{}",

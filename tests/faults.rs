@@ -91,8 +91,9 @@ fn run_cli(fault: &str, backend: &str) -> (std::process::Output, tempfile::TempD
         "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\nf 1/1 2/2 3/3 4/4\n",
     )
     .unwrap();
+    // `--device 0`: auto uses a software driver only when asked.
     let output = Command::new(env!("CARGO_BIN_EXE_tbn"))
-        .args(["quad.obj", "out.glb", "--backend", backend, "--json"])
+        .args(["quad.obj", "out.glb", "--backend", backend, "--device", "0", "--json"])
         .current_dir(dir.path())
         .env("TBN_INJECT_FAULT", fault)
         .env(
@@ -242,7 +243,7 @@ fn auto_backend_says_it_used_smaller_chunks() {
     let scene = tbn::io::scene_from_mesh("two-tori", scene_mesh);
     tbn::io::write_gltf_without_tangents(&scene, &dir.path().join("two.glb")).unwrap();
     let out = Command::new(env!("CARGO_BIN_EXE_tbn"))
-        .args(["two.glb", "out.glb"])
+        .args(["two.glb", "out.glb", "--device", "0"])
         .env("TBN_DEVICE_MEMORY", budget.to_string())
         .current_dir(dir.path())
         .output()
