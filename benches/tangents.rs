@@ -113,8 +113,22 @@ fn mtps(triangles: usize, seconds: f64) -> f64 {
     triangles as f64 / seconds / 1e6
 }
 
-/// Runs a command under `/usr/bin/time -f %M`; returns (seconds, peak RSS in MB) or None.
+/// Runs of each end-to-end command.
+const E2E_RUNS: usize = 3;
+
+/// Runs a command [`E2E_RUNS`] times; the median seconds and the largest peak RSS in MB, or
+/// None when it fails.
 fn timed(program: &str, args: &[&str], dir: &Path) -> Option<(f64, f64)> {
+    let mut runs = (0..E2E_RUNS)
+        .map(|_| timed_once(program, args, dir))
+        .collect::<Option<Vec<_>>>()?;
+    runs.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let peak = runs.iter().map(|r| r.1).fold(0.0, f64::max);
+    Some((runs[E2E_RUNS / 2].0, peak))
+}
+
+/// Runs a command under `/usr/bin/time -f %M`; returns (seconds, peak RSS in MB) or None.
+fn timed_once(program: &str, args: &[&str], dir: &Path) -> Option<(f64, f64)> {
     let started = Instant::now();
     let out = Command::new("/usr/bin/time")
         .args(["-f", "%M", program])
@@ -268,6 +282,7 @@ fn main() {
             .output()
             .unwrap();
         assert!(status.status.success());
+        let ours_default = timed(tbn, &["in.glb", "out-default.glb", "-q"], dir.path());
         let ours_cpu = timed(
             tbn,
             &["in.glb", "out-cpu.glb", "--backend", "cpu", "-q"],
@@ -304,7 +319,9 @@ fn main() {
             })
             .flatten();
         println!("\nend to end, 1M-triangle torus .glb (parse, compute, write):");
+        println!("(median of {E2E_RUNS} runs each, largest peak)");
         for (name, m) in [
+            ("tbn (default backend)", ours_default),
             ("tbn --backend cpu", ours_cpu),
             ("tbn --backend gpu", ours_gpu),
             ("tbn cpu, lengyel", ours_lengyel),
@@ -315,7 +332,7 @@ fn main() {
                 None => println!("  {name:<26} not run (missing)"),
             }
         }
-        end_to_end = serde_json::json!({ "tbn_cpu": ours_cpu, "tbn_gpu": ours_gpu, "tbn_cpu_lengyel": ours_lengyel, "gltf_transform": theirs });
+        end_to_end = serde_json::json!({ "runs": E2E_RUNS, "tbn_default": ours_default, "tbn_cpu": ours_cpu, "tbn_gpu": ours_gpu, "tbn_cpu_lengyel": ours_lengyel, "gltf_transform": theirs });
     }
     let report = serde_json::json!({ "device": device, "threads": rayon::current_num_threads(), "rows": json_rows, "end_to_end_1m": end_to_end });
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/bench.json");

@@ -1121,7 +1121,11 @@ fn auto_uses_the_cpu_rather_than_a_software_driver_unless_asked() {
         .all(|d| d.kind == "CPU");
     let expected = if only_software { "cpu" } else { "gpu" };
     assert_eq!(report["backend"], expected, "{report}");
-    assert_eq!(report["warnings"], serde_json::json!([]), "no warning for the choice");
+    assert_eq!(
+        report["warnings"],
+        serde_json::json!([]),
+        "no warning for the choice"
+    );
     if software {
         // Named, the software driver runs.
         let out = tbn_in(dir.path(), &["--json", "--device", "0"]);

@@ -93,7 +93,15 @@ fn run_cli(fault: &str, backend: &str) -> (std::process::Output, tempfile::TempD
     .unwrap();
     // `--device 0`: auto uses a software driver only when asked.
     let output = Command::new(env!("CARGO_BIN_EXE_tbn"))
-        .args(["quad.obj", "out.glb", "--backend", backend, "--device", "0", "--json"])
+        .args([
+            "quad.obj",
+            "out.glb",
+            "--backend",
+            backend,
+            "--device",
+            "0",
+            "--json",
+        ])
         .current_dir(dir.path())
         .env("TBN_INJECT_FAULT", fault)
         .env(
