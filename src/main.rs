@@ -321,22 +321,13 @@ fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         return batch::run(args, out_dir);
     }
     let started = Instant::now();
-    let (scene, output) = match args.paths.as_slice() {
-        [input, output] => {
-            check_not_input(input, output)?;
-            (tbn::io::load(input, &args.limits.limits())?, output.clone())
-        }
-        [_] => bail!(Error::Usage(
-            "missing OUTPUT: tbn INPUT OUTPUT.glb (see tbn --help)".into()
-        )),
-        [] => (
-            tbn::io::scene_from_mesh("mirrored-torus", tbn::generate::mirrored_torus(96, 48)),
-            PathBuf::from("tbn-demo.glb"),
-        ),
-        _ => bail!(Error::Usage(
-            "several inputs need --out-dir: tbn A.obj B.gltf DIR --out-dir OUT".into()
-        )),
-    };
+    // Which backend auto means (it asks the Vulkan loader) is found while the file loads.
+    let (scene, backend) = std::thread::scope(|scope| {
+        let probe = scope.spawn(|| effective_backend(args));
+        let scene = load_input(args);
+        (scene, probe.join().unwrap_or(args.backend))
+    });
+    let (scene, output) = scene?;
     let loaded = Instant::now();
     let algorithm = tbn::Algorithm::from(args.algorithm);
     let triangles: usize = scene
@@ -345,7 +336,6 @@ fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         .map(|p| p.mesh.triangle_count())
         .sum();
     let spinner = batch::spinner_for(triangles, &scene.path);
-    let backend = effective_backend(args);
     let computed_scene = compute_scene(&scene, algorithm, backend, &args.device)?;
     spinner.set_message(format!("{}: writing", scene.path.display()));
     let computed = Instant::now();
@@ -570,6 +560,26 @@ fn fail_on_validation(messages: Vec<String>) -> anyhow::Result<()> {
         )));
     }
     Ok(())
+}
+
+/// The scene to process and where its output goes: the input, or the demo mesh without one.
+fn load_input(args: &RunArgs) -> anyhow::Result<(Scene, PathBuf)> {
+    Ok(match args.paths.as_slice() {
+        [input, output] => {
+            check_not_input(input, output)?;
+            (tbn::io::load(input, &args.limits.limits())?, output.clone())
+        }
+        [_] => bail!(Error::Usage(
+            "missing OUTPUT: tbn INPUT OUTPUT.glb (see tbn --help)".into()
+        )),
+        [] => (
+            tbn::io::scene_from_mesh("mirrored-torus", tbn::generate::mirrored_torus(96, 48)),
+            PathBuf::from("tbn-demo.glb"),
+        ),
+        _ => bail!(Error::Usage(
+            "several inputs need --out-dir: tbn A.obj B.gltf DIR --out-dir OUT".into()
+        )),
+    })
 }
 
 /// `--backend auto` without `--device` or `--verify` runs on the CPU when the only Vulkan
