@@ -323,9 +323,16 @@ fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
     let started = Instant::now();
     // Which backend auto means (it asks the Vulkan loader) is found while the file loads.
     let (scene, backend) = std::thread::scope(|scope| {
-        let probe = scope.spawn(|| effective_backend(args));
+        // No thread to be had (a tight address-space limit): one after the other.
+        let probe = std::thread::Builder::new()
+            .spawn_scoped(scope, || effective_backend(args))
+            .ok();
         let scene = load_input(args);
-        (scene, probe.join().unwrap_or(args.backend))
+        let backend = match probe {
+            Some(probe) => probe.join().unwrap_or(args.backend),
+            None => effective_backend(args),
+        };
+        (scene, backend)
     });
     let (scene, output) = scene?;
     let loaded = Instant::now();

@@ -1143,14 +1143,15 @@ fn no_address_space_limit_aborts_the_process() {
     );
     assert!(out.status.success());
     let (mut refused, mut finished) = (0, 0);
-    for algorithm in ["mikktspace", "lengyel"] {
-        for mib in [8, 16, 24, 32, 48, 64, 96, 128, 160, 200, 256] {
+    // The default (auto, which asks the Vulkan loader for devices first) and both CPU algorithms.
+    for algorithm in ["", "--backend cpu", "--backend cpu --algorithm lengyel"] {
+        for mib in [8, 16, 24, 32, 48, 64, 96, 128, 160, 200, 256, 640] {
             let output = dir.path().join("out.glb");
             let _ = std::fs::remove_file(&output);
             let run = tbn_bounded_to(
                 dir.path(),
                 mib * 1024,
-                &format!("t.glb out.glb --backend cpu --algorithm {algorithm}"),
+                &format!("t.glb out.glb {algorithm}"),
             );
             let stderr = String::from_utf8_lossy(&run.stderr);
             match run.status.code() {
@@ -1162,11 +1163,14 @@ fn no_address_space_limit_aborts_the_process() {
                     refused += 1;
                     assert!(
                         stderr.starts_with("tbn: out of memory: ") && stderr.lines().count() == 1,
-                        "{algorithm} at {mib} MiB: {stderr}"
+                        "'{algorithm}' at {mib} MiB: {stderr}"
                     );
-                    assert!(!output.exists(), "{algorithm} at {mib} MiB left an output");
+                    assert!(
+                        !output.exists(),
+                        "'{algorithm}' at {mib} MiB left an output"
+                    );
                 }
-                code => panic!("{algorithm} at {mib} MiB: exit {code:?}: {stderr}"),
+                code => panic!("'{algorithm}' at {mib} MiB: exit {code:?}: {stderr}"),
             }
         }
     }

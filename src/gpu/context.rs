@@ -78,6 +78,23 @@ fn vk_error(what: &str) -> impl Fn(vk::Result) -> Error + '_ {
 /// The address space a software Vulkan driver (lavapipe) needs to compile tbn's pipelines.
 const SOFTWARE_DRIVER_ADDRESS_SPACE: u64 = 1536 << 20;
 
+/// The address space below which tbn does not load Vulkan drivers at all: Mesa's drivers abort
+/// the process when an allocation fails while they start (seen under `ulimit -v` 32 MiB).
+const DRIVER_START_ADDRESS_SPACE: u64 = 512 << 20;
+
+/// Refuses to load Vulkan drivers under an address-space limit below
+/// [`DRIVER_START_ADDRESS_SPACE`], with a [`Error::GpuOutOfMemory`].
+fn check_address_space_for_drivers() -> Result<()> {
+    match address_space_limit() {
+        Some(limit) if limit < DRIVER_START_ADDRESS_SPACE => Err(Error::GpuOutOfMemory(format!(
+            "the address-space limit ({} MiB, ulimit -v) is below the {} MiB a Vulkan driver needs to start",
+            limit >> 20,
+            DRIVER_START_ADDRESS_SPACE >> 20
+        ))),
+        _ => Ok(()),
+    }
+}
+
 /// This process's address-space limit (`ulimit -v`) in bytes, if it has one, from
 /// `/proc/self/limits` ("Max address space  <soft>  <hard>  bytes").
 fn address_space_limit() -> Option<u64> {
@@ -241,6 +258,7 @@ fn physical_devices(
 
 /// Lists the Vulkan devices the loader sees (honours `VK_ICD_FILENAMES` / `VK_DRIVER_FILES`).
 pub fn list_devices() -> Result<Vec<DeviceInfo>> {
+    check_address_space_for_drivers()?;
     let entry = loader()?;
     let instance = create_instance(&entry, Validation::Off)?;
     let devices = physical_devices(&instance);
@@ -252,6 +270,7 @@ pub fn list_devices() -> Result<Vec<DeviceInfo>> {
 impl Context {
     /// Creates the instance, picks a device and creates its compute queue.
     pub fn new(options: &ContextOptions) -> Result<Self> {
+        check_address_space_for_drivers()?;
         let entry = loader()?;
         let instance = create_instance(&entry, options.validation)?;
         let messages: Arc<Mutex<Vec<String>>> = Arc::default();
