@@ -480,7 +480,7 @@ pub fn slot_vectors(mesh: &Mesh, topology: &Topology, vertex: usize, out: &mut V
 const LANES: usize = 8;
 
 /// [`slot_vectors`] for every welded vertex in `vertices`, appended to `out` in row order,
-/// computed [`LANES`] slots at a time: the same IEEE operations in the same order as the scalar
+/// computed eight slots at a time: the same IEEE operations in the same order as the scalar
 /// functions, lane by lane, so the same bits (lanes whose scalar code would take another branch
 /// are computed anyway and replaced by that branch's value).
 pub fn slot_vectors_batch(
@@ -497,10 +497,10 @@ pub fn slot_vectors_batch(
     );
     let count = last - first;
     let padded = count.next_multiple_of(LANES);
-    // Structure of arrays, one per input component: normal, os, ot, the edges to the previous
-    // and next corner, and whether the face is ordinary (1) or groups with any (0).
-    let mut inputs = vec![[0.0f32; 16]; 0];
-    inputs.reserve(padded);
+    // One record per slot: the normal, os, ot, the edges to the previous and next corner, and
+    // whether the face is ordinary (1) or groups with any (0); LANES records at a time are
+    // read component by component into the lanes.
+    let mut inputs: Vec<[f32; 16]> = Vec::with_capacity(padded);
     for vertex in vertices {
         let n = topology.normals[vertex];
         for &c in adjacency.corners_of(vertex) {
