@@ -238,35 +238,76 @@ pub fn vertex_slots(
     adjacency: &Adjacency,
     vertex: usize,
 ) -> VertexSlots {
-    let n = Vec3::from(normals[vertex]);
-    let (mut sum_plus, mut sum_minus) = (Vec3::ZERO, Vec3::ZERO);
-    let (mut has_plus, mut has_minus) = (false, false);
+    let mut sums = OrientedSums::default();
     for &corner in adjacency.corners_of(vertex) {
-        let face = corner as usize / 3;
+        sums.add(records, orientations, corner as usize / 3);
+    }
+    sums.slots(Vec3::from(normals[vertex]))
+}
+
+/// The sums of step 3 for one vertex: its faces' tangents by orientation, in corner order.
+#[derive(Debug, Clone, Copy, Default)]
+struct OrientedSums {
+    plus: Vec3,
+    minus: Vec3,
+    has_plus: bool,
+    has_minus: bool,
+}
+
+impl OrientedSums {
+    fn add(&mut self, records: &[FaceRecord], orientations: &[f32], face: usize) {
         let t = Vec3::from(records[face].t);
         if orientations[face] > 0.0 {
-            has_plus = true;
-            sum_plus += t;
+            self.has_plus = true;
+            self.plus += t;
         } else {
-            has_minus = true;
-            sum_minus += t;
+            self.has_minus = true;
+            self.minus += t;
         }
     }
-    if !has_plus && !has_minus {
-        has_plus = true; // an isolated vertex: one +1 group with the fallback frame
+
+    fn slots(self, n: Vec3) -> VertexSlots {
+        // An isolated vertex: one +1 group with the fallback frame.
+        let has_plus = self.has_plus || !self.has_minus;
+        VertexSlots {
+            plus: if has_plus {
+                orthonormal_tangent(n, self.plus, 1.0)
+            } else {
+                [0.0; 4]
+            },
+            minus: if self.has_minus {
+                orthonormal_tangent(n, self.minus, -1.0)
+            } else {
+                [0.0; 4]
+            },
+        }
     }
-    VertexSlots {
-        plus: if has_plus {
-            orthonormal_tangent(n, sum_plus, 1.0)
-        } else {
-            [0.0; 4]
-        },
-        minus: if has_minus {
-            orthonormal_tangent(n, sum_minus, -1.0)
-        } else {
-            [0.0; 4]
-        },
-    }
+}
+
+/// [`vertex_slots`] for every vertex without an adjacency: each vertex range (one per thread)
+/// scans all corners in order and adds those of its vertices, which is each row's order.
+fn all_vertex_slots(
+    indices: &[u32],
+    normals: &[[f32; 3]],
+    records: &[FaceRecord],
+    orientations: &[f32],
+) -> Vec<VertexSlots> {
+    let vertex_count = normals.len();
+    let parts = crate::mesh::parts();
+    let bounds: Vec<usize> = (0..=parts).map(|k| vertex_count * k / parts).collect();
+    let mut sums = vec![OrientedSums::default(); vertex_count];
+    crate::mesh::for_each_part(&mut sums, &bounds, |part, sums| {
+        let first = bounds[part];
+        for (corner, &v) in indices.iter().enumerate() {
+            if let Some(sum) = (v as usize)
+                .checked_sub(first)
+                .and_then(|i| sums.get_mut(i))
+            {
+                sum.add(records, orientations, corner / 3);
+            }
+        }
+    });
+    map_indices(vertex_count, |v| sums[v].slots(Vec3::from(normals[v])))
 }
 
 /// Counts of what happened to a mesh.
@@ -415,13 +456,14 @@ pub fn unit_normals(mesh: &Mesh, adjacency: &Adjacency) -> Vec<[f32; 3]> {
     })
 }
 
-/// Everything a backend needs besides the mesh itself: unit normals and the adjacency.
+/// Everything a backend needs besides the mesh itself: unit normals, and the adjacency when a
+/// normal had to be rebuilt from the faces (it is built later only if a step needs it).
 #[derive(Debug, Clone)]
 pub struct Prepared {
     /// Unit vertex normals ([`unit_normal`]).
     pub normals: Vec<[f32; 3]>,
-    /// The vertex-to-corner adjacency.
-    pub adjacency: Adjacency,
+    /// The vertex-to-corner adjacency, if it was needed.
+    pub adjacency: Option<Adjacency>,
 }
 
 /// [`Mesh::validate`] plus "at least one triangle", as the error both backends report.
@@ -439,13 +481,23 @@ pub fn validate(mesh: &Mesh, context: &str) -> Result<()> {
     Ok(())
 }
 
-/// Validates the mesh and computes what the steps share: unit normals and the adjacency.
+/// Validates the mesh and computes its unit normals ([`unit_normals`]; the adjacency only when
+/// some input normal cannot be normalised).
 pub fn prepare(mesh: &Mesh, context: &str) -> Result<Prepared> {
     validate(mesh, context)?;
+    let input = input_normals(mesh);
+    let direct: Vec<Option<Vec3>> =
+        map_indices(mesh.vertex_count(), |v| normalized(Vec3::from(input[v])));
+    if direct.iter().all(Option::is_some) {
+        return Ok(Prepared {
+            normals: direct.into_iter().flatten().map(|n| n.to_array()).collect(),
+            adjacency: None,
+        });
+    }
     let adjacency = Adjacency::build(&mesh.indices, mesh.vertex_count());
     Ok(Prepared {
         normals: unit_normals(mesh, &adjacency),
-        adjacency,
+        adjacency: Some(adjacency),
     })
 }
 
@@ -467,18 +519,23 @@ pub fn compute_prepared(mesh: &Mesh, prepared: &Prepared) -> Tangents {
             f,
         )
     });
-    let orientations: Vec<f32> = map_indices(records.len(), |f| {
-        resolve_orientation(&records, &mesh.indices, &prepared.adjacency, f)
-    });
-    let slots: Vec<VertexSlots> = map_indices(mesh.vertex_count(), |v| {
-        vertex_slots(
-            &prepared.normals,
-            &records,
-            &orientations,
-            &prepared.adjacency,
-            v,
-        )
-    });
+    // Degenerate faces borrow a neighbour's orientation through the adjacency.
+    let orientations: Vec<f32> = if records.iter().all(|r| r.orientation != 0.0) {
+        records.iter().map(|r| r.orientation).collect()
+    } else {
+        let built;
+        let adjacency = match &prepared.adjacency {
+            Some(adjacency) => adjacency,
+            None => {
+                built = Adjacency::build(&mesh.indices, mesh.vertex_count());
+                &built
+            }
+        };
+        map_indices(records.len(), |f| {
+            resolve_orientation(&records, &mesh.indices, adjacency, f)
+        })
+    };
+    let slots = all_vertex_slots(&mesh.indices, &prepared.normals, &records, &orientations);
     assemble(&mesh.indices, &orientations, &slots)
 }
 

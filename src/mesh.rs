@@ -162,11 +162,7 @@ pub struct Adjacency {
 impl Adjacency {
     /// Builds the adjacency for `vertex_count` vertices. Indices must be validated.
     pub fn build(indices: &[u32], vertex_count: usize) -> Self {
-        #[cfg(feature = "parallel")]
-        let parts = rayon::current_num_threads().clamp(1, 8);
-        #[cfg(not(feature = "parallel"))]
-        let parts = 1;
-        Self::build_in_parts(indices, vertex_count, parts)
+        Self::build_in_parts(indices, vertex_count, parts())
     }
 
     /// [`Adjacency::build`] over `parts` ranges of vertices (the result does not depend on it).
@@ -216,9 +212,21 @@ impl Adjacency {
     }
 }
 
+/// How many vertex ranges the scans over all corners use: one per worker thread.
+pub(crate) fn parts() -> usize {
+    #[cfg(feature = "parallel")]
+    return rayon::current_num_threads().clamp(1, 8);
+    #[cfg(not(feature = "parallel"))]
+    return 1;
+}
+
 /// Runs `work(k, items)` on each part `k` of `items`, from `bounds[k]` to `bounds[k + 1]` (in
 /// parallel with the `parallel` feature).
-fn for_each_part(items: &mut [u32], bounds: &[usize], work: impl Fn(usize, &mut [u32]) + Sync) {
+pub(crate) fn for_each_part<T: Send>(
+    items: &mut [T],
+    bounds: &[usize],
+    work: impl Fn(usize, &mut [T]) + Sync,
+) {
     let mut pieces = Vec::with_capacity(bounds.len());
     let mut rest = items;
     for pair in bounds.windows(2) {

@@ -551,6 +551,7 @@ fn bad_inputs_exit_2_with_one_line_and_leave_nothing_behind() {
         cases.len(),
         failures.join("\n")
     );
+    eprintln!("{} of {} bad inputs handled", cases.len(), cases.len());
 }
 
 #[test]
@@ -1146,6 +1147,14 @@ fn no_address_space_limit_aborts_the_process() {
     // The default (auto, which asks the Vulkan loader for devices first) and both CPU algorithms.
     for algorithm in ["", "--backend cpu", "--backend cpu --algorithm lengyel"] {
         for mib in [8, 16, 24, 32, 48, 64, 96, 128, 160, 200, 256, 640] {
+            // Below what the executable needs to start (a debug build maps more) the loader,
+            // not tbn, fails: such limits are skipped.
+            if !tbn_bounded_to(dir.path(), mib * 1024, "--version")
+                .status
+                .success()
+            {
+                continue;
+            }
             let output = dir.path().join("out.glb");
             let _ = std::fs::remove_file(&output);
             let run = tbn_bounded_to(
