@@ -62,9 +62,14 @@ impl Algorithm {
     /// [`Error::OutOfMemory`] when the system refuses [`Algorithm::cpu_working_memory`].
     pub fn compute_cpu(self, mesh: &Mesh, context: &str) -> Result<Tangents> {
         // Each worker thread's first allocation reserves its own heap (64 MiB of address space
-        // with glibc); have that happen before the check, not after it.
+        // with glibc); have that happen before the first check, not after it.
         #[cfg(feature = "parallel")]
-        rayon::broadcast(|_| drop(std::hint::black_box(Box::new(0u8))));
+        {
+            static WORKER_HEAPS: std::sync::Once = std::sync::Once::new();
+            WORKER_HEAPS.call_once(|| {
+                rayon::broadcast(|_| drop(std::hint::black_box(Box::new(0u8))));
+            });
+        }
         error::ensure_memory(
             self.cpu_working_memory(mesh.triangle_count(), mesh.vertex_count()),
             &format!("{context}: {} on the CPU", self.name()),
