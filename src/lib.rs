@@ -63,12 +63,16 @@ impl Algorithm {
     pub fn compute_cpu(self, mesh: &Mesh, context: &str) -> Result<Tangents> {
         // Each worker thread's first allocation reserves its own heap (64 MiB of address space
         // with glibc); have that happen before the first check, not after it.
+        // (A flag, not a `Once`: a worker blocked on a `Once` could not take its part of the
+        // broadcast, and batches call this from inside the pool.)
         #[cfg(feature = "parallel")]
         {
-            static WORKER_HEAPS: std::sync::Once = std::sync::Once::new();
-            WORKER_HEAPS.call_once(|| {
+            use std::sync::atomic::{AtomicBool, Ordering};
+            static WORKER_HEAPS: AtomicBool = AtomicBool::new(false);
+            if !WORKER_HEAPS.load(Ordering::Relaxed) {
                 rayon::broadcast(|_| drop(std::hint::black_box(Box::new(0u8))));
-            });
+                WORKER_HEAPS.store(true, Ordering::Relaxed);
+            }
         }
         error::ensure_memory(
             self.cpu_working_memory(mesh.triangle_count(), mesh.vertex_count()),
