@@ -115,18 +115,5 @@ impl Error {
     }
 }
 
-/// Checks that `bytes` of memory can be had now, by reserving and releasing them, so that a
-/// step too large for the address space or the memory left fails with [`Error::OutOfMemory`]
-/// (naming `what`) before it starts, instead of aborting the process halfway.
-pub fn ensure_memory(bytes: usize, what: &str) -> Result<()> {
-    let mut probe: Vec<u8> = Vec::new();
-    probe.try_reserve_exact(bytes).map_err(|_| {
-        Error::OutOfMemory(format!(
-            "{what} needs about {} MiB, which the system refused",
-            bytes.div_ceil(1 << 20)
-        ))
-    })
-}
-
 /// Shorthand for results with [`Error`].
 pub type Result<T, E = Error> = std::result::Result<T, E>;

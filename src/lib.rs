@@ -17,10 +17,12 @@ pub mod gpu;
 #[cfg(feature = "cli")]
 pub mod io;
 pub mod lengyel;
+pub mod memory;
 pub mod mesh;
 pub mod mikktspace;
 
-pub use error::{ensure_memory, Error, MeshProblem, Result};
+pub use error::{Error, MeshProblem, Result};
+pub use memory::ensure_memory;
 
 /// Which tangent algorithm to run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
@@ -61,20 +63,8 @@ impl Algorithm {
     /// Validates `mesh` and computes its tangents on the CPU. `context` names it in errors;
     /// [`Error::OutOfMemory`] when the system refuses [`Algorithm::cpu_working_memory`].
     pub fn compute_cpu(self, mesh: &Mesh, context: &str) -> Result<Tangents> {
-        // Each worker thread's first allocation reserves its own heap (64 MiB of address space
-        // with glibc); have that happen before the first check, not after it.
-        // (A flag, not a `Once`: a worker blocked on a `Once` could not take its part of the
-        // broadcast, and batches call this from inside the pool.)
-        #[cfg(feature = "parallel")]
-        {
-            use std::sync::atomic::{AtomicBool, Ordering};
-            static WORKER_HEAPS: AtomicBool = AtomicBool::new(false);
-            if !WORKER_HEAPS.load(Ordering::Relaxed) {
-                rayon::broadcast(|_| drop(std::hint::black_box(Box::new(0u8))));
-                WORKER_HEAPS.store(true, Ordering::Relaxed);
-            }
-        }
-        error::ensure_memory(
+        memory::touch_worker_heaps();
+        memory::ensure_memory(
             self.cpu_working_memory(mesh.triangle_count(), mesh.vertex_count()),
             &format!("{context}: {} on the CPU", self.name()),
         )?;

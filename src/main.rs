@@ -202,7 +202,7 @@ enum Backend {
 fn main() -> ExitCode {
     tbn::io::install_panic_hook();
     let cli = Cli::parse();
-    let result = match &cli.command {
+    let result = start_worker_threads().and_then(|()| match &cli.command {
         Some(Command::Info {
             input,
             json,
@@ -241,7 +241,7 @@ fn main() -> ExitCode {
             triangles,
         }) => generate(*kind, output, *triangles),
         None => run(&cli.run),
-    };
+    });
     match result {
         Ok(code) => code,
         Err(error) => {
@@ -256,6 +256,19 @@ fn main() -> ExitCode {
             ExitCode::from(code)
         }
     }
+}
+
+/// Starts the worker threads, as many as the cores (or `RAYON_NUM_THREADS`) and an
+/// address-space limit allow ([`tbn::memory::worker_threads`]); one that cannot start is an
+/// out-of-memory error, not a panic inside the first parallel step.
+fn start_worker_threads() -> anyhow::Result<()> {
+    let threads = tbn::memory::worker_threads();
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build_global()
+        .map_err(|error| {
+            Error::OutOfMemory(format!("cannot start {threads} worker threads: {error}")).into()
+        })
 }
 
 /// The error and its causes on one line.

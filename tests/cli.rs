@@ -830,7 +830,7 @@ fn size_limits_are_enforced_and_can_be_raised() {
 
 /// Runs tbn under a 2 GiB address-space limit.
 fn tbn_bounded(dir: &Path, args: &str) -> Output {
-    tbn_bounded_to(dir, 2_097_152, args)
+    tbn_bounded_to(dir, 2_097_152, "", args)
 }
 
 #[test]
@@ -1144,42 +1144,45 @@ fn no_address_space_limit_aborts_the_process() {
     );
     assert!(out.status.success());
     let (mut refused, mut finished) = (0, 0);
-    // The default (auto, which asks the Vulkan loader for devices first) and both CPU algorithms.
-    for algorithm in ["", "--backend cpu", "--backend cpu --algorithm lengyel"] {
-        for mib in [8, 16, 24, 32, 48, 64, 96, 128, 160, 200, 256, 640] {
-            // Below what the executable needs to start (a debug build maps more) the loader,
-            // not tbn, fails: such limits are skipped.
-            if !tbn_bounded_to(dir.path(), mib * 1024, "--version")
-                .status
-                .success()
-            {
-                continue;
-            }
-            let output = dir.path().join("out.glb");
-            let _ = std::fs::remove_file(&output);
-            let run = tbn_bounded_to(
-                dir.path(),
-                mib * 1024,
-                &format!("t.glb out.glb {algorithm}"),
-            );
-            let stderr = String::from_utf8_lossy(&run.stderr);
-            match run.status.code() {
-                Some(0) => {
-                    finished += 1;
-                    tbn::io::load(&output, &tbn::io::Limits::default()).unwrap();
+    // The default (auto, which asks the Vulkan loader for devices first) and both CPU algorithms,
+    // with this machine's cores and as if it had eight (each thread costs address space).
+    for threads in ["", "RAYON_NUM_THREADS=8"] {
+        for algorithm in ["", "--backend cpu", "--backend cpu --algorithm lengyel"] {
+            for mib in [8, 16, 24, 32, 48, 64, 96, 128, 160, 200, 256, 640] {
+                // Below what the executable needs to start (a debug build maps more) the loader,
+                // not tbn, fails: such limits are skipped.
+                if !tbn_bounded_to(dir.path(), mib * 1024, "", "--version")
+                    .status
+                    .success()
+                {
+                    continue;
                 }
-                Some(2) => {
-                    refused += 1;
-                    assert!(
-                        stderr.starts_with("tbn: out of memory: ") && stderr.lines().count() == 1,
-                        "'{algorithm}' at {mib} MiB: {stderr}"
-                    );
-                    assert!(
-                        !output.exists(),
-                        "'{algorithm}' at {mib} MiB left an output"
-                    );
+                let output = dir.path().join("out.glb");
+                let _ = std::fs::remove_file(&output);
+                let run = tbn_bounded_to(
+                    dir.path(),
+                    mib * 1024,
+                    threads,
+                    &format!("t.glb out.glb {algorithm}"),
+                );
+                let stderr = String::from_utf8_lossy(&run.stderr);
+                let case = format!("'{threads} {algorithm}' at {mib} MiB");
+                match run.status.code() {
+                    Some(0) => {
+                        finished += 1;
+                        tbn::io::load(&output, &tbn::io::Limits::default()).unwrap();
+                    }
+                    Some(2) => {
+                        refused += 1;
+                        assert!(
+                            stderr.starts_with("tbn: out of memory: ")
+                                && stderr.lines().count() == 1,
+                            "{case}: {stderr}"
+                        );
+                        assert!(!output.exists(), "{case} left an output");
+                    }
+                    code => panic!("{case}: exit {code:?}: {stderr}"),
                 }
-                code => panic!("'{algorithm}' at {mib} MiB: exit {code:?}: {stderr}"),
             }
         }
     }
@@ -1199,13 +1202,13 @@ fn an_address_space_limit_too_small_for_lavapipe_falls_back_to_the_cpu() {
     assert!(out.status.success());
     let lavapipe_only = std::env::var("VK_ICD_FILENAMES").is_ok_and(|v| v.contains("lvp"));
     // 976 MiB: enough for tbn on the CPU, too little for lavapipe to compile its pipelines.
-    let auto = tbn_bounded_to(dir.path(), 1_000_000, "t.glb auto.glb --device 0");
+    let auto = tbn_bounded_to(dir.path(), 1_000_000, "", "t.glb auto.glb --device 0");
     assert!(
         auto.status.success(),
         "{}",
         String::from_utf8_lossy(&auto.stderr)
     );
-    let gpu = tbn_bounded_to(dir.path(), 1_000_000, "t.glb gpu.glb --backend gpu");
+    let gpu = tbn_bounded_to(dir.path(), 1_000_000, "", "t.glb gpu.glb --backend gpu");
     if lavapipe_only {
         let stderr = String::from_utf8_lossy(&auto.stderr);
         assert!(
@@ -1222,11 +1225,13 @@ fn an_address_space_limit_too_small_for_lavapipe_falls_back_to_the_cpu() {
     }
 }
 
-fn tbn_bounded_to(dir: &Path, kib: u64, args: &str) -> Output {
+/// Runs tbn with `args` under an address-space limit of `kib`, with `environment` (`NAME=value`
+/// words, or nothing) set for it.
+fn tbn_bounded_to(dir: &Path, kib: u64, environment: &str, args: &str) -> Output {
     Command::new("bash")
         .arg("-c")
         .arg(format!(
-            "ulimit -v {kib}; exec '{}' {args}",
+            "ulimit -v {kib}; {environment} exec '{}' {args}",
             env!("CARGO_BIN_EXE_tbn")
         ))
         .current_dir(dir)

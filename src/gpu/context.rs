@@ -85,7 +85,7 @@ const DRIVER_START_ADDRESS_SPACE: u64 = 512 << 20;
 /// Refuses to load Vulkan drivers under an address-space limit below
 /// [`DRIVER_START_ADDRESS_SPACE`], with a [`Error::GpuOutOfMemory`].
 fn check_address_space_for_drivers() -> Result<()> {
-    match address_space_limit() {
+    match crate::memory::address_space_limit() {
         Some(limit) if limit < DRIVER_START_ADDRESS_SPACE => Err(Error::GpuOutOfMemory(format!(
             "the address-space limit ({} MiB, ulimit -v) is below the {} MiB a Vulkan driver needs to start",
             limit >> 20,
@@ -93,20 +93,6 @@ fn check_address_space_for_drivers() -> Result<()> {
         ))),
         _ => Ok(()),
     }
-}
-
-/// This process's address-space limit (`ulimit -v`) in bytes, if it has one, from
-/// `/proc/self/limits` ("Max address space  <soft>  <hard>  bytes").
-fn address_space_limit() -> Option<u64> {
-    let limits = std::fs::read_to_string("/proc/self/limits").ok()?;
-    let line = limits
-        .lines()
-        .find(|l| l.starts_with("Max address space"))?;
-    line["Max address space".len()..]
-        .split_whitespace()
-        .next()?
-        .parse()
-        .ok()
 }
 
 fn kind_name(kind: vk::PhysicalDeviceType) -> &'static str {
@@ -331,7 +317,7 @@ impl Context {
         // an address-space limit too small for that (lavapipe crashes compiling pipelines under
         // `ulimit -v` below about 1 GiB): refuse it cleanly instead.
         if kind == vk::PhysicalDeviceType::CPU {
-            if let Some(limit) = address_space_limit() {
+            if let Some(limit) = crate::memory::address_space_limit() {
                 if limit < SOFTWARE_DRIVER_ADDRESS_SPACE {
                     return Err(Error::GpuOutOfMemory(format!(
                         "{}: the address-space limit ({} MiB, ulimit -v) is below the {} MiB a software Vulkan driver needs",

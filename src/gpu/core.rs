@@ -1464,7 +1464,7 @@ impl TangentPipelines {
         let header = read(6, INFO_WORDS as usize);
         let splits = header[0] as usize;
         // The words read back, then the tangents and source built from them.
-        crate::error::ensure_memory(
+        crate::ensure_memory(
             4 * (9 * (vertices as usize + splits) + 3 * triangles as usize),
             "reading the results back from the device",
         )?;
