@@ -31,7 +31,7 @@
 //! finite, unit and orthogonal to `N`, with the group's `w`.
 
 use crate::error::{Error, MeshProblem, Result};
-use crate::mesh::{Adjacency, Mesh};
+use crate::mesh::{map_indices, Adjacency, Mesh};
 use glam::{Mat3, Vec2, Vec3};
 
 /// The seed's per-face frame: tangent, bitangent, (unnormalised) normal and the UV determinant.
@@ -293,7 +293,7 @@ fn all_vertex_slots(
     orientations: &[f32],
 ) -> Vec<VertexSlots> {
     let vertex_count = normals.len();
-    let parts = crate::mesh::parts();
+    let parts = crate::mesh::parts(indices.len());
     let bounds: Vec<usize> = (0..=parts).map(|k| vertex_count * k / parts).collect();
     let mut sums = vec![OrientedSums::default(); vertex_count];
     crate::mesh::for_each_part(&mut sums, &bounds, |part, sums| {
@@ -486,11 +486,13 @@ pub fn validate(mesh: &Mesh, context: &str) -> Result<()> {
 pub fn prepare(mesh: &Mesh, context: &str) -> Result<Prepared> {
     validate(mesh, context)?;
     let input = input_normals(mesh);
-    let direct: Vec<Option<Vec3>> =
-        map_indices(mesh.vertex_count(), |v| normalized(Vec3::from(input[v])));
-    if direct.iter().all(Option::is_some) {
+    // One pass; a normal that cannot be normalised is marked NaN (`normalized` never gives one).
+    let direct: Vec<[f32; 3]> = map_indices(mesh.vertex_count(), |v| {
+        normalized(Vec3::from(input[v])).map_or([f32::NAN; 3], |n| n.to_array())
+    });
+    if direct.iter().all(|n| !n[0].is_nan()) {
         return Ok(Prepared {
-            normals: direct.into_iter().flatten().map(|n| n.to_array()).collect(),
+            normals: direct,
             adjacency: None,
         });
     }
@@ -547,18 +549,4 @@ pub fn angle_degrees(a: [f32; 4], b: [f32; 4]) -> f64 {
         .clamp(-1.0, 1.0)
         .acos()
         .to_degrees()
-}
-
-/// `(0..n).map(f)` collected in order: across rayon's threads with the `parallel` feature,
-/// serially without. Each element depends only on its index, so the result is the same.
-fn map_indices<T: Send>(n: usize, f: impl Fn(usize) -> T + Sync + Send) -> Vec<T> {
-    #[cfg(feature = "parallel")]
-    {
-        use rayon::prelude::*;
-        (0..n).into_par_iter().with_min_len(4096).map(f).collect()
-    }
-    #[cfg(not(feature = "parallel"))]
-    {
-        (0..n).map(f).collect()
-    }
 }

@@ -200,6 +200,8 @@ enum Backend {
 }
 
 fn main() -> ExitCode {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    one_malloc_heap_under_an_address_space_limit();
     tbn::io::install_panic_hook();
     let cli = Cli::parse();
     let result = start_worker_threads().and_then(|()| match &cli.command {
@@ -256,6 +258,32 @@ fn main() -> ExitCode {
             ExitCode::from(code)
         }
     }
+}
+
+/// Under an address-space limit (`ulimit -v`) glibc's per-thread malloc heaps (64 MiB of address
+/// space each, reserved when a thread first allocates, or not, depending on what is left at that
+/// moment) make the memory checks guesses: the same run finished, was refused or aborted from
+/// one try to the next. With one heap for all threads (`MALLOC_ARENA_MAX=1`, which glibc reads
+/// only as a process starts) the checks see the address space as it is, so tbn runs itself again
+/// with it, once. If that cannot be done the run goes on as it is.
+#[cfg(all(target_os = "linux", target_env = "gnu"))]
+fn one_malloc_heap_under_an_address_space_limit() {
+    use std::os::unix::process::CommandExt;
+    if tbn::memory::address_space_limit().is_none()
+        || std::env::var_os("MALLOC_ARENA_MAX").is_some()
+    {
+        return;
+    }
+    let Ok(executable) = std::env::current_exe() else {
+        return;
+    };
+    let mut arguments = std::env::args_os();
+    let mut command = std::process::Command::new(executable);
+    if let Some(name) = arguments.next() {
+        command.arg0(name);
+    }
+    // `exec` returns only when it failed.
+    let _ = command.args(arguments).env("MALLOC_ARENA_MAX", "1").exec();
 }
 
 /// Starts the worker threads, as many as the cores (or `RAYON_NUM_THREADS`) and an

@@ -8,10 +8,11 @@ use crate::error::{Error, Result};
 /// reserving and releasing them with headroom, so that a step too large for the address space
 /// or the memory left fails with [`Error::OutOfMemory`] (naming `what`) before it starts.
 ///
-/// The probe asks for twice the estimate plus 8 MiB: estimates count a step's arrays, not the
-/// per-thread pieces, the vectors that grow or the allocator's fragmentation around them.
+/// The probe asks for three times the estimate, at most twice plus 8 MiB: estimates count a
+/// step's arrays, not the per-thread pieces, the vectors that grow or the allocator's
+/// fragmentation around them.
 pub fn ensure_memory(bytes: usize, what: &str) -> Result<()> {
-    let probe_bytes = bytes.saturating_mul(2).saturating_add(8 << 20);
+    let probe_bytes = bytes.saturating_mul(2).saturating_add(bytes.min(8 << 20));
     let mut probe: Vec<u8> = Vec::new();
     probe.try_reserve_exact(probe_bytes).map_err(|_| {
         Error::OutOfMemory(format!(

@@ -92,14 +92,11 @@ impl Mesh {
 fn all_of<T: Sync>(items: &[T], test: impl Fn(&T) -> bool + Sync) -> bool {
     let chunk = |part: &[T]| part.iter().fold(true, |ok, item| ok & test(item));
     #[cfg(feature = "parallel")]
-    {
+    if items.len() >= SERIAL_BELOW {
         use rayon::prelude::*;
-        items.par_chunks(1 << 16).all(chunk)
+        return items.par_chunks(1 << 16).all(chunk);
     }
-    #[cfg(not(feature = "parallel"))]
-    {
-        chunk(items)
-    }
+    chunk(items)
 }
 
 /// The first non-finite component of `values` (`components` per vertex) as an error.
@@ -162,7 +159,7 @@ pub struct Adjacency {
 impl Adjacency {
     /// Builds the adjacency for `vertex_count` vertices. Indices must be validated.
     pub fn build(indices: &[u32], vertex_count: usize) -> Self {
-        Self::build_in_parts(indices, vertex_count, parts())
+        Self::build_in_parts(indices, vertex_count, parts(indices.len()))
     }
 
     /// [`Adjacency::build`] over `parts` ranges of vertices (the result does not depend on it).
@@ -212,12 +209,33 @@ impl Adjacency {
     }
 }
 
-/// How many vertex ranges the scans over all corners use: one per worker thread.
-pub(crate) fn parts() -> usize {
+/// Below this many items a step runs on the calling thread: handing it to the worker threads
+/// (a wake-up and a wait, tens of microseconds) costs more than the work. Results do not depend
+/// on it.
+#[cfg(feature = "parallel")]
+pub(crate) const SERIAL_BELOW: usize = 4096;
+
+/// How many vertex ranges a scan over all `corners` uses: one per worker thread, one for a
+/// small mesh.
+pub(crate) fn parts(corners: usize) -> usize {
     #[cfg(feature = "parallel")]
-    return rayon::current_num_threads().clamp(1, 8);
-    #[cfg(not(feature = "parallel"))]
-    return 1;
+    if corners >= SERIAL_BELOW {
+        return rayon::current_num_threads().clamp(1, 8);
+    }
+    let _ = corners;
+    1
+}
+
+/// `(0..n).map(f)` collected in order: across rayon's threads with the `parallel` feature
+/// (from [`SERIAL_BELOW`] items), serially otherwise. Each element depends only on its index,
+/// so the result is the same.
+pub(crate) fn map_indices<T: Send>(n: usize, f: impl Fn(usize) -> T + Sync + Send) -> Vec<T> {
+    #[cfg(feature = "parallel")]
+    if n >= SERIAL_BELOW {
+        use rayon::prelude::*;
+        return (0..n).into_par_iter().with_min_len(4096).map(f).collect();
+    }
+    (0..n).map(f).collect()
 }
 
 /// Runs `work(k, items)` on each part `k` of `items`, from `bounds[k]` to `bounds[k + 1]` (in
@@ -235,13 +253,13 @@ pub(crate) fn for_each_part<T: Send>(
         rest = tail;
     }
     #[cfg(feature = "parallel")]
-    {
+    if pieces.len() > 1 {
         use rayon::prelude::*;
         pieces
             .into_par_iter()
             .for_each(|(part, piece)| work(part, piece));
+        return;
     }
-    #[cfg(not(feature = "parallel"))]
     pieces
         .into_iter()
         .for_each(|(part, piece)| work(part, piece));

@@ -53,7 +53,7 @@
 
 use crate::error::{Error, MeshProblem, Result};
 use crate::lengyel::{dot, fallback_tangent, max_abs, normalized, unit_normals, Stats, Tangents};
-use crate::mesh::{Adjacency, Mesh};
+use crate::mesh::{map_indices, Adjacency, Mesh};
 use glam::{Vec2, Vec3, Vec4};
 use std::borrow::Cow;
 
@@ -103,7 +103,11 @@ pub fn weld(positions: &[[f32; 3]], normals: &[[f32; 3]], uvs: &[[f32; 2]]) -> V
     let mut order: Vec<(u64, u32)> =
         map_indices(positions.len(), |v| (key_hash(&key(v as u32)), v as u32));
     #[cfg(feature = "parallel")]
-    rayon::slice::ParallelSliceMut::par_sort_unstable(&mut order[..]);
+    if order.len() >= crate::mesh::SERIAL_BELOW {
+        rayon::slice::ParallelSliceMut::par_sort_unstable(&mut order[..]);
+    } else {
+        order.sort_unstable();
+    }
     #[cfg(not(feature = "parallel"))]
     order.sort_unstable();
     let mut welded = vec![0u32; positions.len()];
@@ -981,19 +985,6 @@ pub fn compute(mesh: &Mesh, context: &str) -> Result<Tangents> {
     ))
 }
 
-/// `(0..n).map(f)` collected in order, in parallel with the `parallel` feature.
-fn map_indices<T: Send>(n: usize, f: impl Fn(usize) -> T + Sync + Send) -> Vec<T> {
-    #[cfg(feature = "parallel")]
-    {
-        use rayon::prelude::*;
-        (0..n).into_par_iter().with_min_len(4096).map(f).collect()
-    }
-    #[cfg(not(feature = "parallel"))]
-    {
-        (0..n).map(f).collect()
-    }
-}
-
 /// One item per adjacency slot: runs `fill(vertices, items)` over blocks of vertices (in
 /// parallel with the `parallel` feature), `items` being the block's slots of the one output
 /// array.
@@ -1013,13 +1004,13 @@ fn fill_rows<T: Send + bytemuck::Zeroable + Clone>(
         blocks.push((range, items));
     }
     #[cfg(feature = "parallel")]
-    {
+    if blocks.len() > 1 {
         use rayon::prelude::*;
         blocks
             .into_par_iter()
             .for_each(|(range, items)| fill(range, items));
+        return out;
     }
-    #[cfg(not(feature = "parallel"))]
     blocks
         .into_iter()
         .for_each(|(range, items)| fill(range, items));

@@ -226,19 +226,25 @@ fn torus_splits_exactly_its_mirror_seam() {
 
 #[test]
 fn determinism_across_thread_counts() {
-    let mesh = generate::grid(300, 3.0, true);
-    let run = |threads| {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap()
-            .install(|| lengyel::compute(&mesh, "grid").unwrap())
-    };
-    let one = run(1);
-    for threads in [2, 3, 8] {
-        let other = run(threads);
-        assert_eq!(bits(&one), bits(&other), "{threads} threads");
-        assert_eq!(one.indices, other.indices);
+    // Sizes below, around and above the point where steps stop running on the calling thread.
+    for cells in [20, 50, 300] {
+        let mesh = generate::grid(cells, 3.0, true);
+        for algorithm in [tbn::Algorithm::Lengyel, tbn::Algorithm::Mikktspace] {
+            let run = |threads| {
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap()
+                    .install(|| algorithm.compute_cpu(&mesh, "grid").unwrap())
+            };
+            let one = run(1);
+            for threads in [2, 3, 8] {
+                let other = run(threads);
+                let case = format!("{algorithm:?}, {cells} cells, {threads} threads");
+                assert_eq!(bits(&one), bits(&other), "{case}");
+                assert_eq!(one.indices, other.indices, "{case}");
+            }
+        }
     }
 }
 
