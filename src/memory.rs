@@ -38,8 +38,9 @@ pub(crate) fn touch_worker_heaps() {
     }
 }
 
-/// The address space each worker thread is given under a limit: its stack and its own malloc
-/// heap (64 MiB reserved with glibc) take about a third of it, the rest is for its data.
+/// The address space each worker thread is given under a limit: its stack, and its own malloc
+/// heap (64 MiB reserved with glibc) where the process was not started with one heap for all
+/// threads, take up to a third of it; the rest is for its data.
 const ADDRESS_SPACE_PER_WORKER: u64 = 192 << 20;
 
 /// How many worker threads to start: `RAYON_NUM_THREADS` or the available cores, at most one
