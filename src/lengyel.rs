@@ -294,7 +294,7 @@ fn all_vertex_slots(
 ) -> Vec<VertexSlots> {
     let vertex_count = normals.len();
     let parts = crate::mesh::parts(indices.len());
-    let bounds: Vec<usize> = (0..=parts).map(|k| vertex_count * k / parts).collect();
+    let bounds = crate::mesh::part_bounds(vertex_count, parts);
     let mut sums = vec![OrientedSums::default(); vertex_count];
     crate::mesh::for_each_part(&mut sums, &bounds, |part, sums| {
         let first = bounds[part];

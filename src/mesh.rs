@@ -166,7 +166,7 @@ impl Adjacency {
     fn build_in_parts(indices: &[u32], vertex_count: usize, parts: usize) -> Self {
         // Each part owns a range of vertices, scans every index and counts, then places, only
         // the corners of its own vertices: disjoint writes, the same result for any part count.
-        let bounds: Vec<usize> = (0..=parts).map(|k| vertex_count * k / parts).collect();
+        let bounds = part_bounds(vertex_count, parts);
         let mut offsets = vec![0u32; vertex_count + 1];
         for_each_part(&mut offsets[1..], &bounds, |part, counts| {
             let first = bounds[part];
@@ -226,6 +226,11 @@ pub(crate) fn parts(corners: usize) -> usize {
     1
 }
 
+/// The bounds of `parts` near-equal ranges of `0..count`: part `k` is `bounds[k]..bounds[k + 1]`.
+pub(crate) fn part_bounds(count: usize, parts: usize) -> Vec<usize> {
+    (0..=parts).map(|k| count * k / parts).collect()
+}
+
 /// `(0..n).map(f)` collected in order: across rayon's threads with the `parallel` feature
 /// (from [`SERIAL_BELOW`] items), serially otherwise. Each element depends only on its index,
 /// so the result is the same.
@@ -233,7 +238,11 @@ pub(crate) fn map_indices<T: Send>(n: usize, f: impl Fn(usize) -> T + Sync + Sen
     #[cfg(feature = "parallel")]
     if n >= SERIAL_BELOW {
         use rayon::prelude::*;
-        return (0..n).into_par_iter().with_min_len(4096).map(f).collect();
+        return (0..n)
+            .into_par_iter()
+            .with_min_len(SERIAL_BELOW)
+            .map(f)
+            .collect();
     }
     (0..n).map(f).collect()
 }

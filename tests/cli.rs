@@ -971,11 +971,7 @@ fn compare_measures_agreement_with_the_blender_tangents() {
         "{text}"
     );
     // A file without TANGENT, or other triangles: one line, exit 2.
-    let out = tbn_in(
-        dir.path(),
-        &["generate", "torus", "plain.glb", "--triangles", "2000"],
-    );
-    assert!(out.status.success());
+    generate_torus(dir.path(), "plain.glb", 2000);
     let other = common::corpus().join("NormalTangentTest/NormalTangentTest.glb");
     let other = other.to_str().unwrap();
     let out = tbn_in(dir.path(), &[other, "other.glb", "--backend", "cpu", "-q"]);
@@ -1077,11 +1073,7 @@ fn batch_runs_report_every_file_and_go_on_after_a_bad_one() {
 #[test]
 fn preview_writes_a_png_and_refuses_other_names() {
     let dir = tempfile::tempdir().unwrap();
-    let out = tbn_in(
-        dir.path(),
-        &["generate", "torus", "t.glb", "--triangles", "3000"],
-    );
-    assert!(out.status.success());
+    generate_torus(dir.path(), "t.glb", 3000);
     let out = tbn_in(
         dir.path(),
         &["preview", "t.glb", "-o", "t.png", "--size", "128x96"],
@@ -1138,11 +1130,7 @@ fn auto_uses_the_cpu_rather_than_a_software_driver_unless_asked() {
 #[test]
 fn no_address_space_limit_aborts_the_process() {
     let dir = tempfile::tempdir().unwrap();
-    let out = tbn_in(
-        dir.path(),
-        &["generate", "torus", "t.glb", "--triangles", "200000"],
-    );
-    assert!(out.status.success());
+    generate_torus(dir.path(), "t.glb", 200000);
     let (mut refused, mut finished) = (0, 0);
     // The default (auto, which asks the Vulkan loader for devices first) and both CPU algorithms,
     // with this machine's cores and as if it had eight (each thread costs address space).
@@ -1195,11 +1183,7 @@ fn no_address_space_limit_aborts_the_process() {
 #[test]
 fn an_address_space_limit_too_small_for_lavapipe_falls_back_to_the_cpu() {
     let dir = tempfile::tempdir().unwrap();
-    let out = tbn_in(
-        dir.path(),
-        &["generate", "torus", "t.glb", "--triangles", "20000"],
-    );
-    assert!(out.status.success());
+    generate_torus(dir.path(), "t.glb", 20000);
     let lavapipe_only = std::env::var("VK_ICD_FILENAMES").is_ok_and(|v| v.contains("lvp"));
     // 976 MiB: enough for tbn on the CPU, too little for lavapipe to compile its pipelines.
     let auto = tbn_bounded_to(dir.path(), 1_000_000, "", "t.glb auto.glb --device 0");
@@ -1223,6 +1207,25 @@ fn an_address_space_limit_too_small_for_lavapipe_falls_back_to_the_cpu() {
         );
         assert!(!dir.path().join("gpu.glb").exists());
     }
+}
+
+/// Writes a generated torus of about `triangles` triangles to `dir/name` with `tbn generate`.
+fn generate_torus(dir: &Path, name: &str, triangles: u32) {
+    let out = tbn_in(
+        dir,
+        &[
+            "generate",
+            "torus",
+            name,
+            "--triangles",
+            &triangles.to_string(),
+        ],
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }
 
 /// Runs tbn with `args` under an address-space limit of `kib`, with `environment` (`NAME=value`
