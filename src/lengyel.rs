@@ -31,7 +31,7 @@
 //! finite, unit and orthogonal to `N`, with the group's `w`.
 
 use crate::error::{Error, MeshProblem, Result};
-use crate::mesh::{map_indices, Adjacency, Mesh};
+use crate::mesh::{count_where, map_indices, Adjacency, Mesh};
 use glam::{Mat3, Vec2, Vec3};
 
 /// The seed's per-face frame: tangent, bitangent, (unnormalised) normal and the UV determinant.
@@ -284,30 +284,99 @@ impl OrientedSums {
     }
 }
 
-/// [`vertex_slots`] for every vertex without an adjacency: each vertex range (one per thread)
-/// scans all corners in order and adds those of its vertices, which is each row's order.
-fn all_vertex_slots(
+/// Where a vertex's [`VertexSlots`] go in step 4: the vertex keeps the `+1` frame (the `-1`
+/// frame when it has no `+1` faces); the second value is the `-1` frame of a split vertex when
+/// it has both.
+fn placed(slots: VertexSlots) -> ([f32; 4], Option<[f32; 4]>) {
+    if slots.plus[3] != 0.0 {
+        (
+            slots.plus,
+            Some(slots.minus).filter(|minus| minus[3] != 0.0),
+        )
+    } else {
+        (slots.minus, None)
+    }
+}
+
+/// Turns a slot's `w` of ±2 (the fallback frame) into ±1; true when it was the fallback.
+fn settle(tangent: &mut [f32; 4]) -> bool {
+    let fallback = tangent[3].abs() == 2.0;
+    if fallback {
+        tangent[3] *= 0.5;
+    }
+    fallback
+}
+
+/// What the fused steps 3 and 4 find in one vertex range.
+struct RangeResult {
+    /// Whether each vertex of the range has the fallback frame.
+    fallback: Vec<bool>,
+    /// The split vertices of the range, in vertex order: input vertex and `-1` frame.
+    splits: Vec<(u32, [f32; 4])>,
+}
+
+/// Steps 3 and 4's per-vertex part without an adjacency: each vertex range (one per worker
+/// thread) scans all corners in order and adds those of its own vertices, which is each row's
+/// order, so the sums are [`vertex_slots`]'s; then each vertex's frame goes straight to its
+/// place in the output ([`placed`]). The `+1` sums are kept in the output array itself, `w`
+/// marking a group that has faces. Returns the tangents of the input vertices and each range's
+/// fallback flags and splits.
+fn vertex_tangents(
     indices: &[u32],
     normals: &[[f32; 3]],
     records: &[FaceRecord],
-    orientations: &[f32],
-) -> Vec<VertexSlots> {
+) -> (Vec<[f32; 4]>, Vec<RangeResult>) {
     let vertex_count = normals.len();
-    let parts = crate::mesh::parts(indices.len());
-    let bounds = crate::mesh::part_bounds(vertex_count, parts);
-    let mut sums = vec![OrientedSums::default(); vertex_count];
-    crate::mesh::for_each_part(&mut sums, &bounds, |part, sums| {
+    let bounds = crate::mesh::part_bounds(vertex_count, crate::mesh::parts(indices.len()));
+    let mut tangents = vec![[0.0f32; 4]; vertex_count];
+    let ranges = crate::mesh::for_each_part(&mut tangents, &bounds, |part, tangents| {
         let first = bounds[part];
+        // Fresh zeroed pages are written before they are read ([`crate::mesh::write_zeros`]);
+        // the -1 sums exist only once the range meets a -1 face.
+        crate::mesh::write_zeros(tangents);
+        let mut minus: Vec<[f32; 4]> = Vec::new();
         for (corner, &v) in indices.iter().enumerate() {
-            if let Some(sum) = (v as usize)
+            let Some(i) = (v as usize)
                 .checked_sub(first)
-                .and_then(|i| sums.get_mut(i))
-            {
-                sum.add(records, orientations, corner / 3);
+                .filter(|&i| i < tangents.len())
+            else {
+                continue;
+            };
+            let record = &records[corner / 3];
+            let sum = if record.orientation > 0.0 {
+                &mut tangents[i]
+            } else {
+                if minus.is_empty() {
+                    minus.resize(tangents.len(), [0.0; 4]);
+                }
+                &mut minus[i]
+            };
+            let total = Vec3::new(sum[0], sum[1], sum[2]) + Vec3::from(record.t);
+            *sum = [total.x, total.y, total.z, 1.0];
+        }
+        let mut result = RangeResult {
+            fallback: Vec::with_capacity(tangents.len()),
+            splits: Vec::new(),
+        };
+        for (i, tangent) in tangents.iter_mut().enumerate() {
+            let xyz = |sum: &[f32; 4]| Vec3::new(sum[0], sum[1], sum[2]);
+            let minus = minus.get(i).unwrap_or(&[0.0; 4]);
+            let sums = OrientedSums {
+                plus: xyz(tangent),
+                minus: xyz(minus),
+                has_plus: tangent[3] != 0.0,
+                has_minus: minus[3] != 0.0,
+            };
+            let (own, split) = placed(sums.slots(Vec3::from(normals[first + i])));
+            *tangent = own;
+            result.fallback.push(settle(tangent));
+            if let Some(split) = split {
+                result.splits.push(((first + i) as u32, split));
             }
         }
+        result
     });
-    map_indices(vertex_count, |v| sums[v].slots(Vec3::from(normals[v])))
+    (tangents, ranges)
 }
 
 /// Counts of what happened to a mesh.
@@ -368,26 +437,17 @@ pub fn assemble(indices: &[u32], orientations: &[f32], slots: &[VertexSlots]) ->
     let mut minus_vertex = vec![u32::MAX; vertex_count];
     let mut split = Vec::new();
     for (v, slot) in slots.iter().enumerate() {
-        if slot.plus[3] != 0.0 {
-            tangents.push(slot.plus);
-            if slot.minus[3] != 0.0 {
-                minus_vertex[v] = (vertex_count + split.len()) as u32;
-                split.push(slot.minus);
-                source.push(v as u32);
-            }
-        } else {
-            tangents.push(slot.minus);
+        let (own, minus) = placed(*slot);
+        tangents.push(own);
+        if let Some(minus) = minus {
+            minus_vertex[v] = (vertex_count + split.len()) as u32;
+            split.push(minus);
+            source.push(v as u32);
         }
     }
     let split_vertices = split.len();
     tangents.extend(split);
-    let mut fallback = vec![false; tangents.len()];
-    for (t, flag) in tangents.iter_mut().zip(&mut fallback) {
-        if t[3].abs() == 2.0 {
-            t[3] *= 0.5;
-            *flag = true;
-        }
-    }
+    let fallback: Vec<bool> = tangents.iter_mut().map(settle).collect();
     let fallback_vertices = fallback.iter().filter(|&&f| f).count();
     let new_indices = map_indices(indices.len(), |corner| {
         let v = indices[corner];
@@ -510,35 +570,133 @@ pub fn compute(mesh: &Mesh, context: &str) -> Result<Tangents> {
     Ok(compute_prepared(mesh, &prepared))
 }
 
-/// Steps 1-4 for an already prepared, validated mesh.
-pub fn compute_prepared(mesh: &Mesh, prepared: &Prepared) -> Tangents {
-    let records: Vec<FaceRecord> = map_indices(mesh.triangle_count(), |f| {
-        face_record(
-            &mesh.positions,
-            &mesh.uvs,
-            &prepared.normals,
-            &mesh.indices,
-            f,
-        )
-    });
-    // Degenerate faces borrow a neighbour's orientation through the adjacency.
-    let orientations: Vec<f32> = if records.iter().all(|r| r.orientation != 0.0) {
-        records.iter().map(|r| r.orientation).collect()
-    } else {
-        let built;
-        let adjacency = match &prepared.adjacency {
-            Some(adjacency) => adjacency,
-            None => {
-                built = Adjacency::build(&mesh.indices, mesh.vertex_count());
-                &built
+/// Step 2 for the degenerate faces without an adjacency: for each vertex of a degenerate face,
+/// the orientation of its first corner on a non-degenerate face, which is what
+/// [`resolve_orientation`] finds in the vertex's adjacency row; each vertex range (one per
+/// worker thread) scans all corners in order for its own vertices. Patches the records.
+fn resolve_degenerate(records: &mut [FaceRecord], indices: &[u32], vertex_count: usize) {
+    let degenerate: Vec<usize> = (0..records.len())
+        .filter(|&f| records[f].orientation == 0.0)
+        .collect();
+    // Per vertex: 0 when no degenerate face touches it, NaN until a non-degenerate corner is
+    // found, then that face's orientation.
+    let mut first = vec![0.0f32; vertex_count];
+    for &face in &degenerate {
+        for &v in &indices[face * 3..face * 3 + 3] {
+            first[v as usize] = f32::NAN;
+        }
+    }
+    let bounds = crate::mesh::part_bounds(vertex_count, crate::mesh::parts(indices.len()));
+    let records_read = &*records;
+    crate::mesh::for_each_part(&mut first, &bounds, |part, first| {
+        let start = bounds[part];
+        for (corner, &v) in indices.iter().enumerate() {
+            let Some(slot) = (v as usize)
+                .checked_sub(start)
+                .and_then(|i| first.get_mut(i))
+            else {
+                continue;
+            };
+            if slot.is_nan() {
+                let orientation = records_read[corner / 3].orientation;
+                if orientation != 0.0 {
+                    *slot = orientation;
+                }
             }
-        };
-        map_indices(records.len(), |f| {
-            resolve_orientation(&records, &mesh.indices, adjacency, f)
-        })
+        }
+    });
+    for face in degenerate {
+        let corners = &indices[face * 3..face * 3 + 3];
+        let found = corners
+            .iter()
+            .map(|&v| first[v as usize])
+            .find(|o| !o.is_nan());
+        records[face].orientation = 2.0 * found.unwrap_or(1.0);
+    }
+}
+
+/// Steps 1-4 for an already prepared, validated mesh: [`face_record`], step 2 for the
+/// degenerate faces only, then [`vertex_slots`] and [`assemble`] fused into one pass over each
+/// vertex range with no adjacency (see `vertex_tangents`); the same bits as the steps one after
+/// the other (`tests/reference.rs` checks).
+pub fn compute_prepared(mesh: &Mesh, prepared: &Prepared) -> Tangents {
+    let indices = &mesh.indices;
+    let mut records: Vec<FaceRecord> = map_indices(mesh.triangle_count(), |f| {
+        face_record(&mesh.positions, &mesh.uvs, &prepared.normals, indices, f)
+    });
+    let degenerate_faces = count_where(&records, |r| r.orientation == 0.0);
+    if degenerate_faces > 0 {
+        resolve_degenerate(&mut records, indices, mesh.vertex_count());
+    }
+    let (mut tangents, ranges) = vertex_tangents(indices, &prepared.normals, &records);
+    let vertex_count = tangents.len();
+    let mut fallback = Vec::with_capacity(vertex_count);
+    for range in &ranges {
+        fallback.extend_from_slice(&range.fallback);
+    }
+    let mut source: Vec<u32> = (0..vertex_count as u32).collect();
+    let mut minus_vertex = Vec::new();
+    for range in &ranges {
+        for &(v, mut minus) in &range.splits {
+            if minus_vertex.is_empty() {
+                minus_vertex = vec![u32::MAX; vertex_count];
+            }
+            minus_vertex[v as usize] = tangents.len() as u32;
+            fallback.push(settle(&mut minus));
+            tangents.push(minus);
+            source.push(v);
+        }
+    }
+    // The input indices, with a split vertex's copy at the corners of its -1 faces.
+    let mut new_indices = vec![0u32; indices.len()];
+    let patch = |(part, (out, input)): (usize, (&mut [u32], &[u32]))| {
+        out.copy_from_slice(input);
+        if minus_vertex.is_empty() {
+            return;
+        }
+        let first_face = part * CHUNK / 3;
+        for (face, corners) in out.chunks_exact_mut(3).enumerate() {
+            if records[first_face + face].orientation < 0.0 {
+                for v in corners {
+                    let copy = minus_vertex[*v as usize];
+                    if copy != u32::MAX {
+                        *v = copy;
+                    }
+                }
+            }
+        }
     };
-    let slots = all_vertex_slots(&mesh.indices, &prepared.normals, &records, &orientations);
-    assemble(&mesh.indices, &orientations, &slots)
+    const CHUNK: usize = 3 << 14;
+    #[cfg(feature = "parallel")]
+    {
+        use rayon::prelude::*;
+        new_indices
+            .par_chunks_mut(CHUNK)
+            .zip(indices.par_chunks(CHUNK))
+            .enumerate()
+            .for_each(patch);
+    }
+    #[cfg(not(feature = "parallel"))]
+    new_indices
+        .chunks_mut(CHUNK)
+        .zip(indices.chunks(CHUNK))
+        .enumerate()
+        .for_each(patch);
+    Tangents {
+        stats: Stats {
+            triangles: records.len(),
+            vertices_in: vertex_count,
+            vertices_out: tangents.len(),
+            split_vertices: tangents.len() - vertex_count,
+            degenerate_faces,
+            mirrored_faces: count_where(&records, |r| r.orientation < 0.0),
+            fallback_vertices: count_where(&fallback, |&f| f),
+        },
+        tangents,
+        indices: new_indices,
+        source,
+        fallback,
+    }
 }
 
 /// Angle in degrees between the xyz parts of two tangents (in f64, for comparisons).

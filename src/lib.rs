@@ -51,8 +51,8 @@ impl Algorithm {
             // Adjacency (twice when vertices weld), face infos, neighbours, orientation, corner
             // frames, output indices; offsets, normals, weld order, output vertices.
             Algorithm::Mikktspace => (140, 64),
-            // Adjacency, face records, orientations, output indices; offsets, normals, vertex
-            // slots, output vertices.
+            // Face records, output indices, the adjacency when some normal is zero; normals,
+            // the -1 sums, output vertices, their sources and flags, split lookup, offsets.
             Algorithm::Lengyel => (48, 72),
         };
         triangles

@@ -99,6 +99,21 @@ fn all_of<T: Sync>(items: &[T], test: impl Fn(&T) -> bool + Sync) -> bool {
     chunk(items)
 }
 
+/// How many items pass `test` (in parallel with the `parallel` feature).
+pub(crate) fn count_where<T: Sync>(items: &[T], test: impl Fn(&T) -> bool + Sync) -> usize {
+    let chunk = |part: &[T]| {
+        part.iter()
+            .map(|item| usize::from(test(item)))
+            .sum::<usize>()
+    };
+    #[cfg(feature = "parallel")]
+    if items.len() >= SERIAL_BELOW {
+        use rayon::prelude::*;
+        return items.par_chunks(1 << 16).map(chunk).sum();
+    }
+    chunk(items)
+}
+
 /// The first non-finite component of `values` (`components` per vertex) as an error.
 fn check_finite(
     attribute: &'static str,
@@ -170,6 +185,7 @@ impl Adjacency {
         let mut offsets = vec![0u32; vertex_count + 1];
         for_each_part(&mut offsets[1..], &bounds, |part, counts| {
             let first = bounds[part];
+            write_zeros(counts);
             for &i in indices {
                 if let Some(count) = (i as usize)
                     .checked_sub(first)
@@ -207,6 +223,15 @@ impl Adjacency {
     pub fn corners_of(&self, v: usize) -> &[u32] {
         &self.corners[self.offsets[v] as usize..self.offsets[v + 1] as usize]
     }
+}
+
+/// Writes zeros over `items`, which are zero already: a large zeroed vector's pages are only
+/// reserved, and the first access to each maps it. A page first *read* maps the shared zero
+/// page and the write that follows faults again (a copy, and with several threads a TLB
+/// shootdown on every core); a page first written faults once. Called by the part that then
+/// adds into `items`, so the faults are taken in parallel.
+pub(crate) fn write_zeros<T: bytemuck::Zeroable>(items: &mut [T]) {
+    items.fill_with(T::zeroed);
 }
 
 /// Below this many items a step runs on the calling thread: handing it to the worker threads
@@ -248,12 +273,12 @@ pub(crate) fn map_indices<T: Send>(n: usize, f: impl Fn(usize) -> T + Sync + Sen
 }
 
 /// Runs `work(k, items)` on each part `k` of `items`, from `bounds[k]` to `bounds[k + 1]` (in
-/// parallel with the `parallel` feature).
-pub(crate) fn for_each_part<T: Send>(
+/// parallel with the `parallel` feature); the results in part order.
+pub(crate) fn for_each_part<T: Send, R: Send>(
     items: &mut [T],
     bounds: &[usize],
-    work: impl Fn(usize, &mut [T]) + Sync,
-) {
+    work: impl Fn(usize, &mut [T]) -> R + Sync,
+) -> Vec<R> {
     let mut pieces = Vec::with_capacity(bounds.len());
     let mut rest = items;
     for pair in bounds.windows(2) {
@@ -264,14 +289,15 @@ pub(crate) fn for_each_part<T: Send>(
     #[cfg(feature = "parallel")]
     if pieces.len() > 1 {
         use rayon::prelude::*;
-        pieces
+        return pieces
             .into_par_iter()
-            .for_each(|(part, piece)| work(part, piece));
-        return;
+            .map(|(part, piece)| work(part, piece))
+            .collect();
     }
     pieces
         .into_iter()
-        .for_each(|(part, piece)| work(part, piece));
+        .map(|(part, piece)| work(part, piece))
+        .collect()
 }
 
 #[cfg(test)]
