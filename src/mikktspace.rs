@@ -615,6 +615,19 @@ pub fn vertex_groups(
     work: &mut GroupScratch,
     frames: &mut [CornerFrame],
 ) {
+    groups_of(topology, vertex, vectors, work, frames, true);
+}
+
+/// [`vertex_groups`]; `shortcut` allows the path for a vertex with one simple group (the tests
+/// compare it with the general path).
+fn groups_of(
+    topology: &Topology,
+    vertex: usize,
+    vectors: &[SlotVectors],
+    work: &mut GroupScratch,
+    frames: &mut [CornerFrame],
+    shortcut: bool,
+) {
     let scratch = vectors;
     let GroupScratch {
         slot_flags,
@@ -668,6 +681,40 @@ pub fn vertex_groups(
         let (a, b) = (find(parent, s as u32), find(parent, t));
         let (low, high) = (a.min(b), a.max(b));
         parent[high as usize] = low;
+    }
+    // The common vertex: every face ordinary, one group, and the group simple. Its frames are
+    // those of the general path below (the same sums in the same order, the word of its first
+    // slot), found without the group lists.
+    if shortcut
+        && slot_flags.iter().all(|&f| f & GROUP_WITH_ANY == 0)
+        && (0..list.len() as u32).all(|s| find(parent, s) == 0)
+    {
+        let (mut mt, mut mb, mut sum) = (Vec3::ZERO, Vec3::ZERO, Vec4::ZERO);
+        for v in scratch {
+            mt += v.tangent;
+            mb += v.bitangent;
+            sum += v.contribution;
+        }
+        let simple = list.len() > EXACT_LIMIT
+            || scratch.iter().all(|v| {
+                dot(v.tangent, mt) > SIMPLE_MARGIN * max_abs(mt)
+                    && dot(v.bitangent, mb) > SIMPLE_MARGIN * max_abs(mb)
+            });
+        if simple {
+            let w = match list.first() {
+                Some(&c) if !preserving[c as usize / 3] => W_NEGATIVE,
+                _ => 0,
+            };
+            let (t, fallback) = match final_tangent(n, sum) {
+                Some(t) => (t, 0),
+                None => (fallback_tangent(n), FALLBACK),
+            };
+            frames.fill(CornerFrame {
+                t: t.to_array(),
+                group: first_slot | w | fallback,
+            });
+            return;
+        }
     }
     let ordinary = |s: usize| slot_flags[s] & GROUP_WITH_ANY == 0;
     roots.clear();
@@ -1080,6 +1127,75 @@ mod tests {
             for (slot, (a, b)) in scalar.iter().zip(&batched).enumerate() {
                 assert_eq!(bits(a), bits(b), "slot {slot}: {a:?} vs {b:?}");
             }
+        }
+    }
+
+    #[test]
+    fn the_one_simple_group_shortcut_gives_the_general_frames() {
+        let mut degenerate = crate::generate::mirrored_torus(24, 12);
+        for f in (0..degenerate.triangle_count()).step_by(7) {
+            let [a, b] = [0, 1].map(|k| degenerate.indices[f * 3 + k] as usize);
+            degenerate.positions[b] = degenerate.positions[a];
+        }
+        for (mesh, mostly_simple) in [
+            (crate::generate::mirrored_torus(32, 16), true),
+            (crate::generate::uv_sphere(24, 12), true),
+            (
+                crate::generate::grid(20, 30.0, false).with_smooth_normals(),
+                true,
+            ),
+            (
+                crate::generate::grid(21, 1.0, true).with_smooth_normals(),
+                true,
+            ),
+            (degenerate, false),
+        ] {
+            let adjacency = Adjacency::build(&mesh.indices, mesh.vertex_count());
+            let normals = unit_normals(&mesh, &adjacency);
+            let triangles = 0..mesh.triangle_count();
+            let infos: Vec<FaceInfo> = triangles
+                .clone()
+                .map(|f| face_info(&mesh.positions, &mesh.uvs, &mesh.indices, f))
+                .collect();
+            let degenerate: Vec<bool> = infos.iter().map(|i| i.flags & DEGENERATE != 0).collect();
+            let neighbors: Vec<[u32; 3]> = triangles
+                .clone()
+                .map(|f| face_neighbors(&mesh.indices, &degenerate, &adjacency, f))
+                .collect();
+            let preserving: Vec<bool> = triangles
+                .map(|f| face_orientation(&mesh.indices, &infos, &neighbors, &adjacency, f))
+                .collect();
+            let topology = Topology {
+                normals: &normals,
+                corners: &mesh.indices,
+                adjacency: &adjacency,
+                infos: &infos,
+                neighbors: &neighbors,
+                preserving: &preserving,
+            };
+            let mut work = GroupScratch::default();
+            let (mut vectors, mut with, mut without) = (Vec::new(), Vec::new(), Vec::new());
+            let mut simple_vertices = 0;
+            for vertex in 0..mesh.vertex_count() {
+                vectors.clear();
+                slot_vectors(&mesh, &topology, vertex, &mut vectors);
+                let empty = <CornerFrame as bytemuck::Zeroable>::zeroed();
+                with.clear();
+                with.resize(vectors.len(), empty);
+                without.clear();
+                without.resize(vectors.len(), empty);
+                groups_of(&topology, vertex, &vectors, &mut work, &mut with, true);
+                groups_of(&topology, vertex, &vectors, &mut work, &mut without, false);
+                let bits = |f: &[CornerFrame]| -> Vec<[u32; 4]> {
+                    f.iter().map(|f| bytemuck::cast(*f)).collect()
+                };
+                assert_eq!(bits(&with), bits(&without), "vertex {vertex}");
+                let first = without.first().map(|f| f.group);
+                simple_vertices += usize::from(without.iter().all(|f| Some(f.group) == first));
+            }
+            // Most vertices of a smooth mesh have one simple group: the shortcut is what runs.
+            let share = simple_vertices as f64 / mesh.vertex_count() as f64;
+            assert!(share > 0.5 || !mostly_simple, "{share}");
         }
     }
 
