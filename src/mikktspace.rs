@@ -53,7 +53,7 @@
 
 use crate::error::{Error, MeshProblem, Result};
 use crate::lengyel::{dot, fallback_tangent, max_abs, normalized, unit_normals, Stats, Tangents};
-use crate::mesh::{map_indices, Adjacency, Mesh};
+use crate::mesh::{count_where, map_indices, Adjacency, Mesh};
 use glam::{Vec2, Vec3, Vec4};
 use std::borrow::Cow;
 
@@ -835,6 +835,11 @@ fn groups_of(
 /// Step 6: output vertices per (input vertex, group), the new index buffer and the statistics.
 /// `slot_frames` are the corner frames in the order of `welded_adjacency`'s slots (as
 /// [`vertex_groups`] writes them), `adjacency` that of the input vertices.
+///
+/// Blocks of input vertices run in parallel: each numbers its extra output vertices from zero
+/// ([`EXTRA`] marks such a number in the index buffer), and once every block's count is known
+/// the marked corners get their final numbers, so the output is the same as one pass in vertex
+/// order.
 #[allow(clippy::too_many_arguments)]
 pub fn assemble(
     mesh: &Mesh,
@@ -846,17 +851,13 @@ pub fn assemble(
     infos: &[FaceInfo],
     preserving: &[bool],
 ) -> Tangents {
-    // Whether vertex v is the only member of its welded vertex (its rows are the same).
-    let welded_alone = |v: usize| {
-        welded[v] as usize == v
-            && welded_adjacency.corners_of(v).len() == adjacency.corners_of(v).len()
-    };
+    use std::sync::atomic::{AtomicU32, Ordering::Relaxed};
+    const BLOCK: usize = 4096;
     let vertex_count = mesh.vertex_count();
     let mut tangents = vec![[0.0f32; 4]; vertex_count];
-    let mut source: Vec<u32> = (0..vertex_count as u32).collect();
-    let mut indices = vec![0u32; mesh.indices.len()];
     let mut fallback = vec![false; vertex_count];
-    let mut distinct: Vec<(u32, u32)> = Vec::new();
+    // Each corner belongs to one input vertex, so the blocks write disjoint corners.
+    let corner_outputs: Vec<AtomicU32> = map_indices(mesh.indices.len(), |_| AtomicU32::new(0));
     let finish = |frame: &CornerFrame| {
         let w = if frame.group & W_NEGATIVE != 0 {
             -1.0
@@ -865,80 +866,115 @@ pub fn assemble(
         };
         [frame.t[0], frame.t[1], frame.t[2], w]
     };
-    for v in 0..vertex_count {
-        let list = adjacency.corners_of(v);
-        if list.is_empty() {
-            let t = fallback_tangent(Vec3::from(normals[v]));
-            tangents[v] = [t.x, t.y, t.z, 1.0];
-            fallback[v] = true;
-            continue;
-        }
-        distinct.clear();
-        // A group word names the slot of its first corner in the welded row (degenerate
-        // corners: GROUP_ID, one vertex for all of them); when the vertex is its welded
-        // vertex's only member that corner is found at once, as `mikk_assemble.comp` does,
-        // else by a search of the vertex's earlier groups.
-        let alone = welded_alone(v);
-        let welded_row = welded_adjacency.offsets[welded[v] as usize] as usize;
-        let welded_list = welded_adjacency.corners_of(welded[v] as usize);
-        let mut degenerate_out = None;
-        for (i, &c) in list.iter().enumerate() {
-            // The corner's slot in its welded row: the same position when the rows are one.
-            let slot = if alone {
-                welded_row + i
-            } else {
-                welded_row
-                    + welded_list
-                        .binary_search(&c)
-                        .expect("every corner of a vertex is in its welded vertex's row")
-            };
-            let frame = &slot_frames[slot];
-            let id = frame.group & GROUP_ID;
-            let earlier = if id == GROUP_ID {
-                degenerate_out
-            } else if alone {
-                let leader = welded_adjacency.corners[id as usize];
-                (leader != c).then(|| indices[leader as usize])
-            } else {
-                distinct
-                    .iter()
-                    .find(|(group, _)| *group == frame.group)
-                    .map(|&(_, out)| out)
-            };
-            let out = match earlier {
-                Some(out) => out,
-                None => {
-                    let is_fallback = frame.group & FALLBACK != 0;
+    // One block: its vertices' own tangents and flags, and its extra vertices in order.
+    let block = |(b, (tangents, fallback)): (usize, (&mut [[f32; 4]], &mut [bool]))| {
+        let mut extras: Vec<([f32; 4], bool, u32)> = Vec::new();
+        let mut distinct: Vec<(u32, u32)> = Vec::new();
+        for (i, (tangent, is_fallback)) in tangents.iter_mut().zip(fallback.iter_mut()).enumerate()
+        {
+            let v = b * BLOCK + i;
+            let list = adjacency.corners_of(v);
+            if list.is_empty() {
+                let t = fallback_tangent(Vec3::from(normals[v]));
+                *tangent = [t.x, t.y, t.z, 1.0];
+                *is_fallback = true;
+                continue;
+            }
+            distinct.clear();
+            // A group word names the slot of its first corner in the welded row (degenerate
+            // corners: GROUP_ID, one vertex for all of them); when the vertex is its welded
+            // vertex's only member that corner is found at once, as `mikk_assemble.comp` does,
+            // else by a search of the vertex's earlier groups.
+            let welded_list = welded_adjacency.corners_of(welded[v] as usize);
+            let alone = welded[v] as usize == v && welded_list.len() == list.len();
+            let welded_row = welded_adjacency.offsets[welded[v] as usize] as usize;
+            let mut degenerate_out = None;
+            for (k, &c) in list.iter().enumerate() {
+                // The corner's slot in its welded row: the same position when the rows are one.
+                let slot = if alone {
+                    welded_row + k
+                } else {
+                    welded_row
+                        + welded_list
+                            .binary_search(&c)
+                            .expect("every corner of a vertex is in its welded vertex's row")
+                };
+                let frame = &slot_frames[slot];
+                let id = frame.group & GROUP_ID;
+                let earlier = if id == GROUP_ID {
+                    degenerate_out
+                } else if alone {
+                    let leader = welded_adjacency.corners[id as usize];
+                    (leader != c).then(|| corner_outputs[leader as usize].load(Relaxed))
+                } else {
+                    distinct
+                        .iter()
+                        .find(|(group, _)| *group == frame.group)
+                        .map(|&(_, out)| out)
+                };
+                let out = earlier.unwrap_or_else(|| {
+                    let flagged = frame.group & FALLBACK != 0;
                     let out = if distinct.is_empty() {
-                        tangents[v] = finish(frame);
-                        fallback[v] = is_fallback;
+                        *tangent = finish(frame);
+                        *is_fallback = flagged;
                         v as u32
                     } else {
-                        tangents.push(finish(frame));
-                        fallback.push(is_fallback);
-                        source.push(v as u32);
-                        (tangents.len() - 1) as u32
+                        extras.push((finish(frame), flagged, v as u32));
+                        EXTRA | (extras.len() - 1) as u32
                     };
                     distinct.push((frame.group, out));
                     out
+                });
+                if id == GROUP_ID {
+                    degenerate_out = Some(out);
                 }
-            };
-            if id == GROUP_ID {
-                degenerate_out = Some(out);
+                corner_outputs[c as usize].store(out, Relaxed);
             }
-            indices[c as usize] = out;
+        }
+        extras
+    };
+    #[cfg(feature = "parallel")]
+    let extras: Vec<Vec<([f32; 4], bool, u32)>> = {
+        use rayon::prelude::*;
+        tangents
+            .par_chunks_mut(BLOCK)
+            .zip(fallback.par_chunks_mut(BLOCK))
+            .enumerate()
+            .map(block)
+            .collect()
+    };
+    #[cfg(not(feature = "parallel"))]
+    let extras: Vec<Vec<([f32; 4], bool, u32)>> = tangents
+        .chunks_mut(BLOCK)
+        .zip(fallback.chunks_mut(BLOCK))
+        .enumerate()
+        .map(block)
+        .collect();
+    let mut source: Vec<u32> = (0..vertex_count as u32).collect();
+    let mut first_extra = Vec::with_capacity(extras.len());
+    for block_extras in &extras {
+        first_extra.push(tangents.len() as u32);
+        for &(tangent, flagged, v) in block_extras {
+            tangents.push(tangent);
+            fallback.push(flagged);
+            source.push(v);
         }
     }
-    let degenerate_faces = infos
-        .iter()
-        .filter(|i| i.flags & (GROUP_WITH_ANY | DEGENERATE) != 0)
-        .count();
+    let indices = map_indices(mesh.indices.len(), |c| {
+        let out = corner_outputs[c].load(Relaxed);
+        if out & EXTRA != 0 {
+            first_extra[mesh.indices[c] as usize / BLOCK] + (out & !EXTRA)
+        } else {
+            out
+        }
+    });
+    let degenerate_faces = count_where(infos, |i| i.flags & (GROUP_WITH_ANY | DEGENERATE) != 0);
     let mirrored_faces = infos
         .iter()
         .zip(preserving)
         .filter(|(i, &p)| i.flags & DEGENERATE == 0 && !p)
         .count();
-    let fallback_vertices = fallback.iter().filter(|&&f| f).count();
+    let fallback_vertices = count_where(&fallback, |&f| f);
     Tangents {
         stats: Stats {
             triangles: mesh.triangle_count(),
@@ -956,15 +992,20 @@ pub fn assemble(
     }
 }
 
+/// Marks an extra output vertex's number within its block in [`assemble`]'s corner outputs;
+/// input vertex numbers stay below it ([`compute`] refuses larger meshes).
+const EXTRA: u32 = 1 << 31;
+
 /// Validates the mesh and runs steps 1-6 on the CPU (rayon across faces and vertices; the
 /// result does not depend on the thread count). `context` names the mesh in errors.
 pub fn compute(mesh: &Mesh, context: &str) -> Result<Tangents> {
     crate::lengyel::validate(mesh, context)?;
-    if mesh.indices.len() > GROUP_ID as usize {
+    let largest = mesh.indices.len().max(mesh.vertex_count());
+    if largest > GROUP_ID as usize {
         return Err(Error::InvalidMesh {
             context: context.to_string(),
             problem: MeshProblem::TooLarge {
-                count: mesh.indices.len(),
+                count: largest,
                 limit: GROUP_ID as usize,
             },
         });
