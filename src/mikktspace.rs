@@ -224,57 +224,140 @@ pub fn face_neighbors(
     adjacency: &Adjacency,
     face: usize,
 ) -> [u32; 3] {
-    let mut result = [NO_NEIGHBOR; 3];
     if degenerate[face] {
-        return result;
+        return [NO_NEIGHBOR; 3];
     }
-    for (k, slot) in result.iter_mut().enumerate() {
-        let a = corners[face * 3 + k];
-        let b = corners[face * 3 + (k + 1) % 3];
-        let (list_a, list_b) = (
-            adjacency.corners_of(a as usize),
-            adjacency.corners_of(b as usize),
-        );
-        // Scan the shorter row; each of its corners sits at `at` (a or b), so only the face's
-        // two edges through that corner can be a -> b or b -> a.
-        let (list, at_a) = if list_b.len() < list_a.len() {
-            (list_b, false)
+    [0, 1, 2].map(|k| edge_neighbor(corners, degenerate, adjacency, face, k))
+}
+
+/// Step 3 for edge `k` (from corner `k` to corner `k + 1`) of non-degenerate face `face`: the
+/// lowest non-degenerate face with the reverse edge, when `face` is the lowest with this one.
+fn edge_neighbor(
+    corners: &[u32],
+    degenerate: &[bool],
+    adjacency: &Adjacency,
+    face: usize,
+    k: usize,
+) -> u32 {
+    let a = corners[face * 3 + k];
+    let b = corners[face * 3 + (k + 1) % 3];
+    let (list_a, list_b) = (
+        adjacency.corners_of(a as usize),
+        adjacency.corners_of(b as usize),
+    );
+    // Scan the shorter row; each of its corners sits at `at` (a or b), so only the face's
+    // two edges through that corner can be a -> b or b -> a.
+    let (list, at_a) = if list_b.len() < list_a.len() {
+        (list_b, false)
+    } else {
+        (list_a, true)
+    };
+    let other = if at_a { b } else { a };
+    let (mut lowest_ab, mut lowest_ba) = (NO_NEIGHBOR, NO_NEIGHBOR);
+    // Rows list corners, so faces, in ascending order: the first match is the lowest, and
+    // the answer is known once a -> b is found on another face, or both are found.
+    for &c in list {
+        if lowest_ab != NO_NEIGHBOR && (lowest_ab != face as u32 || lowest_ba != NO_NEIGHBOR) {
+            break;
+        }
+        let g = c / 3;
+        if degenerate[g as usize] {
+            continue;
+        }
+        let j = c as usize % 3;
+        // The edges at -> next and previous -> at.
+        let forward = corners[g as usize * 3 + (j + 1) % 3] == other;
+        let backward = corners[g as usize * 3 + (j + 2) % 3] == other;
+        let (ab, ba) = if at_a {
+            (forward, backward)
         } else {
-            (list_a, true)
+            (backward, forward)
         };
-        let other = if at_a { b } else { a };
-        let (mut lowest_ab, mut lowest_ba) = (NO_NEIGHBOR, NO_NEIGHBOR);
-        // Rows list corners, so faces, in ascending order: the first match is the lowest, and
-        // the answer is known once a -> b is found on another face, or both are found.
-        for &c in list {
-            if lowest_ab != NO_NEIGHBOR && (lowest_ab != face as u32 || lowest_ba != NO_NEIGHBOR) {
-                break;
-            }
-            let g = c / 3;
-            if degenerate[g as usize] {
+        if ab {
+            lowest_ab = lowest_ab.min(g);
+        }
+        if ba {
+            lowest_ba = lowest_ba.min(g);
+        }
+    }
+    if lowest_ab == face as u32 {
+        lowest_ba
+    } else {
+        NO_NEIGHBOR
+    }
+}
+
+/// Rows longer than this take [`edge_neighbor`] per corner in [`all_face_neighbors`] (its
+/// per-row search is quadratic).
+const SHORT_ROW: usize = 32;
+
+/// [`face_neighbors`] for every face, from the vertices' side: every edge a -> b of a face
+/// has its corner at a, and a's row holds every face with a -> b (the corner's next vertex is
+/// b) or b -> a (its previous vertex is b), lowest first; so one pass over each row answers
+/// all the edges leaving its vertex. Vertex blocks run in parallel and write disjoint corners.
+pub fn all_face_neighbors(
+    corners: &[u32],
+    degenerate: &[bool],
+    adjacency: &Adjacency,
+) -> Vec<[u32; 3]> {
+    use std::sync::atomic::{AtomicU32, Ordering::Relaxed};
+    const BLOCK: usize = 4096;
+    let by_corner: Vec<AtomicU32> = map_indices(corners.len(), |_| AtomicU32::new(NO_NEIGHBOR));
+    let vertex_count = adjacency.offsets.len() - 1;
+    let block = |b: usize| {
+        let (mut next, mut previous) = (Vec::new(), Vec::new());
+        for a in b * BLOCK..((b + 1) * BLOCK).min(vertex_count) {
+            let row = adjacency.corners_of(a);
+            if row.len() > SHORT_ROW {
+                for &c in row {
+                    let (face, k) = (c as usize / 3, c as usize % 3);
+                    if !degenerate[face] {
+                        let neighbor = edge_neighbor(corners, degenerate, adjacency, face, k);
+                        by_corner[c as usize].store(neighbor, Relaxed);
+                    }
+                }
                 continue;
             }
-            let j = c as usize % 3;
-            // The edges at -> next and previous -> at.
-            let forward = corners[g as usize * 3 + (j + 1) % 3] == other;
-            let backward = corners[g as usize * 3 + (j + 2) % 3] == other;
-            let (ab, ba) = if at_a {
-                (forward, backward)
-            } else {
-                (backward, forward)
-            };
-            if ab {
-                lowest_ab = lowest_ab.min(g);
+            next.clear();
+            previous.clear();
+            for &c in row {
+                let (g, j) = (c as usize / 3, c as usize % 3);
+                // A degenerate face matches nothing (no vertex is NO_NEIGHBOR).
+                let (n, p) = if degenerate[g] {
+                    (NO_NEIGHBOR, NO_NEIGHBOR)
+                } else {
+                    (corners[g * 3 + (j + 1) % 3], corners[g * 3 + (j + 2) % 3])
+                };
+                next.push(n);
+                previous.push(p);
             }
-            if ba {
-                lowest_ba = lowest_ba.min(g);
+            for (e, &c) in row.iter().enumerate() {
+                let b = next[e];
+                if b == NO_NEIGHBOR {
+                    continue;
+                }
+                // The first corner with a -> b exists (this one): its face must be this one.
+                let lowest_ab = next.iter().position(|&n| n == b).unwrap_or(e);
+                if row[lowest_ab] / 3 != c / 3 {
+                    continue;
+                }
+                if let Some(lowest_ba) = previous.iter().position(|&p| p == b) {
+                    by_corner[c as usize].store(row[lowest_ba] / 3, Relaxed);
+                }
             }
         }
-        if lowest_ab == face as u32 {
-            *slot = lowest_ba;
-        }
+    };
+    let blocks = vertex_count.div_ceil(BLOCK);
+    #[cfg(feature = "parallel")]
+    {
+        use rayon::prelude::*;
+        (0..blocks).into_par_iter().for_each(block);
     }
-    result
+    #[cfg(not(feature = "parallel"))]
+    (0..blocks).for_each(block);
+    map_indices(corners.len() / 3, |f| {
+        [0, 1, 2].map(|k| by_corner[f * 3 + k].load(Relaxed))
+    })
 }
 
 /// The corner (0, 1 or 2) of face `face` at welded vertex `vertex`.
@@ -1029,9 +1112,7 @@ pub fn compute(mesh: &Mesh, context: &str) -> Result<Tangents> {
         face_info(&mesh.positions, &mesh.uvs, &mesh.indices, f)
     });
     let degenerate: Vec<bool> = infos.iter().map(|i| i.flags & DEGENERATE != 0).collect();
-    let neighbors: Vec<[u32; 3]> = map_indices(mesh.triangle_count(), |f| {
-        face_neighbors(&corners, &degenerate, &adjacency, f)
-    });
+    let neighbors = all_face_neighbors(&corners, &degenerate, &adjacency);
     drop(degenerate);
     let preserving: Vec<bool> = map_indices(mesh.triangle_count(), |f| {
         face_orientation(&corners, &infos, &neighbors, &adjacency, f)
@@ -1237,6 +1318,45 @@ mod tests {
             // Most vertices of a smooth mesh have one simple group: the shortcut is what runs.
             let share = simple_vertices as f64 / mesh.vertex_count() as f64;
             assert!(share > 0.5 || !mostly_simple, "{share}");
+        }
+    }
+
+    #[test]
+    fn neighbours_from_the_vertex_rows_are_those_of_each_face() {
+        let mut degenerate = crate::generate::mirrored_torus(24, 12);
+        for f in (0..degenerate.triangle_count()).step_by(7) {
+            let [a, b] = [0, 1].map(|k| degenerate.indices[f * 3 + k] as usize);
+            degenerate.positions[b] = degenerate.positions[a];
+        }
+        // Non-manifold edges (three and four faces on one edge, both windings) and a fan of
+        // 80 faces round vertex 0, whose row takes the long-row path.
+        let mut tangled = crate::generate::grid(12, 1.0, false);
+        let copies: Vec<u32> = tangled.indices[..60].to_vec();
+        tangled.indices.extend(&copies);
+        tangled
+            .indices
+            .extend(copies.chunks(3).flat_map(|t| [t[0], t[2], t[1]]));
+        for k in 1..=80u32 {
+            tangled.indices.extend([0, k % 100 + 1, (k + 1) % 100 + 1]);
+        }
+        for mesh in [
+            crate::generate::mirrored_torus(32, 16),
+            crate::generate::grid(20, 30.0, false),
+            degenerate,
+            tangled,
+        ] {
+            let adjacency = Adjacency::build(&mesh.indices, mesh.vertex_count());
+            let degenerate: Vec<bool> = (0..mesh.triangle_count())
+                .map(|f| {
+                    face_info(&mesh.positions, &mesh.uvs, &mesh.indices, f).flags & DEGENERATE != 0
+                })
+                .collect();
+            let one_by_one: Vec<[u32; 3]> = (0..mesh.triangle_count())
+                .map(|f| face_neighbors(&mesh.indices, &degenerate, &adjacency, f))
+                .collect();
+            let all = all_face_neighbors(&mesh.indices, &degenerate, &adjacency);
+            assert_eq!(all, one_by_one);
+            assert!(all.iter().flatten().any(|&n| n != NO_NEIGHBOR));
         }
     }
 
