@@ -94,22 +94,15 @@ pub fn weld_key(
 
 /// Step 1: for each vertex, the lowest-numbered vertex with the same [`weld_key`].
 ///
-/// The vertices are sorted by a hash of their key (in parallel with the `parallel` feature);
-/// within a run of equal hashes, by key, so equal keys are adjacent and the first of each is
-/// the lowest vertex. Sorting keeps the cost `n log n` whatever the keys (no hash-table worst
-/// case) and gives the same answer on any thread count.
+/// The vertices are sorted by a hash of their key ([`sort_by_hash`]); within a run of equal
+/// hashes, by key, so equal keys are adjacent and the first of each is the lowest vertex.
+/// Sorting keeps the cost `n log n` whatever the keys (no hash-table worst case) and gives the
+/// same answer on any thread count.
 pub fn weld(positions: &[[f32; 3]], normals: &[[f32; 3]], uvs: &[[f32; 2]]) -> Vec<u32> {
     let key = |v: u32| weld_key(positions, normals, uvs, v as usize);
-    let mut order: Vec<(u64, u32)> =
-        map_indices(positions.len(), |v| (key_hash(&key(v as u32)), v as u32));
-    #[cfg(feature = "parallel")]
-    if order.len() >= crate::mesh::SERIAL_BELOW {
-        rayon::slice::ParallelSliceMut::par_sort_unstable(&mut order[..]);
-    } else {
-        order.sort_unstable();
-    }
-    #[cfg(not(feature = "parallel"))]
-    order.sort_unstable();
+    let order = sort_by_hash(map_indices(positions.len(), |v| {
+        (key_hash(&key(v as u32)), v as u32)
+    }));
     let mut welded = vec![0u32; positions.len()];
     let mut run: Vec<([u32; 8], u32)> = Vec::new();
     for same_hash in order.chunk_by(|a, b| a.0 == b.0) {
@@ -127,6 +120,42 @@ pub fn weld(positions: &[[f32; 3]], normals: &[[f32; 3]], uvs: &[[f32; 2]]) -> V
         }
     }
     welded
+}
+
+/// `items` in ascending order: a counting sort by the hash's top bits (about four items per
+/// bucket), then each bucket sorted (in parallel with the `parallel` feature). Buckets follow
+/// the order of their bits, so the result is the one full sort would give.
+fn sort_by_hash(items: Vec<(u64, u32)>) -> Vec<(u64, u32)> {
+    let bits = (items.len().max(1).ilog2().saturating_sub(2)).min(16);
+    let bucket = |hash: u64| (hash.checked_shr(64 - bits).unwrap_or(0)) as usize;
+    let mut starts = vec![0usize; (1 << bits) + 1];
+    for &(hash, _) in &items {
+        starts[bucket(hash) + 1] += 1;
+    }
+    for b in 0..1 << bits {
+        starts[b + 1] += starts[b];
+    }
+    let mut sorted = vec![(0u64, 0u32); items.len()];
+    let mut cursor = starts.clone();
+    for &item in &items {
+        let slot = &mut cursor[bucket(item.0)];
+        sorted[*slot] = item;
+        *slot += 1;
+    }
+    drop(items);
+    // A part per worker thread, cut at bucket boundaries.
+    let parts = crate::mesh::parts(sorted.len());
+    let bounds: Vec<usize> = (0..=parts)
+        .map(|k| starts[(1usize << bits) * k / parts])
+        .collect();
+    let first_bucket: Vec<usize> = (0..=parts).map(|k| (1usize << bits) * k / parts).collect();
+    crate::mesh::for_each_part(&mut sorted, &bounds, |part, items| {
+        let base = bounds[part];
+        for b in first_bucket[part]..first_bucket[part + 1] {
+            items[starts[b] - base..starts[b + 1] - base].sort_unstable();
+        }
+    });
+    sorted
 }
 
 /// A 64-bit hash of a weld key (multiply-rotate per word, then a final avalanche). Collisions
@@ -1357,6 +1386,36 @@ mod tests {
             let all = all_face_neighbors(&mesh.indices, &degenerate, &adjacency);
             assert_eq!(all, one_by_one);
             assert!(all.iter().flatten().any(|&n| n != NO_NEIGHBOR));
+        }
+    }
+
+    #[test]
+    fn sorting_by_hash_buckets_is_a_full_sort() {
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut random = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        for n in [0, 1, 2, 7, 100, 5000, 70_000] {
+            // Spread hashes, hashes sharing their top bits, and repeated hashes.
+            for shape in 0..3 {
+                let items: Vec<(u64, u32)> = (0..n as u32)
+                    .map(|v| {
+                        let h = random();
+                        let h = match shape {
+                            0 => h,
+                            1 => h >> 20,
+                            _ => h % 5,
+                        };
+                        (h, v ^ 0x55)
+                    })
+                    .collect();
+                let mut expected = items.clone();
+                expected.sort_unstable();
+                assert_eq!(sort_by_hash(items), expected, "{n} items, shape {shape}");
+            }
         }
     }
 
