@@ -94,7 +94,7 @@ pub fn weld_key(
 
 /// Step 1: for each vertex, the lowest-numbered vertex with the same [`weld_key`].
 ///
-/// The vertices are sorted by a hash of their key ([`sort_by_hash`]); within a run of equal
+/// The vertices are sorted by a hash of their key (`sort_by_hash`); within a run of equal
 /// hashes, by key, so equal keys are adjacent and the first of each is the lowest vertex.
 /// Sorting keeps the cost `n log n` whatever the keys (no hash-table worst case) and gives the
 /// same answer on any thread count.
@@ -949,7 +949,7 @@ fn groups_of(
 /// [`vertex_groups`] writes them), `adjacency` that of the input vertices.
 ///
 /// Blocks of input vertices run in parallel: each numbers its extra output vertices from zero
-/// ([`EXTRA`] marks such a number in the index buffer), and once every block's count is known
+/// (`EXTRA` marks such a number in the index buffer), and once every block's count is known
 /// the marked corners get their final numbers, so the output is the same as one pass in vertex
 /// order.
 #[allow(clippy::too_many_arguments)]
