@@ -1192,7 +1192,8 @@ fn fill_rows<T: Send + bytemuck::Zeroable + Clone>(
 ) -> Vec<T> {
     const BLOCK: usize = 2048;
     let vertices = offsets.len() - 1;
-    let mut out = vec![T::zeroed(); offsets[vertices] as usize];
+    // Zeroed pages, first touched by the block that writes them (in parallel).
+    let mut out: Vec<T> = bytemuck::zeroed_vec(offsets[vertices] as usize);
     let mut blocks = Vec::with_capacity(vertices.div_ceil(BLOCK));
     let mut rest = &mut out[..];
     for start in (0..vertices).step_by(BLOCK) {
