@@ -101,17 +101,21 @@ fn all_of<T: Sync>(items: &[T], test: impl Fn(&T) -> bool + Sync) -> bool {
 
 /// How many items pass `test` (in parallel with the `parallel` feature).
 pub(crate) fn count_where<T: Sync>(items: &[T], test: impl Fn(&T) -> bool + Sync) -> usize {
-    let chunk = |part: &[T]| {
-        part.iter()
-            .map(|item| usize::from(test(item)))
-            .sum::<usize>()
-    };
+    count_indices(items.len(), |i| test(&items[i]))
+}
+
+/// How many of `0..n` pass `test` (in parallel with the `parallel` feature).
+pub(crate) fn count_indices(n: usize, test: impl Fn(usize) -> bool + Sync + Send) -> usize {
     #[cfg(feature = "parallel")]
-    if items.len() >= SERIAL_BELOW {
+    if n >= SERIAL_BELOW {
         use rayon::prelude::*;
-        return items.par_chunks(1 << 16).map(chunk).sum();
+        return (0..n)
+            .into_par_iter()
+            .with_min_len(SERIAL_BELOW)
+            .filter(|&i| test(i))
+            .count();
     }
-    chunk(items)
+    (0..n).filter(|&i| test(i)).count()
 }
 
 /// The first non-finite component of `values` (`components` per vertex) as an error.

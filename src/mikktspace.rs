@@ -53,7 +53,7 @@
 
 use crate::error::{Error, MeshProblem, Result};
 use crate::lengyel::{dot, fallback_tangent, max_abs, normalized, unit_normals, Stats, Tangents};
-use crate::mesh::{count_where, map_indices, Adjacency, Mesh};
+use crate::mesh::{count_indices, count_where, map_indices, Adjacency, Mesh};
 use glam::{Vec2, Vec3, Vec4};
 use std::borrow::Cow;
 
@@ -1081,11 +1081,9 @@ pub fn assemble(
         }
     });
     let degenerate_faces = count_where(infos, |i| i.flags & (GROUP_WITH_ANY | DEGENERATE) != 0);
-    let mirrored_faces = infos
-        .iter()
-        .zip(preserving)
-        .filter(|(i, &p)| i.flags & DEGENERATE == 0 && !p)
-        .count();
+    let mirrored_faces = count_indices(infos.len(), |f| {
+        infos[f].flags & DEGENERATE == 0 && !preserving[f]
+    });
     let fallback_vertices = count_where(&fallback, |&f| f);
     Tangents {
         stats: Stats {
@@ -1140,7 +1138,8 @@ pub fn compute(mesh: &Mesh, context: &str) -> Result<Tangents> {
     let infos: Vec<FaceInfo> = map_indices(mesh.triangle_count(), |f| {
         face_info(&mesh.positions, &mesh.uvs, &mesh.indices, f)
     });
-    let degenerate: Vec<bool> = infos.iter().map(|i| i.flags & DEGENERATE != 0).collect();
+    let degenerate: Vec<bool> =
+        map_indices(infos.len(), |f| infos[f].flags & DEGENERATE != 0);
     let neighbors = all_face_neighbors(&corners, &degenerate, &adjacency);
     drop(degenerate);
     let preserving: Vec<bool> = map_indices(mesh.triangle_count(), |f| {
