@@ -1138,8 +1138,7 @@ pub fn compute(mesh: &Mesh, context: &str) -> Result<Tangents> {
     let infos: Vec<FaceInfo> = map_indices(mesh.triangle_count(), |f| {
         face_info(&mesh.positions, &mesh.uvs, &mesh.indices, f)
     });
-    let degenerate: Vec<bool> =
-        map_indices(infos.len(), |f| infos[f].flags & DEGENERATE != 0);
+    let degenerate: Vec<bool> = map_indices(infos.len(), |f| infos[f].flags & DEGENERATE != 0);
     let neighbors = all_face_neighbors(&corners, &degenerate, &adjacency);
     drop(degenerate);
     let preserving: Vec<bool> = map_indices(mesh.triangle_count(), |f| {
@@ -1281,13 +1280,19 @@ mod tests {
         }
     }
 
+    /// A mirrored torus with every seventh face collapsed (two corners at one position).
+    fn collapsed_torus() -> Mesh {
+        let mut mesh = crate::generate::mirrored_torus(24, 12);
+        for f in (0..mesh.triangle_count()).step_by(7) {
+            let [a, b] = [0, 1].map(|k| mesh.indices[f * 3 + k] as usize);
+            mesh.positions[b] = mesh.positions[a];
+        }
+        mesh
+    }
+
     #[test]
     fn the_one_simple_group_shortcut_gives_the_general_frames() {
-        let mut degenerate = crate::generate::mirrored_torus(24, 12);
-        for f in (0..degenerate.triangle_count()).step_by(7) {
-            let [a, b] = [0, 1].map(|k| degenerate.indices[f * 3 + k] as usize);
-            degenerate.positions[b] = degenerate.positions[a];
-        }
+        let degenerate = collapsed_torus();
         for (mesh, mostly_simple) in [
             (crate::generate::mirrored_torus(32, 16), true),
             (crate::generate::uv_sphere(24, 12), true),
@@ -1352,11 +1357,7 @@ mod tests {
 
     #[test]
     fn neighbours_from_the_vertex_rows_are_those_of_each_face() {
-        let mut degenerate = crate::generate::mirrored_torus(24, 12);
-        for f in (0..degenerate.triangle_count()).step_by(7) {
-            let [a, b] = [0, 1].map(|k| degenerate.indices[f * 3 + k] as usize);
-            degenerate.positions[b] = degenerate.positions[a];
-        }
+        let degenerate = collapsed_torus();
         // Non-manifold edges (three and four faces on one edge, both windings) and a fan of
         // 80 faces round vertex 0, whose row takes the long-row path.
         let mut tangled = crate::generate::grid(12, 1.0, false);
