@@ -516,14 +516,11 @@ pub fn unit_normals(mesh: &Mesh, adjacency: &Adjacency) -> Vec<[f32; 3]> {
     })
 }
 
-/// Everything a backend needs besides the mesh itself: unit normals, and the adjacency when a
-/// normal had to be rebuilt from the faces (it is built later only if a step needs it).
+/// Everything a backend needs besides the mesh itself: its unit normals.
 #[derive(Debug, Clone)]
 pub struct Prepared {
     /// Unit vertex normals ([`unit_normal`]).
     pub normals: Vec<[f32; 3]>,
-    /// The vertex-to-corner adjacency, if it was needed.
-    pub adjacency: Option<Adjacency>,
 }
 
 /// [`Mesh::validate`] plus "at least one triangle", as the error both backends report.
@@ -541,8 +538,8 @@ pub fn validate(mesh: &Mesh, context: &str) -> Result<()> {
     Ok(())
 }
 
-/// Validates the mesh and computes its unit normals ([`unit_normals`]; the adjacency only when
-/// some input normal cannot be normalised).
+/// Validates the mesh and computes its unit normals ([`unit_normals`]; an adjacency is built for
+/// them only when some input normal cannot be normalised).
 pub fn prepare(mesh: &Mesh, context: &str) -> Result<Prepared> {
     validate(mesh, context)?;
     let input = input_normals(mesh);
@@ -550,16 +547,12 @@ pub fn prepare(mesh: &Mesh, context: &str) -> Result<Prepared> {
     let direct: Vec<[f32; 3]> = map_indices(mesh.vertex_count(), |v| {
         normalized(Vec3::from(input[v])).map_or([f32::NAN; 3], |n| n.to_array())
     });
-    if direct.iter().all(|n| !n[0].is_nan()) {
-        return Ok(Prepared {
-            normals: direct,
-            adjacency: None,
-        });
+    if count_where(&direct, |n| n[0].is_nan()) == 0 {
+        return Ok(Prepared { normals: direct });
     }
     let adjacency = Adjacency::build(&mesh.indices, mesh.vertex_count());
     Ok(Prepared {
         normals: unit_normals(mesh, &adjacency),
-        adjacency: Some(adjacency),
     })
 }
 
