@@ -9,6 +9,9 @@
 // Windows are chosen by a switch over constant indices: no descriptor-indexing feature needed.
 
 #define PARTS 3
+// Windows per binding this pipeline was built for: 1 (the usual case, compiled without the window
+// arithmetic) or PARTS. A specialization constant, so the unused path is compiled out.
+layout(constant_id = 0) const uint WINDOWS = PARTS;
 #define CHUNK 256u
 
 layout(local_size_x = 64) in;
@@ -44,145 +47,174 @@ layout(std430, set = 0, binding = 7) restrict buffer B7 { uint v[]; } index_out[
 layout(std430, set = 0, binding = 8) restrict buffer B8 { uint v[]; } info_out[PARTS];
 
 uint index_in_read(uint w) {
+    if (WINDOWS == 1u) { return index_in[0].v[w]; }
     uint p = w / params.window[0]; uint l = w - p * params.window[0];
     switch (p) { case 0u: return index_in[0].v[l]; case 1u: return index_in[1].v[l]; case 2u: return index_in[2].v[l]; }
     return 0u;
 }
 void index_in_write(uint w, uint value) {
+    if (WINDOWS == 1u) { index_in[0].v[w] = value; return; }
     uint p = w / params.window[0]; uint l = w - p * params.window[0];
     switch (p) { case 0u: index_in[0].v[l] = value; break; case 1u: index_in[1].v[l] = value; break; case 2u: index_in[2].v[l] = value; break; }
 }
 uint index_in_add(uint w, uint value) {
+    if (WINDOWS == 1u) { return atomicAdd(index_in[0].v[w], value); }
     uint p = w / params.window[0]; uint l = w - p * params.window[0];
     switch (p) { case 0u: return atomicAdd(index_in[0].v[l], value); case 1u: return atomicAdd(index_in[1].v[l], value); case 2u: return atomicAdd(index_in[2].v[l], value); }
     return 0u;
 }
 
 uint position_in_read(uint w) {
+    if (WINDOWS == 1u) { return position_in[0].v[w]; }
     uint p = w / params.window[1]; uint l = w - p * params.window[1];
     switch (p) { case 0u: return position_in[0].v[l]; case 1u: return position_in[1].v[l]; case 2u: return position_in[2].v[l]; }
     return 0u;
 }
 void position_in_write(uint w, uint value) {
+    if (WINDOWS == 1u) { position_in[0].v[w] = value; return; }
     uint p = w / params.window[1]; uint l = w - p * params.window[1];
     switch (p) { case 0u: position_in[0].v[l] = value; break; case 1u: position_in[1].v[l] = value; break; case 2u: position_in[2].v[l] = value; break; }
 }
 uint position_in_add(uint w, uint value) {
+    if (WINDOWS == 1u) { return atomicAdd(position_in[0].v[w], value); }
     uint p = w / params.window[1]; uint l = w - p * params.window[1];
     switch (p) { case 0u: return atomicAdd(position_in[0].v[l], value); case 1u: return atomicAdd(position_in[1].v[l], value); case 2u: return atomicAdd(position_in[2].v[l], value); }
     return 0u;
 }
 
 uint uv_in_read(uint w) {
+    if (WINDOWS == 1u) { return uv_in[0].v[w]; }
     uint p = w / params.window[2]; uint l = w - p * params.window[2];
     switch (p) { case 0u: return uv_in[0].v[l]; case 1u: return uv_in[1].v[l]; case 2u: return uv_in[2].v[l]; }
     return 0u;
 }
 void uv_in_write(uint w, uint value) {
+    if (WINDOWS == 1u) { uv_in[0].v[w] = value; return; }
     uint p = w / params.window[2]; uint l = w - p * params.window[2];
     switch (p) { case 0u: uv_in[0].v[l] = value; break; case 1u: uv_in[1].v[l] = value; break; case 2u: uv_in[2].v[l] = value; break; }
 }
 uint uv_in_add(uint w, uint value) {
+    if (WINDOWS == 1u) { return atomicAdd(uv_in[0].v[w], value); }
     uint p = w / params.window[2]; uint l = w - p * params.window[2];
     switch (p) { case 0u: return atomicAdd(uv_in[0].v[l], value); case 1u: return atomicAdd(uv_in[1].v[l], value); case 2u: return atomicAdd(uv_in[2].v[l], value); }
     return 0u;
 }
 
 uint normal_in_read(uint w) {
+    if (WINDOWS == 1u) { return normal_in[0].v[w]; }
     uint p = w / params.window[3]; uint l = w - p * params.window[3];
     switch (p) { case 0u: return normal_in[0].v[l]; case 1u: return normal_in[1].v[l]; case 2u: return normal_in[2].v[l]; }
     return 0u;
 }
 void normal_in_write(uint w, uint value) {
+    if (WINDOWS == 1u) { normal_in[0].v[w] = value; return; }
     uint p = w / params.window[3]; uint l = w - p * params.window[3];
     switch (p) { case 0u: normal_in[0].v[l] = value; break; case 1u: normal_in[1].v[l] = value; break; case 2u: normal_in[2].v[l] = value; break; }
 }
 uint normal_in_add(uint w, uint value) {
+    if (WINDOWS == 1u) { return atomicAdd(normal_in[0].v[w], value); }
     uint p = w / params.window[3]; uint l = w - p * params.window[3];
     switch (p) { case 0u: return atomicAdd(normal_in[0].v[l], value); case 1u: return atomicAdd(normal_in[1].v[l], value); case 2u: return atomicAdd(normal_in[2].v[l], value); }
     return 0u;
 }
 
 uint vertex_scratch_read(uint w) {
+    if (WINDOWS == 1u) { return vertex_scratch[0].v[w]; }
     uint p = w / params.window[4]; uint l = w - p * params.window[4];
     switch (p) { case 0u: return vertex_scratch[0].v[l]; case 1u: return vertex_scratch[1].v[l]; case 2u: return vertex_scratch[2].v[l]; }
     return 0u;
 }
 void vertex_scratch_write(uint w, uint value) {
+    if (WINDOWS == 1u) { vertex_scratch[0].v[w] = value; return; }
     uint p = w / params.window[4]; uint l = w - p * params.window[4];
     switch (p) { case 0u: vertex_scratch[0].v[l] = value; break; case 1u: vertex_scratch[1].v[l] = value; break; case 2u: vertex_scratch[2].v[l] = value; break; }
 }
 uint vertex_scratch_compare_swap(uint w, uint expected, uint value) {
+    if (WINDOWS == 1u) { return atomicCompSwap(vertex_scratch[0].v[w], expected, value); }
     uint p = w / params.window[4]; uint l = w - p * params.window[4];
     switch (p) { case 0u: return atomicCompSwap(vertex_scratch[0].v[l], expected, value); case 1u: return atomicCompSwap(vertex_scratch[1].v[l], expected, value); case 2u: return atomicCompSwap(vertex_scratch[2].v[l], expected, value); }
     return 0u;
 }
 uint vertex_scratch_min(uint w, uint value) {
+    if (WINDOWS == 1u) { return atomicMin(vertex_scratch[0].v[w], value); }
     uint p = w / params.window[4]; uint l = w - p * params.window[4];
     switch (p) { case 0u: return atomicMin(vertex_scratch[0].v[l], value); case 1u: return atomicMin(vertex_scratch[1].v[l], value); case 2u: return atomicMin(vertex_scratch[2].v[l], value); }
     return 0u;
 }
 uint vertex_scratch_add(uint w, uint value) {
+    if (WINDOWS == 1u) { return atomicAdd(vertex_scratch[0].v[w], value); }
     uint p = w / params.window[4]; uint l = w - p * params.window[4];
     switch (p) { case 0u: return atomicAdd(vertex_scratch[0].v[l], value); case 1u: return atomicAdd(vertex_scratch[1].v[l], value); case 2u: return atomicAdd(vertex_scratch[2].v[l], value); }
     return 0u;
 }
 
 uint face_scratch_read(uint w) {
+    if (WINDOWS == 1u) { return face_scratch[0].v[w]; }
     uint p = w / params.window[5]; uint l = w - p * params.window[5];
     switch (p) { case 0u: return face_scratch[0].v[l]; case 1u: return face_scratch[1].v[l]; case 2u: return face_scratch[2].v[l]; }
     return 0u;
 }
 void face_scratch_write(uint w, uint value) {
+    if (WINDOWS == 1u) { face_scratch[0].v[w] = value; return; }
     uint p = w / params.window[5]; uint l = w - p * params.window[5];
     switch (p) { case 0u: face_scratch[0].v[l] = value; break; case 1u: face_scratch[1].v[l] = value; break; case 2u: face_scratch[2].v[l] = value; break; }
 }
 uint face_scratch_add(uint w, uint value) {
+    if (WINDOWS == 1u) { return atomicAdd(face_scratch[0].v[w], value); }
     uint p = w / params.window[5]; uint l = w - p * params.window[5];
     switch (p) { case 0u: return atomicAdd(face_scratch[0].v[l], value); case 1u: return atomicAdd(face_scratch[1].v[l], value); case 2u: return atomicAdd(face_scratch[2].v[l], value); }
     return 0u;
 }
 
 uint tangent_out_read(uint w) {
+    if (WINDOWS == 1u) { return tangent_out[0].v[w]; }
     uint p = w / params.window[6]; uint l = w - p * params.window[6];
     switch (p) { case 0u: return tangent_out[0].v[l]; case 1u: return tangent_out[1].v[l]; case 2u: return tangent_out[2].v[l]; }
     return 0u;
 }
 void tangent_out_write(uint w, uint value) {
+    if (WINDOWS == 1u) { tangent_out[0].v[w] = value; return; }
     uint p = w / params.window[6]; uint l = w - p * params.window[6];
     switch (p) { case 0u: tangent_out[0].v[l] = value; break; case 1u: tangent_out[1].v[l] = value; break; case 2u: tangent_out[2].v[l] = value; break; }
 }
 uint tangent_out_add(uint w, uint value) {
+    if (WINDOWS == 1u) { return atomicAdd(tangent_out[0].v[w], value); }
     uint p = w / params.window[6]; uint l = w - p * params.window[6];
     switch (p) { case 0u: return atomicAdd(tangent_out[0].v[l], value); case 1u: return atomicAdd(tangent_out[1].v[l], value); case 2u: return atomicAdd(tangent_out[2].v[l], value); }
     return 0u;
 }
 
 uint index_out_read(uint w) {
+    if (WINDOWS == 1u) { return index_out[0].v[w]; }
     uint p = w / params.window[7]; uint l = w - p * params.window[7];
     switch (p) { case 0u: return index_out[0].v[l]; case 1u: return index_out[1].v[l]; case 2u: return index_out[2].v[l]; }
     return 0u;
 }
 void index_out_write(uint w, uint value) {
+    if (WINDOWS == 1u) { index_out[0].v[w] = value; return; }
     uint p = w / params.window[7]; uint l = w - p * params.window[7];
     switch (p) { case 0u: index_out[0].v[l] = value; break; case 1u: index_out[1].v[l] = value; break; case 2u: index_out[2].v[l] = value; break; }
 }
 uint index_out_add(uint w, uint value) {
+    if (WINDOWS == 1u) { return atomicAdd(index_out[0].v[w], value); }
     uint p = w / params.window[7]; uint l = w - p * params.window[7];
     switch (p) { case 0u: return atomicAdd(index_out[0].v[l], value); case 1u: return atomicAdd(index_out[1].v[l], value); case 2u: return atomicAdd(index_out[2].v[l], value); }
     return 0u;
 }
 
 uint info_out_read(uint w) {
+    if (WINDOWS == 1u) { return info_out[0].v[w]; }
     uint p = w / params.window[8]; uint l = w - p * params.window[8];
     switch (p) { case 0u: return info_out[0].v[l]; case 1u: return info_out[1].v[l]; case 2u: return info_out[2].v[l]; }
     return 0u;
 }
 void info_out_write(uint w, uint value) {
+    if (WINDOWS == 1u) { info_out[0].v[w] = value; return; }
     uint p = w / params.window[8]; uint l = w - p * params.window[8];
     switch (p) { case 0u: info_out[0].v[l] = value; break; case 1u: info_out[1].v[l] = value; break; case 2u: info_out[2].v[l] = value; break; }
 }
 uint info_out_add(uint w, uint value) {
+    if (WINDOWS == 1u) { return atomicAdd(info_out[0].v[w], value); }
     uint p = w / params.window[8]; uint l = w - p * params.window[8];
     switch (p) { case 0u: return atomicAdd(info_out[0].v[l], value); case 1u: return atomicAdd(info_out[1].v[l], value); case 2u: return atomicAdd(info_out[2].v[l], value); }
     return 0u;

@@ -49,6 +49,7 @@ use crate::mesh::Mesh;
 use crate::Algorithm;
 use ash::vk;
 use std::cell::Cell;
+use std::sync::Mutex;
 use std::time::Instant;
 
 /// Windows per binding; `PARTS` in `shaders/common.glsl`.
@@ -462,7 +463,15 @@ pub struct TangentPipelines {
     limits: vk::PhysicalDeviceLimits,
     set_layout: vk::DescriptorSetLayout,
     pipeline_layout: vk::PipelineLayout,
+    /// The algorithms the pipelines were built for.
+    algorithms: Vec<Algorithm>,
+    /// One pipeline per pass (null for passes of other algorithms), specialised for bindings of
+    /// one window each: every mesh whose buffers fit `maxStorageBufferRange`.
     pipelines: Vec<vk::Pipeline>,
+    /// The same for bindings of up to [`PARTS`] windows, built the first time a mesh needs them
+    /// (the window arithmetic on every word costs lavapipe half its time, so it is compiled only
+    /// where it is needed); empty until then.
+    windowed_pipelines: Mutex<Vec<vk::Pipeline>>,
 }
 
 impl TangentPipelines {
@@ -503,7 +512,9 @@ impl TangentPipelines {
             limits: properties.limits,
             set_layout: vk::DescriptorSetLayout::null(),
             pipeline_layout: vk::PipelineLayout::null(),
+            algorithms: algorithms.to_vec(),
             pipelines: Vec::new(),
+            windowed_pipelines: Mutex::new(Vec::new()),
         };
         // On error `core` is dropped and destroys whatever was already created.
         let layout_bindings: Vec<vk::DescriptorSetLayoutBinding> = (0..BINDINGS as u32)
@@ -529,9 +540,30 @@ impl TangentPipelines {
         // SAFETY: valid create info referring to the layout just created.
         core.pipeline_layout = unsafe { device.create_pipeline_layout(&layout_info, None) }
             .map_err(|e| vulkan_error("vkCreatePipelineLayout", e))?;
+        let mut pipelines = Vec::new();
+        // On error the pipelines already built are in `core` and destroyed with it.
+        let built = core.build_pipelines(1, &mut pipelines);
+        core.pipelines = pipelines;
+        built?;
+        Ok(core)
+    }
+
+    /// Builds one pipeline per pass of `self.algorithms` (null for the others) into `pipelines`,
+    /// with the shaders' `WINDOWS` specialisation constant set to `windows`. On error, the
+    /// pipelines built so far are left in `pipelines` for the caller to destroy.
+    fn build_pipelines(&self, windows: u32, pipelines: &mut Vec<vk::Pipeline>) -> Result<()> {
+        let device = &self.device;
+        let entries = [vk::SpecializationMapEntry::default()
+            .constant_id(0)
+            .offset(0)
+            .size(std::mem::size_of::<u32>())];
+        let data = windows.to_ne_bytes();
+        let specialization = vk::SpecializationInfo::default()
+            .map_entries(&entries)
+            .data(&data);
         for (pass, spv) in PASSES {
-            if !algorithms.iter().any(|&a| pass.used_by(a)) {
-                core.pipelines.push(vk::Pipeline::null());
+            if !self.algorithms.iter().any(|&a| pass.used_by(a)) {
+                pipelines.push(vk::Pipeline::null());
                 continue;
             }
             let code = ash::util::read_spv(&mut std::io::Cursor::new(spv))
@@ -543,19 +575,42 @@ impl TangentPipelines {
             let stage = vk::PipelineShaderStageCreateInfo::default()
                 .stage(vk::ShaderStageFlags::COMPUTE)
                 .module(module)
-                .name(c"main");
+                .name(c"main")
+                .specialization_info(&specialization);
             let info = [vk::ComputePipelineCreateInfo::default()
                 .stage(stage)
-                .layout(core.pipeline_layout)];
+                .layout(self.pipeline_layout)];
             // SAFETY: valid create info; the module may be destroyed once the pipeline exists.
             let created =
                 unsafe { device.create_compute_pipelines(vk::PipelineCache::null(), &info, None) };
             // SAFETY: the module is not used after pipeline creation.
             unsafe { device.destroy_shader_module(module, None) };
-            core.pipelines
+            pipelines
                 .push(created.map_err(|(_, e)| vulkan_error("vkCreateComputePipelines", e))?[0]);
         }
-        Ok(core)
+        Ok(())
+    }
+
+    /// The pipelines for bindings of `windows` windows: the single-window set, or the windowed
+    /// set, built now if no mesh has needed it yet.
+    fn pipelines_for(&self, windows: u32) -> Result<Vec<vk::Pipeline>> {
+        if windows <= 1 {
+            return Ok(self.pipelines.clone());
+        }
+        let mut windowed = self
+            .windowed_pipelines
+            .lock()
+            .map_err(|_| Error::Gpu("tbn::gpu: a thread panicked building pipelines".into()))?;
+        if windowed.len() != PASSES.len() {
+            // A failed earlier attempt may have left some: start again from none.
+            for pipeline in windowed.drain(..) {
+                // SAFETY: built by `build_pipelines` on this device and never recorded (the set
+                // was incomplete, so no recording used it).
+                unsafe { self.device.destroy_pipeline(pipeline, None) };
+            }
+            self.build_pipelines(PARTS as u32, &mut windowed)?;
+        }
+        Ok(windowed.clone())
     }
 
     /// [`TangentPipelines::new`] for C and C++ hosts, from raw handles and the loader's
@@ -808,6 +863,8 @@ impl TangentPipelines {
             }
         }
 
+        let pipelines = self.pipelines_for(recording.windows)?;
+
         let device = &self.device;
         let pool_sizes = [vk::DescriptorPoolSize::default()
             .ty(vk::DescriptorType::STORAGE_BUFFER)
@@ -888,7 +945,7 @@ impl TangentPipelines {
             let mut pass = |pass: Pass, items: u64, which: u32| {
                 dispatches += self.dispatch(
                     command_buffer,
-                    pass,
+                    pipelines[pass as usize],
                     items,
                     max_groups,
                     Params { which, ..params },
@@ -947,22 +1004,29 @@ impl TangentPipelines {
                 }
             };
             // No barrier after the last pass: the caller's barrier follows (see the contract).
-            dispatches += self.dispatch(command_buffer, last.0, last.1, max_groups, params);
+            dispatches += self.dispatch(
+                command_buffer,
+                pipelines[last.0 as usize],
+                last.1,
+                max_groups,
+                params,
+            );
             timestamp(5);
         }
         recording.dispatches = dispatches;
         Ok(recording)
     }
 
-    /// Records `pass` over `items` items in dispatches of at most `max_groups` workgroups; the
-    /// dispatches of one pass touch disjoint items, so they need no barrier between them.
+    /// Records a pass (its `pipeline`) over `items` items in dispatches of at most `max_groups`
+    /// workgroups; the dispatches of one pass touch disjoint items, so they need no barrier
+    /// between them.
     ///
     /// # Safety
     /// `command_buffer` must be recording, with the descriptor set bound.
     unsafe fn dispatch(
         &self,
         command_buffer: vk::CommandBuffer,
-        pass: Pass,
+        pipeline: vk::Pipeline,
         items: u64,
         max_groups: u64,
         params: Params,
@@ -971,11 +1035,8 @@ impl TangentPipelines {
         let mut count = 0;
         // SAFETY: guaranteed by the caller (see above).
         unsafe {
-            self.device.cmd_bind_pipeline(
-                command_buffer,
-                vk::PipelineBindPoint::COMPUTE,
-                self.pipelines[pass as usize],
-            );
+            self.device
+                .cmd_bind_pipeline(command_buffer, vk::PipelineBindPoint::COMPUTE, pipeline);
             let mut base = 0u64;
             while base < items {
                 let n = (items - base).min(per_dispatch);
@@ -1091,7 +1152,11 @@ impl Drop for TangentPipelines {
         // SAFETY: these objects were created by this struct on this device; the caller's
         // contract (and every standalone run's fence) ensures no command using them is pending.
         unsafe {
-            for &pipeline in &self.pipelines {
+            let windowed = self
+                .windowed_pipelines
+                .get_mut()
+                .unwrap_or_else(|poisoned| poisoned.into_inner());
+            for &pipeline in self.pipelines.iter().chain(windowed.iter()) {
                 self.device.destroy_pipeline(pipeline, None);
             }
             self.device
