@@ -34,6 +34,7 @@ layout(push_constant) uniform Params {
     uint info_offset;     // words, binding 8
     uint which;           // 0 = adjacency of the input vertices, 1 = split prefix,
                           // 2 = adjacency of the welded vertices (mikktspace)
+    uint reverse_rows;    // test hook: scatter_corners files each row back to front
 } params;
 
 layout(std430, set = 0, binding = 0) restrict buffer B0 { uint v[]; } index_in[PARTS];

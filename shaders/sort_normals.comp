@@ -2,8 +2,11 @@
 #extension GL_GOOGLE_include_directive : require
 #include "common.glsl"
 
-// Adjacency 5/5 and unit normals, one invocation per vertex: heapsorts the vertex's corners
-// ascending (the order mesh::Adjacency gives), then normalises its normal.
+// Adjacency 5/5 and unit normals, one invocation per vertex: sorts the vertex's corners
+// ascending (the order mesh::Adjacency gives), then normalises its normal. Rows of up to
+// SHORT_ROW corners (nearly all) take an insertion sort, which reads each corner about once when
+// the scatter left the row nearly in order; longer rows a heapsort, whose cost has no bad case.
+// The corners are distinct, so both give the same row.
 // CPU twin: lengyel::unit_normal. With which = 2 it only sorts the welded vertex's row.
 
 uint rows() { return params.which == 2u ? WELDED_CORNERS() : CORNERS(); }
@@ -33,6 +36,36 @@ void sift_down(uint start, uint root, uint n) {
     }
 }
 
+#define SHORT_ROW 32u
+
+void insertion_sort(uint start, uint n) {
+    for (uint i = 1u; i < n; i++) {
+        uint corner = corner_at(start, i);
+        uint j = i;
+        while (j > 0u) {
+            uint before = corner_at(start, j - 1u);
+            if (before < corner) {
+                break;
+            }
+            face_scratch_write(rows() + start + j, before);
+            j -= 1u;
+        }
+        if (j != i) {
+            face_scratch_write(rows() + start + j, corner);
+        }
+    }
+}
+
+void heapsort(uint start, uint n) {
+    for (uint s = n / 2u; s > 0u; s--) {
+        sift_down(start, s - 1u, n);
+    }
+    for (uint end = n; end > 1u; end--) {
+        swap_corners(start, 0u, end - 1u);
+        sift_down(start, 0u, end - 1u);
+    }
+}
+
 void main() {
     uint item = gl_GlobalInvocationID.x;
     if (item >= params.count) {
@@ -42,12 +75,10 @@ void main() {
     uint offsets = params.which == 2u ? WELD_OFFSETS() : OFFSETS();
     uint start = vertex_scratch_read(offsets + v);
     uint n = vertex_scratch_read(offsets + v + 1u) - start;
-    for (uint s = n / 2u; s > 0u; s--) {
-        sift_down(start, s - 1u, n);
-    }
-    for (uint end = n; end > 1u; end--) {
-        swap_corners(start, 0u, end - 1u);
-        sift_down(start, 0u, end - 1u);
+    if (n <= SHORT_ROW) {
+        insertion_sort(start, n);
+    } else {
+        heapsort(start, n);
     }
     if (params.which == 2u) {
         return;

@@ -40,8 +40,24 @@ fn fixtures() -> Vec<(String, Mesh)> {
     isolated.positions.push([5.0, 5.0, 5.0]);
     isolated.uvs.push([0.0, 0.0]);
     isolated.normals.as_mut().unwrap().push([0.0, 1.0, 0.0]);
+    // A disc whose centre has 40 corners: sort_normals takes its long-row path for it.
+    let rim = 40u32;
+    let mut fan = Mesh {
+        positions: vec![[0.0, 0.0, 0.0]],
+        uvs: vec![[0.5, 0.5]],
+        ..Mesh::default()
+    };
+    for i in 0..=rim {
+        let (sin, cos) = (i as f32 * std::f32::consts::TAU / rim as f32).sin_cos();
+        fan.positions.push([cos, sin, 0.0]);
+        fan.uvs.push([0.5 + 0.5 * cos, 0.5 + 0.5 * sin]);
+        if i < rim {
+            fan.indices.extend_from_slice(&[0, i + 1, i + 2]);
+        }
+    }
     vec![
         ("torus".into(), generate::mirrored_torus(64, 32)),
+        ("fan of 40".into(), fan),
         ("sphere".into(), generate::uv_sphere(48, 24)),
         ("grid".into(), generate::grid(40, 0.0, false)),
         ("noisy grid".into(), generate::grid(40, 8.0, false)),
@@ -122,6 +138,22 @@ fn gpu_matches_cpu_on_every_fixture_and_corpus_mesh() {
             algorithm.name(),
             gpu.info().name
         );
+    }
+}
+
+#[test]
+fn adjacency_rows_filed_out_of_order_give_identical_bits() {
+    let Some(gpu) = common::gpu() else { return };
+    let reversed = LimitOverrides {
+        reverse_adjacency_rows: true,
+        ..Default::default()
+    };
+    for algorithm in ALGORITHMS {
+        for (name, mesh) in fixtures() {
+            let in_order = run(&gpu, algorithm, &name, &mesh, &LimitOverrides::default());
+            let out_of_order = run(&gpu, algorithm, &name, &mesh, &reversed);
+            assert_eq!(in_order, out_of_order, "{name} ({algorithm:?})");
+        }
     }
 }
 

@@ -214,6 +214,7 @@ struct Params {
     index_out_offset: u32,
     info_offset: u32,
     which: u32,
+    reverse_rows: u32,
 }
 
 /// Sizes of the two scratch buffers, in words; the layout is in `shaders/common.glsl`.
@@ -375,6 +376,10 @@ pub struct LimitOverrides {
     /// Test hook: behave like a device with only this many bytes for one run: an allocation
     /// that would pass it fails with `ERROR_OUT_OF_DEVICE_MEMORY` (see [`super::chunks`]).
     pub device_memory: Option<u64>,
+    /// Test hook: file each vertex's corners in its adjacency row back to front, the order a
+    /// GPU that ran the invocations in reverse would leave, so the sort that follows is tested
+    /// even on a device (lavapipe) that leaves the rows in order.
+    pub reverse_adjacency_rows: bool,
 }
 
 /// Where an [`InjectedFault`] strikes.
@@ -816,6 +821,7 @@ impl TangentPipelines {
             position_stride: (input.positions.stride / 4) as u32,
             uv_stride: (input.uvs.stride / 4) as u32,
             normal_stride: (input.normals.stride / 4) as u32,
+            reverse_rows: u32::from(overrides.reverse_adjacency_rows),
             ..Params::default()
         };
         let mut infos: Vec<[vk::DescriptorBufferInfo; PARTS]> = Vec::new();
