@@ -68,19 +68,38 @@ uint corner_at(uint f, uint w) {
     return welded_corner(3u * f + 1u) == w ? 1u : 2u;
 }
 
+// The positions and UVs of face f's three corners, each input word read once (on lavapipe every
+// buffer read is a loop over the lanes, so the passes read each word only once).
+struct Face {
+    vec3 p0;
+    vec3 p1;
+    vec3 p2;
+    vec2 t0;
+    vec2 t1;
+    vec2 t2;
+};
+
+Face load_face(uint f) {
+    uint v0 = corner_vertex(3u * f);
+    uint v1 = corner_vertex(3u * f + 1u);
+    uint v2 = corner_vertex(3u * f + 2u);
+    return Face(vertex_position(v0), vertex_position(v1), vertex_position(v2), vertex_uv(v0),
+                vertex_uv(v1), vertex_uv(v2));
+}
+
 // mikktspace::face_info: flags, and the signed unit tangent and bitangent (zero when absent).
-uint face_vectors(uint f, out vec3 os_out, out vec3 ot_out) {
+uint face_vectors_of(Face face, out vec3 os_out, out vec3 ot_out) {
     os_out = vec3(0.0);
     ot_out = vec3(0.0);
-    vec3 p0 = vertex_position(corner_vertex(3u * f));
-    vec3 p1 = vertex_position(corner_vertex(3u * f + 1u));
-    vec3 p2 = vertex_position(corner_vertex(3u * f + 2u));
+    vec3 p0 = face.p0;
+    vec3 p1 = face.p1;
+    vec3 p2 = face.p2;
     if (p0 == p1 || p0 == p2 || p1 == p2) {
         return DEGENERATE | GROUP_WITH_ANY;
     }
-    vec2 t0 = vertex_uv(corner_vertex(3u * f));
-    vec2 t1v = vertex_uv(corner_vertex(3u * f + 1u));
-    vec2 t2v = vertex_uv(corner_vertex(3u * f + 2u));
+    vec2 t0 = face.t0;
+    vec2 t1v = face.t1;
+    vec2 t2v = face.t2;
     precise float s1 = t1v.x - t0.x;
     precise float t1 = t1v.y - t0.y;
     precise float s2 = t2v.x - t0.x;
@@ -113,6 +132,10 @@ uint face_vectors(uint f, out vec3 os_out, out vec3 ot_out) {
     return flags;
 }
 
+uint face_vectors(uint f, out vec3 os_out, out vec3 ot_out) {
+    return face_vectors_of(load_face(f), os_out, ot_out);
+}
+
 // mikktspace::project.
 vec3 project(vec3 n, vec3 v) {
     precise vec3 projected = v - n * dot3(n, v);
@@ -134,11 +157,11 @@ float arc_cosine(float x) {
 }
 
 // mikktspace::corner_contribution: the projected tangent os weighted by the corner angle of
-// face f's corner k, measured in the plane of n (xyz), and the angle (w).
-vec4 corner_contribution(vec3 os, vec3 n, uint f, uint k) {
-    vec3 p1 = vertex_position(corner_vertex(3u * f + k));
-    vec3 p0 = vertex_position(corner_vertex(3u * f + (k + 2u) % 3u));
-    vec3 p2 = vertex_position(corner_vertex(3u * f + (k + 1u) % 3u));
+// the face's corner k, measured in the plane of n (xyz), and the angle (w).
+vec4 corner_contribution(vec3 os, vec3 n, Face face, uint k) {
+    vec3 p1 = k == 0u ? face.p0 : k == 1u ? face.p1 : face.p2;
+    vec3 p0 = k == 0u ? face.p2 : k == 1u ? face.p0 : face.p1;
+    vec3 p2 = k == 0u ? face.p1 : k == 1u ? face.p2 : face.p0;
     precise vec3 e1 = p0 - p1;
     precise vec3 e2 = p2 - p1;
     vec3 v1 = project(n, e1);

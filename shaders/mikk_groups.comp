@@ -60,12 +60,13 @@ void slot_directions(uint s, vec3 n, out vec3 tangent, out vec3 bitangent) {
 // slot_directions and the slot's angle-weighted contribution.
 void slot_vectors(uint s, vec3 n, out vec3 tangent, out vec3 bitangent, out vec4 contribution) {
     uint c = slot_corner(s);
+    Face face = load_face(c / 3u);
     vec3 os;
     vec3 ot;
-    face_vectors(c / 3u, os, ot);
+    face_vectors_of(face, os, ot);
     tangent = project(n, os);
     bitangent = project(n, ot);
-    contribution = corner_contribution(os, n, c / 3u, c % 3u);
+    contribution = corner_contribution(os, n, face, c % 3u);
 }
 
 void main() {
