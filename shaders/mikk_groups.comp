@@ -99,6 +99,55 @@ void main() {
         uint b = find(t);
         set_parent(max(a, b), min(a, b));
     }
+    // The common vertex (mikktspace::groups_of's shortcut): every face ordinary, one group (all
+    // slots found at slot 0), and the group simple. Its frames are those of the general path
+    // below (the same sums in the same order, the word of slot 0), found without the member
+    // lists. A group that is not simple goes on to the general path.
+    bool one_group = true;
+    for (uint s = 0u; s < n_slots; s++) {
+        if (!slot_ordinary(s) || find(s) != 0u) {
+            one_group = false;
+        }
+    }
+    if (one_group) {
+        precise vec3 sum_tangent = vec3(0.0);
+        precise vec3 sum_bitangent = vec3(0.0);
+        precise vec4 sum = vec4(0.0);
+        for (uint s = 0u; s < n_slots; s++) {
+            vec3 t;
+            vec3 b;
+            vec4 contribution;
+            slot_vectors(s, n, t, b, contribution);
+            sum_tangent += t;
+            sum_bitangent += b;
+            sum += contribution;
+        }
+        bool simple = true;
+        precise float limit_t = SIMPLE_MARGIN * max_abs3(sum_tangent);
+        precise float limit_b = SIMPLE_MARGIN * max_abs3(sum_bitangent);
+        for (uint s = 0u; n_slots <= EXACT_LIMIT && s < n_slots; s++) {
+            vec3 t;
+            vec3 b;
+            slot_directions(s, n, t, b);
+            if (!(dot3(t, sum_tangent) > limit_t && dot3(b, sum_bitangent) > limit_b)) {
+                simple = false;
+            }
+        }
+        if (simple) {
+            vec3 tangent;
+            uint fallback = 0u;
+            if (!final_tangent(n, sum, tangent)) {
+                tangent = fallback_tangent(n);
+                fallback = FALLBACK;
+            }
+            for (uint s = 0u; s < n_slots; s++) {
+                uint c = slot_corner(s);
+                uint bits = (face_preserving(c / 3u) ? 0u : W_NEGATIVE) | fallback;
+                write_frame(c, tangent, row_start | bits);
+            }
+            return;
+        }
+    }
     // Roots for every slot, empty member lists, then the lists in ascending order.
     for (uint s = 0u; s < n_slots; s++) {
         uint r = find(s);
