@@ -4,14 +4,24 @@
 //
 // Every binding is a buffer of 32-bit words seen through PARTS windows of at most
 // maxStorageBufferRange bytes (9 bindings x 3 windows = 27 storage buffers, within lavapipe's
-// limit of 32 per stage). Word w of binding b lives in window w / window[b]. The caller's vertex
+// limit of 32 per stage). Word w of binding b lives in window w / window[b] (found by comparing). The caller's vertex
 // streams are read word by word at (offset + vertex * stride), so interleaved layouts work.
 // Windows are chosen by a switch over constant indices: no descriptor-indexing feature needed.
 
 #define PARTS 3
-// Windows per binding this pipeline was built for: 1 (the usual case, compiled without the window
-// arithmetic) or PARTS. A specialization constant, so the unused path is compiled out.
-layout(constant_id = 0) const uint WINDOWS = PARTS;
+// Windows of each binding (1, 2 or PARTS) this pipeline was built for: specialization constants,
+// so a binding of one window (the usual case) is read with no window arithmetic at all and the
+// windows a binding does not use are compiled out. On lavapipe every buffer access is a loop over
+// the lanes, so each access the compiler cannot remove costs; so would a division (scalar on x86).
+layout(constant_id = 0) const uint WINDOWS_0 = PARTS;
+layout(constant_id = 1) const uint WINDOWS_1 = PARTS;
+layout(constant_id = 2) const uint WINDOWS_2 = PARTS;
+layout(constant_id = 3) const uint WINDOWS_3 = PARTS;
+layout(constant_id = 4) const uint WINDOWS_4 = PARTS;
+layout(constant_id = 5) const uint WINDOWS_5 = PARTS;
+layout(constant_id = 6) const uint WINDOWS_6 = PARTS;
+layout(constant_id = 7) const uint WINDOWS_7 = PARTS;
+layout(constant_id = 8) const uint WINDOWS_8 = PARTS;
 #define CHUNK 256u
 
 layout(local_size_x = 64) in;
@@ -48,177 +58,215 @@ layout(std430, set = 0, binding = 7) restrict buffer B7 { uint v[]; } index_out[
 layout(std430, set = 0, binding = 8) restrict buffer B8 { uint v[]; } info_out[PARTS];
 
 uint index_in_read(uint w) {
-    if (WINDOWS == 1u) { return index_in[0].v[w]; }
-    uint p = w / params.window[0]; uint l = w - p * params.window[0];
-    switch (p) { case 0u: return index_in[0].v[l]; case 1u: return index_in[1].v[l]; case 2u: return index_in[2].v[l]; }
-    return 0u;
+    if (WINDOWS_0 == 1u) { return index_in[0].v[w]; }
+    uint window = params.window[0];
+    if (w < window) { return index_in[0].v[w]; }
+    if (WINDOWS_0 == 2u || w < 2u * window) { return index_in[1].v[w - window]; }
+    return index_in[2].v[w - 2u * window];
 }
 void index_in_write(uint w, uint value) {
-    if (WINDOWS == 1u) { index_in[0].v[w] = value; return; }
-    uint p = w / params.window[0]; uint l = w - p * params.window[0];
-    switch (p) { case 0u: index_in[0].v[l] = value; break; case 1u: index_in[1].v[l] = value; break; case 2u: index_in[2].v[l] = value; break; }
+    if (WINDOWS_0 == 1u) { index_in[0].v[w] = value; return; }
+    uint window = params.window[0];
+    if (w < window) { index_in[0].v[w] = value; return; }
+    if (WINDOWS_0 == 2u || w < 2u * window) { index_in[1].v[w - window] = value; return; }
+    index_in[2].v[w - 2u * window] = value;
 }
 uint index_in_add(uint w, uint value) {
-    if (WINDOWS == 1u) { return atomicAdd(index_in[0].v[w], value); }
-    uint p = w / params.window[0]; uint l = w - p * params.window[0];
-    switch (p) { case 0u: return atomicAdd(index_in[0].v[l], value); case 1u: return atomicAdd(index_in[1].v[l], value); case 2u: return atomicAdd(index_in[2].v[l], value); }
-    return 0u;
+    if (WINDOWS_0 == 1u) { return atomicAdd(index_in[0].v[w], value); }
+    uint window = params.window[0];
+    if (w < window) { return atomicAdd(index_in[0].v[w], value); }
+    if (WINDOWS_0 == 2u || w < 2u * window) { return atomicAdd(index_in[1].v[w - window], value); }
+    return atomicAdd(index_in[2].v[w - 2u * window], value);
 }
 
 uint position_in_read(uint w) {
-    if (WINDOWS == 1u) { return position_in[0].v[w]; }
-    uint p = w / params.window[1]; uint l = w - p * params.window[1];
-    switch (p) { case 0u: return position_in[0].v[l]; case 1u: return position_in[1].v[l]; case 2u: return position_in[2].v[l]; }
-    return 0u;
+    if (WINDOWS_1 == 1u) { return position_in[0].v[w]; }
+    uint window = params.window[1];
+    if (w < window) { return position_in[0].v[w]; }
+    if (WINDOWS_1 == 2u || w < 2u * window) { return position_in[1].v[w - window]; }
+    return position_in[2].v[w - 2u * window];
 }
 void position_in_write(uint w, uint value) {
-    if (WINDOWS == 1u) { position_in[0].v[w] = value; return; }
-    uint p = w / params.window[1]; uint l = w - p * params.window[1];
-    switch (p) { case 0u: position_in[0].v[l] = value; break; case 1u: position_in[1].v[l] = value; break; case 2u: position_in[2].v[l] = value; break; }
+    if (WINDOWS_1 == 1u) { position_in[0].v[w] = value; return; }
+    uint window = params.window[1];
+    if (w < window) { position_in[0].v[w] = value; return; }
+    if (WINDOWS_1 == 2u || w < 2u * window) { position_in[1].v[w - window] = value; return; }
+    position_in[2].v[w - 2u * window] = value;
 }
 uint position_in_add(uint w, uint value) {
-    if (WINDOWS == 1u) { return atomicAdd(position_in[0].v[w], value); }
-    uint p = w / params.window[1]; uint l = w - p * params.window[1];
-    switch (p) { case 0u: return atomicAdd(position_in[0].v[l], value); case 1u: return atomicAdd(position_in[1].v[l], value); case 2u: return atomicAdd(position_in[2].v[l], value); }
-    return 0u;
+    if (WINDOWS_1 == 1u) { return atomicAdd(position_in[0].v[w], value); }
+    uint window = params.window[1];
+    if (w < window) { return atomicAdd(position_in[0].v[w], value); }
+    if (WINDOWS_1 == 2u || w < 2u * window) { return atomicAdd(position_in[1].v[w - window], value); }
+    return atomicAdd(position_in[2].v[w - 2u * window], value);
 }
 
 uint uv_in_read(uint w) {
-    if (WINDOWS == 1u) { return uv_in[0].v[w]; }
-    uint p = w / params.window[2]; uint l = w - p * params.window[2];
-    switch (p) { case 0u: return uv_in[0].v[l]; case 1u: return uv_in[1].v[l]; case 2u: return uv_in[2].v[l]; }
-    return 0u;
+    if (WINDOWS_2 == 1u) { return uv_in[0].v[w]; }
+    uint window = params.window[2];
+    if (w < window) { return uv_in[0].v[w]; }
+    if (WINDOWS_2 == 2u || w < 2u * window) { return uv_in[1].v[w - window]; }
+    return uv_in[2].v[w - 2u * window];
 }
 void uv_in_write(uint w, uint value) {
-    if (WINDOWS == 1u) { uv_in[0].v[w] = value; return; }
-    uint p = w / params.window[2]; uint l = w - p * params.window[2];
-    switch (p) { case 0u: uv_in[0].v[l] = value; break; case 1u: uv_in[1].v[l] = value; break; case 2u: uv_in[2].v[l] = value; break; }
+    if (WINDOWS_2 == 1u) { uv_in[0].v[w] = value; return; }
+    uint window = params.window[2];
+    if (w < window) { uv_in[0].v[w] = value; return; }
+    if (WINDOWS_2 == 2u || w < 2u * window) { uv_in[1].v[w - window] = value; return; }
+    uv_in[2].v[w - 2u * window] = value;
 }
 uint uv_in_add(uint w, uint value) {
-    if (WINDOWS == 1u) { return atomicAdd(uv_in[0].v[w], value); }
-    uint p = w / params.window[2]; uint l = w - p * params.window[2];
-    switch (p) { case 0u: return atomicAdd(uv_in[0].v[l], value); case 1u: return atomicAdd(uv_in[1].v[l], value); case 2u: return atomicAdd(uv_in[2].v[l], value); }
-    return 0u;
+    if (WINDOWS_2 == 1u) { return atomicAdd(uv_in[0].v[w], value); }
+    uint window = params.window[2];
+    if (w < window) { return atomicAdd(uv_in[0].v[w], value); }
+    if (WINDOWS_2 == 2u || w < 2u * window) { return atomicAdd(uv_in[1].v[w - window], value); }
+    return atomicAdd(uv_in[2].v[w - 2u * window], value);
 }
 
 uint normal_in_read(uint w) {
-    if (WINDOWS == 1u) { return normal_in[0].v[w]; }
-    uint p = w / params.window[3]; uint l = w - p * params.window[3];
-    switch (p) { case 0u: return normal_in[0].v[l]; case 1u: return normal_in[1].v[l]; case 2u: return normal_in[2].v[l]; }
-    return 0u;
+    if (WINDOWS_3 == 1u) { return normal_in[0].v[w]; }
+    uint window = params.window[3];
+    if (w < window) { return normal_in[0].v[w]; }
+    if (WINDOWS_3 == 2u || w < 2u * window) { return normal_in[1].v[w - window]; }
+    return normal_in[2].v[w - 2u * window];
 }
 void normal_in_write(uint w, uint value) {
-    if (WINDOWS == 1u) { normal_in[0].v[w] = value; return; }
-    uint p = w / params.window[3]; uint l = w - p * params.window[3];
-    switch (p) { case 0u: normal_in[0].v[l] = value; break; case 1u: normal_in[1].v[l] = value; break; case 2u: normal_in[2].v[l] = value; break; }
+    if (WINDOWS_3 == 1u) { normal_in[0].v[w] = value; return; }
+    uint window = params.window[3];
+    if (w < window) { normal_in[0].v[w] = value; return; }
+    if (WINDOWS_3 == 2u || w < 2u * window) { normal_in[1].v[w - window] = value; return; }
+    normal_in[2].v[w - 2u * window] = value;
 }
 uint normal_in_add(uint w, uint value) {
-    if (WINDOWS == 1u) { return atomicAdd(normal_in[0].v[w], value); }
-    uint p = w / params.window[3]; uint l = w - p * params.window[3];
-    switch (p) { case 0u: return atomicAdd(normal_in[0].v[l], value); case 1u: return atomicAdd(normal_in[1].v[l], value); case 2u: return atomicAdd(normal_in[2].v[l], value); }
-    return 0u;
+    if (WINDOWS_3 == 1u) { return atomicAdd(normal_in[0].v[w], value); }
+    uint window = params.window[3];
+    if (w < window) { return atomicAdd(normal_in[0].v[w], value); }
+    if (WINDOWS_3 == 2u || w < 2u * window) { return atomicAdd(normal_in[1].v[w - window], value); }
+    return atomicAdd(normal_in[2].v[w - 2u * window], value);
 }
 
 uint vertex_scratch_read(uint w) {
-    if (WINDOWS == 1u) { return vertex_scratch[0].v[w]; }
-    uint p = w / params.window[4]; uint l = w - p * params.window[4];
-    switch (p) { case 0u: return vertex_scratch[0].v[l]; case 1u: return vertex_scratch[1].v[l]; case 2u: return vertex_scratch[2].v[l]; }
-    return 0u;
+    if (WINDOWS_4 == 1u) { return vertex_scratch[0].v[w]; }
+    uint window = params.window[4];
+    if (w < window) { return vertex_scratch[0].v[w]; }
+    if (WINDOWS_4 == 2u || w < 2u * window) { return vertex_scratch[1].v[w - window]; }
+    return vertex_scratch[2].v[w - 2u * window];
 }
 void vertex_scratch_write(uint w, uint value) {
-    if (WINDOWS == 1u) { vertex_scratch[0].v[w] = value; return; }
-    uint p = w / params.window[4]; uint l = w - p * params.window[4];
-    switch (p) { case 0u: vertex_scratch[0].v[l] = value; break; case 1u: vertex_scratch[1].v[l] = value; break; case 2u: vertex_scratch[2].v[l] = value; break; }
+    if (WINDOWS_4 == 1u) { vertex_scratch[0].v[w] = value; return; }
+    uint window = params.window[4];
+    if (w < window) { vertex_scratch[0].v[w] = value; return; }
+    if (WINDOWS_4 == 2u || w < 2u * window) { vertex_scratch[1].v[w - window] = value; return; }
+    vertex_scratch[2].v[w - 2u * window] = value;
 }
 uint vertex_scratch_compare_swap(uint w, uint expected, uint value) {
-    if (WINDOWS == 1u) { return atomicCompSwap(vertex_scratch[0].v[w], expected, value); }
-    uint p = w / params.window[4]; uint l = w - p * params.window[4];
-    switch (p) { case 0u: return atomicCompSwap(vertex_scratch[0].v[l], expected, value); case 1u: return atomicCompSwap(vertex_scratch[1].v[l], expected, value); case 2u: return atomicCompSwap(vertex_scratch[2].v[l], expected, value); }
-    return 0u;
+    if (WINDOWS_4 == 1u) { return atomicCompSwap(vertex_scratch[0].v[w], expected, value); }
+    uint window = params.window[4];
+    if (w < window) { return atomicCompSwap(vertex_scratch[0].v[w], expected, value); }
+    if (WINDOWS_4 == 2u || w < 2u * window) { return atomicCompSwap(vertex_scratch[1].v[w - window], expected, value); }
+    return atomicCompSwap(vertex_scratch[2].v[w - 2u * window], expected, value);
 }
 uint vertex_scratch_min(uint w, uint value) {
-    if (WINDOWS == 1u) { return atomicMin(vertex_scratch[0].v[w], value); }
-    uint p = w / params.window[4]; uint l = w - p * params.window[4];
-    switch (p) { case 0u: return atomicMin(vertex_scratch[0].v[l], value); case 1u: return atomicMin(vertex_scratch[1].v[l], value); case 2u: return atomicMin(vertex_scratch[2].v[l], value); }
-    return 0u;
+    if (WINDOWS_4 == 1u) { return atomicMin(vertex_scratch[0].v[w], value); }
+    uint window = params.window[4];
+    if (w < window) { return atomicMin(vertex_scratch[0].v[w], value); }
+    if (WINDOWS_4 == 2u || w < 2u * window) { return atomicMin(vertex_scratch[1].v[w - window], value); }
+    return atomicMin(vertex_scratch[2].v[w - 2u * window], value);
 }
 uint vertex_scratch_add(uint w, uint value) {
-    if (WINDOWS == 1u) { return atomicAdd(vertex_scratch[0].v[w], value); }
-    uint p = w / params.window[4]; uint l = w - p * params.window[4];
-    switch (p) { case 0u: return atomicAdd(vertex_scratch[0].v[l], value); case 1u: return atomicAdd(vertex_scratch[1].v[l], value); case 2u: return atomicAdd(vertex_scratch[2].v[l], value); }
-    return 0u;
+    if (WINDOWS_4 == 1u) { return atomicAdd(vertex_scratch[0].v[w], value); }
+    uint window = params.window[4];
+    if (w < window) { return atomicAdd(vertex_scratch[0].v[w], value); }
+    if (WINDOWS_4 == 2u || w < 2u * window) { return atomicAdd(vertex_scratch[1].v[w - window], value); }
+    return atomicAdd(vertex_scratch[2].v[w - 2u * window], value);
 }
 
 uint face_scratch_read(uint w) {
-    if (WINDOWS == 1u) { return face_scratch[0].v[w]; }
-    uint p = w / params.window[5]; uint l = w - p * params.window[5];
-    switch (p) { case 0u: return face_scratch[0].v[l]; case 1u: return face_scratch[1].v[l]; case 2u: return face_scratch[2].v[l]; }
-    return 0u;
+    if (WINDOWS_5 == 1u) { return face_scratch[0].v[w]; }
+    uint window = params.window[5];
+    if (w < window) { return face_scratch[0].v[w]; }
+    if (WINDOWS_5 == 2u || w < 2u * window) { return face_scratch[1].v[w - window]; }
+    return face_scratch[2].v[w - 2u * window];
 }
 void face_scratch_write(uint w, uint value) {
-    if (WINDOWS == 1u) { face_scratch[0].v[w] = value; return; }
-    uint p = w / params.window[5]; uint l = w - p * params.window[5];
-    switch (p) { case 0u: face_scratch[0].v[l] = value; break; case 1u: face_scratch[1].v[l] = value; break; case 2u: face_scratch[2].v[l] = value; break; }
+    if (WINDOWS_5 == 1u) { face_scratch[0].v[w] = value; return; }
+    uint window = params.window[5];
+    if (w < window) { face_scratch[0].v[w] = value; return; }
+    if (WINDOWS_5 == 2u || w < 2u * window) { face_scratch[1].v[w - window] = value; return; }
+    face_scratch[2].v[w - 2u * window] = value;
 }
 uint face_scratch_add(uint w, uint value) {
-    if (WINDOWS == 1u) { return atomicAdd(face_scratch[0].v[w], value); }
-    uint p = w / params.window[5]; uint l = w - p * params.window[5];
-    switch (p) { case 0u: return atomicAdd(face_scratch[0].v[l], value); case 1u: return atomicAdd(face_scratch[1].v[l], value); case 2u: return atomicAdd(face_scratch[2].v[l], value); }
-    return 0u;
+    if (WINDOWS_5 == 1u) { return atomicAdd(face_scratch[0].v[w], value); }
+    uint window = params.window[5];
+    if (w < window) { return atomicAdd(face_scratch[0].v[w], value); }
+    if (WINDOWS_5 == 2u || w < 2u * window) { return atomicAdd(face_scratch[1].v[w - window], value); }
+    return atomicAdd(face_scratch[2].v[w - 2u * window], value);
 }
 
 uint tangent_out_read(uint w) {
-    if (WINDOWS == 1u) { return tangent_out[0].v[w]; }
-    uint p = w / params.window[6]; uint l = w - p * params.window[6];
-    switch (p) { case 0u: return tangent_out[0].v[l]; case 1u: return tangent_out[1].v[l]; case 2u: return tangent_out[2].v[l]; }
-    return 0u;
+    if (WINDOWS_6 == 1u) { return tangent_out[0].v[w]; }
+    uint window = params.window[6];
+    if (w < window) { return tangent_out[0].v[w]; }
+    if (WINDOWS_6 == 2u || w < 2u * window) { return tangent_out[1].v[w - window]; }
+    return tangent_out[2].v[w - 2u * window];
 }
 void tangent_out_write(uint w, uint value) {
-    if (WINDOWS == 1u) { tangent_out[0].v[w] = value; return; }
-    uint p = w / params.window[6]; uint l = w - p * params.window[6];
-    switch (p) { case 0u: tangent_out[0].v[l] = value; break; case 1u: tangent_out[1].v[l] = value; break; case 2u: tangent_out[2].v[l] = value; break; }
+    if (WINDOWS_6 == 1u) { tangent_out[0].v[w] = value; return; }
+    uint window = params.window[6];
+    if (w < window) { tangent_out[0].v[w] = value; return; }
+    if (WINDOWS_6 == 2u || w < 2u * window) { tangent_out[1].v[w - window] = value; return; }
+    tangent_out[2].v[w - 2u * window] = value;
 }
 uint tangent_out_add(uint w, uint value) {
-    if (WINDOWS == 1u) { return atomicAdd(tangent_out[0].v[w], value); }
-    uint p = w / params.window[6]; uint l = w - p * params.window[6];
-    switch (p) { case 0u: return atomicAdd(tangent_out[0].v[l], value); case 1u: return atomicAdd(tangent_out[1].v[l], value); case 2u: return atomicAdd(tangent_out[2].v[l], value); }
-    return 0u;
+    if (WINDOWS_6 == 1u) { return atomicAdd(tangent_out[0].v[w], value); }
+    uint window = params.window[6];
+    if (w < window) { return atomicAdd(tangent_out[0].v[w], value); }
+    if (WINDOWS_6 == 2u || w < 2u * window) { return atomicAdd(tangent_out[1].v[w - window], value); }
+    return atomicAdd(tangent_out[2].v[w - 2u * window], value);
 }
 
 uint index_out_read(uint w) {
-    if (WINDOWS == 1u) { return index_out[0].v[w]; }
-    uint p = w / params.window[7]; uint l = w - p * params.window[7];
-    switch (p) { case 0u: return index_out[0].v[l]; case 1u: return index_out[1].v[l]; case 2u: return index_out[2].v[l]; }
-    return 0u;
+    if (WINDOWS_7 == 1u) { return index_out[0].v[w]; }
+    uint window = params.window[7];
+    if (w < window) { return index_out[0].v[w]; }
+    if (WINDOWS_7 == 2u || w < 2u * window) { return index_out[1].v[w - window]; }
+    return index_out[2].v[w - 2u * window];
 }
 void index_out_write(uint w, uint value) {
-    if (WINDOWS == 1u) { index_out[0].v[w] = value; return; }
-    uint p = w / params.window[7]; uint l = w - p * params.window[7];
-    switch (p) { case 0u: index_out[0].v[l] = value; break; case 1u: index_out[1].v[l] = value; break; case 2u: index_out[2].v[l] = value; break; }
+    if (WINDOWS_7 == 1u) { index_out[0].v[w] = value; return; }
+    uint window = params.window[7];
+    if (w < window) { index_out[0].v[w] = value; return; }
+    if (WINDOWS_7 == 2u || w < 2u * window) { index_out[1].v[w - window] = value; return; }
+    index_out[2].v[w - 2u * window] = value;
 }
 uint index_out_add(uint w, uint value) {
-    if (WINDOWS == 1u) { return atomicAdd(index_out[0].v[w], value); }
-    uint p = w / params.window[7]; uint l = w - p * params.window[7];
-    switch (p) { case 0u: return atomicAdd(index_out[0].v[l], value); case 1u: return atomicAdd(index_out[1].v[l], value); case 2u: return atomicAdd(index_out[2].v[l], value); }
-    return 0u;
+    if (WINDOWS_7 == 1u) { return atomicAdd(index_out[0].v[w], value); }
+    uint window = params.window[7];
+    if (w < window) { return atomicAdd(index_out[0].v[w], value); }
+    if (WINDOWS_7 == 2u || w < 2u * window) { return atomicAdd(index_out[1].v[w - window], value); }
+    return atomicAdd(index_out[2].v[w - 2u * window], value);
 }
 
 uint info_out_read(uint w) {
-    if (WINDOWS == 1u) { return info_out[0].v[w]; }
-    uint p = w / params.window[8]; uint l = w - p * params.window[8];
-    switch (p) { case 0u: return info_out[0].v[l]; case 1u: return info_out[1].v[l]; case 2u: return info_out[2].v[l]; }
-    return 0u;
+    if (WINDOWS_8 == 1u) { return info_out[0].v[w]; }
+    uint window = params.window[8];
+    if (w < window) { return info_out[0].v[w]; }
+    if (WINDOWS_8 == 2u || w < 2u * window) { return info_out[1].v[w - window]; }
+    return info_out[2].v[w - 2u * window];
 }
 void info_out_write(uint w, uint value) {
-    if (WINDOWS == 1u) { info_out[0].v[w] = value; return; }
-    uint p = w / params.window[8]; uint l = w - p * params.window[8];
-    switch (p) { case 0u: info_out[0].v[l] = value; break; case 1u: info_out[1].v[l] = value; break; case 2u: info_out[2].v[l] = value; break; }
+    if (WINDOWS_8 == 1u) { info_out[0].v[w] = value; return; }
+    uint window = params.window[8];
+    if (w < window) { info_out[0].v[w] = value; return; }
+    if (WINDOWS_8 == 2u || w < 2u * window) { info_out[1].v[w - window] = value; return; }
+    info_out[2].v[w - 2u * window] = value;
 }
 uint info_out_add(uint w, uint value) {
-    if (WINDOWS == 1u) { return atomicAdd(info_out[0].v[w], value); }
-    uint p = w / params.window[8]; uint l = w - p * params.window[8];
-    switch (p) { case 0u: return atomicAdd(info_out[0].v[l], value); case 1u: return atomicAdd(info_out[1].v[l], value); case 2u: return atomicAdd(info_out[2].v[l], value); }
-    return 0u;
+    if (WINDOWS_8 == 1u) { return atomicAdd(info_out[0].v[w], value); }
+    uint window = params.window[8];
+    if (w < window) { return atomicAdd(info_out[0].v[w], value); }
+    if (WINDOWS_8 == 2u || w < 2u * window) { return atomicAdd(info_out[1].v[w - window], value); }
+    return atomicAdd(info_out[2].v[w - 2u * window], value);
 }
 
 // Vertex scratch (binding 4), in words: unit normals 3V | adjacency offsets V+1 | slots 8V |

@@ -49,6 +49,7 @@ use crate::mesh::Mesh;
 use crate::Algorithm;
 use ash::vk;
 use std::cell::Cell;
+use std::collections::HashMap;
 use std::sync::Mutex;
 use std::time::Instant;
 
@@ -473,11 +474,14 @@ pub struct TangentPipelines {
     /// One pipeline per pass (null for passes of other algorithms), specialised for bindings of
     /// one window each: every mesh whose buffers fit `maxStorageBufferRange`.
     pipelines: Vec<vk::Pipeline>,
-    /// The same for bindings of up to [`PARTS`] windows, built the first time a mesh needs them
-    /// (the window arithmetic on every word costs lavapipe half its time, so it is compiled only
-    /// where it is needed); empty until then.
-    windowed_pipelines: Mutex<Vec<vk::Pipeline>>,
+    /// The same for other window counts per binding, each set built the first time a mesh needs
+    /// it (the window arithmetic on every word costs lavapipe half its time, so each binding is
+    /// compiled with only the windows it has).
+    windowed_pipelines: Mutex<HashMap<WindowCounts, Vec<vk::Pipeline>>>,
 }
+
+/// Windows of each binding, the shaders' `WINDOWS_0` to `WINDOWS_8` specialisation constants.
+type WindowCounts = [u32; BINDINGS];
 
 impl TangentPipelines {
     /// Builds the pipelines of both algorithms on `device`, created from `instance` and
@@ -519,7 +523,7 @@ impl TangentPipelines {
             pipeline_layout: vk::PipelineLayout::null(),
             algorithms: algorithms.to_vec(),
             pipelines: Vec::new(),
-            windowed_pipelines: Mutex::new(Vec::new()),
+            windowed_pipelines: Mutex::new(HashMap::new()),
         };
         // On error `core` is dropped and destroys whatever was already created.
         let layout_bindings: Vec<vk::DescriptorSetLayoutBinding> = (0..BINDINGS as u32)
@@ -547,25 +551,34 @@ impl TangentPipelines {
             .map_err(|e| vulkan_error("vkCreatePipelineLayout", e))?;
         let mut pipelines = Vec::new();
         // On error the pipelines already built are in `core` and destroyed with it.
-        let built = core.build_pipelines(1, &mut pipelines);
+        let built = core.build_pipelines(&[1; BINDINGS], &mut pipelines);
         core.pipelines = pipelines;
         built?;
         Ok(core)
     }
 
     /// Builds one pipeline per pass of `self.algorithms` (null for the others) into `pipelines`,
-    /// with the shaders' `WINDOWS` specialisation constant set to `windows`. On error, the
-    /// pipelines built so far are left in `pipelines` for the caller to destroy.
-    fn build_pipelines(&self, windows: u32, pipelines: &mut Vec<vk::Pipeline>) -> Result<()> {
+    /// specialised for `windows`. On error, the pipelines built so far are left in `pipelines`
+    /// for the caller to destroy.
+    fn build_pipelines(
+        &self,
+        windows: &WindowCounts,
+        pipelines: &mut Vec<vk::Pipeline>,
+    ) -> Result<()> {
         let device = &self.device;
-        let entries = [vk::SpecializationMapEntry::default()
-            .constant_id(0)
-            .offset(0)
-            .size(std::mem::size_of::<u32>())];
-        let data = windows.to_ne_bytes();
+        let word = std::mem::size_of::<u32>();
+        let entries: Vec<vk::SpecializationMapEntry> = (0..BINDINGS)
+            .map(|b| {
+                vk::SpecializationMapEntry::default()
+                    .constant_id(b as u32)
+                    .offset((b * word) as u32)
+                    .size(word)
+            })
+            .collect();
+        let data: &[u8] = bytemuck::cast_slice(windows);
         let specialization = vk::SpecializationInfo::default()
             .map_entries(&entries)
-            .data(&data);
+            .data(data);
         for (pass, spv) in PASSES {
             if !self.algorithms.iter().any(|&a| pass.used_by(a)) {
                 pipelines.push(vk::Pipeline::null());
@@ -596,26 +609,29 @@ impl TangentPipelines {
         Ok(())
     }
 
-    /// The pipelines for bindings of `windows` windows: the single-window set, or the windowed
+    /// The pipelines for bindings of `windows` windows: the single-window set, or a windowed
     /// set, built now if no mesh has needed it yet.
-    fn pipelines_for(&self, windows: u32) -> Result<Vec<vk::Pipeline>> {
-        if windows <= 1 {
+    fn pipelines_for(&self, windows: &WindowCounts) -> Result<Vec<vk::Pipeline>> {
+        if windows.iter().all(|&w| w == 1) {
             return Ok(self.pipelines.clone());
         }
-        let mut windowed = self
+        let mut sets = self
             .windowed_pipelines
             .lock()
             .map_err(|_| Error::Gpu("tbn::gpu: a thread panicked building pipelines".into()))?;
-        if windowed.len() != PASSES.len() {
-            // A failed earlier attempt may have left some: start again from none.
-            for pipeline in windowed.drain(..) {
-                // SAFETY: built by `build_pipelines` on this device and never recorded (the set
-                // was incomplete, so no recording used it).
+        if let Some(set) = sets.get(windows) {
+            return Ok(set.clone());
+        }
+        let mut set = Vec::new();
+        if let Err(e) = self.build_pipelines(windows, &mut set) {
+            for pipeline in set {
+                // SAFETY: built by `build_pipelines` on this device and never recorded.
                 unsafe { self.device.destroy_pipeline(pipeline, None) };
             }
-            self.build_pipelines(PARTS as u32, &mut windowed)?;
+            return Err(e);
         }
-        Ok(windowed.clone())
+        sets.insert(*windows, set.clone());
+        Ok(set)
     }
 
     /// [`TangentPipelines::new`] for C and C++ hosts, from raw handles and the loader's
@@ -825,6 +841,7 @@ impl TangentPipelines {
             ..Params::default()
         };
         let mut infos: Vec<[vk::DescriptorBufferInfo; PARTS]> = Vec::new();
+        let mut window_counts: WindowCounts = [1; BINDINGS];
         for (binding, range, needed, name) in bindings {
             if range.offset % 4 != 0 || range.size < needed {
                 return Err(Error::Usage(format!(
@@ -843,6 +860,7 @@ impl TangentPipelines {
                 )));
             }
             recording.windows = recording.windows.max(windows as u32);
+            window_counts[binding as usize] = windows as u32;
             let end = bind_offset + reach;
             infos.push(std::array::from_fn(|p| {
                 let offset = bind_offset + (p as u64).min(windows - 1) * window_bytes;
@@ -869,7 +887,7 @@ impl TangentPipelines {
             }
         }
 
-        let pipelines = self.pipelines_for(recording.windows)?;
+        let pipelines = self.pipelines_for(&window_counts)?;
 
         let device = &self.device;
         let pool_sizes = [vk::DescriptorPoolSize::default()
@@ -1162,7 +1180,7 @@ impl Drop for TangentPipelines {
                 .windowed_pipelines
                 .get_mut()
                 .unwrap_or_else(|poisoned| poisoned.into_inner());
-            for &pipeline in self.pipelines.iter().chain(windowed.iter()) {
+            for &pipeline in self.pipelines.iter().chain(windowed.values().flatten()) {
                 self.device.destroy_pipeline(pipeline, None);
             }
             self.device
