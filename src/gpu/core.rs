@@ -475,8 +475,8 @@ pub struct TangentPipelines {
     /// one window each: every mesh whose buffers fit `maxStorageBufferRange`.
     pipelines: Vec<vk::Pipeline>,
     /// The same for other window counts per binding, each set built the first time a mesh needs
-    /// it (the window arithmetic on every word costs lavapipe half its time, so each binding is
-    /// compiled with only the windows it has).
+    /// it (the window arithmetic on every word costs lavapipe most of its time, so each binding
+    /// is compiled with only the windows it has).
     windowed_pipelines: Mutex<HashMap<WindowCounts, Vec<vk::Pipeline>>>,
 }
 
@@ -668,7 +668,10 @@ impl TangentPipelines {
 
     /// Records every pass for one mesh into `command_buffer` (which must be recording, on a
     /// queue with compute). See the module documentation for the barriers the caller owes
-    /// before and after, and for how the splits are reported.
+    /// before and after, and for how the splits are reported. The first mesh whose buffers need
+    /// several `maxStorageBufferRange` windows in some binding also builds the pipelines for
+    /// that combination of windows (as long as [`TangentPipelines::new`] takes; once per
+    /// combination).
     ///
     /// # Safety
     /// The buffers must be valid, created with [`Requirements::buffer_usage`], bound to memory,
