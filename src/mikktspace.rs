@@ -389,6 +389,22 @@ pub fn all_face_neighbors(
     })
 }
 
+/// The slot of corner `c` in the ascending `row` that holds it: a branch-free count of the
+/// smaller corners in a short row (the common fan of about six), a binary search otherwise.
+#[inline]
+fn slot_of(row: &[u32], c: u32) -> u32 {
+    let slot = if row.len() <= SHORT_ROW {
+        row.iter().map(|&r| u32::from(r < c)).sum()
+    } else {
+        row.partition_point(|&r| r < c) as u32
+    };
+    assert!(
+        row.get(slot as usize) == Some(&c),
+        "a neighbour across an edge at the vertex has a corner there"
+    );
+    slot
+}
+
 /// The corner (0, 1 or 2) of face `face` at welded vertex `vertex`.
 #[inline]
 fn corner_at(corners: &[u32], face: u32, vertex: u32) -> usize {
@@ -595,6 +611,13 @@ pub fn slot_vectors(mesh: &Mesh, topology: &Topology, vertex: usize, out: &mut V
 /// Lanes of [`slot_vectors_batch`].
 const LANES: usize = 8;
 
+/// Scratch space of [`slot_vectors_batch`], reused from one call to the next: its inputs, in
+/// lanes.
+#[derive(Debug, Default)]
+pub struct BatchScratch {
+    lanes: Vec<[[f32; LANES]; 16]>,
+}
+
 /// [`slot_vectors`] for every welded vertex in `vertices`, appended to `out` in row order,
 /// computed eight slots at a time: the same IEEE operations in the same order as the scalar
 /// functions, lane by lane, so the same bits (lanes whose scalar code would take another branch
@@ -603,6 +626,7 @@ pub fn slot_vectors_batch(
     mesh: &Mesh,
     topology: &Topology,
     vertices: std::ops::Range<usize>,
+    scratch: &mut BatchScratch,
     out: &mut Vec<SlotVectors>,
 ) {
     use wide::f32x8;
@@ -613,10 +637,17 @@ pub fn slot_vectors_batch(
     );
     let count = last - first;
     let padded = count.next_multiple_of(LANES);
-    // One record per slot: the normal, os, ot, the edges to the previous and next corner, and
-    // whether the face is ordinary (1) or groups with any (0); LANES records at a time are
-    // read component by component into the lanes.
-    let mut inputs: Vec<[f32; 16]> = Vec::with_capacity(padded);
+    // Per slot: the normal, os, ot, the edges to the previous and next corner, and whether the
+    // face is ordinary (1) or groups with any (0); written straight into the lanes, one block
+    // of LANES slots per item (component-major), so that each lane vector is one load. The
+    // lanes past the last slot keep what an earlier call left there: they are computed and
+    // dropped.
+    let lanes = &mut scratch.lanes;
+    if lanes.len() < padded / LANES {
+        lanes.resize(padded / LANES, [[0.0; LANES]; 16]);
+    }
+    let inputs = &mut lanes[..padded / LANES];
+    let mut slot = 0;
     for vertex in vertices {
         let n = topology.normals[vertex];
         for &c in adjacency.corners_of(vertex) {
@@ -632,13 +663,17 @@ pub fn slot_vectors_batch(
             } else {
                 0.0
             };
-            inputs.push([
+            let record = [
                 n[0], n[1], n[2], info.os[0], info.os[1], info.os[2], info.ot[0], info.ot[1],
                 info.ot[2], e1.x, e1.y, e1.z, e2.x, e2.y, e2.z, ordinary,
-            ]);
+            ];
+            let block = &mut inputs[slot / LANES];
+            for (component, value) in record.into_iter().enumerate() {
+                block[component][slot % LANES] = value;
+            }
+            slot += 1;
         }
     }
-    inputs.resize(padded, [0.0; 16]);
     type V = [f32x8; 3];
     let dot = |a: &V, b: &V| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
     // `project`: `v - n (n . v)`, normalised as `normalized` does, else left as it is.
@@ -658,8 +693,8 @@ pub fn slot_vectors_batch(
     };
     const A: [f32; 8] = ARC_COSINE_COEFFICIENTS;
     out.reserve(count);
-    for chunk in inputs.chunks_exact(LANES) {
-        let lane = |i: usize| f32x8::new(std::array::from_fn(|l| chunk[l][i]));
+    for block in &*inputs {
+        let lane = |i: usize| f32x8::new(block[i]);
         let n = [lane(0), lane(1), lane(2)];
         let tangent = project(&n, &[lane(3), lane(4), lane(5)]);
         let bitangent = project(&n, &[lane(6), lane(7), lane(8)]);
@@ -727,11 +762,40 @@ pub fn vertex_groups(
     work: &mut GroupScratch,
     frames: &mut [CornerFrame],
 ) {
-    groups_of(topology, vertex, vectors, work, frames, true);
+    if let Some(group) = groups_of(topology, vertex, vectors, work, frames, true) {
+        frames.fill(group.frame(topology.normals[vertex]));
+    }
+}
+
+/// A vertex whose corners are all one simple group of ordinary faces, as [`groups_of`] finds
+/// it: every corner's frame is the one from the group's sum and word.
+#[derive(Debug, Clone, Copy)]
+struct OneGroup {
+    /// The group's summed contributions.
+    sum: Vec4,
+    /// The group word: the vertex's first slot and [`W_NEGATIVE`].
+    word: u32,
+}
+
+impl OneGroup {
+    /// The frame of every corner of the vertex, whose unit normal is `n`.
+    fn frame(&self, n: [f32; 3]) -> CornerFrame {
+        let n = Vec3::from(n);
+        let (t, fallback) = match final_tangent(n, self.sum) {
+            Some(t) => (t, 0),
+            None => (fallback_tangent(n), FALLBACK),
+        };
+        CornerFrame {
+            t: t.to_array(),
+            group: self.word | fallback,
+        }
+    }
 }
 
 /// [`vertex_groups`]; `shortcut` allows the path for a vertex with one simple group (the tests
-/// compare it with the general path).
+/// compare it with the general path), which leaves `frames` to the caller and returns the
+/// group (so that a caller with many vertices can finish them together, whose independent
+/// divisions then overlap).
 fn groups_of(
     topology: &Topology,
     vertex: usize,
@@ -739,7 +803,7 @@ fn groups_of(
     work: &mut GroupScratch,
     frames: &mut [CornerFrame],
     shortcut: bool,
-) {
+) -> Option<OneGroup> {
     let scratch = vectors;
     let GroupScratch {
         slot_flags,
@@ -786,10 +850,7 @@ fn groups_of(
             continue;
         }
         let next_corner = next * 3 + corner_at(corners, next, vertex as u32) as u32;
-        let t = list
-            .binary_search(&next_corner)
-            .expect("a neighbour across an edge at the vertex has a corner there")
-            as u32;
+        let t = slot_of(list, next_corner);
         let (a, b) = (find(parent, s as u32), find(parent, t));
         let (low, high) = (a.min(b), a.max(b));
         parent[high as usize] = low;
@@ -817,15 +878,10 @@ fn groups_of(
                 Some(&c) if !preserving[c as usize / 3] => W_NEGATIVE,
                 _ => 0,
             };
-            let (t, fallback) = match final_tangent(n, sum) {
-                Some(t) => (t, 0),
-                None => (fallback_tangent(n), FALLBACK),
-            };
-            frames.fill(CornerFrame {
-                t: t.to_array(),
-                group: first_slot | w | fallback,
+            return Some(OneGroup {
+                sum,
+                word: first_slot | w,
             });
-            return;
         }
     }
     let ordinary = |s: usize| slot_flags[s] & GROUP_WITH_ANY == 0;
@@ -942,6 +998,7 @@ fn groups_of(
             *frame = donor;
         }
     }
+    None
 }
 
 /// Step 6: output vertices per (input vertex, group), the new index buffer and the statistics.
@@ -963,6 +1020,59 @@ pub fn assemble(
     infos: &[FaceInfo],
     preserving: &[bool],
 ) -> Tangents {
+    assemble_with(
+        mesh,
+        normals,
+        adjacency,
+        welded,
+        welded_adjacency,
+        FramesOf::Computed(slot_frames),
+        infos,
+        preserving,
+    )
+}
+
+/// What one worker reuses from one block of vertices to the next in steps 5 and 6.
+#[derive(Default)]
+struct BlockScratch {
+    groups: GroupScratch,
+    batch: BatchScratch,
+    vectors: Vec<SlotVectors>,
+    /// The block's vertices with [`OneGroup`] and their group.
+    one_group: Vec<(usize, OneGroup)>,
+    /// The block's frames ([`FramesOf::PerBlock`]).
+    frames: Vec<CornerFrame>,
+}
+
+/// Step 5 for a block of vertices: `fill(vertices, frames, scratch)` writes the frames of
+/// every slot of their rows.
+trait FillBlock: Fn(std::ops::Range<usize>, &mut [CornerFrame], &mut BlockScratch) + Sync {}
+impl<F: Fn(std::ops::Range<usize>, &mut [CornerFrame], &mut BlockScratch) + Sync> FillBlock for F {}
+
+/// Where [`assemble_with`] finds a block's corner frames.
+#[derive(Clone, Copy)]
+enum FramesOf<'a> {
+    /// Every welded row's frames, in slot order.
+    Computed(&'a [CornerFrame]),
+    /// Nothing was welded (each vertex is its own welded vertex): each block of vertices
+    /// computes its own rows' frames (`fill(vertices, frames)`, one per slot of the block's
+    /// rows), so steps 5 and 6 run in one pass over the block, without an array of every
+    /// slot's frame.
+    PerBlock(&'a (dyn FillBlock + 'a)),
+}
+
+/// [`assemble`], with the frames from `frames_of`.
+#[allow(clippy::too_many_arguments)]
+fn assemble_with(
+    mesh: &Mesh,
+    normals: &[[f32; 3]],
+    adjacency: &Adjacency,
+    welded: &[u32],
+    welded_adjacency: &Adjacency,
+    frames_of: FramesOf,
+    infos: &[FaceInfo],
+    preserving: &[bool],
+) -> Tangents {
     use std::sync::atomic::{AtomicU32, Ordering::Relaxed};
     const BLOCK: usize = 4096;
     let vertex_count = mesh.vertex_count();
@@ -979,72 +1089,90 @@ pub fn assemble(
         [frame.t[0], frame.t[1], frame.t[2], w]
     };
     // One block: its vertices' own tangents and flags, and its extra vertices in order.
-    let block = |(b, (tangents, fallback)): (usize, (&mut [[f32; 4]], &mut [bool]))| {
-        let mut extras: Vec<([f32; 4], bool, u32)> = Vec::new();
-        let mut distinct: Vec<(u32, u32)> = Vec::new();
-        for (i, (tangent, is_fallback)) in tangents.iter_mut().zip(fallback.iter_mut()).enumerate()
-        {
-            let v = b * BLOCK + i;
-            let list = adjacency.corners_of(v);
-            if list.is_empty() {
-                let t = fallback_tangent(Vec3::from(normals[v]));
-                *tangent = [t.x, t.y, t.z, 1.0];
-                *is_fallback = true;
-                continue;
-            }
-            distinct.clear();
-            // A group word names the slot of its first corner in the welded row (degenerate
-            // corners: GROUP_ID, one vertex for all of them); when the vertex is its welded
-            // vertex's only member that corner is found at once, as `mikk_assemble.comp` does,
-            // else by a search of the vertex's earlier groups.
-            let welded_list = welded_adjacency.corners_of(welded[v] as usize);
-            let alone = welded[v] as usize == v && welded_list.len() == list.len();
-            let welded_row = welded_adjacency.offsets[welded[v] as usize] as usize;
-            let mut degenerate_out = None;
-            for (k, &c) in list.iter().enumerate() {
-                // The corner's slot in its welded row: the same position when the rows are one.
-                let slot = if alone {
-                    welded_row + k
-                } else {
-                    welded_row
-                        + welded_list
-                            .binary_search(&c)
-                            .expect("every corner of a vertex is in its welded vertex's row")
-                };
-                let frame = &slot_frames[slot];
-                let id = frame.group & GROUP_ID;
-                let earlier = if id == GROUP_ID {
-                    degenerate_out
-                } else if alone {
-                    let leader = welded_adjacency.corners[id as usize];
-                    (leader != c).then(|| corner_outputs[leader as usize].load(Relaxed))
-                } else {
-                    distinct
-                        .iter()
-                        .find(|(group, _)| *group == frame.group)
-                        .map(|&(_, out)| out)
-                };
-                let out = earlier.unwrap_or_else(|| {
-                    let flagged = frame.group & FALLBACK != 0;
-                    let out = if distinct.is_empty() {
-                        *tangent = finish(frame);
-                        *is_fallback = flagged;
-                        v as u32
-                    } else {
-                        extras.push((finish(frame), flagged, v as u32));
-                        EXTRA | (extras.len() - 1) as u32
-                    };
-                    distinct.push((frame.group, out));
-                    out
-                });
-                if id == GROUP_ID {
-                    degenerate_out = Some(out);
+    let block =
+        |scratch: &mut BlockScratch,
+         (b, (tangents, fallback)): (usize, (&mut [[f32; 4]], &mut [bool]))| {
+            let mut extras: Vec<([f32; 4], bool, u32)> = Vec::new();
+            let mut distinct: Vec<(u32, u32)> = Vec::new();
+            let vertices = b * BLOCK..b * BLOCK + tangents.len();
+            let mut block_frames = std::mem::take(&mut scratch.frames);
+            // `slot_frames[slot - first_slot]` is the frame of welded slot `slot`.
+            let (slot_frames, first_slot) = match frames_of {
+                FramesOf::Computed(all) => (all, 0),
+                FramesOf::PerBlock(fill) => {
+                    let rows = welded_adjacency.offsets[vertices.start] as usize
+                        ..welded_adjacency.offsets[vertices.end] as usize;
+                    // Every slot's frame is written by `fill`.
+                    block_frames.resize(rows.len(), <CornerFrame as bytemuck::Zeroable>::zeroed());
+                    fill(vertices, &mut block_frames[..rows.len()], scratch);
+                    (&block_frames[..rows.len()], rows.start)
                 }
-                corner_outputs[c as usize].store(out, Relaxed);
+            };
+            for (i, (tangent, is_fallback)) in
+                tangents.iter_mut().zip(fallback.iter_mut()).enumerate()
+            {
+                let v = b * BLOCK + i;
+                let list = adjacency.corners_of(v);
+                if list.is_empty() {
+                    let t = fallback_tangent(Vec3::from(normals[v]));
+                    *tangent = [t.x, t.y, t.z, 1.0];
+                    *is_fallback = true;
+                    continue;
+                }
+                distinct.clear();
+                // A group word names the slot of its first corner in the welded row (degenerate
+                // corners: GROUP_ID, one vertex for all of them); when the vertex is its welded
+                // vertex's only member that corner is found at once, as `mikk_assemble.comp` does,
+                // else by a search of the vertex's earlier groups.
+                let welded_list = welded_adjacency.corners_of(welded[v] as usize);
+                let alone = welded[v] as usize == v && welded_list.len() == list.len();
+                let welded_row = welded_adjacency.offsets[welded[v] as usize] as usize;
+                let mut degenerate_out = None;
+                for (k, &c) in list.iter().enumerate() {
+                    // The corner's slot in its welded row: the same position when the rows are one.
+                    let slot = if alone {
+                        welded_row + k
+                    } else {
+                        welded_row
+                            + welded_list
+                                .binary_search(&c)
+                                .expect("every corner of a vertex is in its welded vertex's row")
+                    };
+                    let frame = &slot_frames[slot - first_slot];
+                    let id = frame.group & GROUP_ID;
+                    let earlier = if id == GROUP_ID {
+                        degenerate_out
+                    } else if alone {
+                        let leader = welded_adjacency.corners[id as usize];
+                        (leader != c).then(|| corner_outputs[leader as usize].load(Relaxed))
+                    } else {
+                        distinct
+                            .iter()
+                            .find(|(group, _)| *group == frame.group)
+                            .map(|&(_, out)| out)
+                    };
+                    let out = earlier.unwrap_or_else(|| {
+                        let flagged = frame.group & FALLBACK != 0;
+                        let out = if distinct.is_empty() {
+                            *tangent = finish(frame);
+                            *is_fallback = flagged;
+                            v as u32
+                        } else {
+                            extras.push((finish(frame), flagged, v as u32));
+                            EXTRA | (extras.len() - 1) as u32
+                        };
+                        distinct.push((frame.group, out));
+                        out
+                    });
+                    if id == GROUP_ID {
+                        degenerate_out = Some(out);
+                    }
+                    corner_outputs[c as usize].store(out, Relaxed);
+                }
             }
-        }
-        extras
-    };
+            scratch.frames = block_frames;
+            extras
+        };
     #[cfg(feature = "parallel")]
     let extras: Vec<Vec<([f32; 4], bool, u32)>> = {
         use rayon::prelude::*;
@@ -1052,16 +1180,19 @@ pub fn assemble(
             .par_chunks_mut(BLOCK)
             .zip(fallback.par_chunks_mut(BLOCK))
             .enumerate()
-            .map(block)
+            .map_init(BlockScratch::default, block)
             .collect()
     };
     #[cfg(not(feature = "parallel"))]
-    let extras: Vec<Vec<([f32; 4], bool, u32)>> = tangents
-        .chunks_mut(BLOCK)
-        .zip(fallback.chunks_mut(BLOCK))
-        .enumerate()
-        .map(block)
-        .collect();
+    let extras: Vec<Vec<([f32; 4], bool, u32)>> = {
+        let mut scratch = BlockScratch::default();
+        tangents
+            .chunks_mut(BLOCK)
+            .zip(fallback.chunks_mut(BLOCK))
+            .enumerate()
+            .map(|item| block(&mut scratch, item))
+            .collect()
+    };
     let mut source: Vec<u32> = (0..vertex_count as u32).collect();
     let mut first_extra = Vec::with_capacity(extras.len());
     for block_extras in &extras {
@@ -1153,40 +1284,60 @@ pub fn compute(mesh: &Mesh, context: &str) -> Result<Tangents> {
         preserving: &preserving,
     };
     let offsets = &adjacency.offsets;
-    let slot_frames = fill_rows(offsets, |range, frames: &mut [CornerFrame]| {
-        let mut work = GroupScratch::default();
-        let mut vectors = Vec::new();
-        slot_vectors_batch(mesh, &topology, range.clone(), &mut vectors);
-        let first = offsets[range.start] as usize;
-        for vertex in range {
-            let row = offsets[vertex] as usize - first..offsets[vertex + 1] as usize - first;
-            vertex_groups(
-                &topology,
-                vertex,
-                &vectors[row.clone()],
-                &mut work,
-                &mut frames[row],
-            );
+    // Step 5 for a range of welded vertices: the frames of their rows' slots.
+    let frames_of_rows = |vertex_range: std::ops::Range<usize>,
+                          frames: &mut [CornerFrame],
+                          scratch: &mut BlockScratch| {
+        let BlockScratch {
+            groups,
+            batch,
+            vectors,
+            one_group,
+            ..
+        } = scratch;
+        vectors.clear();
+        slot_vectors_batch(mesh, &topology, vertex_range.clone(), batch, vectors);
+        let first = offsets[vertex_range.start] as usize;
+        let row =
+            |vertex: usize| offsets[vertex] as usize - first..offsets[vertex + 1] as usize - first;
+        one_group.clear();
+        for vertex in vertex_range {
+            let slots = row(vertex);
+            let frames = &mut frames[slots.clone()];
+            if let Some(group) = groups_of(&topology, vertex, &vectors[slots], groups, frames, true)
+            {
+                one_group.push((vertex, group));
+            }
         }
-    });
-    Ok(assemble(
+        for &(vertex, group) in &*one_group {
+            frames[row(vertex)].fill(group.frame(normals[vertex]));
+        }
+    };
+    let slot_frames;
+    let frames_of = if nothing_welded {
+        FramesOf::PerBlock(&frames_of_rows)
+    } else {
+        slot_frames = fill_rows(offsets, frames_of_rows);
+        FramesOf::Computed(&slot_frames)
+    };
+    Ok(assemble_with(
         mesh,
         &normals,
         &vertex_adjacency,
         &welded,
         &adjacency,
-        &slot_frames,
+        frames_of,
         &infos,
         &preserving,
     ))
 }
 
-/// One item per adjacency slot: runs `fill(vertices, items)` over blocks of vertices (in
-/// parallel with the `parallel` feature), `items` being the block's slots of the one output
-/// array.
-fn fill_rows<T: Send + bytemuck::Zeroable + Clone>(
+/// One item per adjacency slot: runs `fill(vertices, items, scratch)` over blocks of vertices
+/// (in parallel with the `parallel` feature), `items` being the block's slots of the one
+/// output array and `scratch` reused by one worker from block to block.
+fn fill_rows<T: Send + bytemuck::Zeroable + Clone, S: Default>(
     offsets: &[u32],
-    fill: impl Fn(std::ops::Range<usize>, &mut [T]) + Sync + Send,
+    fill: impl Fn(std::ops::Range<usize>, &mut [T], &mut S) + Sync + Send,
 ) -> Vec<T> {
     const BLOCK: usize = 2048;
     let vertices = offsets.len() - 1;
@@ -1205,12 +1356,15 @@ fn fill_rows<T: Send + bytemuck::Zeroable + Clone>(
         use rayon::prelude::*;
         blocks
             .into_par_iter()
-            .for_each(|(range, items)| fill(range, items));
+            .for_each_init(S::default, |scratch, (range, items)| {
+                fill(range, items, scratch)
+            });
         return out;
     }
+    let mut scratch = S::default();
     blocks
         .into_iter()
-        .for_each(|(range, items)| fill(range, items));
+        .for_each(|(range, items)| fill(range, items, &mut scratch));
     out
 }
 
@@ -1264,10 +1418,14 @@ mod tests {
             for vertex in 0..mesh.vertex_count() {
                 slot_vectors(&mesh, &topology, vertex, &mut scalar);
             }
-            // Ranges that start and end inside a lane group.
-            for start in (0..mesh.vertex_count()).step_by(13) {
-                let end = (start + 13).min(mesh.vertex_count());
-                slot_vectors_batch(&mesh, &topology, start..end, &mut batched);
+            // Ranges that start and end inside a lane group, of changing lengths, with one
+            // scratch (so a short range follows a long one that left lanes behind).
+            let mut scratch = BatchScratch::default();
+            let (mut start, mut lengths) = (0, [40, 13, 5].into_iter().cycle());
+            while start < mesh.vertex_count() {
+                let end = (start + lengths.next().unwrap()).min(mesh.vertex_count());
+                slot_vectors_batch(&mesh, &topology, start..end, &mut scratch, &mut batched);
+                start = end;
             }
             let bits = |v: &SlotVectors| {
                 let [t, b] = [v.tangent, v.bitangent].map(|x| x.to_array().map(f32::to_bits));
@@ -1340,8 +1498,10 @@ mod tests {
                 with.resize(vectors.len(), empty);
                 without.clear();
                 without.resize(vectors.len(), empty);
-                groups_of(&topology, vertex, &vectors, &mut work, &mut with, true);
-                groups_of(&topology, vertex, &vectors, &mut work, &mut without, false);
+                vertex_groups(&topology, vertex, &vectors, &mut work, &mut with);
+                let general =
+                    groups_of(&topology, vertex, &vectors, &mut work, &mut without, false);
+                assert!(general.is_none(), "the general path writes every frame");
                 let bits = |f: &[CornerFrame]| -> Vec<[u32; 4]> {
                     f.iter().map(|f| bytemuck::cast(*f)).collect()
                 };
