@@ -230,6 +230,48 @@ fn orthonormal_tangent(n: Vec3, sum: Vec3, w: f32) -> [f32; 4] {
     [t.x, t.y, t.z, 2.0 * w]
 }
 
+/// Vertices per call of [`orthonormal_lanes`].
+const LANES: usize = 8;
+
+/// [`orthonormal_tangent`] for `LANES` vertices at once (the xyz of each `sums` item, `w` for
+/// all): the same IEEE operations in the same order, lane by lane, so the same bits; a lane
+/// whose scalar code would take the fallback takes it after.
+#[inline]
+fn orthonormal_lanes(
+    normals: &[[f32; 3]; LANES],
+    sums: &[[f32; 4]; LANES],
+    w: f32,
+) -> [[f32; 4]; LANES] {
+    use wide::f32x8;
+    type V = [f32x8; 3];
+    let n: V = [0, 1, 2].map(|k| f32x8::new(std::array::from_fn(|l| normals[l][k])));
+    let sum: V = [0, 1, 2].map(|k| f32x8::new(std::array::from_fn(|l| sums[l][k])));
+    let dot = |a: &V, b: &V| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+    let a = sum.map(|x| x.abs());
+    // Only lanes with a finite sum are kept, so `max`'s treatment of NaN does not matter.
+    let scale = a[0].max(a[1]).max(a[2]);
+    let infinity = f32x8::splat(f32::INFINITY);
+    let finite = a[0].simd_lt(infinity) & a[1].simd_lt(infinity) & a[2].simd_lt(infinity);
+    let s = sum.map(|x| x / scale);
+    let along = dot(&n, &s);
+    let projected = [0, 1, 2].map(|k| s[k] - n[k] * along);
+    let length_squared = dot(&projected, &projected);
+    let usable = finite
+        & scale.simd_gt(f32x8::ZERO)
+        & length_squared.simd_gt(dot(&s, &s) * f32x8::splat(1e-12));
+    let length = length_squared.sqrt();
+    let t = projected.map(|x| (x / length).to_array());
+    let usable = usable.to_bitmask();
+    std::array::from_fn(|l| {
+        if usable & (1 << l) != 0 {
+            [t[0][l], t[1][l], t[2][l], w]
+        } else {
+            let t = fallback_tangent(Vec3::from(normals[l]));
+            [t.x, t.y, t.z, 2.0 * w]
+        }
+    })
+}
+
 /// Step 3 for vertex `vertex`.
 pub fn vertex_slots(
     normals: &[[f32; 3]],
@@ -358,20 +400,43 @@ fn vertex_tangents(
             fallback: Vec::with_capacity(tangents.len()),
             splits: Vec::new(),
         };
-        for (i, tangent) in tangents.iter_mut().enumerate() {
-            let xyz = |sum: &[f32; 4]| Vec3::new(sum[0], sum[1], sum[2]);
-            let minus = minus.get(i).unwrap_or(&[0.0; 4]);
-            let sums = OrientedSums {
-                plus: xyz(tangent),
-                minus: xyz(minus),
-                has_plus: tangent[3] != 0.0,
-                has_minus: minus[3] != 0.0,
+        // `OrientedSums::slots` of each vertex, LANES vertices at a time: both frames are
+        // computed in lanes for every vertex (the -1 frame once the range has -1 faces) and
+        // each vertex keeps those its sums call for.
+        for (lane_block, tangents) in tangents.chunks_mut(LANES).enumerate() {
+            let start = lane_block * LANES;
+            let lanes = |items: &[[f32; 4]]| -> [[f32; 4]; LANES] {
+                std::array::from_fn(|l| items.get(start + l).copied().unwrap_or_default())
             };
-            let (own, split) = placed(sums.slots(Vec3::from(normals[first + i])));
-            *tangent = own;
-            result.fallback.push(settle(tangent));
-            if let Some(split) = split {
-                result.splits.push(((first + i) as u32, split));
+            let normal_lanes: [[f32; 3]; LANES] = std::array::from_fn(|l| {
+                normals.get(first + start + l).copied().unwrap_or_default()
+            });
+            let plus_sums: [[f32; 4]; LANES] =
+                std::array::from_fn(|l| tangents.get(l).copied().unwrap_or_default());
+            let plus = orthonormal_lanes(&normal_lanes, &plus_sums, 1.0);
+            let (minus_sums, minus_frames) = if minus.is_empty() {
+                ([[0.0; 4]; LANES], [[0.0; 4]; LANES])
+            } else {
+                let sums = lanes(&minus);
+                (sums, orthonormal_lanes(&normal_lanes, &sums, -1.0))
+            };
+            for (l, tangent) in tangents.iter_mut().enumerate() {
+                let (has_plus, has_minus) = (tangent[3] != 0.0, minus_sums[l][3] != 0.0);
+                // An isolated vertex: one +1 group with the fallback frame.
+                let slots = VertexSlots {
+                    plus: if has_plus || !has_minus {
+                        plus[l]
+                    } else {
+                        [0.0; 4]
+                    },
+                    minus: if has_minus { minus_frames[l] } else { [0.0; 4] },
+                };
+                let (own, split) = placed(slots);
+                *tangent = own;
+                result.fallback.push(settle(tangent));
+                if let Some(split) = split {
+                    result.splits.push(((first + start + l) as u32, split));
+                }
             }
         }
         result
