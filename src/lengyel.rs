@@ -688,11 +688,15 @@ pub fn compute_prepared(mesh: &Mesh, prepared: &Prepared) -> Tangents {
     }
     let (mut tangents, ranges) = vertex_tangents(indices, &prepared.normals, &records);
     let vertex_count = tangents.len();
-    let mut fallback = Vec::with_capacity(vertex_count);
+    // Room for the split vertices at once (pushing them one by one would double the arrays).
+    let splits: usize = ranges.iter().map(|range| range.splits.len()).sum();
+    tangents.reserve_exact(splits);
+    let mut fallback = Vec::with_capacity(vertex_count + splits);
     for range in &ranges {
         fallback.extend_from_slice(&range.fallback);
     }
-    let mut source: Vec<u32> = (0..vertex_count as u32).collect();
+    let mut source: Vec<u32> = Vec::with_capacity(vertex_count + splits);
+    source.extend(0..vertex_count as u32);
     let mut minus_vertex = Vec::new();
     for range in &ranges {
         for &(v, mut minus) in &range.splits {

@@ -384,14 +384,8 @@ pub fn all_face_neighbors(
     }
     #[cfg(not(feature = "parallel"))]
     (0..blocks).for_each(block);
-    // Corner f * 3 + k is face f's edge k: the same words, reused in place (copied when the
-    // allocation's capacity is not a whole number of faces).
-    let by_corner: Vec<u32> = by_corner.into_iter().map(AtomicU32::into_inner).collect();
-    bytemuck::allocation::try_cast_vec(by_corner).unwrap_or_else(|(_, words)| {
-        words
-            .chunks_exact(3)
-            .map(|edges| [edges[0], edges[1], edges[2]])
-            .collect()
+    map_indices(corners.len() / 3, |f| {
+        [0, 1, 2].map(|k| by_corner[f * 3 + k].load(Relaxed))
     })
 }
 
@@ -1199,7 +1193,12 @@ fn assemble_with(
             .map(|item| block(&mut scratch, item))
             .collect()
     };
-    let mut source: Vec<u32> = (0..vertex_count as u32).collect();
+    // Room for the extra vertices at once (pushing them one by one would double the arrays).
+    let extra_count: usize = extras.iter().map(Vec::len).sum();
+    tangents.reserve_exact(extra_count);
+    fallback.reserve_exact(extra_count);
+    let mut source: Vec<u32> = Vec::with_capacity(vertex_count + extra_count);
+    source.extend(0..vertex_count as u32);
     let mut first_extra = Vec::with_capacity(extras.len());
     for block_extras in &extras {
         first_extra.push(tangents.len() as u32);
