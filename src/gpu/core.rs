@@ -1540,29 +1540,28 @@ impl TangentPipelines {
         faults.check(FaultPoint::Wait, 0, "vkWaitForFences")?;
 
         let download_started = Instant::now();
-        let read = |i: usize, words: usize| -> Vec<u32> {
-            let mut out = vec![0u32; words];
+        // The first `count` items of a mapped buffer, straight into their final type.
+        fn read<T: bytemuck::Pod>(buffer: &Allocation, count: usize) -> Vec<T> {
+            let mut out = vec![T::zeroed(); count];
+            let bytes: &mut [u8] = bytemuck::cast_slice_mut(&mut out);
             // SAFETY: the fence has signalled and the barriers made the writes host-visible;
-            // the mapping holds at least `words` words.
+            // the mapping holds at least `count` items.
             unsafe {
-                std::ptr::copy_nonoverlapping(
-                    host_side(i).mapped,
-                    out.as_mut_ptr() as *mut u8,
-                    words * 4,
-                )
+                std::ptr::copy_nonoverlapping(buffer.mapped, bytes.as_mut_ptr(), bytes.len())
             };
             out
-        };
-        let header = read(6, INFO_WORDS as usize);
+        }
+        let read_words = |i: usize, words: usize| -> Vec<u32> { read(&host_side(i), words) };
+        let header = read_words(6, INFO_WORDS as usize);
         let splits = header[0] as usize;
-        // The words read back, then the tangents and source built from them.
+        // The tangents, the source map and the indices read back.
         crate::ensure_memory(
-            4 * (9 * (vertices as usize + splits) + 3 * triangles as usize),
+            4 * (5 * (vertices as usize + splits) + 3 * triangles as usize),
             "reading the results back from the device",
         )?;
-        let info = read(6, INFO_WORDS as usize + splits);
-        let tangent_words = read(4, 4 * (vertices as usize + splits));
-        let indices = read(5, 3 * triangles as usize);
+        let info = read_words(6, INFO_WORDS as usize + splits);
+        let tangents: Vec<[f32; 4]> = read(&host_side(4), vertices as usize + splits);
+        let indices = read_words(5, 3 * triangles as usize);
         let host_download = download_started.elapsed().as_secs_f64() * 1e3;
         let ticks = match timestamp_period {
             Some(_) => {
@@ -1585,10 +1584,6 @@ impl TangentPipelines {
         drop(recording);
         drop(run);
 
-        let tangents: Vec<[f32; 4]> = tangent_words
-            .chunks_exact(4)
-            .map(|w| [0, 1, 2, 3].map(|k| f32::from_bits(w[k])))
-            .collect();
         let mut source: Vec<u32> = (0..vertices).collect();
         source.extend_from_slice(&info[INFO_WORDS as usize..INFO_WORDS as usize + splits]);
         let ms = |a: usize, b: usize| {
