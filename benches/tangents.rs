@@ -66,7 +66,9 @@ fn measure(
     gpu: Option<&tbn::gpu::Gpu>,
     single: &rayon::ThreadPool,
 ) -> Vec<Row> {
-    let runs = if mesh.triangle_count() >= 1_000_000 {
+    // Best of three up to 1M triangles (one run of a 1M mesh varies by 10-20 % on a shared
+    // machine); one run from 4M on.
+    let runs = if mesh.triangle_count() >= 4_000_000 {
         1
     } else {
         3
@@ -114,7 +116,7 @@ fn mtps(triangles: usize, seconds: f64) -> f64 {
 }
 
 /// Runs of each end-to-end command.
-const E2E_RUNS: usize = 3;
+const E2E_RUNS: usize = 5;
 
 /// Runs a command [`E2E_RUNS`] times; the median seconds and the largest peak RSS in MB, or
 /// None when it fails.
