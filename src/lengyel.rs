@@ -31,8 +31,9 @@
 //! finite, unit and orthogonal to `N`, with the group's `w`.
 
 use crate::error::{Error, MeshProblem, Result};
-use crate::mesh::{count_where, map_indices, Adjacency, Mesh};
+use crate::mesh::{count_both, count_where, map_indices, Adjacency, Mesh};
 use glam::{Mat3, Vec2, Vec3};
+use std::sync::atomic::{AtomicBool, Ordering::Relaxed};
 
 /// The seed's per-face frame: tangent, bitangent, (unnormalised) normal and the UV determinant.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -608,11 +609,18 @@ pub fn validate(mesh: &Mesh, context: &str) -> Result<()> {
 pub fn prepare(mesh: &Mesh, context: &str) -> Result<Prepared> {
     validate(mesh, context)?;
     let input = input_normals(mesh);
-    // One pass; a normal that cannot be normalised is marked NaN (`normalized` never gives one).
+    // One pass, which notes whether some normal cannot be normalised.
+    let unusable = AtomicBool::new(false);
     let direct: Vec<[f32; 3]> = map_indices(mesh.vertex_count(), |v| {
-        normalized(Vec3::from(input[v])).map_or([f32::NAN; 3], |n| n.to_array())
+        normalized(Vec3::from(input[v])).map_or_else(
+            || {
+                unusable.store(true, Relaxed);
+                [0.0; 3]
+            },
+            |n| n.to_array(),
+        )
     });
-    if count_where(&direct, |n| n[0].is_nan()) == 0 {
+    if !unusable.into_inner() {
         return Ok(Prepared { normals: direct });
     }
     let adjacency = Adjacency::build(&mesh.indices, mesh.vertex_count());
@@ -679,13 +687,23 @@ fn resolve_degenerate(records: &mut [FaceRecord], indices: &[u32], vertex_count:
 /// the other (`tests/reference.rs` checks).
 pub fn compute_prepared(mesh: &Mesh, prepared: &Prepared) -> Tangents {
     let indices = &mesh.indices;
+    let some_degenerate = AtomicBool::new(false);
     let mut records: Vec<FaceRecord> = map_indices(mesh.triangle_count(), |f| {
-        face_record(&mesh.positions, &mesh.uvs, &prepared.normals, indices, f)
+        let record = face_record(&mesh.positions, &mesh.uvs, &prepared.normals, indices, f);
+        if record.orientation == 0.0 {
+            some_degenerate.store(true, Relaxed);
+        }
+        record
     });
-    let degenerate_faces = count_where(&records, |r| r.orientation == 0.0);
-    if degenerate_faces > 0 {
+    if some_degenerate.into_inner() {
         resolve_degenerate(&mut records, indices, mesh.vertex_count());
     }
+    // Step 2 gave each degenerate face an orientation of +-2.
+    let (degenerate_faces, mirrored_faces) = count_both(
+        records.len(),
+        |f| records[f].orientation.abs() == 2.0,
+        |f| records[f].orientation < 0.0,
+    );
     let (mut tangents, ranges) = vertex_tangents(indices, &prepared.normals, &records);
     let vertex_count = tangents.len();
     // Room for the split vertices at once (pushing them one by one would double the arrays).
@@ -751,7 +769,7 @@ pub fn compute_prepared(mesh: &Mesh, prepared: &Prepared) -> Tangents {
             vertices_out: tangents.len(),
             split_vertices: tangents.len() - vertex_count,
             degenerate_faces,
-            mirrored_faces: count_where(&records, |r| r.orientation < 0.0),
+            mirrored_faces,
             fallback_vertices: count_where(&fallback, |&f| f),
         },
         tangents,

@@ -104,6 +104,27 @@ pub(crate) fn count_where<T: Sync>(items: &[T], test: impl Fn(&T) -> bool + Sync
     count_indices(items.len(), |i| test(&items[i]))
 }
 
+/// How many of `0..n` pass `first` and how many pass `second`, in one pass (in parallel with
+/// the `parallel` feature).
+pub(crate) fn count_both(
+    n: usize,
+    first: impl Fn(usize) -> bool + Sync + Send,
+    second: impl Fn(usize) -> bool + Sync + Send,
+) -> (usize, usize) {
+    let counts = |i: usize| (usize::from(first(i)), usize::from(second(i)));
+    let add = |a: (usize, usize), b: (usize, usize)| (a.0 + b.0, a.1 + b.1);
+    #[cfg(feature = "parallel")]
+    if n >= SERIAL_BELOW {
+        use rayon::prelude::*;
+        return (0..n)
+            .into_par_iter()
+            .with_min_len(SERIAL_BELOW)
+            .map(counts)
+            .reduce(|| (0, 0), add);
+    }
+    (0..n).map(counts).fold((0, 0), add)
+}
+
 /// How many of `0..n` pass `test` (in parallel with the `parallel` feature).
 pub(crate) fn count_indices(n: usize, test: impl Fn(usize) -> bool + Sync + Send) -> usize {
     #[cfg(feature = "parallel")]

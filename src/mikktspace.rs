@@ -53,7 +53,7 @@
 
 use crate::error::{Error, MeshProblem, Result};
 use crate::lengyel::{dot, fallback_tangent, max_abs, normalized, unit_normals, Stats, Tangents};
-use crate::mesh::{count_indices, count_where, map_indices, Adjacency, Mesh};
+use crate::mesh::{count_both, count_where, map_indices, Adjacency, Mesh};
 use glam::{Vec2, Vec3, Vec4};
 use std::borrow::Cow;
 
@@ -1216,10 +1216,11 @@ fn assemble_with(
             out
         }
     });
-    let degenerate_faces = count_where(infos, |i| i.flags & (GROUP_WITH_ANY | DEGENERATE) != 0);
-    let mirrored_faces = count_indices(infos.len(), |f| {
-        infos[f].flags & DEGENERATE == 0 && !preserving[f]
-    });
+    let (degenerate_faces, mirrored_faces) = count_both(
+        infos.len(),
+        |f| infos[f].flags & (GROUP_WITH_ANY | DEGENERATE) != 0,
+        |f| infos[f].flags & DEGENERATE == 0 && !preserving[f],
+    );
     let fallback_vertices = count_where(&fallback, |&f| f);
     Tangents {
         stats: Stats {
