@@ -1396,6 +1396,8 @@ mod tests {
         for uv in degenerate.uvs.iter_mut().step_by(7) {
             *uv = [0.25, 0.25];
         }
+        let mut stretched_u = scaled(crate::generate::grid(7, 1.0, false), 3e37);
+        stretched_u.uvs.iter_mut().for_each(|uv| uv[0] *= 1e3);
         for mesh in [
             crate::generate::mirrored_torus(16, 8),
             crate::generate::uv_sphere(12, 7),
@@ -1405,6 +1407,11 @@ mod tests {
                 crate::generate::grid(7, 1.0, true).with_smooth_normals(),
                 1e18,
             ),
+            // |os| / |area| about the smallest normal f32, and below it (subnormal positions).
+            scaled(crate::generate::uv_sphere(9, 5), 1e-37),
+            scaled(crate::generate::uv_sphere(9, 5), 1e-40),
+            // Huge positions and u: ot overflows while os stays finite.
+            stretched_u,
             degenerate,
         ] {
             let adjacency = Adjacency::build(&mesh.indices, mesh.vertex_count());
