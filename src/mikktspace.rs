@@ -384,8 +384,14 @@ pub fn all_face_neighbors(
     }
     #[cfg(not(feature = "parallel"))]
     (0..blocks).for_each(block);
-    map_indices(corners.len() / 3, |f| {
-        [0, 1, 2].map(|k| by_corner[f * 3 + k].load(Relaxed))
+    // Corner f * 3 + k is face f's edge k: the same words, reused in place (copied when the
+    // allocation's capacity is not a whole number of faces).
+    let by_corner: Vec<u32> = by_corner.into_iter().map(AtomicU32::into_inner).collect();
+    bytemuck::allocation::try_cast_vec(by_corner).unwrap_or_else(|(_, words)| {
+        words
+            .chunks_exact(3)
+            .map(|edges| [edges[0], edges[1], edges[2]])
+            .collect()
     })
 }
 
