@@ -66,12 +66,12 @@ fn measure(
     gpu: Option<&tbn::gpu::Gpu>,
     single: &rayon::ThreadPool,
 ) -> Vec<Row> {
-    // Best of three up to 1M triangles (one run of a 1M mesh varies by 10-20 % on a shared
-    // machine); one run from 4M on.
+    // Best of five up to 1M triangles (one run of a 1M mesh varies by 10-20 % on a shared
+    // machine), the same count for every column; one run from 4M on.
     let runs = if mesh.triangle_count() >= 4_000_000 {
         1
     } else {
-        3
+        5
     };
     let normals = tbn::lengyel::input_normals(mesh);
     let (peer, _) = best(runs, || common::bevy_tangents(mesh, &normals));
