@@ -122,37 +122,57 @@ pub fn weld(positions: &[[f32; 3]], normals: &[[f32; 3]], uvs: &[[f32; 2]]) -> V
     welded
 }
 
-/// `items` in ascending order: a counting sort by the hash's top bits (about four items per
-/// bucket), then each bucket sorted (in parallel with the `parallel` feature). Buckets follow
-/// the order of their bits, so the result is the one full sort would give.
-fn sort_by_hash(items: Vec<(u64, u32)>) -> Vec<(u64, u32)> {
-    let bits = (items.len().max(1).ilog2().saturating_sub(2)).min(16);
-    let bucket = |hash: u64| (hash.checked_shr(64 - bits).unwrap_or(0)) as usize;
-    let mut starts = vec![0usize; (1 << bits) + 1];
-    for &(hash, _) in &items {
-        starts[bucket(hash) + 1] += 1;
+/// `items` in ascending order, the result a full sort would give: each worker splits its share
+/// of the items by the hash's top 6 bits; then each of those 64 partitions (in parallel) is
+/// gathered from the shares in their order, counting-sorted by the next 10 bits inside its
+/// own part of the output (a few hundred kilobytes, so the scattered writes stay in cache),
+/// and each of those small buckets sorted.
+fn sort_by_hash(mut items: Vec<(u64, u32)>) -> Vec<(u64, u32)> {
+    const PARTITION_BITS: u32 = 6;
+    const PARTITIONS: usize = 1 << PARTITION_BITS;
+    const BUCKET_BITS: u32 = 10;
+    let n = items.len();
+    if n < 1 << 14 {
+        items.sort_unstable();
+        return items;
     }
-    for b in 0..1 << bits {
-        starts[b + 1] += starts[b];
-    }
-    let mut sorted = vec![(0u64, 0u32); items.len()];
-    let mut cursor = starts.clone();
-    for &item in &items {
-        let slot = &mut cursor[bucket(item.0)];
-        sorted[*slot] = item;
-        *slot += 1;
-    }
+    let partition = |hash: u64| (hash >> (64 - PARTITION_BITS)) as usize;
+    let bucket = |hash: u64| {
+        ((hash >> (64 - PARTITION_BITS - BUCKET_BITS)) & ((1 << BUCKET_BITS) - 1)) as usize
+    };
+    let shares = crate::mesh::parts(n);
+    let share = n.div_ceil(shares);
+    let split: Vec<Vec<Vec<(u64, u32)>>> = map_indices(shares, |k| {
+        // Grown as they fill (measured: faster than reserving each partition's share).
+        let mut out: Vec<Vec<(u64, u32)>> = (0..PARTITIONS).map(|_| Vec::new()).collect();
+        for &item in &items[(k * share).min(n)..((k + 1) * share).min(n)] {
+            out[partition(item.0)].push(item);
+        }
+        out
+    });
     drop(items);
-    // A part per worker thread, cut at bucket boundaries.
-    let parts = crate::mesh::parts(sorted.len());
-    let bounds: Vec<usize> = (0..=parts)
-        .map(|k| starts[(1usize << bits) * k / parts])
-        .collect();
-    let first_bucket: Vec<usize> = (0..=parts).map(|k| (1usize << bits) * k / parts).collect();
-    crate::mesh::for_each_part(&mut sorted, &bounds, |part, items| {
-        let base = bounds[part];
-        for b in first_bucket[part]..first_bucket[part + 1] {
-            items[starts[b] - base..starts[b + 1] - base].sort_unstable();
+    let mut bounds = vec![0usize; PARTITIONS + 1];
+    for p in 0..PARTITIONS {
+        bounds[p + 1] = bounds[p] + split.iter().map(|parts| parts[p].len()).sum::<usize>();
+    }
+    let mut sorted = vec![(0u64, 0u32); n];
+    crate::mesh::for_each_part(&mut sorted, &bounds, |p, out| {
+        let members = || split.iter().flat_map(|parts| &parts[p]);
+        let mut starts = vec![0usize; (1 << BUCKET_BITS) + 1];
+        for &(hash, _) in members() {
+            starts[bucket(hash) + 1] += 1;
+        }
+        for b in 0..1 << BUCKET_BITS {
+            starts[b + 1] += starts[b];
+        }
+        let mut cursor = starts.clone();
+        for &item in members() {
+            let slot = &mut cursor[bucket(item.0)];
+            out[*slot] = item;
+            *slot += 1;
+        }
+        for b in 0..1 << BUCKET_BITS {
+            out[starts[b]..starts[b + 1]].sort_unstable();
         }
     });
     sorted
