@@ -310,20 +310,28 @@ impl OrientedSums {
     }
 
     fn slots(self, n: Vec3) -> VertexSlots {
-        // An isolated vertex: one +1 group with the fallback frame.
-        let has_plus = self.has_plus || !self.has_minus;
-        VertexSlots {
-            plus: if has_plus {
-                orthonormal_tangent(n, self.plus, 1.0)
-            } else {
-                [0.0; 4]
-            },
-            minus: if self.has_minus {
-                orthonormal_tangent(n, self.minus, -1.0)
-            } else {
-                [0.0; 4]
-            },
-        }
+        kept_slots(
+            self.has_plus,
+            self.has_minus,
+            || orthonormal_tangent(n, self.plus, 1.0),
+            || orthonormal_tangent(n, self.minus, -1.0),
+        )
+    }
+}
+
+/// The slots of a vertex with faces of orientation +1 (`has_plus`) and -1 (`has_minus`), from
+/// the frames of its two sums, each asked for only when the vertex has that group.
+fn kept_slots(
+    has_plus: bool,
+    has_minus: bool,
+    plus: impl FnOnce() -> [f32; 4],
+    minus: impl FnOnce() -> [f32; 4],
+) -> VertexSlots {
+    // An isolated vertex: one +1 group with the fallback frame.
+    let has_plus = has_plus || !has_minus;
+    VertexSlots {
+        plus: if has_plus { plus() } else { [0.0; 4] },
+        minus: if has_minus { minus() } else { [0.0; 4] },
     }
 }
 
@@ -406,32 +414,27 @@ fn vertex_tangents(
         // each vertex keeps those its sums call for.
         for (lane_block, tangents) in tangents.chunks_mut(LANES).enumerate() {
             let start = lane_block * LANES;
+            // The block's items of a per-vertex array (zeros past a short last block).
             let lanes = |items: &[[f32; 4]]| -> [[f32; 4]; LANES] {
-                std::array::from_fn(|l| items.get(start + l).copied().unwrap_or_default())
+                std::array::from_fn(|l| items.get(l).copied().unwrap_or_default())
             };
             let normal_lanes: [[f32; 3]; LANES] = std::array::from_fn(|l| {
                 normals.get(first + start + l).copied().unwrap_or_default()
             });
-            let plus_sums: [[f32; 4]; LANES] =
-                std::array::from_fn(|l| tangents.get(l).copied().unwrap_or_default());
-            let plus = orthonormal_lanes(&normal_lanes, &plus_sums, 1.0);
+            let plus = orthonormal_lanes(&normal_lanes, &lanes(tangents), 1.0);
             let (minus_sums, minus_frames) = if minus.is_empty() {
                 ([[0.0; 4]; LANES], [[0.0; 4]; LANES])
             } else {
-                let sums = lanes(&minus);
+                let sums = lanes(&minus[start..]);
                 (sums, orthonormal_lanes(&normal_lanes, &sums, -1.0))
             };
             for (l, tangent) in tangents.iter_mut().enumerate() {
-                let (has_plus, has_minus) = (tangent[3] != 0.0, minus_sums[l][3] != 0.0);
-                // An isolated vertex: one +1 group with the fallback frame.
-                let slots = VertexSlots {
-                    plus: if has_plus || !has_minus {
-                        plus[l]
-                    } else {
-                        [0.0; 4]
-                    },
-                    minus: if has_minus { minus_frames[l] } else { [0.0; 4] },
-                };
+                let slots = kept_slots(
+                    tangent[3] != 0.0,
+                    minus_sums[l][3] != 0.0,
+                    || plus[l],
+                    || minus_frames[l],
+                );
                 let (own, split) = placed(slots);
                 *tangent = own;
                 result.fallback.push(settle(tangent));
