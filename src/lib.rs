@@ -49,8 +49,9 @@ impl Algorithm {
     pub fn cpu_working_memory(self, triangles: usize, vertices: usize) -> usize {
         let (per_triangle, per_vertex) = match self {
             // Adjacency (twice when vertices weld), face infos, neighbours, orientation, corner
-            // frames, the assembly's corner outputs, output indices; offsets, normals, weld
-            // order (sorted into a copy), output vertices.
+            // frames (only when vertices weld, so an upper bound), the assembly's corner
+            // outputs, output indices; offsets, normals, weld order (sorted into a copy),
+            // output vertices.
             Algorithm::Mikktspace => (152, 64),
             // Face records, output indices, the adjacency when some normal is zero; normals,
             // the -1 sums, output vertices, their sources and flags, split lookup, offsets.

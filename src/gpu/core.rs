@@ -549,18 +549,26 @@ impl TangentPipelines {
         // SAFETY: valid create info referring to the layout just created.
         core.pipeline_layout = unsafe { device.create_pipeline_layout(&layout_info, None) }
             .map_err(|e| vulkan_error("vkCreatePipelineLayout", e))?;
-        let mut pipelines = Vec::new();
-        // On error the pipelines already built are in `core` and destroyed with it.
-        let built = core.build_pipelines(&[1; BINDINGS], &mut pipelines);
-        core.pipelines = pipelines;
-        built?;
+        core.pipelines = core.build_pipelines(&[1; BINDINGS])?;
         Ok(core)
     }
 
-    /// Builds one pipeline per pass of `self.algorithms` (null for the others) into `pipelines`,
-    /// specialised for `windows`. On error, the pipelines built so far are left in `pipelines`
-    /// for the caller to destroy.
-    fn build_pipelines(
+    /// One pipeline per pass of `self.algorithms` (null for the others), specialised for
+    /// `windows`. On error, the pipelines built so far are destroyed.
+    fn build_pipelines(&self, windows: &WindowCounts) -> Result<Vec<vk::Pipeline>> {
+        let mut pipelines = Vec::new();
+        let built = self.build_pipelines_into(windows, &mut pipelines);
+        if built.is_err() {
+            for pipeline in pipelines.drain(..) {
+                // SAFETY: built just now on this device and never recorded.
+                unsafe { self.device.destroy_pipeline(pipeline, None) };
+            }
+        }
+        built.map(|()| pipelines)
+    }
+
+    /// [`TangentPipelines::build_pipelines`]' work: pushes each pipeline as it is built.
+    fn build_pipelines_into(
         &self,
         windows: &WindowCounts,
         pipelines: &mut Vec<vk::Pipeline>,
@@ -622,14 +630,7 @@ impl TangentPipelines {
         if let Some(set) = sets.get(windows) {
             return Ok(set.clone());
         }
-        let mut set = Vec::new();
-        if let Err(e) = self.build_pipelines(windows, &mut set) {
-            for pipeline in set {
-                // SAFETY: built by `build_pipelines` on this device and never recorded.
-                unsafe { self.device.destroy_pipeline(pipeline, None) };
-            }
-            return Err(e);
-        }
+        let set = self.build_pipelines(windows)?;
         sets.insert(*windows, set.clone());
         Ok(set)
     }
