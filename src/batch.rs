@@ -4,19 +4,21 @@
 //! the others go on; a summary table ends the run. Progress bars go to stderr, only on a terminal.
 
 use crate::{
-    check_not_input, compute_scene_on, effective_backend, one_line, open_gpu, verify, Backend,
+    check_output_name, compute_scene_on, effective_backend, one_line, open_gpu, verify, Backend,
     RunArgs,
 };
 use anyhow::bail;
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use serde_json::json;
+use std::collections::HashSet;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 use tbn::gpu::Gpu;
+use tbn::io::FileId;
 use tbn::Error;
 
 /// Meshes at least this large get a spinner of their own while they compute.
@@ -60,17 +62,54 @@ fn is_mesh(path: &Path) -> bool {
         .is_some_and(|e| ["obj", "gltf", "glb"].contains(&e.to_ascii_lowercase().as_str()))
 }
 
-/// Mesh files under `dir`, sorted, with their paths relative to it.
-fn mesh_files(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
+/// What the walk of the input folders found.
+struct Walk {
+    jobs: Vec<Job>,
+    /// Links that lead out of their input folder, which the walk does not follow.
+    outside_links: Vec<PathBuf>,
+}
+
+/// Mesh files under `root`, sorted, found without recursion (any depth) and each once: a
+/// folder or file reached twice (links, loops) is taken the first time only, links that lead
+/// out of `root` are not followed, and the folder `skip` (the output folder) is left out.
+fn mesh_files(
+    root: &Path,
+    skip: Option<FileId>,
+    seen: &mut HashSet<FileId>,
+    outside_links: &mut Vec<PathBuf>,
+) -> anyhow::Result<Vec<PathBuf>> {
+    let canonical_root = root.canonicalize().map_err(|e| Error::io(root, e))?;
     let mut found = Vec::new();
-    let mut stack = vec![dir.to_path_buf()];
+    let mut stack = vec![root.to_path_buf()];
+    if let Some(id) = FileId::of(root) {
+        seen.insert(id);
+    }
     while let Some(folder) = stack.pop() {
         let entries = std::fs::read_dir(&folder).map_err(|e| Error::io(&folder, e))?;
         for entry in entries {
-            let path = entry.map_err(|e| Error::io(&folder, e))?.path();
-            if path.is_dir() {
-                stack.push(path);
-            } else if is_mesh(&path) {
+            let entry = entry.map_err(|e| Error::io(&folder, e))?;
+            let path = entry.path();
+            let file_type = entry.file_type().map_err(|e| Error::io(&path, e))?;
+            if file_type.is_symlink() {
+                match path.canonicalize() {
+                    Ok(target) if target.starts_with(&canonical_root) => {}
+                    // One leading out is said once, at the end; a dangling one is no mesh.
+                    Ok(_) => {
+                        outside_links.push(path);
+                        continue;
+                    }
+                    Err(_) => continue,
+                }
+            }
+            let Ok(metadata) = std::fs::metadata(&path) else {
+                continue;
+            };
+            let id = FileId::from(&metadata);
+            if metadata.is_dir() {
+                if Some(id) != skip && seen.insert(id) {
+                    stack.push(path);
+                }
+            } else if is_mesh(&path) && seen.insert(id) {
                 found.push(path);
             }
         }
@@ -79,16 +118,19 @@ fn mesh_files(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
     Ok(found)
 }
 
-fn jobs(paths: &[PathBuf], out_dir: &Path) -> anyhow::Result<Vec<Job>> {
+fn jobs(paths: &[PathBuf], out_dir: &Path) -> anyhow::Result<Walk> {
     if paths.is_empty() {
         bail!(Error::Usage(
             "--out-dir needs inputs: tbn A.obj B.gltf DIR --out-dir OUT".into()
         ));
     }
+    let skip = FileId::of(out_dir);
+    let mut seen = HashSet::new();
+    let mut outside_links = Vec::new();
     let mut jobs = Vec::new();
     for path in paths {
         if path.is_dir() {
-            for file in mesh_files(path)? {
+            for file in mesh_files(path, skip, &mut seen, &mut outside_links)? {
                 let relative = file.strip_prefix(path).unwrap_or(&file);
                 jobs.push(Job {
                     output: out_dir.join(relative).with_extension("glb"),
@@ -128,7 +170,10 @@ fn jobs(paths: &[PathBuf], out_dir: &Path) -> anyhow::Result<Vec<Job>> {
             )));
         }
     }
-    Ok(jobs)
+    Ok(Walk {
+        jobs,
+        outside_links,
+    })
 }
 
 fn process(
@@ -136,10 +181,19 @@ fn process(
     backend: Backend,
     job: &Job,
     gpu: Result<&Mutex<Gpu>, String>,
+    inputs: &HashSet<FileId>,
 ) -> anyhow::Result<Done> {
     let started = Instant::now();
-    check_not_input(&job.input, &job.output)?;
+    check_output_name(&job.input, &job.output)?;
+    // No output of the batch may replace any of its inputs, nor anything this input reads.
+    if FileId::of(&job.output).is_some_and(|id| inputs.contains(&id)) {
+        bail!(Error::Usage(format!(
+            "{}: refusing to overwrite the input of another file of the batch",
+            job.output.display()
+        )));
+    }
     let scene = tbn::io::load(&job.input, &args.limits.limits())?;
+    tbn::io::check_output(&job.output, &scene.reads)?;
     let algorithm = tbn::Algorithm::from(args.algorithm);
     let computed = match gpu {
         // The device's queue takes one mesh at a time; loading and writing run in parallel.
@@ -177,7 +231,14 @@ fn process(
 /// `tbn INPUTS... --out-dir OUT`.
 pub fn run(args: &RunArgs, out_dir: &Path) -> anyhow::Result<ExitCode> {
     let started = Instant::now();
-    let jobs = jobs(&args.paths, out_dir)?;
+    let Walk {
+        jobs,
+        outside_links,
+    } = jobs(&args.paths, out_dir)?;
+    let inputs: HashSet<FileId> = jobs.iter().filter_map(|j| FileId::of(&j.input)).collect();
+    let created = first_missing_folder(out_dir);
+    // Each worker's first allocation happens here, not inside a file's job.
+    tbn::memory::touch_worker_heaps();
     std::fs::create_dir_all(out_dir).map_err(|e| Error::io(out_dir, e))?;
     let algorithm = tbn::Algorithm::from(args.algorithm);
     let backend = effective_backend(args);
@@ -201,8 +262,14 @@ pub fn run(args: &RunArgs, out_dir: &Path) -> anyhow::Result<ExitCode> {
     let rows: Vec<Row> = jobs
         .par_iter()
         .map(|job| {
-            let outcome = process(args, backend, job, gpu.as_ref().map_err(Clone::clone))
-                .map_err(|e| one_line(&e));
+            let outcome = process(
+                args,
+                backend,
+                job,
+                gpu.as_ref().map_err(Clone::clone),
+                &inputs,
+            )
+            .map_err(|e| tbn::io::printable(&one_line(&e), 2000));
             bar.inc(1);
             if let Some(name) = job.input.file_name() {
                 bar.set_message(name.to_string_lossy().into_owned());
@@ -221,7 +288,53 @@ pub fn run(args: &RunArgs, out_dir: &Path) -> anyhow::Result<ExitCode> {
         .filter(|r| r.outcome.as_ref().is_ok_and(|d| d.mismatch))
         .count();
     let total_ms = started.elapsed().as_secs_f64() * 1e3;
-    let mut stdout = std::io::stdout().lock();
+    if failed == rows.len() {
+        if let Some(folder) = &created {
+            remove_empty_folders(folder);
+        }
+    }
+    // Errors first, on stderr: a closed or full stdout must not hide them or the exit code.
+    if !outside_links.is_empty() {
+        eprintln!(
+            "tbn: warning: did not follow {} link(s) leading out of the input folders, such as {}",
+            outside_links.len(),
+            tbn::io::printable(&outside_links[0].display().to_string(), 200)
+        );
+    }
+    for row in &rows {
+        if let Err(e) = &row.outcome {
+            eprintln!("tbn: {e}");
+        }
+    }
+    let printed = report(args, &gpu, backend, &rows, algorithm, failed, total_ms);
+    let code = if failed > 0 {
+        ExitCode::from(2)
+    } else if mismatched > 0 {
+        ExitCode::from(1)
+    } else {
+        ExitCode::SUCCESS
+    };
+    match printed {
+        Ok(()) => Ok(code),
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(code),
+        Err(e) => {
+            eprintln!("tbn: {e}");
+            Ok(ExitCode::from(2))
+        }
+    }
+}
+
+/// The summary (or the JSON report) on stdout.
+fn report(
+    args: &RunArgs,
+    gpu: &Result<Mutex<Gpu>, String>,
+    backend: Backend,
+    rows: &[Row],
+    algorithm: tbn::Algorithm,
+    failed: usize,
+    total_ms: f64,
+) -> std::io::Result<()> {
+    let mut stdout = crate::stdout();
     if args.json {
         let files: Vec<_> = rows
             .iter()
@@ -255,25 +368,47 @@ pub fn run(args: &RunArgs, out_dir: &Path) -> anyhow::Result<ExitCode> {
         });
         writeln!(stdout, "{}", serde_json::to_string_pretty(&report)?)?;
     } else if !args.quiet {
-        if let Err(reason) = &gpu {
+        if let Err(reason) = gpu {
             if backend == Backend::Auto {
                 eprintln!("tbn: warning: {reason}; used the CPU");
             }
         }
-        summary(&mut stdout, &rows, algorithm, total_ms)?;
+        summary(&mut stdout, rows, algorithm, total_ms)?;
     }
-    for row in &rows {
-        if let Err(e) = &row.outcome {
-            eprintln!("tbn: {e}");
+    stdout.flush()
+}
+
+/// The outermost folder of `path` that does not exist yet (what `create_dir_all` will create).
+fn first_missing_folder(path: &Path) -> Option<PathBuf> {
+    let mut missing = None;
+    for ancestor in path.ancestors() {
+        if ancestor.as_os_str().is_empty() || std::fs::symlink_metadata(ancestor).is_ok() {
+            break;
         }
+        missing = Some(ancestor.to_path_buf());
     }
-    Ok(if failed > 0 {
-        ExitCode::from(2)
-    } else if mismatched > 0 {
-        ExitCode::from(1)
-    } else {
-        ExitCode::SUCCESS
-    })
+    missing
+}
+
+/// Removes `folder` and the folders inside it if none holds a file (a batch that wrote
+/// nothing leaves no output folder it created).
+fn remove_empty_folders(folder: &Path) {
+    let mut folders = vec![folder.to_path_buf()];
+    let mut index = 0;
+    while index < folders.len() {
+        if let Ok(entries) = std::fs::read_dir(&folders[index]) {
+            for entry in entries.flatten() {
+                if entry.file_type().is_ok_and(|t| t.is_dir()) {
+                    folders.push(entry.path());
+                }
+            }
+        }
+        index += 1;
+    }
+    // Deepest first; a folder that still holds something stays.
+    for folder in folders.iter().rev() {
+        let _ = std::fs::remove_dir(folder);
+    }
 }
 
 fn summary(

@@ -1,7 +1,7 @@
 //! The `tbn` command line: a thin edge over the library. Exit codes: 0 success, 1 verification
 //! mismatch, 2 bad input or I/O error.
 
-use anyhow::{bail, Context};
+use anyhow::bail;
 use clap::{Parser, Subcommand, ValueEnum};
 use serde_json::json;
 use std::io::Write;
@@ -11,6 +11,23 @@ use std::time::Instant;
 use tbn::gpu::{ContextOptions, Gpu, GpuTimings, LimitOverrides, Validation};
 use tbn::io::{Limits, Scene};
 use tbn::{Error, Tangents};
+
+/// `eprintln!` that never panics: a stderr that cannot be written (`2>/dev/full`) loses the
+/// message but not the exit code. Defined before the modules so that every one of them uses it.
+macro_rules! eprintln {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), $($arg)*);
+    }};
+}
+
+/// `println!` whose failure is an error naming standard output (a full disk, a closed pipe).
+macro_rules! println {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        writeln!(crate::stdout(), $($arg)*)?
+    }};
+}
 
 mod batch;
 
@@ -96,7 +113,7 @@ enum Command {
         #[arg(value_enum)]
         kind: MeshKind,
         output: PathBuf,
-        /// About how many triangles.
+        /// About how many triangles (at most 100 million).
         #[arg(long, default_value_t = 100_000)]
         triangles: u64,
     },
@@ -204,6 +221,9 @@ fn main() -> ExitCode {
     one_malloc_heap_under_an_address_space_limit();
     tbn::io::install_panic_hook();
     let cli = Cli::parse();
+    if let Err(error) = tbn::io::remove_temporary_files_on_signals() {
+        eprintln!("tbn: warning: {error}");
+    }
     let result = start_worker_threads().and_then(|()| match &cli.command {
         Some(Command::Info {
             input,
@@ -254,7 +274,7 @@ fn main() -> ExitCode {
                 Some(Error::Mismatch(_)) => 1,
                 _ => 2,
             };
-            eprintln!("tbn: {}", one_line(&error));
+            eprintln!("tbn: {}", tbn::io::printable(&one_line(&error), 2000));
             ExitCode::from(code)
         }
     }
@@ -312,6 +332,23 @@ fn one_line(error: &anyhow::Error) -> String {
     text.replace(['\n', '\r'], " ")
 }
 
+/// Standard output, whose write errors name it ("standard output: No space left on device").
+fn stdout() -> impl Write {
+    struct Named(std::io::StdoutLock<'static>);
+    impl Write for Named {
+        fn write(&mut self, bytes: &[u8]) -> std::io::Result<usize> {
+            self.0.write(bytes).map_err(name_stdout)
+        }
+        fn flush(&mut self) -> std::io::Result<()> {
+            self.0.flush().map_err(name_stdout)
+        }
+    }
+    fn name_stdout(error: std::io::Error) -> std::io::Error {
+        std::io::Error::new(error.kind(), format!("standard output: {error}"))
+    }
+    Named(std::io::stdout().lock())
+}
+
 fn is_broken_pipe(error: &anyhow::Error) -> bool {
     error.chain().any(|cause| {
         cause
@@ -320,29 +357,9 @@ fn is_broken_pipe(error: &anyhow::Error) -> bool {
     })
 }
 
-/// Refuses an output that is the input, a link to it, or the `.bin` a `.gltf` output would write
-/// over the input.
-fn check_not_input(input: &Path, output: &Path) -> anyhow::Result<()> {
-    use std::os::unix::fs::MetadataExt;
-    let input_meta = std::fs::metadata(input).with_context(|| input.display().to_string())?;
-    let mut candidates = vec![output.to_path_buf()];
-    if !output
-        .extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("glb"))
-    {
-        candidates.push(output.with_extension("bin"));
-    }
-    for candidate in candidates {
-        if let Ok(meta) = std::fs::metadata(&candidate) {
-            if meta.dev() == input_meta.dev() && meta.ino() == input_meta.ino() {
-                bail!(Error::Usage(format!(
-                    "{}: refusing to overwrite the input {}",
-                    candidate.display(),
-                    input.display()
-                )));
-            }
-        }
-    }
+/// Refuses an output that is not `.glb` or `.gltf`, or that is the input file itself (the
+/// files the input names are checked once it is loaded, and again as it is written).
+fn check_output_name(input: &Path, output: &Path) -> anyhow::Result<()> {
     let extension = output
         .extension()
         .and_then(|e| e.to_str())
@@ -354,6 +371,8 @@ fn check_not_input(input: &Path, output: &Path) -> anyhow::Result<()> {
             output.display()
         )));
     }
+    let input_file: Vec<_> = tbn::io::FileId::of(input).into_iter().collect();
+    tbn::io::check_output(output, &input_file)?;
     Ok(())
 }
 
@@ -445,12 +464,12 @@ fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         "verify": verification,
         "warnings": warnings,
     });
-    let mut stdout = std::io::stdout().lock();
+    let mut stdout = stdout();
     if args.json {
         writeln!(stdout, "{}", serde_json::to_string_pretty(&report)?)?;
     } else if !args.quiet {
         for warning in &warnings {
-            eprintln!("tbn: warning: {warning}");
+            eprintln!("tbn: warning: {}", tbn::io::printable(warning, 2000));
         }
         writeln!(
             stdout,
@@ -614,8 +633,10 @@ fn fail_on_validation(messages: Vec<String>) -> anyhow::Result<()> {
 fn load_input(args: &RunArgs) -> anyhow::Result<(Scene, PathBuf)> {
     Ok(match args.paths.as_slice() {
         [input, output] => {
-            check_not_input(input, output)?;
-            (tbn::io::load(input, &args.limits.limits())?, output.clone())
+            check_output_name(input, output)?;
+            let scene = tbn::io::load(input, &args.limits.limits())?;
+            tbn::io::check_output(output, &scene.reads)?;
+            (scene, output.clone())
         }
         [_] => bail!(Error::Usage(
             "missing OUTPUT: tbn INPUT OUTPUT.glb (see tbn --help)".into()
@@ -784,8 +805,31 @@ fn verify(
     Ok(report)
 }
 
+/// The most triangles `tbn generate` makes (about 10 GB of mesh and file).
+const MOST_GENERATED_TRIANGLES: u64 = 100_000_000;
+
 fn generate(kind: MeshKind, output: &Path, triangles: u64) -> anyhow::Result<ExitCode> {
     use tbn::generate as g;
+    if triangles > MOST_GENERATED_TRIANGLES {
+        bail!(Error::Usage(format!(
+            "generate --triangles {triangles}: at most {MOST_GENERATED_TRIANGLES}"
+        )));
+    }
+    if !output
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("glb") || e.eq_ignore_ascii_case("gltf"))
+    {
+        bail!(Error::Usage(format!(
+            "{}: the output must end in .glb or .gltf",
+            output.display()
+        )));
+    }
+    tbn::io::check_output(output, &[])?;
+    // The mesh (about 40 bytes a triangle with its normals) and the file being assembled.
+    tbn::memory::ensure_memory(
+        (triangles as usize).saturating_mul(100),
+        &format!("generate: {triangles} triangles"),
+    )?;
     let side = |per_cell: f64| ((triangles as f64 / per_cell).sqrt().round() as u32).max(1);
     let (name, mesh) = match kind {
         MeshKind::Torus => ("torus", g::torus_with_triangles(triangles)),
@@ -894,7 +938,7 @@ fn compare(
         "min_w_agreement": min_w_agreement,
         "passed": passed,
     });
-    let mut stdout = std::io::stdout().lock();
+    let mut stdout = stdout();
     if as_json {
         writeln!(stdout, "{}", serde_json::to_string_pretty(&report)?)?;
     } else {
@@ -991,6 +1035,7 @@ fn preview(
         )));
     }
     let scene = tbn::io::load(input, limits)?;
+    tbn::io::check_output(output, &scene.reads)?;
     let results = cpu_results(&scene, algorithm)?;
     let mut vertices = Vec::new();
     let mut indices = Vec::new();
@@ -1021,7 +1066,7 @@ fn preview(
         },
     )?;
     fail_on_validation(context.take_messages())?;
-    tbn::io::write_atomically(&[(output.to_path_buf(), &[&encode_png(&image)?])])?;
+    tbn::io::write_file(output, &encode_png(&image)?, &scene.reads)?;
     println!(
         "{} -> {}: {}x{} preview of {} triangles ({} tangents, rendered on {}), normal map: {}",
         input.display(),
@@ -1042,7 +1087,7 @@ fn preview(
 
 fn devices() -> anyhow::Result<ExitCode> {
     let devices = tbn::gpu::list_devices()?;
-    let mut stdout = std::io::stdout().lock();
+    let mut stdout = stdout();
     if devices.is_empty() {
         writeln!(stdout, "no Vulkan devices")?;
     }
@@ -1086,7 +1131,7 @@ fn info(input: &Path, as_json: bool, limits: &Limits) -> anyhow::Result<ExitCode
             "morph_targets": primitive.targets.len(),
         }));
     }
-    let mut stdout = std::io::stdout().lock();
+    let mut stdout = stdout();
     if as_json {
         let report = json!({ "input": input.display().to_string(), "primitives": rows, "warnings": scene.warnings });
         writeln!(stdout, "{}", serde_json::to_string_pretty(&report)?)?;

@@ -26,14 +26,16 @@ pub fn ensure_memory(bytes: usize, what: &str) -> Result<()> {
 /// the thread's own heap (64 MiB of address space), which must happen before a check by
 /// [`ensure_memory`], not after it. (A flag, not a `Once`: a worker blocked on a `Once` could
 /// not take its part of the broadcast, and batches call this from inside the pool.)
-pub(crate) fn touch_worker_heaps() {
+pub fn touch_worker_heaps() {
     #[cfg(feature = "parallel")]
     {
         use std::sync::atomic::{AtomicBool, Ordering};
         static WORKER_HEAPS: AtomicBool = AtomicBool::new(false);
-        if !WORKER_HEAPS.load(Ordering::Relaxed) {
+        // Claimed before the broadcast: a worker that waits for it takes other jobs meanwhile,
+        // and one of those calling this again must not broadcast again (that nested once per
+        // file of a batch until the stack overflowed).
+        if !WORKER_HEAPS.swap(true, Ordering::Relaxed) {
             rayon::broadcast(|_| drop(std::hint::black_box(Box::new(0u8))));
-            WORKER_HEAPS.store(true, Ordering::Relaxed);
         }
     }
 }

@@ -3,105 +3,12 @@
 //! output or temporary file).
 
 mod common;
+mod fixtures;
 
+use fixtures::*;
 use serde_json::{json, Value};
 use std::path::Path;
 use std::process::{Command, Output};
-
-fn tbn(args: &[&std::ffi::OsStr]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_tbn"))
-        .args(args)
-        .env("RUST_BACKTRACE", "0")
-        .output()
-        .expect("run tbn")
-}
-
-fn tbn_in(dir: &Path, args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_tbn"))
-        .args(args)
-        .current_dir(dir)
-        .env("RUST_BACKTRACE", "0")
-        .output()
-        .expect("run tbn")
-}
-
-fn files_in(dir: &Path) -> Vec<String> {
-    let mut names: Vec<String> = std::fs::read_dir(dir)
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .collect();
-    names.sort();
-    names
-}
-
-/// A one-triangle glTF with an embedded buffer (positions, normals, uvs, indices), to mutate.
-fn triangle_gltf() -> Value {
-    let positions: [f32; 9] = [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0];
-    let normals: [f32; 9] = [0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0];
-    let uvs: [f32; 6] = [0.0, 1.0, 1.0, 1.0, 0.0, 0.0];
-    let indices: [u32; 3] = [0, 1, 2];
-    let mut bytes = Vec::new();
-    bytes.extend_from_slice(bytemuck::cast_slice(&positions));
-    bytes.extend_from_slice(bytemuck::cast_slice(&normals));
-    bytes.extend_from_slice(bytemuck::cast_slice(&uvs));
-    bytes.extend_from_slice(bytemuck::cast_slice(&indices));
-    use base64::Engine as _;
-    let uri = format!(
-        "data:application/octet-stream;base64,{}",
-        base64::engine::general_purpose::STANDARD.encode(&bytes)
-    );
-    json!({
-        "asset": { "version": "2.0" },
-        "scenes": [{ "nodes": [0] }], "nodes": [{ "mesh": 0 }],
-        "meshes": [{ "primitives": [{ "attributes": { "POSITION": 0, "NORMAL": 1, "TEXCOORD_0": 2 }, "indices": 3 }] }],
-        "buffers": [{ "byteLength": bytes.len(), "uri": uri }],
-        "bufferViews": [
-            { "buffer": 0, "byteOffset": 0, "byteLength": 36 },
-            { "buffer": 0, "byteOffset": 36, "byteLength": 36 },
-            { "buffer": 0, "byteOffset": 72, "byteLength": 24 },
-            { "buffer": 0, "byteOffset": 96, "byteLength": 12 }
-        ],
-        "accessors": [
-            { "bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3", "min": [0, 0, 0], "max": [1, 1, 0] },
-            { "bufferView": 1, "componentType": 5126, "count": 3, "type": "VEC3" },
-            { "bufferView": 2, "componentType": 5126, "count": 3, "type": "VEC2" },
-            { "bufferView": 3, "componentType": 5125, "count": 3, "type": "SCALAR" }
-        ]
-    })
-}
-
-fn glb(json: &Value, bin: &[u8]) -> Vec<u8> {
-    let mut text = serde_json::to_vec(json).unwrap();
-    while text.len() % 4 != 0 {
-        text.push(b' ');
-    }
-    let mut bin = bin.to_vec();
-    while bin.len() % 4 != 0 {
-        bin.push(0);
-    }
-    let total = 12 + 8 + text.len() + if bin.is_empty() { 0 } else { 8 + bin.len() };
-    let mut out = Vec::new();
-    out.extend_from_slice(b"glTF");
-    out.extend_from_slice(&2u32.to_le_bytes());
-    out.extend_from_slice(&(total as u32).to_le_bytes());
-    out.extend_from_slice(&(text.len() as u32).to_le_bytes());
-    out.extend_from_slice(b"JSON");
-    out.extend_from_slice(&text);
-    if !bin.is_empty() {
-        out.extend_from_slice(&(bin.len() as u32).to_le_bytes());
-        out.extend_from_slice(b"BIN\0");
-        out.extend_from_slice(&bin);
-    }
-    out
-}
-
-fn with(mut value: Value, edit: impl FnOnce(&mut Value)) -> Vec<u8> {
-    edit(&mut value);
-    serde_json::to_vec(&value).unwrap()
-}
-
-const CUBE_OBJ: &str =
-    "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\nf 1/1 2/2 3/3 4/4\n";
 
 /// (file name, contents, words the one-line message must contain)
 fn bad_inputs() -> Vec<(&'static str, Vec<u8>, &'static str)> {
@@ -1210,24 +1117,6 @@ fn an_address_space_limit_too_small_for_lavapipe_falls_back_to_the_cpu() {
 }
 
 /// Writes a generated torus of about `triangles` triangles to `dir/name` with `tbn generate`.
-fn generate_torus(dir: &Path, name: &str, triangles: u32) {
-    let out = tbn_in(
-        dir,
-        &[
-            "generate",
-            "torus",
-            name,
-            "--triangles",
-            &triangles.to_string(),
-        ],
-    );
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-}
-
 /// Runs tbn with `args` under an address-space limit of `kib`, with `environment` (`NAME=value`
 /// words, or nothing) set for it.
 fn tbn_bounded_to(dir: &Path, kib: u64, environment: &str, args: &str) -> Output {

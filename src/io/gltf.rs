@@ -4,7 +4,10 @@
 //! animations, extras, extensions), its buffers merged into one, and new accessors for each
 //! processed primitive with every attribute and morph target remapped to the split vertices.
 
-use super::{folder_of, read_capped, resolve_inside, Limits, RawAttribute, Scene, ScenePrimitive};
+use super::files::{write_files, Placement, Target};
+use super::{
+    folder_of, read_capped, resolve_inside, FileId, Limits, RawAttribute, Scene, ScenePrimitive,
+};
 use crate::error::{Error, Result};
 use crate::lengyel::Tangents;
 use crate::mesh::Mesh;
@@ -12,7 +15,7 @@ use base64::Engine as _;
 use serde_json::{json, Map, Value};
 use std::borrow::Cow;
 use std::ops::Range;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 const GLB_MAGIC: &[u8; 4] = b"glTF";
 const CHUNK_JSON: u32 = 0x4E4F_534A;
@@ -401,7 +404,8 @@ pub(super) fn load(path: &Path, bytes: Cow<'_, [u8]>, limits: &Limits) -> Result
         }
         Cow::Borrowed(file) => file[range].to_vec(),
     });
-    let buffers = load_buffers(path, &json, bin, limits)?;
+    let mut reads = image_files(path, &json);
+    let buffers = load_buffers(path, &json, bin, limits, &mut reads)?;
     let source = Source {
         path,
         json: &json,
@@ -419,7 +423,10 @@ pub(super) fn load(path: &Path, bytes: Cow<'_, [u8]>, limits: &Limits) -> Result
         {
             // `label` goes into messages that already start with the path.
             let label = match mesh["name"].as_str() {
-                Some(name) => format!("mesh {mesh_index} '{name}' primitive {primitive_index}"),
+                Some(name) => format!(
+                    "mesh {mesh_index} '{}' primitive {primitive_index}",
+                    super::name_for_message(name)
+                ),
                 None => format!("mesh {mesh_index} primitive {primitive_index}"),
             };
             let mode = primitive["mode"].as_u64().unwrap_or(4);
@@ -454,7 +461,24 @@ pub(super) fn load(path: &Path, bytes: Cow<'_, [u8]>, limits: &Limits) -> Result
         buffers,
         primitives,
         warnings,
+        reads,
     })
+}
+
+/// The files the document's images name (those that resolve inside the input's folder), which
+/// the writer reads to embed them.
+fn image_files(path: &Path, json: &Value) -> Vec<FileId> {
+    let folder = folder_of(path);
+    json["images"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(|image| image["uri"].as_str())
+        .filter(|uri| !uri.starts_with("data:"))
+        .filter_map(percent_decode)
+        .filter_map(|decoded| resolve_inside(&folder, &decoded, path, "image").ok())
+        .filter_map(|file| FileId::of(&file))
+        .collect()
 }
 
 /// Checks the accessor references of every primitive, which gltf-json's validation indexes
@@ -533,6 +557,7 @@ fn load_buffers(
     json: &Value,
     mut bin: Option<Vec<u8>>,
     limits: &Limits,
+    reads: &mut Vec<FileId>,
 ) -> Result<Vec<Vec<u8>>> {
     let folder = folder_of(path);
     let mut buffers = Vec::new();
@@ -559,11 +584,16 @@ fn load_buffers(
                 let decoded = percent_decode(uri).ok_or_else(|| {
                     Error::format(
                         path,
-                        format!("{what}: uri '{uri}' is not valid percent-encoded UTF-8"),
+                        format!(
+                            "{what}: uri '{}' is not valid percent-encoded UTF-8",
+                            super::name_for_message(uri)
+                        ),
                     )
                 })?;
                 let file = resolve_inside(&folder, &decoded, path, &what)?;
-                read_capped(&file, limits.max_file_bytes)?
+                let (bytes, id) = read_capped(&file, limits.max_file_bytes)?;
+                reads.push(id);
+                bytes
             }
         };
         if data.len() < declared {
@@ -739,7 +769,7 @@ fn load_primitive(
         indices,
     };
     mesh.validate().map_err(|problem| Error::InvalidMesh {
-        context: label.to_string(),
+        context: format!("{}: {label}", path.display()),
         problem,
     })?;
     if tangents
@@ -931,6 +961,7 @@ fn write(
         .extension()
         .map(|e| e.eq_ignore_ascii_case("glb"))
         .unwrap_or(false);
+    super::check_output(output, &scene.reads)?;
     let mut json = scene.json.clone();
     // The processed primitives get new data; their old accessors are referenced no more.
     for primitive in &scene.primitives {
@@ -1017,40 +1048,150 @@ fn write(
     json["bufferViews"] = Value::Array(assembly.views);
     let mut blob = assembly.blob;
     let mut buffer = json!({ "byteLength": blob.len() });
-    let bin_path = output.with_extension("bin");
-    if !binary {
-        let name = bin_path
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        buffer["uri"] = percent_encode(&name).into();
-    }
+    let bin = if binary {
+        None
+    } else {
+        let plan = plan_bin(output, &scene.reads)?;
+        buffer["uri"] = percent_encode(&plan.name).into();
+        warnings.extend(plan.warning.clone());
+        Some(plan)
+    };
     json["buffers"] = json!([buffer]);
     let mut text = serde_json::to_vec(&json).map_err(|e| Error::format(output, e.to_string()))?;
-    if binary {
-        let header = glb_header(&mut text, &mut blob).ok_or_else(|| {
-            Error::format(
-                output,
-                "the output would pass the 4 GiB limit of a .glb; write .gltf instead",
-            )
-        })?;
-        let bin_header = &header[20..];
-        let pieces: &[&[u8]] = if blob.is_empty() {
-            &[&header[..20], &text]
-        } else {
-            &[&header[..20], &text, bin_header, &blob]
-        };
-        super::write_atomically(&[(output.to_path_buf(), pieces)])?;
-    } else {
-        if bin_path == scene.path {
-            return Err(Error::Usage(format!(
-                "{} would overwrite the input",
-                bin_path.display()
-            )));
+    match bin {
+        None => {
+            let header = glb_header(&mut text, &mut blob).ok_or_else(|| {
+                Error::format(
+                    output,
+                    "the output would pass the 4 GiB limit of a .glb; write .gltf instead",
+                )
+            })?;
+            let bin_header = &header[20..];
+            let pieces: &[&[u8]] = if blob.is_empty() {
+                &[&header[..20], &text]
+            } else {
+                &[&header[..20], &text, bin_header, &blob]
+            };
+            write_files(&[Target {
+                path: output.to_path_buf(),
+                placement: Placement::Replace,
+                pieces,
+            }])?;
         }
-        super::write_atomically(&[(bin_path, &[&blob]), (output.to_path_buf(), &[&text])])?;
+        Some(plan) => {
+            // The `.bin` under a name nothing else uses, then the `.gltf` that names it: a
+            // reader finds the old pair or the new one, whenever the run stops.
+            write_files(&[
+                Target {
+                    path: plan.path.clone(),
+                    placement: Placement::New,
+                    pieces: &[&blob],
+                },
+                Target {
+                    path: output.to_path_buf(),
+                    placement: Placement::Replace,
+                    pieces: &[&text],
+                },
+            ])?;
+            for stale in &plan.stale {
+                let _ = std::fs::remove_file(stale);
+            }
+        }
     }
     Ok(warnings)
+}
+
+/// Where a `.gltf` output's buffer goes.
+struct BinPlan {
+    /// A name beside the output that does not exist yet: `<stem>.bin`, else `<stem>-<n>.bin`.
+    path: PathBuf,
+    /// Its file name, which the `.gltf` names.
+    name: String,
+    /// The buffers of the tbn output being replaced, removed once the new one is in place.
+    stale: Vec<PathBuf>,
+    /// Said when `<stem>.bin` belongs to something else and another name was taken.
+    warning: Option<String>,
+}
+
+fn plan_bin(output: &Path, reads: &[FileId]) -> Result<BinPlan> {
+    let folder = folder_of(output);
+    let stem = output
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .ok_or_else(|| Error::Usage(format!("{}: no file name", output.display())))?;
+    let stale = buffers_of_previous_output(output, reads);
+    let taken = |path: &Path| std::fs::symlink_metadata(path).is_ok();
+    let plain = format!("{stem}.bin");
+    let (name, path) = (0..1000)
+        .map(|n| match n {
+            0 => plain.clone(),
+            n => format!("{stem}-{n}.bin"),
+        })
+        .map(|name| {
+            let path = folder.join(&name);
+            (name, path)
+        })
+        .find(|(_, path)| !taken(path))
+        .ok_or_else(|| {
+            Error::Usage(format!(
+                "{}: {stem}.bin to {stem}-999.bin all exist; write .glb or to another name",
+                output.display()
+            ))
+        })?;
+    let plain_path = folder.join(&plain);
+    let warning = (path != plain_path && !stale.contains(&plain_path)).then(|| {
+        format!(
+            "{} exists and is not this output's buffer; left it alone and wrote {}",
+            plain_path.display(),
+            path.display()
+        )
+    });
+    Ok(BinPlan {
+        path,
+        name,
+        stale,
+        warning,
+    })
+}
+
+/// The `.bin` files beside `output` that an existing `.gltf` at `output` names, under a name tbn
+/// would give it (`<stem>.bin`, `<stem>-<n>.bin`) and not read by the input: what replacing that
+/// output leaves unused.
+fn buffers_of_previous_output(output: &Path, reads: &[FileId]) -> Vec<PathBuf> {
+    let folder = folder_of(output);
+    let Ok((bytes, _)) = read_capped(output, 64 << 20) else {
+        return Vec::new();
+    };
+    let Ok(json) = serde_json::from_slice::<Value>(&bytes) else {
+        return Vec::new();
+    };
+    let stem = output
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or_default();
+    // Only the names tbn gives a buffer: another `.gltf` may share a differently named one.
+    let named_by_tbn = |name: &str| {
+        name.strip_prefix(stem)
+            .and_then(|rest| rest.strip_suffix(".bin"))
+            .is_some_and(|n| {
+                n.is_empty()
+                    || n.strip_prefix('-')
+                        .is_some_and(|d| !d.is_empty() && d.bytes().all(|b| b.is_ascii_digit()))
+            })
+    };
+    json["buffers"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(|b| b["uri"].as_str())
+        .filter_map(percent_decode)
+        .filter(|name| named_by_tbn(name) && !name.contains(['/', '\\', ':']))
+        .map(|name| folder.join(name))
+        .filter(|path| {
+            std::fs::symlink_metadata(path).is_ok_and(|m| m.is_file())
+                && FileId::of(path).is_some_and(|id| !reads.contains(&id))
+        })
+        .collect()
 }
 
 /// Extensions that name no accessor, bufferView or buffer: a file using only these has all its
@@ -1313,7 +1454,8 @@ fn embed_images(
             .and_then(|decoded| {
                 resolve_inside(&folder, &decoded, &scene.path, &format!("images[{index}]"))
             })
-            .and_then(|file| read_capped(&file, 1 << 30));
+            .and_then(|file| read_capped(&file, 1 << 30))
+            .map(|(bytes, _)| bytes);
         match read.map(|bytes| (image_mime_type(&bytes), bytes)) {
             Ok((Some(mime), bytes)) => {
                 let view = assembly.push_view(&bytes, None, None);
@@ -1404,5 +1546,5 @@ pub fn normal_texture_bytes(scene: &Scene, primitive: &ScenePrimitive) -> Option
     }
     let decoded = percent_decode(uri)?;
     let file = resolve_inside(&folder_of(&scene.path), &decoded, &scene.path, "image").ok()?;
-    read_capped(&file, 1 << 28).ok()
+    read_capped(&file, 1 << 28).ok().map(|(bytes, _)| bytes)
 }

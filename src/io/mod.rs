@@ -1,6 +1,7 @@
 //! Mesh files: the scene model shared by the loaders and the writer, input limits, safe file
-//! access inside the input's folder, and atomic writes.
+//! access inside the input's folder, and the checks before a write.
 
+mod files;
 mod gltf;
 mod obj;
 
@@ -10,6 +11,8 @@ use serde_json::Value;
 use std::io::Write;
 use std::path::{Component, Path, PathBuf};
 
+pub(crate) use self::files::read_capped;
+pub use self::files::{remove_temporary_files_on_signals, FileId};
 pub use self::gltf::{normal_texture_bytes, write_gltf, write_gltf_without_tangents};
 
 /// Caps on what a loader accepts, so a hostile file cannot exhaust memory.
@@ -127,12 +130,17 @@ pub struct Scene {
     pub primitives: Vec<ScenePrimitive>,
     /// Things worth telling the user that are not errors.
     pub warnings: Vec<String>,
+    /// Every file the scene was read from (the input, its buffers, images and MTL files), which
+    /// no output may replace.
+    pub reads: Vec<FileId>,
 }
 
 /// Loads an OBJ, glTF or GLB file (by extension, then by content).
 pub fn load(path: &Path, limits: &Limits) -> Result<Scene> {
-    let bytes = read_capped(path, limits.max_file_bytes)?;
-    load_contents(path, std::borrow::Cow::Owned(bytes), limits)
+    let (bytes, id) = read_capped(path, limits.max_file_bytes)?;
+    let mut scene = load_contents(path, std::borrow::Cow::Owned(bytes), limits)?;
+    scene.reads.push(id);
+    Ok(scene)
 }
 
 /// Loads a file's contents already in memory; `path` names it in errors, picks the format by
@@ -189,6 +197,7 @@ pub fn scene_from_mesh(name: &str, mesh: Mesh) -> Scene {
             tangents: None,
         }],
         warnings: Vec::new(),
+        reads: Vec::new(),
     }
 }
 
@@ -228,36 +237,6 @@ fn new_gltf_json(meshes: &[(String, Option<usize>)], materials: &[Value]) -> Val
     json
 }
 
-/// Reads a whole regular file, refusing anything larger than `cap` (and FIFOs, devices).
-pub(crate) fn read_capped(path: &Path, cap: u64) -> Result<Vec<u8>> {
-    let metadata = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
-    if !metadata.is_file() {
-        return Err(Error::format(path, "not a regular file"));
-    }
-    if metadata.len() > cap {
-        return Err(Error::format(
-            path,
-            format!(
-                "file is {} bytes, over the limit of {cap} (raise it with --max-file-bytes)",
-                metadata.len()
-            ),
-        ));
-    }
-    let mut bytes = Vec::new();
-    bytes
-        .try_reserve_exact(metadata.len() as usize)
-        .map_err(|_| {
-            Error::OutOfMemory(format!(
-                "{}: reading the file needs {} MiB, which the system refused",
-                path.display(),
-                metadata.len().div_ceil(1 << 20)
-            ))
-        })?;
-    let mut file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
-    std::io::Read::read_to_end(&mut file, &mut bytes).map_err(|e| Error::io(path, e))?;
-    Ok(bytes)
-}
-
 /// Resolves a file reference from inside a mesh file (buffer uri, image uri, mtllib) to a
 /// regular file inside `folder`: no scheme, no absolute path, no `..`, no link leaving the
 /// folder. `what` names the reference in errors.
@@ -267,7 +246,12 @@ pub(crate) fn resolve_inside(
     input: &Path,
     what: &str,
 ) -> Result<PathBuf> {
-    let refuse = |why: &str| Error::format(input, format!("{what} '{reference}': {why}"));
+    let refuse = |why: &str| {
+        Error::format(
+            input,
+            format!("{what} '{}': {why}", name_for_message(reference)),
+        )
+    };
     if reference.contains(':') || reference.starts_with('\\') {
         return Err(refuse(
             "only relative paths inside the input's folder are allowed",
@@ -301,38 +285,61 @@ pub(crate) fn folder_of(path: &Path) -> PathBuf {
     }
 }
 
-/// Writes `parts` (path, the file's bytes as consecutive pieces) so that each target holds
-/// either its old content or the complete new one: all temporary files are written and synced
-/// first, in the target's folder, then renamed. Nothing is left behind on failure.
-pub fn write_atomically(parts: &[(PathBuf, &[&[u8]])]) -> Result<()> {
-    let mut staged = Vec::with_capacity(parts.len());
-    for (path, pieces) in parts {
-        let folder = folder_of(path);
-        // A new file gets the usual 0666 less the umask (tempfile's default is 0600); a
-        // replaced one keeps its permissions.
-        let permissions = std::fs::metadata(path)
-            .map(|m| m.permissions())
-            .unwrap_or_else(|_| {
-                use std::os::unix::fs::PermissionsExt;
-                std::fs::Permissions::from_mode(0o666)
-            });
-        let mut file = tempfile::Builder::new()
-            .prefix(".tbn-")
-            .suffix(".tmp")
-            .permissions(permissions)
-            .tempfile_in(&folder)
-            .map_err(|e| Error::io(path, e))?;
-        pieces
-            .iter()
-            .try_for_each(|piece| file.write_all(piece))
-            .and_then(|_| file.as_file().sync_all())
-            .map_err(|e| Error::io(path, e))?;
-        staged.push((file, path));
+/// Checks that `output` may be written by a run that reads the files `reads`: it is not one of
+/// them (by identity, so links and other spellings count), its name is valid UTF-8 (a `.gltf`
+/// names its `.bin` in JSON), and it is a regular file if it exists.
+pub fn check_output(output: &Path, reads: &[FileId]) -> Result<()> {
+    if output.to_str().is_none() {
+        return Err(Error::Usage(format!(
+            "{}: output names must be valid UTF-8",
+            output.display()
+        )));
     }
-    for (file, path) in staged {
-        file.persist(path).map_err(|e| Error::io(path, e.error))?;
+    match std::fs::metadata(output) {
+        Ok(metadata) if reads.contains(&FileId::from(&metadata)) => Err(Error::Usage(format!(
+            "{}: refusing to overwrite the input or a file it reads",
+            output.display()
+        ))),
+        Ok(metadata) if !metadata.is_file() => Err(Error::Usage(format!(
+            "{}: exists and is not a regular file",
+            output.display()
+        ))),
+        _ => Ok(()),
     }
-    Ok(())
+}
+
+/// Writes `bytes` to `output` whole or not at all (see [`files`]), after [`check_output`].
+pub fn write_file(output: &Path, bytes: &[u8], reads: &[FileId]) -> Result<()> {
+    check_output(output, reads)?;
+    files::write_files(&[files::Target {
+        path: output.to_path_buf(),
+        placement: files::Placement::Replace,
+        pieces: &[bytes],
+    }])
+}
+
+/// `text` as it may reach a terminal: control characters (escape sequences included) written as
+/// `\u{1b}` and the like, and at most `max_chars` characters kept, the rest shown as `...`.
+/// Names and uris from a file go through this before they are put in a message.
+pub fn printable(text: &str, max_chars: usize) -> String {
+    let mut out = String::with_capacity(text.len().min(max_chars + 8));
+    for (count, c) in text.chars().enumerate() {
+        if count == max_chars {
+            out.push_str("...");
+            break;
+        }
+        if c.is_control() {
+            out.extend(c.escape_unicode());
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
+
+/// A name from a file (mesh, object, material, uri) for a message: [`printable`], 80 characters.
+pub(crate) fn name_for_message(name: &str) -> String {
+    printable(name, 80)
 }
 
 thread_local! {
@@ -375,7 +382,12 @@ pub fn install_panic_hook() {
                 .map(|s| s.to_string())
                 .or_else(|| info.payload().downcast_ref::<String>().cloned())
                 .unwrap_or_default();
-            eprintln!("tbn: internal error: {message} (please report this)");
+            // A stderr that cannot be written (a full disk) is no reason to abort.
+            let _ = writeln!(
+                std::io::stderr(),
+                "tbn: internal error: {} (please report this)",
+                printable(&message, 1000)
+            );
         }
     }));
 }

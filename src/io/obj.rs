@@ -26,15 +26,28 @@ pub(super) fn load(path: &Path, bytes: &[u8], limits: &Limits) -> Result<Scene> 
     // file, too large or malformed is an error.
     let mtl_warnings = std::cell::RefCell::new(Vec::new());
     let mtl_error: std::cell::RefCell<Option<Error>> = Default::default();
+    let reads = std::cell::RefCell::new(Vec::new());
     // tobj reads UTF-8 lines; names in other encodings become U+FFFD rather than a read error.
     let text = String::from_utf8_lossy(bytes);
     let parsed = super::guarded(|| {
         tobj::load_obj_buf(&mut text.as_bytes(), &options, |mtl: &Path| {
-            let reference = mtl.to_string_lossy();
-            let loaded = resolve_inside(&folder, &reference, path, "mtllib")
+            // Writers separate `mtllib` from its name with tabs too, and some leave it empty.
+            let raw = mtl.to_string_lossy();
+            let raw = raw.trim_matches(|c: char| c.is_ascii_whitespace());
+            let reference = super::name_for_message(raw);
+            if raw.is_empty() {
+                mtl_warnings
+                    .borrow_mut()
+                    .push("an mtllib line names no file; ignored".to_string());
+                return Err(tobj::LoadError::OpenFileFailed);
+            }
+            let loaded = resolve_inside(&folder, raw, path, "mtllib")
                 .and_then(|mtl_path| read_capped(&mtl_path, limits.max_file_bytes));
             let text = match loaded {
-                Ok(text) => text,
+                Ok((text, id)) => {
+                    reads.borrow_mut().push(id);
+                    text
+                }
                 Err(Error::Io { source, .. }) if source.kind() == std::io::ErrorKind::NotFound => {
                     mtl_warnings
                         .borrow_mut()
@@ -90,13 +103,14 @@ pub(super) fn load(path: &Path, bytes: &[u8], limits: &Limits) -> Result<Scene> 
     let mut entries = Vec::new();
     let mut primitives = Vec::new();
     for model in &models {
-        let label = format!("{}: object '{}'", path.display(), model.name);
+        let name = super::name_for_message(&model.name);
+        let label = format!("{}: object '{name}'", path.display());
         let built = build_primitive(&model.mesh, limits).map_err(|problem| Error::InvalidMesh {
             context: label.clone(),
             problem,
         })?;
         let Some((mesh, normals_generated, colors)) = built else {
-            warnings.push(format!("object '{}' has no faces; skipped", model.name));
+            warnings.push(format!("object '{name}' has no faces; skipped"));
             continue;
         };
         let material = model.mesh.material_id.filter(|&m| m < materials.len());
@@ -129,6 +143,7 @@ pub(super) fn load(path: &Path, bytes: &[u8], limits: &Limits) -> Result<Scene> 
         buffers: Vec::new(),
         primitives,
         warnings,
+        reads: reads.into_inner(),
     })
 }
 
