@@ -982,11 +982,27 @@ fn parse_size(text: &str) -> Result<(u32, u32), String> {
 }
 
 /// Decodes a PNG normal map to RGBA8 (other formats: `None`, and the procedural pattern).
+/// The largest normal map `preview` decodes (16384 x 16384, the usual Vulkan image limit).
+const MOST_NORMAL_MAP_PIXELS: u64 = 16384 * 16384;
+
 fn decode_normal_map(bytes: &[u8]) -> Option<tbn::gpu::preview::Image> {
     let mut decoder = png::Decoder::new(std::io::Cursor::new(bytes));
     decoder.set_transformations(png::Transformations::normalize_to_color8());
     let mut reader = decoder.read_info().ok()?;
-    let mut buffer = vec![0; reader.output_buffer_size()?];
+    // The header's size is the file's word: a 200-byte PNG may declare 100000 x 100000 pixels.
+    let (width, height) = (reader.info().width as u64, reader.info().height as u64);
+    if width * height > MOST_NORMAL_MAP_PIXELS {
+        eprintln!(
+            "tbn: warning: the normal map is {width}x{height}, over {MOST_NORMAL_MAP_PIXELS} pixels; not used"
+        );
+        return None;
+    }
+    let size = reader.output_buffer_size()?;
+    if let Err(error) = tbn::memory::ensure_memory(size.saturating_mul(2), "the normal map") {
+        eprintln!("tbn: warning: {error}; not used");
+        return None;
+    }
+    let mut buffer = vec![0; size];
     let info = reader.next_frame(&mut buffer).ok()?;
     let pixels = &buffer[..info.buffer_size()];
     let rgba = match info.color_type {

@@ -27,6 +27,7 @@ const ELEMENT_ARRAY_BUFFER: u32 = 34963;
 const UNREADABLE_EXTENSIONS: &[&str] = &[
     "KHR_draco_mesh_compression",
     "EXT_meshopt_compression",
+    "KHR_meshopt_compression",
     "KHR_mesh_quantization",
 ];
 
@@ -73,6 +74,9 @@ fn parse_glb(path: &Path, bytes: &[u8]) -> Result<(Range<usize>, Option<Range<us
         at = end;
     }
     match chunks.as_slice() {
+        [(CHUNK_JSON, _), rest @ ..] if rest.iter().any(|(t, _)| *t == CHUNK_JSON) => {
+            Err(bad("a second JSON chunk".into()))
+        }
         [(CHUNK_JSON, json), rest @ ..] => {
             let bin = rest
                 .iter()
@@ -90,6 +94,8 @@ struct Source<'a> {
     json: &'a Value,
     buffers: &'a [Vec<u8>],
     limits: &'a Limits,
+    /// Bytes of zero-filled accessor data made so far.
+    zero_filled: std::cell::Cell<usize>,
 }
 
 /// A dense copy of an accessor's elements.
@@ -121,6 +127,48 @@ fn component_count(kind: &str) -> Option<usize> {
         "MAT4" => Some(16),
         _ => None,
     }
+}
+
+/// Bytes of one element: matrix columns of 1- and 2-byte components start on 4-byte
+/// boundaries (MAT2 of bytes is 8 bytes, MAT3 of bytes 12, MAT3 of shorts 24).
+fn element_size(kind: &str, component_size: usize, components: usize) -> usize {
+    let columns = match kind {
+        "MAT2" => 2,
+        "MAT3" => 3,
+        "MAT4" => 4,
+        _ => return component_size * components,
+    };
+    columns * (component_size * components / columns).next_multiple_of(4)
+}
+
+/// The component at the start of `bytes` as stored (little-endian, not normalized).
+fn component_value(component_type: u32, bytes: &[u8]) -> f64 {
+    match component_type {
+        5120 => bytes[0] as i8 as f64,
+        5121 => bytes[0] as f64,
+        5122 => i16::from_le_bytes([bytes[0], bytes[1]]) as f64,
+        5123 => u16::from_le_bytes([bytes[0], bytes[1]]) as f64,
+        5125 => u32::from_le_bytes([bytes[0], bytes[1], bytes[2], bytes[3]]) as f64,
+        _ => f32::from_le_bytes([bytes[0], bytes[1], bytes[2], bytes[3]]) as f64,
+    }
+}
+
+/// Zero-filled data an input may ask for beyond its own buffers (accessors with no bufferView).
+const ZERO_FILLED_SLACK: usize = 64 << 20;
+
+/// `bytes` zeroed bytes, or an out-of-memory error naming `what` if the system refuses them.
+fn zeroed(bytes: usize, path: &Path, what: &str) -> Result<Vec<u8>> {
+    crate::memory::ensure_memory(bytes, &format!("{}: {what}", path.display()))?;
+    let mut data = Vec::new();
+    data.try_reserve_exact(bytes).map_err(|_| {
+        Error::OutOfMemory(format!(
+            "{}: {what} needs {} MiB, which the system refused",
+            path.display(),
+            bytes.div_ceil(1 << 20)
+        ))
+    })?;
+    data.resize(bytes, 0);
+    Ok(data)
 }
 
 fn get_usize(object: &Value, key: &str) -> Option<usize> {
@@ -182,9 +230,29 @@ impl Source<'_> {
                 self.limits.max_elements
             )));
         }
-        let element = size * components;
-        let mut bytes = vec![0u8; count * element];
-        if let Some(view_index) = get_usize(accessor, "bufferView") {
+        let element = element_size(&kind, size, components);
+        let total = count.checked_mul(element).ok_or_else(|| {
+            self.error(format!("{here}: {count} elements of {element} bytes overflow"))
+        })?;
+        let view_index = get_usize(accessor, "bufferView");
+        if view_index.is_none() {
+            // All zeros (sparse may fill some): data from nothing, so no more of it than the
+            // file's own buffers hold, plus room for sparse morph targets.
+            let real: usize = self.buffers.iter().map(Vec::len).sum();
+            let allowed = real.saturating_add(ZERO_FILLED_SLACK);
+            let zero_filled = self.zero_filled.get().saturating_add(total);
+            if zero_filled > allowed {
+                return Err(self.error(format!(
+                    "{here}: {count} elements with no bufferView would make {} MiB of zeros, \
+                     more than the file's {} MiB of data allow",
+                    zero_filled.div_ceil(1 << 20),
+                    real.div_ceil(1 << 20)
+                )));
+            }
+            self.zero_filled.set(zero_filled);
+        }
+        let mut bytes = Vec::new();
+        if let Some(view_index) = view_index {
             let (view, stride) = self.view_bytes(view_index, &here)?;
             let stride = stride.unwrap_or(element);
             if stride < element {
@@ -203,6 +271,7 @@ impl Source<'_> {
                         view.len()
                     ))
                 })?;
+            bytes = zeroed(total, self.path, &here)?;
             if stride == element {
                 bytes.copy_from_slice(&view[offset..offset + count * element]);
             } else {
@@ -211,6 +280,9 @@ impl Source<'_> {
                     out.copy_from_slice(&view[at..at + element]);
                 }
             }
+        }
+        if view_index.is_none() {
+            bytes = zeroed(total, self.path, &here)?;
         }
         if let Some(sparse) = accessor.get("sparse") {
             self.apply_sparse(sparse, &here, count, element, &mut bytes)?;
@@ -375,8 +447,16 @@ pub(super) fn load(path: &Path, bytes: Cow<'_, [u8]>, limits: &Limits) -> Result
             ),
         ));
     }
-    let json: Value = serde_json::from_slice(json_bytes)
+    // Common writers put a UTF-8 byte order mark before the JSON and pad a GLB's JSON chunk
+    // with NULs (the specification says spaces).
+    let json_bytes = json_bytes.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(json_bytes);
+    let end = json_bytes
+        .iter()
+        .rposition(|&b| !(b == 0 || b.is_ascii_whitespace()))
+        .map_or(0, |last| last + 1);
+    let json: Value = serde_json::from_slice(&json_bytes[..end])
         .map_err(|e| Error::format(path, format!("invalid glTF JSON: {e}")))?;
+    check_extensions(path, &json)?;
     let root: gltf::json::Root = serde_json::from_value(json.clone())
         .map_err(|e| Error::format(path, format!("invalid glTF: {e}")))?;
     check_primitive_references(path, &json)?;
@@ -387,14 +467,6 @@ pub(super) fn load(path: &Path, bytes: Cow<'_, [u8]>, limits: &Limits) -> Result
             path,
             format!("asset.version is '{version}', tbn reads glTF 2.x"),
         ));
-    }
-    for extension in &root.extensions_required {
-        if UNREADABLE_EXTENSIONS.contains(&extension.as_str()) {
-            return Err(Error::format(
-                path,
-                format!("extensionsRequired names {extension}, which tbn cannot decode (decompress the file first)"),
-            ));
-        }
     }
     let bin = bin_range.map(|range| match bytes {
         Cow::Owned(mut file) => {
@@ -411,6 +483,7 @@ pub(super) fn load(path: &Path, bytes: Cow<'_, [u8]>, limits: &Limits) -> Result
         json: &json,
         buffers: &buffers,
         limits,
+        zero_filled: Default::default(),
     };
     let mut primitives = Vec::new();
     let mut warnings = Vec::new();
@@ -479,6 +552,57 @@ fn image_files(path: &Path, json: &Value) -> Vec<FileId> {
         .filter_map(|decoded| resolve_inside(&folder, &decoded, path, "image").ok())
         .filter_map(|file| FileId::of(&file))
         .collect()
+}
+
+/// Refuses, before anything else is read, what tbn cannot carry through faithfully: a required
+/// extension it does not know (a loader must refuse those), and compressed geometry (decoding
+/// it is not supported yet; keeping it beside re-split attributes would leave stale data).
+fn check_extensions(path: &Path, json: &Value) -> Result<()> {
+    let name = |e: &Value| super::name_for_message(e.as_str().unwrap_or("?"));
+    for extension in json["extensionsRequired"].as_array().into_iter().flatten() {
+        let text = extension.as_str().unwrap_or("");
+        if UNREADABLE_EXTENSIONS.contains(&text) {
+            return Err(Error::format(
+                path,
+                format!("extensionsRequired names {text}, which tbn cannot decode (decompress the file first)"),
+            ));
+        }
+        if !names_no_binary_data(text) {
+            return Err(Error::format(
+                path,
+                format!(
+                    "extensionsRequired names {}, which tbn does not support",
+                    name(extension)
+                ),
+            ));
+        }
+    }
+    for (m, mesh) in json["meshes"].as_array().into_iter().flatten().enumerate() {
+        for (p, primitive) in mesh["primitives"].as_array().into_iter().flatten().enumerate() {
+            if let Some(extensions) = primitive["extensions"].as_object() {
+                if let Some(used) = extensions
+                    .keys()
+                    .find(|k| UNREADABLE_EXTENSIONS.contains(&k.as_str()))
+                {
+                    return Err(Error::format(
+                        path,
+                        format!("mesh {m} primitive {p} is compressed with {used}, which tbn cannot decode (decompress the file first)"),
+                    ));
+                }
+            }
+        }
+    }
+    for (v, view) in json["bufferViews"].as_array().into_iter().flatten().enumerate() {
+        if let Some(extensions) = view["extensions"].as_object() {
+            if let Some(used) = extensions.keys().find(|k| k.ends_with("_meshopt_compression")) {
+                return Err(Error::format(
+                    path,
+                    format!("bufferViews[{v}] is compressed with {}, which tbn cannot decode (decompress the file first)", super::name_for_message(used)),
+                ));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Checks the accessor references of every primitive, which gltf-json's validation indexes
@@ -745,6 +869,23 @@ fn load_primitive(
             problem: crate::MeshProblem::IndexCountNotMultipleOf3(list.len()),
         });
     }
+    if mode != 4 {
+        // A strip or fan of n indices becomes 3 (n - 2) of them.
+        let listed = list.len().saturating_sub(2).saturating_mul(3);
+        if listed > source.limits.max_elements {
+            return Err(Error::InvalidMesh {
+                context: format!("{}: {label}", path.display()),
+                problem: crate::MeshProblem::TooLarge {
+                    count: listed,
+                    limit: source.limits.max_elements,
+                },
+            });
+        }
+        crate::memory::ensure_memory(
+            listed.saturating_mul(4),
+            &format!("{}: {label}: the strip or fan as triangles", path.display()),
+        )?;
+    }
     let indices = triangle_indices(mode, list);
 
     let uv_set = primitive["material"]
@@ -906,18 +1047,28 @@ impl Assembly {
         if attribute.normalized {
             accessor["normalized"] = true.into();
         }
-        if attribute.semantic == "POSITION" && attribute.component_type == FLOAT {
-            let (mut min, mut max) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
-            for element in data.chunks_exact(stride) {
-                for k in 0..3 {
-                    let b = &element[4 * k..4 * k + 4];
-                    let value = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
-                    min[k] = min[k].min(value);
-                    max[k] = max[k].max(value);
+        // The specification requires POSITION's bounds, in the stored (not normalized) values,
+        // whatever its component type (KHR_mesh_quantization stores integers).
+        if attribute.semantic == "POSITION" && attribute.kind == "VEC3" {
+            if let Some(size) = component_size(attribute.component_type) {
+                let (mut min, mut max) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+                for element in data.chunks_exact(stride) {
+                    for k in 0..3 {
+                        let value = component_value(attribute.component_type, &element[size * k..]);
+                        min[k] = min[k].min(value);
+                        max[k] = max[k].max(value);
+                    }
                 }
+                let bound = |values: [f64; 3]| -> Value {
+                    if attribute.component_type == FLOAT {
+                        json!(values.map(|v| v as f32))
+                    } else {
+                        json!(values.map(|v| v as i64))
+                    }
+                };
+                accessor["min"] = bound(min);
+                accessor["max"] = bound(max);
             }
-            accessor["min"] = json!(min);
-            accessor["max"] = json!(max);
         }
         self.accessors.push(accessor);
         self.accessors.len() - 1

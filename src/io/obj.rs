@@ -27,8 +27,8 @@ pub(super) fn load(path: &Path, bytes: &[u8], limits: &Limits) -> Result<Scene> 
     let mtl_warnings = std::cell::RefCell::new(Vec::new());
     let mtl_error: std::cell::RefCell<Option<Error>> = Default::default();
     let reads = std::cell::RefCell::new(Vec::new());
-    // tobj reads UTF-8 lines; names in other encodings become U+FFFD rather than a read error.
-    let text = String::from_utf8_lossy(bytes);
+    let scanned = scan(path, bytes)?;
+    let text = &scanned.text;
     let parsed = super::guarded(|| {
         tobj::load_obj_buf(&mut text.as_bytes(), &options, |mtl: &Path| {
             // Writers separate `mtllib` from its name with tabs too, and some leave it empty.
@@ -90,16 +90,28 @@ pub(super) fn load(path: &Path, bytes: &[u8], limits: &Limits) -> Result<Scene> 
         return Err(Error::format(path, "the OBJ file has no faces"));
     }
 
-    let material_json: Vec<serde_json::Value> = materials
-        .iter()
-        .map(|m| {
-            let [r, g, b] = m.diffuse.unwrap_or([1.0, 1.0, 1.0]);
-            serde_json::json!({
-                "name": m.name,
-                "pbrMetallicRoughness": { "baseColorFactor": [r, g, b, 1.0], "metallicFactor": 0.0 }
-            })
-        })
-        .collect();
+    let mut material_json: Vec<serde_json::Value> = Vec::with_capacity(materials.len());
+    for m in &materials {
+        let name = super::name_for_message(&m.name);
+        let diffuse = m.diffuse.unwrap_or([1.0, 1.0, 1.0]);
+        if let Some(bad) = diffuse.iter().find(|v| !v.is_finite()) {
+            return Err(Error::format(
+                path,
+                format!("material '{name}': Kd {bad} is not a finite colour"),
+            ));
+        }
+        // glTF's baseColorFactor is in [0, 1]; MTL files carry HDR-ish values now and then.
+        let [r, g, b] = diffuse.map(|v| v.clamp(0.0, 1.0));
+        if [r, g, b] != diffuse {
+            warnings.push(format!(
+                "material '{name}': Kd {diffuse:?} clamped to [0, 1]"
+            ));
+        }
+        material_json.push(serde_json::json!({
+            "name": m.name,
+            "pbrMetallicRoughness": { "baseColorFactor": [r, g, b, 1.0], "metallicFactor": 0.0 }
+        }));
+    }
     let mut entries = Vec::new();
     let mut primitives = Vec::new();
     for model in &models {
@@ -120,7 +132,33 @@ pub(super) fn load(path: &Path, bytes: &[u8], limits: &Limits) -> Result<Scene> 
             RawAttribute::from_floats("NORMAL", mesh.normals.as_deref().unwrap_or_default()),
             RawAttribute::from_floats("TEXCOORD_0", &super::flip_v(&mesh.uvs)),
         ];
-        if let Some(colors) = colors {
+        if let Some(mut colors) = colors {
+            if let Some((vertex, value)) = colors
+                .iter()
+                .enumerate()
+                .find_map(|(v, c)| c.iter().find(|x| !x.is_finite()).map(|&x| (v, x)))
+            {
+                return Err(Error::InvalidMesh {
+                    context: label,
+                    problem: MeshProblem::NonFinite {
+                        attribute: "COLOR_0",
+                        vertex,
+                        value,
+                    },
+                });
+            }
+            let mut clamped = 0usize;
+            for channel in colors.iter_mut().flatten() {
+                if !(0.0..=1.0).contains(channel) {
+                    *channel = channel.clamp(0.0, 1.0);
+                    clamped += 1;
+                }
+            }
+            if clamped > 0 {
+                warnings.push(format!(
+                    "object '{name}': {clamped} vertex colour channel(s) outside [0, 1] clamped"
+                ));
+            }
             attributes.push(RawAttribute::from_floats("COLOR_0", &colors));
         }
         primitives.push(ScenePrimitive {
@@ -137,10 +175,15 @@ pub(super) fn load(path: &Path, bytes: &[u8], limits: &Limits) -> Result<Scene> 
     if primitives.is_empty() {
         return Err(Error::format(path, "the OBJ file has no faces"));
     }
+    let mut json = new_gltf_json(&entries, &material_json);
+    let buffers = match lines_and_points(path, &scanned, &mut json)? {
+        Some(buffer) => vec![buffer],
+        None => Vec::new(),
+    };
     Ok(Scene {
         path: path.to_path_buf(),
-        json: new_gltf_json(&entries, &material_json),
-        buffers: Vec::new(),
+        json,
+        buffers,
         primitives,
         warnings,
         reads: reads.into_inner(),
@@ -318,4 +361,188 @@ fn fetch<const N: usize>(
             value: index,
             vertex_count: vertex_count.max(flat.len() / N),
         })
+}
+
+/// What the scan before tobj found: the text to give it (line ends made `\n`, `l` and `p`
+/// lines taken out, since tobj reads a 3-vertex `l` as a triangle) and the lines and points
+/// (position indices, 0-based), which pass through as glTF line and point primitives.
+struct Scanned {
+    text: String,
+    lines: Vec<[u32; 2]>,
+    points: Vec<u32>,
+    /// Every `v` line's position (zeros where it does not parse: tobj reports that).
+    positions: Vec<[f32; 3]>,
+}
+
+/// Checks every face, line and point index as written (tobj keeps them in 32 bits and wraps
+/// larger ones silently) and separates the lines and points.
+fn scan(path: &Path, bytes: &[u8]) -> Result<Scanned> {
+    // tobj reads UTF-8 lines; names in other encodings become U+FFFD rather than a read error.
+    let lossy = String::from_utf8_lossy(bytes);
+    // Old Mac files end lines with CR alone.
+    let normalized = if lossy.contains('\r') {
+        lossy.replace("\r\n", "\n").replace('\r', "\n")
+    } else {
+        lossy.into_owned()
+    };
+    let mut text = String::with_capacity(normalized.len());
+    let (mut lines, mut points, mut positions) = (Vec::new(), Vec::new(), Vec::new());
+    let mut counts = [0u64; 3]; // v, vt, vn
+    for (number, line) in normalized.split_inclusive('\n').enumerate() {
+        let mut words = line.split_whitespace();
+        let keyword = words.next().unwrap_or("");
+        match keyword {
+            "v" => {
+                counts[0] += 1;
+                let mut xyz = [0.0f32; 3];
+                for (slot, word) in xyz.iter_mut().zip(words.by_ref()) {
+                    *slot = word.parse().unwrap_or(0.0);
+                }
+                positions.push(xyz);
+            }
+            "vt" => counts[1] += 1,
+            "vn" => counts[2] += 1,
+            "f" | "l" | "p" => {
+                let mut positions = Vec::new();
+                for word in words {
+                    for (kind, part) in word.split('/').enumerate().take(3) {
+                        if part.is_empty() {
+                            continue;
+                        }
+                        let bad = || {
+                            Error::format(
+                                path,
+                                format!(
+                                    "malformed OBJ: line {}: index '{}' names no {}",
+                                    number + 1,
+                                    super::name_for_message(part),
+                                    ["vertex", "texture coordinate", "normal"][kind]
+                                ),
+                            )
+                        };
+                        let value: i64 = part.parse().map_err(|_| bad())?;
+                        let resolved = if value < 0 {
+                            counts[kind].checked_sub(value.unsigned_abs()).ok_or_else(bad)?
+                        } else {
+                            (value as u64).checked_sub(1).ok_or_else(bad)?
+                        };
+                        if resolved >= u32::MAX as u64 {
+                            return Err(bad());
+                        }
+                        if kind == 0 {
+                            positions.push(resolved as u32);
+                        }
+                    }
+                }
+                match keyword {
+                    "l" => lines.extend(positions.windows(2).map(|w| [w[0], w[1]])),
+                    "p" => points.extend(positions),
+                    _ => {}
+                }
+                if keyword != "f" {
+                    text.push('\n');
+                    continue;
+                }
+            }
+            _ => {}
+        }
+        text.push_str(line);
+    }
+    Ok(Scanned {
+        text,
+        lines,
+        points,
+        positions,
+    })
+}
+
+/// Adds the file's lines and points to `json` as one mesh with a line primitive and a point
+/// primitive (positions only), returning the buffer their accessors read; `None` without any.
+fn lines_and_points(
+    path: &Path,
+    scanned: &Scanned,
+    json: &mut serde_json::Value,
+) -> Result<Option<Vec<u8>>> {
+    use serde_json::json;
+    if scanned.lines.is_empty() && scanned.points.is_empty() {
+        return Ok(None);
+    }
+    let mut buffer = Vec::new();
+    let mut accessors = Vec::new();
+    let mut views = Vec::new();
+    let mut primitives = Vec::new();
+    let parts: [(u32, Vec<u32>); 2] = [
+        (1, scanned.lines.iter().flatten().copied().collect()),
+        (0, scanned.points.clone()),
+    ];
+    for (mode, corners) in parts {
+        if corners.is_empty() {
+            continue;
+        }
+        // The positions these corners use, in first-use order, and the corners renumbered.
+        let mut renumbered = HashMap::new();
+        let mut used = Vec::new();
+        let mut indices = Vec::with_capacity(corners.len());
+        for &p in &corners {
+            let next = used.len() as u32;
+            let position = *scanned.positions.get(p as usize).ok_or_else(|| {
+                Error::format(
+                    path,
+                    format!("a line or point names vertex {}, which does not exist", p + 1),
+                )
+            })?;
+            if let Some(bad) = position.iter().find(|v| !v.is_finite()) {
+                return Err(Error::format(
+                    path,
+                    format!("vertex {} of a line or point is not finite ({bad})", p + 1),
+                ));
+            }
+            let v = *renumbered.entry(p).or_insert_with(|| {
+                used.push(position);
+                next
+            });
+            indices.push(v);
+        }
+        let mut view = |bytes: &[u8], target: u32| {
+            views.push(json!({
+                "buffer": 0, "byteOffset": buffer.len(), "byteLength": bytes.len(), "target": target
+            }));
+            buffer.extend_from_slice(bytes);
+            views.len() - 1
+        };
+        let position_view = view(bytemuck::cast_slice(&used), 34962);
+        let index_view = view(bytemuck::cast_slice(&indices), 34963);
+        let (mut min, mut max) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
+        for p in &used {
+            for k in 0..3 {
+                min[k] = min[k].min(p[k]);
+                max[k] = max[k].max(p[k]);
+            }
+        }
+        accessors.push(json!({
+            "bufferView": position_view, "componentType": 5126, "count": used.len(),
+            "type": "VEC3", "min": min, "max": max
+        }));
+        accessors.push(json!({
+            "bufferView": index_view, "componentType": 5125, "count": indices.len(), "type": "SCALAR"
+        }));
+        primitives.push(json!({
+            "attributes": { "POSITION": accessors.len() - 2 },
+            "indices": accessors.len() - 1,
+            "mode": mode
+        }));
+    }
+    let meshes = json["meshes"].as_array_mut().expect("built with meshes");
+    meshes.push(json!({ "name": "lines and points", "primitives": primitives }));
+    let mesh = meshes.len() - 1;
+    let nodes = json["nodes"].as_array_mut().expect("built with nodes");
+    nodes.push(json!({ "mesh": mesh, "name": "lines and points" }));
+    let node = nodes.len() - 1;
+    if let Some(scene_nodes) = json["scenes"][0]["nodes"].as_array_mut() {
+        scene_nodes.push(node.into());
+    }
+    json["accessors"] = accessors.into();
+    json["bufferViews"] = views.into();
+    json["buffers"] = json!([{ "byteLength": buffer.len() }]);
+    Ok(Some(buffer))
 }
