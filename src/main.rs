@@ -467,10 +467,13 @@ fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
     let mut stdout = stdout();
     if args.json {
         writeln!(stdout, "{}", serde_json::to_string_pretty(&report)?)?;
-    } else if !args.quiet {
+    } else {
+        // --quiet silences information, not warnings.
         for warning in &warnings {
             eprintln!("tbn: warning: {}", tbn::io::printable(warning, 2000));
         }
+    }
+    if !args.json && !args.quiet {
         writeln!(
             stdout,
             "{} -> {}: {} primitive(s), {} triangles, {} -> {} vertices ({} split at mirror seams), \

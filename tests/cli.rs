@@ -1116,18 +1116,3 @@ fn an_address_space_limit_too_small_for_lavapipe_falls_back_to_the_cpu() {
     }
 }
 
-/// Writes a generated torus of about `triangles` triangles to `dir/name` with `tbn generate`.
-/// Runs tbn with `args` under an address-space limit of `kib`, with `environment` (`NAME=value`
-/// words, or nothing) set for it.
-fn tbn_bounded_to(dir: &Path, kib: u64, environment: &str, args: &str) -> Output {
-    Command::new("bash")
-        .arg("-c")
-        .arg(format!(
-            "ulimit -v {kib}; {environment} exec '{}' {args}",
-            env!("CARGO_BIN_EXE_tbn")
-        ))
-        .current_dir(dir)
-        .env("RUST_BACKTRACE", "0")
-        .output()
-        .unwrap()
-}

@@ -6,7 +6,7 @@
 
 use super::files::{write_files, Placement, Target};
 use super::{
-    folder_of, read_capped, resolve_inside, FileId, Limits, RawAttribute, Scene, ScenePrimitive,
+    PrimitiveCopy, folder_of, read_capped, resolve_inside, FileId, Limits, RawAttribute, Scene, ScenePrimitive,
 };
 use crate::error::{Error, Result};
 use crate::lengyel::Tangents;
@@ -380,8 +380,15 @@ fn to_vectors<const N: usize>(
     let size = component_size(attribute.component_type).unwrap_or(0);
     let decode: fn(&[u8]) -> f32 = match (attribute.component_type, attribute.normalized) {
         (FLOAT, _) => |b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]),
+        // The glTF specification's normalisation of integer components.
+        (5120, true) => |b| (b[0] as i8 as f32 / 127.0).max(-1.0),
         (5121, true) => |b| b[0] as f32 / 255.0,
+        (5122, true) => |b| (i16::from_le_bytes([b[0], b[1]]) as f32 / 32767.0).max(-1.0),
         (5123, true) => |b| u16::from_le_bytes([b[0], b[1]]) as f32 / 65535.0,
+        (5120, false) => |b| b[0] as i8 as f32,
+        (5121, false) => |b| b[0] as f32,
+        (5122, false) => |b| i16::from_le_bytes([b[0], b[1]]) as f32,
+        (5123, false) => |b| u16::from_le_bytes([b[0], b[1]]) as f32,
         _ => {
             return Err(Error::format(
                 path,
@@ -486,6 +493,8 @@ pub(super) fn load(path: &Path, bytes: Cow<'_, [u8]>, limits: &Limits) -> Result
         zero_filled: Default::default(),
     };
     let mut primitives = Vec::new();
+    let mut copies = Vec::new();
+    let mut shared_geometry = std::collections::HashMap::new();
     let mut warnings = Vec::new();
     for (mesh_index, mesh) in json["meshes"].as_array().into_iter().flatten().enumerate() {
         for (primitive_index, primitive) in mesh["primitives"]
@@ -506,6 +515,29 @@ pub(super) fn load(path: &Path, bytes: Cow<'_, [u8]>, limits: &Limits) -> Result
             if mode < 4 {
                 continue; // points and lines pass through untouched
             }
+            // A primitive reading the same accessors as an earlier one (and the same UV set)
+            // shares its results instead of being loaded, computed and written again.
+            let uv_set = &primitive["material"]
+                .as_u64()
+                .and_then(|m| json["materials"].get(m as usize))
+                .map(|m| m["normalTexture"]["texCoord"].clone());
+            let key = serde_json::to_string(&[
+                &primitive["attributes"],
+                &primitive["indices"],
+                &primitive["mode"],
+                &primitive["targets"],
+                uv_set.as_ref().unwrap_or(&Value::Null),
+            ])
+            .unwrap_or_default();
+            if let Some(&of) = shared_geometry.get(&key) {
+                copies.push(PrimitiveCopy {
+                    mesh_index,
+                    primitive_index,
+                    of,
+                });
+                continue;
+            }
+            shared_geometry.insert(key, primitives.len());
             let loaded = load_primitive(&source, primitive, &label, mode)?;
             if loaded.missing_uvs {
                 warnings.push(format!(
@@ -533,6 +565,7 @@ pub(super) fn load(path: &Path, bytes: Cow<'_, [u8]>, limits: &Limits) -> Result
         json,
         buffers,
         primitives,
+        copies,
         warnings,
         reads,
     })
@@ -659,8 +692,17 @@ fn validate(path: &Path, root: &gltf::json::Root) -> Result<()> {
     // missing accessor); such a panic is reported as the invalid reference it is.
     super::guarded(|| {
         root.validate(root, gltf::json::Path::new, &mut |where_, error| {
-            if first.is_none() && error != ValidationError::Unsupported {
-                first = Some(format!("{}: {error}", where_()));
+            if first.is_some() || error == ValidationError::Unsupported {
+                return;
+            }
+            let place = where_().to_string();
+            // An accessor with no bufferView is valid glTF (zeros, or sparse over zeros);
+            // gltf-json calls it missing data. The accessor reader checks it instead.
+            let zero_filled = error == ValidationError::Missing
+                && place.starts_with("accessors[")
+                && place.ends_with("].bufferView");
+            if !zero_filled {
+                first = Some(format!("{place}: {error}"));
             }
         })
     })
@@ -1115,10 +1157,13 @@ fn write(
     super::check_output(output, &scene.reads)?;
     let mut json = scene.json.clone();
     // The processed primitives get new data; their old accessors are referenced no more.
-    for primitive in &scene.primitives {
-        if let Some(slot) = json["meshes"][primitive.mesh_index]["primitives"]
-            [primitive.primitive_index]
-            .as_object_mut()
+    let slots = scene
+        .primitives
+        .iter()
+        .map(|p| (p.mesh_index, p.primitive_index))
+        .chain(scene.copies.iter().map(|c| (c.mesh_index, c.primitive_index)));
+    for (mesh_index, primitive_index) in slots {
+        if let Some(slot) = json["meshes"][mesh_index]["primitives"][primitive_index].as_object_mut()
         {
             for key in ["attributes", "indices", "targets"] {
                 slot.remove(key);
@@ -1192,6 +1237,16 @@ fn write(
         slot["mode"] = 4.into();
         if !targets.is_empty() {
             slot["targets"] = Value::Array(targets);
+        }
+    }
+    for copy in &scene.copies {
+        let of = &scene.primitives[copy.of];
+        let written = json["meshes"][of.mesh_index]["primitives"][of.primitive_index].clone();
+        let slot = &mut json["meshes"][copy.mesh_index]["primitives"][copy.primitive_index];
+        for key in ["attributes", "indices", "mode", "targets"] {
+            if let Some(value) = written.get(key) {
+                slot[key] = value.clone();
+            }
         }
     }
 

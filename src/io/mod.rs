@@ -116,6 +116,18 @@ pub struct ScenePrimitive {
     pub tangents: Option<Vec<[f32; 4]>>,
 }
 
+/// A primitive whose geometry is that of an earlier one (the same accessors), written with the
+/// earlier one's results instead of being computed again.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PrimitiveCopy {
+    /// Its mesh in the output's `meshes`.
+    pub mesh_index: usize,
+    /// Its index in that mesh.
+    pub primitive_index: usize,
+    /// The primitive of [`Scene::primitives`] it shares.
+    pub of: usize,
+}
+
 /// A loaded file: the glTF JSON to write back (built fresh for OBJ), its binary buffers, and
 /// the triangle primitives to process.
 #[derive(Debug, Clone)]
@@ -128,6 +140,8 @@ pub struct Scene {
     pub buffers: Vec<Vec<u8>>,
     /// The triangle primitives to process.
     pub primitives: Vec<ScenePrimitive>,
+    /// Primitives that read the same accessors as one in `primitives`: written with its results.
+    pub copies: Vec<PrimitiveCopy>,
     /// Things worth telling the user that are not errors.
     pub warnings: Vec<String>,
     /// Every file the scene was read from (the input, its buffers, images and MTL files), which
@@ -196,6 +210,7 @@ pub fn scene_from_mesh(name: &str, mesh: Mesh) -> Scene {
             targets: Vec::new(),
             tangents: None,
         }],
+        copies: Vec::new(),
         warnings: Vec::new(),
         reads: Vec::new(),
     }

@@ -185,6 +185,7 @@ pub(super) fn load(path: &Path, bytes: &[u8], limits: &Limits) -> Result<Scene> 
         json,
         buffers,
         primitives,
+        copies: Vec::new(),
         warnings,
         reads: reads.into_inner(),
     })
