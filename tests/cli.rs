@@ -232,12 +232,12 @@ fn bad_inputs() -> Vec<(&'static str, Vec<u8>, &'static str)> {
             "cannot decode",
         ),
         (
-            "quantized.gltf",
+            "unknown-required.gltf",
             with(base.clone(), |v| {
-                v["extensionsUsed"] = json!(["KHR_mesh_quantization"]);
-                v["extensionsRequired"] = json!(["KHR_mesh_quantization"]);
+                v["extensionsUsed"] = json!(["EXT_not_in_tbn"]);
+                v["extensionsRequired"] = json!(["EXT_not_in_tbn"]);
             }),
-            "cannot decode",
+            "does not support",
         ),
         (
             "mode.gltf",
@@ -1115,4 +1115,3 @@ fn an_address_space_limit_too_small_for_lavapipe_falls_back_to_the_cpu() {
         assert!(!dir.path().join("gpu.glb").exists());
     }
 }
-

@@ -3,10 +3,12 @@
 //! (npm gltf-validator, through tests/validate.mjs) with 0 errors.
 
 mod common;
+mod fixtures;
+
+use fixtures::validate;
 
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
-use std::process::Command;
 use tbn::io::{self, Limits};
 use tbn::Algorithm;
 
@@ -22,55 +24,6 @@ fn convert(input: &Path, output: &Path, algorithm: Algorithm) {
         })
         .collect();
     io::write_gltf(&scene, &results, output).unwrap();
-}
-
-/// Runs the validator on `files`; returns (file, errors, messages) per file, or `None` (said
-/// out loud) when node or the validator is missing and TBN_REQUIRE_VALIDATOR is not 1.
-fn validate(files: &[PathBuf]) -> Option<Vec<(String, u64, Vec<String>)>> {
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/validate.mjs");
-    let output = Command::new("node")
-        .arg(&script)
-        .args(files)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output();
-    let required = std::env::var("TBN_REQUIRE_VALIDATOR").is_ok_and(|v| v == "1");
-    let output = match output {
-        Ok(o) if o.status.success() => o,
-        Ok(o) if !required => {
-            eprintln!(
-                "SKIPPED: glTF validator unavailable (run npm install): {}",
-                String::from_utf8_lossy(&o.stderr)
-                    .lines()
-                    .next()
-                    .unwrap_or("")
-            );
-            return None;
-        }
-        Err(e) if !required => {
-            eprintln!("SKIPPED: node not found ({e}); set TBN_REQUIRE_VALIDATOR=1 to fail");
-            return None;
-        }
-        other => panic!("the glTF validator is required (TBN_REQUIRE_VALIDATOR=1): {other:?}"),
-    };
-    Some(
-        String::from_utf8_lossy(&output.stdout)
-            .lines()
-            .map(|line| {
-                let v: Value = serde_json::from_str(line).unwrap();
-                let messages = v["messages"]
-                    .as_array()
-                    .unwrap()
-                    .iter()
-                    .map(|m| m.as_str().unwrap().to_string())
-                    .collect();
-                (
-                    v["file"].as_str().unwrap().to_string(),
-                    v["errors"].as_u64().unwrap(),
-                    messages,
-                )
-            })
-            .collect(),
-    )
 }
 
 #[test]

@@ -103,6 +103,7 @@ fn a_gltf_output_never_writes_over_the_bin_its_input_reads() {
     assert!(whole);
     let reload = tbn_in(dir.path(), &["info", "b.gltf"]);
     assert!(reload.status.success(), "{}", stderr(&reload));
+    assert_valid(&[dir.path().join("b.gltf")]);
 }
 
 #[test]
@@ -324,9 +325,18 @@ fn with_zero_filled(semantic: &str, kind: &str, component_type: u32, count: u64)
 fn huge_counts_with_no_buffer_view_are_refused_whatever_the_element_limit() {
     let dir = tempfile::tempdir().unwrap();
     let cases = [
-        ("count-2-60.gltf", with_zero_filled("_DATA", "VEC4", 5126, (1 << 60) + 1)),
-        ("count-2-62.gltf", with_zero_filled("_DATA", "SCALAR", 5121, 1 << 62)),
-        ("mat4.gltf", with_zero_filled("_MATRIX", "MAT4", 5126, 1 << 28)),
+        (
+            "count-2-60.gltf",
+            with_zero_filled("_DATA", "VEC4", 5126, (1 << 60) + 1),
+        ),
+        (
+            "count-2-62.gltf",
+            with_zero_filled("_DATA", "SCALAR", 5121, 1 << 62),
+        ),
+        (
+            "mat4.gltf",
+            with_zero_filled("_MATRIX", "MAT4", 5126, 1 << 28),
+        ),
         ("strip.gltf", {
             let mut g = with_zero_filled("indices", "SCALAR", 5125, 1 << 28);
             g["meshes"][0]["primitives"][0]["mode"] = 5.into();
@@ -337,7 +347,10 @@ fn huge_counts_with_no_buffer_view_are_refused_whatever_the_element_limit() {
             g["meshes"][0]["primitives"][0]["mode"] = 6.into();
             g
         }),
-        ("positions.gltf", with_zero_filled("POSITION", "VEC3", 5126, 1 << 27)),
+        (
+            "positions.gltf",
+            with_zero_filled("POSITION", "VEC3", 5126, 1 << 27),
+        ),
     ];
     for (name, gltf) in &cases {
         write_json(&dir.path().join(name), gltf);
@@ -350,13 +363,27 @@ fn huge_counts_with_no_buffer_view_are_refused_whatever_the_element_limit() {
             }
             let started = std::time::Instant::now();
             let out = tbn_in(dir.path(), &args);
-            assert_eq!(out.status.code(), Some(2), "{name} {limit:?}: {}", stderr(&out));
+            assert_eq!(
+                out.status.code(),
+                Some(2),
+                "{name} {limit:?}: {}",
+                stderr(&out)
+            );
             assert_eq!(stderr(&out).lines().count(), 1, "{name}: {}", stderr(&out));
             assert!(stderr(&out).contains(name), "{name}: {}", stderr(&out));
-            assert!(started.elapsed().as_secs() < 10, "{name} took {:?}", started.elapsed());
+            assert!(
+                started.elapsed().as_secs() < 10,
+                "{name} took {:?}",
+                started.elapsed()
+            );
             // Under a 1 GB address-space limit: a cap or out-of-memory line, never an abort.
             let bounded = tbn_bounded_to(dir.path(), 1_000_000, "", &args.join(" "));
-            assert_eq!(bounded.status.code(), Some(2), "{name}: {}", stderr(&bounded));
+            assert_eq!(
+                bounded.status.code(),
+                Some(2),
+                "{name}: {}",
+                stderr(&bounded)
+            );
             assert_eq!(stderr(&bounded).lines().count(), 1, "{}", stderr(&bounded));
         }
     }
@@ -373,6 +400,7 @@ fn a_zero_filled_accessor_within_the_files_own_size_loads() {
     );
     let out = tbn_in(dir.path(), &["zeros.gltf", "out.gltf", "--backend", "cpu"]);
     assert!(out.status.success(), "{}", stderr(&out));
+    assert_valid(&[dir.path().join("out.gltf")]);
 }
 
 #[test]
@@ -380,7 +408,10 @@ fn generate_refuses_more_than_its_documented_cap_at_once() {
     let dir = tempfile::tempdir().unwrap();
     for count in ["1000000000000", "18446744073709551615"] {
         let started = std::time::Instant::now();
-        let out = tbn_in(dir.path(), &["generate", "torus", "t.glb", "--triangles", count]);
+        let out = tbn_in(
+            dir.path(),
+            &["generate", "torus", "t.glb", "--triangles", count],
+        );
         assert_refused(&out, "at most 100000000");
         assert!(started.elapsed().as_secs() < 5);
     }
@@ -411,7 +442,10 @@ fn a_batch_of_2000_files_does_not_overflow_a_stack() {
     for k in 0..2000 {
         std::fs::write(input.join(format!("m{k:04}.obj")), CUBE_OBJ).unwrap();
     }
-    let out = tbn_in(dir.path(), &["in", "--out-dir", "out", "--backend", "cpu", "-q"]);
+    let out = tbn_in(
+        dir.path(),
+        &["in", "--out-dir", "out", "--backend", "cpu", "-q"],
+    );
     assert!(out.status.success(), "{:?}: {}", out.status, stderr(&out));
     assert_eq!(files_in(&dir.path().join("out")).len(), 2000);
 }
@@ -433,7 +467,11 @@ fn a_normal_map_declaring_100000_squared_pixels_is_skipped_not_an_abort() {
     header.extend_from_slice(&100_000u32.to_be_bytes());
     header.extend_from_slice(&[8, 2, 0, 0, 0]);
     chunk(&mut png, b"IHDR", &header);
-    chunk(&mut png, b"IDAT", &[0x78, 0x9c, 0x03, 0x00, 0x00, 0x00, 0x00, 0x01]);
+    chunk(
+        &mut png,
+        b"IDAT",
+        &[0x78, 0x9c, 0x03, 0x00, 0x00, 0x00, 0x00, 0x01],
+    );
     chunk(&mut png, b"IEND", &[]);
     std::fs::write(dir.path().join("normal.png"), &png).unwrap();
     let mut gltf = triangle_gltf();
@@ -447,7 +485,11 @@ fn a_normal_map_declaring_100000_squared_pixels_is_skipped_not_an_abort() {
         &["preview", "mapped.gltf", "-o", "p.png", "--size", "64x64"],
     );
     assert_ne!(out.status.code(), Some(134), "{}", stderr(&out));
-    assert!(out.status.code().is_some(), "killed by a signal: {}", stderr(&out));
+    assert!(
+        out.status.code().is_some(),
+        "killed by a signal: {}",
+        stderr(&out)
+    );
     if out.status.success() {
         assert!(stderr(&out).contains("100000x100000"), "{}", stderr(&out));
     }
@@ -458,7 +500,11 @@ fn crc32(bytes: &[u8]) -> u32 {
     for &b in bytes {
         crc ^= b as u32;
         for _ in 0..8 {
-            crc = if crc & 1 != 0 { (crc >> 1) ^ 0xedb8_8320 } else { crc >> 1 };
+            crc = if crc & 1 != 0 {
+                (crc >> 1) ^ 0xedb8_8320
+            } else {
+                crc >> 1
+            };
         }
     }
     !crc
@@ -480,7 +526,10 @@ fn batch_walks_follow_each_folder_once_and_no_link_out_of_the_input() {
     link("..", "a/b/up");
     link("../elsewhere", "out-link");
     let started = std::time::Instant::now();
-    let out = tbn_in(dir.path(), &["in", "--out-dir", "out", "--backend", "cpu", "--json"]);
+    let out = tbn_in(
+        dir.path(),
+        &["in", "--out-dir", "out", "--backend", "cpu", "--json"],
+    );
     assert!(out.status.success(), "{}", stderr(&out));
     assert!(started.elapsed().as_secs() < 20);
     let report: Value = serde_json::from_slice(&out.stdout).unwrap();
@@ -492,7 +541,11 @@ fn batch_walks_follow_each_folder_once_and_no_link_out_of_the_input() {
         .collect();
     inputs.sort();
     assert_eq!(inputs, vec!["in/a/b/deep.obj", "in/top.obj"]);
-    assert!(stderr(&out).contains("did not follow 1 link"), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("did not follow 1 link"),
+        "{}",
+        stderr(&out)
+    );
 }
 
 #[test]
@@ -502,7 +555,10 @@ fn an_out_dir_inside_the_input_folder_is_not_converted_again() {
     std::fs::create_dir(&input).unwrap();
     std::fs::write(input.join("x.obj"), CUBE_OBJ).unwrap();
     for _ in 0..3 {
-        let out = tbn_in(dir.path(), &["in", "--out-dir", "in/out", "--backend", "cpu", "-q"]);
+        let out = tbn_in(
+            dir.path(),
+            &["in", "--out-dir", "in/out", "--backend", "cpu", "-q"],
+        );
         assert!(out.status.success(), "{}", stderr(&out));
     }
     assert_eq!(walk(&input), vec!["out", "out/x.glb", "x.obj"]);
@@ -531,6 +587,7 @@ fn many_primitives_sharing_one_geometry_are_computed_and_written_once() {
     assert_eq!(primitives.len(), 100_000);
     assert!(primitives.iter().all(|p| p == &primitives[0]));
     assert_eq!(json["accessors"].as_array().unwrap().len(), 5);
+    assert_valid(&[dir.path().join("out.glb")]);
 }
 
 // What is written is valid or nothing is.
@@ -540,7 +597,9 @@ fn a_mat3_of_bytes_keeps_its_column_padding() {
     let dir = tempfile::tempdir().unwrap();
     let mut gltf = triangle_gltf();
     // Three MAT3 elements of unsigned bytes: 3 columns of 3 bytes, each padded to 4.
-    let matrices: Vec<u8> = (0..36u8).map(|b| if b % 4 == 3 { 0 } else { b + 1 }).collect();
+    let matrices: Vec<u8> = (0..36u8)
+        .map(|b| if b % 4 == 3 { 0 } else { b + 1 })
+        .collect();
     use base64::Engine as _;
     gltf["buffers"]
         .as_array_mut()
@@ -576,6 +635,7 @@ fn a_mat3_of_bytes_keeps_its_column_padding() {
         .flat_map(|v| bin[start + v * stride..start + v * stride + 12].to_vec())
         .collect();
     assert_eq!(written, matrices);
+    assert_valid(&[dir.path().join("out.gltf")]);
 }
 
 #[test]
@@ -595,17 +655,20 @@ fn an_integer_position_is_written_with_its_bounds() {
     let mut bytes = positions.to_vec();
     bytes.extend_from_slice(&[0, 0, 0, 0]);
     use base64::Engine as _;
-    gltf["buffers"].as_array_mut().unwrap().push(json!({ "byteLength": 16, "uri": format!(
-        "data:application/octet-stream;base64,{}",
-        base64::engine::general_purpose::STANDARD.encode(&bytes)
-    )}));
+    gltf["buffers"]
+        .as_array_mut()
+        .unwrap()
+        .push(json!({ "byteLength": 16, "uri": format!(
+            "data:application/octet-stream;base64,{}",
+            base64::engine::general_purpose::STANDARD.encode(&bytes)
+        )}));
     gltf["bufferViews"]
         .as_array_mut()
         .unwrap()
         .push(json!({ "buffer": 1, "byteLength": 12, "byteStride": 4 }));
     gltf["accessors"].as_array_mut().unwrap().push(
         json!({ "bufferView": 4, "componentType": 5121, "count": 3, "type": "VEC3",
-                "min": [0, 0, 0], "max": [9, 7, 0] }),
+                "normalized": true, "min": [0, 0, 0], "max": [9, 7, 0] }),
     );
     gltf["meshes"][0]["primitives"][0]["attributes"]["POSITION"] = 4.into();
     write_json(&dir.path().join("u8.gltf"), &gltf);
@@ -620,7 +683,14 @@ fn an_integer_position_is_written_with_its_bounds() {
     assert_eq!(json["accessors"][position]["max"], json!([9, 7, 0]));
     // Without bounds in the input (it is then invalid) the output still gets them.
     let mut unbounded = gltf.clone();
-    let last = unbounded["accessors"].as_array_mut().unwrap().last_mut().unwrap();
+    unbounded["extensionsUsed"] = json!(["KHR_mesh_quantization"]);
+    unbounded["extensionsRequired"] = json!(["KHR_mesh_quantization"]);
+    let last = unbounded["accessors"]
+        .as_array_mut()
+        .unwrap()
+        .last_mut()
+        .unwrap();
+    last.as_object_mut().unwrap().remove("normalized");
     last.as_object_mut().unwrap().remove("min");
     last.as_object_mut().unwrap().remove("max");
     write_json(&dir.path().join("u8.gltf"), &unbounded);
@@ -629,6 +699,7 @@ fn an_integer_position_is_written_with_its_bounds() {
         let json: Value =
             serde_json::from_slice(&std::fs::read(dir.path().join("out.gltf")).unwrap()).unwrap();
         assert_eq!(json["accessors"][position]["max"], json!([9, 7, 0]));
+        assert_valid(&[dir.path().join("out.gltf")]);
     } else {
         assert_refused(&out, "POSITION");
     }
@@ -645,14 +716,24 @@ fn non_finite_colours_are_refused_and_out_of_range_ones_clamped_with_a_warning()
     for (name, mtl) in [("nan", "nan.mtl"), ("big", "big.mtl")] {
         let obj = format!("mtllib {mtl}\nusemtl m\n{positions}{faces}");
         std::fs::write(dir.path().join(format!("{name}.obj")), obj).unwrap();
-        let out = tbn_in(dir.path(), &[&format!("{name}.obj"), "out.glb", "--backend", "cpu"]);
+        let out = tbn_in(
+            dir.path(),
+            &[&format!("{name}.obj"), "out.glb", "--backend", "cpu"],
+        );
         assert_refused(&out, "is not a finite colour");
     }
     let obj = format!("mtllib hdr.mtl\nusemtl m\n{positions}{faces}");
     std::fs::write(dir.path().join("hdr.obj"), obj).unwrap();
-    let out = tbn_in(dir.path(), &["hdr.obj", "out.glb", "--backend", "cpu", "-q"]);
+    let out = tbn_in(
+        dir.path(),
+        &["hdr.obj", "out.glb", "--backend", "cpu", "-q"],
+    );
     assert!(out.status.success(), "{}", stderr(&out));
-    assert!(stderr(&out).contains("clamped"), "warnings are not hidden by -q");
+    assert!(
+        stderr(&out).contains("clamped"),
+        "warnings are not hidden by -q"
+    );
+    assert_valid(&[dir.path().join("out.glb")]);
     let colours = "v 0 0 0 nan 0 0\nv 1 0 0 1 1 1\nv 0 1 0 1 1 1\n";
     std::fs::write(dir.path().join("colour.obj"), format!("{colours}{faces}")).unwrap();
     let out = tbn_in(dir.path(), &["colour.obj", "out.glb", "--backend", "cpu"]);
@@ -666,7 +747,10 @@ fn obj_lines_and_points_pass_through_as_line_and_point_primitives() {
     let obj = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 2 2 2\nvt 0 0\nvt 1 0\nvt 0 1\n\
                f 1/1 2/2 3/3\nl 1 2 3 4\np 4\n";
     std::fs::write(dir.path().join("lines.obj"), obj).unwrap();
-    let out = tbn_in(dir.path(), &["lines.obj", "out.gltf", "--backend", "cpu", "--json"]);
+    let out = tbn_in(
+        dir.path(),
+        &["lines.obj", "out.gltf", "--backend", "cpu", "--json"],
+    );
     assert!(out.status.success(), "{}", stderr(&out));
     let report: Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(report["triangles"], 1, "the polyline is not a triangle");
@@ -683,6 +767,7 @@ fn obj_lines_and_points_pass_through_as_line_and_point_primitives() {
     let lines = &json["meshes"][1]["primitives"][0];
     let indices = &json["accessors"][lines["indices"].as_u64().unwrap() as usize];
     assert_eq!(indices["count"], 6, "l 1 2 3 4 is three segments");
+    assert_valid(&[dir.path().join("out.gltf")]);
 }
 
 #[test]
@@ -693,7 +778,10 @@ fn required_extensions_tbn_does_not_know_are_refused_by_name() {
     gltf["extensionsRequired"] = json!(["EXT_made_up"]);
     write_json(&dir.path().join("x.gltf"), &gltf);
     let out = tbn_in(dir.path(), &["x.gltf", "out.glb", "--backend", "cpu"]);
-    assert_refused(&out, "extensionsRequired names EXT_made_up, which tbn does not support");
+    assert_refused(
+        &out,
+        "extensionsRequired names EXT_made_up, which tbn does not support",
+    );
 }
 
 #[test]
@@ -701,8 +789,7 @@ fn a_draco_primitive_is_refused_even_when_the_extension_is_only_used() {
     let dir = tempfile::tempdir().unwrap();
     let mut gltf = triangle_gltf();
     gltf["extensionsUsed"] = json!(["KHR_draco_mesh_compression"]);
-    gltf["meshes"][0]["primitives"][0]["extensions"] =
-        json!({ "KHR_draco_mesh_compression": { "bufferView": 0, "attributes": { "POSITION": 0 } } });
+    gltf["meshes"][0]["primitives"][0]["extensions"] = json!({ "KHR_draco_mesh_compression": { "bufferView": 0, "attributes": { "POSITION": 0 } } });
     write_json(&dir.path().join("d.gltf"), &gltf);
     let out = tbn_in(dir.path(), &["d.gltf", "out.glb", "--backend", "cpu"]);
     assert_refused(&out, "compressed with KHR_draco_mesh_compression");
@@ -746,7 +833,8 @@ fn an_output_name_that_is_not_utf8_is_refused() {
 fn names_from_files_reach_the_terminal_escaped_and_short() {
     let dir = tempfile::tempdir().unwrap();
     let mut gltf = triangle_gltf();
-    gltf["meshes"][0]["name"] = format!("\u{1b}[2J\u{1b}]0;owned\u{7}{}", "x".repeat(10 << 20)).into();
+    gltf["meshes"][0]["name"] =
+        format!("\u{1b}[2J\u{1b}]0;owned\u{7}{}", "x".repeat(10 << 20)).into();
     // An index past the vertices, so the name reaches an error message.
     let mut bad = gltf.clone();
     bad["accessors"][3]["componentType"] = 5121.into();
@@ -754,7 +842,14 @@ fn names_from_files_reach_the_terminal_escaped_and_short() {
     bad["accessors"][3]["count"] = 3.into();
     use base64::Engine as _;
     let mut bytes = base64::engine::general_purpose::STANDARD
-        .decode(bad["buffers"][0]["uri"].as_str().unwrap().split_once(',').unwrap().1)
+        .decode(
+            bad["buffers"][0]["uri"]
+                .as_str()
+                .unwrap()
+                .split_once(',')
+                .unwrap()
+                .1,
+        )
         .unwrap();
     bytes[96..99].copy_from_slice(&[0, 1, 77]);
     bad["buffers"][0]["uri"] = format!(
@@ -779,14 +874,20 @@ fn two_bad_files_in_a_batch_give_two_lines_that_name_them() {
     let bad = "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n";
     std::fs::write(input.join("a.obj"), bad).unwrap();
     std::fs::write(input.join("b.obj"), bad).unwrap();
-    let out = tbn_in(dir.path(), &["in", "--out-dir", "out", "--backend", "cpu", "-q"]);
+    let out = tbn_in(
+        dir.path(),
+        &["in", "--out-dir", "out", "--backend", "cpu", "-q"],
+    );
     assert_eq!(out.status.code(), Some(2));
     let text = stderr(&out);
     let lines: Vec<&str> = text.lines().collect();
     assert_eq!(lines.len(), 2, "{text}");
     assert!(lines.iter().any(|l| l.contains("in/a.obj")), "{text}");
     assert!(lines.iter().any(|l| l.contains("in/b.obj")), "{text}");
-    assert!(!dir.path().join("out").exists(), "an output folder with nothing in it");
+    assert!(
+        !dir.path().join("out").exists(),
+        "an output folder with nothing in it"
+    );
 }
 
 #[test]
@@ -799,13 +900,18 @@ fn a_closed_or_full_stdout_never_hides_a_failure() {
     let tbn = env!("CARGO_BIN_EXE_tbn");
     let closed = Command::new("bash")
         .arg("-c")
-        .arg(format!("'{tbn}' in --out-dir out --backend cpu | true; echo ${{PIPESTATUS[0]}}"))
+        .arg(format!(
+            "'{tbn}' in --out-dir out --backend cpu | true; echo ${{PIPESTATUS[0]}}"
+        ))
         .current_dir(dir.path())
         .output()
         .unwrap();
     assert_eq!(String::from_utf8_lossy(&closed.stdout).trim(), "2");
     assert!(stderr(&closed).contains("bad.obj"), "{}", stderr(&closed));
-    let full = std::fs::OpenOptions::new().write(true).open("/dev/full").unwrap();
+    let full = std::fs::OpenOptions::new()
+        .write(true)
+        .open("/dev/full")
+        .unwrap();
     let out = Command::new(tbn)
         .args(["in/good.obj", "good.glb", "--backend", "cpu"])
         .current_dir(dir.path())
@@ -821,10 +927,17 @@ fn odd_but_common_files_are_read() {
     let cr_only = "v 0 0 0\rv 1 0 0\rv 0 1 0\rvt 0 0\rvt 1 0\rvt 0 1\rf 1/1 2/2 3/3\r";
     std::fs::write(dir.path().join("mac.obj"), cr_only).unwrap();
     let body = "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n";
-    std::fs::write(dir.path().join("empty-mtllib.obj"), format!("mtllib\n{body}")).unwrap();
+    std::fs::write(
+        dir.path().join("empty-mtllib.obj"),
+        format!("mtllib\n{body}"),
+    )
+    .unwrap();
     std::fs::write(dir.path().join("m.mtl"), "newmtl m\nKd 1 0 0\n").unwrap();
-    std::fs::write(dir.path().join("tab-mtllib.obj"), format!("mtllib\tm.mtl\nusemtl m\n{body}"))
-        .unwrap();
+    std::fs::write(
+        dir.path().join("tab-mtllib.obj"),
+        format!("mtllib\tm.mtl\nusemtl m\n{body}"),
+    )
+    .unwrap();
     let mut text = b"\xEF\xBB\xBF".to_vec();
     text.extend_from_slice(&serde_json::to_vec(&triangle_gltf()).unwrap());
     std::fs::write(dir.path().join("bom.gltf"), &text).unwrap();
@@ -836,10 +949,60 @@ fn odd_but_common_files_are_read() {
     padded[8..12].copy_from_slice(&total.to_le_bytes());
     padded[12..16].copy_from_slice(&((json_length + 4) as u32).to_le_bytes());
     std::fs::write(dir.path().join("nul.glb"), &padded).unwrap();
-    for name in ["mac.obj", "empty-mtllib.obj", "tab-mtllib.obj", "bom.gltf", "nul.glb"] {
+    for name in [
+        "mac.obj",
+        "empty-mtllib.obj",
+        "tab-mtllib.obj",
+        "bom.gltf",
+        "nul.glb",
+    ] {
         let out = tbn_in(dir.path(), &[name, "out.glb", "--backend", "cpu", "--json"]);
         assert!(out.status.success(), "{name}: {}", stderr(&out));
         let report: Value = serde_json::from_slice(&out.stdout).unwrap();
         assert_eq!(report["triangles"], 1, "{name}");
     }
+}
+
+/// `TBN_BATCH_FILES` tiny files (100,000 unless set) in nested folders with link loops, and
+/// one bad file: each good file converted once, the bad one named, exit 2. Ignored by default
+/// (minutes); `scripts/test` runs it on the release build.
+#[test]
+#[ignore]
+fn a_batch_of_100000_tiny_files_with_link_loops_converts_each_once() {
+    let count: usize = std::env::var("TBN_BATCH_FILES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(100_000);
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("in");
+    for k in 0..count {
+        let folder = input.join(format!("{}/{}", k % 100, (k / 100) % 10));
+        if k % 1000 < 10 {
+            std::fs::create_dir_all(&folder).unwrap();
+            if k % 1000 == 0 {
+                std::os::unix::fs::symlink("../..", folder.join("loop")).unwrap();
+            }
+        }
+        std::fs::write(folder.join(format!("m{k}.obj")), CUBE_OBJ).unwrap();
+    }
+    std::fs::write(input.join("0/0/bad.obj"), "v 0 0 0\nf 1 2 3\n").unwrap();
+    let started = std::time::Instant::now();
+    let out = Command::new(env!("CARGO_BIN_EXE_tbn"))
+        .args(["in", "--out-dir", "out", "--backend", "cpu", "--json"])
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    let text = stderr(&out);
+    assert_eq!(out.status.code(), Some(2), "{text}");
+    assert_eq!(text.lines().count(), 1, "{text}");
+    assert!(text.contains("in/0/0/bad.obj"), "{text}");
+    let report: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let files = report["files"].as_array().unwrap();
+    assert_eq!(files.len(), count + 1);
+    let mut inputs: Vec<&str> = files.iter().map(|f| f["input"].as_str().unwrap()).collect();
+    inputs.sort_unstable();
+    inputs.dedup();
+    assert_eq!(inputs.len(), count + 1, "a file converted twice");
+    assert_eq!(report["failed"], 1);
+    eprintln!("{count} files in {:.1} s", started.elapsed().as_secs_f64());
 }

@@ -6,7 +6,8 @@
 
 use super::files::{write_files, Placement, Target};
 use super::{
-    PrimitiveCopy, folder_of, read_capped, resolve_inside, FileId, Limits, RawAttribute, Scene, ScenePrimitive,
+    folder_of, read_capped, resolve_inside, FileId, Limits, PrimitiveCopy, RawAttribute, Scene,
+    ScenePrimitive,
 };
 use crate::error::{Error, Result};
 use crate::lengyel::Tangents;
@@ -28,7 +29,6 @@ const UNREADABLE_EXTENSIONS: &[&str] = &[
     "KHR_draco_mesh_compression",
     "EXT_meshopt_compression",
     "KHR_meshopt_compression",
-    "KHR_mesh_quantization",
 ];
 
 /// Splits a GLB into its JSON and BIN chunks (byte ranges of the file), checking every length
@@ -232,7 +232,9 @@ impl Source<'_> {
         }
         let element = element_size(&kind, size, components);
         let total = count.checked_mul(element).ok_or_else(|| {
-            self.error(format!("{here}: {count} elements of {element} bytes overflow"))
+            self.error(format!(
+                "{here}: {count} elements of {element} bytes overflow"
+            ))
         })?;
         let view_index = get_usize(accessor, "bufferView");
         if view_index.is_none() {
@@ -371,14 +373,28 @@ impl Source<'_> {
 }
 
 /// Float vectors from a raw attribute: floats as they are, normalised integers scaled to [0, 1].
+/// The attribute's elements as float vectors. Without KHR_mesh_quantization (`quantized`) only
+/// the core types (float, normalized unsigned bytes and shorts) are read.
 fn to_vectors<const N: usize>(
     attribute: &RawAttribute,
     what: &str,
     path: &Path,
+    quantized: bool,
 ) -> Result<Vec<[f32; N]>> {
     let components = component_count(&attribute.kind).unwrap_or(0);
     let size = component_size(attribute.component_type).unwrap_or(0);
+    let core = attribute.component_type == FLOAT
+        || (attribute.normalized && matches!(attribute.component_type, 5121 | 5123));
     let decode: fn(&[u8]) -> f32 = match (attribute.component_type, attribute.normalized) {
+        _ if !core && !quantized => {
+            return Err(Error::format(
+                path,
+                format!(
+                    "{what}: componentType {} is not allowed here (without KHR_mesh_quantization)",
+                    attribute.component_type
+                ),
+            ))
+        }
         (FLOAT, _) => |b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]),
         // The glTF specification's normalisation of integer components.
         (5120, true) => |b| (b[0] as i8 as f32 / 127.0).max(-1.0),
@@ -456,7 +472,9 @@ pub(super) fn load(path: &Path, bytes: Cow<'_, [u8]>, limits: &Limits) -> Result
     }
     // Common writers put a UTF-8 byte order mark before the JSON and pad a GLB's JSON chunk
     // with NULs (the specification says spaces).
-    let json_bytes = json_bytes.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(json_bytes);
+    let json_bytes = json_bytes
+        .strip_prefix(b"\xEF\xBB\xBF")
+        .unwrap_or(json_bytes);
     let end = json_bytes
         .iter()
         .rposition(|&b| !(b == 0 || b.is_ascii_whitespace()))
@@ -611,7 +629,12 @@ fn check_extensions(path: &Path, json: &Value) -> Result<()> {
         }
     }
     for (m, mesh) in json["meshes"].as_array().into_iter().flatten().enumerate() {
-        for (p, primitive) in mesh["primitives"].as_array().into_iter().flatten().enumerate() {
+        for (p, primitive) in mesh["primitives"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .enumerate()
+        {
             if let Some(extensions) = primitive["extensions"].as_object() {
                 if let Some(used) = extensions
                     .keys()
@@ -625,9 +648,17 @@ fn check_extensions(path: &Path, json: &Value) -> Result<()> {
             }
         }
     }
-    for (v, view) in json["bufferViews"].as_array().into_iter().flatten().enumerate() {
+    for (v, view) in json["bufferViews"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .enumerate()
+    {
         if let Some(extensions) = view["extensions"].as_object() {
-            if let Some(used) = extensions.keys().find(|k| k.ends_with("_meshopt_compression")) {
+            if let Some(used) = extensions
+                .keys()
+                .find(|k| k.ends_with("_meshopt_compression"))
+            {
                 return Err(Error::format(
                     path,
                     format!("bufferViews[{v}] is compressed with {}, which tbn cannot decode (decompress the file first)", super::name_for_message(used)),
@@ -936,18 +967,26 @@ fn load_primitive(
         .and_then(|m| m["normalTexture"]["texCoord"].as_u64())
         .unwrap_or(0);
     let uv_name = format!("TEXCOORD_{uv_set}");
+    let quantized = source.json["extensionsUsed"]
+        .as_array()
+        .is_some_and(|used| used.iter().any(|e| e == "KHR_mesh_quantization"));
     let uv_attribute = attributes.iter().find(|a| a.semantic == uv_name);
     let missing_uvs = uv_attribute.is_none();
     let mesh = Mesh {
-        positions: to_vectors(position, &format!("{label} POSITION"), path)?,
+        positions: to_vectors(position, &format!("{label} POSITION"), path, quantized)?,
         uvs: match uv_attribute {
-            Some(a) => super::flip_v(&to_vectors(a, &format!("{label} {uv_name}"), path)?),
+            Some(a) => super::flip_v(&to_vectors(
+                a,
+                &format!("{label} {uv_name}"),
+                path,
+                quantized,
+            )?),
             None => vec![[0.0, 0.0]; vertex_count],
         },
         normals: attributes
             .iter()
             .find(|a| a.semantic == "NORMAL")
-            .map(|a| to_vectors(a, &format!("{label} NORMAL"), path))
+            .map(|a| to_vectors(a, &format!("{label} NORMAL"), path, quantized))
             .transpose()?,
         indices,
     };
@@ -1076,7 +1115,9 @@ impl Assembly {
         let view = self.push_view_with(
             source.len() * stride,
             Some(ARRAY_BUFFER),
-            (stride != attribute.element_size).then_some(stride),
+            // Matrices always say their stride: their columns carry padding.
+            (stride != attribute.element_size || attribute.kind.starts_with("MAT"))
+                .then_some(stride),
             |out| attribute.gather_into(source, stride, out),
         );
         let data = &self.blob[self.blob.len() - source.len() * stride..];
@@ -1161,9 +1202,15 @@ fn write(
         .primitives
         .iter()
         .map(|p| (p.mesh_index, p.primitive_index))
-        .chain(scene.copies.iter().map(|c| (c.mesh_index, c.primitive_index)));
+        .chain(
+            scene
+                .copies
+                .iter()
+                .map(|c| (c.mesh_index, c.primitive_index)),
+        );
     for (mesh_index, primitive_index) in slots {
-        if let Some(slot) = json["meshes"][mesh_index]["primitives"][primitive_index].as_object_mut()
+        if let Some(slot) =
+            json["meshes"][mesh_index]["primitives"][primitive_index].as_object_mut()
         {
             for key in ["attributes", "indices", "targets"] {
                 slot.remove(key);

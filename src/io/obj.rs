@@ -423,7 +423,9 @@ fn scan(path: &Path, bytes: &[u8]) -> Result<Scanned> {
                         };
                         let value: i64 = part.parse().map_err(|_| bad())?;
                         let resolved = if value < 0 {
-                            counts[kind].checked_sub(value.unsigned_abs()).ok_or_else(bad)?
+                            counts[kind]
+                                .checked_sub(value.unsigned_abs())
+                                .ok_or_else(bad)?
                         } else {
                             (value as u64).checked_sub(1).ok_or_else(bad)?
                         };
@@ -489,7 +491,10 @@ fn lines_and_points(
             let position = *scanned.positions.get(p as usize).ok_or_else(|| {
                 Error::format(
                     path,
-                    format!("a line or point names vertex {}, which does not exist", p + 1),
+                    format!(
+                        "a line or point names vertex {}, which does not exist",
+                        p + 1
+                    ),
                 )
             })?;
             if let Some(bad) = position.iter().find(|v| !v.is_finite()) {
