@@ -418,7 +418,13 @@ fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
     let results = &computed_scene.results;
     let mut warnings = scene.warnings.clone();
     warnings.extend(computed_scene.notes.iter().cloned());
-    warnings.extend(tbn::io::write_gltf(&scene, results, &output)?);
+    let input = scene.path.display().to_string();
+    let generated_normals = scene
+        .primitives
+        .iter()
+        .filter(|p| p.normals_generated)
+        .count();
+    warnings.extend(tbn::io::write_gltf_consuming(scene, results, &output)?);
     let written = Instant::now();
     spinner.finish_and_clear();
 
@@ -428,7 +434,7 @@ fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
     }
     let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
     let report = json!({
-        "input": scene.path.display().to_string(),
+        "input": input,
         "output": output.display().to_string(),
         "algorithm": algorithm.name(),
         "backend": computed_scene.backend,
@@ -441,7 +447,7 @@ fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         "degenerate_faces": total.degenerate_faces,
         "mirrored_faces": total.mirrored_faces,
         "fallback_vertices": total.fallback_vertices,
-        "generated_normals": scene.primitives.iter().filter(|p| p.normals_generated).count(),
+        "generated_normals": generated_normals,
         "timings_ms": {
             "load": ms(started, loaded),
             "compute": ms(loaded, computed),

@@ -482,10 +482,12 @@ pub(super) fn load(path: &Path, bytes: Cow<'_, [u8]>, limits: &Limits) -> Result
     let json: Value = serde_json::from_slice(&json_bytes[..end])
         .map_err(|e| Error::format(path, format!("invalid glTF JSON: {e}")))?;
     check_extensions(path, &json)?;
-    let root: gltf::json::Root = serde_json::from_value(json.clone())
+    // Read from the tree in place: a clone of it costs as much again as the document.
+    let root = <gltf::json::Root as serde::Deserialize>::deserialize(&json)
         .map_err(|e| Error::format(path, format!("invalid glTF: {e}")))?;
     check_primitive_references(path, &json)?;
     validate(path, &root)?;
+    drop(root);
     let version = json["asset"]["version"].as_str().unwrap_or("");
     if !version.starts_with("2.") {
         return Err(Error::format(
@@ -1166,7 +1168,23 @@ pub fn write_gltf(scene: &Scene, results: &[Tangents], output: &Path) -> Result<
         results.len(),
         "one result per primitive"
     );
-    write(scene, results, true, output)
+    write(scene, scene.json.clone(), results, true, output)
+}
+
+/// [`write_gltf`] that consumes the scene, so its glTF document is changed in place instead of
+/// copied (for documents of many primitives that copy is most of the memory).
+pub fn write_gltf_consuming(
+    mut scene: Scene,
+    results: &[Tangents],
+    output: &Path,
+) -> Result<Vec<String>> {
+    assert_eq!(
+        scene.primitives.len(),
+        results.len(),
+        "one result per primitive"
+    );
+    let json = std::mem::take(&mut scene.json);
+    write(&scene, json, results, true, output)
 }
 
 /// Writes `scene` as it is, without computing or adding tangents (for `tbn generate`).
@@ -1182,11 +1200,13 @@ pub fn write_gltf_without_tangents(scene: &Scene, output: &Path) -> Result<Vec<S
             stats: Default::default(),
         })
         .collect();
-    write(scene, &unchanged, false, output)
+    write(scene, scene.json.clone(), &unchanged, false, output)
 }
 
+/// Writes `json` (the scene's document, to be changed into the output's) with the scene's data.
 fn write(
     scene: &Scene,
+    mut json: Value,
     results: &[Tangents],
     with_tangents: bool,
     output: &Path,
@@ -1196,7 +1216,6 @@ fn write(
         .map(|e| e.eq_ignore_ascii_case("glb"))
         .unwrap_or(false);
     super::check_output(output, &scene.reads)?;
-    let mut json = scene.json.clone();
     // The processed primitives get new data; their old accessors are referenced no more.
     let slots = scene
         .primitives

@@ -13,7 +13,9 @@ use std::path::{Component, Path, PathBuf};
 
 pub(crate) use self::files::read_capped;
 pub use self::files::{remove_temporary_files_on_signals, FileId};
-pub use self::gltf::{normal_texture_bytes, write_gltf, write_gltf_without_tangents};
+pub use self::gltf::{
+    normal_texture_bytes, write_gltf, write_gltf_consuming, write_gltf_without_tangents,
+};
 
 /// Caps on what a loader accepts, so a hostile file cannot exhaust memory.
 #[derive(Debug, Clone, Copy)]
