@@ -975,14 +975,19 @@ fn a_batch_of_100000_tiny_files_with_link_loops_converts_each_once() {
         .unwrap_or(100_000);
     let dir = tempfile::tempdir().unwrap();
     let input = dir.path().join("in");
-    for k in 0..count {
-        let folder = input.join(format!("{}/{}", k % 100, (k / 100) % 10));
-        if k % 1000 < 10 {
+    for outer in 0..100 {
+        for inner in 0..10 {
+            let folder = input.join(format!("{outer}/{inner}"));
             std::fs::create_dir_all(&folder).unwrap();
-            if k % 1000 == 0 {
-                std::os::unix::fs::symlink("../..", folder.join("loop")).unwrap();
+            if inner == 0 {
+                // A loop back to the top, and one to this folder itself.
+                std::os::unix::fs::symlink("../..", folder.join("top")).unwrap();
+                std::os::unix::fs::symlink(".", folder.join("here")).unwrap();
             }
         }
+    }
+    for k in 0..count {
+        let folder = input.join(format!("{}/{}", k % 100, (k / 100) % 10));
         std::fs::write(folder.join(format!("m{k}.obj")), CUBE_OBJ).unwrap();
     }
     std::fs::write(input.join("0/0/bad.obj"), "v 0 0 0\nf 1 2 3\n").unwrap();
@@ -1005,4 +1010,19 @@ fn a_batch_of_100000_tiny_files_with_link_loops_converts_each_once() {
     assert_eq!(inputs.len(), count + 1, "a file converted twice");
     assert_eq!(report["failed"], 1);
     eprintln!("{count} files in {:.1} s", started.elapsed().as_secs_f64());
+}
+
+#[test]
+fn an_image_named_a_thousand_times_is_embedded_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut png = b"\x89PNG\r\n\x1a\n".to_vec();
+    png.resize(1 << 20, 7);
+    std::fs::write(dir.path().join("big.png"), &png).unwrap();
+    let mut gltf = triangle_gltf();
+    gltf["images"] = Value::Array(vec![json!({ "uri": "big.png" }); 1000]);
+    write_json(&dir.path().join("many.gltf"), &gltf);
+    let out = tbn_bounded_to(dir.path(), 1_000_000, "", "many.gltf out.glb --backend cpu");
+    assert!(out.status.success(), "{}", stderr(&out));
+    let size = std::fs::metadata(dir.path().join("out.glb")).unwrap().len();
+    assert!(size < 2 << 20, "{size} bytes");
 }

@@ -68,10 +68,12 @@ fuzz_target!(|data: &[u8]| {
         std::thread::sleep(std::time::Duration::from_millis(2));
     };
     assert!(matches!(status.code(), Some(0..=2)), "{status:?} for {arguments:?}");
-    let out = dir.path().join(&out_dir);
+    // The output folder may itself be a link (to the input folder, say): compare real paths.
+    let out = dir.path().join(&out_dir).canonicalize().unwrap_or_else(|_| dir.path().join(&out_dir));
     for path in every_path(dir.path()) {
         let name = path.file_name().unwrap_or_default().to_string_lossy();
         assert!(!name.contains(".tbn-") && !name.ends_with(".tmp"), "left {path:?}");
-        assert!(before.contains(&path) || path.starts_with(&out), "wrote {path:?} outside {out:?}");
+        let real = path.canonicalize().unwrap_or_else(|_| path.clone());
+        assert!(before.contains(&path) || real.starts_with(&out), "wrote {path:?} outside {out:?}");
     }
 });

@@ -1252,7 +1252,7 @@ fn write(
         .sum();
     let mut assembly = keep_input_data(scene, &mut json, new_bytes)?;
     let mut warnings = Vec::new();
-    embed_images(scene, &mut json, &mut assembly, &mut warnings);
+    embed_images(scene, &mut json, &mut assembly, &mut warnings)?;
 
     for (primitive, result) in scene.primitives.iter().zip(results) {
         let mut attributes = Map::new();
@@ -1712,36 +1712,58 @@ fn embed_images(
     json: &mut Value,
     assembly: &mut Assembly,
     warnings: &mut Vec<String>,
-) {
+) -> Result<()> {
     let folder = folder_of(&scene.path);
     let Some(images) = json.get_mut("images").and_then(Value::as_array_mut) else {
-        return;
+        return Ok(());
     };
+    // Images that name one file (by identity) share one bufferView: a document may name the
+    // same large texture thousands of times.
+    let mut embedded: std::collections::HashMap<FileId, (usize, &'static str)> = Default::default();
     for (index, image) in images.iter_mut().enumerate() {
         let Some(uri) = image["uri"].as_str().filter(|u| !u.starts_with("data:")) else {
             continue;
         };
-        let read = percent_decode(uri)
-            .ok_or_else(|| Error::format(&scene.path, format!("images[{index}]: bad uri")))
-            .and_then(|decoded| {
-                resolve_inside(&folder, &decoded, &scene.path, &format!("images[{index}]"))
-            })
-            .and_then(|file| read_capped(&file, 1 << 30))
-            .map(|(bytes, _)| bytes);
-        match read.map(|bytes| (image_mime_type(&bytes), bytes)) {
-            Ok((Some(mime), bytes)) => {
-                let view = assembly.push_view(&bytes, None, None);
+        let what = format!("images[{index}]");
+        let file = percent_decode(uri)
+            .ok_or_else(|| Error::format(&scene.path, format!("{what}: bad uri")))
+            .and_then(|decoded| resolve_inside(&folder, &decoded, &scene.path, &what));
+        let known = file
+            .as_ref()
+            .ok()
+            .and_then(|f| FileId::of(f))
+            .and_then(|id| embedded.get(&id).copied());
+        let placed = match known {
+            Some(placed) => Ok(Some(placed)),
+            None => file
+                .and_then(|file| read_capped(&file, 1 << 30))
+                .and_then(|(bytes, id)| {
+                    let Some(mime) = image_mime_type(&bytes) else {
+                        return Ok(None);
+                    };
+                    // The output buffer grows by the image (and may move while it does).
+                    crate::memory::ensure_memory(
+                        assembly.blob.len() + bytes.len(),
+                        &format!("{}: embedding {what}", scene.path.display()),
+                    )?;
+                    let view = assembly.push_view(&bytes, None, None);
+                    embedded.insert(id, (view, mime));
+                    Ok(Some((view, mime)))
+                }),
+        };
+        match placed {
+            Ok(Some((view, mime))) => {
                 let object = image.as_object_mut().expect("images are objects");
                 object.remove("uri");
                 object.insert("bufferView".into(), view.into());
                 object.insert("mimeType".into(), mime.into());
             }
-            Ok((None, _)) => {
-                warnings.push(format!("images[{index}]: unknown image type; uri kept"))
-            }
+            Ok(None) => warnings.push(format!("{what}: unknown image type; uri kept")),
+            Err(e @ Error::OutOfMemory(_)) => return Err(e),
             Err(e) => warnings.push(format!("{e}; uri kept")),
         }
     }
+    Ok(())
 }
 
 fn image_mime_type(bytes: &[u8]) -> Option<&'static str> {
