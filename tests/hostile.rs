@@ -265,14 +265,15 @@ fn kills_at_any_moment_leave_no_temporary_file_and_only_whole_pairs() {
         )
         .unwrap();
     }
-    // A first whole run of each, to measure how long one takes and to have old outputs.
-    let started = std::time::Instant::now();
-    assert!(
-        tbn_in(dir.path(), &["in.glb", "out.gltf", "--backend", "cpu"])
-            .status
-            .success()
-    );
-    let span = started.elapsed().as_millis() as u64 + 50;
+    // A first whole run, to have an old output and to know when the write starts: half the
+    // kills land in the write (the fsync included), the rest anywhere.
+    let first = tbn_in(dir.path(), &["in.glb", "out.gltf", "--backend", "cpu", "--json"]);
+    assert!(first.status.success());
+    let report: Value = serde_json::from_slice(&first.stdout).unwrap();
+    let timings = &report["timings_ms"];
+    let write_starts =
+        (timings["load"].as_f64().unwrap() + timings["compute"].as_f64().unwrap()) as u64;
+    let span = timings["total"].as_f64().unwrap() as u64 + 60;
     let mut seed = 0x2545_f491_4f6c_dd1du64;
     let mut random = |below: u64| {
         seed ^= seed << 13;
@@ -280,9 +281,15 @@ fn kills_at_any_moment_leave_no_temporary_file_and_only_whole_pairs() {
         seed ^= seed << 17;
         seed % below.max(1)
     };
-    for round in 0..24 {
+    for round in 0..40 {
         let signal = ["TERM", "INT", "KILL", "HUP"][round % 4];
-        let delay = std::time::Duration::from_millis(random(span));
+        // The process itself takes some 20-40 ms to start and load its libraries.
+        let at = if round % 2 == 0 {
+            write_starts + 20 + random(span.saturating_sub(write_starts))
+        } else {
+            random(span)
+        };
+        let delay = std::time::Duration::from_millis(at);
         let args: &[&str] = match round % 3 {
             0 => &["in.glb", "out.gltf", "--backend", "cpu"],
             1 => &["in.glb", "out.glb", "--backend", "cpu"],
@@ -304,14 +311,21 @@ fn kills_at_any_moment_leave_no_temporary_file_and_only_whole_pairs() {
 
 // No abort, panic, stack overflow or runaway from any input or argument.
 
-/// The triangle glTF with one more accessor of `count` elements of `kind` and no bufferView,
-/// used as the attribute `semantic` (or as the indices with `"indices"`).
+/// The triangle glTF with one more accessor of `count` elements of `kind`, no bufferView and one
+/// sparse value, used as the attribute `semantic` (or as the indices with `"indices"`).
 fn with_zero_filled(semantic: &str, kind: &str, component_type: u32, count: u64) -> Value {
     let mut gltf = triangle_gltf();
     gltf["accessors"]
         .as_array_mut()
         .unwrap()
-        .push(json!({ "componentType": component_type, "count": count, "type": kind }));
+        .push(json!({
+            "componentType": component_type, "count": count, "type": kind,
+            // One value over the zeros (what glTF-Transform writes); it also gets the
+            // accessor past gltf-json's validation in versions that want a bufferView.
+            "sparse": { "count": 1,
+                        "indices": { "bufferView": 3, "componentType": 5125 },
+                        "values": { "bufferView": 0 } }
+        }));
     let primitive = &mut gltf["meshes"][0]["primitives"][0];
     if semantic == "indices" {
         primitive["indices"] = 4.into();
