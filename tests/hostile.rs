@@ -267,7 +267,10 @@ fn kills_at_any_moment_leave_no_temporary_file_and_only_whole_pairs() {
     }
     // A first whole run, to have an old output and to know when the write starts: half the
     // kills land in the write (the fsync included), the rest anywhere.
-    let first = tbn_in(dir.path(), &["in.glb", "out.gltf", "--backend", "cpu", "--json"]);
+    let first = tbn_in(
+        dir.path(),
+        &["in.glb", "out.gltf", "--backend", "cpu", "--json"],
+    );
     assert!(first.status.success());
     let report: Value = serde_json::from_slice(&first.stdout).unwrap();
     let timings = &report["timings_ms"];
@@ -315,17 +318,14 @@ fn kills_at_any_moment_leave_no_temporary_file_and_only_whole_pairs() {
 /// sparse value, used as the attribute `semantic` (or as the indices with `"indices"`).
 fn with_zero_filled(semantic: &str, kind: &str, component_type: u32, count: u64) -> Value {
     let mut gltf = triangle_gltf();
-    gltf["accessors"]
-        .as_array_mut()
-        .unwrap()
-        .push(json!({
-            "componentType": component_type, "count": count, "type": kind,
-            // One value over the zeros (what glTF-Transform writes); it also gets the
-            // accessor past gltf-json's validation in versions that want a bufferView.
-            "sparse": { "count": 1,
-                        "indices": { "bufferView": 3, "componentType": 5125 },
-                        "values": { "bufferView": 0 } }
-        }));
+    gltf["accessors"].as_array_mut().unwrap().push(json!({
+        "componentType": component_type, "count": count, "type": kind,
+        // One value over the zeros (what glTF-Transform writes); it also gets the
+        // accessor past gltf-json's validation in versions that want a bufferView.
+        "sparse": { "count": 1,
+                    "indices": { "bufferView": 3, "componentType": 5125 },
+                    "values": { "bufferView": 0 } }
+    }));
     let primitive = &mut gltf["meshes"][0]["primitives"][0];
     if semantic == "indices" {
         primitive["indices"] = 4.into();

@@ -1077,8 +1077,77 @@ fn with_flat_normals(loaded: LoadedPrimitive) -> LoadedPrimitive {
 /// The output buffer being assembled: one binary blob, with its bufferViews and accessors.
 struct Assembly {
     blob: Vec<u8>,
-    views: Vec<Value>,
-    accessors: Vec<Value>,
+    views: Vec<Entry<NewView>>,
+    accessors: Vec<Entry<NewAccessor>>,
+}
+
+/// An accessor or bufferView of the output: one kept from the input as it was, or a new one,
+/// typed (a JSON tree of each took about 1 KB; documents of many primitives have millions).
+#[derive(serde::Serialize)]
+#[serde(untagged)]
+enum Entry<T> {
+    Kept(Value),
+    New(T),
+}
+
+#[derive(serde::Serialize)]
+#[serde(rename_all = "camelCase")]
+struct NewView {
+    buffer: u32,
+    byte_offset: usize,
+    byte_length: usize,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    byte_stride: Option<usize>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    target: Option<u32>,
+}
+
+#[derive(serde::Serialize)]
+#[serde(rename_all = "camelCase")]
+struct NewAccessor {
+    buffer_view: usize,
+    component_type: u32,
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    normalized: bool,
+    count: usize,
+    #[serde(rename = "type")]
+    kind: &'static str,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    min: Option<Value>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    max: Option<Value>,
+}
+
+impl NewAccessor {
+    fn new(buffer_view: usize, component_type: u32, count: usize, kind: &str) -> Self {
+        NewAccessor {
+            buffer_view,
+            component_type,
+            normalized: false,
+            count,
+            kind: static_kind(kind),
+            min: None,
+            max: None,
+        }
+    }
+}
+
+/// The accessor type names as static strings (every new accessor has one).
+fn static_kind(kind: &str) -> &'static str {
+    ["SCALAR", "VEC2", "VEC3", "VEC4", "MAT2", "MAT3", "MAT4"]
+        .into_iter()
+        .find(|k| *k == kind)
+        .unwrap_or("SCALAR")
+}
+
+/// The output document: the input's, with the accessors and bufferViews of the assembly.
+#[derive(serde::Serialize)]
+struct Document<'a> {
+    #[serde(flatten)]
+    rest: &'a Map<String, Value>,
+    accessors: &'a [Entry<NewAccessor>],
+    #[serde(rename = "bufferViews")]
+    views: &'a [Entry<NewView>],
 }
 
 impl Assembly {
@@ -1099,14 +1168,13 @@ impl Assembly {
         let start = self.blob.len().next_multiple_of(4);
         self.blob.resize(start + length, 0);
         fill(&mut self.blob[start..]);
-        let mut view = json!({ "buffer": 0, "byteOffset": start, "byteLength": length });
-        if let Some(target) = target {
-            view["target"] = target.into();
-        }
-        if let Some(stride) = stride {
-            view["byteStride"] = stride.into();
-        }
-        self.views.push(view);
+        self.views.push(Entry::New(NewView {
+            buffer: 0,
+            byte_offset: start,
+            byte_length: length,
+            byte_stride: stride,
+            target,
+        }));
         self.views.len() - 1
     }
 
@@ -1123,15 +1191,13 @@ impl Assembly {
             |out| attribute.gather_into(source, stride, out),
         );
         let data = &self.blob[self.blob.len() - source.len() * stride..];
-        let mut accessor = json!({
-            "bufferView": view,
-            "componentType": attribute.component_type,
-            "count": source.len(),
-            "type": attribute.kind,
-        });
-        if attribute.normalized {
-            accessor["normalized"] = true.into();
-        }
+        let mut accessor = NewAccessor::new(
+            view,
+            attribute.component_type,
+            source.len(),
+            &attribute.kind,
+        );
+        accessor.normalized = attribute.normalized;
         // The specification requires POSITION's bounds, in the stored (not normalized) values,
         // whatever its component type (KHR_mesh_quantization stores integers).
         if attribute.semantic == "POSITION" && attribute.kind == "VEC3" {
@@ -1151,11 +1217,11 @@ impl Assembly {
                         json!(values.map(|v| v as i64))
                     }
                 };
-                accessor["min"] = bound(min);
-                accessor["max"] = bound(max);
+                accessor.min = Some(bound(min));
+                accessor.max = Some(bound(max));
             }
         }
-        self.accessors.push(accessor);
+        self.accessors.push(Entry::New(accessor));
         self.accessors.len() - 1
     }
 }
@@ -1266,9 +1332,12 @@ fn write(
                 Some(ARRAY_BUFFER),
                 None,
             );
-            assembly.accessors.push(json!({
-                "bufferView": view, "componentType": FLOAT, "count": result.tangents.len(), "type": "VEC4",
-            }));
+            assembly.accessors.push(Entry::New(NewAccessor::new(
+                view,
+                FLOAT,
+                result.tangents.len(),
+                "VEC4",
+            )));
             attributes.insert("TANGENT".into(), (assembly.accessors.len() - 1).into());
         }
         let index_view = assembly.push_view(
@@ -1276,9 +1345,12 @@ fn write(
             Some(ELEMENT_ARRAY_BUFFER),
             None,
         );
-        assembly.accessors.push(json!({
-            "bufferView": index_view, "componentType": 5125, "count": result.indices.len(), "type": "SCALAR",
-        }));
+        assembly.accessors.push(Entry::New(NewAccessor::new(
+            index_view,
+            5125,
+            result.indices.len(),
+            "SCALAR",
+        )));
         let indices = assembly.accessors.len() - 1;
         let targets: Vec<Value> = primitive
             .targets
@@ -1316,8 +1388,6 @@ fn write(
         }
     }
 
-    json["accessors"] = Value::Array(assembly.accessors);
-    json["bufferViews"] = Value::Array(assembly.views);
     let mut blob = assembly.blob;
     let mut buffer = json!({ "byteLength": blob.len() });
     let bin = if binary {
@@ -1329,7 +1399,16 @@ fn write(
         Some(plan)
     };
     json["buffers"] = json!([buffer]);
-    let mut text = serde_json::to_vec(&json).map_err(|e| Error::format(output, e.to_string()))?;
+    let rest = json.as_object_mut().expect("a glTF document is an object");
+    rest.shift_remove("accessors");
+    rest.shift_remove("bufferViews");
+    let document = Document {
+        rest,
+        accessors: &assembly.accessors,
+        views: &assembly.views,
+    };
+    let mut text =
+        serde_json::to_vec(&document).map_err(|e| Error::format(output, e.to_string()))?;
     match bin {
         None => {
             let header = glb_header(&mut text, &mut blob).ok_or_else(|| {
@@ -1631,7 +1710,7 @@ fn keep_input_data(scene: &Scene, json: &mut Value, extra: usize) -> Result<Asse
                 scene.buffers.iter().map(|b| b.len() + 16).sum::<usize>() + extra,
             )?,
             views: Vec::with_capacity(views.len()),
-            accessors,
+            accessors: accessors.into_iter().map(Entry::Kept).collect(),
         };
         let mut bases = Vec::with_capacity(scene.buffers.len());
         for data in &scene.buffers {
@@ -1646,7 +1725,7 @@ fn keep_input_data(scene: &Scene, json: &mut Value, extra: usize) -> Result<Asse
             let offset = get_usize(&view, "byteOffset").unwrap_or(0);
             view["buffer"] = 0.into();
             view["byteOffset"] = (bases.get(buffer).copied().unwrap_or(0) + offset).into();
-            assembly.views.push(view);
+            assembly.views.push(Entry::Kept(view));
         }
         return Ok(assembly);
     }
@@ -1691,7 +1770,7 @@ fn keep_input_data(scene: &Scene, json: &mut Value, extra: usize) -> Result<Asse
             kept.iter().map(|(_, b, _)| b.len() + 16).sum::<usize>() + extra,
         )?,
         views: Vec::with_capacity(kept.len()),
-        accessors,
+        accessors: accessors.into_iter().map(Entry::Kept).collect(),
     };
     for (mut view, bytes, offset) in kept {
         while assembly.blob.len() % 16 != offset % 16 {
@@ -1700,7 +1779,7 @@ fn keep_input_data(scene: &Scene, json: &mut Value, extra: usize) -> Result<Asse
         view["buffer"] = 0.into();
         view["byteOffset"] = assembly.blob.len().into();
         assembly.blob.extend_from_slice(bytes);
-        assembly.views.push(view);
+        assembly.views.push(Entry::Kept(view));
     }
     Ok(assembly)
 }
