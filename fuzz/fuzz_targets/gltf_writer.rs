@@ -34,6 +34,17 @@ fuzz_target!(|data: &[u8]| {
                 + s.copies.iter().map(|c| s.primitives[c.of].mesh.triangle_count()).sum::<usize>()
         };
         assert_eq!(triangles(&again), triangles(&scene));
-        gltf::import(&output).unwrap_or_else(|e| panic!("the gltf crate cannot read the output: {e}"));
+        if let Err(error) = gltf::import(&output) {
+            // The gltf crate calls accessors with no bufferView (valid glTF: zeros, which tbn
+            // keeps as the input had them) missing data; every other complaint is a failure.
+            let text = error.to_string();
+            let only_zero_filled = text
+                .trim_start_matches("invalid glTF: ")
+                .split(';')
+                .map(str::trim)
+                .filter(|part| !part.is_empty())
+                .all(|part| part.starts_with("accessors[") && part.ends_with("].bufferView: Missing data"));
+            assert!(only_zero_filled, "the gltf crate cannot read the output: {text}");
+        }
     }
 });
