@@ -325,7 +325,8 @@ pub fn check_output(output: &Path, reads: &[FileId]) -> Result<()> {
     }
 }
 
-/// Writes `bytes` to `output` whole or not at all (see [`files`]), after [`check_output`].
+/// Writes `bytes` to `output` whole or not at all (an unnamed file linked into place once
+/// synced), after [`check_output`].
 pub fn write_file(output: &Path, bytes: &[u8], reads: &[FileId]) -> Result<()> {
     check_output(output, reads)?;
     files::write_files(&[files::Target {
