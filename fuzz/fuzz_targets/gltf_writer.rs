@@ -36,14 +36,18 @@ fuzz_target!(|data: &[u8]| {
         assert_eq!(triangles(&again), triangles(&scene));
         if let Err(error) = gltf::import(&output) {
             // The gltf crate calls accessors with no bufferView (valid glTF: zeros, which tbn
-            // keeps as the input had them) missing data; every other complaint is a failure.
+            // keeps as the input had them) missing data, and refuses required extensions it
+            // was not built for (tbn passes those through); every other complaint is a failure.
             let text = error.to_string();
             let only_zero_filled = text
                 .trim_start_matches("invalid glTF: ")
                 .split(';')
                 .map(str::trim)
                 .filter(|part| !part.is_empty())
-                .all(|part| part.starts_with("accessors[") && part.ends_with("].bufferView: Missing data"));
+                .all(|part| {
+                    (part.starts_with("accessors[") && part.ends_with("].bufferView: Missing data"))
+                        || (part.starts_with("extensionsRequired[") && part.ends_with(": Unsupported extension"))
+                });
             assert!(only_zero_filled, "the gltf crate cannot read the output: {text}");
         }
     }
