@@ -30,8 +30,11 @@
 //! orthonormal basis vector for `N` ("Building an Orthonormal Basis, Revisited", 2017):
 //! finite, unit and orthogonal to `N`, with the group's `w`.
 
-use crate::error::{Error, MeshProblem, Result};
-use crate::mesh::{count_both, count_where, map_indices, Adjacency, Mesh};
+use crate::error::Result;
+use crate::math::{cross, dot, fallback_tangent, max_abs, normalized};
+use crate::mesh::{Adjacency, Mesh};
+use crate::parallel::{count_both, count_where, map_indices};
+use crate::tangents::{validate, Stats, Tangents};
 use glam::{Mat3, Vec2, Vec3};
 use std::sync::atomic::{AtomicBool, Ordering::Relaxed};
 
@@ -67,22 +70,6 @@ pub fn vertex_tangent_space_matrix(normal: [f32; 3], tangent: [f32; 4]) -> Mat3 
     let n = Vec3::from(normal);
     let t = Vec3::new(tangent[0], tangent[1], tangent[2]);
     rows_to_matrix(t, n, cross(n, t) * tangent[3])
-}
-
-/// `a · b`, summed left to right; `face_frames.comp` has the same `dot3`.
-#[inline]
-pub fn dot(a: Vec3, b: Vec3) -> f32 {
-    a.x * b.x + a.y * b.y + a.z * b.z
-}
-
-/// `a × b`; `face_frames.comp` has the same `cross3`.
-#[inline]
-pub fn cross(a: Vec3, b: Vec3) -> Vec3 {
-    Vec3::new(
-        a.y * b.z - b.y * a.z,
-        a.z * b.x - b.z * a.x,
-        a.x * b.y - b.x * a.y,
-    )
 }
 
 /// The seed's formula for one triangle (corners in counter-clockwise order).
@@ -183,34 +170,6 @@ pub fn resolve_orientation(
         }
     }
     2.0
-}
-
-/// Duff et al.'s branchless orthonormal-basis tangent for unit `n` (see the module docs).
-/// GPU twin: `fallback_tangent` in `shaders/vertex_frames.comp`.
-pub fn fallback_tangent(n: Vec3) -> Vec3 {
-    let sign = if n.z >= 0.0 { 1.0f32 } else { -1.0 };
-    let a = -1.0 / (sign + n.z);
-    let b = n.x * n.y * a;
-    Vec3::new(1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x)
-}
-
-/// The largest absolute component; `max_abs3` in `shaders/common.glsl`.
-#[inline]
-pub fn max_abs(v: Vec3) -> f32 {
-    v.x.abs().max(v.y.abs()).max(v.z.abs())
-}
-
-/// `v` divided by its largest component first, so that tiny or huge vectors normalise without
-/// underflow or overflow: `s / sqrt(s · s)` with `s = v / max_abs(v)`; `None` for a zero or
-/// non-finite `v` (a sum of huge face normals can overflow to infinity or NaN). `normalized` in `shaders/common.glsl`.
-pub fn normalized(v: Vec3) -> Option<Vec3> {
-    let scale = max_abs(v);
-    if v.is_finite() && scale > 0.0 {
-        let s = v / scale;
-        Some(s / dot(s, s).sqrt())
-    } else {
-        None
-    }
 }
 
 /// Gram-Schmidt of the summed tangent against the unit normal, with the fallback. The sum is
@@ -378,13 +337,13 @@ fn vertex_tangents(
     records: &[FaceRecord],
 ) -> (Vec<[f32; 4]>, Vec<RangeResult>) {
     let vertex_count = normals.len();
-    let bounds = crate::mesh::part_bounds(vertex_count, crate::mesh::parts(indices.len()));
+    let bounds = crate::parallel::part_bounds(vertex_count, crate::parallel::parts(indices.len()));
     let mut tangents = vec![[0.0f32; 4]; vertex_count];
-    let ranges = crate::mesh::for_each_part(&mut tangents, &bounds, |part, tangents| {
+    let ranges = crate::parallel::for_each_part(&mut tangents, &bounds, |part, tangents| {
         let first = bounds[part];
-        // Fresh zeroed pages are written before they are read ([`crate::mesh::write_zeros`]);
+        // Fresh zeroed pages are written before they are read ([`crate::parallel::write_zeros`]);
         // the -1 sums exist only once the range meets a -1 face.
-        crate::mesh::write_zeros(tangents);
+        crate::parallel::write_zeros(tangents);
         let mut minus: Vec<[f32; 4]> = Vec::new();
         for (corner, &v) in indices.iter().enumerate() {
             let Some(i) = (v as usize)
@@ -446,55 +405,6 @@ fn vertex_tangents(
         result
     });
     (tangents, ranges)
-}
-
-/// Counts of what happened to a mesh.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct Stats {
-    /// Triangles processed.
-    pub triangles: usize,
-    /// Vertices of the input.
-    pub vertices_in: usize,
-    /// Vertices of the output (input plus split).
-    pub vertices_out: usize,
-    /// Vertices added at mirror seams.
-    pub split_vertices: usize,
-    /// Faces with no usable tangent (det = 0, zero area or non-finite frame).
-    pub degenerate_faces: usize,
-    /// Faces whose UVs are mirrored (w = -1).
-    pub mirrored_faces: usize,
-    /// Output vertices whose tangent is the fallback frame.
-    pub fallback_vertices: usize,
-}
-
-impl std::ops::AddAssign for Stats {
-    /// Adds another mesh's counts (for scenes, batches and chunks).
-    fn add_assign(&mut self, other: Stats) {
-        self.triangles += other.triangles;
-        self.vertices_in += other.vertices_in;
-        self.vertices_out += other.vertices_out;
-        self.split_vertices += other.split_vertices;
-        self.degenerate_faces += other.degenerate_faces;
-        self.mirrored_faces += other.mirrored_faces;
-        self.fallback_vertices += other.fallback_vertices;
-    }
-}
-
-/// Per-vertex tangents of a mesh, after splitting at mirror seams.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Tangents {
-    /// glTF `TANGENT` per output vertex: unit xyz, w = ±1.
-    pub tangents: Vec<[f32; 4]>,
-    /// The new index buffer (same triangles, split vertices substituted).
-    pub indices: Vec<u32>,
-    /// For each output vertex, the input vertex it copies (identity for the first
-    /// `vertices_in`, then the split vertices).
-    pub source: Vec<u32>,
-    /// For each output vertex, whether its tangent is the fallback frame. Filled by the CPU
-    /// backends; empty from the GPU backend, which reports only the count.
-    pub fallback: Vec<bool>,
-    /// What happened.
-    pub stats: Stats,
 }
 
 /// Step 4: splits mirror-seam vertices and builds the output buffers from the per-face
@@ -592,21 +502,6 @@ pub struct Prepared {
     pub normals: Vec<[f32; 3]>,
 }
 
-/// [`Mesh::validate`] plus "at least one triangle", as the error both backends report.
-pub fn validate(mesh: &Mesh, context: &str) -> Result<()> {
-    mesh.validate().map_err(|problem| Error::InvalidMesh {
-        context: context.to_string(),
-        problem,
-    })?;
-    if mesh.indices.is_empty() {
-        return Err(Error::InvalidMesh {
-            context: context.to_string(),
-            problem: MeshProblem::NoTriangles,
-        });
-    }
-    Ok(())
-}
-
 /// Validates the mesh and computes its unit normals ([`unit_normals`]; an adjacency is built for
 /// them only when some input normal cannot be normalised).
 pub fn prepare(mesh: &Mesh, context: &str) -> Result<Prepared> {
@@ -655,9 +550,9 @@ fn resolve_degenerate(records: &mut [FaceRecord], indices: &[u32], vertex_count:
             first[v as usize] = f32::NAN;
         }
     }
-    let bounds = crate::mesh::part_bounds(vertex_count, crate::mesh::parts(indices.len()));
+    let bounds = crate::parallel::part_bounds(vertex_count, crate::parallel::parts(indices.len()));
     let records_read = &*records;
-    crate::mesh::for_each_part(&mut first, &bounds, |part, first| {
+    crate::parallel::for_each_part(&mut first, &bounds, |part, first| {
         let start = bounds[part];
         for (corner, &v) in indices.iter().enumerate() {
             let Some(slot) = (v as usize)
@@ -780,14 +675,4 @@ pub fn compute_prepared(mesh: &Mesh, prepared: &Prepared) -> Tangents {
         source,
         fallback,
     }
-}
-
-/// Angle in degrees between the xyz parts of two tangents (in f64, for comparisons).
-pub fn angle_degrees(a: [f32; 4], b: [f32; 4]) -> f64 {
-    let dot: f64 = (0..3).map(|k| a[k] as f64 * b[k] as f64).sum();
-    let length = |v: [f32; 4]| (0..3).map(|k| (v[k] as f64).powi(2)).sum::<f64>().sqrt();
-    (dot / (length(a) * length(b)))
-        .clamp(-1.0, 1.0)
-        .acos()
-        .to_degrees()
 }

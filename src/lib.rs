@@ -17,9 +17,12 @@ pub mod gpu;
 #[cfg(feature = "cli")]
 pub mod io;
 pub mod lengyel;
+pub mod math;
 pub mod memory;
 pub mod mesh;
 pub mod mikktspace;
+pub(crate) mod parallel;
+pub mod tangents;
 
 pub use error::{Error, MeshProblem, Result};
 pub use memory::ensure_memory;
@@ -76,8 +79,8 @@ impl Algorithm {
         }
     }
 }
-pub use lengyel::{Stats, Tangents};
 pub use mesh::Mesh;
+pub use tangents::{Stats, Tangents};
 
 /// The README's code blocks, compiled and run as doctests.
 #[cfg(all(doctest, feature = "gpu"))]

@@ -790,7 +790,7 @@ fn verify(
         for (a, b) in c.tangents.iter().zip(&g.tangents) {
             total += 1;
             identical += usize::from(a.map(f32::to_bits) == b.map(f32::to_bits));
-            max_angle = max_angle.max(tbn::lengyel::angle_degrees(*a, *b));
+            max_angle = max_angle.max(tbn::tangents::angle_degrees(*a, *b));
             let length = (b[0] as f64).hypot(b[1] as f64).hypot(b[2] as f64);
             max_length_error = max_length_error.max((length - 1.0).abs());
             w_mismatches += usize::from(a[3] != b[3]);
@@ -918,7 +918,7 @@ fn compare(
             }
         }
         for (c, (ta, tb)) in tangents_a.iter().zip(tangents_b).enumerate() {
-            let angle = tbn::lengyel::angle_degrees(*ta, *tb);
+            let angle = tbn::tangents::angle_degrees(*ta, *tb);
             let angle = if angle.is_nan() { 180.0 } else { angle };
             for (count, limit) in within.iter_mut().zip(thresholds) {
                 *count += usize::from(angle <= limit);

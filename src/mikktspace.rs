@@ -39,7 +39,7 @@
 //!
 //! **Fallback.** A group with no usable sum (only group-with-any faces, or sums that cancel),
 //! a degenerate face with no ordinary neighbour and an isolated vertex get Duff et al.'s
-//! orthonormal-basis tangent ([`crate::lengyel::fallback_tangent`]); the last two with `w = +1`.
+//! orthonormal-basis tangent ([`crate::math::fallback_tangent`]); the last two with `w = +1`.
 //!
 //! Known differences from the C code, all on faces without a tangent of their own or on
 //! non-manifold topology: MikkTSpace gives group-with-any faces the orientation of the first
@@ -52,8 +52,11 @@
 //! computes the same bits).
 
 use crate::error::{Error, MeshProblem, Result};
-use crate::lengyel::{dot, fallback_tangent, max_abs, normalized, unit_normals, Stats, Tangents};
-use crate::mesh::{count_both, count_where, map_indices, Adjacency, Mesh};
+use crate::lengyel::unit_normals;
+use crate::math::{dot, fallback_tangent, max_abs, normalized};
+use crate::mesh::{Adjacency, Mesh};
+use crate::parallel::{count_both, count_where, map_indices};
+use crate::tangents::{Stats, Tangents};
 use glam::{Vec2, Vec3, Vec4};
 use std::borrow::Cow;
 
@@ -140,7 +143,7 @@ fn sort_by_hash(mut items: Vec<(u64, u32)>) -> Vec<(u64, u32)> {
     let bucket = |hash: u64| {
         ((hash >> (64 - PARTITION_BITS - BUCKET_BITS)) & ((1 << BUCKET_BITS) - 1)) as usize
     };
-    let shares = crate::mesh::parts(n);
+    let shares = crate::parallel::parts(n);
     let share = n.div_ceil(shares);
     let split: Vec<Vec<Vec<(u64, u32)>>> = map_indices(shares, |k| {
         // Grown as they fill (measured: faster than reserving each partition's share).
@@ -156,7 +159,7 @@ fn sort_by_hash(mut items: Vec<(u64, u32)>) -> Vec<(u64, u32)> {
         bounds[p + 1] = bounds[p] + split.iter().map(|parts| parts[p].len()).sum::<usize>();
     }
     let mut sorted = vec![(0u64, 0u32); n];
-    crate::mesh::for_each_part(&mut sorted, &bounds, |p, out| {
+    crate::parallel::for_each_part(&mut sorted, &bounds, |p, out| {
         let members = || split.iter().flat_map(|parts| &parts[p]);
         let mut starts = vec![0usize; (1 << BUCKET_BITS) + 1];
         for &(hash, _) in members() {
@@ -1272,7 +1275,7 @@ const EXTRA: u32 = 1 << 31;
 /// Validates the mesh and runs steps 1-6 on the CPU (rayon across faces and vertices; the
 /// result does not depend on the thread count). `context` names the mesh in errors.
 pub fn compute(mesh: &Mesh, context: &str) -> Result<Tangents> {
-    crate::lengyel::validate(mesh, context)?;
+    crate::tangents::validate(mesh, context)?;
     let largest = mesh.indices.len().max(mesh.vertex_count());
     if largest > GROUP_ID as usize {
         return Err(Error::InvalidMesh {

@@ -58,7 +58,7 @@ fn agreement(
             unreached_count += 1;
             let n = glam::Vec3::from(normals[mesh.indices[c] as usize]);
             let t = glam::Vec3::new(ours[c][0], ours[c][1], ours[c][2]);
-            assert_eq!(t, tbn::lengyel::fallback_tangent(n), "{name} corner {c}");
+            assert_eq!(t, tbn::math::fallback_tangent(n), "{name} corner {c}");
         } else {
             kept_ours.push(ours[c]);
             kept_reference.push(reference[c]);

@@ -185,7 +185,7 @@ fn fallback_is_unit_and_orthogonal_for_many_normals() {
         let b = (i as f32 * 0.31).sin() * std::f32::consts::FRAC_PI_2;
         let n = Vec3::new(a.cos() * b.cos(), a.sin() * b.cos(), b.sin()).normalize();
         for n in [n, -n, Vec3::Z, -Vec3::Z, Vec3::X] {
-            let t = lengyel::fallback_tangent(n);
+            let t = tbn::math::fallback_tangent(n);
             assert!(
                 (t.length() - 1.0).abs() < 1e-5 && t.dot(n).abs() < 1e-5,
                 "n {n:?} gave {t:?}"

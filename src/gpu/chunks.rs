@@ -6,8 +6,8 @@
 
 use super::{Gpu, GpuTimings, LimitOverrides};
 use crate::error::{Error, Result};
-use crate::lengyel::{Stats, Tangents};
 use crate::mesh::Mesh;
+use crate::tangents::{Stats, Tangents};
 use crate::Algorithm;
 
 /// Union-find root with path halving.
@@ -186,7 +186,7 @@ impl Gpu {
         context: &str,
         overrides: &LimitOverrides,
     ) -> Result<(Tangents, GpuTimings, usize)> {
-        crate::lengyel::validate(mesh, context)?;
+        crate::tangents::validate(mesh, context)?;
         let pieces = pieces(mesh, algorithm);
         if pieces.len() < 2 {
             return Err(Error::GpuOutOfMemory(format!(

@@ -44,8 +44,9 @@
 //!   only after the command buffer has completed.
 
 use crate::error::{Error, Result};
-use crate::lengyel::{input_normals, Stats, Tangents};
+use crate::lengyel::input_normals;
 use crate::mesh::Mesh;
+use crate::tangents::{Stats, Tangents};
 use crate::Algorithm;
 use ash::vk;
 use std::cell::Cell;

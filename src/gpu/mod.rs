@@ -14,8 +14,8 @@ pub use self::core::{
 pub use context::{list_devices, Context, ContextOptions, DeviceInfo, Validation};
 
 use crate::error::Result;
-use crate::lengyel::{validate, Tangents};
 use crate::mesh::Mesh;
+use crate::tangents::{validate, Tangents};
 use crate::Algorithm;
 
 /// A ready-to-use GPU backend: its own context plus the compiled pipelines.

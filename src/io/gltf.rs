@@ -10,8 +10,8 @@ use super::{
     ScenePrimitive,
 };
 use crate::error::{Error, Result};
-use crate::lengyel::Tangents;
 use crate::mesh::Mesh;
+use crate::tangents::Tangents;
 use base64::Engine as _;
 use serde_json::{json, Map, Value};
 use std::borrow::Cow;

@@ -56,7 +56,7 @@ pub fn corpus() -> PathBuf {
 }
 
 #[allow(unused_imports)]
-pub use tbn::lengyel::angle_degrees;
+pub use tbn::tangents::angle_degrees;
 
 /// Every .obj, .gltf and .glb under `../shared/data`, sorted.
 pub fn corpus_mesh_files() -> Vec<PathBuf> {
