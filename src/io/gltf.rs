@@ -637,16 +637,11 @@ fn check_extensions(path: &Path, json: &Value) -> Result<()> {
             .flatten()
             .enumerate()
         {
-            if let Some(extensions) = primitive["extensions"].as_object() {
-                if let Some(used) = extensions
-                    .keys()
-                    .find(|k| UNREADABLE_EXTENSIONS.contains(&k.as_str()))
-                {
-                    return Err(Error::format(
-                        path,
-                        format!("mesh {m} primitive {p} is compressed with {used}, which tbn cannot decode (decompress the file first)"),
-                    ));
-                }
+            if let Some(used) = compression_of(primitive) {
+                return Err(Error::format(
+                    path,
+                    format!("mesh {m} primitive {p} is compressed with {used}, which tbn cannot decode (decompress the file first)"),
+                ));
             }
         }
     }
@@ -656,19 +651,23 @@ fn check_extensions(path: &Path, json: &Value) -> Result<()> {
         .flatten()
         .enumerate()
     {
-        if let Some(extensions) = view["extensions"].as_object() {
-            if let Some(used) = extensions
-                .keys()
-                .find(|k| k.ends_with("_meshopt_compression"))
-            {
-                return Err(Error::format(
-                    path,
-                    format!("bufferViews[{v}] is compressed with {}, which tbn cannot decode (decompress the file first)", super::name_for_message(used)),
-                ));
-            }
+        if let Some(used) = compression_of(view) {
+            return Err(Error::format(
+                path,
+                format!("bufferViews[{v}] is compressed with {used}, which tbn cannot decode (decompress the file first)"),
+            ));
         }
     }
     Ok(())
+}
+
+/// The compression extension (Draco, meshopt) an object of the document uses, if any.
+fn compression_of(object: &Value) -> Option<&str> {
+    object["extensions"]
+        .as_object()?
+        .keys()
+        .map(String::as_str)
+        .find(|k| UNREADABLE_EXTENSIONS.contains(k))
 }
 
 /// Checks the accessor references of every primitive, which gltf-json's validation indexes
