@@ -170,7 +170,7 @@ impl Staged {
                         .contains(&rustix::io::Errno::from_raw_os_error(code))
                 ) && folder.is_dir() =>
             {
-                let name = TemporaryName::beside(target)?;
+                let name = TemporaryName::beside(target);
                 let file = std::fs::OpenOptions::new()
                     .write(true)
                     .create_new(true)
@@ -210,7 +210,7 @@ impl Staged {
                     Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
                     Err(e) => return Err(Error::io(target, e)),
                 }
-                let name = TemporaryName::beside(target)?;
+                let name = TemporaryName::beside(target);
                 link_unnamed(&file, name.path()).map_err(|e| Error::io(target, e))?;
                 name.rename_to(target)
             }
@@ -254,7 +254,7 @@ struct TemporaryName {
 }
 
 impl TemporaryName {
-    fn beside(target: &Path) -> Result<TemporaryName> {
+    fn beside(target: &Path) -> TemporaryName {
         static COUNTER: AtomicU32 = AtomicU32::new(0);
         let name = target
             .file_name()
@@ -267,7 +267,7 @@ impl TemporaryName {
             COUNTER.fetch_add(1, Ordering::Relaxed)
         ));
         temporaries().push(path.clone());
-        Ok(TemporaryName { path })
+        TemporaryName { path }
     }
 
     fn path(&self) -> &Path {

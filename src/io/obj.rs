@@ -387,20 +387,13 @@ fn scan(path: &Path, bytes: &[u8]) -> Result<Scanned> {
         lossy.into_owned()
     };
     let mut text = String::with_capacity(normalized.len());
-    let (mut lines, mut points, mut positions) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut lines, mut points) = (Vec::new(), Vec::new());
     let mut counts = [0u64; 3]; // v, vt, vn
     for (number, line) in normalized.split_inclusive('\n').enumerate() {
         let mut words = line.split_whitespace();
         let keyword = words.next().unwrap_or("");
         match keyword {
-            "v" => {
-                counts[0] += 1;
-                let mut xyz = [0.0f32; 3];
-                for (slot, word) in xyz.iter_mut().zip(words.by_ref()) {
-                    *slot = word.parse().unwrap_or(0.0);
-                }
-                positions.push(xyz);
-            }
+            "v" => counts[0] += 1,
             "vt" => counts[1] += 1,
             "vn" => counts[2] += 1,
             "f" | "l" | "p" => {
@@ -451,6 +444,25 @@ fn scan(path: &Path, bytes: &[u8]) -> Result<Scanned> {
         }
         text.push_str(line);
     }
+    // Positions are read here only for files with lines or points (tobj reads the rest).
+    let positions = if lines.is_empty() && points.is_empty() {
+        Vec::new()
+    } else {
+        text.lines()
+            .filter_map(|line| {
+                let rest = line.trim_start().strip_prefix('v')?;
+                rest.starts_with(|c: char| c.is_ascii_whitespace())
+                    .then_some(rest)
+            })
+            .map(|rest| {
+                let mut xyz = [0.0f32; 3];
+                for (slot, word) in xyz.iter_mut().zip(rest.split_whitespace()) {
+                    *slot = word.parse().unwrap_or(0.0);
+                }
+                xyz
+            })
+            .collect()
+    };
     Ok(Scanned {
         text,
         lines,
