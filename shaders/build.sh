@@ -4,5 +4,5 @@
 set -euo pipefail
 cd "$(dirname "$0")"
 for shader in *.comp *.vert *.frag; do
-    glslangValidator --quiet --target-env vulkan1.2 -o "spv/${shader%.*}.spv" "$shader"
+    glslangValidator --quiet --target-env vulkan1.0 -o "spv/${shader%.*}.spv" "$shader"
 done

@@ -1,6 +1,7 @@
-// Shared by every lengyel pass: bindings, push constants, word accessors and float helpers.
-// Rust twins: `gpu::lengyel::Binding` and `gpu::lengyel::Params`; the float helpers mirror
-// `lengyel::dot` and `lengyel::cross` operation for operation.
+// Shared by every pass of both algorithms: bindings, push constants, word accessors, the
+// checked input readers and float helpers. Rust twins: `gpu::core::Binding` and
+// `gpu::core::Params`; the float helpers mirror `math::dot` and `math::cross` operation for
+// operation.
 //
 // Every binding is a buffer of 32-bit words seen through PARTS windows of at most
 // maxStorageBufferRange bytes (9 bindings x 3 windows = 27 storage buffers, within lavapipe's
@@ -45,7 +46,11 @@ layout(push_constant) uniform Params {
     uint which;           // 0 = adjacency of the input vertices, 1 = split prefix,
                           // 2 = adjacency of the welded vertices (mikktspace)
     uint reverse_rows;    // test hook: scatter_corners files each row back to front
+    uint flags;           // FLAG_* below
 } params;
+
+#define FLAG_UV_V_DOWN 1u    // uvs as glTF stores them: tbn reads 1 - v
+#define FLAG_INDICES_U16 2u  // two 16-bit indices per word, the first in the low half
 
 layout(std430, set = 0, binding = 0) restrict buffer B0 { uint v[]; } index_in[PARTS];
 layout(std430, set = 0, binding = 1) restrict buffer B1 { uint v[]; } position_in[PARTS];
@@ -173,6 +178,13 @@ uint vertex_scratch_min(uint w, uint value) {
     if (WINDOWS_4 == 2u || w < 2u * window) { return atomicMin(vertex_scratch[1].v[w - window], value); }
     return atomicMin(vertex_scratch[2].v[w - 2u * window], value);
 }
+uint vertex_scratch_max(uint w, uint value) {
+    if (WINDOWS_4 == 1u) { return atomicMax(vertex_scratch[0].v[w], value); }
+    uint window = params.window[4];
+    if (w < window) { return atomicMax(vertex_scratch[0].v[w], value); }
+    if (WINDOWS_4 == 2u || w < 2u * window) { return atomicMax(vertex_scratch[1].v[w - window], value); }
+    return atomicMax(vertex_scratch[2].v[w - 2u * window], value);
+}
 uint vertex_scratch_add(uint w, uint value) {
     if (WINDOWS_4 == 1u) { return atomicAdd(vertex_scratch[0].v[w], value); }
     uint window = params.window[4];
@@ -270,7 +282,7 @@ uint info_out_add(uint w, uint value) {
 }
 
 // Vertex scratch (binding 4), in words: unit normals 3V | adjacency offsets V+1 | slots 8V |
-// split prefix V+1 | cursor V | scan chunk totals. Face scratch (binding 5): records 4F |
+// split prefix V+1 | cursor V | scan chunk totals | 4 input-check reports. Face scratch (binding 5): records 4F |
 // orientations F | adjacency corners 3F. Rust twin: `gpu::lengyel::ScratchLayout`.
 uint NORMALS() { return 0u; }
 uint OFFSETS() { return 3u * params.vertices; }
@@ -278,6 +290,9 @@ uint SLOTS() { return 4u * params.vertices + 1u; }
 uint PREFIX() { return 12u * params.vertices + 1u; }
 uint CURSOR() { return 13u * params.vertices + 2u; }
 uint CHUNKS() { return 14u * params.vertices + 2u; }
+// check_inputs' reports, each the complement of the first offender (0: none): bad index,
+// non-finite position, uv, normal.
+uint PROBLEMS() { return CHUNKS() + (params.vertices + 1u + CHUNK - 1u) / CHUNK; }
 uint RECORDS() { return 0u; }
 uint ORIENTATIONS() { return 4u * params.faces; }
 uint CORNERS() { return 5u * params.faces; }
@@ -303,13 +318,16 @@ uint FRAMES() { return 11u * params.faces; }
 uint ROOT() { return 23u * params.faces; }
 uint NEXT() { return 26u * params.faces; }
 
-// info_out (binding 8): split count, fallback vertices, degenerate faces, mirrored faces, then
-// for each split vertex the input vertex it copies.
+// info_out (binding 8): split count, fallback vertices, degenerate faces, mirrored faces, four
+// problem reports (1 + the first offender, 0 for none, then its value: the bad index, or the
+// bits of the non-finite coordinate) for indices, positions, uvs and normals, then for each
+// split vertex the input vertex it copies. Rust twin: `gpu::info`.
 #define INFO_SPLITS 0u
 #define INFO_FALLBACKS 1u
 #define INFO_DEGENERATE 2u
 #define INFO_MIRRORED 3u
-#define INFO_REMAP 4u
+#define INFO_PROBLEMS 4u
+#define INFO_REMAP 12u
 
 float read_float(uint b, uint w) {
     switch (b) {
@@ -322,21 +340,60 @@ float read_float(uint b, uint w) {
     return 0.0;
 }
 
-uint corner_vertex(uint c) { return index_in_read(params.index_offset + c); }
+// The index of corner c as stored, which may be out of range (check_inputs reports it).
+uint stored_index(uint c) {
+    if ((params.flags & FLAG_INDICES_U16) != 0u) {
+        uint word = index_in_read(params.index_offset + c / 2u);
+        return (c & 1u) == 0u ? (word & 0xffffu) : (word >> 16u);
+    }
+    return index_in_read(params.index_offset + c);
+}
 
-vec3 vertex_position(uint v) {
+// The vertex of corner c: an index past the last vertex reads as vertex 0, so no pass reads or
+// writes out of bounds whatever the caller passed.
+uint corner_vertex(uint c) {
+    uint v = stored_index(c);
+    return v < params.vertices ? v : 0u;
+}
+
+// The caller's attributes as stored (check_inputs reports non-finite ones) ...
+vec3 stored_position(uint v) {
     uint w = params.position_offset + v * params.position_stride;
     return vec3(read_float(1u, w), read_float(1u, w + 1u), read_float(1u, w + 2u));
 }
 
-vec2 vertex_uv(uint v) {
+vec2 stored_uv(uint v) {
     uint w = params.uv_offset + v * params.uv_stride;
-    return vec2(read_float(2u, w), read_float(2u, w + 1u));
+    vec2 uv = vec2(read_float(2u, w), read_float(2u, w + 1u));
+    if ((params.flags & FLAG_UV_V_DOWN) != 0u) {
+        precise float up = 1.0 - uv.y;
+        uv.y = up;
+    }
+    return uv;
+}
+
+vec3 stored_normal(uint v) {
+    uint w = params.normal_offset + v * params.normal_stride;
+    return vec3(read_float(3u, w), read_float(3u, w + 1u), read_float(3u, w + 2u));
+}
+
+// ... and as the passes read them: a vector with a NaN or infinite coordinate reads as zero, so
+// the outputs stay defined.
+bool finite_vector(vec3 v) { return !any(isinf(v)) && !any(isnan(v)); }
+
+vec3 vertex_position(uint v) {
+    vec3 p = stored_position(v);
+    return finite_vector(p) ? p : vec3(0.0);
+}
+
+vec2 vertex_uv(uint v) {
+    vec2 uv = stored_uv(v);
+    return finite_vector(vec3(uv, 0.0)) ? uv : vec2(0.0);
 }
 
 vec3 input_normal(uint v) {
-    uint w = params.normal_offset + v * params.normal_stride;
-    return vec3(read_float(3u, w), read_float(3u, w + 1u), read_float(3u, w + 2u));
+    vec3 n = stored_normal(v);
+    return finite_vector(n) ? n : vec3(0.0);
 }
 
 vec3 unit_normal(uint v) {
@@ -382,7 +439,7 @@ vec3 cross3(vec3 a, vec3 b) {
     return r;
 }
 
-bool finite3(vec3 v) { return !any(isinf(v)) && !any(isnan(v)); }
+bool finite3(vec3 v) { return finite_vector(v); }
 
 // lengyel::max_abs.
 float max_abs3(vec3 v) { return max(max(abs(v.x), abs(v.y)), abs(v.z)); }

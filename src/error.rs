@@ -41,7 +41,7 @@ pub enum MeshProblem {
         /// The attribute's count.
         found: usize,
     },
-    #[error("{count} elements exceed the limit of {limit} (raise it with --max-elements)")]
+    #[error("{count} elements exceed the limit of {limit}")]
     /// More elements than the configured limit.
     TooLarge {
         /// The element count.
@@ -80,7 +80,20 @@ pub enum Error {
         /// The operating system's error.
         source: std::io::Error,
     },
-    /// A Vulkan call failed or no suitable device exists.
+    /// A Vulkan call failed; `result` is what it returned (`ERROR_DEVICE_LOST`,
+    /// `ERROR_OUT_OF_DEVICE_MEMORY`, ...).
+    #[cfg(feature = "gpu")]
+    #[error("Vulkan: {call}: {result}")]
+    Vulkan {
+        /// The call (with what it was asked for, where that helps).
+        call: String,
+        /// Its result.
+        result: ash::vk::Result,
+    },
+    /// The device lacks a version, limit, feature or memory type tbn needs.
+    #[error("Vulkan: unsupported: {0}")]
+    Unsupported(String),
+    /// No Vulkan loader or device could be used, or another GPU failure with no `VkResult`.
     #[error("Vulkan: {0}")]
     Gpu(String),
     /// The device (or the driver's host side) ran out of memory.
@@ -103,6 +116,21 @@ impl Error {
         Error::Format {
             path: path.into(),
             message: message.into(),
+        }
+    }
+
+    /// Whether the device or the driver's host side ran out of memory (an
+    /// [`Error::GpuOutOfMemory`], or a Vulkan call that returned an out-of-memory result).
+    pub fn is_gpu_out_of_memory(&self) -> bool {
+        match self {
+            Error::GpuOutOfMemory(_) => true,
+            #[cfg(feature = "gpu")]
+            Error::Vulkan { result, .. } => matches!(
+                *result,
+                ash::vk::Result::ERROR_OUT_OF_DEVICE_MEMORY
+                    | ash::vk::Result::ERROR_OUT_OF_HOST_MEMORY
+            ),
+            _ => false,
         }
     }
 

@@ -590,14 +590,16 @@ fn gpu_results(
     for primitive in &scene.primitives {
         let (mesh, label) = (&primitive.mesh, &primitive.label);
         let (tangents, t) = match gpu.compute(mesh, algorithm, label, &overrides) {
-            Err(Error::GpuOutOfMemory(message)) if chunks => {
+            Err(e) if chunks && e.is_gpu_out_of_memory() => {
+                let message = e.to_string();
                 let (tangents, t, count) = gpu
                     .compute_in_chunks(mesh, algorithm, label, &overrides)
-                    .map_err(|e| match e {
-                        Error::GpuOutOfMemory(why) => {
-                            Error::GpuOutOfMemory(format!("{message}; {why}"))
+                    .map_err(|e| {
+                        if e.is_gpu_out_of_memory() {
+                            Error::GpuOutOfMemory(format!("{message}; {e}"))
+                        } else {
+                            e
                         }
-                        other => other,
                     })?;
                 notes.push(format!(
                     "{message}; ran {label} in {count} smaller chunks instead"
@@ -760,7 +762,13 @@ fn try_gpu(
             if backend == Backend::Auto
                 && matches!(
                     e.downcast_ref::<Error>(),
-                    Some(Error::Gpu(_) | Error::GpuOutOfMemory(_) | Error::OutOfMemory(_))
+                    Some(
+                        Error::Gpu(_)
+                            | Error::Vulkan { .. }
+                            | Error::Unsupported(_)
+                            | Error::GpuOutOfMemory(_)
+                            | Error::OutOfMemory(_)
+                    )
                 ) =>
         {
             Ok(Err(format!("{}; used the CPU", one_line(&e))))

@@ -52,7 +52,7 @@ fn every_injected_fault_is_one_clean_error() {
                         );
                         let oom = result == vk::Result::ERROR_OUT_OF_DEVICE_MEMORY;
                         assert_eq!(
-                            matches!(error, tbn::Error::GpuOutOfMemory(_)),
+                            error.is_gpu_out_of_memory(),
                             oom,
                             "{text}"
                         );
@@ -165,7 +165,11 @@ fn device_bytes(mesh: &tbn::Mesh, algorithm: Algorithm) -> u64 {
         + sizes.tangents
         + sizes.indices
         + sizes.info
-        + tbn::gpu::TangentPipelines::scratch_size(algorithm, v, f)
+        + tbn::gpu::TangentPipelines::scratch_size(tbn::gpu::ScratchCapacity {
+            algorithm,
+            vertices: v,
+            triangles: f,
+        })
 }
 
 /// The meshes as one, each moved 5 units further along x: independent pieces.
@@ -205,7 +209,7 @@ fn a_mesh_the_device_has_no_memory_for_runs_in_smaller_chunks() {
         };
         let whole = gpu.compute(&mesh, algorithm, "tori", &overrides);
         assert!(
-            matches!(whole, Err(tbn::Error::GpuOutOfMemory(_))),
+            whole.as_ref().is_err_and(tbn::Error::is_gpu_out_of_memory),
             "{algorithm:?}: the whole mesh should not fit: {whole:?}"
         );
         let (chunked, _, chunks) = gpu

@@ -12,9 +12,11 @@ const ALGORITHMS: [Algorithm; 2] = [Algorithm::Mikktspace, Algorithm::Lengyel];
 
 /// Dispatches of one unchunked run: 14 lengyel passes, 23 mikktspace passes.
 fn passes(algorithm: Algorithm) -> u32 {
+    // The input check and the shared adjacency (count, 3 scan passes, scatter, sort), then
+    // the algorithm's own passes.
     match algorithm {
-        Algorithm::Lengyel => 14,
-        Algorithm::Mikktspace => 23,
+        Algorithm::Lengyel => 15,
+        Algorithm::Mikktspace => 24,
     }
 }
 

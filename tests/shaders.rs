@@ -20,7 +20,7 @@ fn committed_spirv_matches_the_glsl() {
         let name = path.file_stem().unwrap().to_str().unwrap().to_string();
         let spv = out.path().join(format!("{name}.spv"));
         let status = Command::new("glslangValidator")
-            .args(["--quiet", "--target-env", "vulkan1.2", "-o"])
+            .args(["--quiet", "--target-env", "vulkan1.0", "-o"])
             .arg(&spv)
             .arg(&path)
             .status();

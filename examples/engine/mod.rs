@@ -48,10 +48,15 @@ unsafe extern "system" fn on_message(
 impl Engine {
     /// `validation`: None, Some(false) core validation, Some(true) with synchronization validation.
     pub fn new(validation: Option<bool>) -> Result<Self, String> {
+        Self::with_api_version(validation, vk::API_VERSION_1_2)
+    }
+
+    /// [`Engine::new`] with an instance of `api_version`.
+    pub fn with_api_version(validation: Option<bool>, api_version: u32) -> Result<Self, String> {
         // SAFETY: example code; the loader is kept alive in the struct.
         unsafe {
             let entry = ash::Entry::load().map_err(|e| format!("no Vulkan loader: {e}"))?;
-            let app = vk::ApplicationInfo::default().api_version(vk::API_VERSION_1_2);
+            let app = vk::ApplicationInfo::default().api_version(api_version);
             let layers = [c"VK_LAYER_KHRONOS_validation".as_ptr()];
             let extensions = [ash::ext::debug_utils::NAME.as_ptr()];
             let sync = [vk::ValidationFeatureEnableEXT::SYNCHRONIZATION_VALIDATION];
@@ -297,6 +302,23 @@ impl Engine {
         }
     }
 
+    /// Records with `f` into a fresh command buffer and frees it without submitting it.
+    pub fn record_only(&self, f: impl FnOnce(vk::CommandBuffer)) {
+        // SAFETY: a command buffer of the engine's pool, never submitted, freed at once.
+        unsafe {
+            let info = vk::CommandBufferAllocateInfo::default()
+                .command_pool(self.pool)
+                .command_buffer_count(1);
+            let cb = self.device.allocate_command_buffers(&info).unwrap()[0];
+            self.device
+                .begin_command_buffer(cb, &vk::CommandBufferBeginInfo::default())
+                .unwrap();
+            f(cb);
+            self.device.end_command_buffer(cb).unwrap();
+            self.device.free_command_buffers(self.pool, &[cb]);
+        }
+    }
+
     /// Destroys the device and instance; returns every validation message seen, teardown included.
     pub fn close(mut self) -> Vec<String> {
         // SAFETY: the caller has dropped everything created on the device.
@@ -371,6 +393,8 @@ pub fn upload(engine: &Engine, mesh: &tbn::Mesh, layout: Layout) -> Uploaded {
                 positions: stream(&vertex_buffer, 16, 36),
                 normals: stream(&vertex_buffer, 28, 36),
                 uvs: stream(&vertex_buffer, 40, 36),
+                index_type: tbn::gpu::IndexType::U32,
+                uvs_v_down: false,
             };
             Uploaded {
                 buffers: vec![index_buffer, vertex_buffer],
@@ -389,6 +413,8 @@ pub fn upload(engine: &Engine, mesh: &tbn::Mesh, layout: Layout) -> Uploaded {
                 positions: stream(&positions, 0, 12),
                 uvs: stream(&uvs, 0, 8),
                 normals: stream(&normal_buffer, 0, 12),
+                index_type: tbn::gpu::IndexType::U32,
+                uvs_v_down: false,
             };
             Uploaded {
                 buffers: vec![index_buffer, positions, uvs, normal_buffer],
@@ -440,13 +466,28 @@ pub fn outputs(engine: &Engine, input: &tbn::gpu::MeshInput) -> Outputs {
     }
 }
 
+/// The info header the passes wrote.
+pub fn read_header(engine: &Engine, outputs: &Outputs) -> tbn::gpu::InfoHeader {
+    let o = &outputs.output;
+    let words: Vec<u32> = bytemuck::pod_collect_to_vec(&engine.read(
+        &outputs.buffer,
+        o.info.offset,
+        4 * tbn::gpu::INFO_WORDS as u64,
+    ));
+    tbn::gpu::InfoHeader::decode(&words.try_into().unwrap(), outputs.vertex_count)
+}
+
 /// Reads the results back: tangents (V + splits), indices, and the source of every vertex.
 pub fn read_back(engine: &Engine, outputs: &Outputs) -> (Vec<[f32; 4]>, Vec<u32>, Vec<u32>) {
     let o = &outputs.output;
     let info: Vec<u32> =
         bytemuck::pod_collect_to_vec(&engine.read(&outputs.buffer, o.info.offset, o.info.size));
     let vertices = outputs.vertex_count as usize;
-    let splits = info[0] as usize;
+    let header = tbn::gpu::InfoHeader::decode(
+        info[..tbn::gpu::INFO_WORDS].try_into().unwrap(),
+        outputs.vertex_count,
+    );
+    let splits = header.split_vertices as usize;
     let tangent_bytes = engine.read(
         &outputs.buffer,
         o.tangents.offset,
@@ -462,7 +503,8 @@ pub fn read_back(engine: &Engine, outputs: &Outputs) -> (Vec<[f32; 4]>, Vec<u32>
         o.indices.size,
     ));
     let mut source: Vec<u32> = (0..vertices as u32).collect();
-    source.extend_from_slice(&info[4..4 + splits]);
+    let first = tbn::gpu::INFO_WORDS;
+    source.extend_from_slice(&info[first..first + splits]);
     (tangents, indices, source)
 }
 

@@ -217,10 +217,12 @@ impl Gpu {
             }
             match failure {
                 None => return Ok((merge(mesh, &chunks, &results), timings, chunks.len())),
-                Some(Error::GpuOutOfMemory(_)) if chunks.len() < pieces.len() => parts *= 2,
-                Some(Error::GpuOutOfMemory(message)) => {
+                Some(e) if e.is_gpu_out_of_memory() && chunks.len() < pieces.len() => {
+                    parts *= 2
+                }
+                Some(e) if e.is_gpu_out_of_memory() => {
                     return Err(Error::GpuOutOfMemory(format!(
-                        "{context}: even its pieces one by one do not fit ({message})"
+                        "{context}: even its pieces one by one do not fit ({e})"
                     )))
                 }
                 Some(e) => return Err(e),

@@ -354,7 +354,7 @@ impl Context {
         let device_info = vk::DeviceCreateInfo::default().queue_create_infos(&queue_info);
         // SAFETY: the physical device belongs to this instance.
         let properties = unsafe { instance_ref.get_physical_device_properties(physical_device) };
-        super::core::check_support(&info, &properties)?;
+        super::core::check_support(&properties)?;
         // SAFETY: the create info refers to locals alive during the call.
         let device = unsafe { instance_ref.create_device(physical_device, &device_info, None) }
             .map_err(vk_error("vkCreateDevice"))?;

@@ -24,6 +24,19 @@
 //! `acos` is not Rust's).
 //!
 //! # Contract of [`TangentPipelines::record`]
+//! The whole contract, in one place (the `# Safety` section of `record` lists what the caller
+//! must guarantee; everything else tbn checks and refuses with an error before recording):
+//! - **Device:** Vulkan 1.0 or later with at least 27 storage buffers per compute stage
+//!   ([`REQUIREMENTS`], checked by [`TangentPipelines::new`]); no extension or feature. The
+//!   command buffer's queue family supports compute.
+//! - **Buffers:** every input and output buffer was created with `STORAGE_BUFFER` usage.
+//!   Ranges, offsets and strides are multiples of 4; outputs overlap neither each other nor
+//!   the inputs. Sizes come from [`output_sizes`].
+//! - **Input:** [`MeshInput`]: `u32` or `u16` indices, `vec3` positions, `vec2` uvs (v-up, or
+//!   v-down as glTF stores them with [`MeshInput::uvs_v_down`]), `vec3` normals. Bad values
+//!   are safe: an index at or past `vertex_count` reads as vertex 0 and a non-finite vector as
+//!   zero, nothing is read or written out of bounds, and the info header reports the first
+//!   problem as the CPU's validation would ([`InfoHeader::decode`]).
 //! - **Before:** the caller's writes to the index, position, UV and normal buffers must be
 //!   visible to compute-shader reads: a barrier from the writing stage to
 //!   `COMPUTE_SHADER` / `SHADER_READ` (for a transfer upload: `TRANSFER` / `TRANSFER_WRITE` to
@@ -34,25 +47,29 @@
 //!   writes: put a barrier from `COMPUTE_SHADER` / `SHADER_WRITE` to the stage that reads them
 //!   (`VERTEX_ATTRIBUTE_INPUT` / `VERTEX_ATTRIBUTE_READ`, `INDEX_INPUT` / `INDEX_READ`,
 //!   `TRANSFER` / `TRANSFER_READ` or `HOST` / `HOST_READ`).
+//! - **State left behind:** the compute pipeline binding, descriptor set 0 of the compute bind
+//!   point and the compute push constants are tbn's after `record`; rebind yours. Nothing of
+//!   the graphics state is touched.
 //! - **Splits:** the output has at most `2 V` vertices (lengyel) or `V + 3 F` (mikktspace; see
-//!   [`output_sizes`]). Word 0 of the info buffer is the number of split vertices `s`; the
-//!   output vertex count is `V + s`. Vertex `V + k` copies input vertex `info[4 + k]` (copy its
-//!   other attributes from there); words 1, 2 and 3 count fallback tangents, degenerate faces
-//!   and mirrored faces. Engines that want no split keep the old index buffer and the first `V`
-//!   tangents.
-//! - **Lifetime:** the returned [`Recording`] owns the scratch buffers the commands use; drop it
-//!   only after the command buffer has completed.
+//!   [`output_sizes`]). The info buffer starts with [`INFO_WORDS`] header words
+//!   ([`InfoHeader`]); the output vertex count is `V + s` with `s` its split count, and vertex
+//!   `V + k` copies input vertex `info[INFO_WORDS + k]` (copy its other attributes from
+//!   there). Every output index is below `V + s`. Engines that want no split keep the old
+//!   index buffer and the first `V` tangents.
+//! - **Lifetime:** recording makes the [`Scratch`] pending until the engine retires it
+//!   ([`Scratch::retire`], after the command buffer completed); keep it, the buffers and the
+//!   device alive until then. Dropping a pending scratch leaks it instead of freeing memory the
+//!   GPU may use. Everything is `Send` and `Sync`.
 
+pub use super::info::{InfoHeader, INFO_WORDS};
+pub use super::scratch::{Scratch, ScratchCapacity};
 use crate::error::{Error, Result};
-use crate::lengyel::input_normals;
-use crate::mesh::Mesh;
-use crate::tangents::{Stats, Tangents};
 use crate::Algorithm;
 use ash::vk;
 use std::cell::Cell;
 use std::collections::HashMap;
-use std::sync::Mutex;
-use std::time::Instant;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
 
 /// Windows per binding; `PARTS` in `shaders/common.glsl`.
 pub const PARTS: usize = 3;
@@ -61,12 +78,13 @@ pub const BINDINGS: usize = 9;
 const WORKGROUP_SIZE: u64 = 64;
 /// Words per scan chunk; `CHUNK` in `shaders/common.glsl`.
 const CHUNK: u64 = 256;
-/// Words of statistics at the start of the info buffer.
-pub const INFO_WORDS: u64 = 4;
+/// Storage-buffer descriptors of one set.
+pub(super) const DESCRIPTORS: u32 = (PARTS * BINDINGS) as u32;
 
 /// The passes, in recording order of first use; one SPIR-V module each.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Pass {
+    CheckInputs,
     CountCorners,
     ScanChunks,
     ScanTotals,
@@ -93,7 +111,7 @@ impl Pass {
     fn used_by(self, algorithm: Algorithm) -> bool {
         use Pass::*;
         match self {
-            CountCorners | ScanChunks | ScanTotals | ScanAdd | ScatterCorners | SortNormals => true,
+            CheckInputs | CountCorners | ScanChunks | ScanTotals | ScanAdd | ScatterCorners | SortNormals => true,
             FaceFrames | ResolveOrientation | VertexFrames | AssembleVertices | AssembleIndices => {
                 algorithm == Algorithm::Lengyel
             }
@@ -103,7 +121,11 @@ impl Pass {
     }
 }
 
-const PASSES: [(Pass, &[u8]); 19] = [
+const PASSES: [(Pass, &[u8]); 20] = [
+    (
+        Pass::CheckInputs,
+        include_bytes!("../../shaders/spv/check_inputs.spv"),
+    ),
     (
         Pass::CountCorners,
         include_bytes!("../../shaders/spv/count_corners.spv"),
@@ -217,19 +239,25 @@ struct Params {
     info_offset: u32,
     which: u32,
     reverse_rows: u32,
+    flags: u32,
 }
 
-/// Sizes of the two scratch buffers, in words; the layout is in `shaders/common.glsl`.
-struct ScratchLayout {
-    vertex_words: u64,
-    face_words: u64,
+/// [`Params::flags`] bits; `FLAG_*` in `shaders/common.glsl`.
+const FLAG_UV_V_DOWN: u32 = 1;
+const FLAG_INDICES_U16: u32 = 2;
+
+/// Sizes of the two scratch regions, in words; the layout is in `shaders/common.glsl`.
+pub(super) struct ScratchLayout {
+    pub(super) vertex_words: u64,
+    pub(super) face_words: u64,
 }
 
 impl ScratchLayout {
-    fn new(algorithm: Algorithm, vertices: u64, faces: u64) -> Self {
+    pub(super) fn new(algorithm: Algorithm, vertices: u64, faces: u64) -> Self {
         let chunks = (vertices + 1).div_ceil(CHUNK);
         ScratchLayout {
-            vertex_words: 14 * vertices + 2 + chunks,
+            // The last 4 words: the input check's reports (`PROBLEMS` in the shaders).
+            vertex_words: 14 * vertices + 2 + chunks + 4,
             face_words: match algorithm {
                 Algorithm::Lengyel => 8 * faces,
                 Algorithm::Mikktspace => 29 * faces,
@@ -261,16 +289,21 @@ pub struct VertexStream {
     pub stride: vk::DeviceSize,
 }
 
-/// What [`TangentPipelines::record`] reads: `u32` indices (3 per triangle), `vec3` positions,
-/// `vec2` UVs (v-up, as everywhere in tbn) and `vec3` normals.
+/// What [`TangentPipelines::record`] reads: indices (3 per triangle), `vec3` positions,
+/// `vec2` UVs and `vec3` normals.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct MeshInput {
     /// Vertices `V`.
     pub vertex_count: u32,
     /// Triangles `F`.
     pub triangle_count: u32,
-    /// `3 F` `u32` indices, counter-clockwise.
+    /// `3 F` indices, counter-clockwise, of [`MeshInput::index_type`].
     pub indices: BufferRange,
+    /// `u32` or `u16` indices (two per word, the first in the low half).
+    pub index_type: IndexType,
+    /// The uvs' v axis points down, as glTF stores it (tbn computes with `1 - v`, as its glTF
+    /// loader does); false: v-up, as OBJ and tbn's own meshes.
+    pub uvs_v_down: bool,
     /// `vec3` positions.
     pub positions: VertexStream,
     /// `vec2` texture coordinates, v-up.
@@ -279,15 +312,27 @@ pub struct MeshInput {
     pub normals: VertexStream,
 }
 
+/// The index types [`MeshInput::indices`] may hold.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum IndexType {
+    /// 32-bit indices.
+    #[default]
+    U32,
+    /// 16-bit indices.
+    U16,
+}
+
 /// What [`TangentPipelines::record`] writes (sizes from [`output_sizes`]): glTF `TANGENT`s
-/// (`vec4`, up to `2 V`), the new `u32` index buffer, and the info words (see the module docs).
+/// (`vec4`), the new `u32` index buffer, and the info words (see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct MeshOutput {
-    /// Up to `2 V` `vec4` tangents: the `V` input vertices, then the split copies.
+    /// `vec4` tangents: the `V` input vertices, then the split copies (at most `2 V` with
+    /// lengyel, `V + 3 F` with mikktspace).
     pub tangents: BufferRange,
     /// `3 F` `u32` indices into the output vertices.
     pub indices: BufferRange,
-    /// `4 + V` `u32` words: split count, fallbacks, degenerate faces, mirrored faces, then the source vertex of each split copy.
+    /// [`INFO_WORDS`] header words ([`InfoHeader`]), then the source vertex of each split copy
+    /// (at most `V` with lengyel, `3 F` with mikktspace).
     pub info: BufferRange,
 }
 
@@ -312,7 +357,7 @@ pub fn output_sizes(algorithm: Algorithm, vertices: u32, triangles: u32) -> Outp
     OutputSizes {
         tangents: (vertices as u64 + extra) * 16,
         indices: 3 * triangles as u64 * 4,
-        info: (INFO_WORDS + extra) * 4,
+        info: (INFO_WORDS as u64 + extra) * 4,
     }
 }
 
@@ -333,9 +378,9 @@ pub struct Requirements {
     pub queue_flags: vk::QueueFlags,
 }
 
-/// The requirements of this version of the core.
+/// The requirements of this version of the core (its SPIR-V is 1.0).
 pub const REQUIREMENTS: Requirements = Requirements {
-    api_version: vk::API_VERSION_1_2,
+    api_version: vk::API_VERSION_1_0,
     device_extensions: &[],
     storage_buffers_per_stage: (PARTS * BINDINGS) as u32,
     buffer_usage: vk::BufferUsageFlags::STORAGE_BUFFER,
@@ -343,25 +388,51 @@ pub const REQUIREMENTS: Requirements = Requirements {
     queue_flags: vk::QueueFlags::COMPUTE,
 };
 
-/// Fails with a clear message when the device does not meet [`REQUIREMENTS`].
-pub fn check_support(
-    info: &super::DeviceInfo,
-    properties: &vk::PhysicalDeviceProperties,
-) -> Result<()> {
-    if properties.api_version < REQUIREMENTS.api_version {
-        return Err(Error::Gpu(format!(
-            "{} supports Vulkan {}, tbn needs 1.2",
-            info.name, info.api_version
-        )));
+/// Fails with an [`Error::Unsupported`] naming what is missing when the device does not meet
+/// [`REQUIREMENTS`] or lacks a limit the passes rely on.
+pub fn check_support(properties: &vk::PhysicalDeviceProperties) -> Result<()> {
+    let name = properties
+        .device_name_as_c_str()
+        .map_or("the device".into(), |n| n.to_string_lossy().into_owned());
+    let limits = &properties.limits;
+    let version = properties.api_version;
+    let missing = if vk::api_version_major(version) == 0 && vk::api_version_minor(version) == 0 {
+        Some(format!("reports API version {version:#x}"))
+    } else if limits.max_per_stage_descriptor_storage_buffers
+        < REQUIREMENTS.storage_buffers_per_stage
+    {
+        Some(format!(
+            "binds {} storage buffers per stage, tbn needs {}",
+            limits.max_per_stage_descriptor_storage_buffers, REQUIREMENTS.storage_buffers_per_stage
+        ))
+    } else if limits.max_descriptor_set_storage_buffers < REQUIREMENTS.storage_buffers_per_stage
+    {
+        Some(format!(
+            "allows {} storage buffers per descriptor set, tbn needs {}",
+            limits.max_descriptor_set_storage_buffers, REQUIREMENTS.storage_buffers_per_stage
+        ))
+    } else if limits.max_compute_work_group_size[0] < WORKGROUP_SIZE as u32
+        || limits.max_compute_work_group_invocations < WORKGROUP_SIZE as u32
+    {
+        Some(format!("runs fewer than {WORKGROUP_SIZE} invocations per workgroup"))
+    } else if (limits.max_push_constants_size as usize) < std::mem::size_of::<Params>() {
+        Some(format!(
+            "has {} bytes of push constants, tbn needs {}",
+            limits.max_push_constants_size,
+            std::mem::size_of::<Params>()
+        ))
+    } else if limits.max_storage_buffer_range < 256 {
+        Some(format!(
+            "has maxStorageBufferRange {}",
+            limits.max_storage_buffer_range
+        ))
+    } else {
+        None
+    };
+    match missing {
+        Some(what) => Err(Error::Unsupported(format!("{name} {what}"))),
+        None => Ok(()),
     }
-    let storage_buffers = properties.limits.max_per_stage_descriptor_storage_buffers;
-    if storage_buffers < REQUIREMENTS.storage_buffers_per_stage {
-        return Err(Error::Gpu(format!(
-            "{} binds {storage_buffers} storage buffers per stage, tbn needs {}",
-            info.name, REQUIREMENTS.storage_buffers_per_stage
-        )));
-    }
-    Ok(())
 }
 
 /// Limits to use instead of the device's (lower only), to exercise chunking on small meshes.
@@ -434,26 +505,24 @@ pub struct GpuTimings {
 }
 
 /// The library error for a failed Vulkan call.
-fn vulkan_error(call: &str, result: vk::Result) -> Error {
-    match result {
-        vk::Result::ERROR_OUT_OF_DEVICE_MEMORY | vk::Result::ERROR_OUT_OF_HOST_MEMORY => {
-            Error::GpuOutOfMemory(format!("{call}: {result}"))
-        }
-        _ => Error::Gpu(format!("{call}: {result}")),
+pub(super) fn vulkan_error(call: &str, result: vk::Result) -> Error {
+    Error::Vulkan {
+        call: call.to_string(),
+        result,
     }
 }
 
 /// The fault plan of one run and how many allocations it has made.
 #[derive(Default)]
-struct Faults {
-    plan: Option<InjectedFault>,
-    allocations: Cell<u32>,
-    budget: Option<u64>,
-    allocated: Cell<u64>,
+pub(super) struct Faults {
+    pub(super) plan: Option<InjectedFault>,
+    pub(super) allocations: Cell<u32>,
+    pub(super) budget: Option<u64>,
+    pub(super) allocated: Cell<u64>,
 }
 
 impl Faults {
-    fn check(&self, point: FaultPoint, occurrence: u32, call: &str) -> Result<()> {
+    pub(super) fn check(&self, point: FaultPoint, occurrence: u32, call: &str) -> Result<()> {
         match self.plan {
             Some(f) if f.point == point && f.nth == occurrence => {
                 Err(vulkan_error(&format!("{call} (injected)"), f.result))
@@ -463,11 +532,39 @@ impl Faults {
     }
 }
 
-/// The compiled pipelines. Create once per device, record any number of meshes.
+/// What [`TangentPipelines::new`] builds.
+#[derive(Debug, Clone, Copy)]
+pub struct PipelineOptions<'a> {
+    /// The algorithms to build pipelines for: fewer pipelines compile faster (on lavapipe,
+    /// compiling is most of a small mesh's time). Recording another algorithm is an error.
+    pub algorithms: &'a [Algorithm],
+    /// The engine's pipeline cache, used while `new` compiles (null: none). tbn neither keeps
+    /// nor destroys it.
+    pub pipeline_cache: vk::PipelineCache,
+}
+
+impl Default for PipelineOptions<'_> {
+    fn default() -> Self {
+        PipelineOptions {
+            algorithms: &[Algorithm::Mikktspace, Algorithm::Lengyel],
+            pipeline_cache: vk::PipelineCache::null(),
+        }
+    }
+}
+
+/// The compiled pipelines. Create once per device, record any number of meshes, each with a
+/// [`Scratch`]. `Send` and `Sync`: one value can serve every loader thread.
 pub struct TangentPipelines {
-    device: ash::Device,
-    memory_properties: vk::PhysicalDeviceMemoryProperties,
-    limits: vk::PhysicalDeviceLimits,
+    pub(super) shared: Arc<Shared>,
+}
+
+/// What the pipelines and every [`Scratch`] made from them share. It is destroyed when the last
+/// of them goes, so a scratch that is still pending (and therefore never freed) also keeps the
+/// pipelines its commands use.
+pub(super) struct Shared {
+    pub(super) device: ash::Device,
+    pub(super) memory_properties: vk::PhysicalDeviceMemoryProperties,
+    pub(super) limits: vk::PhysicalDeviceLimits,
     set_layout: vk::DescriptorSetLayout,
     pipeline_layout: vk::PipelineLayout,
     /// The algorithms the pipelines were built for.
@@ -479,54 +576,49 @@ pub struct TangentPipelines {
     /// it (the window arithmetic on every word costs lavapipe most of its time, so each binding
     /// is compiled with only the windows it has).
     windowed_pipelines: Mutex<HashMap<WindowCounts, Vec<vk::Pipeline>>>,
+    /// Device memory allocations and descriptor pools tbn holds now, on this device.
+    pub(super) live_objects: AtomicU64,
 }
 
 /// Windows of each binding, the shaders' `WINDOWS_0` to `WINDOWS_8` specialisation constants.
-type WindowCounts = [u32; BINDINGS];
+pub(super) type WindowCounts = [u32; BINDINGS];
 
 impl TangentPipelines {
-    /// Builds the pipelines of both algorithms on `device`, created from `instance` and
-    /// `physical_device` (Vulkan 1.2, see [`REQUIREMENTS`]). The device is borrowed: the caller
-    /// destroys it, after this.
-    pub fn new(
+    /// Builds the pipelines on `device`, created from `instance` and `physical_device`, after
+    /// checking the device against [`REQUIREMENTS`] (an [`Error::Unsupported`] names what is
+    /// missing).
+    ///
+    /// # Safety
+    /// `physical_device` belongs to `instance` and `device` was created from it. The device
+    /// must outlive the returned value and every [`Scratch`] made from it: destroy the device
+    /// only after they are dropped (a scratch still pending when dropped is leaked, with the
+    /// pipelines, and never touches the device again).
+    pub unsafe fn new(
         instance: &ash::Instance,
         physical_device: vk::PhysicalDevice,
         device: &ash::Device,
+        options: &PipelineOptions,
     ) -> Result<Self> {
-        Self::for_algorithms(
-            instance,
-            physical_device,
-            device,
-            &[Algorithm::Mikktspace, Algorithm::Lengyel],
-        )
-    }
-
-    /// [`TangentPipelines::new`] for some algorithms only: fewer pipelines to compile (on
-    /// lavapipe, compiling is most of a small mesh's time). Recording another algorithm fails.
-    pub fn for_algorithms(
-        instance: &ash::Instance,
-        physical_device: vk::PhysicalDevice,
-        device: &ash::Device,
-        algorithms: &[Algorithm],
-    ) -> Result<Self> {
-        // SAFETY: the physical device belongs to `instance`.
+        // SAFETY: the physical device belongs to `instance` (caller's contract).
         let (memory_properties, properties) = unsafe {
             (
                 instance.get_physical_device_memory_properties(physical_device),
                 instance.get_physical_device_properties(physical_device),
             )
         };
-        let mut core = TangentPipelines {
+        check_support(&properties)?;
+        let mut shared = Shared {
             device: device.clone(),
             memory_properties,
             limits: properties.limits,
             set_layout: vk::DescriptorSetLayout::null(),
             pipeline_layout: vk::PipelineLayout::null(),
-            algorithms: algorithms.to_vec(),
+            algorithms: options.algorithms.to_vec(),
             pipelines: Vec::new(),
             windowed_pipelines: Mutex::new(HashMap::new()),
+            live_objects: AtomicU64::new(0),
         };
-        // On error `core` is dropped and destroys whatever was already created.
+        // On error `shared` is dropped and destroys whatever was already created.
         let layout_bindings: Vec<vk::DescriptorSetLayoutBinding> = (0..BINDINGS as u32)
             .map(|b| {
                 vk::DescriptorSetLayoutBinding::default()
@@ -538,27 +630,140 @@ impl TangentPipelines {
             .collect();
         let set_info = vk::DescriptorSetLayoutCreateInfo::default().bindings(&layout_bindings);
         // SAFETY: valid create info; the layout is destroyed in Drop.
-        core.set_layout = unsafe { device.create_descriptor_set_layout(&set_info, None) }
+        shared.set_layout = unsafe { device.create_descriptor_set_layout(&set_info, None) }
             .map_err(|e| vulkan_error("vkCreateDescriptorSetLayout", e))?;
         let push = [vk::PushConstantRange::default()
             .stage_flags(vk::ShaderStageFlags::COMPUTE)
             .size(std::mem::size_of::<Params>() as u32)];
-        let set_layouts = [core.set_layout];
+        let set_layouts = [shared.set_layout];
         let layout_info = vk::PipelineLayoutCreateInfo::default()
             .set_layouts(&set_layouts)
             .push_constant_ranges(&push);
         // SAFETY: valid create info referring to the layout just created.
-        core.pipeline_layout = unsafe { device.create_pipeline_layout(&layout_info, None) }
+        shared.pipeline_layout = unsafe { device.create_pipeline_layout(&layout_info, None) }
             .map_err(|e| vulkan_error("vkCreatePipelineLayout", e))?;
-        core.pipelines = core.build_pipelines(&[1; BINDINGS])?;
-        Ok(core)
+        shared.pipelines = shared.build_pipelines(&[1; BINDINGS], options.pipeline_cache)?;
+        Ok(TangentPipelines {
+            shared: Arc::new(shared),
+        })
     }
 
+    /// [`TangentPipelines::new`] for C and C++ hosts, from raw handles and the loader's
+    /// `vkGetInstanceProcAddr`.
+    ///
+    /// # Safety
+    /// The handles must be valid and related (the device created from the physical device of
+    /// the instance), `get_instance_proc_addr` must be the loader's (or the layer chain's), and
+    /// the device must outlive the returned value as [`TangentPipelines::new`] says. tbn
+    /// destroys none of them.
+    pub unsafe fn from_raw(
+        get_instance_proc_addr: vk::PFN_vkGetInstanceProcAddr,
+        instance: vk::Instance,
+        physical_device: vk::PhysicalDevice,
+        device: vk::Device,
+        options: &PipelineOptions,
+    ) -> Result<Self> {
+        let static_fn = ash::StaticFn {
+            get_instance_proc_addr,
+        };
+        // SAFETY: guaranteed by the caller (see above); loading function pointers does not
+        // take ownership of the handles.
+        unsafe {
+            let instance = ash::Instance::load(&static_fn, instance);
+            let device = ash::Device::load(instance.fp_v1_0(), device);
+            Self::new(&instance, physical_device, &device, options)
+        }
+    }
+
+    /// Device memory allocations and descriptor pools tbn holds on this device now: two per
+    /// live [`Scratch`] (one allocation, one pool), none per recorded mesh. For budgeting
+    /// `maxMemoryAllocationCount`.
+    pub fn live_objects(&self) -> u64 {
+        self.shared.live_objects.load(Ordering::Relaxed)
+    }
+
+    /// Records every pass for one mesh into `command_buffer`, using `scratch` (which becomes
+    /// pending: see [`Scratch::retire`]). See the module documentation for the barriers the
+    /// caller owes before and after, the state left bound, and how the splits and input
+    /// problems are reported. Allocates nothing on the device; the first mesh whose buffers
+    /// need several `maxStorageBufferRange` windows in some binding builds the pipelines for
+    /// that combination of windows (once per combination).
+    ///
+    /// Fails, recording nothing, when the scratch is pending, belongs to other pipelines or is
+    /// too small, when a range is too small for the mesh, not a multiple of 4, or ends past the
+    /// buffer's memory requirements, or when these pipelines lack `algorithm`.
+    ///
+    /// # Safety
+    /// - `command_buffer` belongs to the pipelines' device, is in the recording state, and
+    ///   its pool's queue family supports compute ([`Requirements::queue_flags`]).
+    /// - Every buffer in `input` and `output` is a valid buffer of that device, bound to
+    ///   memory, created with [`Requirements::buffer_usage`], and holds its range.
+    /// - The output ranges do not overlap each other or any input range.
+    /// - The input vertex streams hold `vertex_count` vertices at their stride; the index range
+    ///   holds `3 * triangle_count` indices. Indices at or past `vertex_count` and non-finite
+    ///   values are safe (the GPU clamps and reports them, see [`InfoHeader`]).
+    /// - The buffers and `scratch` stay alive until the command buffer has completed, and
+    ///   `scratch` is retired only then.
+    pub unsafe fn record(
+        &self,
+        command_buffer: vk::CommandBuffer,
+        scratch: &mut Scratch,
+        algorithm: Algorithm,
+        input: &MeshInput,
+        output: &MeshOutput,
+    ) -> Result<Recorded> {
+        // SAFETY: guaranteed by the caller.
+        unsafe {
+            self.shared.record_with(
+                command_buffer,
+                scratch,
+                algorithm,
+                input,
+                output,
+                &LimitOverrides::default(),
+                None,
+            )
+        }
+    }
+
+    /// A scratch object for meshes of at most `capacity`, made of one device allocation and
+    /// one descriptor pool. Reuse it for every mesh that fits (one at a time: retire it between
+    /// meshes), or keep one per mesh in flight.
+    pub fn create_scratch(&self, capacity: ScratchCapacity) -> Result<Scratch> {
+        Scratch::new(&self.shared, capacity, &Faults::default())
+    }
+
+    /// Bytes of device memory a [`Scratch`] of `capacity` holds (before alignment padding).
+    pub fn scratch_size(capacity: ScratchCapacity) -> u64 {
+        let layout = ScratchLayout::new(
+            capacity.algorithm,
+            capacity.vertices as u64,
+            capacity.triangles as u64,
+        );
+        4 * (layout.vertex_words + layout.face_words)
+    }
+}
+
+/// What one [`TangentPipelines::record`] recorded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Recorded {
+    /// Dispatches recorded (more than one per pass when a pass exceeds
+    /// `maxComputeWorkGroupCount`).
+    pub dispatches: u32,
+    /// The largest number of `maxStorageBufferRange` windows a binding needed.
+    pub windows: u32,
+}
+
+impl Shared {
     /// One pipeline per pass of `self.algorithms` (null for the others), specialised for
     /// `windows`. On error, the pipelines built so far are destroyed.
-    fn build_pipelines(&self, windows: &WindowCounts) -> Result<Vec<vk::Pipeline>> {
+    fn build_pipelines(
+        &self,
+        windows: &WindowCounts,
+        cache: vk::PipelineCache,
+    ) -> Result<Vec<vk::Pipeline>> {
         let mut pipelines = Vec::new();
-        let built = self.build_pipelines_into(windows, &mut pipelines);
+        let built = self.build_pipelines_into(windows, cache, &mut pipelines);
         if built.is_err() {
             for pipeline in pipelines.drain(..) {
                 // SAFETY: built just now on this device and never recorded.
@@ -568,10 +773,11 @@ impl TangentPipelines {
         built.map(|()| pipelines)
     }
 
-    /// [`TangentPipelines::build_pipelines`]' work: pushes each pipeline as it is built.
+    /// [`Shared::build_pipelines`]' work: pushes each pipeline as it is built.
     fn build_pipelines_into(
         &self,
         windows: &WindowCounts,
+        cache: vk::PipelineCache,
         pipelines: &mut Vec<vk::Pipeline>,
     ) -> Result<()> {
         let device = &self.device;
@@ -607,9 +813,9 @@ impl TangentPipelines {
             let info = [vk::ComputePipelineCreateInfo::default()
                 .stage(stage)
                 .layout(self.pipeline_layout)];
-            // SAFETY: valid create info; the module may be destroyed once the pipeline exists.
-            let created =
-                unsafe { device.create_compute_pipelines(vk::PipelineCache::null(), &info, None) };
+            // SAFETY: valid create info; the cache, if any, is the caller's and valid during
+            // `new` (its contract); the module may be destroyed once the pipeline exists.
+            let created = unsafe { device.create_compute_pipelines(cache, &info, None) };
             // SAFETY: the module is not used after pipeline creation.
             unsafe { device.destroy_shader_module(module, None) };
             pipelines
@@ -627,77 +833,17 @@ impl TangentPipelines {
         let mut sets = self
             .windowed_pipelines
             .lock()
-            .map_err(|_| Error::Gpu("tbn::gpu: a thread panicked building pipelines".into()))?;
+            .map_err(|_| Error::Gpu("a thread panicked building pipelines".into()))?;
         if let Some(set) = sets.get(windows) {
             return Ok(set.clone());
         }
-        let set = self.build_pipelines(windows)?;
+        let set = self.build_pipelines(windows, vk::PipelineCache::null())?;
         sets.insert(*windows, set.clone());
         Ok(set)
     }
 
-    /// [`TangentPipelines::new`] for C and C++ hosts, from raw handles and the loader's
-    /// `vkGetInstanceProcAddr`.
-    ///
-    /// # Safety
-    /// The handles must be valid and related (the device created from the physical device of
-    /// the instance), `get_instance_proc_addr` must be the loader's (or the layer chain's), and
-    /// all must outlive the returned value. tbn destroys none of them.
-    pub unsafe fn from_raw(
-        get_instance_proc_addr: vk::PFN_vkGetInstanceProcAddr,
-        instance: vk::Instance,
-        physical_device: vk::PhysicalDevice,
-        device: vk::Device,
-    ) -> Result<Self> {
-        let static_fn = ash::StaticFn {
-            get_instance_proc_addr,
-        };
-        // SAFETY: guaranteed by the caller (see above); loading function pointers does not
-        // take ownership of the handles.
-        let (instance, device) = unsafe {
-            let instance = ash::Instance::load(&static_fn, instance);
-            let device = ash::Device::load(instance.fp_v1_0(), device);
-            (instance, device)
-        };
-        Self::new(&instance, physical_device, &device)
-    }
-
-    /// Bytes of device memory one [`TangentPipelines::record`] allocates for scratch.
-    pub fn scratch_size(algorithm: Algorithm, vertices: u32, triangles: u32) -> u64 {
-        let layout = ScratchLayout::new(algorithm, vertices as u64, triangles as u64);
-        4 * (layout.vertex_words + layout.face_words)
-    }
-
-    /// Records every pass for one mesh into `command_buffer` (which must be recording, on a
-    /// queue with compute). See the module documentation for the barriers the caller owes
-    /// before and after, and for how the splits are reported. The first mesh whose buffers need
-    /// several `maxStorageBufferRange` windows in some binding also builds the pipelines for
-    /// that combination of windows (as long as [`TangentPipelines::new`] takes; once per
-    /// combination).
-    ///
-    /// # Safety
-    /// The buffers must be valid, created with [`Requirements::buffer_usage`], bound to memory,
-    /// and large enough; the command buffer must belong to the device the pipelines were made
-    /// on; the returned [`Recording`] must outlive the command buffer's execution.
-    pub unsafe fn record(
-        &self,
-        command_buffer: vk::CommandBuffer,
-        algorithm: Algorithm,
-        input: &MeshInput,
-        output: &MeshOutput,
-    ) -> Result<Recording<'_>> {
-        // SAFETY: guaranteed by the caller.
-        unsafe {
-            self.record_with(
-                command_buffer,
-                algorithm,
-                input,
-                output,
-                &LimitOverrides::default(),
-                &Faults::default(),
-                None,
-            )
-        }
+    pub(super) fn set_layout(&self) -> vk::DescriptorSetLayout {
+        self.set_layout
     }
 
     /// [`TangentPipelines::record`] with limit overrides, fault injection and timestamps.
@@ -706,22 +852,20 @@ impl TangentPipelines {
     /// As for [`TangentPipelines::record`]; `timestamps`, if given, is a pool of at least
     /// `first + 6` timestamp queries, reset before this command buffer runs.
     #[allow(clippy::too_many_arguments)]
-    unsafe fn record_with(
+    pub(super) unsafe fn record_with(
         &self,
         command_buffer: vk::CommandBuffer,
+        scratch: &mut Scratch,
         algorithm: Algorithm,
         input: &MeshInput,
         output: &MeshOutput,
         overrides: &LimitOverrides,
-        faults: &Faults,
         timestamps: Option<(vk::QueryPool, u32)>,
-    ) -> Result<Recording<'_>> {
+    ) -> Result<Recorded> {
         let vertices = input.vertex_count as u64;
         let faces = input.triangle_count as u64;
         if vertices == 0 || faces == 0 {
-            return Err(Error::Usage(
-                "tbn::gpu: a mesh needs at least one triangle".into(),
-            ));
+            return Err(Error::Usage("a mesh needs at least one triangle".into()));
         }
         let max_range = overrides
             .max_storage_buffer_range
@@ -745,45 +889,56 @@ impl TangentPipelines {
             pass.used_by(algorithm) && self.pipelines[*pass as usize] == vk::Pipeline::null()
         }) {
             return Err(Error::Usage(format!(
-                "tbn::gpu: these pipelines were built without {}",
+                "these pipelines were built without {}",
                 algorithm.name()
             )));
         }
         if algorithm == Algorithm::Mikktspace && 3 * faces > crate::mikktspace::GROUP_ID as u64 {
             return Err(Error::Usage(format!(
-                "tbn::gpu: mikktspace handles at most {} corners per mesh",
+                "mikktspace handles at most {} corners per mesh",
                 crate::mikktspace::GROUP_ID
             )));
         }
         let layout = ScratchLayout::new(algorithm, vertices, faces);
-        let mut recording = Recording {
-            owner: self,
-            scratch: Vec::new(),
-            descriptor_pool: vk::DescriptorPool::null(),
-            dispatches: 0,
-            windows: 1,
-        };
-        let device_local = vk::MemoryPropertyFlags::DEVICE_LOCAL;
-        let usage = vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_DST;
-        for words in [layout.vertex_words, layout.face_words] {
-            let allocation = self.allocate(4 * words, usage, device_local, faults)?;
-            recording.scratch.push(allocation);
+        if !std::ptr::eq(Arc::as_ptr(&scratch.shared), self) {
+            return Err(Error::Usage(
+                "the scratch was made by other pipelines".into(),
+            ));
         }
-        let scratch_range = |a: &Allocation| BufferRange {
-            buffer: a.buffer,
+        if scratch.pending {
+            return Err(Error::Usage(
+                "the scratch is still pending: retire it once its command buffer has completed"
+                    .into(),
+            ));
+        }
+        if layout.vertex_words > scratch.vertex_words || layout.face_words > scratch.face_words {
+            return Err(Error::Usage(format!(
+                "the scratch holds {} + {} words, this mesh needs {} + {}",
+                scratch.vertex_words, scratch.face_words, layout.vertex_words, layout.face_words
+            )));
+        }
+        let vertex_scratch = BufferRange {
+            buffer: scratch.buffer,
             offset: 0,
-            size: a.size,
+            size: 4 * layout.vertex_words,
         };
-        let vertex_scratch = scratch_range(&recording.scratch[0]);
-        let face_scratch = scratch_range(&recording.scratch[1]);
+        let face_scratch = BufferRange {
+            buffer: scratch.buffer,
+            offset: scratch.face_offset,
+            size: 4 * layout.face_words,
+        };
 
         // Each binding: a range, the word offset of its data inside the bound range, and the
         // bytes that must be reachable.
         let stream_end =
             |s: &VertexStream, words: u64| s.offset + (vertices - 1) * s.stride + 4 * words;
         let sizes = output_sizes(algorithm, input.vertex_count, input.triangle_count);
+        let index_bytes = match input.index_type {
+            IndexType::U32 => 12 * faces,
+            IndexType::U16 => (6 * faces).div_ceil(4) * 4,
+        };
         let bindings: [(Binding, BufferRange, u64, &str); BINDINGS] = [
-            (Binding::IndexIn, input.indices, 12 * faces, "indices"),
+            (Binding::IndexIn, input.indices, index_bytes, "indices"),
             (
                 Binding::PositionIn,
                 input.positions.range,
@@ -831,7 +986,7 @@ impl TangentPipelines {
         for stream in [&input.positions, &input.uvs, &input.normals] {
             if stream.offset % 4 != 0 || stream.stride % 4 != 0 || stream.stride == 0 {
                 return Err(Error::Usage(
-                    "tbn::gpu: vertex stream offsets and strides must be non-zero multiples of 4"
+                    "vertex stream offsets and strides must be non-zero multiples of 4"
                         .into(),
                 ));
             }
@@ -843,15 +998,36 @@ impl TangentPipelines {
             uv_stride: (input.uvs.stride / 4) as u32,
             normal_stride: (input.normals.stride / 4) as u32,
             reverse_rows: u32::from(overrides.reverse_adjacency_rows),
+            flags: if input.uvs_v_down { FLAG_UV_V_DOWN } else { 0 }
+                | match input.index_type {
+                    IndexType::U32 => 0,
+                    IndexType::U16 => FLAG_INDICES_U16,
+                },
             ..Params::default()
         };
         let mut infos: Vec<[vk::DescriptorBufferInfo; PARTS]> = Vec::new();
         let mut window_counts: WindowCounts = [1; BINDINGS];
+        let mut windows_needed = 1;
         for (binding, range, needed, name) in bindings {
             if range.offset % 4 != 0 || range.size < needed {
                 return Err(Error::Usage(format!(
-                    "tbn::gpu: the {name} range holds {} bytes at offset {}, {needed} needed (offsets multiples of 4)",
+                    "the {name} range holds {} bytes at offset {}, {needed} needed (offsets multiples of 4)",
                     range.size, range.offset
+                )));
+            }
+            if range.buffer == vk::Buffer::null() {
+                return Err(Error::Usage(format!("the {name} buffer is null")));
+            }
+            // SAFETY: the buffer is a valid buffer of this device (caller's contract).
+            let held = unsafe { self.device.get_buffer_memory_requirements(range.buffer) }.size;
+            if range
+                .offset
+                .checked_add(needed)
+                .is_none_or(|end| end > held)
+            {
+                return Err(Error::Usage(format!(
+                    "the {name} range ends past its buffer ({needed} bytes at offset {}, the buffer holds at most {held})",
+                    range.offset
                 )));
             }
             // Bind from the aligned offset below the range; the data starts `lead` bytes in.
@@ -860,11 +1036,11 @@ impl TangentPipelines {
             let reach = lead + needed;
             let windows = reach.div_ceil(window_bytes);
             if windows > PARTS as u64 {
-                return Err(Error::Gpu(format!(
-                    "the {name} binding needs {windows} windows of maxStorageBufferRange ({window_bytes} bytes), more than {PARTS}; use --backend cpu"
+                return Err(Error::Unsupported(format!(
+                    "the {name} binding needs {windows} windows of maxStorageBufferRange ({window_bytes} bytes), more than {PARTS}"
                 )));
             }
-            recording.windows = recording.windows.max(windows as u32);
+            windows_needed = windows_needed.max(windows as u32);
             window_counts[binding as usize] = windows as u32;
             let end = bind_offset + reach;
             infos.push(std::array::from_fn(|p| {
@@ -895,22 +1071,7 @@ impl TangentPipelines {
         let pipelines = self.pipelines_for(&window_counts)?;
 
         let device = &self.device;
-        let pool_sizes = [vk::DescriptorPoolSize::default()
-            .ty(vk::DescriptorType::STORAGE_BUFFER)
-            .descriptor_count((PARTS * BINDINGS) as u32)];
-        let pool_info = vk::DescriptorPoolCreateInfo::default()
-            .max_sets(1)
-            .pool_sizes(&pool_sizes);
-        // SAFETY: valid create info; the pool is destroyed with the recording.
-        recording.descriptor_pool = unsafe { device.create_descriptor_pool(&pool_info, None) }
-            .map_err(|e| vulkan_error("vkCreateDescriptorPool", e))?;
-        let set_layouts = [self.set_layout];
-        let set_info = vk::DescriptorSetAllocateInfo::default()
-            .descriptor_pool(recording.descriptor_pool)
-            .set_layouts(&set_layouts);
-        // SAFETY: the pool was sized for one set of this layout.
-        let set = unsafe { device.allocate_descriptor_sets(&set_info) }
-            .map_err(|e| vulkan_error("vkAllocateDescriptorSets", e))?[0];
+        let set = scratch.set;
         let writes: Vec<vk::WriteDescriptorSet> = infos
             .iter()
             .enumerate()
@@ -922,7 +1083,8 @@ impl TangentPipelines {
                     .buffer_info(info)
             })
             .collect();
-        // SAFETY: the set is ours and not in use; the buffers are valid (caller's contract).
+        // SAFETY: the set is the scratch's and not in use (it is not pending); the buffers are
+        // valid (caller's contract).
         unsafe { device.update_descriptor_sets(&writes, &[]) };
 
         let compute = vk::PipelineStageFlags::COMPUTE_SHADER;
@@ -947,12 +1109,19 @@ impl TangentPipelines {
         };
         let chunks = (vertices + 1).div_ceil(CHUNK);
         let mut dispatches = 0u32;
-        // SAFETY: recording into the caller's command buffer with objects that live as long as
-        // the returned recording (caller's contract); every barrier states its hazard.
+        // SAFETY: recording into the caller's command buffer with its buffers and the scratch,
+        // which stay alive until the commands complete (caller's contract); every barrier
+        // states its hazard.
         unsafe {
-            // Barrier: earlier work of the caller on tbn's fresh scratch cannot exist, but the
-            // fill below must land before the passes accumulate into the zeroed counters.
-            device.cmd_fill_buffer(command_buffer, vertex_scratch.buffer, 0, vk::WHOLE_SIZE, 0);
+            // Barrier: earlier work on the scratch has completed (it was retired), but the fill
+            // below must land before the passes accumulate into the zeroed counters.
+            device.cmd_fill_buffer(
+                command_buffer,
+                vertex_scratch.buffer,
+                0,
+                vertex_scratch.size,
+                0,
+            );
             device.cmd_pipeline_barrier(
                 command_buffer,
                 vk::PipelineStageFlags::TRANSFER,
@@ -995,6 +1164,7 @@ impl TangentPipelines {
                 pass(Pass::ScanTotals, 1, which);
                 pass(Pass::ScanAdd, chunks, which);
             };
+            pass(Pass::CheckInputs, (3 * faces).max(vertices), 0);
             pass(Pass::CountCorners, 3 * faces, 0);
             scan(&mut pass, 0);
             pass(Pass::ScatterCorners, 3 * faces, 0);
@@ -1042,8 +1212,11 @@ impl TangentPipelines {
             );
             timestamp(5);
         }
-        recording.dispatches = dispatches;
-        Ok(recording)
+        scratch.pending = true;
+        Ok(Recorded {
+            dispatches,
+            windows: windows_needed,
+        })
     }
 
     /// Records a pass (its `pipeline`) over `items` items in dispatches of at most `max_groups`
@@ -1090,7 +1263,7 @@ impl TangentPipelines {
         count
     }
 
-    fn memory_type(&self, type_bits: u32, flags: vk::MemoryPropertyFlags) -> Option<u32> {
+    pub(super) fn memory_type(&self, type_bits: u32, flags: vk::MemoryPropertyFlags) -> Option<u32> {
         (0..self.memory_properties.memory_type_count).find(|&i| {
             type_bits & (1 << i) != 0
                 && self.memory_properties.memory_types[i as usize]
@@ -1099,7 +1272,9 @@ impl TangentPipelines {
         })
     }
 
-    fn allocate(
+    /// A buffer of `size` bytes with its own memory of `flags`, mapped if host-visible; freed
+    /// with [`Shared::free`].
+    pub(super) fn allocate(
         &self,
         size: u64,
         usage: vk::BufferUsageFlags,
@@ -1136,7 +1311,7 @@ impl TangentPipelines {
             let requirements = unsafe { device.get_buffer_memory_requirements(buffer) };
             let type_index = self
                 .memory_type(requirements.memory_type_bits, flags)
-                .ok_or_else(|| Error::Gpu(format!("no memory type with {flags:?}")))?;
+                .ok_or_else(|| Error::Unsupported(format!("no memory type with {flags:?}")))?;
             let alloc_info = vk::MemoryAllocateInfo::default()
                 .allocation_size(requirements.size)
                 .memory_type_index(type_index);
@@ -1148,6 +1323,7 @@ impl TangentPipelines {
                         e,
                     )
                 })?;
+            self.live_objects.fetch_add(1, Ordering::Relaxed);
             // SAFETY: the memory satisfies the buffer's requirements and is bound once.
             unsafe { device.bind_buffer_memory(buffer, allocation.memory, 0) }
                 .map_err(|e| vulkan_error("vkBindBufferMemory", e))?;
@@ -1169,17 +1345,31 @@ impl TangentPipelines {
         match result {
             Ok(()) => Ok(allocation),
             Err(e) => {
-                free(device, allocation);
+                self.free(allocation);
                 Err(e)
+            }
+        }
+    }
+
+    /// Destroys a buffer and frees its memory.
+    pub(super) fn free(&self, allocation: Allocation) {
+        // SAFETY: the buffer and memory were created on this device by `allocate` and no
+        // pending work uses them (each owner's contract).
+        unsafe {
+            self.device.destroy_buffer(allocation.buffer, None);
+            if allocation.memory != vk::DeviceMemory::null() {
+                self.device.free_memory(allocation.memory, None);
+                self.live_objects.fetch_sub(1, Ordering::Relaxed);
             }
         }
     }
 }
 
-impl Drop for TangentPipelines {
+impl Drop for Shared {
     fn drop(&mut self) {
-        // SAFETY: these objects were created by this struct on this device; the caller's
-        // contract (and every standalone run's fence) ensures no command using them is pending.
+        // SAFETY: these objects were created by `TangentPipelines::new` (or `pipelines_for`)
+        // on this device. `Shared` goes only when the pipelines and every scratch are gone; a
+        // scratch dropped while pending leaks its reference, so no pending command uses them.
         unsafe {
             let windowed = self
                 .windowed_pipelines
@@ -1196,432 +1386,11 @@ impl Drop for TangentPipelines {
     }
 }
 
-/// The scratch buffers and descriptor pool of one recorded mesh. Keep it until the command
-/// buffer has completed; dropping it destroys them.
-pub struct Recording<'a> {
-    owner: &'a TangentPipelines,
-    scratch: Vec<Allocation>,
-    descriptor_pool: vk::DescriptorPool,
-    dispatches: u32,
-    windows: u32,
-}
-
-impl Recording<'_> {
-    /// Dispatches recorded.
-    pub fn dispatches(&self) -> u32 {
-        self.dispatches
-    }
-}
-
-impl Drop for Recording<'_> {
-    fn drop(&mut self) {
-        // SAFETY: the objects are ours; the caller's contract says the commands that use them
-        // have completed.
-        unsafe {
-            self.owner
-                .device
-                .destroy_descriptor_pool(self.descriptor_pool, None)
-        };
-        for allocation in self.scratch.drain(..) {
-            free(&self.owner.device, allocation);
-        }
-    }
-}
-
 /// One buffer with its memory, optionally persistently mapped.
 #[derive(Clone, Copy)]
-struct Allocation {
-    buffer: vk::Buffer,
-    memory: vk::DeviceMemory,
-    size: u64,
-    mapped: *mut u8,
-}
-
-fn free(device: &ash::Device, allocation: Allocation) {
-    // SAFETY: the buffer and memory were created on this device by `allocate` and no pending
-    // work uses them.
-    unsafe {
-        device.destroy_buffer(allocation.buffer, None);
-        if allocation.memory != vk::DeviceMemory::null() {
-            device.free_memory(allocation.memory, None);
-        }
-    }
-}
-
-/// The standalone path's own buffers, pools and fence for one run; destroyed in `Drop`.
-struct Standalone<'a> {
-    owner: &'a TangentPipelines,
-    /// (device buffer, staging buffer if any): indices, positions, uvs, normals, then
-    /// tangents, indices out, info.
-    buffers: Vec<(Allocation, Option<Allocation>)>,
-    pool: vk::CommandPool,
-    query_pool: vk::QueryPool,
-    fence: vk::Fence,
-}
-
-impl Drop for Standalone<'_> {
-    fn drop(&mut self) {
-        let device = &self.owner.device;
-        // SAFETY: the objects are ours; the run waited for its fence (or never submitted).
-        unsafe {
-            device.destroy_fence(self.fence, None);
-            device.destroy_query_pool(self.query_pool, None);
-            device.destroy_command_pool(self.pool, None);
-        }
-        for (buffer, staging) in self.buffers.drain(..) {
-            free(device, buffer);
-            if let Some(staging) = staging {
-                free(device, staging);
-            }
-        }
-    }
-}
-
-impl TangentPipelines {
-    /// The standalone path: uploads a validated mesh into tbn's own buffers, records the passes
-    /// with [`TangentPipelines::record`]'s machinery, submits on `queue`, waits, and downloads
-    /// the result. `timestamp_period` is `None` when the queue has no timestamps.
-    pub fn run(
-        &self,
-        algorithm: Algorithm,
-        queue: vk::Queue,
-        queue_family: u32,
-        timestamp_period: Option<f32>,
-        mesh: &Mesh,
-        overrides: &LimitOverrides,
-    ) -> Result<(Tangents, GpuTimings)> {
-        let started = Instant::now();
-        let device = &self.device;
-        let faults = Faults {
-            plan: overrides.fault,
-            budget: overrides.device_memory,
-            ..Faults::default()
-        };
-        let vertices = mesh.vertex_count() as u32;
-        let triangles = mesh.triangle_count() as u32;
-        let normals = input_normals(mesh);
-        let inputs: [&[u8]; 4] = [
-            bytemuck::cast_slice(&mesh.indices),
-            bytemuck::cast_slice(&mesh.positions),
-            bytemuck::cast_slice(&mesh.uvs),
-            bytemuck::cast_slice(&normals),
-        ];
-        let sizes = output_sizes(algorithm, vertices, triangles);
-        let host = vk::MemoryPropertyFlags::HOST_VISIBLE | vk::MemoryPropertyFlags::HOST_COHERENT;
-        let direct = !overrides.force_staging
-            && self
-                .memory_type(u32::MAX, vk::MemoryPropertyFlags::DEVICE_LOCAL | host)
-                .is_some();
-        let mut run = Standalone {
-            owner: self,
-            buffers: Vec::new(),
-            pool: vk::CommandPool::null(),
-            query_pool: vk::QueryPool::null(),
-            fence: vk::Fence::null(),
-        };
-        let usage = REQUIREMENTS.buffer_usage
-            | vk::BufferUsageFlags::TRANSFER_DST
-            | vk::BufferUsageFlags::TRANSFER_SRC;
-        for size in
-            inputs
-                .iter()
-                .map(|b| b.len() as u64)
-                .chain([sizes.tangents, sizes.indices, sizes.info])
-        {
-            let pair = if direct {
-                (
-                    self.allocate(
-                        size,
-                        usage,
-                        vk::MemoryPropertyFlags::DEVICE_LOCAL | host,
-                        &faults,
-                    )?,
-                    None,
-                )
-            } else {
-                let device_buffer =
-                    self.allocate(size, usage, vk::MemoryPropertyFlags::DEVICE_LOCAL, &faults)?;
-                run.buffers.push((device_buffer, None));
-                let staging = self.allocate(
-                    size,
-                    vk::BufferUsageFlags::TRANSFER_SRC | vk::BufferUsageFlags::TRANSFER_DST,
-                    host,
-                    &faults,
-                )?;
-                let (device_buffer, _) = run.buffers.pop().expect("just pushed");
-                (device_buffer, Some(staging))
-            };
-            run.buffers.push(pair);
-        }
-        let host_side = |i: usize| run.buffers[i].1.unwrap_or(run.buffers[i].0);
-        let upload_started = Instant::now();
-        for (i, bytes) in inputs.iter().enumerate() {
-            // SAFETY: `mapped` covers at least `bytes.len()` bytes of host-coherent memory that
-            // the device is not using (nothing is submitted yet).
-            unsafe {
-                std::ptr::copy_nonoverlapping(bytes.as_ptr(), host_side(i).mapped, bytes.len())
-            };
-        }
-        let host_upload = upload_started.elapsed().as_secs_f64() * 1e3;
-
-        let pool_info = vk::CommandPoolCreateInfo::default().queue_family_index(queue_family);
-        let query_info = vk::QueryPoolCreateInfo::default()
-            .query_type(vk::QueryType::TIMESTAMP)
-            .query_count(8);
-        // SAFETY: valid create infos; the objects are destroyed with `run`.
-        unsafe {
-            run.pool = device
-                .create_command_pool(&pool_info, None)
-                .map_err(|e| vulkan_error("vkCreateCommandPool", e))?;
-            run.query_pool = device
-                .create_query_pool(&query_info, None)
-                .map_err(|e| vulkan_error("vkCreateQueryPool", e))?;
-            run.fence = device
-                .create_fence(&vk::FenceCreateInfo::default(), None)
-                .map_err(|e| vulkan_error("vkCreateFence", e))?;
-        }
-        let allocate_info = vk::CommandBufferAllocateInfo::default()
-            .command_pool(run.pool)
-            .level(vk::CommandBufferLevel::PRIMARY)
-            .command_buffer_count(1);
-        // SAFETY: the pool is ours; the command buffer is freed with it.
-        let command_buffer = unsafe { device.allocate_command_buffers(&allocate_info) }
-            .map_err(|e| vulkan_error("vkAllocateCommandBuffers", e))?[0];
-        let range = |i: usize| BufferRange {
-            buffer: run.buffers[i].0.buffer,
-            offset: 0,
-            size: run.buffers[i].0.size,
-        };
-        let stream = |i: usize, floats: u64| VertexStream {
-            range: range(i),
-            offset: 0,
-            stride: 4 * floats,
-        };
-        let input = MeshInput {
-            vertex_count: vertices,
-            triangle_count: triangles,
-            indices: range(0),
-            positions: stream(1, 3),
-            uvs: stream(2, 2),
-            normals: stream(3, 3),
-        };
-        let output = MeshOutput {
-            tangents: range(4),
-            indices: range(5),
-            info: range(6),
-        };
-        let timestamps = timestamp_period.map(|_| (run.query_pool, 1));
-        let barrier = |src: vk::AccessFlags, dst: vk::AccessFlags| {
-            [vk::MemoryBarrier::default()
-                .src_access_mask(src)
-                .dst_access_mask(dst)]
-        };
-        let compute = vk::PipelineStageFlags::COMPUTE_SHADER;
-        let recording;
-        // SAFETY: recording into our own command buffer; every object lives until the fence
-        // has signalled (`recording` and `run` are dropped after the wait).
-        unsafe {
-            device
-                .begin_command_buffer(
-                    command_buffer,
-                    &vk::CommandBufferBeginInfo::default()
-                        .flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT),
-                )
-                .map_err(|e| vulkan_error("vkBeginCommandBuffer", e))?;
-            if timestamp_period.is_some() {
-                device.cmd_reset_query_pool(command_buffer, run.query_pool, 0, 8);
-                device.cmd_write_timestamp(
-                    command_buffer,
-                    vk::PipelineStageFlags::TOP_OF_PIPE,
-                    run.query_pool,
-                    0,
-                );
-            }
-            if direct {
-                // Host writes to coherent memory before vkQueueSubmit are visible to the device
-                // without a barrier (the submit's implicit host-write ordering).
-            } else {
-                for (device_buffer, staging) in &run.buffers[..4] {
-                    let staging = staging.expect("staging path");
-                    device.cmd_copy_buffer(
-                        command_buffer,
-                        staging.buffer,
-                        device_buffer.buffer,
-                        &[vk::BufferCopy::default().size(staging.size)],
-                    );
-                }
-                // Barrier: the staging copies must land before the passes read the inputs.
-                device.cmd_pipeline_barrier(
-                    command_buffer,
-                    vk::PipelineStageFlags::TRANSFER,
-                    compute,
-                    vk::DependencyFlags::empty(),
-                    &barrier(
-                        vk::AccessFlags::TRANSFER_WRITE,
-                        vk::AccessFlags::SHADER_READ,
-                    ),
-                    &[],
-                    &[],
-                );
-            }
-            recording = self.record_with(
-                command_buffer,
-                algorithm,
-                &input,
-                &output,
-                overrides,
-                &faults,
-                timestamps,
-            )?;
-            if direct {
-                // Barrier: the passes' writes to the outputs must be visible to host reads after the fence.
-                device.cmd_pipeline_barrier(
-                    command_buffer,
-                    compute,
-                    vk::PipelineStageFlags::HOST,
-                    vk::DependencyFlags::empty(),
-                    &barrier(vk::AccessFlags::SHADER_WRITE, vk::AccessFlags::HOST_READ),
-                    &[],
-                    &[],
-                );
-            } else {
-                // Barrier: the passes' writes must land before the copies back to staging read them.
-                device.cmd_pipeline_barrier(
-                    command_buffer,
-                    compute,
-                    vk::PipelineStageFlags::TRANSFER,
-                    vk::DependencyFlags::empty(),
-                    &barrier(
-                        vk::AccessFlags::SHADER_WRITE,
-                        vk::AccessFlags::TRANSFER_READ,
-                    ),
-                    &[],
-                    &[],
-                );
-                for (device_buffer, staging) in &run.buffers[4..] {
-                    let staging = staging.expect("staging path");
-                    device.cmd_copy_buffer(
-                        command_buffer,
-                        device_buffer.buffer,
-                        staging.buffer,
-                        &[vk::BufferCopy::default().size(staging.size)],
-                    );
-                }
-                // Barrier: the copies into staging must be visible to host reads after the fence.
-                device.cmd_pipeline_barrier(
-                    command_buffer,
-                    vk::PipelineStageFlags::TRANSFER,
-                    vk::PipelineStageFlags::HOST,
-                    vk::DependencyFlags::empty(),
-                    &barrier(vk::AccessFlags::TRANSFER_WRITE, vk::AccessFlags::HOST_READ),
-                    &[],
-                    &[],
-                );
-            }
-            if timestamp_period.is_some() {
-                device.cmd_write_timestamp(
-                    command_buffer,
-                    vk::PipelineStageFlags::BOTTOM_OF_PIPE,
-                    run.query_pool,
-                    7,
-                );
-            }
-            device
-                .end_command_buffer(command_buffer)
-                .map_err(|e| vulkan_error("vkEndCommandBuffer", e))?;
-            faults.check(FaultPoint::Submit, 0, "vkQueueSubmit")?;
-            let command_buffers = [command_buffer];
-            let submit = [vk::SubmitInfo::default().command_buffers(&command_buffers)];
-            device
-                .queue_submit(queue, &submit, run.fence)
-                .map_err(|e| vulkan_error("vkQueueSubmit", e))?;
-            device
-                .wait_for_fences(&[run.fence], true, u64::MAX)
-                .map_err(|e| vulkan_error("vkWaitForFences", e))?;
-        }
-        faults.check(FaultPoint::Wait, 0, "vkWaitForFences")?;
-
-        let download_started = Instant::now();
-        // The first `count` items of a mapped buffer, straight into their final type.
-        fn read<T: bytemuck::Pod>(buffer: &Allocation, count: usize) -> Vec<T> {
-            let mut out = vec![T::zeroed(); count];
-            let bytes: &mut [u8] = bytemuck::cast_slice_mut(&mut out);
-            // SAFETY: the fence has signalled and the barriers made the writes host-visible;
-            // the mapping holds at least `count` items.
-            unsafe {
-                std::ptr::copy_nonoverlapping(buffer.mapped, bytes.as_mut_ptr(), bytes.len())
-            };
-            out
-        }
-        let read_words = |i: usize, words: usize| -> Vec<u32> { read(&host_side(i), words) };
-        let header = read_words(6, INFO_WORDS as usize);
-        let splits = header[0] as usize;
-        // The tangents, the source map and the indices read back.
-        crate::ensure_memory(
-            4 * (5 * (vertices as usize + splits) + 3 * triangles as usize),
-            "reading the results back from the device",
-        )?;
-        let info = read_words(6, INFO_WORDS as usize + splits);
-        let tangents: Vec<[f32; 4]> = read(&host_side(4), vertices as usize + splits);
-        let indices = read_words(5, 3 * triangles as usize);
-        let host_download = download_started.elapsed().as_secs_f64() * 1e3;
-        let ticks = match timestamp_period {
-            Some(_) => {
-                let mut ticks = [0u64; 8];
-                // SAFETY: the queries were reset and written in the completed command buffer.
-                unsafe {
-                    device.get_query_pool_results(
-                        run.query_pool,
-                        0,
-                        &mut ticks,
-                        vk::QueryResultFlags::TYPE_64,
-                    )
-                }
-                .ok()
-                .map(|_| ticks)
-            }
-            None => None,
-        };
-        let (dispatches, windows) = (recording.dispatches, recording.windows);
-        drop(recording);
-        drop(run);
-
-        let mut source: Vec<u32> = (0..vertices).collect();
-        source.extend_from_slice(&info[INFO_WORDS as usize..INFO_WORDS as usize + splits]);
-        let ms = |a: usize, b: usize| {
-            ticks
-                .zip(timestamp_period)
-                .map(|(t, period)| t[b].wrapping_sub(t[a]) as f64 * period as f64 / 1e6)
-        };
-        let stats = Stats {
-            triangles: triangles as usize,
-            vertices_in: vertices as usize,
-            vertices_out: vertices as usize + splits,
-            split_vertices: splits,
-            degenerate_faces: info[2] as usize,
-            mirrored_faces: info[3] as usize,
-            fallback_vertices: info[1] as usize,
-        };
-        Ok((
-            Tangents {
-                tangents,
-                indices,
-                source,
-                fallback: Vec::new(),
-                stats,
-            },
-            GpuTimings {
-                upload: host_upload + ms(0, 1).unwrap_or(0.0),
-                adjacency_pass: ms(1, 2),
-                face_pass: ms(2, 3),
-                resolve_pass: ms(3, 4),
-                vertex_pass: ms(4, 5),
-                assemble_pass: ms(5, 6),
-                download: host_download + ms(6, 7).unwrap_or(0.0),
-                total: started.elapsed().as_secs_f64() * 1e3,
-                dispatches,
-                windows,
-            },
-        ))
-    }
+pub(super) struct Allocation {
+    pub(super) buffer: vk::Buffer,
+    pub(super) memory: vk::DeviceMemory,
+    pub(super) size: u64,
+    pub(super) mapped: *mut u8,
 }

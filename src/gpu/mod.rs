@@ -1,16 +1,23 @@
 //! The Vulkan backend: the only module with `unsafe`. [`context`] is the standalone instance and
 //! device for the CLI and tests; [`core`] is the embeddable core (both algorithms) that borrows
-//! a device; [`preview`] renders a mesh's tangents headless.
+//! a device, with its [`scratch`] memory and the [`info`] header it writes; [`standalone`] runs
+//! the core on tbn's own buffers; [`preview`] renders a mesh's tangents headless.
 
 pub mod chunks;
 pub mod context;
 pub mod core;
+pub mod info;
 pub mod preview;
+pub mod scratch;
+mod standalone;
 
 pub use self::core::{
-    output_sizes, BufferRange, FaultPoint, GpuTimings, InjectedFault, LimitOverrides, MeshInput,
-    MeshOutput, OutputSizes, Recording, Requirements, TangentPipelines, VertexStream, REQUIREMENTS,
+    check_support, output_sizes, BufferRange, FaultPoint, GpuTimings, IndexType, InjectedFault,
+    LimitOverrides, MeshInput, MeshOutput, OutputSizes, PipelineOptions, Recorded, Requirements,
+    TangentPipelines, VertexStream, REQUIREMENTS,
 };
+pub use info::{InfoHeader, INFO_WORDS};
+pub use scratch::{Scratch, ScratchCapacity};
 pub use context::{list_devices, Context, ContextOptions, DeviceInfo, Validation};
 
 use crate::error::Result;
@@ -34,12 +41,19 @@ impl Gpu {
     /// Creates a context and the pipelines of `algorithms` only (faster to start).
     pub fn for_algorithms(options: &ContextOptions, algorithms: &[Algorithm]) -> Result<Self> {
         let context = Context::new(options)?;
-        let pipelines = TangentPipelines::for_algorithms(
-            context.instance(),
-            context.physical_device(),
-            context.device(),
-            algorithms,
-        )?;
+        // SAFETY: the context's handles are related, and its device outlives the pipelines
+        // (declared before it, so dropped first; every standalone run retires its scratch).
+        let pipelines = unsafe {
+            TangentPipelines::new(
+                context.instance(),
+                context.physical_device(),
+                context.device(),
+                &PipelineOptions {
+                    algorithms,
+                    ..Default::default()
+                },
+            )
+        }?;
         Ok(Gpu { pipelines, context })
     }
 

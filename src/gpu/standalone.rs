@@ -1,0 +1,424 @@
+//! The standalone path: tbn's own buffers, command buffer and fence around
+//! [`TangentPipelines::record`]'s passes, for the command line and the tests.
+
+use super::core::{
+    output_sizes, vulkan_error, Allocation, BufferRange, FaultPoint, Faults, GpuTimings,
+    LimitOverrides, MeshInput, MeshOutput, Recorded, Shared, TangentPipelines, VertexStream,
+    REQUIREMENTS,
+};
+use super::info::{InfoHeader, INFO_WORDS};
+use super::scratch::{Scratch, ScratchCapacity};
+use crate::error::{Error, Result};
+use crate::lengyel::input_normals;
+use crate::mesh::Mesh;
+use crate::tangents::{Stats, Tangents};
+use crate::Algorithm;
+use ash::vk;
+use std::time::Instant;
+
+/// The standalone path's own buffers, pools and fence for one run; destroyed in `Drop`.
+struct Standalone<'a> {
+    owner: &'a Shared,
+    /// (device buffer, staging buffer if any): indices, positions, uvs, normals, then
+    /// tangents, indices out, info.
+    buffers: Vec<(Allocation, Option<Allocation>)>,
+    pool: vk::CommandPool,
+    query_pool: vk::QueryPool,
+    fence: vk::Fence,
+}
+
+impl Drop for Standalone<'_> {
+    fn drop(&mut self) {
+        let device = &self.owner.device;
+        // SAFETY: the objects are ours; the run waited for its fence (or never submitted).
+        unsafe {
+            device.destroy_fence(self.fence, None);
+            device.destroy_query_pool(self.query_pool, None);
+            device.destroy_command_pool(self.pool, None);
+        }
+        for (buffer, staging) in self.buffers.drain(..) {
+            self.owner.free(buffer);
+            if let Some(staging) = staging {
+                self.owner.free(staging);
+            }
+        }
+    }
+}
+
+impl TangentPipelines {
+    /// The standalone path: uploads a validated mesh into tbn's own buffers, records the passes
+    /// with [`TangentPipelines::record`]'s machinery, submits on `queue`, waits, and downloads
+    /// the result. `timestamp_period` is `None` when the queue has no timestamps.
+    pub fn run(
+        &self,
+        algorithm: Algorithm,
+        queue: vk::Queue,
+        queue_family: u32,
+        timestamp_period: Option<f32>,
+        mesh: &Mesh,
+        overrides: &LimitOverrides,
+    ) -> Result<(Tangents, GpuTimings)> {
+        let started = Instant::now();
+        let shared = &*self.shared;
+        let device = &shared.device;
+        let faults = Faults {
+            plan: overrides.fault,
+            budget: overrides.device_memory,
+            ..Faults::default()
+        };
+        let vertices = mesh.vertex_count() as u32;
+        let triangles = mesh.triangle_count() as u32;
+        let normals = input_normals(mesh);
+        let inputs: [&[u8]; 4] = [
+            bytemuck::cast_slice(&mesh.indices),
+            bytemuck::cast_slice(&mesh.positions),
+            bytemuck::cast_slice(&mesh.uvs),
+            bytemuck::cast_slice(&normals),
+        ];
+        let sizes = output_sizes(algorithm, vertices, triangles);
+        let host = vk::MemoryPropertyFlags::HOST_VISIBLE | vk::MemoryPropertyFlags::HOST_COHERENT;
+        let direct = !overrides.force_staging
+            && shared
+                .memory_type(u32::MAX, vk::MemoryPropertyFlags::DEVICE_LOCAL | host)
+                .is_some();
+        let mut run = Standalone {
+            owner: shared,
+            buffers: Vec::new(),
+            pool: vk::CommandPool::null(),
+            query_pool: vk::QueryPool::null(),
+            fence: vk::Fence::null(),
+        };
+        let usage = REQUIREMENTS.buffer_usage
+            | vk::BufferUsageFlags::TRANSFER_DST
+            | vk::BufferUsageFlags::TRANSFER_SRC;
+        for size in
+            inputs
+                .iter()
+                .map(|b| b.len() as u64)
+                .chain([sizes.tangents, sizes.indices, sizes.info])
+        {
+            let pair = if direct {
+                (
+                    shared.allocate(
+                        size,
+                        usage,
+                        vk::MemoryPropertyFlags::DEVICE_LOCAL | host,
+                        &faults,
+                    )?,
+                    None,
+                )
+            } else {
+                let device_buffer =
+                    shared.allocate(size, usage, vk::MemoryPropertyFlags::DEVICE_LOCAL, &faults)?;
+                run.buffers.push((device_buffer, None));
+                let staging = shared.allocate(
+                    size,
+                    vk::BufferUsageFlags::TRANSFER_SRC | vk::BufferUsageFlags::TRANSFER_DST,
+                    host,
+                    &faults,
+                )?;
+                let (device_buffer, _) = run.buffers.pop().expect("just pushed");
+                (device_buffer, Some(staging))
+            };
+            run.buffers.push(pair);
+        }
+        let host_side = |i: usize| run.buffers[i].1.unwrap_or(run.buffers[i].0);
+        let upload_started = Instant::now();
+        for (i, bytes) in inputs.iter().enumerate() {
+            // SAFETY: `mapped` covers at least `bytes.len()` bytes of host-coherent memory that
+            // the device is not using (nothing is submitted yet).
+            unsafe {
+                std::ptr::copy_nonoverlapping(bytes.as_ptr(), host_side(i).mapped, bytes.len())
+            };
+        }
+        let host_upload = upload_started.elapsed().as_secs_f64() * 1e3;
+
+        let pool_info = vk::CommandPoolCreateInfo::default().queue_family_index(queue_family);
+        let query_info = vk::QueryPoolCreateInfo::default()
+            .query_type(vk::QueryType::TIMESTAMP)
+            .query_count(8);
+        // SAFETY: valid create infos; the objects are destroyed with `run`.
+        unsafe {
+            run.pool = device
+                .create_command_pool(&pool_info, None)
+                .map_err(|e| vulkan_error("vkCreateCommandPool", e))?;
+            run.query_pool = device
+                .create_query_pool(&query_info, None)
+                .map_err(|e| vulkan_error("vkCreateQueryPool", e))?;
+            run.fence = device
+                .create_fence(&vk::FenceCreateInfo::default(), None)
+                .map_err(|e| vulkan_error("vkCreateFence", e))?;
+        }
+        let allocate_info = vk::CommandBufferAllocateInfo::default()
+            .command_pool(run.pool)
+            .level(vk::CommandBufferLevel::PRIMARY)
+            .command_buffer_count(1);
+        // SAFETY: the pool is ours; the command buffer is freed with it.
+        let command_buffer = unsafe { device.allocate_command_buffers(&allocate_info) }
+            .map_err(|e| vulkan_error("vkAllocateCommandBuffers", e))?[0];
+        let range = |i: usize| BufferRange {
+            buffer: run.buffers[i].0.buffer,
+            offset: 0,
+            size: run.buffers[i].0.size,
+        };
+        let stream = |i: usize, floats: u64| VertexStream {
+            range: range(i),
+            offset: 0,
+            stride: 4 * floats,
+        };
+        let input = MeshInput {
+            vertex_count: vertices,
+            triangle_count: triangles,
+            indices: range(0),
+            positions: stream(1, 3),
+            uvs: stream(2, 2),
+            normals: stream(3, 3),
+            index_type: super::IndexType::U32,
+            uvs_v_down: false,
+        };
+        let output = MeshOutput {
+            tangents: range(4),
+            indices: range(5),
+            info: range(6),
+        };
+        let timestamps = timestamp_period.map(|_| (run.query_pool, 1));
+        let barrier = |src: vk::AccessFlags, dst: vk::AccessFlags| {
+            [vk::MemoryBarrier::default()
+                .src_access_mask(src)
+                .dst_access_mask(dst)]
+        };
+        let compute = vk::PipelineStageFlags::COMPUTE_SHADER;
+        let mut scratch = Scratch::new(
+            &self.shared,
+            ScratchCapacity {
+                algorithm,
+                vertices,
+                triangles,
+            },
+            &faults,
+        )?;
+        let recorded;
+        // SAFETY: recording into our own command buffer; every object lives until the fence
+        // has signalled (`scratch` and `run` are dropped after the wait).
+        let submitted = unsafe {
+            device
+                .begin_command_buffer(
+                    command_buffer,
+                    &vk::CommandBufferBeginInfo::default()
+                        .flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT),
+                )
+                .map_err(|e| vulkan_error("vkBeginCommandBuffer", e))?;
+            if timestamp_period.is_some() {
+                device.cmd_reset_query_pool(command_buffer, run.query_pool, 0, 8);
+                device.cmd_write_timestamp(
+                    command_buffer,
+                    vk::PipelineStageFlags::TOP_OF_PIPE,
+                    run.query_pool,
+                    0,
+                );
+            }
+            if direct {
+                // Host writes to coherent memory before vkQueueSubmit are visible to the device
+                // without a barrier (the submit's implicit host-write ordering).
+            } else {
+                for (device_buffer, staging) in &run.buffers[..4] {
+                    let staging = staging.expect("staging path");
+                    device.cmd_copy_buffer(
+                        command_buffer,
+                        staging.buffer,
+                        device_buffer.buffer,
+                        &[vk::BufferCopy::default().size(staging.size)],
+                    );
+                }
+                // Barrier: the staging copies must land before the passes read the inputs.
+                device.cmd_pipeline_barrier(
+                    command_buffer,
+                    vk::PipelineStageFlags::TRANSFER,
+                    compute,
+                    vk::DependencyFlags::empty(),
+                    &barrier(
+                        vk::AccessFlags::TRANSFER_WRITE,
+                        vk::AccessFlags::SHADER_READ,
+                    ),
+                    &[],
+                    &[],
+                );
+            }
+            recorded = shared.record_with(
+                command_buffer,
+                &mut scratch,
+                algorithm,
+                &input,
+                &output,
+                overrides,
+                timestamps,
+            )?;
+            if direct {
+                // Barrier: the passes' writes to the outputs must be visible to host reads after the fence.
+                device.cmd_pipeline_barrier(
+                    command_buffer,
+                    compute,
+                    vk::PipelineStageFlags::HOST,
+                    vk::DependencyFlags::empty(),
+                    &barrier(vk::AccessFlags::SHADER_WRITE, vk::AccessFlags::HOST_READ),
+                    &[],
+                    &[],
+                );
+            } else {
+                // Barrier: the passes' writes must land before the copies back to staging read them.
+                device.cmd_pipeline_barrier(
+                    command_buffer,
+                    compute,
+                    vk::PipelineStageFlags::TRANSFER,
+                    vk::DependencyFlags::empty(),
+                    &barrier(
+                        vk::AccessFlags::SHADER_WRITE,
+                        vk::AccessFlags::TRANSFER_READ,
+                    ),
+                    &[],
+                    &[],
+                );
+                for (device_buffer, staging) in &run.buffers[4..] {
+                    let staging = staging.expect("staging path");
+                    device.cmd_copy_buffer(
+                        command_buffer,
+                        device_buffer.buffer,
+                        staging.buffer,
+                        &[vk::BufferCopy::default().size(staging.size)],
+                    );
+                }
+                // Barrier: the copies into staging must be visible to host reads after the fence.
+                device.cmd_pipeline_barrier(
+                    command_buffer,
+                    vk::PipelineStageFlags::TRANSFER,
+                    vk::PipelineStageFlags::HOST,
+                    vk::DependencyFlags::empty(),
+                    &barrier(vk::AccessFlags::TRANSFER_WRITE, vk::AccessFlags::HOST_READ),
+                    &[],
+                    &[],
+                );
+            }
+            if timestamp_period.is_some() {
+                device.cmd_write_timestamp(
+                    command_buffer,
+                    vk::PipelineStageFlags::BOTTOM_OF_PIPE,
+                    run.query_pool,
+                    7,
+                );
+            }
+            (|| {
+                device
+                    .end_command_buffer(command_buffer)
+                    .map_err(|e| vulkan_error("vkEndCommandBuffer", e))?;
+                faults.check(FaultPoint::Submit, 0, "vkQueueSubmit")?;
+                let command_buffers = [command_buffer];
+                let submit = [vk::SubmitInfo::default().command_buffers(&command_buffers)];
+                device
+                    .queue_submit(queue, &submit, run.fence)
+                    .map_err(|e| vulkan_error("vkQueueSubmit", e))
+            })()
+        };
+        let waited = submitted.and_then(|()| {
+            // SAFETY: the fence is ours and was submitted just now.
+            unsafe { device.wait_for_fences(&[run.fence], true, u64::MAX) }
+                .map_err(|e| vulkan_error("vkWaitForFences", e))
+        });
+        // SAFETY: the command buffer completed (the fence signalled), was never submitted, or
+        // the device is lost, after which nothing it ran is pending.
+        unsafe { scratch.retire() };
+        waited?;
+        faults.check(FaultPoint::Wait, 0, "vkWaitForFences")?;
+
+        let download_started = Instant::now();
+        // The first `count` items of a mapped buffer, straight into their final type.
+        fn read<T: bytemuck::Pod>(buffer: &Allocation, count: usize) -> Vec<T> {
+            let mut out = vec![T::zeroed(); count];
+            let bytes: &mut [u8] = bytemuck::cast_slice_mut(&mut out);
+            // SAFETY: the fence has signalled and the barriers made the writes host-visible;
+            // the mapping holds at least `count` items.
+            unsafe {
+                std::ptr::copy_nonoverlapping(buffer.mapped, bytes.as_mut_ptr(), bytes.len())
+            };
+            out
+        }
+        let read_words = |i: usize, words: usize| -> Vec<u32> { read(&host_side(i), words) };
+        let header = InfoHeader::decode(&read(&host_side(6), 1)[0], vertices);
+        if let Some(problem) = header.problem {
+            return Err(Error::InvalidMesh {
+                context: "the GPU's input check".into(),
+                problem,
+            });
+        }
+        let splits = header.split_vertices as usize;
+        // The tangents, the source map and the indices read back.
+        crate::ensure_memory(
+            4 * (5 * (vertices as usize + splits) + 3 * triangles as usize),
+            "reading the results back from the device",
+        )?;
+        let info = read_words(6, INFO_WORDS as usize + splits);
+        let tangents: Vec<[f32; 4]> = read(&host_side(4), vertices as usize + splits);
+        let indices = read_words(5, 3 * triangles as usize);
+        let host_download = download_started.elapsed().as_secs_f64() * 1e3;
+        let ticks = match timestamp_period {
+            Some(_) => {
+                let mut ticks = [0u64; 8];
+                // SAFETY: the queries were reset and written in the completed command buffer.
+                unsafe {
+                    device.get_query_pool_results(
+                        run.query_pool,
+                        0,
+                        &mut ticks,
+                        vk::QueryResultFlags::TYPE_64,
+                    )
+                }
+                .ok()
+                .map(|_| ticks)
+            }
+            None => None,
+        };
+        let Recorded {
+            dispatches,
+            windows,
+        } = recorded;
+        drop(scratch);
+        drop(run);
+
+        let mut source: Vec<u32> = (0..vertices).collect();
+        source.extend_from_slice(&info[INFO_WORDS as usize..INFO_WORDS as usize + splits]);
+        let ms = |a: usize, b: usize| {
+            ticks
+                .zip(timestamp_period)
+                .map(|(t, period)| t[b].wrapping_sub(t[a]) as f64 * period as f64 / 1e6)
+        };
+        let stats = Stats {
+            triangles: triangles as usize,
+            vertices_in: vertices as usize,
+            vertices_out: vertices as usize + splits,
+            split_vertices: splits,
+            degenerate_faces: header.degenerate_faces as usize,
+            mirrored_faces: header.mirrored_faces as usize,
+            fallback_vertices: header.fallback_vertices as usize,
+        };
+        Ok((
+            Tangents {
+                tangents,
+                indices,
+                source,
+                fallback: Vec::new(),
+                stats,
+            },
+            GpuTimings {
+                upload: host_upload + ms(0, 1).unwrap_or(0.0),
+                adjacency_pass: ms(1, 2),
+                face_pass: ms(2, 3),
+                resolve_pass: ms(3, 4),
+                vertex_pass: ms(4, 5),
+                assemble_pass: ms(5, 6),
+                download: host_download + ms(6, 7).unwrap_or(0.0),
+                total: started.elapsed().as_secs_f64() * 1e3,
+                dispatches,
+                windows,
+            },
+        ))
+    }
+}
