@@ -329,7 +329,25 @@ fn one_line(error: &anyhow::Error) -> String {
             text.push_str(&cause);
         }
     }
+    text.push_str(advice(error));
     text.replace(['\n', '\r'], " ")
+}
+
+/// What the command line can do about a library error (the library's messages give none).
+fn advice(error: &anyhow::Error) -> &'static str {
+    let library = error
+        .chain()
+        .find_map(|cause| cause.downcast_ref::<Error>());
+    match library {
+        Some(Error::InvalidMesh {
+            problem: tbn::error::MeshProblem::TooLarge { .. },
+            ..
+        }) => " (raise it with --max-elements)",
+        Some(Error::Unsupported(message)) if message.contains("maxStorageBufferRange") => {
+            "; use --backend cpu"
+        }
+        _ => "",
+    }
 }
 
 /// Standard output, whose write errors name it ("standard output: No space left on device").

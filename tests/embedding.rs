@@ -222,7 +222,13 @@ fn bad_ranges_strides_and_scratch_misuse_are_errors_recording_nothing() {
                 };
                 // SAFETY: valid engine buffers; every call must fail before recording.
                 match unsafe {
-                    core.record(command_buffer, scratch, Algorithm::Mikktspace, input, output)
+                    core.record(
+                        command_buffer,
+                        scratch,
+                        Algorithm::Mikktspace,
+                        input,
+                        output,
+                    )
                 } {
                     Ok(_) => errors.push("accepted".to_string()),
                     Err(e) => errors.push(e.to_string()),

@@ -51,11 +51,7 @@ fn every_injected_fault_is_one_clean_error() {
                             "{text}"
                         );
                         let oom = result == vk::Result::ERROR_OUT_OF_DEVICE_MEMORY;
-                        assert_eq!(
-                            error.is_gpu_out_of_memory(),
-                            oom,
-                            "{text}"
-                        );
+                        assert_eq!(error.is_gpu_out_of_memory(), oom, "{text}");
                     }
                 }
                 common::assert_no_validation_messages(&gpu);

@@ -10,7 +10,7 @@ use tbn::{Algorithm, Mesh, Tangents};
 
 const ALGORITHMS: [Algorithm; 2] = [Algorithm::Mikktspace, Algorithm::Lengyel];
 
-/// Dispatches of one unchunked run: 14 lengyel passes, 23 mikktspace passes.
+/// Dispatches of one unchunked run: 15 lengyel passes, 24 mikktspace passes.
 fn passes(algorithm: Algorithm) -> u32 {
     // The input check and the shared adjacency (count, 3 scan passes, scatter, sort), then
     // the algorithm's own passes.

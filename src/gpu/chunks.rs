@@ -217,9 +217,7 @@ impl Gpu {
             }
             match failure {
                 None => return Ok((merge(mesh, &chunks, &results), timings, chunks.len())),
-                Some(e) if e.is_gpu_out_of_memory() && chunks.len() < pieces.len() => {
-                    parts *= 2
-                }
+                Some(e) if e.is_gpu_out_of_memory() && chunks.len() < pieces.len() => parts *= 2,
                 Some(e) if e.is_gpu_out_of_memory() => {
                     return Err(Error::GpuOutOfMemory(format!(
                         "{context}: even its pieces one by one do not fit ({e})"

@@ -111,7 +111,8 @@ impl Pass {
     fn used_by(self, algorithm: Algorithm) -> bool {
         use Pass::*;
         match self {
-            CheckInputs | CountCorners | ScanChunks | ScanTotals | ScanAdd | ScatterCorners | SortNormals => true,
+            CheckInputs | CountCorners | ScanChunks | ScanTotals | ScanAdd | ScatterCorners
+            | SortNormals => true,
             FaceFrames | ResolveOrientation | VertexFrames | AssembleVertices | AssembleIndices => {
                 algorithm == Algorithm::Lengyel
             }
@@ -405,8 +406,7 @@ pub fn check_support(properties: &vk::PhysicalDeviceProperties) -> Result<()> {
             "binds {} storage buffers per stage, tbn needs {}",
             limits.max_per_stage_descriptor_storage_buffers, REQUIREMENTS.storage_buffers_per_stage
         ))
-    } else if limits.max_descriptor_set_storage_buffers < REQUIREMENTS.storage_buffers_per_stage
-    {
+    } else if limits.max_descriptor_set_storage_buffers < REQUIREMENTS.storage_buffers_per_stage {
         Some(format!(
             "allows {} storage buffers per descriptor set, tbn needs {}",
             limits.max_descriptor_set_storage_buffers, REQUIREMENTS.storage_buffers_per_stage
@@ -414,7 +414,9 @@ pub fn check_support(properties: &vk::PhysicalDeviceProperties) -> Result<()> {
     } else if limits.max_compute_work_group_size[0] < WORKGROUP_SIZE as u32
         || limits.max_compute_work_group_invocations < WORKGROUP_SIZE as u32
     {
-        Some(format!("runs fewer than {WORKGROUP_SIZE} invocations per workgroup"))
+        Some(format!(
+            "runs fewer than {WORKGROUP_SIZE} invocations per workgroup"
+        ))
     } else if (limits.max_push_constants_size as usize) < std::mem::size_of::<Params>() {
         Some(format!(
             "has {} bytes of push constants, tbn needs {}",
@@ -986,8 +988,7 @@ impl Shared {
         for stream in [&input.positions, &input.uvs, &input.normals] {
             if stream.offset % 4 != 0 || stream.stride % 4 != 0 || stream.stride == 0 {
                 return Err(Error::Usage(
-                    "vertex stream offsets and strides must be non-zero multiples of 4"
-                        .into(),
+                    "vertex stream offsets and strides must be non-zero multiples of 4".into(),
                 ));
             }
         }
@@ -1263,7 +1264,11 @@ impl Shared {
         count
     }
 
-    pub(super) fn memory_type(&self, type_bits: u32, flags: vk::MemoryPropertyFlags) -> Option<u32> {
+    pub(super) fn memory_type(
+        &self,
+        type_bits: u32,
+        flags: vk::MemoryPropertyFlags,
+    ) -> Option<u32> {
         (0..self.memory_properties.memory_type_count).find(|&i| {
             type_bits & (1 << i) != 0
                 && self.memory_properties.memory_types[i as usize]

@@ -44,14 +44,17 @@ impl InfoHeader {
     /// Decodes the first [`INFO_WORDS`] words of an info buffer written for a mesh of
     /// `vertex_count` vertices.
     pub fn decode(words: &[u32; INFO_WORDS], vertex_count: u32) -> InfoHeader {
-        let reported = |at: usize| words[at].checked_sub(1).map(|p| (p as usize, words[at + 1]));
-        let bad_index = reported(word::BAD_INDEX).map(|(position, value)| {
-            MeshProblem::IndexOutOfRange {
+        let reported = |at: usize| {
+            words[at]
+                .checked_sub(1)
+                .map(|p| (p as usize, words[at + 1]))
+        };
+        let bad_index =
+            reported(word::BAD_INDEX).map(|(position, value)| MeshProblem::IndexOutOfRange {
                 position,
                 value,
                 vertex_count: vertex_count as usize,
-            }
-        });
+            });
         let problem = bad_index.or_else(|| {
             word::NON_FINITE.iter().find_map(|&(at, attribute)| {
                 reported(at).map(|(vertex, bits)| MeshProblem::NonFinite {

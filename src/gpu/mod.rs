@@ -16,9 +16,9 @@ pub use self::core::{
     LimitOverrides, MeshInput, MeshOutput, OutputSizes, PipelineOptions, Recorded, Requirements,
     TangentPipelines, VertexStream, REQUIREMENTS,
 };
+pub use context::{list_devices, Context, ContextOptions, DeviceInfo, Validation};
 pub use info::{InfoHeader, INFO_WORDS};
 pub use scratch::{Scratch, ScratchCapacity};
-pub use context::{list_devices, Context, ContextOptions, DeviceInfo, Validation};
 
 use crate::error::Result;
 use crate::mesh::Mesh;

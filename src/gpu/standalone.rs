@@ -355,7 +355,7 @@ impl TangentPipelines {
             4 * (5 * (vertices as usize + splits) + 3 * triangles as usize),
             "reading the results back from the device",
         )?;
-        let info = read_words(6, INFO_WORDS as usize + splits);
+        let info = read_words(6, INFO_WORDS + splits);
         let tangents: Vec<[f32; 4]> = read(&host_side(4), vertices as usize + splits);
         let indices = read_words(5, 3 * triangles as usize);
         let host_download = download_started.elapsed().as_secs_f64() * 1e3;
@@ -384,7 +384,7 @@ impl TangentPipelines {
         drop(run);
 
         let mut source: Vec<u32> = (0..vertices).collect();
-        source.extend_from_slice(&info[INFO_WORDS as usize..INFO_WORDS as usize + splits]);
+        source.extend_from_slice(&info[INFO_WORDS..INFO_WORDS + splits]);
         let ms = |a: usize, b: usize| {
             ticks
                 .zip(timestamp_period)

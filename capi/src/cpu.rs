@@ -1,0 +1,265 @@
+//! The CPU entry points, shaped like meshoptimizer's `meshopt_generateTangents`: strided
+//! attribute pointers (strides in bytes), optional indices, per-corner output; and a variant
+//! that returns tbn's vertex split.
+
+use crate::{algorithm, check_flags, guard, tbn_status, Failure, TBN_INDICES_U16, TBN_UV_V_DOWN};
+use tbn_core::{Mesh, Tangents};
+
+/// Reads `count` items of `N` floats, `stride` bytes apart, from a C pointer.
+///
+/// # Safety
+/// `data` points at `count` items `stride` bytes apart (each `N` floats), readable.
+unsafe fn strided<const N: usize>(
+    data: *const f32,
+    count: usize,
+    stride: usize,
+    name: &str,
+) -> Result<Vec<[f32; N]>, Failure> {
+    if data.is_null() {
+        return Err(Failure::null(name));
+    }
+    if stride < 4 * N {
+        return Err(Failure::invalid(format!(
+            "{name}: stride {stride} is smaller than the attribute ({} bytes)",
+            4 * N
+        )));
+    }
+    if count
+        .checked_mul(stride)
+        .is_none_or(|bytes| bytes > isize::MAX as usize)
+    {
+        return Err(Failure::invalid(format!(
+            "{name}: {count} items of {stride} bytes overflow"
+        )));
+    }
+    let bytes = data as *const u8;
+    Ok((0..count)
+        .map(|i| {
+            std::array::from_fn(|k| {
+                // SAFETY: item i lies at i * stride bytes (within count * stride, checked above,
+                // which the caller guarantees readable); unaligned reads allow any stride.
+                unsafe { (bytes.add(i * stride + 4 * k) as *const f32).read_unaligned() }
+            })
+        })
+        .collect())
+}
+
+/// The mesh the C arguments describe, copied (v flipped for `TBN_UV_V_DOWN`).
+///
+/// # Safety
+/// As for [`tbn_generate_tangents`].
+#[allow(clippy::too_many_arguments)]
+unsafe fn mesh_from(
+    indices: *const u32,
+    index_count: usize,
+    positions: *const f32,
+    vertex_count: usize,
+    positions_stride: usize,
+    normals: *const f32,
+    normals_stride: usize,
+    uvs: *const f32,
+    uvs_stride: usize,
+    flags: u32,
+) -> Result<Mesh, Failure> {
+    check_flags(flags)?;
+    if flags & TBN_INDICES_U16 != 0 {
+        return Err(Failure::invalid(
+            "TBN_INDICES_U16 is for GPU input; the CPU entry points take 32-bit indices",
+        ));
+    }
+    if index_count % 3 != 0 {
+        return Err(Failure::invalid(format!(
+            "index count {index_count} is not a multiple of 3"
+        )));
+    }
+    if u32::try_from(vertex_count).is_err() || u32::try_from(index_count).is_err() {
+        return Err(Failure::invalid("more than 2^32 - 1 vertices or indices"));
+    }
+    // SAFETY: the caller's contract: each pointer holds its attribute for every vertex.
+    let (positions, mut uvs) = unsafe {
+        (
+            strided::<3>(positions, vertex_count, positions_stride, "positions")?,
+            strided::<2>(uvs, vertex_count, uvs_stride, "uvs")?,
+        )
+    };
+    let normals = if normals.is_null() {
+        None
+    } else {
+        // SAFETY: as above.
+        Some(unsafe { strided::<3>(normals, vertex_count, normals_stride, "normals")? })
+    };
+    if flags & TBN_UV_V_DOWN != 0 {
+        // As tbn's glTF loader reads them.
+        for uv in &mut uvs {
+            uv[1] = 1.0 - uv[1];
+        }
+    }
+    let indices = if indices.is_null() {
+        (0..index_count as u32).collect()
+    } else {
+        // SAFETY: the caller's contract: `indices` holds `index_count` readable u32s.
+        unsafe { std::slice::from_raw_parts(indices, index_count) }.to_vec()
+    };
+    Ok(Mesh {
+        positions,
+        uvs,
+        normals,
+        indices,
+    })
+}
+
+fn compute(mesh: &Mesh, flags: u32) -> Result<Tangents, Failure> {
+    let context = "mesh";
+    Ok(match algorithm(flags) {
+        tbn_core::Algorithm::Lengyel => tbn_core::lengyel::compute(mesh, context)?,
+        tbn_core::Algorithm::Mikktspace => tbn_core::mikktspace::compute(mesh, context)?,
+    })
+}
+
+/// Tangents per corner: `result` receives `index_count * 4` floats, the tangent xyz and w
+/// (glTF's sign) of each corner, MikkTSpace by default or Lengyel's method with
+/// `TBN_LENGYEL`. Strides are in bytes and at least the attribute's size. `indices` may be
+/// NULL (corner `i` is vertex `i`); `normals` may be NULL (tbn computes area-weighted ones).
+/// With `TBN_UV_V_DOWN` the uvs are read as glTF stores them.
+///
+/// Returns `TBN_OK`, or a status with [`crate::tbn_last_error`] set: NULL pointers, strides
+/// smaller than the attribute, an index count that is not a multiple of 3, indices out of
+/// range, non-finite input, out of memory.
+///
+/// # Safety
+/// Each non-NULL pointer holds what its count and stride say, readable; `result` holds
+/// `index_count * 4` writable floats.
+#[no_mangle]
+pub unsafe extern "C" fn tbn_generate_tangents(
+    result: *mut f32,
+    indices: *const u32,
+    index_count: usize,
+    positions: *const f32,
+    vertex_count: usize,
+    positions_stride: usize,
+    normals: *const f32,
+    normals_stride: usize,
+    uvs: *const f32,
+    uvs_stride: usize,
+    flags: u32,
+) -> tbn_status {
+    guard(|| {
+        if result.is_null() {
+            return Err(Failure::null("result"));
+        }
+        // SAFETY: the caller's contract (see above).
+        let mesh = unsafe {
+            mesh_from(
+                indices,
+                index_count,
+                positions,
+                vertex_count,
+                positions_stride,
+                normals,
+                normals_stride,
+                uvs,
+                uvs_stride,
+                flags,
+            )?
+        };
+        let tangents = compute(&mesh, flags)?;
+        // SAFETY: `result` holds index_count * 4 writable floats (caller's contract).
+        let out = unsafe { std::slice::from_raw_parts_mut(result, 4 * index_count) };
+        for (corner, &vertex) in out.chunks_exact_mut(4).zip(&tangents.indices) {
+            corner.copy_from_slice(&tangents.tangents[vertex as usize]);
+        }
+        Ok(())
+    })
+}
+
+/// The most output vertices [`tbn_generate_tangents_split`] can make for a mesh:
+/// `2 V` with `TBN_LENGYEL`, `V + index_count` with MikkTSpace.
+#[no_mangle]
+pub extern "C" fn tbn_max_output_vertices(
+    index_count: usize,
+    vertex_count: usize,
+    flags: u32,
+) -> usize {
+    match algorithm(flags) {
+        tbn_core::Algorithm::Lengyel => vertex_count.saturating_mul(2),
+        tbn_core::Algorithm::Mikktspace => vertex_count.saturating_add(index_count),
+    }
+}
+
+/// Tangents per vertex after tbn's split at mirrored-UV seams: `result_tangents` receives 4
+/// floats per output vertex, `result_indices` the `index_count` new indices, `result_sources`
+/// the input vertex each output vertex copies (the first `vertex_count` are the input's own),
+/// and `*result_vertex_count` the output vertex count. `capacity` is the room (in vertices) of
+/// `result_tangents` and `result_sources`: [`tbn_max_output_vertices`] is always enough; with
+/// less, a mesh that needs more fails with `TBN_ERROR_INVALID_ARGUMENT` and
+/// `*result_vertex_count` says how many it needs. The inputs are as for
+/// [`tbn_generate_tangents`].
+///
+/// # Safety
+/// As for [`tbn_generate_tangents`]; `result_tangents` holds `capacity * 4` writable floats,
+/// `result_sources` `capacity` and `result_indices` `index_count` writable `uint32_t`, and
+/// `result_vertex_count` one `size_t`.
+#[no_mangle]
+pub unsafe extern "C" fn tbn_generate_tangents_split(
+    result_tangents: *mut f32,
+    result_indices: *mut u32,
+    result_sources: *mut u32,
+    capacity: usize,
+    result_vertex_count: *mut usize,
+    indices: *const u32,
+    index_count: usize,
+    positions: *const f32,
+    vertex_count: usize,
+    positions_stride: usize,
+    normals: *const f32,
+    normals_stride: usize,
+    uvs: *const f32,
+    uvs_stride: usize,
+    flags: u32,
+) -> tbn_status {
+    guard(|| {
+        for (pointer, name) in [
+            (result_tangents as *const u8, "result_tangents"),
+            (result_indices as *const u8, "result_indices"),
+            (result_sources as *const u8, "result_sources"),
+            (result_vertex_count as *const u8, "result_vertex_count"),
+        ] {
+            if pointer.is_null() {
+                return Err(Failure::null(name));
+            }
+        }
+        // SAFETY: the caller's contract (see above).
+        let mesh = unsafe {
+            mesh_from(
+                indices,
+                index_count,
+                positions,
+                vertex_count,
+                positions_stride,
+                normals,
+                normals_stride,
+                uvs,
+                uvs_stride,
+                flags,
+            )?
+        };
+        let tangents = compute(&mesh, flags)?;
+        let count = tangents.tangents.len();
+        // SAFETY: one writable size_t (caller's contract).
+        unsafe { result_vertex_count.write(count) };
+        if count > capacity {
+            return Err(Failure::invalid(format!(
+                "the split needs {count} vertices, the capacity is {capacity}"
+            )));
+        }
+        // SAFETY: the outputs hold capacity (>= count) vertices and index_count indices.
+        unsafe {
+            std::slice::from_raw_parts_mut(result_tangents, 4 * count)
+                .copy_from_slice(tangents.tangents.as_flattened());
+            std::slice::from_raw_parts_mut(result_sources, count).copy_from_slice(&tangents.source);
+            std::slice::from_raw_parts_mut(result_indices, index_count)
+                .copy_from_slice(&tangents.indices);
+        }
+        Ok(())
+    })
+}
