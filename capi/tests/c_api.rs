@@ -48,12 +48,8 @@ fn write_mesh(mesh: &Mesh, path: &Path) {
     let mut bytes = Vec::new();
     bytes.extend((mesh.vertex_count() as u32).to_le_bytes());
     bytes.extend((mesh.triangle_count() as u32).to_le_bytes());
-    for v in 0..mesh.vertex_count() {
-        for x in mesh.positions[v]
-            .iter()
-            .chain(&normals[v])
-            .chain(&mesh.uvs[v])
-        {
+    for ((position, normal), uv) in mesh.positions.iter().zip(normals).zip(&mesh.uvs) {
+        for x in position.iter().chain(normal).chain(uv) {
             bytes.extend(x.to_le_bytes());
         }
     }

@@ -1,6 +1,6 @@
 //! The Vulkan backend: the only module with `unsafe`. [`context`] is the standalone instance and
 //! device for the CLI and tests; [`core`] is the embeddable core (both algorithms) that borrows
-//! a device, with its [`scratch`] memory and the [`info`] header it writes; [`standalone`] runs
+//! a device, with its [`scratch`] memory and the [`info`] header it writes; `standalone` runs
 //! the core on tbn's own buffers; [`preview`] renders a mesh's tangents headless.
 
 pub mod chunks;
