@@ -3,7 +3,7 @@
 //!
 //! The algorithm, in four steps that the GPU backend mirrors one dispatch each:
 //!
-//! 1. [`face_record`] (GPU: `face_frames.comp`): the seed's per-face frame. With
+//! 1. [`face_record`] (GPU: `face_frames.comp`): Lengyel's per-face frame. With
 //!    `p = v2 - v1`, `q = v3 - v1`, `n = p × q`, `s1 = u2 - u1`, `t1 = v2 - v1`, `s2 = u3 - u1`,
 //!    `t2 = v3 - v1` and `det = s1 t2 - s2 t1`:
 //!    `t = (p t2 - q t1) / det` and `b = (q s1 - p s2) / det`. The face's *orientation* is
@@ -38,12 +38,12 @@ use crate::tangents::{validate, Stats, Tangents};
 use glam::{Mat3, Vec2, Vec3};
 use std::sync::atomic::{AtomicBool, Ordering::Relaxed};
 
-/// The seed's per-face frame: tangent, bitangent, (unnormalised) normal and the UV determinant.
+/// Lengyel's per-face frame: tangent, bitangent, (unnormalised) normal and the UV determinant.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FaceFrame {
-    /// The seed's tangent `(p t2 - q t1) / det`.
+    /// Lengyel's tangent `(p t2 - q t1) / det`.
     pub t: Vec3,
-    /// The seed's bitangent `(q s1 - p s2) / det`.
+    /// Lengyel's bitangent `(q s1 - p s2) / det`.
     pub b: Vec3,
     /// The unnormalised face normal `p × q`.
     pub n: Vec3,
@@ -52,7 +52,7 @@ pub struct FaceFrame {
 }
 
 impl FaceFrame {
-    /// The seed's tangent-space matrix, rows `t`, `n`, `b` (in that order): multiplying a world
+    /// Lengyel's tangent-space matrix, rows `t`, `n`, `b` (in that order): multiplying a world
     /// vector by it (`matrix * v`) gives the vector in tangent space.
     pub fn tangent_space_matrix(&self) -> Mat3 {
         rows_to_matrix(self.t, self.n, self.b)
@@ -72,7 +72,7 @@ pub fn vertex_tangent_space_matrix(normal: [f32; 3], tangent: [f32; 4]) -> Mat3 
     rows_to_matrix(t, n, cross(n, t) * tangent[3])
 }
 
-/// The seed's formula for one triangle (corners in counter-clockwise order).
+/// Lengyel's formula for one triangle (corners in counter-clockwise order).
 pub fn face_frame(v: [Vec3; 3], uv: [Vec2; 3]) -> FaceFrame {
     let p = v[1] - v[0];
     let q = v[2] - v[0];
@@ -94,7 +94,7 @@ pub fn face_frame(v: [Vec3; 3], uv: [Vec2; 3]) -> FaceFrame {
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct FaceRecord {
-    /// The seed's `t`, or zero for a degenerate face.
+    /// Lengyel's `t`, or zero for a degenerate face.
     pub t: [f32; 3],
     /// +1 or -1 (the face's `w`), 0 for a degenerate face.
     pub orientation: f32,

@@ -1,7 +1,7 @@
 //! tbn: tangent frames (tangent, bitangent, normal, handedness) for triangle meshes.
 //!
 //! Two algorithms ([`Algorithm`]): [`mikktspace`] (the default, what normal-map bakers use) and
-//! [`lengyel`] (the seed's formula). Each module is the CPU reference and the specification; the
+//! [`lengyel`] (Lengyel's method). Each module is the CPU reference and the specification; the
 //! `gpu` module runs the same steps as Vulkan compute passes. [`io`] reads OBJ and glTF and
 //! writes glTF.
 //!
@@ -34,7 +34,7 @@ pub enum Algorithm {
     /// Unity bakes, and the glTF specification's choice for missing tangents.
     #[default]
     Mikktspace,
-    /// Lengyel's method from the seed's formula ([`lengyel`]).
+    /// Lengyel's method: summed face tangents, split at mirror seams ([`lengyel`]).
     Lengyel,
 }
 

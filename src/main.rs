@@ -193,7 +193,7 @@ impl LimitArgs {
 enum Algorithm {
     /// MikkTSpace's rules: what Blender, Substance, xNormal, Marmoset and Unity bake with.
     Mikktspace,
-    /// Lengyel's method from the seed's formula: summed face tangents, split at mirror seams.
+    /// Lengyel's method: summed face tangents, split at mirror seams.
     Lengyel,
 }
 
