@@ -192,8 +192,11 @@ fn process(
             job.output.display()
         )));
     }
-    let scene = tbn::io::load(&job.input, &args.limits.limits())?;
+    let scene = args.load_scene(&job.input)?;
     tbn::io::check_output(&job.output, &scene.reads)?;
+    for warning in &scene.warnings {
+        eprintln!("tbn: warning: {}", tbn::io::printable(warning, 2000));
+    }
     let algorithm = tbn::Algorithm::from(args.algorithm);
     let computed = match gpu {
         // The device's queue takes one mesh at a time; loading and writing run in parallel.

@@ -159,11 +159,33 @@ struct RunArgs {
     /// Print a machine-readable report on stdout.
     #[arg(long)]
     json: bool,
-    /// Print nothing but errors.
+    /// Print nothing but errors and warnings.
     #[arg(short, long)]
     quiet: bool,
+    /// Replace the TANGENT a primitive already has. Without it an existing TANGENT is kept (its
+    /// normal maps may have been baked against it), and a warning says so.
+    #[arg(long)]
+    overwrite: bool,
+    /// Compute tangents only for primitives whose material has a normal texture (core or
+    /// clearcoat), as gltfpack does. Primitives without texture coordinates never get tangents.
+    #[arg(long)]
+    only_normal_mapped: bool,
     #[command(flatten)]
     limits: LimitArgs,
+}
+
+impl RunArgs {
+    /// Loads `input` and decides which primitives get tangents (`--overwrite`,
+    /// `--only-normal-mapped`); the primitives left out are named in the scene's warnings.
+    fn load_scene(&self, input: &Path) -> anyhow::Result<Scene> {
+        let mut scene = tbn::io::load(input, &self.limits.limits())?;
+        let left_out = scene.apply_tangent_policy(&tbn::io::TangentPolicy {
+            overwrite: self.overwrite,
+            only_normal_mapped: self.only_normal_mapped,
+        });
+        scene.warnings.extend(left_out);
+        Ok(scene)
+    }
 }
 
 #[derive(clap::Args)]
@@ -554,6 +576,9 @@ fn cpu_results(scene: &Scene, algorithm: tbn::Algorithm) -> anyhow::Result<Vec<T
         .primitives
         .iter()
         .map(|p| {
+            if !p.compute {
+                return Ok(Tangents::unchanged(&p.mesh));
+            }
             algorithm
                 .compute_cpu(&p.mesh, &p.label)
                 .map_err(anyhow::Error::from)
@@ -607,6 +632,10 @@ fn gpu_results(
     };
     for primitive in &scene.primitives {
         let (mesh, label) = (&primitive.mesh, &primitive.label);
+        if !primitive.compute {
+            results.push(Tangents::unchanged(mesh));
+            continue;
+        }
         let (tangents, t) = match gpu.compute(mesh, algorithm, label, &overrides) {
             Err(e) if chunks && e.is_gpu_out_of_memory() => {
                 let message = e.to_string();
@@ -663,7 +692,7 @@ fn load_input(args: &RunArgs) -> anyhow::Result<(Scene, PathBuf)> {
     Ok(match args.paths.as_slice() {
         [input, output] => {
             check_output_name(input, output)?;
-            let scene = tbn::io::load(input, &args.limits.limits())?;
+            let scene = args.load_scene(input)?;
             tbn::io::check_output(output, &scene.reads)?;
             (scene, output.clone())
         }

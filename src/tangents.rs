@@ -53,6 +53,20 @@ pub struct Tangents {
     pub stats: Stats,
 }
 
+impl Tangents {
+    /// No tangents: the mesh's own indices and vertices, nothing split (for primitives that get
+    /// no tangents).
+    pub fn unchanged(mesh: &Mesh) -> Self {
+        Tangents {
+            tangents: Vec::new(),
+            indices: mesh.indices.clone(),
+            source: (0..mesh.vertex_count() as u32).collect(),
+            fallback: Vec::new(),
+            stats: Stats::default(),
+        }
+    }
+}
+
 /// [`Mesh::validate`] plus "at least one triangle", as the error both backends report.
 pub fn validate(mesh: &Mesh, context: &str) -> Result<()> {
     mesh.validate().map_err(|problem| Error::InvalidMesh {

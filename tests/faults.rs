@@ -40,7 +40,7 @@ fn every_injected_fault_is_one_clean_error() {
                 match gpu.compute(&mesh, Algorithm::Mikktspace, "torus", &overrides) {
                     // Past the last allocation of a run the fault never fires.
                     Ok(_) => assert!(
-                        point == FaultPoint::Allocation && nth >= 9,
+                        point == FaultPoint::Allocation && nth >= 8,
                         "{point:?} {nth} did not fail"
                     ),
                     Err(error) => {
@@ -71,7 +71,8 @@ fn every_injected_fault_is_one_clean_error() {
             }
         }
     }
-    assert!(injected >= 2 * (9 + 15 + 4), "{injected} faults fired");
+    // 8 allocations a run (7 buffers and the scratch), 15 with staging; submit and wait.
+    assert!(injected >= 2 * (8 + 15 + 4), "{injected} faults fired");
     drop(gpu);
     let at_teardown = messages.lock().unwrap().clone();
     assert!(

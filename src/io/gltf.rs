@@ -515,7 +515,7 @@ pub(super) fn load(path: &Path, bytes: Cow<'_, [u8]>, limits: &Limits) -> Result
     let mut primitives = Vec::new();
     let mut copies = Vec::new();
     let mut shared_geometry = std::collections::HashMap::new();
-    let mut warnings = Vec::new();
+    let warnings = Vec::new();
     for (mesh_index, mesh) in json["meshes"].as_array().into_iter().flatten().enumerate() {
         for (primitive_index, primitive) in mesh["primitives"]
             .as_array()
@@ -537,16 +537,13 @@ pub(super) fn load(path: &Path, bytes: Cow<'_, [u8]>, limits: &Limits) -> Result
             }
             // A primitive reading the same accessors as an earlier one (and the same UV set)
             // shares its results instead of being loaded, computed and written again.
-            let uv_set = &primitive["material"]
-                .as_u64()
-                .and_then(|m| json["materials"].get(m as usize))
-                .map(|m| m["normalTexture"]["texCoord"].clone());
+            let (uv_set, _) = tangent_uv_set(&json, primitive);
             let key = serde_json::to_string(&[
                 &primitive["attributes"],
                 &primitive["indices"],
                 &primitive["mode"],
                 &primitive["targets"],
-                uv_set.as_ref().unwrap_or(&Value::Null),
+                &uv_set.into(),
             ])
             .unwrap_or_default();
             if let Some(&of) = shared_geometry.get(&key) {
@@ -559,13 +556,12 @@ pub(super) fn load(path: &Path, bytes: Cow<'_, [u8]>, limits: &Limits) -> Result
             }
             shared_geometry.insert(key, primitives.len());
             let loaded = load_primitive(&source, primitive, &label, mode)?;
-            if loaded.missing_uvs {
-                warnings.push(format!(
-                    "{}: {label}: no texture coordinates; tangents are the fallback frame",
-                    path.display()
-                ));
-            }
+            let (uv_set, normal_mapped) = tangent_uv_set(&json, primitive);
             primitives.push(ScenePrimitive {
+                has_tangents: primitive["attributes"].get("TANGENT").is_some(),
+                uv_source: (!loaded.missing_uvs).then(|| format!("TEXCOORD_{uv_set}")),
+                normal_mapped,
+                compute: true,
                 label: format!("{}: {label}", path.display()),
                 mesh_index,
                 primitive_index,
@@ -836,6 +832,31 @@ fn percent_decode(uri: &str) -> Option<String> {
     String::from_utf8(out).ok()
 }
 
+/// The UV set a primitive's tangents follow, and whether its material has a normal texture:
+/// the normal texture's `texCoord`, else the clearcoat normal texture's
+/// (KHR_materials_clearcoat), else 0.
+fn tangent_uv_set(json: &Value, primitive: &Value) -> (u64, bool) {
+    let material = primitive["material"]
+        .as_u64()
+        .and_then(|m| json["materials"].get(m as usize));
+    let textures = material.map(|m| {
+        [
+            &m["normalTexture"],
+            &m["extensions"]["KHR_materials_clearcoat"]["clearcoatNormalTexture"],
+        ]
+    });
+    let normal_texture = textures
+        .into_iter()
+        .flatten()
+        .find(|texture| texture.is_object());
+    (
+        normal_texture
+            .and_then(|t| t["texCoord"].as_u64())
+            .unwrap_or(0),
+        normal_texture.is_some(),
+    )
+}
+
 struct LoadedPrimitive {
     mesh: Mesh,
     tangents: Option<Vec<[f32; 4]>>,
@@ -962,11 +983,7 @@ fn load_primitive(
     }
     let indices = triangle_indices(mode, list);
 
-    let uv_set = primitive["material"]
-        .as_u64()
-        .and_then(|m| source.json["materials"].get(m as usize))
-        .and_then(|m| m["normalTexture"]["texCoord"].as_u64())
-        .unwrap_or(0);
+    let (uv_set, _) = tangent_uv_set(source.json, primitive);
     let uv_name = format!("TEXCOORD_{uv_set}");
     let quantized = source.json["extensionsUsed"]
         .as_array()
@@ -1257,13 +1274,7 @@ pub fn write_gltf_without_tangents(scene: &Scene, output: &Path) -> Result<Vec<S
     let unchanged: Vec<Tangents> = scene
         .primitives
         .iter()
-        .map(|p| Tangents {
-            tangents: Vec::new(),
-            indices: p.mesh.indices.clone(),
-            source: (0..p.mesh.vertex_count() as u32).collect(),
-            fallback: Vec::new(),
-            stats: Default::default(),
-        })
+        .map(|p| Tangents::unchanged(&p.mesh))
         .collect();
     write(scene, scene.json.clone(), &unchanged, false, output)
 }
@@ -1325,7 +1336,7 @@ fn write(
             let accessor = assembly.push_attribute(attribute, &result.source);
             attributes.insert(attribute.semantic.clone(), accessor.into());
         }
-        if with_tangents {
+        if with_tangents && primitive.compute {
             let view = assembly.push_view(
                 bytemuck::cast_slice(&result.tangents),
                 Some(ARRAY_BUFFER),

@@ -116,6 +116,28 @@ pub struct ScenePrimitive {
     pub targets: Vec<Vec<RawAttribute>>,
     /// The file's own `TANGENT` (float `VEC4`), one per mesh vertex, if it has one.
     pub tangents: Option<Vec<[f32; 4]>>,
+    /// Whether the file stores a `TANGENT` (of any type) for it.
+    pub has_tangents: bool,
+    /// The texture coordinates the tangents follow (`TEXCOORD_n`), or `None` when the primitive
+    /// has none (its `mesh.uvs` are zeros, and [`Scene::apply_tangent_policy`] leaves it without
+    /// tangents).
+    pub uv_source: Option<String>,
+    /// Whether its material has a normal texture (core or clearcoat).
+    pub normal_mapped: bool,
+    /// Whether tbn computes and writes its tangents; false for OBJ objects the policy leaves
+    /// without them (glTF primitives the policy skips leave [`Scene::primitives`] instead and
+    /// are written untouched).
+    pub compute: bool,
+}
+
+/// Which primitives get tangents ([`Scene::apply_tangent_policy`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct TangentPolicy {
+    /// Replace a `TANGENT` the file already has (by default it is kept: its normal maps may have
+    /// been baked against it).
+    pub overwrite: bool,
+    /// Only primitives whose material has a normal texture.
+    pub only_normal_mapped: bool,
 }
 
 /// A primitive whose geometry is that of an earlier one (the same accessors), written with the
@@ -151,6 +173,100 @@ pub struct Scene {
     pub reads: Vec<FileId>,
 }
 
+impl Scene {
+    /// Decides, per primitive, whether tbn computes its tangents: not when the file has a
+    /// `TANGENT` for it (unless `policy.overwrite`), not when it has no texture coordinates,
+    /// and not without a normal texture when `policy.only_normal_mapped`. A glTF primitive
+    /// left out is written as it is (with the primitives that share its accessors); an OBJ
+    /// object is written without `TANGENT`. Returns one line per primitive left out, saying
+    /// why.
+    pub fn apply_tangent_policy(&mut self, policy: &TangentPolicy) -> Vec<String> {
+        let mut lines = Vec::new();
+        let mut kept = Vec::new();
+        let mut renumbered = Vec::new();
+        for mut primitive in std::mem::take(&mut self.primitives) {
+            // A primitive of the input's document can stay as it is; one tbn builds (OBJ) is
+            // written without tangents instead.
+            let in_document = self.json["meshes"][primitive.mesh_index]["primitives"]
+                [primitive.primitive_index]["attributes"]
+                .as_object()
+                .is_some_and(|attributes| !attributes.is_empty());
+            let reason = if primitive.has_tangents && !policy.overwrite {
+                Some("kept its TANGENT (--overwrite replaces it)".to_string())
+            } else if primitive.uv_source.is_none() {
+                Some("no texture coordinates: left without TANGENT".to_string())
+            } else if policy.only_normal_mapped && !primitive.normal_mapped {
+                Some("no normal texture: left without TANGENT".to_string())
+            } else {
+                None
+            };
+            if let Some(reason) = &reason {
+                lines.push(format!("{}: {reason}", primitive.label));
+            }
+            if reason.is_some() && in_document {
+                renumbered.push(None);
+                continue;
+            }
+            primitive.compute = reason.is_none();
+            renumbered.push(Some(kept.len()));
+            kept.push(primitive);
+        }
+        self.primitives = kept;
+        self.copies.retain_mut(|copy| match renumbered[copy.of] {
+            Some(of) => {
+                copy.of = of;
+                true
+            }
+            None => false,
+        });
+        lines
+    }
+}
+
+/// The normals the output's `NORMAL` holds: the file's own, with every zero or non-finite one
+/// (which the math replaced, [`crate::lengyel::unit_normal`]) written as its replacement.
+/// Changes only the written float `NORMAL` attribute, not the mesh the math reads, so the
+/// tangents keep their bits. Returns how many normals were replaced.
+fn repair_written_normals(primitive: &mut ScenePrimitive) -> usize {
+    let Some(normals) = &primitive.mesh.normals else {
+        return 0;
+    };
+    let broken: Vec<usize> = (0..normals.len())
+        .filter(|&v| crate::math::normalized(glam::Vec3::from(normals[v])).is_none())
+        .collect();
+    let Some(attribute) = primitive
+        .attributes
+        .iter_mut()
+        .find(|a| a.semantic == "NORMAL" && a.component_type == 5126 && a.kind == "VEC3")
+    else {
+        return 0;
+    };
+    if broken.is_empty() {
+        return 0;
+    }
+    let mesh = &primitive.mesh;
+    let adjacency = crate::mesh::Adjacency::build(&mesh.indices, mesh.vertex_count());
+    for &v in &broken {
+        let n = crate::lengyel::unit_normal(&mesh.positions, &mesh.indices, normals, &adjacency, v);
+        let bytes: &[u8] = bytemuck::cast_slice(&n);
+        attribute.data[12 * v..12 * v + 12].copy_from_slice(bytes);
+    }
+    broken.len()
+}
+
+/// Repairs the written normals of every primitive ([`repair_written_normals`]) and says so.
+fn repair_scene_normals(scene: &mut Scene) {
+    for primitive in &mut scene.primitives {
+        let repaired = repair_written_normals(primitive);
+        if repaired > 0 {
+            scene.warnings.push(format!(
+                "{}: {repaired} zero or unusable normal(s) written as the normal tbn used",
+                primitive.label
+            ));
+        }
+    }
+}
+
 /// Loads an OBJ, glTF or GLB file (by extension, then by content).
 pub fn load(path: &Path, limits: &Limits) -> Result<Scene> {
     let (bytes, id) = read_capped(path, limits.max_file_bytes)?;
@@ -177,7 +293,7 @@ fn load_contents(path: &Path, bytes: std::borrow::Cow<'_, [u8]>, limits: &Limits
         .and_then(|e| e.to_str())
         .unwrap_or("")
         .to_ascii_lowercase();
-    match extension.as_str() {
+    let mut scene = match extension.as_str() {
         "obj" => obj::load(path, &bytes, limits),
         "gltf" | "glb" => gltf::load(path, bytes, limits),
         _ if bytes.starts_with(b"glTF") || bytes.trim_ascii_start().starts_with(b"{") => {
@@ -187,7 +303,9 @@ fn load_contents(path: &Path, bytes: std::borrow::Cow<'_, [u8]>, limits: &Limits
             path,
             "unknown file type (expected .obj, .gltf or .glb)",
         )),
-    }
+    }?;
+    repair_scene_normals(&mut scene);
+    Ok(scene)
 }
 
 /// A scene around one generated mesh (the demo input).
@@ -211,6 +329,10 @@ pub fn scene_from_mesh(name: &str, mesh: Mesh) -> Scene {
             attributes,
             targets: Vec::new(),
             tangents: None,
+            has_tangents: false,
+            uv_source: Some("TEXCOORD_0".into()),
+            normal_mapped: false,
+            compute: true,
         }],
         copies: Vec::new(),
         warnings: Vec::new(),

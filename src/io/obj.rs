@@ -127,11 +127,17 @@ pub(super) fn load(path: &Path, bytes: &[u8], limits: &Limits) -> Result<Scene> 
         };
         let material = model.mesh.material_id.filter(|&m| m < materials.len());
         entries.push((model.name.clone(), material));
+        let with_uvs = has_uvs(&model.mesh);
         let mut attributes = vec![
             RawAttribute::from_floats("POSITION", &mesh.positions),
             RawAttribute::from_floats("NORMAL", mesh.normals.as_deref().unwrap_or_default()),
-            RawAttribute::from_floats("TEXCOORD_0", &super::flip_v(&mesh.uvs)),
         ];
+        if with_uvs {
+            attributes.push(RawAttribute::from_floats(
+                "TEXCOORD_0",
+                &super::flip_v(&mesh.uvs),
+            ));
+        }
         if let Some(mut colors) = colors {
             if let Some((vertex, value)) = colors
                 .iter()
@@ -170,6 +176,10 @@ pub(super) fn load(path: &Path, bytes: &[u8], limits: &Limits) -> Result<Scene> 
             attributes,
             targets: Vec::new(),
             tangents: None,
+            has_tangents: false,
+            uv_source: with_uvs.then(|| "TEXCOORD_0".to_string()),
+            normal_mapped: material.is_some_and(|m| materials[m].normal_texture.is_some()),
+            compute: true,
         });
     }
     if primitives.is_empty() {
@@ -195,6 +205,11 @@ pub(super) fn load(path: &Path, bytes: &[u8], limits: &Limits) -> Result<Scene> 
 /// into a [`Mesh`] with one vertex per distinct (position, texcoord, normal) triple. Returns the
 /// mesh, whether normals were computed, and the vertex colours if the file has them.
 #[allow(clippy::type_complexity)]
+/// Whether every corner of the object names a texture coordinate.
+fn has_uvs(source: &tobj::Mesh) -> bool {
+    source.texcoord_indices.len() == source.indices.len() && !source.texcoords.is_empty()
+}
+
 fn build_primitive(
     source: &tobj::Mesh,
     limits: &Limits,
@@ -206,7 +221,7 @@ fn build_primitive(
             limit: limits.max_elements,
         });
     }
-    let has_uv = source.texcoord_indices.len() == corner_count && !source.texcoords.is_empty();
+    let has_uv = has_uvs(source);
     let has_normals = source.normal_indices.len() == corner_count && !source.normals.is_empty();
     let position =
         |i: u32| -> Result<[f32; 3], MeshProblem> { fetch(&source.positions, i, corner_count) };
