@@ -201,15 +201,15 @@ pub(super) fn load(path: &Path, bytes: &[u8], limits: &Limits) -> Result<Scene> 
     })
 }
 
-/// Turns one tobj mesh (separate position, texcoord and normal indices; polygons untriangulated)
-/// into a [`Mesh`] with one vertex per distinct (position, texcoord, normal) triple. Returns the
-/// mesh, whether normals were computed, and the vertex colours if the file has them.
-#[allow(clippy::type_complexity)]
 /// Whether every corner of the object names a texture coordinate.
 fn has_uvs(source: &tobj::Mesh) -> bool {
     source.texcoord_indices.len() == source.indices.len() && !source.texcoords.is_empty()
 }
 
+/// Turns one tobj mesh (separate position, texcoord and normal indices; polygons untriangulated)
+/// into a [`Mesh`] with one vertex per distinct (position, texcoord, normal) triple. Returns the
+/// mesh, whether normals were computed, and the vertex colours if the file has them.
+#[allow(clippy::type_complexity)]
 fn build_primitive(
     source: &tobj::Mesh,
     limits: &Limits,
