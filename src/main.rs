@@ -243,49 +243,55 @@ fn main() -> ExitCode {
     one_malloc_heap_under_an_address_space_limit();
     tbn::io::install_panic_hook();
     let cli = Cli::parse();
-    if let Err(error) = tbn::io::remove_temporary_files_on_signals() {
-        eprintln!("tbn: warning: {error}");
-    }
-    let result = start_worker_threads().and_then(|()| match &cli.command {
-        Some(Command::Info {
-            input,
-            json,
-            limits,
-        }) => info(input, *json, &limits.limits()),
-        Some(Command::Devices) => devices(),
-        Some(Command::Preview {
-            input,
-            output,
-            size,
-            yaw,
-            pitch,
-            algorithm,
-            device,
-            limits,
-        }) => preview(
-            input,
-            output,
-            *size,
-            (*yaw, *pitch),
-            (*algorithm).into(),
-            device,
-            &limits.limits(),
-        ),
-        Some(Command::Compare {
-            a,
-            b,
-            max_angle,
-            min_w_agreement,
-            json,
-            limits,
-        }) => compare(a, b, *max_angle, *min_w_agreement, *json, &limits.limits()),
-        Some(Command::Generate {
-            kind,
-            output,
-            triangles,
-        }) => generate(*kind, output, *triangles),
-        None => run(&cli.run),
-    });
+    let result = start_worker_threads()
+        .and_then(|()| match tbn::io::remove_temporary_files_on_signals() {
+            Err(error @ Error::OutOfMemory(_)) => Err(error.into()),
+            Err(error) => {
+                eprintln!("tbn: warning: {error}");
+                Ok(())
+            }
+            Ok(()) => Ok(()),
+        })
+        .and_then(|()| match &cli.command {
+            Some(Command::Info {
+                input,
+                json,
+                limits,
+            }) => info(input, *json, &limits.limits()),
+            Some(Command::Devices) => devices(),
+            Some(Command::Preview {
+                input,
+                output,
+                size,
+                yaw,
+                pitch,
+                algorithm,
+                device,
+                limits,
+            }) => preview(
+                input,
+                output,
+                *size,
+                (*yaw, *pitch),
+                (*algorithm).into(),
+                device,
+                &limits.limits(),
+            ),
+            Some(Command::Compare {
+                a,
+                b,
+                max_angle,
+                min_w_agreement,
+                json,
+                limits,
+            }) => compare(a, b, *max_angle, *min_w_agreement, *json, &limits.limits()),
+            Some(Command::Generate {
+                kind,
+                output,
+                triangles,
+            }) => generate(*kind, output, *triangles),
+            None => run(&cli.run),
+        });
     match result {
         Ok(code) => code,
         Err(error) => {

@@ -55,14 +55,19 @@ pub struct Tangents {
 
 impl Tangents {
     /// No tangents: the mesh's own indices and vertices, nothing split (for primitives that get
-    /// no tangents).
+    /// no tangents); the stats count its triangles and vertices.
     pub fn unchanged(mesh: &Mesh) -> Self {
         Tangents {
             tangents: Vec::new(),
             indices: mesh.indices.clone(),
             source: (0..mesh.vertex_count() as u32).collect(),
             fallback: Vec::new(),
-            stats: Stats::default(),
+            stats: Stats {
+                triangles: mesh.triangle_count(),
+                vertices_in: mesh.vertex_count(),
+                vertices_out: mesh.vertex_count(),
+                ..Stats::default()
+            },
         }
     }
 }

@@ -807,11 +807,14 @@ fn crlf_non_utf8_names_and_missing_texcoords_are_accepted() {
         );
         let report: Value = serde_json::from_slice(&out.stdout).unwrap();
         if input == "novt.obj" {
-            assert_eq!(
-                report["degenerate_faces"], 1,
-                "no UVs: det = 0, fallback frame"
+            // No UVs: no tangents to compute (and no invented TEXCOORD_0), said in a warning.
+            assert_eq!(report["fallback_vertices"], 0);
+            assert!(
+                report["warnings"][0]
+                    .as_str()
+                    .is_some_and(|w| w.contains("no texture coordinates: left without TANGENT")),
+                "{report}"
             );
-            assert_eq!(report["fallback_vertices"], 3);
         }
     }
 }
@@ -831,6 +834,7 @@ fn compare_measures_agreement_with_the_blender_tangents() {
                 algorithm,
                 "--backend",
                 "cpu",
+                "--overwrite",
                 "-q",
             ],
         );

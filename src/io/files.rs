@@ -320,6 +320,12 @@ pub fn remove_temporary_files_on_signals() -> Result<()> {
                 std::process::exit(128 + signal);
             }
         })
-        .map_err(|e| Error::io("signal handlers", e))?;
+        .map_err(|e| match e.kind() {
+            // No room for one more thread (an address-space or thread limit).
+            std::io::ErrorKind::WouldBlock | std::io::ErrorKind::OutOfMemory => {
+                Error::OutOfMemory(format!("cannot start the signal thread: {e}"))
+            }
+            _ => Error::io("signal handlers", e),
+        })?;
     Ok(())
 }

@@ -482,8 +482,15 @@ pub(super) fn load(path: &Path, bytes: Cow<'_, [u8]>, limits: &Limits) -> Result
     let json: Value = serde_json::from_slice(&json_bytes[..end])
         .map_err(|e| Error::format(path, format!("invalid glTF JSON: {e}")))?;
     check_extensions(path, &json)?;
-    // Read from the tree in place: a clone of it costs as much again as the document.
-    let root = <gltf::json::Root as serde::Deserialize>::deserialize(&json)
+    // Strict checks on what tbn reads (the geometry, and the materials and images it follows),
+    // none on the rest: animations, nodes, skins, cameras and extensions are carried through as
+    // they are, so an extension that relaxes a core object (KHR_animation_pointer's channels
+    // without a node) loads.
+    let read_by_tbn: Map<String, Value> = GEOMETRY_PROPERTIES
+        .iter()
+        .filter_map(|&key| Some((key.to_string(), json.get(key)?.clone())))
+        .collect();
+    let root = <gltf::json::Root as serde::Deserialize>::deserialize(&Value::Object(read_by_tbn))
         .map_err(|e| Error::format(path, format!("invalid glTF: {e}")))?;
     check_primitive_references(path, &json)?;
     validate(path, &root)?;
@@ -713,6 +720,21 @@ fn check_primitive_references(path: &Path, json: &Value) -> Result<()> {
 
 /// The `gltf` crate's reference and enum checks; unknown required extensions are left to tbn's
 /// own check (it passes them through).
+/// The top-level properties of a document that tbn reads, and checks with gltf-json.
+const GEOMETRY_PROPERTIES: [&str; 11] = [
+    "asset",
+    "accessors",
+    "bufferViews",
+    "buffers",
+    "meshes",
+    "materials",
+    "textures",
+    "images",
+    "samplers",
+    "extensionsUsed",
+    "extensionsRequired",
+];
+
 fn validate(path: &Path, root: &gltf::json::Root) -> Result<()> {
     use gltf::json::validation::{Error as ValidationError, Validate};
     let mut first: Option<String> = None;

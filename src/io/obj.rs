@@ -125,6 +125,11 @@ pub(super) fn load(path: &Path, bytes: &[u8], limits: &Limits) -> Result<Scene> 
             warnings.push(format!("object '{name}' has no faces; skipped"));
             continue;
         };
+        // Checked here, not only by the math: an object that gets no tangents is still written.
+        mesh.validate().map_err(|problem| Error::InvalidMesh {
+            context: label.clone(),
+            problem,
+        })?;
         let material = model.mesh.material_id.filter(|&m| m < materials.len());
         entries.push((model.name.clone(), material));
         let with_uvs = has_uvs(&model.mesh);
