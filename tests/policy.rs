@@ -58,16 +58,12 @@ const AUTHORED: [[f32; 4]; 3] = [
     [0.0, 1.0, 0.0, -1.0],
 ];
 
-/// Writes `doc` as in.gltf, runs tbn with `args`, and returns the output's primitives as
-/// (attribute names, TANGENT, NORMAL) plus stderr.
-fn run(
-    dir: &Path,
-    doc: &Value,
-    args: &[&str],
-) -> (
-    Vec<(Vec<String>, Option<Vec<[f32; 4]>>, Vec<[f32; 3]>)>,
-    String,
-) {
+/// One output primitive: its attribute names, TANGENT and NORMAL.
+type Written = (Vec<String>, Option<Vec<[f32; 4]>>, Vec<[f32; 3]>);
+
+/// Writes `doc` as in.gltf, runs tbn with `args`, and returns the output's primitives plus
+/// stderr.
+fn run(dir: &Path, doc: &Value, args: &[&str]) -> (Vec<Written>, String) {
     std::fs::write(dir.join("in.gltf"), serde_json::to_vec(doc).unwrap()).unwrap();
     let mut all = vec!["in.gltf", "out.glb", "--backend", "cpu"];
     all.extend(args);
