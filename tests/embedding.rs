@@ -676,3 +676,239 @@ fn ten_thousand_meshes_with_one_scratch_allocate_nothing_per_mesh() {
     }
     close_clean(engine, &[]);
 }
+
+/// The engine's vertex for the final-vertices test: 44 bytes, a colour and joints carried along.
+const WORDS: usize = 11;
+
+/// The engine's attributes of `mesh` as words per vertex: position, normal, uv, an RGBA8
+/// colour, four u16 joints.
+fn engine_vertices(mesh: &tbn::Mesh) -> Vec<[u32; WORDS]> {
+    let normals = mesh.normals.as_ref().unwrap();
+    (0..mesh.vertex_count())
+        .map(|v| {
+            let f = |x: f32| x.to_bits();
+            let [p, n, uv] = [&mesh.positions[v][..], &normals[v][..], &mesh.uvs[v][..]];
+            let colour = u32::from_le_bytes([v as u8, (v >> 8) as u8, 7, 255]);
+            let joints = [
+                (v % 7) as u32 | ((v % 5) as u32) << 16,
+                (v % 3) as u32 | 9 << 16,
+            ];
+            [
+                f(p[0]),
+                f(p[1]),
+                f(p[2]),
+                f(n[0]),
+                f(n[1]),
+                f(n[2]),
+                f(uv[0]),
+                f(uv[1]),
+                colour,
+                joints[0],
+                joints[1],
+            ]
+        })
+        .collect()
+}
+
+#[test]
+fn the_final_vertex_buffer_and_draw_written_on_the_gpu_equal_a_cpu_copy() {
+    use tbn::gpu::{BufferRange, FinalVertices, VertexCopy};
+    let Some(standalone) = common::gpu() else {
+        return;
+    };
+    let Some(engine) = engine() else { return };
+    {
+        let core = pipelines(&engine);
+        let mut mesh = tbn::generate::mirrored_torus(20, 10);
+        let mut normals = tbn::lengyel::input_normals(&mesh).into_owned();
+        normals[7] = [0.0; 3]; // replaced by tbn: the final vertices get the replacement
+        mesh.normals = Some(normals);
+        let words = engine_vertices(&mesh);
+        let usage = tbn::gpu::REQUIREMENTS.buffer_usage | vk::BufferUsageFlags::VERTEX_BUFFER;
+        let local = vk::MemoryPropertyFlags::DEVICE_LOCAL;
+        let whole = |b: &engine::Buffer| BufferRange {
+            buffer: b.buffer,
+            offset: 0,
+            size: b.size,
+        };
+        for algorithm in [Algorithm::Mikktspace, Algorithm::Lengyel] {
+            let (expected, _) = standalone
+                .compute(&mesh, algorithm, "torus", &Default::default())
+                .unwrap();
+            let (v, f) = (mesh.vertex_count() as u32, mesh.triangle_count() as u32);
+            let most = tbn::gpu::output_sizes(algorithm, v, f).tangents / 16;
+            // What the engine would build on the CPU: each output vertex its source's words,
+            // its tangent, and the normal tbn used where it replaced the input's.
+            let adjacency = tbn::mesh::Adjacency::build(&mesh.indices, mesh.vertex_count());
+            let cpu: Vec<[u32; WORDS + 4]> = expected
+                .source
+                .iter()
+                .zip(&expected.tangents)
+                .map(|(&s, t)| {
+                    let mut out = [0; WORDS + 4];
+                    out[..WORDS].copy_from_slice(&words[s as usize]);
+                    let normals = mesh.normals.as_ref().unwrap();
+                    if tbn::math::normalized(normals[s as usize].into()).is_none() {
+                        let n = tbn::lengyel::unit_normal(
+                            &mesh.positions,
+                            &mesh.indices,
+                            normals,
+                            &adjacency,
+                            s as usize,
+                        );
+                        out[3..6].copy_from_slice(&n.map(f32::to_bits));
+                    }
+                    out[WORDS..].copy_from_slice(&t.map(f32::to_bits));
+                    out
+                })
+                .collect();
+            for interleaved in [true, false] {
+                let indices = engine.device_buffer(
+                    bytemuck::cast_slice(&mesh.indices),
+                    usage | vk::BufferUsageFlags::INDEX_BUFFER,
+                );
+                let draw = engine.buffer(
+                    20,
+                    usage
+                        | vk::BufferUsageFlags::INDIRECT_BUFFER
+                        | vk::BufferUsageFlags::TRANSFER_SRC,
+                    local,
+                );
+                // (words, first word) of each stream in the separate layout.
+                let streams: &[(usize, usize)] = if interleaved {
+                    &[(WORDS, 0)]
+                } else {
+                    &[(3, 0), (3, 3), (2, 6), (1, 8), (2, 9)]
+                };
+                let sources: Vec<engine::Buffer> = streams
+                    .iter()
+                    .map(|&(n, first)| {
+                        let data: Vec<u32> = words
+                            .iter()
+                            .flat_map(|w| w[first..first + n].to_vec())
+                            .collect();
+                        engine.device_buffer(bytemuck::cast_slice(&data), usage)
+                    })
+                    .collect();
+                // Interleaved: one 60-byte output vertex with the tangent last; separate: one
+                // buffer per stream plus one for the tangents.
+                let out_words: Vec<usize> = if interleaved {
+                    vec![WORDS + 4]
+                } else {
+                    streams.iter().map(|&(n, _)| n).chain([4]).collect()
+                };
+                let destinations: Vec<engine::Buffer> = out_words
+                    .iter()
+                    .map(|&n| {
+                        engine.buffer(
+                            4 * n as u64 * most,
+                            usage | vk::BufferUsageFlags::TRANSFER_SRC,
+                            local,
+                        )
+                    })
+                    .collect();
+                let stream_of =
+                    |b: &engine::Buffer, first: usize, stride: usize| tbn::gpu::VertexStream {
+                        range: whole(b),
+                        offset: 4 * first as u64,
+                        stride: 4 * stride as u64,
+                    };
+                let source_stride = if interleaved { WORDS } else { 0 };
+                let input = tbn::gpu::MeshInput {
+                    vertex_count: v,
+                    triangle_count: f,
+                    indices: whole(&indices),
+                    index_type: IndexType::U32,
+                    uvs_v_down: false,
+                    positions: if interleaved {
+                        stream_of(&sources[0], 0, source_stride)
+                    } else {
+                        stream_of(&sources[0], 0, 3)
+                    },
+                    normals: if interleaved {
+                        stream_of(&sources[0], 3, source_stride)
+                    } else {
+                        stream_of(&sources[1], 0, 3)
+                    },
+                    uvs: if interleaved {
+                        stream_of(&sources[0], 6, source_stride)
+                    } else {
+                        stream_of(&sources[2], 0, 2)
+                    },
+                };
+                let mut vertices = FinalVertices::default();
+                for (k, &(n, _)) in streams.iter().enumerate() {
+                    let out_stride = if interleaved { WORDS + 4 } else { n };
+                    vertices.copies[k] = Some(VertexCopy {
+                        source: whole(&sources[k]),
+                        source_stride: 4 * n as u64,
+                        destination: whole(&destinations[k]),
+                        destination_stride: 4 * out_stride as u64,
+                        words: n as u32,
+                    });
+                }
+                vertices.tangents = Some(if interleaved {
+                    stream_of(&destinations[0], WORDS, WORDS + 4)
+                } else {
+                    stream_of(&destinations[5], 0, 4)
+                });
+                vertices.normals = Some(if interleaved {
+                    stream_of(&destinations[0], 3, WORDS + 4)
+                } else {
+                    stream_of(&destinations[1], 0, 3)
+                });
+                vertices.draw = Some(whole(&draw));
+                let mut outputs = engine::outputs(&engine, &input);
+                outputs.output.vertices = Some(vertices);
+                let mut scratch = scratch_for(&core, &mesh);
+                engine.submit(|command_buffer| {
+                    engine::before_tbn(&engine, command_buffer);
+                    // SAFETY: valid engine buffers of the sizes above; retired after the wait.
+                    unsafe {
+                        core.record(
+                            command_buffer,
+                            &mut scratch,
+                            algorithm,
+                            &input,
+                            &outputs.output,
+                        )
+                    }
+                    .unwrap();
+                    engine::after_tbn(&engine, command_buffer);
+                });
+                // SAFETY: submit() waited on the fence.
+                unsafe { scratch.retire() };
+                let count = expected.tangents.len();
+                let read = |b: &engine::Buffer, n: usize| -> Vec<u32> {
+                    bytemuck::pod_collect_to_vec(&engine.read(b, 0, 4 * (n * count) as u64))
+                };
+                let case = format!("{algorithm:?}, interleaved {interleaved}");
+                if interleaved {
+                    assert_eq!(read(&destinations[0], WORDS + 4), cpu.concat(), "{case}");
+                } else {
+                    let mut first = 0;
+                    for (k, &n) in out_words.iter().enumerate() {
+                        let column: Vec<u32> = cpu
+                            .iter()
+                            .flat_map(|w| w[first..first + n].to_vec())
+                            .collect();
+                        assert_eq!(read(&destinations[k], n), column, "{case}: stream {k}");
+                        first += n;
+                    }
+                }
+                let draw_words: Vec<u32> = bytemuck::pod_collect_to_vec(&engine.read(&draw, 0, 20));
+                assert_eq!(draw_words, [3 * f, 1, 0, 0, 0], "{case}");
+                drop(scratch);
+                for b in
+                    sources
+                        .into_iter()
+                        .chain(destinations)
+                        .chain([indices, draw, outputs.buffer])
+                {
+                    engine.destroy(b);
+                }
+            }
+        }
+    }
+    close_clean(engine, &[]);
+}

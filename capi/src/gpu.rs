@@ -328,6 +328,7 @@ pub unsafe extern "C" fn tbn_gpu_record(
             tangents: range(&output.tangents),
             indices: range(&output.indices),
             info: range(&output.info),
+            vertices: None,
         };
         // SAFETY: the caller's contract (see above) is the Rust core's.
         unsafe {

@@ -458,6 +458,7 @@ pub fn outputs(engine: &Engine, input: &tbn::gpu::MeshInput) -> Outputs {
         tangents: range(t, sizes.tangents),
         indices: range(i, sizes.indices),
         info: range(info, sizes.info),
+        vertices: None,
     };
     Outputs {
         buffer,

@@ -61,6 +61,8 @@
 //!   device alive until then. Dropping a pending scratch leaks it instead of freeing memory the
 //!   GPU may use. Everything is `Send` and `Sync`.
 
+use super::final_vertices::{FinalPass, FinalPlan};
+pub use super::final_vertices::{FinalVertices, VertexCopy};
 pub use super::info::{InfoHeader, INFO_WORDS};
 pub use super::scratch::{Scratch, ScratchCapacity};
 use crate::error::{Error, Result};
@@ -335,6 +337,9 @@ pub struct MeshOutput {
     /// [`INFO_WORDS`] header words ([`InfoHeader`]), then the source vertex of each split copy
     /// (at most `V` with lengyel, `3 F` with mikktspace).
     pub info: BufferRange,
+    /// Optionally, the engine's final vertex buffer and indirect draw, written on the GPU after
+    /// the passes ([`FinalVertices`]): no read-back needed.
+    pub vertices: Option<FinalVertices>,
 }
 
 /// Byte sizes of the three output ranges for a mesh.
@@ -580,6 +585,8 @@ pub(super) struct Shared {
     windowed_pipelines: Mutex<HashMap<WindowCounts, Vec<vk::Pipeline>>>,
     /// Device memory allocations and descriptor pools tbn holds now, on this device.
     pub(super) live_objects: AtomicU64,
+    /// The optional pass that writes the engine's final vertices.
+    pub(super) final_pass: FinalPass,
 }
 
 /// Windows of each binding, the shaders' `WINDOWS_0` to `WINDOWS_8` specialisation constants.
@@ -619,6 +626,11 @@ impl TangentPipelines {
             pipelines: Vec::new(),
             windowed_pipelines: Mutex::new(HashMap::new()),
             live_objects: AtomicU64::new(0),
+            final_pass: FinalPass {
+                set_layout: vk::DescriptorSetLayout::null(),
+                pipeline_layout: vk::PipelineLayout::null(),
+                pipeline: vk::Pipeline::null(),
+            },
         };
         // On error `shared` is dropped and destroys whatever was already created.
         let layout_bindings: Vec<vk::DescriptorSetLayoutBinding> = (0..BINDINGS as u32)
@@ -645,6 +657,7 @@ impl TangentPipelines {
         shared.pipeline_layout = unsafe { device.create_pipeline_layout(&layout_info, None) }
             .map_err(|e| vulkan_error("vkCreatePipelineLayout", e))?;
         shared.pipelines = shared.build_pipelines(&[1; BINDINGS], options.pipeline_cache)?;
+        shared.final_pass = FinalPass::new(device, options.pipeline_cache)?;
         Ok(TangentPipelines {
             shared: Arc::new(shared),
         })
@@ -1069,10 +1082,31 @@ impl Shared {
             }
         }
 
+        let final_plan = match &output.vertices {
+            Some(vertices) => Some(FinalPlan::new(
+                input,
+                output,
+                vertices,
+                &vertex_scratch,
+                // The most output vertices the algorithm can make.
+                sizes.tangents / 16,
+                alignment,
+                window_bytes,
+            )?),
+            None => None,
+        };
         let pipelines = self.pipelines_for(&window_counts)?;
 
         let device = &self.device;
         let set = scratch.set;
+        if let Some(plan) = &final_plan {
+            // SAFETY: the scratch's own sets of the final pass's layout, not in use (the scratch
+            // is not pending); the buffers are valid (caller's contract).
+            unsafe {
+                self.final_pass
+                    .write_sets(device, plan, &scratch.final_sets)
+            };
+        }
         let writes: Vec<vk::WriteDescriptorSet> = infos
             .iter()
             .enumerate()
@@ -1203,7 +1237,8 @@ impl Shared {
                     (Pass::MikkAssemble, vertices)
                 }
             };
-            // No barrier after the last pass: the caller's barrier follows (see the contract).
+            // No barrier after the last pass (or the final vertices): the caller's barrier follows
+            // (see the contract).
             dispatches += self.dispatch(
                 command_buffer,
                 pipelines[last.0 as usize],
@@ -1211,6 +1246,15 @@ impl Shared {
                 max_groups,
                 params,
             );
+            if let Some(plan) = &final_plan {
+                dispatches += self.final_pass.record(
+                    device,
+                    command_buffer,
+                    plan,
+                    &scratch.final_sets,
+                    max_groups,
+                );
+            }
             timestamp(5);
         }
         scratch.pending = true;
@@ -1388,6 +1432,7 @@ impl Drop for Shared {
             self.device
                 .destroy_descriptor_set_layout(self.set_layout, None);
         }
+        self.final_pass.destroy(&self.device);
     }
 }
 

@@ -6,15 +6,16 @@
 pub mod chunks;
 pub mod context;
 pub mod core;
+pub mod final_vertices;
 pub mod info;
 pub mod preview;
 pub mod scratch;
 mod standalone;
 
 pub use self::core::{
-    check_support, output_sizes, BufferRange, FaultPoint, GpuTimings, IndexType, InjectedFault,
-    LimitOverrides, MeshInput, MeshOutput, OutputSizes, PipelineOptions, Recorded, Requirements,
-    TangentPipelines, VertexStream, REQUIREMENTS,
+    check_support, output_sizes, BufferRange, FaultPoint, FinalVertices, GpuTimings, IndexType,
+    InjectedFault, LimitOverrides, MeshInput, MeshOutput, OutputSizes, PipelineOptions, Recorded,
+    Requirements, TangentPipelines, VertexCopy, VertexStream, REQUIREMENTS,
 };
 pub use context::{list_devices, Context, ContextOptions, DeviceInfo, Validation};
 pub use info::{InfoHeader, INFO_WORDS};

@@ -3,6 +3,7 @@
 //! allocates nothing.
 
 use super::core::{vulkan_error, Faults, ScratchLayout, Shared};
+use super::final_vertices::{FINAL_BINDINGS, FINAL_SETS};
 use crate::error::Result;
 use crate::Algorithm;
 use ash::vk;
@@ -34,6 +35,8 @@ pub struct Scratch {
     memory: vk::DeviceMemory,
     descriptor_pool: vk::DescriptorPool,
     pub(super) set: vk::DescriptorSet,
+    /// The final-vertices pass's sets, one per dispatch it can record.
+    pub(super) final_sets: Vec<vk::DescriptorSet>,
     /// Words of the vertex region, at offset 0.
     pub(super) vertex_words: u64,
     /// Words of the face region.
@@ -71,6 +74,7 @@ impl Scratch {
             memory: allocation.memory,
             descriptor_pool: vk::DescriptorPool::null(),
             set: vk::DescriptorSet::null(),
+            final_sets: Vec::new(),
             vertex_words: layout.vertex_words,
             face_words: layout.face_words,
             face_offset,
@@ -78,11 +82,12 @@ impl Scratch {
             capacity,
         };
         // On error `scratch` is dropped (not pending) and frees what was made.
+        let final_descriptors = (FINAL_SETS * FINAL_BINDINGS) as u32;
         let pool_sizes = [vk::DescriptorPoolSize::default()
             .ty(vk::DescriptorType::STORAGE_BUFFER)
-            .descriptor_count(super::core::DESCRIPTORS)];
+            .descriptor_count(super::core::DESCRIPTORS + final_descriptors)];
         let pool_info = vk::DescriptorPoolCreateInfo::default()
-            .max_sets(1)
+            .max_sets(1 + FINAL_SETS as u32)
             .pool_sizes(&pool_sizes);
         let device = &shared.device;
         // SAFETY: valid create info; the pool is destroyed in Drop.
@@ -96,6 +101,13 @@ impl Scratch {
         // SAFETY: the pool was sized for one set of this layout.
         scratch.set = unsafe { device.allocate_descriptor_sets(&set_info) }
             .map_err(|e| vulkan_error("vkAllocateDescriptorSets", e))?[0];
+        let final_layouts = [shared.final_pass.set_layout; FINAL_SETS];
+        let final_info = vk::DescriptorSetAllocateInfo::default()
+            .descriptor_pool(scratch.descriptor_pool)
+            .set_layouts(&final_layouts);
+        // SAFETY: the pool was sized for these sets as well.
+        scratch.final_sets = unsafe { device.allocate_descriptor_sets(&final_info) }
+            .map_err(|e| vulkan_error("vkAllocateDescriptorSets", e))?;
         Ok(scratch)
     }
 

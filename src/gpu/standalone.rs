@@ -180,6 +180,7 @@ impl TangentPipelines {
             tangents: range(4),
             indices: range(5),
             info: range(6),
+            vertices: None,
         };
         let timestamps = timestamp_period.map(|_| (run.query_pool, 1));
         let barrier = |src: vk::AccessFlags, dst: vk::AccessFlags| {

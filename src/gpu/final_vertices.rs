@@ -1,0 +1,655 @@
+//! The optional last pass (`shaders/final_vertices.comp`): the engine's final vertex buffer and
+//! indirect draw written on the GPU, so an engine draws the processed mesh with no read-back.
+//! Every output vertex copies the engine's streams from its source vertex (the split copies
+//! included), takes its tangent, and, where tbn replaced a zero or non-finite input normal,
+//! that replacement; a `VkDrawIndexedIndirectCommand` draws the new index buffer.
+//!
+//! The layout arithmetic ([`FinalPlan::new`]) is safe code; only [`FinalPass`]'s Vulkan calls
+//! are `unsafe`.
+
+use super::core::{vulkan_error, BufferRange, MeshInput, MeshOutput, VertexStream};
+use crate::error::{Error, Result};
+use ash::vk;
+
+/// Engine streams [`FinalVertices::copies`] can hold.
+pub const MAX_VERTEX_COPIES: usize = 8;
+/// Descriptor sets of the pass one scratch holds: one per copy, tangents, normals.
+pub(super) const FINAL_SETS: usize = MAX_VERTEX_COPIES + 2;
+/// Bindings of the pass's set; `shaders/final_vertices.comp` declares them.
+pub(super) const FINAL_BINDINGS: usize = 7;
+/// Bytes of a `VkDrawIndexedIndirectCommand`.
+pub const DRAW_INDEXED_INDIRECT_BYTES: u64 = 20;
+
+/// One stream of the engine's vertex data, copied for every output vertex: `words` 32-bit
+/// words per vertex, from the source vertex at `source_stride` bytes apart in `source` to the
+/// output vertex at `destination_stride` bytes apart in `destination` (interleaved vertices:
+/// one copy of the whole vertex; separate streams: one copy each).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct VertexCopy {
+    /// The engine's input stream, from the range's start.
+    pub source: BufferRange,
+    /// Bytes from one input vertex to the next (a multiple of 4).
+    pub source_stride: u64,
+    /// Where the output vertices go, from the range's start; room for the output vertex count.
+    pub destination: BufferRange,
+    /// Bytes from one output vertex to the next (a multiple of 4).
+    pub destination_stride: u64,
+    /// Words per vertex to copy.
+    pub words: u32,
+}
+
+/// What the final pass writes ([`MeshOutput::vertices`]). Output vertex `i` (of `V + s`) is
+/// written at `i` times the strides. Every destination must hold the most output vertices the
+/// algorithm can make (`2 V` lengyel, `V + 3 F` mikktspace).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct FinalVertices {
+    /// The engine's streams, copied first.
+    pub copies: [Option<VertexCopy>; MAX_VERTEX_COPIES],
+    /// Where each output vertex's `vec4` tangent goes (in a copy's destination, after the copy).
+    pub tangents: Option<VertexStream>,
+    /// Where each output vertex's normal goes when tbn replaced its source's (the others keep
+    /// what the copy wrote): usually the normal attribute of a copy's destination.
+    pub normals: Option<VertexStream>,
+    /// A `VkDrawIndexedIndirectCommand` (20 bytes): `3 F` indices, one instance.
+    pub draw: Option<BufferRange>,
+}
+
+/// Push constants; `FinalParams` in the shader. Offsets and strides in words.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, bytemuck::Pod, bytemuck::Zeroable)]
+pub(super) struct FinalParams {
+    pub(super) base: u32,
+    pub(super) count: u32,
+    vertices: u32,
+    faces: u32,
+    mode: u32,
+    words: u32,
+    source_offset: u32,
+    source_stride: u32,
+    destination_offset: u32,
+    destination_stride: u32,
+    draw_offset: u32,
+    info_offset: u32,
+    tangents_offset: u32,
+    input_normal_offset: u32,
+    input_normal_stride: u32,
+}
+
+const NONE: u32 = u32::MAX;
+/// Bindings, in the shader's order.
+const INFO: usize = 0;
+const TANGENTS: usize = 1;
+const SCRATCH: usize = 2;
+const INPUT_NORMALS: usize = 3;
+const SOURCE: usize = 4;
+const DESTINATION: usize = 5;
+const DRAW: usize = 6;
+
+/// One binding: the range bound (from an aligned offset) and the words before the data.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) struct Bound {
+    pub(super) buffer: vk::Buffer,
+    pub(super) offset: u64,
+    pub(super) range: u64,
+    lead_words: u32,
+}
+
+/// Binds `needed` bytes at `offset` of `range` (past its start) in one window.
+fn bind(
+    range: &BufferRange,
+    offset: u64,
+    needed: u64,
+    alignment: u64,
+    max_range: u64,
+    name: &str,
+) -> Result<Bound> {
+    let start = range.offset + offset;
+    if start % 4 != 0 || offset + needed > range.size {
+        return Err(Error::Usage(format!(
+            "the final {name} range holds {} bytes at offset {}, {} needed (multiples of 4)",
+            range.size,
+            range.offset,
+            offset + needed
+        )));
+    }
+    let bound = start / alignment * alignment;
+    let lead = start - bound;
+    if lead + needed > max_range {
+        return Err(Error::Unsupported(format!(
+            "the final {name} range needs {} bytes, past maxStorageBufferRange ({max_range})",
+            lead + needed
+        )));
+    }
+    Ok(Bound {
+        buffer: range.buffer,
+        offset: bound,
+        range: (lead + needed).max(4),
+        lead_words: (lead / 4) as u32,
+    })
+}
+
+/// One dispatch of the pass: its bindings and push constants.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) struct FinalDispatch {
+    pub(super) bindings: [Bound; FINAL_BINDINGS],
+    pub(super) params: FinalParams,
+}
+
+/// The dispatches a mesh's final pass records, checked and laid out before anything is
+/// recorded.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub(super) struct FinalPlan {
+    /// Copies first, then tangents (and the draw), then normals.
+    pub(super) dispatches: Vec<FinalDispatch>,
+    /// Output vertices each dispatch covers (the most there can be).
+    pub(super) items: u64,
+    /// How many of the dispatches are copies.
+    pub(super) copies: usize,
+}
+
+impl FinalPlan {
+    /// Lays out `vertices` for a mesh of `input` whose passes write `output` and whose unit
+    /// normals are in `scratch` (the vertex scratch region), with room for `most` output
+    /// vertices. `alignment` and `max_range` are the device's storage-buffer limits.
+    pub(super) fn new(
+        input: &MeshInput,
+        output: &MeshOutput,
+        vertices: &FinalVertices,
+        scratch: &BufferRange,
+        most: u64,
+        alignment: u64,
+        max_range: u64,
+    ) -> Result<FinalPlan> {
+        let v = input.vertex_count as u64;
+        let bind = |range: &BufferRange, offset: u64, needed: u64, name: &str| {
+            bind(range, offset, needed, alignment, max_range, name)
+        };
+        let info = bind(&output.info, 0, output.info.size, "info")?;
+        let tangents = bind(&output.tangents, 0, 16 * most, "tangents")?;
+        let unit_normals = bind(scratch, 0, 12 * v, "scratch")?;
+        let normals_in = &input.normals;
+        let input_normals = bind(
+            &normals_in.range,
+            normals_in.offset,
+            (v - 1) * normals_in.stride + 12,
+            "input normals",
+        )?;
+        let draw = match &vertices.draw {
+            Some(range) => Some(bind(range, 0, DRAW_INDEXED_INDIRECT_BYTES, "draw")?),
+            None => None,
+        };
+        let stride = |bytes: u64, name: &str| -> Result<u32> {
+            if bytes % 4 != 0 || bytes == 0 {
+                return Err(Error::Usage(format!(
+                    "the final {name} stride {bytes} is not a non-zero multiple of 4"
+                )));
+            }
+            u32::try_from(bytes / 4)
+                .map_err(|_| Error::Usage(format!("the final {name} stride {bytes} is too large")))
+        };
+        let base = FinalParams {
+            vertices: input.vertex_count,
+            faces: input.triangle_count,
+            info_offset: info.lead_words,
+            tangents_offset: tangents.lead_words,
+            input_normal_offset: input_normals.lead_words,
+            input_normal_stride: stride(normals_in.stride, "input normal")?,
+            draw_offset: NONE,
+            ..FinalParams::default()
+        };
+        let bindings = |source: Bound, destination: Bound| {
+            let mut all = [info; FINAL_BINDINGS];
+            all[INFO] = info;
+            all[TANGENTS] = tangents;
+            all[SCRATCH] = unit_normals;
+            all[INPUT_NORMALS] = input_normals;
+            all[SOURCE] = source;
+            all[DESTINATION] = destination;
+            all[DRAW] = draw.unwrap_or(info);
+            all
+        };
+        let mut dispatches = Vec::new();
+        for copy in vertices.copies.iter().flatten() {
+            let words = copy.words as u64;
+            if words == 0 || 4 * words > copy.source_stride || 4 * words > copy.destination_stride {
+                return Err(Error::Usage(format!(
+                    "a final copy of {words} words does not fit its strides ({} and {} bytes)",
+                    copy.source_stride, copy.destination_stride
+                )));
+            }
+            let source = bind(
+                &copy.source,
+                0,
+                (v - 1) * copy.source_stride + 4 * words,
+                "source",
+            )?;
+            let destination = bind(
+                &copy.destination,
+                0,
+                (most - 1) * copy.destination_stride + 4 * words,
+                "destination",
+            )?;
+            dispatches.push(FinalDispatch {
+                bindings: bindings(source, destination),
+                params: FinalParams {
+                    mode: 0,
+                    words: copy.words,
+                    source_offset: source.lead_words,
+                    source_stride: stride(copy.source_stride, "source")?,
+                    destination_offset: destination.lead_words,
+                    destination_stride: stride(copy.destination_stride, "destination")?,
+                    ..base
+                },
+            });
+        }
+        let copies = dispatches.len();
+        let streams = [
+            (vertices.tangents, 1, 16, "tangent"),
+            (vertices.normals, 2, 12, "normal"),
+        ];
+        for (stream, mode, bytes, name) in streams {
+            let Some(stream) = stream else {
+                if mode == 1 && draw.is_some() {
+                    // The draw alone: mode 1 with no vertex written (vertex count 0 of room).
+                    dispatches.push(FinalDispatch {
+                        bindings: bindings(info, info),
+                        params: FinalParams {
+                            mode: 1,
+                            vertices: 0,
+                            draw_offset: draw.map_or(NONE, |d| d.lead_words),
+                            ..base
+                        },
+                    });
+                }
+                continue;
+            };
+            let destination = bind(
+                &stream.range,
+                stream.offset,
+                (most - 1) * stream.stride + bytes,
+                name,
+            )?;
+            dispatches.push(FinalDispatch {
+                bindings: bindings(info, destination),
+                params: FinalParams {
+                    mode,
+                    destination_offset: destination.lead_words,
+                    destination_stride: stride(stream.stride, name)?,
+                    draw_offset: match (mode, draw) {
+                        (1, Some(d)) => d.lead_words,
+                        _ => NONE,
+                    },
+                    ..base
+                },
+            });
+        }
+        Ok(FinalPlan {
+            dispatches,
+            items: most,
+            copies,
+        })
+    }
+}
+
+/// The pass's descriptor set layout, pipeline layout and pipeline, made with the others.
+pub(super) struct FinalPass {
+    pub(super) set_layout: vk::DescriptorSetLayout,
+    pub(super) pipeline_layout: vk::PipelineLayout,
+    pub(super) pipeline: vk::Pipeline,
+}
+
+impl FinalPass {
+    /// Builds the pass on `device`. On error, what was made is destroyed.
+    pub(super) fn new(device: &ash::Device, cache: vk::PipelineCache) -> Result<FinalPass> {
+        let mut pass = FinalPass {
+            set_layout: vk::DescriptorSetLayout::null(),
+            pipeline_layout: vk::PipelineLayout::null(),
+            pipeline: vk::Pipeline::null(),
+        };
+        let built = pass.build(device, cache);
+        if built.is_err() {
+            pass.destroy(device);
+        }
+        built.map(|()| pass)
+    }
+
+    fn build(&mut self, device: &ash::Device, cache: vk::PipelineCache) -> Result<()> {
+        let bindings: Vec<vk::DescriptorSetLayoutBinding> = (0..FINAL_BINDINGS as u32)
+            .map(|b| {
+                vk::DescriptorSetLayoutBinding::default()
+                    .binding(b)
+                    .descriptor_type(vk::DescriptorType::STORAGE_BUFFER)
+                    .descriptor_count(1)
+                    .stage_flags(vk::ShaderStageFlags::COMPUTE)
+            })
+            .collect();
+        let set_info = vk::DescriptorSetLayoutCreateInfo::default().bindings(&bindings);
+        // SAFETY: valid create info; destroyed in `destroy`.
+        self.set_layout = unsafe { device.create_descriptor_set_layout(&set_info, None) }
+            .map_err(|e| vulkan_error("vkCreateDescriptorSetLayout", e))?;
+        let push = [vk::PushConstantRange::default()
+            .stage_flags(vk::ShaderStageFlags::COMPUTE)
+            .size(std::mem::size_of::<FinalParams>() as u32)];
+        let layouts = [self.set_layout];
+        let layout_info = vk::PipelineLayoutCreateInfo::default()
+            .set_layouts(&layouts)
+            .push_constant_ranges(&push);
+        // SAFETY: valid create info referring to the layout just made.
+        self.pipeline_layout = unsafe { device.create_pipeline_layout(&layout_info, None) }
+            .map_err(|e| vulkan_error("vkCreatePipelineLayout", e))?;
+        let code = ash::util::read_spv(&mut std::io::Cursor::new(
+            &include_bytes!("../../shaders/spv/final_vertices.spv")[..],
+        ))
+        .map_err(|e| Error::Gpu(format!("embedded SPIR-V: {e}")))?;
+        let module_info = vk::ShaderModuleCreateInfo::default().code(&code);
+        // SAFETY: SPIR-V compiled from shaders/ (tests/shaders.rs proves it).
+        let module = unsafe { device.create_shader_module(&module_info, None) }
+            .map_err(|e| vulkan_error("vkCreateShaderModule", e))?;
+        let stage = vk::PipelineShaderStageCreateInfo::default()
+            .stage(vk::ShaderStageFlags::COMPUTE)
+            .module(module)
+            .name(c"main");
+        let info = [vk::ComputePipelineCreateInfo::default()
+            .stage(stage)
+            .layout(self.pipeline_layout)];
+        // SAFETY: valid create info; the cache, if any, is valid during `new` (its caller's
+        // contract); the module may go once the pipeline exists.
+        let created = unsafe { device.create_compute_pipelines(cache, &info, None) };
+        // SAFETY: the module is not used after pipeline creation.
+        unsafe { device.destroy_shader_module(module, None) };
+        self.pipeline = created.map_err(|(_, e)| vulkan_error("vkCreateComputePipelines", e))?[0];
+        Ok(())
+    }
+
+    /// Destroys what was made (null handles are ignored by Vulkan).
+    pub(super) fn destroy(&self, device: &ash::Device) {
+        // SAFETY: made on this device by `new`; the owner guarantees no pending use.
+        unsafe {
+            device.destroy_pipeline(self.pipeline, None);
+            device.destroy_pipeline_layout(self.pipeline_layout, None);
+            device.destroy_descriptor_set_layout(self.set_layout, None);
+        }
+    }
+
+    /// Points `sets` at the plan's bindings (one set per dispatch).
+    ///
+    /// # Safety
+    /// The sets are this pass's layout, not in use by pending work; the buffers are valid.
+    pub(super) unsafe fn write_sets(
+        &self,
+        device: &ash::Device,
+        plan: &FinalPlan,
+        sets: &[vk::DescriptorSet],
+    ) {
+        let infos: Vec<[vk::DescriptorBufferInfo; FINAL_BINDINGS]> = plan
+            .dispatches
+            .iter()
+            .map(|d| {
+                d.bindings.map(|b| {
+                    vk::DescriptorBufferInfo::default()
+                        .buffer(b.buffer)
+                        .offset(b.offset)
+                        .range(b.range)
+                })
+            })
+            .collect();
+        let writes: Vec<vk::WriteDescriptorSet> = infos
+            .iter()
+            .zip(sets)
+            .flat_map(|(info, &set)| {
+                info.iter().enumerate().map(move |(b, buffer)| {
+                    vk::WriteDescriptorSet::default()
+                        .dst_set(set)
+                        .dst_binding(b as u32)
+                        .descriptor_type(vk::DescriptorType::STORAGE_BUFFER)
+                        .buffer_info(std::slice::from_ref(buffer))
+                })
+            })
+            .collect();
+        // SAFETY: guaranteed by the caller.
+        unsafe { device.update_descriptor_sets(&writes, &[]) };
+    }
+
+    /// Records the plan's dispatches after the passes, in dispatches of at most `max_groups`
+    /// workgroups. Returns the dispatches recorded.
+    ///
+    /// # Safety
+    /// `command_buffer` is recording, after the passes that wrote the tangents and info;
+    /// `sets` were written by [`FinalPass::write_sets`] for this plan.
+    pub(super) unsafe fn record(
+        &self,
+        device: &ash::Device,
+        command_buffer: vk::CommandBuffer,
+        plan: &FinalPlan,
+        sets: &[vk::DescriptorSet],
+        max_groups: u64,
+    ) -> u32 {
+        let compute = vk::PipelineStageFlags::COMPUTE_SHADER;
+        let barrier = |src: vk::AccessFlags, dst: vk::AccessFlags| {
+            [vk::MemoryBarrier::default()
+                .src_access_mask(src)
+                .dst_access_mask(dst)]
+        };
+        let per_dispatch = max_groups * 64;
+        let mut count = 0;
+        // SAFETY: guaranteed by the caller; every barrier states its hazard.
+        unsafe {
+            // Barrier: the passes' writes to the tangents, info and scratch must be visible to
+            // this pass's reads.
+            device.cmd_pipeline_barrier(
+                command_buffer,
+                compute,
+                compute,
+                vk::DependencyFlags::empty(),
+                &barrier(vk::AccessFlags::SHADER_WRITE, vk::AccessFlags::SHADER_READ),
+                &[],
+                &[],
+            );
+            device.cmd_bind_pipeline(
+                command_buffer,
+                vk::PipelineBindPoint::COMPUTE,
+                self.pipeline,
+            );
+            for (k, (dispatch, &set)) in plan.dispatches.iter().zip(sets).enumerate() {
+                if k > 0 {
+                    // Barrier: the tangents and normals land over what the copies wrote, and
+                    // streams may share a buffer: each dispatch's writes come after the last's
+                    // (write after write, as the bound ranges may overlap).
+                    device.cmd_pipeline_barrier(
+                        command_buffer,
+                        compute,
+                        compute,
+                        vk::DependencyFlags::empty(),
+                        &barrier(vk::AccessFlags::SHADER_WRITE, vk::AccessFlags::SHADER_WRITE),
+                        &[],
+                        &[],
+                    );
+                }
+                device.cmd_bind_descriptor_sets(
+                    command_buffer,
+                    vk::PipelineBindPoint::COMPUTE,
+                    self.pipeline_layout,
+                    0,
+                    &[set],
+                    &[],
+                );
+                let items = if dispatch.params.vertices == 0 {
+                    1
+                } else {
+                    plan.items
+                };
+                let mut base = 0u64;
+                while base < items {
+                    let n = (items - base).min(per_dispatch);
+                    let params = FinalParams {
+                        base: base as u32,
+                        count: n as u32,
+                        ..dispatch.params
+                    };
+                    device.cmd_push_constants(
+                        command_buffer,
+                        self.pipeline_layout,
+                        vk::ShaderStageFlags::COMPUTE,
+                        0,
+                        bytemuck::bytes_of(&params),
+                    );
+                    device.cmd_dispatch(command_buffer, n.div_ceil(64) as u32, 1, 1);
+                    base += n;
+                    count += 1;
+                }
+            }
+        }
+        count
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gpu::core::IndexType;
+    use ash::vk::Handle;
+
+    fn range(buffer: u64, offset: u64, size: u64) -> BufferRange {
+        BufferRange {
+            buffer: vk::Buffer::from_raw(buffer),
+            offset,
+            size,
+        }
+    }
+
+    fn mesh(v: u32, f: u32) -> (MeshInput, MeshOutput) {
+        let stream = |offset| VertexStream {
+            range: range(1, 0, 36 * v as u64),
+            offset,
+            stride: 36,
+        };
+        (
+            MeshInput {
+                vertex_count: v,
+                triangle_count: f,
+                indices: range(2, 0, 12 * f as u64),
+                index_type: IndexType::U32,
+                uvs_v_down: false,
+                positions: stream(0),
+                uvs: stream(24),
+                normals: stream(12),
+            },
+            MeshOutput {
+                tangents: range(3, 0, 16 * (2 * v as u64)),
+                indices: range(3, 4096, 12 * f as u64),
+                info: range(3, 8192, 4 * (12 + v as u64)),
+                vertices: None,
+            },
+        )
+    }
+
+    #[test]
+    fn an_interleaved_engine_vertex_is_one_copy_then_tangents_normals_and_the_draw() {
+        let (input, output) = mesh(10, 8);
+        let vertices = FinalVertices {
+            copies: [
+                Some(VertexCopy {
+                    source: range(1, 0, 360),
+                    source_stride: 36,
+                    destination: range(5, 256, 52 * 20),
+                    destination_stride: 52,
+                    words: 9,
+                }),
+                None,
+                None,
+                None,
+                None,
+                None,
+                None,
+                None,
+            ],
+            tangents: Some(VertexStream {
+                range: range(5, 256, 52 * 20),
+                offset: 36,
+                stride: 52,
+            }),
+            normals: Some(VertexStream {
+                range: range(5, 256, 52 * 20),
+                offset: 12,
+                stride: 52,
+            }),
+            draw: Some(range(6, 20, 20)),
+        };
+        let scratch = range(7, 0, 4096);
+        let plan = FinalPlan::new(&input, &output, &vertices, &scratch, 20, 16, 1 << 27).unwrap();
+        assert_eq!((plan.dispatches.len(), plan.copies, plan.items), (3, 1, 20));
+        let [copy, tangents, normals] = [0, 1, 2].map(|k| plan.dispatches[k]);
+        assert_eq!((copy.params.mode, copy.params.words), (0, 9));
+        assert_eq!(
+            (copy.params.source_stride, copy.params.destination_stride),
+            (9, 13)
+        );
+        assert_eq!(copy.bindings[DESTINATION].offset, 256);
+        // The tangent stream starts 36 bytes into the range: bound from 288 (aligned to 16).
+        assert_eq!(tangents.bindings[DESTINATION].offset, 288);
+        assert_eq!(tangents.params.destination_offset, 1);
+        assert_eq!(
+            tangents.params.draw_offset, 1,
+            "20 bytes in: bound at 16, one word lead"
+        );
+        assert_eq!(tangents.bindings[DRAW].offset, 16);
+        assert_eq!((normals.params.mode, normals.params.draw_offset), (2, NONE));
+        // 12 bytes into a range at 256: bound from 256, three words of lead.
+        assert_eq!(normals.bindings[DESTINATION].offset, 256);
+        assert_eq!(normals.params.destination_offset, 3);
+        assert_eq!(normals.params.input_normal_offset, 3);
+        assert_eq!(normals.params.input_normal_stride, 9);
+    }
+
+    #[test]
+    fn ranges_too_small_bad_strides_and_oversized_bindings_are_refused() {
+        let (input, output) = mesh(10, 8);
+        let scratch = range(7, 0, 4096);
+        let copy = VertexCopy {
+            source: range(1, 0, 360),
+            source_stride: 36,
+            destination: range(5, 0, 36 * 20),
+            destination_stride: 36,
+            words: 9,
+        };
+        let with = |copy: VertexCopy| {
+            let mut copies = [None; MAX_VERTEX_COPIES];
+            copies[0] = Some(copy);
+            FinalVertices {
+                copies,
+                ..FinalVertices::default()
+            }
+        };
+        let plan = |v: &FinalVertices, max_range| {
+            FinalPlan::new(&input, &output, v, &scratch, 20, 16, max_range).map(|_| ())
+        };
+        assert!(plan(&with(copy), 1 << 20).is_ok());
+        let short = VertexCopy {
+            destination: range(5, 0, 36 * 19),
+            ..copy
+        };
+        assert!(matches!(plan(&with(short), 1 << 20), Err(Error::Usage(_))));
+        let wide = VertexCopy { words: 10, ..copy };
+        assert!(matches!(plan(&with(wide), 1 << 20), Err(Error::Usage(_))));
+        let odd = VertexCopy {
+            source_stride: 38,
+            source: range(1, 0, 400),
+            ..copy
+        };
+        assert!(matches!(plan(&with(odd), 1 << 20), Err(Error::Usage(_))));
+        assert!(matches!(plan(&with(copy), 256), Err(Error::Unsupported(_))));
+        let draw_only = FinalVertices {
+            draw: Some(range(6, 0, 20)),
+            ..FinalVertices::default()
+        };
+        let only = FinalPlan::new(&input, &output, &draw_only, &scratch, 20, 16, 1 << 20).unwrap();
+        assert_eq!(only.dispatches.len(), 1);
+        assert_eq!(
+            (
+                only.dispatches[0].params.mode,
+                only.dispatches[0].params.vertices
+            ),
+            (1, 0)
+        );
+    }
+}
