@@ -23,6 +23,18 @@
 // Words of the info buffer's header; the split sources follow.
 #define TBN_INFO_WORDS 12
 
+// Most engine streams a [`tbn_final_vertices`] copies.
+#define TBN_MAX_VERTEX_COPIES 8
+
+// [`tbn_final_vertices::flags`]: write the tangents.
+#define TBN_FINAL_TANGENTS 1
+
+// [`tbn_final_vertices::flags`]: write the normals tbn replaced.
+#define TBN_FINAL_NORMALS 2
+
+// [`tbn_final_vertices::flags`]: write the `VkDrawIndexedIndirectCommand`.
+#define TBN_FINAL_DRAW 4
+
 // What an entry point did. `TBN_OK` is 0; every other value is a failure, described by
 // [`tbn_last_error`].
 typedef enum tbn_status {
@@ -109,6 +121,37 @@ typedef struct tbn_mesh_input {
   struct tbn_vertex_stream normals;
 } tbn_mesh_input;
 
+// One engine stream copied for every output vertex from its source vertex.
+typedef struct tbn_vertex_copy {
+  // The engine's input stream.
+  struct tbn_buffer_range source;
+  // Bytes between input vertices.
+  uint64_t source_stride;
+  // Where the output vertices go (room for the most output vertices).
+  struct tbn_buffer_range destination;
+  // Bytes between output vertices.
+  uint64_t destination_stride;
+  // Words per vertex copied.
+  uint32_t words;
+} tbn_vertex_copy;
+
+// The final vertex buffer, written on the GPU after the passes: copies first, then the
+// tangents and the normals tbn replaced over them, and the indirect draw.
+typedef struct tbn_final_vertices {
+  // Used entries of `copies`.
+  uint32_t copy_count;
+  // The engine's streams.
+  struct tbn_vertex_copy copies[TBN_MAX_VERTEX_COPIES];
+  // Where the `vec4` tangents go (with `TBN_FINAL_TANGENTS`).
+  struct tbn_vertex_stream tangents;
+  // Where replaced normals go (with `TBN_FINAL_NORMALS`).
+  struct tbn_vertex_stream normals;
+  // A 20-byte `VkDrawIndexedIndirectCommand` (with `TBN_FINAL_DRAW`).
+  struct tbn_buffer_range draw;
+  // `TBN_FINAL_*` bits.
+  uint32_t flags;
+} tbn_final_vertices;
+
 // What [`tbn_gpu_record`] writes; sizes from [`tbn_gpu_output_sizes`].
 typedef struct tbn_mesh_output {
   // `vec4` tangents: the input vertices, then the split copies.
@@ -117,6 +160,8 @@ typedef struct tbn_mesh_output {
   struct tbn_buffer_range indices;
   // `TBN_INFO_WORDS` header words, then the source vertex of each split copy.
   struct tbn_buffer_range info;
+  // NULL, or the engine's final vertex buffer and indirect draw to write on the GPU.
+  const struct tbn_final_vertices *vertices;
 } tbn_mesh_output;
 
 // The info header, decoded by [`tbn_decode_info`].

@@ -9,8 +9,8 @@ use crate::{TBN_INDICES_U16, TBN_UV_V_DOWN};
 use ash::vk::{self, Handle};
 use std::ffi::{c_char, c_void};
 use tbn_core::gpu::{
-    BufferRange, IndexType, InfoHeader, MeshInput, MeshOutput, PipelineOptions, Scratch,
-    ScratchCapacity, TangentPipelines, VertexStream, INFO_WORDS,
+    BufferRange, FinalVertices, IndexType, InfoHeader, MeshInput, MeshOutput, PipelineOptions,
+    Scratch, ScratchCapacity, TangentPipelines, VertexCopy, VertexStream, INFO_WORDS,
 };
 
 /// Words of the info buffer's header; the split sources follow.
@@ -84,6 +84,82 @@ pub struct tbn_mesh_output {
     pub indices: tbn_buffer_range,
     /// `TBN_INFO_WORDS` header words, then the source vertex of each split copy.
     pub info: tbn_buffer_range,
+    /// NULL, or the engine's final vertex buffer and indirect draw to write on the GPU.
+    pub vertices: *const tbn_final_vertices,
+}
+
+/// Most engine streams a [`tbn_final_vertices`] copies.
+pub const TBN_MAX_VERTEX_COPIES: u32 = 8;
+const _: () =
+    assert!(TBN_MAX_VERTEX_COPIES as usize == tbn_core::gpu::final_vertices::MAX_VERTEX_COPIES);
+
+/// [`tbn_final_vertices::flags`]: write the tangents.
+pub const TBN_FINAL_TANGENTS: u32 = 1;
+/// [`tbn_final_vertices::flags`]: write the normals tbn replaced.
+pub const TBN_FINAL_NORMALS: u32 = 2;
+/// [`tbn_final_vertices::flags`]: write the `VkDrawIndexedIndirectCommand`.
+pub const TBN_FINAL_DRAW: u32 = 4;
+
+/// One engine stream copied for every output vertex from its source vertex.
+#[repr(C)]
+#[derive(Debug, Clone, Copy)]
+pub struct tbn_vertex_copy {
+    /// The engine's input stream.
+    pub source: tbn_buffer_range,
+    /// Bytes between input vertices.
+    pub source_stride: u64,
+    /// Where the output vertices go (room for the most output vertices).
+    pub destination: tbn_buffer_range,
+    /// Bytes between output vertices.
+    pub destination_stride: u64,
+    /// Words per vertex copied.
+    pub words: u32,
+}
+
+/// The final vertex buffer, written on the GPU after the passes: copies first, then the
+/// tangents and the normals tbn replaced over them, and the indirect draw.
+#[repr(C)]
+#[derive(Debug, Clone, Copy)]
+pub struct tbn_final_vertices {
+    /// Used entries of `copies`.
+    pub copy_count: u32,
+    /// The engine's streams.
+    pub copies: [tbn_vertex_copy; TBN_MAX_VERTEX_COPIES as usize],
+    /// Where the `vec4` tangents go (with `TBN_FINAL_TANGENTS`).
+    pub tangents: tbn_vertex_stream,
+    /// Where replaced normals go (with `TBN_FINAL_NORMALS`).
+    pub normals: tbn_vertex_stream,
+    /// A 20-byte `VkDrawIndexedIndirectCommand` (with `TBN_FINAL_DRAW`).
+    pub draw: tbn_buffer_range,
+    /// `TBN_FINAL_*` bits.
+    pub flags: u32,
+}
+
+fn final_vertices(f: &tbn_final_vertices) -> Result<FinalVertices, Failure> {
+    if f.copy_count > TBN_MAX_VERTEX_COPIES {
+        return Err(Failure::invalid(format!(
+            "copy_count {} is more than {TBN_MAX_VERTEX_COPIES}",
+            f.copy_count
+        )));
+    }
+    let mut out = FinalVertices::default();
+    for (slot, c) in out
+        .copies
+        .iter_mut()
+        .zip(&f.copies[..f.copy_count as usize])
+    {
+        *slot = Some(VertexCopy {
+            source: range(&c.source),
+            source_stride: c.source_stride,
+            destination: range(&c.destination),
+            destination_stride: c.destination_stride,
+            words: c.words,
+        });
+    }
+    out.tangents = (f.flags & TBN_FINAL_TANGENTS != 0).then(|| stream(&f.tangents));
+    out.normals = (f.flags & TBN_FINAL_NORMALS != 0).then(|| stream(&f.normals));
+    out.draw = (f.flags & TBN_FINAL_DRAW != 0).then(|| range(&f.draw));
+    Ok(out)
 }
 
 /// Byte sizes of the three output ranges.
@@ -324,11 +400,16 @@ pub unsafe extern "C" fn tbn_gpu_record(
             uvs: stream(&input.uvs),
             normals: stream(&input.normals),
         };
+        // SAFETY: NULL or a readable struct (caller's contract).
+        let vertices = match unsafe { output.vertices.as_ref() } {
+            Some(f) => Some(final_vertices(f)?),
+            None => None,
+        };
         let output = MeshOutput {
             tangents: range(&output.tangents),
             indices: range(&output.indices),
             info: range(&output.info),
-            vertices: None,
+            vertices,
         };
         // SAFETY: the caller's contract (see above) is the Rust core's.
         unsafe {

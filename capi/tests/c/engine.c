@@ -266,6 +266,11 @@ static tbn_buffer_range whole(const Buffer *b) {
 
 /* One mesh on the GPU: returns tbn_gpu_record's status; the outputs go to `tangents`,
  * `out_indices`, `sources` (room from tbn_gpu_output_sizes) and `info`. */
+typedef struct Final {
+    Vertex vertex;
+    float tangent[4];
+} Final;
+
 typedef struct GpuResult {
     tbn_status recorded;
     tbn_info info;
@@ -296,6 +301,10 @@ static GpuResult gpu_run(Gpu *gpu, tbn_gpu *core, tbn_scratch *scratch, uint32_t
     Buffer tangents = buffer_new(gpu, sizes.tangents);
     Buffer out_indices = buffer_new(gpu, sizes.indices);
     Buffer info = buffer_new(gpu, sizes.info);
+    /* The final vertex buffer on the GPU: the engine's 36-byte vertex and the tangent. */
+    uint64_t most = sizes.tangents / 16;
+    Buffer final_vertices = buffer_new(gpu, sizeof(Final) * most);
+    Buffer draw = buffer_new(gpu, 20);
     tbn_mesh_input input = {
         .vertex_count = v,
         .triangle_count = f,
@@ -304,7 +313,16 @@ static GpuResult gpu_run(Gpu *gpu, tbn_gpu *core, tbn_scratch *scratch, uint32_t
         .uvs = {whole(&vertex_buffer), offsetof(Vertex, uv), sizeof(Vertex)},
         .normals = {whole(&vertex_buffer), offsetof(Vertex, normal), sizeof(Vertex)},
     };
-    tbn_mesh_output output = {whole(&tangents), whole(&out_indices), whole(&info)};
+    tbn_final_vertices final = {
+        .copy_count = 1,
+        .copies = {{whole(&vertex_buffer), sizeof(Vertex), whole(&final_vertices), sizeof(Final),
+                    sizeof(Vertex) / 4}},
+        .tangents = {whole(&final_vertices), offsetof(Final, tangent), sizeof(Final)},
+        .normals = {whole(&final_vertices), offsetof(Final, vertex.normal), sizeof(Final)},
+        .draw = whole(&draw),
+        .flags = TBN_FINAL_TANGENTS | TBN_FINAL_NORMALS | TBN_FINAL_DRAW,
+    };
+    tbn_mesh_output output = {whole(&tangents), whole(&out_indices), whole(&info), &final};
     VkCommandBufferAllocateInfo allocate = {.sType = VK_STRUCTURE_TYPE_COMMAND_BUFFER_ALLOCATE_INFO,
                                             .commandPool = gpu->pool,
                                             .level = VK_COMMAND_BUFFER_LEVEL_PRIMARY,
@@ -343,10 +361,26 @@ static GpuResult gpu_run(Gpu *gpu, tbn_gpu *core, tbn_scratch *scratch, uint32_t
         memcpy(out.indices, out_indices.mapped, sizeof(uint32_t) * 3 * f);
         for (uint32_t i = 0; i < out.vertex_count; i++)
             out.sources[i] = i < v ? i : words[TBN_INFO_WORDS + i - v];
+        /* The final vertices: each its source's vertex and its own tangent (the test mesh has
+         * no normal for tbn to replace); the draw: every index, one instance. */
+        const Final *written = final_vertices.mapped;
+        int mismatches = 0;
+        for (uint32_t i = 0; i < out.vertex_count && out.decoded == TBN_OK; i++) {
+            if (memcmp(&written[i].vertex, &vertices[out.sources[i]], sizeof(Vertex)) != 0 ||
+                memcmp(written[i].tangent, out.tangents + 4 * i, sizeof(float) * 4) != 0)
+                mismatches++;
+        }
+        CHECK(mismatches == 0, "%d final vertices differ from their sources", mismatches);
+        const uint32_t *command = draw.mapped;
+        CHECK(command[0] == 3 * f && command[1] == 1 && command[2] == 0 && command[3] == 0 &&
+                  command[4] == 0,
+              "draw command %u %u %u %u %u", command[0], command[1], command[2], command[3],
+              command[4]);
     }
     vkFreeCommandBuffers(gpu->device, gpu->pool, 1, &cb);
-    Buffer *all[] = {&vertex_buffer, &index_buffer, &tangents, &out_indices, &info};
-    for (int i = 0; i < 5; i++) buffer_free(gpu, all[i]);
+    Buffer *all[] = {&vertex_buffer, &index_buffer, &tangents, &out_indices, &info,
+                     &final_vertices, &draw};
+    for (int i = 0; i < 7; i++) buffer_free(gpu, all[i]);
     return out;
 }
 
