@@ -452,17 +452,21 @@ pub struct LimitOverrides {
     /// Standalone path: device-local buffers with staging copies even when memory is host-visible.
     pub force_staging: bool,
     /// Test hook: make one Vulkan call fail, to exercise error paths and teardown.
+    #[doc(hidden)]
     pub fault: Option<InjectedFault>,
     /// Test hook: behave like a device with only this many bytes for one run: an allocation
     /// that would pass it fails with `ERROR_OUT_OF_DEVICE_MEMORY` (see [`super::chunks`]).
+    #[doc(hidden)]
     pub device_memory: Option<u64>,
     /// Test hook: file each vertex's corners in its adjacency row back to front, the order a
     /// GPU that ran the invocations in reverse would leave, so the sort that follows is tested
     /// even on a device (lavapipe) that leaves the rows in order.
+    #[doc(hidden)]
     pub reverse_adjacency_rows: bool,
 }
 
-/// Where an [`InjectedFault`] strikes.
+/// Where an [`InjectedFault`] strikes (a test hook).
+#[doc(hidden)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum FaultPoint {
     /// The `nth` memory allocation of a run (0-based).
@@ -474,7 +478,8 @@ pub enum FaultPoint {
 }
 
 /// A Vulkan failure to simulate: `result` (for example `ERROR_DEVICE_LOST` or
-/// `ERROR_OUT_OF_DEVICE_MEMORY`) returned at `point`.
+/// `ERROR_OUT_OF_DEVICE_MEMORY`) returned at `point` (a test hook).
+#[doc(hidden)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct InjectedFault {
     /// Which call fails.

@@ -4,7 +4,7 @@
 //! included), takes its tangent, and, where tbn replaced a zero or non-finite input normal,
 //! that replacement; a `VkDrawIndexedIndirectCommand` draws the new index buffer.
 //!
-//! The layout arithmetic ([`FinalPlan::new`]) is safe code; only [`FinalPass`]'s Vulkan calls
+//! The layout arithmetic (`FinalPlan::new`) is safe code; only `FinalPass`'s Vulkan calls
 //! are `unsafe`.
 
 use super::core::{vulkan_error, BufferRange, MeshInput, MeshOutput, VertexStream};
