@@ -3,9 +3,14 @@
 //! For generated meshes (a smooth sphere, a noisy grid, a mirrored grid) of 10k to 10M
 //! triangles and the corpus files, it measures for both algorithms the CPU reference single- and
 //! multi-threaded, the GPU backend (upload, each pass, download from timestamp queries), the
-//! peer `bevy_mikktspace` (a port of the MikkTSpace C code), and a floor (reading the inputs and
-//! writing the outputs once). Then the command line end to end on a 1M-triangle .glb next to
-//! `gltf-transform tangents` when `node_modules/.bin/gltf-transform` exists, with peak memory.
+//! peers (meshoptimizer 1.3's `meshopt_generateTangents` through the `meshopt` crate, in its
+//! MikkTSpace-compatible and default modes, single-threaded as it is; `bevy_mikktspace`, a port
+//! of the MikkTSpace C code, the byte-exact reference), and a floor (reading the inputs and
+//! writing the outputs once), every method alternated round by round, best of five, and the
+//! agreement of tbn's and bevy's MikkTSpace with meshopt's compatible mode (within 0.01
+//! degrees, w). Then the command line end to end on a 1M-triangle .glb next to
+//! `gltf-transform tangents` when `node_modules/.bin/gltf-transform` exists, with peak memory
+//! (`TBN_BENCH_NO_END_TO_END=1` skips that part).
 //! Prints a table (million triangles per second, ratio to the peer, ratio to the floor) and
 //! writes it as JSON to target/bench.json. `TBN_BENCH_MAX=1000000` caps the sizes.
 
@@ -16,19 +21,6 @@ use std::path::Path;
 use std::process::Command;
 use std::time::Instant;
 use tbn::Mesh;
-
-/// Best of `runs` wall-clock seconds.
-fn best<T>(runs: usize, mut f: impl FnMut() -> T) -> (f64, T) {
-    let mut best = f64::INFINITY;
-    let mut last = None;
-    for _ in 0..runs {
-        let started = Instant::now();
-        let out = f();
-        best = best.min(started.elapsed().as_secs_f64());
-        last = Some(out);
-    }
-    (best, last.expect("at least one run"))
-}
 
 /// Reading every input once and writing one tangent per vertex: the memory-bandwidth floor.
 fn floor(mesh: &Mesh) -> f32 {
@@ -56,10 +48,33 @@ struct Row {
     cpu: f64,
     gpu: Option<(f64, tbn::gpu::GpuTimings)>,
     peer: f64,
+    meshopt: f64,
+    meshopt_default: f64,
     floor: f64,
+    /// Shares of corners of tbn's (and bevy's) tangents within 0.01 degrees of meshopt
+    /// Compatible's, and with its w (mikktspace rows).
+    agreement: Option<[f64; 4]>,
 }
 
-/// Both algorithms' rows for one mesh (the peer and the floor measured once, shared).
+/// Per corner of `result`.
+fn per_corner(result: &tbn::Tangents) -> Vec<[f32; 4]> {
+    result.indices.iter().map(|&v| result.tangents[v as usize]).collect()
+}
+
+/// Shares of corners within 0.01 degrees of `reference`, and with its w.
+fn agreement(ours: &[[f32; 4]], reference: &[[f32; 4]]) -> [f64; 2] {
+    let n = ours.len().max(1) as f64;
+    let within = ours
+        .iter()
+        .zip(reference)
+        .filter(|(a, b)| common::angle_degrees(**a, **b) <= 0.01)
+        .count();
+    let w = ours.iter().zip(reference).filter(|(a, b)| a[3] == b[3]).count();
+    [within as f64 / n, w as f64 / n]
+}
+
+/// Both algorithms' rows for one mesh. Every method runs once per round, in turn, so that a
+/// change in the host's load touches all of them alike; each keeps its best round.
 fn measure(
     name: &str,
     mesh: &Mesh,
@@ -67,46 +82,84 @@ fn measure(
     single: &rayon::ThreadPool,
 ) -> Vec<Row> {
     // Best of five up to 1M triangles (one run of a 1M mesh varies by 10-20 % on a shared
-    // machine), the same count for every column; one run from 4M on.
+    // machine), the same count for every column; two from 4M on.
     let runs = if mesh.triangle_count() >= 4_000_000 {
-        1
+        2
     } else {
         5
     };
     let normals = tbn::lengyel::input_normals(mesh);
-    let (peer, _) = best(runs, || common::bevy_tangents(mesh, &normals));
-    let (floor, _) = best(runs, || floor(mesh));
-    [tbn::Algorithm::Mikktspace, tbn::Algorithm::Lengyel]
-        .into_iter()
-        .map(|algorithm| {
-            let (cpu1, _) = best(runs, || {
-                single.install(|| algorithm.compute_cpu(mesh, name).unwrap())
+    let adjacency = tbn::mesh::Adjacency::build(&mesh.indices, mesh.vertex_count());
+    let unit = tbn::lengyel::unit_normals(mesh, &adjacency);
+    let algorithms = [tbn::Algorithm::Mikktspace, tbn::Algorithm::Lengyel];
+    // Seconds per method: bevy, meshopt compatible, meshopt default, floor, then per algorithm
+    // cpu x1, cpu, gpu.
+    let mut best = [f64::INFINITY; 10];
+    let mut timings = [None, None];
+    let mut gpu_failed = [false; 2];
+    let time = |slot: usize, best: &mut [f64; 10], f: &mut dyn FnMut()| {
+        let started = Instant::now();
+        f();
+        best[slot] = best[slot].min(started.elapsed().as_secs_f64());
+    };
+    let (mut meshopt_result, mut bevy_result, mut tbn_result) = (Vec::new(), Vec::new(), None);
+    for _ in 0..runs {
+        time(0, &mut best, &mut || bevy_result = common::bevy_tangents(mesh, &normals));
+        time(1, &mut best, &mut || meshopt_result = common::meshopt_tangents(mesh, &unit, true));
+        time(2, &mut best, &mut || {
+            std::hint::black_box(common::meshopt_tangents(mesh, &unit, false));
+        });
+        time(3, &mut best, &mut || {
+            std::hint::black_box(floor(mesh));
+        });
+        for (k, algorithm) in algorithms.into_iter().enumerate() {
+            time(4 + 3 * k, &mut best, &mut || {
+                let result = single.install(|| algorithm.compute_cpu(mesh, name).unwrap());
+                if k == 0 {
+                    tbn_result = Some(result);
+                }
             });
-            let (cpu, _) = best(runs, || algorithm.compute_cpu(mesh, name).unwrap());
+            time(5 + 3 * k, &mut best, &mut || {
+                std::hint::black_box(algorithm.compute_cpu(mesh, name).unwrap());
+            });
             // A mesh past the device's limits (mikktspace on lavapipe past about 3.4M
             // triangles: 29 scratch words per face in three 128 MiB windows) has no GPU figure.
-            let gpu = gpu.and_then(|gpu| {
-                let mut failure = None;
-                let (seconds, result) = best(runs, || {
-                    gpu.compute(mesh, algorithm, name, &Default::default())
-                        .map_err(|e| failure = Some(e.to_string()))
-                        .ok()
-                });
-                if let Some(e) = failure {
-                    eprintln!("{name} {}: no GPU figure: {e}", algorithm.name());
+            if let Some(gpu) = gpu.filter(|_| !gpu_failed[k]) {
+                let started = Instant::now();
+                match gpu.compute(mesh, algorithm, name, &Default::default()) {
+                    Ok((_, t)) => {
+                        let seconds = started.elapsed().as_secs_f64();
+                        if seconds < best[6 + 3 * k] {
+                            best[6 + 3 * k] = seconds;
+                            timings[k] = Some(t);
+                        }
+                    }
+                    Err(e) => {
+                        eprintln!("{name} {}: no GPU figure: {e}", algorithm.name());
+                        gpu_failed[k] = true;
+                    }
                 }
-                result.map(|(_, timings)| (seconds, timings))
-            });
-            Row {
-                algorithm,
-                mesh: name.to_string(),
-                triangles: mesh.triangle_count(),
-                cpu1,
-                cpu,
-                gpu,
-                peer,
-                floor,
             }
+        }
+    }
+    let ours = per_corner(tbn_result.as_ref().expect("at least one run"));
+    let [tbn_within, tbn_w] = agreement(&ours, &meshopt_result);
+    let [bevy_within, bevy_w] = agreement(&bevy_result, &meshopt_result);
+    algorithms
+        .into_iter()
+        .enumerate()
+        .map(|(k, algorithm)| Row {
+            algorithm,
+            mesh: name.to_string(),
+            triangles: mesh.triangle_count(),
+            cpu1: best[4 + 3 * k],
+            cpu: best[5 + 3 * k],
+            gpu: timings[k].map(|t| (best[6 + 3 * k], t)),
+            peer: best[0],
+            meshopt: best[1],
+            meshopt_default: best[2],
+            floor: best[3],
+            agreement: (k == 0).then_some([tbn_within, tbn_w, bevy_within, bevy_w]),
         })
         .collect()
 }
@@ -231,53 +284,72 @@ fn main() {
             rayon::current_num_threads()
         );
         println!(
-            "{:<28} {:>10} | {:>9} {:>9} {:>9} {:>9} {:>9} | {:>8} {:>8} {:>8} | {:>8} {:>8}",
+            "{:<28} {:>10} | {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} | {:>6} {:>6} {:>6} {:>6} | {:>7} {:>7} | {:>7} {:>7}",
             "mesh",
             "triangles",
             "cpu x1",
             "cpu",
             "gpu",
-            "peer",
+            "mo-c",
+            "mo",
+            "bevy",
             "floor",
-            "cpu/peer",
-            "gpu/peer",
-            "cpu/flr",
+            "x1/moc",
+            "cpu/mo",
+            "cpu/bv",
+            "cpu/fl",
+            "<.01deg",
+            "w",
             "ns/tri",
             "gpu ns"
         );
         for r in rows.iter().filter(|r| r.algorithm == algorithm) {
             let gpu_s = r.gpu.map(|g| g.0);
+            let share = |k: usize| {
+                r.agreement
+                    .map_or("-".into(), |a| format!("{:.2}%", 100.0 * a[k]))
+            };
             println!(
-            "{:<28} {:>10} | {:>9.2} {:>9.2} {:>9} {:>9.2} {:>9.1} | {:>8.2} {:>8} {:>8.1} | {:>8.1} {:>8}",
+            "{:<28} {:>10} | {:>7.2} {:>7.2} {:>7} {:>7.2} {:>7.2} {:>7.2} {:>7.1} | {:>6.2} {:>6.2} {:>6.2} {:>6.1} | {:>7} {:>7} | {:>7.1} {:>7}",
             r.mesh,
             r.triangles,
             mtps(r.triangles, r.cpu1),
             mtps(r.triangles, r.cpu),
             gpu_s.map_or("-".into(), |s| format!("{:.2}", mtps(r.triangles, s))),
+            mtps(r.triangles, r.meshopt),
+            mtps(r.triangles, r.meshopt_default),
             mtps(r.triangles, r.peer),
             mtps(r.triangles, r.floor),
+            r.meshopt / r.cpu1,
+            r.meshopt / r.cpu,
             r.peer / r.cpu,
-            gpu_s.map_or("-".into(), |s| format!("{:.2}", r.peer / s)),
             r.cpu / r.floor,
+            share(0),
+            share(1),
             r.cpu * 1e9 / r.triangles as f64,
             gpu_s.map_or("-".into(), |s| format!("{:.0}", s * 1e9 / r.triangles as f64)),
         );
             json_rows.push(serde_json::json!({
             "algorithm": r.algorithm.name(), "mesh": r.mesh, "triangles": r.triangles,
-            "seconds": { "cpu_single": r.cpu1, "cpu": r.cpu, "gpu": gpu_s, "bevy_mikktspace": r.peer, "floor": r.floor },
+            "seconds": { "cpu_single": r.cpu1, "cpu": r.cpu, "gpu": gpu_s, "bevy_mikktspace": r.peer,
+                         "meshopt_compatible": r.meshopt, "meshopt_default": r.meshopt_default, "floor": r.floor },
+            "agreement_with_meshopt_compatible": r.agreement.map(|a| serde_json::json!({
+                "tbn_within_0_01_deg": a[0], "tbn_w": a[1], "bevy_within_0_01_deg": a[2], "bevy_w": a[3] })),
             "gpu_passes_ms": r.gpu.map(|(_, t)| serde_json::json!({
                 "upload": t.upload, "adjacency": t.adjacency_pass, "face": t.face_pass, "resolve": t.resolve_pass,
                 "vertex": t.vertex_pass, "assemble": t.assemble_pass, "download": t.download })),
         }));
         }
     }
-    println!("(columns cpu x1 .. floor: million triangles per second; cpu/peer, gpu/peer: speed-up over bevy_mikktspace; cpu/flr: CPU time over the floor; gpu: compute including transfers)");
+    println!("(cpu x1 .. floor: million triangles per second; mo-c, mo: meshoptimizer 1.3 compatible and default modes, one thread; x1/moc, cpu/mo: tbn on one thread and on all cores against meshopt compatible; cpu/bv: against bevy_mikktspace; cpu/fl: CPU time over the floor; <.01deg, w: corners of tbn's mikktspace within 0.01 degrees of meshopt compatible, and with its w; gpu: compute including transfers)");
 
     // End to end on a 1M-triangle .glb, next to gltf-transform.
     let dir = tempfile::tempdir().unwrap();
     let tbn = env!("CARGO_BIN_EXE_tbn");
     let mut end_to_end = serde_json::Value::Null;
-    if max >= 1_000_000 {
+    // TBN_BENCH_NO_END_TO_END=1 (scripts/device-check) skips it.
+    let end_to_end_wanted = std::env::var("TBN_BENCH_NO_END_TO_END").map_or(true, |v| v != "1");
+    if max >= 1_000_000 && end_to_end_wanted {
         let status = Command::new(tbn)
             .args(["generate", "torus", "in.glb", "--triangles", "1000000"])
             .current_dir(dir.path())

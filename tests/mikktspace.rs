@@ -292,3 +292,55 @@ fn opposite_members_and_cancelled_sums() {
     assert!(common::angle_degrees(f1, oracle[3]) < 0.01);
     assert!(common::angle_degrees(f7, oracle[21]) < 0.01);
 }
+
+#[test]
+fn generated_and_corpus_meshes_agree_with_meshopt_compatible() {
+    use tbn::generate;
+    // meshoptimizer 1.3's MikkTSpace-compatible mode, a third oracle. It is close to MikkTSpace,
+    // not exact (on the noisy grid about 1 % of corners differ by up to 0.07 degrees; on
+    // raylib's cube six corners by 90), so tbn is held to it where it agrees with
+    // bevy_mikktspace, the exact port: there tbn must agree too, within 0.01 degrees and in w,
+    // on every corner of a face with a tangent of its own.
+    let mut meshes = vec![
+        ("mirrored torus".to_string(), generate::mirrored_torus(48, 24)),
+        ("uv sphere".to_string(), generate::uv_sphere(64, 32)),
+        ("noisy grid".to_string(), generate::grid(40, 4.0, false).with_smooth_normals()),
+        ("mirrored grid".to_string(), generate::grid(40, 1.0, true).with_smooth_normals()),
+    ];
+    for file in common::corpus_mesh_files() {
+        let scene = io::load(&file, &Limits::default()).unwrap();
+        let short = file.strip_prefix(common::corpus()).unwrap().display().to_string();
+        meshes.extend(scene.primitives.into_iter().map(|p| (short.clone(), p.mesh)));
+    }
+    eprintln!("| mesh | corners | meshopt within 0.01 deg of bevy | tbn within 0.01 deg of meshopt there | w agree |");
+    for (name, mesh) in &meshes {
+        let adjacency = tbn::mesh::Adjacency::build(&mesh.indices, mesh.vertex_count());
+        let normals = tbn::lengyel::unit_normals(mesh, &adjacency);
+        let meshopt = common::meshopt_tangents(mesh, &normals, true);
+        let bevy = common::bevy_tangents(mesh, &normals);
+        let ours = per_corner(&mikktspace::compute(mesh, "test").unwrap());
+        let ordinary = ordinary_corner(mesh);
+        let close = |a: [f32; 4], b: [f32; 4]| common::angle_degrees(a, b) <= 0.01 && a[3] == b[3];
+        let ordinary_count = (0..ours.len()).filter(|&c| ordinary(c)).count();
+        let kept: Vec<usize> = (0..ours.len())
+            .filter(|&c| ordinary(c) && close(meshopt[c], bevy[c]))
+            .collect();
+        if ordinary_count == 0 {
+            continue; // no face with a tangent of its own (an OBJ without uvs)
+        }
+        let pick = |t: &[[f32; 4]]| kept.iter().map(|&c| t[c]).collect::<Vec<_>>();
+        let a = Agreement::measure(&pick(&ours), &pick(&meshopt), |_| true);
+        eprintln!(
+            "| {name} | {ordinary_count} | {:.3} % | {:.3} % (max {:.6} deg) | {}/{} |",
+            100.0 * kept.len() as f64 / ordinary_count as f64,
+            100.0 * a.share_within_001(),
+            a.max_angle,
+            a.w_agree,
+            a.w_counted
+        );
+        assert_eq!(a.within_001, a.corners, "{name}: {a:?}");
+        assert_eq!(a.w_agree, a.w_counted, "{name}: {a:?}");
+        // The comparison covers most corners (raylib's cube, where meshopt strays most: 2/3).
+        assert!(kept.len() * 2 >= ordinary_count, "{name}: meshopt strays from MikkTSpace");
+    }
+}

@@ -122,6 +122,19 @@ pub fn bevy_tangents(mesh: &tbn::Mesh, normals: &[[f32; 3]]) -> Vec<[f32; 4]> {
     oracle.out
 }
 
+/// meshoptimizer 1.3's `meshopt_generateTangents` per corner (index order) for tbn's unit
+/// normals and v-up uvs (its `w` is then glTF's, as bevy's is); `compatible`: its
+/// MikkTSpace-compatible mode.
+pub fn meshopt_tangents(mesh: &tbn::Mesh, normals: &[[f32; 3]], compatible: bool) -> Vec<[f32; 4]> {
+    let uvs = &mesh.uvs;
+    let options = if compatible {
+        meshopt::TangentOptions::Compatible
+    } else {
+        meshopt::TangentOptions::None
+    };
+    meshopt::generate_tangents(Some(&mesh.indices), &mesh.positions, normals, uvs, options)
+}
+
 /// [`bevy_tangents`] fed the unit normals tbn uses.
 pub fn mikktspace_oracle(mesh: &tbn::Mesh) -> Vec<[f32; 4]> {
     let adjacency = tbn::mesh::Adjacency::build(&mesh.indices, mesh.vertex_count());
