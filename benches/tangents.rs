@@ -58,7 +58,11 @@ struct Row {
 
 /// Per corner of `result`.
 fn per_corner(result: &tbn::Tangents) -> Vec<[f32; 4]> {
-    result.indices.iter().map(|&v| result.tangents[v as usize]).collect()
+    result
+        .indices
+        .iter()
+        .map(|&v| result.tangents[v as usize])
+        .collect()
 }
 
 /// Shares of corners within 0.01 degrees of `reference`, and with its w.
@@ -69,7 +73,11 @@ fn agreement(ours: &[[f32; 4]], reference: &[[f32; 4]]) -> [f64; 2] {
         .zip(reference)
         .filter(|(a, b)| common::angle_degrees(**a, **b) <= 0.01)
         .count();
-    let w = ours.iter().zip(reference).filter(|(a, b)| a[3] == b[3]).count();
+    let w = ours
+        .iter()
+        .zip(reference)
+        .filter(|(a, b)| a[3] == b[3])
+        .count();
     [within as f64 / n, w as f64 / n]
 }
 
@@ -104,8 +112,12 @@ fn measure(
     };
     let (mut meshopt_result, mut bevy_result, mut tbn_result) = (Vec::new(), Vec::new(), None);
     for _ in 0..runs {
-        time(0, &mut best, &mut || bevy_result = common::bevy_tangents(mesh, &normals));
-        time(1, &mut best, &mut || meshopt_result = common::meshopt_tangents(mesh, &unit, true));
+        time(0, &mut best, &mut || {
+            bevy_result = common::bevy_tangents(mesh, &normals)
+        });
+        time(1, &mut best, &mut || {
+            meshopt_result = common::meshopt_tangents(mesh, &unit, true)
+        });
         time(2, &mut best, &mut || {
             std::hint::black_box(common::meshopt_tangents(mesh, &unit, false));
         });

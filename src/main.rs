@@ -915,20 +915,25 @@ fn generate(kind: MeshKind, output: &Path, triangles: u64) -> anyhow::Result<Exi
 }
 
 /// One primitive's label, corner positions and corner tangents (index order).
-type Corners = (String, Vec<[f32; 3]>, Vec<[f32; 4]>);
+/// A primitive's label, corner positions and corner tangents (`None` without a float `VEC4`
+/// `TANGENT`).
+type Corners = (String, Vec<[f32; 3]>, Option<Vec<[f32; 4]>>);
 
-/// Per-corner tangents of every triangle primitive of a glTF file, in index order.
-fn corner_tangents(scene: &Scene) -> anyhow::Result<Vec<Corners>> {
+/// Per-corner positions and tangents of every triangle primitive of a glTF file, in index order.
+fn corner_tangents(scene: &Scene) -> Vec<Corners> {
     scene
         .primitives
         .iter()
         .map(|p| {
-            let Some(tangents) = &p.tangents else {
-                bail!(Error::Usage(format!("{}: no float VEC4 TANGENT", p.label)));
-            };
-            let corners = |i: &u32| (p.mesh.positions[*i as usize], tangents[*i as usize]);
-            let (positions, tangents) = p.mesh.indices.iter().map(corners).unzip();
-            Ok((p.label.clone(), positions, tangents))
+            let positions = p.mesh.indices.iter().map(|&i| p.mesh.positions[i as usize]);
+            let tangents = p.tangents.as_ref().map(|tangents| {
+                p.mesh
+                    .indices
+                    .iter()
+                    .map(|&i| tangents[i as usize])
+                    .collect()
+            });
+            (p.label.clone(), positions.collect(), tangents)
         })
         .collect()
 }
@@ -942,7 +947,7 @@ fn compare(
     limits: &Limits,
 ) -> anyhow::Result<ExitCode> {
     let (scene_a, scene_b) = (tbn::io::load(a, limits)?, tbn::io::load(b, limits)?);
-    let (corners_a, corners_b) = (corner_tangents(&scene_a)?, corner_tangents(&scene_b)?);
+    let (corners_a, corners_b) = (corner_tangents(&scene_a), corner_tangents(&scene_b));
     if corners_a.len() != corners_b.len() {
         bail!(Error::Usage(format!(
             "{} has {} triangle primitives, {} has {}: not the same triangles",
@@ -956,9 +961,22 @@ fn compare(
     let mut within = [0usize; 3];
     let (mut corners, mut w_agree) = (0usize, 0usize);
     let mut largest = (0f64, String::new(), 0usize);
-    for ((label, positions_a, tangents_a), (_, positions_b, tangents_b)) in
+    // Primitives with a TANGENT on one side only are listed, not compared.
+    let mut not_compared = Vec::new();
+    let mut compared = 0;
+    for ((label, positions_a, tangents_a), (label_b, positions_b, tangents_b)) in
         corners_a.iter().zip(&corners_b)
     {
+        let (Some(tangents_a), Some(tangents_b)) = (tangents_a, tangents_b) else {
+            let missing = match (tangents_a, tangents_b) {
+                (None, None) => "either file",
+                (None, _) => "the first file",
+                _ => "the second file",
+            };
+            not_compared.push(format!("{label_b}: no float VEC4 TANGENT in {missing}"));
+            continue;
+        };
+        compared += 1;
         if positions_a.len() != positions_b.len() {
             bail!(Error::Usage(format!(
                 "{label}: {} corners against {}: not the same triangles",
@@ -991,6 +1009,13 @@ fn compare(
             corners += 1;
         }
     }
+    if compared == 0 {
+        bail!(Error::Usage(format!(
+            "no triangle primitive has a float VEC4 TANGENT in both {} and {}",
+            a.display(),
+            b.display()
+        )));
+    }
     let percent = |n: usize| 100.0 * n as f64 / corners.max(1) as f64;
     let passed = largest.0 <= max_angle && percent(w_agree) >= min_w_agreement;
     let report = json!({
@@ -1007,6 +1032,8 @@ fn compare(
         "max_angle": max_angle,
         "min_w_agreement": min_w_agreement,
         "passed": passed,
+        "primitives_compared": compared,
+        "not_compared": not_compared,
     });
     let mut stdout = stdout();
     if as_json {
@@ -1014,11 +1041,10 @@ fn compare(
     } else {
         writeln!(
             stdout,
-            "{} vs {}: {corners} corners in {} primitive(s)\n  within 0.1 deg: {:.2} %, within 1 deg: {:.2} %, within 5 deg: {:.2} %\n  \
+            "{} vs {}: {corners} corners in {compared} primitive(s)\n  within 0.1 deg: {:.2} %, within 1 deg: {:.2} %, within 5 deg: {:.2} %\n  \
              largest angle {:.4} deg ({} corner {})\n  w agrees on {w_agree}/{corners} corners ({:.2} %)\n  {}",
             a.display(),
             b.display(),
-            corners_a.len(),
             percent(within[0]),
             percent(within[1]),
             percent(within[2]),
@@ -1032,6 +1058,9 @@ fn compare(
                 format!("BEYOND TOLERANCE (--max-angle {max_angle}, --min-w-agreement {min_w_agreement})")
             }
         )?;
+        for line in &not_compared {
+            writeln!(stdout, "  not compared: {line}")?;
+        }
     }
     Ok(if passed {
         ExitCode::SUCCESS
@@ -1203,6 +1232,7 @@ fn info(input: &Path, as_json: bool, limits: &Limits) -> anyhow::Result<ExitCode
     for primitive in &scene.primitives {
         let tangents = tbn::mikktspace::compute(&primitive.mesh, &primitive.label)?;
         let stats = tangents.stats;
+        let (zero_area, zero_uv_area) = degenerate_kinds(&primitive.mesh);
         rows.push(json!({
             "primitive": primitive.label,
             "triangles": stats.triangles,
@@ -1212,8 +1242,16 @@ fn info(input: &Path, as_json: bool, limits: &Limits) -> anyhow::Result<ExitCode
             "mirror_seam_vertices": stats.split_vertices,
             "degenerate_faces": stats.degenerate_faces,
             "fallback_vertices": stats.fallback_vertices,
+            "zero_area_faces": zero_area,
+            "zero_uv_area_faces": zero_uv_area,
             "missing_normals": primitive.normals_generated,
-            "attributes": primitive.attributes.iter().map(|a| a.semantic.clone()).collect::<Vec<_>>(),
+            "texture_coordinates": primitive.uv_source,
+            "attributes": primitive
+                .attributes
+                .iter()
+                .map(|a| a.semantic.clone())
+                .chain(primitive.has_tangents.then(|| "TANGENT".to_string()))
+                .collect::<Vec<_>>(),
             "morph_targets": primitive.targets.len(),
         }));
     }
@@ -1233,7 +1271,7 @@ fn info(input: &Path, as_json: bool, limits: &Limits) -> anyhow::Result<ExitCode
         writeln!(
             stdout,
             "  {}\n    {} triangles, {} vertices, attributes {}\n    UV seams at {} positions, {} mirrored faces, \
-             {} mirror-seam vertices, {} degenerate faces, {} fallback tangents, normals {}",
+             {} mirror-seam vertices, {} degenerate faces ({} of zero area, {} of zero UV area), {} fallback tangents, normals {}",
             row["primitive"].as_str().unwrap_or_default(),
             row["triangles"],
             row["vertices"],
@@ -1242,6 +1280,8 @@ fn info(input: &Path, as_json: bool, limits: &Limits) -> anyhow::Result<ExitCode
             row["mirrored_faces"],
             row["mirror_seam_vertices"],
             row["degenerate_faces"],
+            row["zero_area_faces"],
+            row["zero_uv_area_faces"],
             row["fallback_vertices"],
             if row["missing_normals"].as_bool() == Some(true) { "missing (computed)" } else { "present" },
         )?;
@@ -1250,6 +1290,22 @@ fn info(input: &Path, as_json: bool, limits: &Limits) -> anyhow::Result<ExitCode
         writeln!(stdout, "  warning: {warning}")?;
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// Faces of zero area (in positions) and faces of zero UV area but not of zero area: the two
+/// kinds of faces without a tangent of their own.
+fn degenerate_kinds(mesh: &tbn::Mesh) -> (usize, usize) {
+    let (mut zero_area, mut zero_uv_area) = (0, 0);
+    for face in mesh.indices.chunks_exact(3) {
+        let p = [0, 1, 2].map(|k| glam::Vec3::from(mesh.positions[face[k] as usize]));
+        let t = [0, 1, 2].map(|k| glam::Vec2::from(mesh.uvs[face[k] as usize]));
+        if (p[1] - p[0]).cross(p[2] - p[0]) == glam::Vec3::ZERO {
+            zero_area += 1;
+        } else if (t[1] - t[0]).perp_dot(t[2] - t[0]) == 0.0 {
+            zero_uv_area += 1;
+        }
+    }
+    (zero_area, zero_uv_area)
 }
 
 /// Positions shared by vertices with different UVs: the UV seams of the mesh.

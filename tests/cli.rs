@@ -888,7 +888,7 @@ fn compare_measures_agreement_with_the_blender_tangents() {
     let out = tbn_in(dir.path(), &[other, "other.glb", "--backend", "cpu", "-q"]);
     assert!(out.status.success());
     for (a, b, expected) in [
-        ("plain.glb", reference, "no float VEC4 TANGENT"),
+        ("plain.glb", reference, "float VEC4 TANGENT in both"),
         ("other.glb", reference, "not the same triangles"),
     ] {
         let out = tbn_in(dir.path(), &["compare", a, b]);

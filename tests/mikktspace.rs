@@ -302,15 +302,33 @@ fn generated_and_corpus_meshes_agree_with_meshopt_compatible() {
     // bevy_mikktspace, the exact port: there tbn must agree too, within 0.01 degrees and in w,
     // on every corner of a face with a tangent of its own.
     let mut meshes = vec![
-        ("mirrored torus".to_string(), generate::mirrored_torus(48, 24)),
+        (
+            "mirrored torus".to_string(),
+            generate::mirrored_torus(48, 24),
+        ),
         ("uv sphere".to_string(), generate::uv_sphere(64, 32)),
-        ("noisy grid".to_string(), generate::grid(40, 4.0, false).with_smooth_normals()),
-        ("mirrored grid".to_string(), generate::grid(40, 1.0, true).with_smooth_normals()),
+        (
+            "noisy grid".to_string(),
+            generate::grid(40, 4.0, false).with_smooth_normals(),
+        ),
+        (
+            "mirrored grid".to_string(),
+            generate::grid(40, 1.0, true).with_smooth_normals(),
+        ),
     ];
     for file in common::corpus_mesh_files() {
         let scene = io::load(&file, &Limits::default()).unwrap();
-        let short = file.strip_prefix(common::corpus()).unwrap().display().to_string();
-        meshes.extend(scene.primitives.into_iter().map(|p| (short.clone(), p.mesh)));
+        let short = file
+            .strip_prefix(common::corpus())
+            .unwrap()
+            .display()
+            .to_string();
+        meshes.extend(
+            scene
+                .primitives
+                .into_iter()
+                .map(|p| (short.clone(), p.mesh)),
+        );
     }
     eprintln!("| mesh | corners | meshopt within 0.01 deg of bevy | tbn within 0.01 deg of meshopt there | w agree |");
     for (name, mesh) in &meshes {
@@ -341,6 +359,9 @@ fn generated_and_corpus_meshes_agree_with_meshopt_compatible() {
         assert_eq!(a.within_001, a.corners, "{name}: {a:?}");
         assert_eq!(a.w_agree, a.w_counted, "{name}: {a:?}");
         // The comparison covers most corners (raylib's cube, where meshopt strays most: 2/3).
-        assert!(kept.len() * 2 >= ordinary_count, "{name}: meshopt strays from MikkTSpace");
+        assert!(
+            kept.len() * 2 >= ordinary_count,
+            "{name}: meshopt strays from MikkTSpace"
+        );
     }
 }

@@ -245,3 +245,55 @@ fn a_zero_normal_is_written_as_the_normal_tbn_used_and_the_tangents_do_not_chang
     let (plain, _) = run(dir.path(), &triangle_gltf(), &[]);
     assert_eq!(repaired[0].1, plain[0].1);
 }
+
+#[test]
+fn compare_takes_the_primitives_with_tangents_on_both_sides_and_info_lists_every_attribute() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut doc = triangle_gltf();
+    let tangent = add_accessor(&mut doc, bytemuck::cast_slice(&AUTHORED), 5126, 3, "VEC4");
+    // A second triangle's uvs on a line: zero UV area, though not zero area.
+    let line: [[f32; 2]; 3] = [[0.0, 0.0], [0.5, 0.5], [1.0, 1.0]];
+    let flat = add_accessor(&mut doc, bytemuck::cast_slice(&line), 5126, 3, "VEC2");
+    doc["meshes"][0]["primitives"] = json!([
+        primitive(&[("TANGENT", tangent)], &[], None),
+        primitive(&[("TEXCOORD_0", flat)], &[], None)
+    ]);
+    std::fs::write(dir.path().join("a.gltf"), serde_json::to_vec(&doc).unwrap()).unwrap();
+    let out = tbn_in(dir.path(), &["compare", "a.gltf", "a.gltf", "--json"]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(report["primitives_compared"], 1);
+    assert_eq!(report["corners"], 3);
+    let skipped = report["not_compared"][0].as_str().unwrap();
+    assert!(
+        skipped.contains("primitive 1: no float VEC4 TANGENT in either file"),
+        "{skipped}"
+    );
+    let out = tbn_in(dir.path(), &["info", "a.gltf", "--json"]);
+    let info: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let first = &info["primitives"][0];
+    assert!(
+        first["attributes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|a| a == "TANGENT"),
+        "{first}"
+    );
+    assert_eq!(
+        (
+            first["zero_area_faces"].as_u64(),
+            first["zero_uv_area_faces"].as_u64()
+        ),
+        (Some(0), Some(0))
+    );
+    let second = &info["primitives"][1];
+    assert_eq!(second["zero_uv_area_faces"], 1, "{second}");
+    assert_eq!(second["zero_area_faces"], 0);
+    assert_eq!(second["degenerate_faces"], 1);
+}
