@@ -1080,11 +1080,14 @@ fn parse_size(text: &str) -> Result<(u32, u32), String> {
     Ok((parse(w)?, parse(h)?))
 }
 
-/// Decodes a PNG normal map to RGBA8 (other formats: `None`, and the procedural pattern).
 /// The largest normal map `preview` decodes (16384 x 16384, the usual Vulkan image limit).
 const MOST_NORMAL_MAP_PIXELS: u64 = 16384 * 16384;
 
+/// Decodes a PNG or JPEG normal map to RGBA8 (other formats: `None`, and the procedural pattern).
 fn decode_normal_map(bytes: &[u8]) -> Option<tbn::gpu::preview::Image> {
+    if bytes.starts_with(&[0xFF, 0xD8]) {
+        return decode_jpeg(bytes);
+    }
     let mut decoder = png::Decoder::new(std::io::Cursor::new(bytes));
     decoder.set_transformations(png::Transformations::normalize_to_color8());
     let mut reader = decoder.read_info().ok()?;
@@ -1115,6 +1118,40 @@ fn decode_normal_map(bytes: &[u8]) -> Option<tbn::gpu::preview::Image> {
     Some(tbn::gpu::preview::Image {
         width: info.width,
         height: info.height,
+        rgba,
+    })
+}
+
+/// Decodes a JPEG normal map to RGBA8 (zune-jpeg), within the same size and memory checks.
+fn decode_jpeg(bytes: &[u8]) -> Option<tbn::gpu::preview::Image> {
+    use zune_jpeg::zune_core::colorspace::ColorSpace;
+    use zune_jpeg::zune_core::options::DecoderOptions;
+    let side = 16384;
+    let options = DecoderOptions::default()
+        .jpeg_set_out_colorspace(ColorSpace::RGBA)
+        .set_max_width(side)
+        .set_max_height(side);
+    let mut decoder =
+        zune_jpeg::JpegDecoder::new_with_options(std::io::Cursor::new(bytes), options);
+    if let Err(error) = decoder.decode_headers() {
+        eprintln!("tbn: warning: the JPEG normal map cannot be read ({error}); not used");
+        return None;
+    }
+    let info = decoder.info()?;
+    let size = decoder.output_buffer_size()?;
+    if let Err(error) = tbn::memory::ensure_memory(size.saturating_mul(2), "the normal map") {
+        eprintln!("tbn: warning: {error}; not used");
+        return None;
+    }
+    let rgba = decoder
+        .decode()
+        .map_err(|error| {
+            eprintln!("tbn: warning: the JPEG normal map cannot be decoded ({error}); not used")
+        })
+        .ok()?;
+    Some(tbn::gpu::preview::Image {
+        width: info.width as u32,
+        height: info.height as u32,
         rgba,
     })
 }

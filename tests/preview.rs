@@ -146,3 +146,97 @@ fn broken_tangents_change_the_lighting() {
         "w did not change, nor may its view"
     );
 }
+
+/// `tbn preview` of a torus whose material's normal texture is `image` (a data URI), decoded.
+fn preview_with_normal_map(
+    dir: &std::path::Path,
+    name: &str,
+    image: Option<(&str, &[u8])>,
+) -> Image {
+    let generated = std::process::Command::new(env!("CARGO_BIN_EXE_tbn"))
+        .args(["generate", "torus", "t.gltf", "--triangles", "2000"])
+        .current_dir(dir)
+        .output()
+        .unwrap();
+    assert!(generated.status.success());
+    let mut doc: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("t.gltf")).unwrap()).unwrap();
+    if let Some((mime, bytes)) = image {
+        use base64::Engine as _;
+        let uri = format!(
+            "data:{mime};base64,{}",
+            base64::engine::general_purpose::STANDARD.encode(bytes)
+        );
+        doc["images"] = serde_json::json!([{ "uri": uri }]);
+        doc["textures"] = serde_json::json!([{ "source": 0 }]);
+        doc["materials"] = serde_json::json!([{ "normalTexture": { "index": 0 } }]);
+        doc["meshes"][0]["primitives"][0]["material"] = 0.into();
+    }
+    std::fs::write(
+        dir.join(format!("{name}.gltf")),
+        serde_json::to_vec(&doc).unwrap(),
+    )
+    .unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_tbn"))
+        .args([
+            "preview",
+            &format!("{name}.gltf"),
+            "-o",
+            &format!("{name}.png"),
+            "--size",
+            "256x256",
+        ])
+        .current_dir(dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    decode(dir.join(format!("{name}.png")).to_str().unwrap())
+}
+
+#[test]
+fn a_jpeg_normal_map_lights_the_preview_as_the_same_png_does() {
+    if context().is_none() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    // Stripes of normals tilted left and right, 64 x 64.
+    let side = 64u32;
+    let rgb: Vec<u8> = (0..side * side)
+        .flat_map(|i| {
+            if (i % side) / 8 % 2 == 0 {
+                [200, 128, 200]
+            } else {
+                [56, 128, 200]
+            }
+        })
+        .collect();
+    let mut jpeg = Vec::new();
+    jpeg_encoder::Encoder::new(&mut jpeg, 100)
+        .encode(&rgb, side as u16, side as u16, jpeg_encoder::ColorType::Rgb)
+        .unwrap();
+    let mut png_bytes = Vec::new();
+    {
+        let mut encoder = png::Encoder::new(&mut png_bytes, side, side);
+        encoder.set_color(png::ColorType::Rgb);
+        encoder.set_depth(png::BitDepth::Eight);
+        encoder
+            .write_header()
+            .unwrap()
+            .write_image_data(&rgb)
+            .unwrap();
+    }
+    let from_jpeg = preview_with_normal_map(dir.path(), "jpeg", Some(("image/jpeg", &jpeg)));
+    let from_png = preview_with_normal_map(dir.path(), "png", Some(("image/png", &png_bytes)));
+    let procedural = preview_with_normal_map(dir.path(), "none", None);
+    // The lit view is quadrant 0; JPEG's loss moves it a little, another map a lot.
+    let (same, _) = difference(&from_jpeg, &from_png, Some(0));
+    let (other, _) = difference(&from_jpeg, &procedural, Some(0));
+    assert!(
+        same < 1.0 && other > 4.0 * same.max(0.25),
+        "JPEG vs PNG {same}, vs procedural {other}"
+    );
+}
