@@ -67,3 +67,62 @@ fn an_animation_pointer_channel_without_a_node_loads_and_is_carried_through() {
     );
     assert_valid(&[dir.path().join("out.gltf")]);
 }
+
+#[test]
+fn a_data_uri_image_moves_into_the_binary_chunk() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut doc = triangle_gltf();
+    let mut png_bytes = Vec::new();
+    {
+        let mut encoder = png::Encoder::new(&mut png_bytes, 2, 2);
+        encoder.set_color(png::ColorType::Rgb);
+        encoder.set_depth(png::BitDepth::Eight);
+        encoder
+            .write_header()
+            .unwrap()
+            .write_image_data(&[128u8; 12])
+            .unwrap();
+    }
+    use base64::Engine as _;
+    let uri = format!(
+        "data:image/png;base64,{}",
+        base64::engine::general_purpose::STANDARD.encode(&png_bytes)
+    );
+    doc["images"] = json!([{ "uri": uri }]);
+    doc["textures"] = json!([{ "source": 0 }]);
+    doc["materials"] = json!([{ "normalTexture": { "index": 0 } }]);
+    doc["meshes"][0]["primitives"][0]["material"] = 0.into();
+    std::fs::write(
+        dir.path().join("in.gltf"),
+        serde_json::to_vec(&doc).unwrap(),
+    )
+    .unwrap();
+    let out = tbn_in(dir.path(), &["in.gltf", "out.glb", "--backend", "cpu"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let gltf::Gltf { document, blob } =
+        gltf::Gltf::from_slice(&std::fs::read(dir.path().join("out.glb")).unwrap()).unwrap();
+    let image = document.images().next().unwrap();
+    let gltf::image::Source::View { view, mime_type } = image.source() else {
+        panic!("the image is still a uri");
+    };
+    assert_eq!(mime_type, "image/png");
+    let blob = blob.unwrap();
+    assert_eq!(
+        &blob[view.offset()..view.offset() + view.length()],
+        &png_bytes[..]
+    );
+    for (file, errors, messages) in fixtures::validate(&[dir.path().join("out.glb")])
+        .into_iter()
+        .flatten()
+    {
+        assert_eq!(errors, 0, "{file}: {messages:?}");
+        assert!(
+            !messages.iter().any(|m| m.contains("DATA_URI_GLB")),
+            "{messages:?}"
+        );
+    }
+}

@@ -1832,10 +1832,32 @@ fn embed_images(
     // same large texture thousands of times.
     let mut embedded: std::collections::HashMap<FileId, (usize, &'static str)> = Default::default();
     for (index, image) in images.iter_mut().enumerate() {
-        let Some(uri) = image["uri"].as_str().filter(|u| !u.starts_with("data:")) else {
+        let Some(uri) = image["uri"].as_str() else {
             continue;
         };
         let what = format!("images[{index}]");
+        if uri.starts_with("data:") {
+            // A data URI moves into the buffer too: 3/4 of its size, and a GLB must not carry
+            // one (the validator's DATA_URI_GLB).
+            let Some(bytes) = decode_data_uri(uri) else {
+                warnings.push(format!("{what}: malformed data: uri; kept"));
+                continue;
+            };
+            let Some(mime) = image_mime_type(&bytes) else {
+                warnings.push(format!("{what}: unknown image type; uri kept"));
+                continue;
+            };
+            crate::memory::ensure_memory(
+                assembly.blob.len() + bytes.len(),
+                &format!("{}: embedding {what}", scene.path.display()),
+            )?;
+            let view = assembly.push_view(&bytes, None, None);
+            let object = image.as_object_mut().expect("images are objects");
+            object.remove("uri");
+            object.insert("bufferView".into(), view.into());
+            object.insert("mimeType".into(), mime.into());
+            continue;
+        }
         let file = percent_decode(uri)
             .ok_or_else(|| Error::format(&scene.path, format!("{what}: bad uri")))
             .and_then(|decoded| resolve_inside(&folder, &decoded, &scene.path, &what));
