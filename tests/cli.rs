@@ -224,12 +224,16 @@ fn bad_inputs() -> Vec<(&'static str, Vec<u8>, &'static str)> {
             "malformed OBJ",
         ),
         (
-            "meshopt.gltf",
+            "meshopt-garbage.gltf",
             with(base.clone(), |v| {
                 v["extensionsUsed"] = json!(["EXT_meshopt_compression"]);
                 v["extensionsRequired"] = json!(["EXT_meshopt_compression"]);
+                // The positions' view claims to be compressed; its bytes are not a stream.
+                v["bufferViews"][0]["extensions"] = json!({ "EXT_meshopt_compression": {
+                    "buffer": 0, "byteOffset": 0, "byteLength": 36, "byteStride": 12,
+                    "count": 3, "mode": "ATTRIBUTES" } });
             }),
-            "cannot decode",
+            "does not decode",
         ),
         (
             "unknown-required.gltf",

@@ -126,3 +126,250 @@ fn a_data_uri_image_moves_into_the_binary_chunk() {
         );
     }
 }
+
+/// Appends `bytes` to `blob` (4-byte aligned) and returns its offset.
+fn append(blob: &mut Vec<u8>, bytes: &[u8]) -> usize {
+    while blob.len() % 4 != 0 {
+        blob.push(0);
+    }
+    blob.extend_from_slice(bytes);
+    blob.len() - bytes.len()
+}
+
+/// A data-URI buffer entry.
+fn data_buffer(bytes: &[u8]) -> Value {
+    use base64::Engine as _;
+    json!({
+        "byteLength": bytes.len(),
+        "uri": format!("data:application/octet-stream;base64,{}", base64::engine::general_purpose::STANDARD.encode(bytes)),
+    })
+}
+
+#[test]
+fn meshopt_compressed_files_decode_with_each_filter_and_match_the_same_file_uncompressed() {
+    let dir = tempfile::tempdir().unwrap();
+    let mesh = tbn::generate::mirrored_torus(24, 12);
+    let v = mesh.vertex_count();
+    let normals = tbn::lengyel::input_normals(&mesh).into_owned();
+    let uvs = tbn::io::flip_v(&mesh.uvs); // glTF's v-down
+                                          // Each stream as meshoptimizer's encoder and filters would leave it.
+    let oct: Vec<[i16; 4]> = meshopt::encode_filter_oct(
+        &normals
+            .iter()
+            .map(|n| [n[0], n[1], n[2], 0.0])
+            .collect::<Vec<_>>(),
+        16,
+    );
+    let exp: Vec<[u32; 2]> = meshopt::encode_filter_exp(&uvs, 15, meshopt::EncodeExpMode::Separate);
+    let rotations: Vec<[f32; 4]> = (0..v)
+        .map(|i| {
+            let a = i as f32 * 0.1;
+            [0.0, (a / 2.0).sin(), 0.0, (a / 2.0).cos()]
+        })
+        .collect();
+    let quat: Vec<[i16; 4]> = meshopt::encode_filter_quat(&rotations, 12);
+    // (name, element bytes, stride, mode, filter, accessor)
+    let streams: Vec<(Vec<u8>, usize, &str, &str, Value)> = vec![
+        (
+            bytemuck::cast_slice(&mesh.positions).to_vec(),
+            12,
+            "ATTRIBUTES",
+            "NONE",
+            json!({ "componentType": 5126, "type": "VEC3", "min": [-2, -2, -2], "max": [2, 2, 2] }),
+        ),
+        (
+            bytemuck::cast_slice(&oct).to_vec(),
+            8,
+            "ATTRIBUTES",
+            "OCTAHEDRAL",
+            json!({ "componentType": 5122, "type": "VEC3", "normalized": true }),
+        ),
+        (
+            bytemuck::cast_slice(&exp).to_vec(),
+            8,
+            "ATTRIBUTES",
+            "EXPONENTIAL",
+            json!({ "componentType": 5126, "type": "VEC2" }),
+        ),
+        (
+            bytemuck::cast_slice(&quat).to_vec(),
+            8,
+            "ATTRIBUTES",
+            "QUATERNION",
+            json!({ "componentType": 5122, "type": "VEC4", "normalized": true }),
+        ),
+        (
+            bytemuck::cast_slice(&mesh.indices).to_vec(),
+            4,
+            "TRIANGLES",
+            "NONE",
+            json!({ "componentType": 5125, "type": "SCALAR" }),
+        ),
+    ];
+    let mut compressed = Vec::new();
+    let mut plain = Vec::new();
+    let (mut views, mut accessors) = (Vec::new(), Vec::new());
+    for (k, (bytes, stride, mode, filter, accessor)) in streams.iter().enumerate() {
+        let count = bytes.len() / stride;
+        let encoded = if *mode == "TRIANGLES" {
+            meshopt::encode_index_buffer(&mesh.indices, v).unwrap()
+        } else {
+            // The encoder takes elements of the stream's stride.
+            let elements: Vec<[u8; 4]> = bytemuck::pod_collect_to_vec(bytes);
+            match stride {
+                12 => meshopt::encode_vertex_buffer(
+                    &elements
+                        .chunks_exact(3)
+                        .map(|c| [c[0], c[1], c[2]])
+                        .collect::<Vec<_>>(),
+                ),
+                _ => meshopt::encode_vertex_buffer(
+                    &elements
+                        .chunks_exact(2)
+                        .map(|c| [c[0], c[1]])
+                        .collect::<Vec<_>>(),
+                ),
+            }
+            .unwrap()
+        };
+        let at = append(&mut compressed, &encoded);
+        let plain_at = append(&mut plain, bytes);
+        let mut view = json!({
+            "buffer": 1, "byteOffset": plain_at, "byteLength": bytes.len(),
+            "extensions": { "EXT_meshopt_compression": {
+                "buffer": 0, "byteOffset": at, "byteLength": encoded.len(), "byteStride": stride,
+                "count": count, "mode": mode, "filter": filter } }
+        });
+        if *mode == "ATTRIBUTES" {
+            view["byteStride"] = (*stride).into();
+        } else {
+            view["extensions"]["EXT_meshopt_compression"]
+                .as_object_mut()
+                .unwrap()
+                .remove("filter");
+        }
+        views.push(view);
+        let mut accessor = accessor.clone();
+        accessor["bufferView"] = k.into();
+        accessor["count"] = count.into();
+        accessors.push(accessor);
+    }
+    let mut doc = json!({
+        "asset": { "version": "2.0" },
+        "extensionsUsed": ["EXT_meshopt_compression", "KHR_mesh_quantization"],
+        "extensionsRequired": ["EXT_meshopt_compression", "KHR_mesh_quantization"],
+        "scenes": [{ "nodes": [0] }], "nodes": [{ "mesh": 0 }],
+        "meshes": [{ "primitives": [{ "attributes": { "POSITION": 0, "NORMAL": 1, "TEXCOORD_0": 2, "_ROTATION": 3 }, "indices": 4 }] }],
+        "buffers": [
+            data_buffer(&compressed),
+            { "byteLength": plain.len(), "extensions": { "EXT_meshopt_compression": { "fallback": true } } }
+        ],
+        "bufferViews": views,
+        "accessors": accessors,
+    });
+    std::fs::write(
+        dir.path().join("packed.gltf"),
+        serde_json::to_vec(&doc).unwrap(),
+    )
+    .unwrap();
+    // The same file decoded by hand (meshopt's decoders undo the filters), no extension.
+    let mut decoded_streams = Vec::new();
+    for (k, view) in doc["bufferViews"].as_array().unwrap().iter().enumerate() {
+        let (bytes, stride, mode, filter, _) = &streams[k];
+        let mut decoded = bytes.clone();
+        match (*filter, *stride) {
+            ("OCTAHEDRAL", _) => {
+                let mut d: Vec<[i16; 4]> = bytemuck::pod_collect_to_vec(bytes);
+                meshopt::decode_filter_oct(&mut d);
+                decoded = bytemuck::cast_slice(&d).to_vec();
+            }
+            ("EXPONENTIAL", _) => {
+                let mut d: Vec<[u32; 2]> = bytemuck::pod_collect_to_vec(bytes);
+                meshopt::decode_filter_exp(&mut d);
+                decoded = bytemuck::cast_slice(&d).to_vec();
+            }
+            ("QUATERNION", _) => {
+                let mut d: Vec<[i16; 4]> = bytemuck::pod_collect_to_vec(bytes);
+                meshopt::decode_filter_quat(&mut d);
+                decoded = bytemuck::cast_slice(&d).to_vec();
+            }
+            _ => {}
+        }
+        let _ = (view, mode);
+        decoded_streams.push(decoded);
+    }
+    let mut unpacked_blob = Vec::new();
+    for (k, decoded) in decoded_streams.iter().enumerate() {
+        let at = append(&mut unpacked_blob, decoded);
+        let view = &mut doc["bufferViews"][k];
+        view.as_object_mut().unwrap().remove("extensions");
+        view["buffer"] = 0.into();
+        view["byteOffset"] = at.into();
+    }
+    doc["buffers"] = json!([data_buffer(&unpacked_blob)]);
+    doc["extensionsUsed"] = json!(["KHR_mesh_quantization"]);
+    doc["extensionsRequired"] = json!(["KHR_mesh_quantization"]);
+    std::fs::write(
+        dir.path().join("unpacked.gltf"),
+        serde_json::to_vec(&doc).unwrap(),
+    )
+    .unwrap();
+
+    for name in ["packed", "unpacked"] {
+        let out = tbn_in(
+            dir.path(),
+            &[
+                &format!("{name}.gltf"),
+                &format!("{name}.glb"),
+                "--backend",
+                "cpu",
+            ],
+        );
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{name}: {stderr}");
+        assert_eq!(
+            stderr.contains("EXT_meshopt_compression decoded"),
+            name == "packed",
+            "{stderr}"
+        );
+    }
+    let read = |name: &str| {
+        let gltf::Gltf { document, blob } = gltf::Gltf::from_slice_without_validation(
+            &std::fs::read(dir.path().join(name)).unwrap(),
+        )
+        .unwrap();
+        assert!(
+            document.extensions_used().all(|e| !e.contains("meshopt")),
+            "{name}"
+        );
+        let buffers = gltf::import_buffers(&document, None, blob).unwrap();
+        let primitive = document
+            .meshes()
+            .next()
+            .unwrap()
+            .primitives()
+            .next()
+            .unwrap();
+        let reader = primitive.reader(|b| Some(&buffers[b.index()]));
+        let tangents: Vec<[f32; 4]> = reader.read_tangents().unwrap().collect();
+        let rotation = primitive
+            .get(&gltf::Semantic::Extras("ROTATION".into()))
+            .unwrap();
+        let view = rotation.view().unwrap();
+        let start = view.offset() + rotation.offset();
+        let rotation_bytes =
+            buffers[view.buffer().index()][start..start + 8 * rotation.count()].to_vec();
+        (tangents, rotation_bytes)
+    };
+    let (packed, packed_rotations) = read("packed.glb");
+    let (unpacked, unpacked_rotations) = read("unpacked.glb");
+    assert_eq!(
+        packed, unpacked,
+        "the same tangents as the file decoded first"
+    );
+    assert_eq!(
+        packed_rotations, unpacked_rotations,
+        "a carried attribute decoded as meshopt does"
+    );
+    fixtures::assert_valid(&[dir.path().join("packed.glb")]);
+}

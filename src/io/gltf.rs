@@ -24,12 +24,9 @@ const CHUNK_BIN: u32 = 0x004E_4942;
 const FLOAT: u32 = 5126;
 const ARRAY_BUFFER: u32 = 34962;
 const ELEMENT_ARRAY_BUFFER: u32 = 34963;
-/// Required extensions that change how geometry is stored, which tbn cannot read.
-const UNREADABLE_EXTENSIONS: &[&str] = &[
-    "KHR_draco_mesh_compression",
-    "EXT_meshopt_compression",
-    "KHR_meshopt_compression",
-];
+/// Required extensions that change how geometry is stored, which tbn cannot read (meshopt's
+/// it decodes, `super::meshopt`).
+const UNREADABLE_EXTENSIONS: &[&str] = &["KHR_draco_mesh_compression"];
 
 /// Splits a GLB into its JSON and BIN chunks (byte ranges of the file), checking every length
 /// against the file.
@@ -511,7 +508,9 @@ pub(super) fn load(path: &Path, bytes: Cow<'_, [u8]>, limits: &Limits) -> Result
         Cow::Borrowed(file) => file[range].to_vec(),
     });
     let mut reads = image_files(path, &json);
-    let buffers = load_buffers(path, &json, bin, limits, &mut reads)?;
+    let mut buffers = load_buffers(path, &json, bin, limits, &mut reads)?;
+    let mut json = json;
+    let decoded = super::meshopt::decompress(path, &mut json, &mut buffers, limits.max_file_bytes)?;
     let source = Source {
         path,
         json: &json,
@@ -522,7 +521,14 @@ pub(super) fn load(path: &Path, bytes: Cow<'_, [u8]>, limits: &Limits) -> Result
     let mut primitives = Vec::new();
     let mut copies = Vec::new();
     let mut shared_geometry = std::collections::HashMap::new();
-    let warnings = Vec::new();
+    let mut warnings = Vec::new();
+    if !decoded.is_empty() {
+        warnings.push(format!(
+            "{}: {} decoded; the output is written uncompressed",
+            path.display(),
+            decoded.join(" and ")
+        ));
+    }
     for (mesh_index, mesh) in json["meshes"].as_array().into_iter().flatten().enumerate() {
         for (primitive_index, primitive) in mesh["primitives"]
             .as_array()
@@ -622,6 +628,9 @@ fn check_extensions(path: &Path, json: &Value) -> Result<()> {
                 path,
                 format!("extensionsRequired names {text}, which tbn cannot decode (decompress the file first)"),
             ));
+        }
+        if super::meshopt::NAMES.contains(&text) {
+            continue; // decoded as the buffers load
         }
         if !names_no_binary_data(text) {
             return Err(Error::format(
@@ -781,6 +790,11 @@ fn load_buffers(
         let declared = get_usize(buffer, "byteLength").unwrap_or(0);
         let what = format!("buffers[{index}]");
         let mut data = match buffer["uri"].as_str() {
+            // meshopt's fallback buffer: the compressed views decode into buffers of their own.
+            None if super::meshopt::is_fallback(buffer) && !(index == 0 && bin.is_some()) => {
+                buffers.push(Vec::new());
+                continue;
+            }
             None => match (index, if index == 0 { bin.take() } else { None }) {
                 (0, Some(bin)) => bin,
                 _ => {

@@ -3,6 +3,7 @@
 
 mod files;
 mod gltf;
+mod meshopt;
 mod obj;
 
 use crate::error::{Error, Result};
