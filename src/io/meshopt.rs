@@ -173,15 +173,16 @@ pub(super) fn decompress(
                 view.as_object_mut().map(|o| o.remove("extensions"));
             }
         }
-        if let Some(list) = json["buffers"].as_array_mut() {
+        if let Some(list) = json.get_mut("buffers").and_then(Value::as_array_mut) {
             list.push(serde_json::json!({ "byteLength": buffers[index].len() }));
         }
         if !used.contains(&name) {
             used.push(name);
         }
     }
+    // (`get_mut`, not indexing: serde_json's `IndexMut` would add the key as null.)
     for key in ["extensionsUsed", "extensionsRequired"] {
-        if let Some(list) = json[key].as_array_mut() {
+        if let Some(list) = json.get_mut(key).and_then(Value::as_array_mut) {
             list.retain(|e| !e.as_str().is_some_and(|e| NAMES.contains(&e)));
             if list.is_empty() {
                 json.as_object_mut().map(|o| o.shift_remove(key));
