@@ -236,6 +236,18 @@ fn bad_inputs() -> Vec<(&'static str, Vec<u8>, &'static str)> {
             "does not decode",
         ),
         (
+            "meshopt-huge.gltf",
+            with(base.clone(), |v| {
+                v["extensionsUsed"] = json!(["EXT_meshopt_compression"]);
+                v["extensionsRequired"] = json!(["EXT_meshopt_compression"]);
+                // 36 compressed bytes claiming 1.2 GB: refused before anything is allocated.
+                v["bufferViews"][0]["extensions"] = json!({ "EXT_meshopt_compression": {
+                    "buffer": 0, "byteOffset": 0, "byteLength": 36, "byteStride": 12,
+                    "count": 100_000_000u64, "mode": "ATTRIBUTES" } });
+            }),
+            "cannot come from 36 compressed bytes",
+        ),
+        (
             "unknown-required.gltf",
             with(base.clone(), |v| {
                 v["extensionsUsed"] = json!(["EXT_not_in_tbn"]);

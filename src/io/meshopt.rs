@@ -133,6 +133,13 @@ pub(super) fn decompress(
                     "{count} elements of {stride} bytes exceed the limits"
                 ))
             })?;
+        // meshoptimizer's codecs shrink data by well under 256x (a 2-bit header per 16 bytes is
+        // their floor), so a stream claiming more is refused before its output is allocated.
+        if decoded_bytes > (64 << 20) + 256 * length {
+            return Err(bad(&format!(
+                "{count} elements of {stride} bytes cannot come from {length} compressed bytes"
+            )));
+        }
         crate::memory::ensure_memory(
             decoded_bytes as usize,
             &format!("{}: decoding {what}", path.display()),
