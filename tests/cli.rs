@@ -236,6 +236,24 @@ fn bad_inputs() -> Vec<(&'static str, Vec<u8>, &'static str)> {
             "does not decode",
         ),
         (
+            "animation-sampler-past-the-accessors.gltf",
+            with(base.clone(), |v| {
+                v["animations"] = json!([{
+                    "channels": [{ "sampler": 0, "target": { "node": 0, "path": "translation" } }],
+                    "samplers": [{ "input": 99, "output": 0 }] }]);
+            }),
+            "samplers[0].input names no accessor",
+        ),
+        (
+            "animation-channel-node-past-the-nodes.gltf",
+            with(base.clone(), |v| {
+                v["animations"] = json!([{
+                    "channels": [{ "sampler": 0, "target": { "node": 7, "path": "translation" } }],
+                    "samplers": [{ "input": 0, "output": 0 }] }]);
+            }),
+            "target.node names no node",
+        ),
+        (
             "meshopt-huge.gltf",
             with(base.clone(), |v| {
                 v["extensionsUsed"] = json!(["EXT_meshopt_compression"]);

@@ -479,15 +479,18 @@ pub(super) fn load(path: &Path, bytes: Cow<'_, [u8]>, limits: &Limits) -> Result
     let json: Value = serde_json::from_slice(&json_bytes[..end])
         .map_err(|e| Error::format(path, format!("invalid glTF JSON: {e}")))?;
     check_extensions(path, &json)?;
-    // Strict checks on what tbn reads (the geometry, and the materials and images it follows),
-    // none on the rest: animations, nodes, skins, cameras and extensions are carried through as
-    // they are, so an extension that relaxes a core object (KHR_animation_pointer's channels
-    // without a node) loads.
-    let read_by_tbn: Map<String, Value> = GEOMETRY_PROPERTIES
-        .iter()
-        .filter_map(|&key| Some((key.to_string(), json.get(key)?.clone())))
+    // gltf-json's strict checks on everything but the animations, whose channels extensions
+    // relax (KHR_animation_pointer's have no node): those get tbn's own reference checks, and
+    // are carried through as they are.
+    let strict: Map<String, Value> = json
+        .as_object()
+        .into_iter()
+        .flatten()
+        .filter(|(key, _)| !RELAXED_PROPERTIES.contains(&key.as_str()))
+        .map(|(key, value)| (key.clone(), value.clone()))
         .collect();
-    let root = <gltf::json::Root as serde::Deserialize>::deserialize(&Value::Object(read_by_tbn))
+    check_animation_references(path, &json)?;
+    let root = <gltf::json::Root as serde::Deserialize>::deserialize(&Value::Object(strict))
         .map_err(|e| Error::format(path, format!("invalid glTF: {e}")))?;
     check_primitive_references(path, &json)?;
     validate(path, &root)?;
@@ -727,23 +730,61 @@ fn check_primitive_references(path: &Path, json: &Value) -> Result<()> {
     Ok(())
 }
 
+/// Top-level properties left out of gltf-json's checks: extensions change their core fields.
+const RELAXED_PROPERTIES: [&str; 1] = ["animations"];
+
+/// The references of every animation (samplers to accessors, channels to samplers and, when
+/// they name one, to a node), which tbn renumbers and must therefore be able to follow.
+fn check_animation_references(path: &Path, json: &Value) -> Result<()> {
+    let count = |key: &str| json[key].as_array().map_or(0, Vec::len) as u64;
+    let (accessors, nodes) = (count("accessors"), count("nodes"));
+    let Some(animations) = json.get("animations") else {
+        return Ok(());
+    };
+    let bad = |what: String| Err(Error::format(path, format!("invalid glTF: {what}")));
+    let Some(animations) = animations.as_array() else {
+        return bad("animations is not an array".into());
+    };
+    for (a, animation) in animations.iter().enumerate() {
+        let samplers = animation["samplers"]
+            .as_array()
+            .map_or(&[][..], Vec::as_slice);
+        for (s, sampler) in samplers.iter().enumerate() {
+            for key in ["input", "output"] {
+                if sampler[key].as_u64().is_none_or(|i| i >= accessors) {
+                    return bad(format!(
+                        "animations[{a}].samplers[{s}].{key} names no accessor"
+                    ));
+                }
+            }
+        }
+        for (c, channel) in animation["channels"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .enumerate()
+        {
+            if !channel["sampler"]
+                .as_u64()
+                .is_some_and(|i| i < samplers.len() as u64)
+            {
+                return bad(format!(
+                    "animations[{a}].channels[{c}].sampler names no sampler"
+                ));
+            }
+            let node = &channel["target"]["node"];
+            if !node.is_null() && node.as_u64().is_none_or(|n| n >= nodes) {
+                return bad(format!(
+                    "animations[{a}].channels[{c}].target.node names no node"
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
 /// The `gltf` crate's reference and enum checks; unknown required extensions are left to tbn's
 /// own check (it passes them through).
-/// The top-level properties of a document that tbn reads, and checks with gltf-json.
-const GEOMETRY_PROPERTIES: [&str; 11] = [
-    "asset",
-    "accessors",
-    "bufferViews",
-    "buffers",
-    "meshes",
-    "materials",
-    "textures",
-    "images",
-    "samplers",
-    "extensionsUsed",
-    "extensionsRequired",
-];
-
 fn validate(path: &Path, root: &gltf::json::Root) -> Result<()> {
     use gltf::json::validation::{Error as ValidationError, Validate};
     let mut first: Option<String> = None;
