@@ -764,9 +764,9 @@ fn check_animation_references(path: &Path, json: &Value) -> Result<()> {
             .flatten()
             .enumerate()
         {
-            if !channel["sampler"]
+            if channel["sampler"]
                 .as_u64()
-                .is_some_and(|i| i < samplers.len() as u64)
+                .is_none_or(|i| i >= samplers.len() as u64)
             {
                 return bad(format!(
                     "animations[{a}].channels[{c}].sampler names no sampler"
