@@ -48,9 +48,11 @@ layout(push_constant) uniform Params {
     uint which;           // 0 = adjacency of the input vertices, 1 = split prefix,
                           // 2 = adjacency of the welded vertices (mikktspace)
     uint reverse_rows;    // test hook: scatter_corners files each row back to front
-    uint flags;           // FLAG_* below
 } params;
 
+// The input's form, a specialisation constant so the usual form (u32 indices, v-up uvs) is
+// compiled with neither branch: FLAG_* bits.
+layout(constant_id = 9) const uint INPUT_FLAGS = 0u;
 #define FLAG_UV_V_DOWN 1u    // uvs as glTF stores them: tbn reads 1 - v
 #define FLAG_INDICES_U16 2u  // two 16-bit indices per word, the first in the low half
 
@@ -292,8 +294,8 @@ uint SLOTS() { return 4u * params.vertices + 1u; }
 uint PREFIX() { return 12u * params.vertices + 1u; }
 uint CURSOR() { return 13u * params.vertices + 2u; }
 uint CHUNKS() { return 14u * params.vertices + 2u; }
-// check_inputs' reports, each the complement of the first offender (0: none): bad index,
-// non-finite position, uv, normal.
+// The input check's reports (count_corners, sort_normals), each the complement of the first
+// offender (0: none): bad index, non-finite position, uv, normal.
 uint PROBLEMS() { return CHUNKS() + (params.vertices + 1u + CHUNK - 1u) / CHUNK; }
 uint RECORDS() { return 0u; }
 uint ORIENTATIONS() { return 4u * params.faces; }
@@ -342,9 +344,9 @@ float read_float(uint b, uint w) {
     return 0.0;
 }
 
-// The index of corner c as stored, which may be out of range (check_inputs reports it).
+// The index of corner c as stored, which may be out of range (count_corners reports it).
 uint stored_index(uint c) {
-    if ((params.flags & FLAG_INDICES_U16) != 0u) {
+    if ((INPUT_FLAGS & FLAG_INDICES_U16) != 0u) {
         uint word = index_in_read(params.index_offset + c / 2u);
         return (c & 1u) == 0u ? (word & 0xffffu) : (word >> 16u);
     }
@@ -358,7 +360,7 @@ uint corner_vertex(uint c) {
     return v < params.vertices ? v : 0u;
 }
 
-// The caller's attributes as stored (check_inputs reports non-finite ones) ...
+// The caller's attributes as stored (sort_normals reports non-finite ones) ...
 vec3 stored_position(uint v) {
     uint w = params.position_offset + v * params.position_stride;
     return vec3(read_float(1u, w), read_float(1u, w + 1u), read_float(1u, w + 2u));
@@ -367,7 +369,7 @@ vec3 stored_position(uint v) {
 vec2 stored_uv(uint v) {
     uint w = params.uv_offset + v * params.uv_stride;
     vec2 uv = vec2(read_float(2u, w), read_float(2u, w + 1u));
-    if ((params.flags & FLAG_UV_V_DOWN) != 0u) {
+    if ((INPUT_FLAGS & FLAG_UV_V_DOWN) != 0u) {
         precise float up = 1.0 - uv.y;
         uv.y = up;
     }

@@ -7,6 +7,7 @@
 // SHORT_ROW corners (nearly all) take an insertion sort, which reads each corner about once when
 // the scatter left the row nearly in order; longer rows a heapsort, whose cost has no bad case.
 // The corners are distinct, so both give the same row.
+// It also reports the first vertex with a non-finite position, uv or normal (the input check).
 // CPU twin: lengyel::unit_normal. With which = 2 it only sorts the welded vertex's row.
 
 uint rows() { return params.which == 2u ? WELDED_CORNERS() : CORNERS(); }
@@ -82,6 +83,16 @@ void main() {
     }
     if (params.which == 2u) {
         return;
+    }
+    // The input check of the vertex (scan_totals copies the reports into the info header).
+    if (!finite_vector(stored_position(v))) {
+        vertex_scratch_max(PROBLEMS() + 1u, ~v);
+    }
+    if (!finite_vector(vec3(stored_uv(v), 0.0))) {
+        vertex_scratch_max(PROBLEMS() + 2u, ~v);
+    }
+    if (!finite_vector(stored_normal(v))) {
+        vertex_scratch_max(PROBLEMS() + 3u, ~v);
     }
 
     vec3 result;

@@ -10,13 +10,13 @@ use tbn::{Algorithm, Mesh, Tangents};
 
 const ALGORITHMS: [Algorithm; 2] = [Algorithm::Mikktspace, Algorithm::Lengyel];
 
-/// Dispatches of one unchunked run: 15 lengyel passes, 24 mikktspace passes.
+/// Dispatches of one unchunked run: 14 lengyel passes, 23 mikktspace passes.
 fn passes(algorithm: Algorithm) -> u32 {
-    // The input check and the shared adjacency (count, 3 scan passes, scatter, sort), then
-    // the algorithm's own passes.
+    // The shared adjacency (count, 3 scan passes, scatter, sort; the input check rides on
+    // them), then the algorithm's own passes.
     match algorithm {
-        Algorithm::Lengyel => 15,
-        Algorithm::Mikktspace => 24,
+        Algorithm::Lengyel => 14,
+        Algorithm::Mikktspace => 23,
     }
 }
 

@@ -47,6 +47,6 @@ fn committed_spirv_matches_the_glsl() {
         );
         compared += 1;
     }
-    // 20 passes, the final-vertices pass and the preview's two stages.
-    assert_eq!(compared, 23, "one module per pass, two for the preview");
+    // 19 passes, the final-vertices pass and the preview's two stages.
+    assert_eq!(compared, 22, "one module per pass, two for the preview");
 }

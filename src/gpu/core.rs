@@ -86,7 +86,6 @@ pub(super) const DESCRIPTORS: u32 = (PARTS * BINDINGS) as u32;
 /// The passes, in recording order of first use; one SPIR-V module each.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Pass {
-    CheckInputs,
     CountCorners,
     ScanChunks,
     ScanTotals,
@@ -113,8 +112,7 @@ impl Pass {
     fn used_by(self, algorithm: Algorithm) -> bool {
         use Pass::*;
         match self {
-            CheckInputs | CountCorners | ScanChunks | ScanTotals | ScanAdd | ScatterCorners
-            | SortNormals => true,
+            CountCorners | ScanChunks | ScanTotals | ScanAdd | ScatterCorners | SortNormals => true,
             FaceFrames | ResolveOrientation | VertexFrames | AssembleVertices | AssembleIndices => {
                 algorithm == Algorithm::Lengyel
             }
@@ -124,11 +122,7 @@ impl Pass {
     }
 }
 
-const PASSES: [(Pass, &[u8]); 20] = [
-    (
-        Pass::CheckInputs,
-        include_bytes!("../../shaders/spv/check_inputs.spv"),
-    ),
+const PASSES: [(Pass, &[u8]); 19] = [
     (
         Pass::CountCorners,
         include_bytes!("../../shaders/spv/count_corners.spv"),
@@ -242,10 +236,10 @@ struct Params {
     info_offset: u32,
     which: u32,
     reverse_rows: u32,
-    flags: u32,
 }
 
-/// [`Params::flags`] bits; `FLAG_*` in `shaders/common.glsl`.
+/// Input flags, the shaders' `INPUT_FLAGS` specialisation constant (`FLAG_*` in
+/// `shaders/common.glsl`): compiled in, so the usual u32, v-up input pays for neither branch.
 const FLAG_UV_V_DOWN: u32 = 1;
 const FLAG_INDICES_U16: u32 = 2;
 
@@ -594,8 +588,16 @@ pub(super) struct Shared {
     pub(super) final_pass: FinalPass,
 }
 
-/// Windows of each binding, the shaders' `WINDOWS_0` to `WINDOWS_8` specialisation constants.
-pub(super) type WindowCounts = [u32; BINDINGS];
+/// The specialisation constants a pipeline set is built for: the windows of each binding (the
+/// shaders' `WINDOWS_0` to `WINDOWS_8`), then the input flags (`INPUT_FLAGS`).
+pub(super) type WindowCounts = [u32; BINDINGS + 1];
+
+/// Every binding in one window, u32 indices, v-up uvs: the set built up front.
+const USUAL: WindowCounts = {
+    let mut key = [1; BINDINGS + 1];
+    key[BINDINGS] = 0;
+    key
+};
 
 impl TangentPipelines {
     /// Builds the pipelines on `device`, created from `instance` and `physical_device`, after
@@ -661,7 +663,7 @@ impl TangentPipelines {
         // SAFETY: valid create info referring to the layout just created.
         shared.pipeline_layout = unsafe { device.create_pipeline_layout(&layout_info, None) }
             .map_err(|e| vulkan_error("vkCreatePipelineLayout", e))?;
-        shared.pipelines = shared.build_pipelines(&[1; BINDINGS], options.pipeline_cache)?;
+        shared.pipelines = shared.build_pipelines(&USUAL, options.pipeline_cache)?;
         shared.final_pass = FinalPass::new(device, options.pipeline_cache)?;
         Ok(TangentPipelines {
             shared: Arc::new(shared),
@@ -802,7 +804,7 @@ impl Shared {
     ) -> Result<()> {
         let device = &self.device;
         let word = std::mem::size_of::<u32>();
-        let entries: Vec<vk::SpecializationMapEntry> = (0..BINDINGS)
+        let entries: Vec<vk::SpecializationMapEntry> = (0..BINDINGS + 1)
             .map(|b| {
                 vk::SpecializationMapEntry::default()
                     .constant_id(b as u32)
@@ -844,10 +846,10 @@ impl Shared {
         Ok(())
     }
 
-    /// The pipelines for bindings of `windows` windows: the single-window set, or a windowed
-    /// set, built now if no mesh has needed it yet.
+    /// The pipelines for bindings of `windows` windows and the input flags: the usual set, or
+    /// another, built now if no mesh has needed it yet.
     fn pipelines_for(&self, windows: &WindowCounts) -> Result<Vec<vk::Pipeline>> {
-        if windows.iter().all(|&w| w == 1) {
+        if *windows == USUAL {
             return Ok(self.pipelines.clone());
         }
         let mut sets = self
@@ -1017,15 +1019,15 @@ impl Shared {
             uv_stride: (input.uvs.stride / 4) as u32,
             normal_stride: (input.normals.stride / 4) as u32,
             reverse_rows: u32::from(overrides.reverse_adjacency_rows),
-            flags: if input.uvs_v_down { FLAG_UV_V_DOWN } else { 0 }
-                | match input.index_type {
-                    IndexType::U32 => 0,
-                    IndexType::U16 => FLAG_INDICES_U16,
-                },
             ..Params::default()
         };
         let mut infos: Vec<[vk::DescriptorBufferInfo; PARTS]> = Vec::new();
-        let mut window_counts: WindowCounts = [1; BINDINGS];
+        let mut window_counts: WindowCounts = USUAL;
+        window_counts[BINDINGS] = if input.uvs_v_down { FLAG_UV_V_DOWN } else { 0 }
+            | match input.index_type {
+                IndexType::U32 => 0,
+                IndexType::U16 => FLAG_INDICES_U16,
+            };
         let mut windows_needed = 1;
         for (binding, range, needed, name) in bindings {
             if range.offset % 4 != 0 || range.size < needed {
@@ -1204,7 +1206,6 @@ impl Shared {
                 pass(Pass::ScanTotals, 1, which);
                 pass(Pass::ScanAdd, chunks, which);
             };
-            pass(Pass::CheckInputs, (3 * faces).max(vertices), 0);
             pass(Pass::CountCorners, 3 * faces, 0);
             scan(&mut pass, 0);
             pass(Pass::ScatterCorners, 3 * faces, 0);
