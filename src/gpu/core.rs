@@ -518,6 +518,81 @@ pub(super) fn vulkan_error(call: &str, result: vk::Result) -> Error {
     }
 }
 
+/// The layouts every tbn compute pass uses: `bindings` storage-buffer bindings of
+/// `descriptors` descriptors each, and `push_bytes` of push constants. The caller destroys them.
+pub(super) fn compute_layouts(
+    device: &ash::Device,
+    bindings: u32,
+    descriptors: u32,
+    push_bytes: u32,
+) -> Result<(vk::DescriptorSetLayout, vk::PipelineLayout)> {
+    let layout_bindings: Vec<vk::DescriptorSetLayoutBinding> = (0..bindings)
+        .map(|b| {
+            vk::DescriptorSetLayoutBinding::default()
+                .binding(b)
+                .descriptor_type(vk::DescriptorType::STORAGE_BUFFER)
+                .descriptor_count(descriptors)
+                .stage_flags(vk::ShaderStageFlags::COMPUTE)
+        })
+        .collect();
+    let set_info = vk::DescriptorSetLayoutCreateInfo::default().bindings(&layout_bindings);
+    // SAFETY: valid create info; the caller destroys the layout.
+    let set_layout = unsafe { device.create_descriptor_set_layout(&set_info, None) }
+        .map_err(|e| vulkan_error("vkCreateDescriptorSetLayout", e))?;
+    let push = [vk::PushConstantRange::default()
+        .stage_flags(vk::ShaderStageFlags::COMPUTE)
+        .size(push_bytes)];
+    let set_layouts = [set_layout];
+    let layout_info = vk::PipelineLayoutCreateInfo::default()
+        .set_layouts(&set_layouts)
+        .push_constant_ranges(&push);
+    // SAFETY: valid create info referring to the layout just created.
+    match unsafe { device.create_pipeline_layout(&layout_info, None) } {
+        Ok(pipeline_layout) => Ok((set_layout, pipeline_layout)),
+        Err(e) => {
+            // SAFETY: made just now and used by nothing.
+            unsafe { device.destroy_descriptor_set_layout(set_layout, None) };
+            Err(vulkan_error("vkCreatePipelineLayout", e))
+        }
+    }
+}
+
+/// One compute pipeline of the embedded SPIR-V `spv` (entry point `main`) on `layout`.
+///
+/// # Safety
+/// `spv` is SPIR-V compiled from shaders/ (tests/shaders.rs proves it) whose interface
+/// matches `layout`; `cache` is null or a valid pipeline cache of `device`.
+pub(super) unsafe fn compute_pipeline(
+    device: &ash::Device,
+    spv: &[u8],
+    layout: vk::PipelineLayout,
+    cache: vk::PipelineCache,
+    specialization: Option<&vk::SpecializationInfo>,
+) -> Result<vk::Pipeline> {
+    let code = ash::util::read_spv(&mut std::io::Cursor::new(spv))
+        .map_err(|e| Error::Gpu(format!("embedded SPIR-V: {e}")))?;
+    let module_info = vk::ShaderModuleCreateInfo::default().code(&code);
+    // SAFETY: tbn's own SPIR-V (the caller's contract).
+    let module = unsafe { device.create_shader_module(&module_info, None) }
+        .map_err(|e| vulkan_error("vkCreateShaderModule", e))?;
+    let mut stage = vk::PipelineShaderStageCreateInfo::default()
+        .stage(vk::ShaderStageFlags::COMPUTE)
+        .module(module)
+        .name(c"main");
+    if let Some(specialization) = specialization {
+        stage = stage.specialization_info(specialization);
+    }
+    let info = [vk::ComputePipelineCreateInfo::default()
+        .stage(stage)
+        .layout(layout)];
+    // SAFETY: valid create info; the cache is valid (the caller's contract); the module may be
+    // destroyed once the pipeline exists.
+    let created = unsafe { device.create_compute_pipelines(cache, &info, None) };
+    // SAFETY: the module is not used after pipeline creation.
+    unsafe { device.destroy_shader_module(module, None) };
+    Ok(created.map_err(|(_, e)| vulkan_error("vkCreateComputePipelines", e))?[0])
+}
+
 /// The fault plan of one run and how many allocations it has made.
 #[derive(Default)]
 pub(super) struct Faults {
@@ -640,29 +715,12 @@ impl TangentPipelines {
             },
         };
         // On error `shared` is dropped and destroys whatever was already created.
-        let layout_bindings: Vec<vk::DescriptorSetLayoutBinding> = (0..BINDINGS as u32)
-            .map(|b| {
-                vk::DescriptorSetLayoutBinding::default()
-                    .binding(b)
-                    .descriptor_type(vk::DescriptorType::STORAGE_BUFFER)
-                    .descriptor_count(PARTS as u32)
-                    .stage_flags(vk::ShaderStageFlags::COMPUTE)
-            })
-            .collect();
-        let set_info = vk::DescriptorSetLayoutCreateInfo::default().bindings(&layout_bindings);
-        // SAFETY: valid create info; the layout is destroyed in Drop.
-        shared.set_layout = unsafe { device.create_descriptor_set_layout(&set_info, None) }
-            .map_err(|e| vulkan_error("vkCreateDescriptorSetLayout", e))?;
-        let push = [vk::PushConstantRange::default()
-            .stage_flags(vk::ShaderStageFlags::COMPUTE)
-            .size(std::mem::size_of::<Params>() as u32)];
-        let set_layouts = [shared.set_layout];
-        let layout_info = vk::PipelineLayoutCreateInfo::default()
-            .set_layouts(&set_layouts)
-            .push_constant_ranges(&push);
-        // SAFETY: valid create info referring to the layout just created.
-        shared.pipeline_layout = unsafe { device.create_pipeline_layout(&layout_info, None) }
-            .map_err(|e| vulkan_error("vkCreatePipelineLayout", e))?;
+        (shared.set_layout, shared.pipeline_layout) = compute_layouts(
+            device,
+            BINDINGS as u32,
+            PARTS as u32,
+            std::mem::size_of::<Params>() as u32,
+        )?;
         shared.pipelines = shared.build_pipelines(&USUAL, options.pipeline_cache)?;
         shared.final_pass = FinalPass::new(device, options.pipeline_cache)?;
         Ok(TangentPipelines {
@@ -821,27 +879,17 @@ impl Shared {
                 pipelines.push(vk::Pipeline::null());
                 continue;
             }
-            let code = ash::util::read_spv(&mut std::io::Cursor::new(spv))
-                .map_err(|e| Error::Gpu(format!("embedded SPIR-V: {e}")))?;
-            let module_info = vk::ShaderModuleCreateInfo::default().code(&code);
-            // SAFETY: the code is SPIR-V compiled from shaders/ (tests/shaders.rs proves it).
-            let module = unsafe { device.create_shader_module(&module_info, None) }
-                .map_err(|e| vulkan_error("vkCreateShaderModule", e))?;
-            let stage = vk::PipelineShaderStageCreateInfo::default()
-                .stage(vk::ShaderStageFlags::COMPUTE)
-                .module(module)
-                .name(c"main")
-                .specialization_info(&specialization);
-            let info = [vk::ComputePipelineCreateInfo::default()
-                .stage(stage)
-                .layout(self.pipeline_layout)];
-            // SAFETY: valid create info; the cache, if any, is the caller's and valid during
-            // `new` (its contract); the module may be destroyed once the pipeline exists.
-            let created = unsafe { device.create_compute_pipelines(cache, &info, None) };
-            // SAFETY: the module is not used after pipeline creation.
-            unsafe { device.destroy_shader_module(module, None) };
-            pipelines
-                .push(created.map_err(|(_, e)| vulkan_error("vkCreateComputePipelines", e))?[0]);
+            // SAFETY: the pass's own SPIR-V on the layout of common.glsl's bindings; the
+            // cache, if any, is the caller's and valid during `new` (its contract).
+            pipelines.push(unsafe {
+                compute_pipeline(
+                    device,
+                    spv,
+                    self.pipeline_layout,
+                    cache,
+                    Some(&specialization),
+                )
+            }?);
         }
         Ok(())
     }

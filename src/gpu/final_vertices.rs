@@ -7,7 +7,9 @@
 //! The layout arithmetic (`FinalPlan::new`) is safe code; only `FinalPass`'s Vulkan calls
 //! are `unsafe`.
 
-use super::core::{vulkan_error, BufferRange, MeshInput, MeshOutput, VertexStream};
+use super::core::{
+    compute_layouts, compute_pipeline, BufferRange, MeshInput, MeshOutput, VertexStream,
+};
 use crate::error::{Error, Result};
 use ash::vk;
 
@@ -314,50 +316,23 @@ impl FinalPass {
     }
 
     fn build(&mut self, device: &ash::Device, cache: vk::PipelineCache) -> Result<()> {
-        let bindings: Vec<vk::DescriptorSetLayoutBinding> = (0..FINAL_BINDINGS as u32)
-            .map(|b| {
-                vk::DescriptorSetLayoutBinding::default()
-                    .binding(b)
-                    .descriptor_type(vk::DescriptorType::STORAGE_BUFFER)
-                    .descriptor_count(1)
-                    .stage_flags(vk::ShaderStageFlags::COMPUTE)
-            })
-            .collect();
-        let set_info = vk::DescriptorSetLayoutCreateInfo::default().bindings(&bindings);
-        // SAFETY: valid create info; destroyed in `destroy`.
-        self.set_layout = unsafe { device.create_descriptor_set_layout(&set_info, None) }
-            .map_err(|e| vulkan_error("vkCreateDescriptorSetLayout", e))?;
-        let push = [vk::PushConstantRange::default()
-            .stage_flags(vk::ShaderStageFlags::COMPUTE)
-            .size(std::mem::size_of::<FinalParams>() as u32)];
-        let layouts = [self.set_layout];
-        let layout_info = vk::PipelineLayoutCreateInfo::default()
-            .set_layouts(&layouts)
-            .push_constant_ranges(&push);
-        // SAFETY: valid create info referring to the layout just made.
-        self.pipeline_layout = unsafe { device.create_pipeline_layout(&layout_info, None) }
-            .map_err(|e| vulkan_error("vkCreatePipelineLayout", e))?;
-        let code = ash::util::read_spv(&mut std::io::Cursor::new(
-            &include_bytes!("../../shaders/spv/final_vertices.spv")[..],
-        ))
-        .map_err(|e| Error::Gpu(format!("embedded SPIR-V: {e}")))?;
-        let module_info = vk::ShaderModuleCreateInfo::default().code(&code);
-        // SAFETY: SPIR-V compiled from shaders/ (tests/shaders.rs proves it).
-        let module = unsafe { device.create_shader_module(&module_info, None) }
-            .map_err(|e| vulkan_error("vkCreateShaderModule", e))?;
-        let stage = vk::PipelineShaderStageCreateInfo::default()
-            .stage(vk::ShaderStageFlags::COMPUTE)
-            .module(module)
-            .name(c"main");
-        let info = [vk::ComputePipelineCreateInfo::default()
-            .stage(stage)
-            .layout(self.pipeline_layout)];
-        // SAFETY: valid create info; the cache, if any, is valid during `new` (its caller's
-        // contract); the module may go once the pipeline exists.
-        let created = unsafe { device.create_compute_pipelines(cache, &info, None) };
-        // SAFETY: the module is not used after pipeline creation.
-        unsafe { device.destroy_shader_module(module, None) };
-        self.pipeline = created.map_err(|(_, e)| vulkan_error("vkCreateComputePipelines", e))?[0];
+        (self.set_layout, self.pipeline_layout) = compute_layouts(
+            device,
+            FINAL_BINDINGS as u32,
+            1,
+            std::mem::size_of::<FinalParams>() as u32,
+        )?;
+        // SAFETY: the pass's own SPIR-V on its own layout; the cache, if any, is valid during
+        // `new` (its caller's contract).
+        self.pipeline = unsafe {
+            compute_pipeline(
+                device,
+                include_bytes!("../../shaders/spv/final_vertices.spv"),
+                self.pipeline_layout,
+                cache,
+                None,
+            )
+        }?;
         Ok(())
     }
 
