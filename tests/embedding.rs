@@ -59,6 +59,27 @@ fn scratch_for(core: &TangentPipelines, mesh: &tbn::Mesh) -> Scratch {
     .unwrap()
 }
 
+/// Records one mesh into a fresh command buffer of the engine (the contract's barriers around
+/// it), submits it, waits, and retires the scratch.
+fn record_and_wait(
+    engine: &Engine,
+    core: &TangentPipelines,
+    scratch: &mut Scratch,
+    algorithm: Algorithm,
+    input: &tbn::gpu::MeshInput,
+    output: &tbn::gpu::MeshOutput,
+) {
+    engine.submit(|command_buffer| {
+        engine::before_tbn(engine, command_buffer);
+        // SAFETY: the engine's valid buffers of the sizes output_sizes gives (bad values in
+        // them are allowed); the scratch is retired only after submit() has waited.
+        unsafe { core.record(command_buffer, scratch, algorithm, input, output) }.unwrap();
+        engine::after_tbn(engine, command_buffer);
+    });
+    // SAFETY: submit() waited on the command buffer's fence.
+    unsafe { scratch.retire() };
+}
+
 fn bits(t: &[[f32; 4]]) -> Vec<[u32; 4]> {
     t.iter().map(|v| v.map(f32::to_bits)).collect()
 }
@@ -293,24 +314,14 @@ fn run_unchecked(
     let upload = engine::upload(engine, mesh, Layout::Interleaved);
     let outputs = engine::outputs(engine, &upload.input);
     let mut scratch = scratch_for(core, mesh);
-    engine.submit(|command_buffer| {
-        engine::before_tbn(engine, command_buffer);
-        // SAFETY: valid buffers of the right sizes (the values are bad, which is allowed);
-        // retired after submit() waited.
-        unsafe {
-            core.record(
-                command_buffer,
-                &mut scratch,
-                algorithm,
-                &upload.input,
-                &outputs.output,
-            )
-        }
-        .unwrap();
-        engine::after_tbn(engine, command_buffer);
-    });
-    // SAFETY: submit() waited on the fence.
-    unsafe { scratch.retire() };
+    record_and_wait(
+        engine,
+        core,
+        &mut scratch,
+        algorithm,
+        &upload.input,
+        &outputs.output,
+    );
     let header = engine::read_header(engine, &outputs);
     let (tangents, indices, _) = engine::read_back(engine, &outputs);
     for buffer in upload.buffers {
@@ -413,23 +424,14 @@ fn an_api_version_1_0_instance_gets_the_same_results_and_no_validation_message()
             let upload = engine::upload(&engine, &mesh, Layout::Separate);
             let outputs = engine::outputs(&engine, &upload.input);
             let mut scratch = scratch_for(&core, &mesh);
-            engine.submit(|command_buffer| {
-                engine::before_tbn(&engine, command_buffer);
-                // SAFETY: valid buffers; retired after submit() waited.
-                unsafe {
-                    core.record(
-                        command_buffer,
-                        &mut scratch,
-                        algorithm,
-                        &upload.input,
-                        &outputs.output,
-                    )
-                }
-                .unwrap();
-                engine::after_tbn(&engine, command_buffer);
-            });
-            // SAFETY: submit() waited on the fence.
-            unsafe { scratch.retire() };
+            record_and_wait(
+                &engine,
+                &core,
+                &mut scratch,
+                algorithm,
+                &upload.input,
+                &outputs.output,
+            );
             let (tangents, indices, _) = engine::read_back(&engine, &outputs);
             let (expected, _) = standalone
                 .compute(&mesh, algorithm, "torus", &Default::default())
@@ -474,23 +476,14 @@ fn sixteen_bit_indices_and_v_down_uvs_give_the_same_bits_as_their_u32_v_up_twins
                 upload.input.uvs_v_down = uvs_v_down;
                 let outputs = engine::outputs(&engine, &upload.input);
                 let mut scratch = scratch_for(&core, mesh);
-                engine.submit(|command_buffer| {
-                    engine::before_tbn(&engine, command_buffer);
-                    // SAFETY: valid buffers; retired after submit() waited.
-                    unsafe {
-                        core.record(
-                            command_buffer,
-                            &mut scratch,
-                            algorithm,
-                            &upload.input,
-                            &outputs.output,
-                        )
-                    }
-                    .unwrap();
-                    engine::after_tbn(&engine, command_buffer);
-                });
-                // SAFETY: submit() waited on the fence.
-                unsafe { scratch.retire() };
+                record_and_wait(
+                    &engine,
+                    &core,
+                    &mut scratch,
+                    algorithm,
+                    &upload.input,
+                    &outputs.output,
+                );
                 let result = engine::read_back(&engine, &outputs);
                 for buffer in upload.buffers {
                     engine.destroy(buffer);
@@ -644,23 +637,14 @@ fn ten_thousand_meshes_with_one_scratch_allocate_nothing_per_mesh() {
             most = most.max(core.live_objects());
             if mesh_number % 2500 == 0 {
                 // Some of them run, too.
-                engine.submit(|command_buffer| {
-                    engine::before_tbn(&engine, command_buffer);
-                    // SAFETY: valid buffers; retired after submit() waited.
-                    unsafe {
-                        core.record(
-                            command_buffer,
-                            &mut scratch,
-                            Algorithm::Mikktspace,
-                            &upload.input,
-                            &outputs.output,
-                        )
-                    }
-                    .unwrap();
-                    engine::after_tbn(&engine, command_buffer);
-                });
-                // SAFETY: submit() waited on the fence.
-                unsafe { scratch.retire() };
+                record_and_wait(
+                    &engine,
+                    &core,
+                    &mut scratch,
+                    Algorithm::Mikktspace,
+                    &upload.input,
+                    &outputs.output,
+                );
             }
         }
         assert_eq!(most, live, "tbn allocated during a recording");
@@ -861,23 +845,14 @@ fn the_final_vertex_buffer_and_draw_written_on_the_gpu_equal_a_cpu_copy() {
                 let mut outputs = engine::outputs(&engine, &input);
                 outputs.output.vertices = Some(vertices);
                 let mut scratch = scratch_for(&core, &mesh);
-                engine.submit(|command_buffer| {
-                    engine::before_tbn(&engine, command_buffer);
-                    // SAFETY: valid engine buffers of the sizes above; retired after the wait.
-                    unsafe {
-                        core.record(
-                            command_buffer,
-                            &mut scratch,
-                            algorithm,
-                            &input,
-                            &outputs.output,
-                        )
-                    }
-                    .unwrap();
-                    engine::after_tbn(&engine, command_buffer);
-                });
-                // SAFETY: submit() waited on the fence.
-                unsafe { scratch.retire() };
+                record_and_wait(
+                    &engine,
+                    &core,
+                    &mut scratch,
+                    algorithm,
+                    &input,
+                    &outputs.output,
+                );
                 let count = expected.tangents.len();
                 let read = |b: &engine::Buffer, n: usize| -> Vec<u32> {
                     bytemuck::pod_collect_to_vec(&engine.read(b, 0, 4 * (n * count) as u64))
