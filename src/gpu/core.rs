@@ -557,6 +557,43 @@ pub(super) fn compute_layouts(
     }
 }
 
+/// Dispatches `items` items of the bound pipeline in dispatches of at most `max_groups`
+/// workgroups, each with the push constants `params(base, count)` gives (every pass's `Params`
+/// starts with those two words). Returns the dispatches recorded.
+///
+/// # Safety
+/// `command_buffer` is recording, with a pipeline of `layout` and its descriptor set bound.
+pub(super) unsafe fn dispatch_in_chunks<P: bytemuck::Pod>(
+    device: &ash::Device,
+    command_buffer: vk::CommandBuffer,
+    layout: vk::PipelineLayout,
+    items: u64,
+    max_groups: u64,
+    params: impl Fn(u32, u32) -> P,
+) -> u32 {
+    let per_dispatch = max_groups * WORKGROUP_SIZE;
+    let mut dispatches = 0;
+    let mut base = 0u64;
+    while base < items {
+        let n = (items - base).min(per_dispatch);
+        let constants = params(base as u32, n as u32);
+        // SAFETY: guaranteed by the caller (see above).
+        unsafe {
+            device.cmd_push_constants(
+                command_buffer,
+                layout,
+                vk::ShaderStageFlags::COMPUTE,
+                0,
+                bytemuck::bytes_of(&constants),
+            );
+            device.cmd_dispatch(command_buffer, n.div_ceil(WORKGROUP_SIZE) as u32, 1, 1);
+        }
+        base += n;
+        dispatches += 1;
+    }
+    dispatches
+}
+
 /// One compute pipeline of the embedded SPIR-V `spv` (entry point `main`) on `layout`.
 ///
 /// # Safety
@@ -1332,34 +1369,23 @@ impl Shared {
         max_groups: u64,
         params: Params,
     ) -> u32 {
-        let per_dispatch = max_groups * WORKGROUP_SIZE;
-        let mut count = 0;
         // SAFETY: guaranteed by the caller (see above).
         unsafe {
             self.device
                 .cmd_bind_pipeline(command_buffer, vk::PipelineBindPoint::COMPUTE, pipeline);
-            let mut base = 0u64;
-            while base < items {
-                let n = (items - base).min(per_dispatch);
-                let params = Params {
-                    base: base as u32,
-                    count: n as u32,
+            dispatch_in_chunks(
+                &self.device,
+                command_buffer,
+                self.pipeline_layout,
+                items,
+                max_groups,
+                |base, count| Params {
+                    base,
+                    count,
                     ..params
-                };
-                self.device.cmd_push_constants(
-                    command_buffer,
-                    self.pipeline_layout,
-                    vk::ShaderStageFlags::COMPUTE,
-                    0,
-                    bytemuck::bytes_of(&params),
-                );
-                self.device
-                    .cmd_dispatch(command_buffer, n.div_ceil(WORKGROUP_SIZE) as u32, 1, 1);
-                base += n;
-                count += 1;
-            }
+                },
+            )
         }
-        count
     }
 
     pub(super) fn memory_type(

@@ -8,7 +8,8 @@
 //! are `unsafe`.
 
 use super::core::{
-    compute_layouts, compute_pipeline, BufferRange, MeshInput, MeshOutput, VertexStream,
+    compute_layouts, compute_pipeline, dispatch_in_chunks, BufferRange, MeshInput, MeshOutput,
+    VertexStream,
 };
 use crate::error::{Error, Result};
 use ash::vk;
@@ -405,7 +406,6 @@ impl FinalPass {
                 .src_access_mask(src)
                 .dst_access_mask(dst)]
         };
-        let per_dispatch = max_groups * 64;
         let mut count = 0;
         // SAFETY: guaranteed by the caller; every barrier states its hazard.
         unsafe {
@@ -453,25 +453,18 @@ impl FinalPass {
                 } else {
                     plan.items
                 };
-                let mut base = 0u64;
-                while base < items {
-                    let n = (items - base).min(per_dispatch);
-                    let params = FinalParams {
-                        base: base as u32,
-                        count: n as u32,
+                count += dispatch_in_chunks(
+                    device,
+                    command_buffer,
+                    self.pipeline_layout,
+                    items,
+                    max_groups,
+                    |base, count| FinalParams {
+                        base,
+                        count,
                         ..dispatch.params
-                    };
-                    device.cmd_push_constants(
-                        command_buffer,
-                        self.pipeline_layout,
-                        vk::ShaderStageFlags::COMPUTE,
-                        0,
-                        bytemuck::bytes_of(&params),
-                    );
-                    device.cmd_dispatch(command_buffer, n.div_ceil(64) as u32, 1, 1);
-                    base += n;
-                    count += 1;
-                }
+                    },
+                );
             }
         }
         count
