@@ -49,6 +49,26 @@ pub enum MeshProblem {
         /// The limit.
         limit: usize,
     },
+    #[error("{attribute}: stride {stride} is smaller than the attribute ({size} bytes)")]
+    /// A borrowed attribute's items overlap ([`crate::view::Strided::new`]).
+    StrideTooSmall {
+        /// The attribute's name.
+        attribute: &'static str,
+        /// The stride in bytes.
+        stride: usize,
+        /// The attribute's size in bytes.
+        size: usize,
+    },
+    #[error("{attribute}: the buffer has {found} bytes, its items need {needed}")]
+    /// A borrowed attribute's buffer ends before its last item ([`crate::view::Strided::new`]).
+    BufferTooSmall {
+        /// The attribute's name.
+        attribute: &'static str,
+        /// Bytes the items span.
+        needed: usize,
+        /// Bytes the buffer has.
+        found: usize,
+    },
 }
 
 /// Every error tbn reports. The `Display` form is one line with its context.

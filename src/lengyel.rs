@@ -35,6 +35,7 @@ use crate::math::{cross, dot, fallback_tangent, max_abs, normalized};
 use crate::mesh::{Adjacency, Mesh};
 use crate::parallel::{count_both, count_where, map_indices};
 use crate::tangents::{validate, Stats, Tangents};
+use crate::view::{Attribute, MeshView};
 use glam::{Mat3, Vec2, Vec3};
 use std::sync::atomic::{AtomicBool, Ordering::Relaxed};
 
@@ -114,16 +115,16 @@ pub struct VertexSlots {
 
 /// Step 1 for face `face` of a validated mesh with unit `normals`.
 pub fn face_record(
-    positions: &[[f32; 3]],
-    uvs: &[[f32; 2]],
+    positions: impl Attribute<3>,
+    uvs: impl Attribute<2>,
     normals: &[[f32; 3]],
     indices: &[u32],
     face: usize,
 ) -> FaceRecord {
     let corner = [0, 1, 2].map(|k| indices[face * 3 + k] as usize);
     let frame = face_frame(
-        corner.map(|i| Vec3::from(positions[i])),
-        corner.map(|i| Vec2::from(uvs[i])),
+        corner.map(|i| Vec3::from(positions.at(i))),
+        corner.map(|i| Vec2::from(uvs.at(i))),
     );
     let normal_sum = Vec3::from(normals[corner[0]])
         + Vec3::from(normals[corner[1]])
@@ -459,8 +460,28 @@ pub fn assemble(indices: &[u32], orientations: &[f32], slots: &[VertexSlots]) ->
 pub fn input_normals(mesh: &Mesh) -> std::borrow::Cow<'_, [[f32; 3]]> {
     match &mesh.normals {
         Some(normals) => std::borrow::Cow::Borrowed(normals),
+        None => std::borrow::Cow::Owned(crate::mesh::smooth_normals(
+            &mesh.positions[..],
+            &mesh.indices,
+        )),
+    }
+}
+
+/// `f(v, n)` for every vertex `v` and its [`input_normals`] `n` of a borrowed mesh, in vertex
+/// order (in parallel with the `parallel` feature); packed normals are read by plain indexing.
+fn map_input_normals<T: Send>(
+    mesh: &MeshView,
+    f: impl Fn(usize, [f32; 3]) -> T + Sync + Send,
+) -> Vec<T> {
+    let count = mesh.vertex_count();
+    match mesh.normals {
+        Some(normals) => match normals.as_slice() {
+            Some(packed) => map_indices(count, |v| f(v, packed[v])),
+            None => map_indices(count, |v| f(v, normals.get(v))),
+        },
         None => {
-            std::borrow::Cow::Owned(crate::mesh::smooth_normals(&mesh.positions, &mesh.indices))
+            let smooth = crate::mesh::smooth_normals(mesh.positions, mesh.indices);
+            map_indices(count, |v| f(v, smooth[v]))
         }
     }
 }
@@ -469,29 +490,40 @@ pub fn input_normals(mesh: &Mesh) -> std::borrow::Cow<'_, [[f32; 3]]> {
 /// or non-finite one is replaced by the normalised sum of the unnormalised normals `p × q` of
 /// its faces, in adjacency order, and by +Z when that is zero too.
 pub fn unit_normal(
-    positions: &[[f32; 3]],
+    positions: impl Attribute<3>,
     indices: &[u32],
-    normals: &[[f32; 3]],
+    normals: impl Attribute<3>,
     adjacency: &Adjacency,
     vertex: usize,
 ) -> [f32; 3] {
-    if let Some(n) = normalized(Vec3::from(normals[vertex])) {
+    repaired_normal(positions, indices, normals.at(vertex), adjacency, vertex)
+}
+
+/// [`unit_normal`] of vertex `vertex` whose input normal is `input`.
+fn repaired_normal(
+    positions: impl Attribute<3>,
+    indices: &[u32],
+    input: [f32; 3],
+    adjacency: &Adjacency,
+    vertex: usize,
+) -> [f32; 3] {
+    if let Some(n) = normalized(Vec3::from(input)) {
         return n.to_array();
     }
     let mut sum = Vec3::ZERO;
     for &corner in adjacency.corners_of(vertex) {
         let face = corner as usize / 3;
-        let p = [0, 1, 2].map(|k| Vec3::from(positions[indices[face * 3 + k] as usize]));
+        let p = [0, 1, 2].map(|k| Vec3::from(positions.at(indices[face * 3 + k] as usize)));
         sum += cross(p[1] - p[0], p[2] - p[0]);
     }
     normalized(sum).unwrap_or(Vec3::Z).to_array()
 }
 
 /// [`unit_normal`] for every vertex.
-pub fn unit_normals(mesh: &Mesh, adjacency: &Adjacency) -> Vec<[f32; 3]> {
-    let normals = input_normals(mesh);
-    map_indices(mesh.vertex_count(), |v| {
-        unit_normal(&mesh.positions, &mesh.indices, &normals, adjacency, v)
+pub fn unit_normals<'a>(mesh: impl Into<MeshView<'a>>, adjacency: &Adjacency) -> Vec<[f32; 3]> {
+    let mesh = mesh.into();
+    map_input_normals(&mesh, |v, input| {
+        repaired_normal(mesh.positions, mesh.indices, input, adjacency, v)
     })
 }
 
@@ -504,13 +536,13 @@ pub struct Prepared {
 
 /// Validates the mesh and computes its unit normals ([`unit_normals`]; an adjacency is built for
 /// them only when some input normal cannot be normalised).
-pub fn prepare(mesh: &Mesh, context: &str) -> Result<Prepared> {
-    validate(mesh, context)?;
-    let input = input_normals(mesh);
+pub fn prepare<'a>(mesh: impl Into<MeshView<'a>>, context: &str) -> Result<Prepared> {
+    let mesh = mesh.into();
+    validate(&mesh, context)?;
     // One pass, which notes whether some normal cannot be normalised.
     let unusable = AtomicBool::new(false);
-    let direct: Vec<[f32; 3]> = map_indices(mesh.vertex_count(), |v| {
-        normalized(Vec3::from(input[v])).map_or_else(
+    let direct: Vec<[f32; 3]> = map_input_normals(&mesh, |_, input| {
+        normalized(Vec3::from(input)).map_or_else(
             || {
                 unusable.store(true, Relaxed);
                 [0.0; 3]
@@ -521,7 +553,7 @@ pub fn prepare(mesh: &Mesh, context: &str) -> Result<Prepared> {
     if !unusable.into_inner() {
         return Ok(Prepared { normals: direct });
     }
-    let adjacency = Adjacency::build(&mesh.indices, mesh.vertex_count());
+    let adjacency = Adjacency::build(mesh.indices, mesh.vertex_count());
     Ok(Prepared {
         normals: unit_normals(mesh, &adjacency),
     })
@@ -529,7 +561,8 @@ pub fn prepare(mesh: &Mesh, context: &str) -> Result<Prepared> {
 
 /// Runs steps 1-4 on the CPU (rayon across faces and vertices; the result does not depend on the
 /// thread count). `context` names the mesh in errors.
-pub fn compute(mesh: &Mesh, context: &str) -> Result<Tangents> {
+pub fn compute<'a>(mesh: impl Into<MeshView<'a>>, context: &str) -> Result<Tangents> {
+    let mesh = mesh.into();
     let prepared = prepare(mesh, context)?;
     Ok(compute_prepared(mesh, &prepared))
 }
@@ -583,11 +616,26 @@ fn resolve_degenerate(records: &mut [FaceRecord], indices: &[u32], vertex_count:
 /// degenerate faces only, then [`vertex_slots`] and [`assemble`] fused into one pass over each
 /// vertex range with no adjacency (see `vertex_tangents`); the same bits as the steps one after
 /// the other (`tests/reference.rs` checks).
-pub fn compute_prepared(mesh: &Mesh, prepared: &Prepared) -> Tangents {
-    let indices = &mesh.indices;
+pub fn compute_prepared<'a>(mesh: impl Into<MeshView<'a>>, prepared: &Prepared) -> Tangents {
+    let mesh = mesh.into();
+    match mesh.packed() {
+        Some((positions, uvs)) => compute_with(&mesh, positions, uvs, prepared),
+        None => compute_with(&mesh, mesh.positions, mesh.uvs, prepared),
+    }
+}
+
+/// [`compute_prepared`], reading positions and uvs through `positions` and `uvs` (the mesh's
+/// own).
+fn compute_with(
+    mesh: &MeshView,
+    positions: impl Attribute<3>,
+    uvs: impl Attribute<2>,
+    prepared: &Prepared,
+) -> Tangents {
+    let indices = mesh.indices;
     let some_degenerate = AtomicBool::new(false);
     let mut records: Vec<FaceRecord> = map_indices(mesh.triangle_count(), |f| {
-        let record = face_record(&mesh.positions, &mesh.uvs, &prepared.normals, indices, f);
+        let record = face_record(positions, uvs, &prepared.normals, indices, f);
         if record.orientation == 0.0 {
             some_degenerate.store(true, Relaxed);
         }

@@ -23,6 +23,7 @@ pub mod mesh;
 pub mod mikktspace;
 pub(crate) mod parallel;
 pub mod tangents;
+pub mod view;
 
 pub use error::{Error, MeshProblem, Result};
 pub use memory::ensure_memory;
@@ -67,7 +68,11 @@ impl Algorithm {
 
     /// Validates `mesh` and computes its tangents on the CPU. `context` names it in errors;
     /// [`Error::OutOfMemory`] when the system refuses [`Algorithm::cpu_working_memory`].
-    pub fn compute_cpu(self, mesh: &Mesh, context: &str) -> Result<Tangents> {
+    ///
+    /// `mesh` is a [`&Mesh`](Mesh) or a [`MeshView`] of buffers that live elsewhere (an engine's
+    /// interleaved vertices, read where they lie).
+    pub fn compute_cpu<'a>(self, mesh: impl Into<MeshView<'a>>, context: &str) -> Result<Tangents> {
+        let mesh = mesh.into();
         memory::touch_worker_heaps();
         memory::ensure_memory(
             self.cpu_working_memory(mesh.triangle_count(), mesh.vertex_count()),
@@ -81,6 +86,7 @@ impl Algorithm {
 }
 pub use mesh::Mesh;
 pub use tangents::{Stats, Tangents};
+pub use view::{MeshView, Strided, Uvs};
 
 /// The README's code blocks, compiled and run as doctests.
 #[cfg(all(doctest, feature = "gpu"))]

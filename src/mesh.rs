@@ -2,7 +2,8 @@
 //! vertex-to-corner adjacency that both backends gather over.
 
 use crate::error::MeshProblem;
-use crate::parallel::{all_of, for_each_part, part_bounds, parts, write_zeros};
+use crate::parallel::{for_each_part, part_bounds, parts, write_zeros};
+use crate::view::{Attribute, MeshView};
 use glam::Vec3;
 
 /// An indexed triangle mesh, as plain buffers.
@@ -33,78 +34,17 @@ impl Mesh {
         self.positions.len()
     }
 
-    /// Checks everything the math relies on: index count a multiple of 3, every index in range,
-    /// attribute counts equal to the position count, and finite values. Runs before any math.
+    /// Checks everything the math relies on (see [`MeshView::validate`]).
     pub fn validate(&self) -> Result<(), MeshProblem> {
-        let vertex_count = self.positions.len();
-        if self.indices.len() % 3 != 0 {
-            return Err(MeshProblem::IndexCountNotMultipleOf3(self.indices.len()));
-        }
-        if self.uvs.len() != vertex_count {
-            return Err(MeshProblem::CountMismatch {
-                attribute: "TEXCOORD".into(),
-                expected: vertex_count,
-                found: self.uvs.len(),
-            });
-        }
-        if let Some(normals) = &self.normals {
-            if normals.len() != vertex_count {
-                return Err(MeshProblem::CountMismatch {
-                    attribute: "NORMAL".into(),
-                    expected: vertex_count,
-                    found: normals.len(),
-                });
-            }
-        }
-        // A fast pass first; the search only when it fails.
-        let all_in_range = all_of(&self.indices, |&i| (i as usize) < vertex_count);
-        if let Some((position, &value)) = self
-            .indices
-            .iter()
-            .enumerate()
-            .take(if all_in_range { 0 } else { usize::MAX })
-            .find(|(_, &i)| i as usize >= vertex_count)
-        {
-            return Err(MeshProblem::IndexOutOfRange {
-                position,
-                value,
-                vertex_count,
-            });
-        }
-        check_finite("POSITION", self.positions.as_flattened(), 3)?;
-        check_finite("TEXCOORD", self.uvs.as_flattened(), 2)?;
-        if let Some(normals) = &self.normals {
-            check_finite("NORMAL", normals.as_flattened(), 3)?;
-        }
-        Ok(())
+        MeshView::from(self).validate()
     }
 
     /// Fills in missing normals with angle-weighted smooth normals (see [`smooth_normals`]).
     pub fn with_smooth_normals(mut self) -> Self {
         if self.normals.is_none() {
-            self.normals = Some(smooth_normals(&self.positions, &self.indices));
+            self.normals = Some(smooth_normals(&self.positions[..], &self.indices));
         }
         self
-    }
-}
-
-/// The first non-finite component of `values` (`components` per vertex) as an error.
-fn check_finite(
-    attribute: &'static str,
-    values: &[f32],
-    components: usize,
-) -> Result<(), MeshProblem> {
-    // A fast pass first; the search only when it fails.
-    if all_of(values, |v| v.is_finite()) {
-        return Ok(());
-    }
-    match values.iter().position(|v| !v.is_finite()) {
-        Some(at) => Err(MeshProblem::NonFinite {
-            attribute,
-            vertex: at / components,
-            value: values[at],
-        }),
-        None => Ok(()),
     }
 }
 
@@ -112,10 +52,10 @@ fn check_finite(
 /// times the corner angle at the vertex. Vertices are the ones the indices name, so callers that
 /// want normals smooth across UV seams pass position indices. Vertices with no usable face get
 /// +Z; the result is always unit length.
-pub fn smooth_normals(positions: &[[f32; 3]], indices: &[u32]) -> Vec<[f32; 3]> {
-    let mut sums = vec![Vec3::ZERO; positions.len()];
+pub fn smooth_normals(positions: impl Attribute<3>, indices: &[u32]) -> Vec<[f32; 3]> {
+    let mut sums = vec![Vec3::ZERO; positions.count()];
     for tri in indices.chunks_exact(3) {
-        let p = [0, 1, 2].map(|k| Vec3::from(positions[tri[k] as usize]));
+        let p = [0, 1, 2].map(|k| Vec3::from(positions.at(tri[k] as usize)));
         let face_normal = (p[1] - p[0]).cross(p[2] - p[0]).normalize_or_zero();
         if face_normal == Vec3::ZERO {
             continue;

@@ -54,9 +54,10 @@
 use crate::error::{Error, MeshProblem, Result};
 use crate::lengyel::unit_normals;
 use crate::math::{dot, fallback_tangent, max_abs, normalized};
-use crate::mesh::{Adjacency, Mesh};
+use crate::mesh::Adjacency;
 use crate::parallel::{count_both, count_where, map_indices};
 use crate::tangents::{Stats, Tangents};
+use crate::view::{Attribute, MeshView};
 use glam::{Vec2, Vec3, Vec4};
 use std::borrow::Cow;
 
@@ -84,14 +85,14 @@ fn not_zero(x: f32) -> bool {
 /// The weld key of vertex `v`: its position, unit normal and UV bits, with `-0.0` as `0.0`.
 /// GPU twin: `weld_key` in `shaders/mikk_common.glsl`.
 pub fn weld_key(
-    positions: &[[f32; 3]],
+    positions: impl Attribute<3>,
     normals: &[[f32; 3]],
-    uvs: &[[f32; 2]],
+    uvs: impl Attribute<2>,
     v: usize,
 ) -> [u32; 8] {
-    let [px, py, pz] = positions[v];
+    let [px, py, pz] = positions.at(v);
     let [nx, ny, nz] = normals[v];
-    let [u, w] = uvs[v];
+    let [u, w] = uvs.at(v);
     [px, py, pz, nx, ny, nz, u, w].map(|x| (x + 0.0).to_bits())
 }
 
@@ -101,12 +102,16 @@ pub fn weld_key(
 /// hashes, by key, so equal keys are adjacent and the first of each is the lowest vertex.
 /// Sorting keeps the cost `n log n` whatever the keys (no hash-table worst case) and gives the
 /// same answer on any thread count.
-pub fn weld(positions: &[[f32; 3]], normals: &[[f32; 3]], uvs: &[[f32; 2]]) -> Vec<u32> {
+pub fn weld(
+    positions: impl Attribute<3>,
+    normals: &[[f32; 3]],
+    uvs: impl Attribute<2>,
+) -> Vec<u32> {
     let key = |v: u32| weld_key(positions, normals, uvs, v as usize);
-    let order = sort_by_hash(map_indices(positions.len(), |v| {
+    let order = sort_by_hash(map_indices(positions.count(), |v| {
         (key_hash(&key(v as u32)), v as u32)
     }));
-    let mut welded = vec![0u32; positions.len()];
+    let mut welded = vec![0u32; positions.count()];
     let mut run: Vec<([u32; 8], u32)> = Vec::new();
     for same_hash in order.chunk_by(|a, b| a.0 == b.0) {
         if let [(_, v)] = same_hash {
@@ -209,13 +214,13 @@ pub struct FaceInfo {
 
 /// Step 2 for face `face` (see the module docs).
 pub fn face_info(
-    positions: &[[f32; 3]],
-    uvs: &[[f32; 2]],
+    positions: impl Attribute<3>,
+    uvs: impl Attribute<2>,
     indices: &[u32],
     face: usize,
 ) -> FaceInfo {
     let corner = [0, 1, 2].map(|k| indices[face * 3 + k] as usize);
-    let p = corner.map(|i| Vec3::from(positions[i]));
+    let p = corner.map(|i| Vec3::from(positions.at(i)));
     if p[0] == p[1] || p[0] == p[2] || p[1] == p[2] {
         return FaceInfo {
             os: [0.0; 3],
@@ -223,7 +228,7 @@ pub fn face_info(
             flags: DEGENERATE | GROUP_WITH_ANY,
         };
     }
-    let t = corner.map(|i| Vec2::from(uvs[i]));
+    let t = corner.map(|i| Vec2::from(uvs.at(i)));
     let (s1, t1) = (t[1].x - t[0].x, t[1].y - t[0].y);
     let (s2, t2) = (t[2].x - t[0].x, t[2].y - t[0].y);
     let d1 = p[1] - p[0];
@@ -508,7 +513,7 @@ pub fn project(n: Vec3, v: Vec3) -> Vec3 {
 /// The angle-weighted, projected tangent of face `face`'s corner `k` at normal `n` (xyz) and
 /// the angle (w). GPU twin: `corner_contribution` in `shaders/mikk_common.glsl`.
 pub fn corner_contribution(
-    positions: &[[f32; 3]],
+    positions: impl Attribute<3>,
     indices: &[u32],
     info: &FaceInfo,
     n: Vec3,
@@ -516,7 +521,7 @@ pub fn corner_contribution(
     k: usize,
 ) -> Vec4 {
     let project = |v: Vec3| project(n, v);
-    let position = |j: usize| Vec3::from(positions[indices[face * 3 + j] as usize]);
+    let position = |j: usize| Vec3::from(positions.at(indices[face * 3 + j] as usize));
     let p1 = position(k);
     let v1 = project(position((k + 2) % 3) - p1);
     let v2 = project(position((k + 1) % 3) - p1);
@@ -614,7 +619,13 @@ pub struct SlotVectors {
 }
 
 /// The [`SlotVectors`] of welded vertex `vertex`'s slots, in row order, appended to `out`.
-pub fn slot_vectors(mesh: &Mesh, topology: &Topology, vertex: usize, out: &mut Vec<SlotVectors>) {
+pub fn slot_vectors(
+    positions: impl Attribute<3>,
+    indices: &[u32],
+    topology: &Topology,
+    vertex: usize,
+    out: &mut Vec<SlotVectors>,
+) {
     let n = Vec3::from(topology.normals[vertex]);
     for &c in topology.adjacency.corners_of(vertex) {
         let info = &topology.infos[c as usize / 3];
@@ -622,14 +633,7 @@ pub fn slot_vectors(mesh: &Mesh, topology: &Topology, vertex: usize, out: &mut V
             tangent: project(n, Vec3::from(info.os)),
             bitangent: project(n, Vec3::from(info.ot)),
             contribution: if info.flags & GROUP_WITH_ANY == 0 {
-                corner_contribution(
-                    &mesh.positions,
-                    &mesh.indices,
-                    info,
-                    n,
-                    c as usize / 3,
-                    c as usize % 3,
-                )
+                corner_contribution(positions, indices, info, n, c as usize / 3, c as usize % 3)
             } else {
                 Vec4::ZERO
             },
@@ -652,7 +656,8 @@ pub struct BatchScratch {
 /// functions, lane by lane, so the same bits (lanes whose scalar code would take another branch
 /// are computed anyway and replaced by that branch's value).
 pub fn slot_vectors_batch(
-    mesh: &Mesh,
+    positions: impl Attribute<3>,
+    indices: &[u32],
     topology: &Topology,
     vertices: std::ops::Range<usize>,
     scratch: &mut BatchScratch,
@@ -682,8 +687,7 @@ pub fn slot_vectors_batch(
         for &c in adjacency.corners_of(vertex) {
             let (face, k) = (c as usize / 3, c as usize % 3);
             let info = &topology.infos[face];
-            let position =
-                |j: usize| Vec3::from(mesh.positions[mesh.indices[face * 3 + j] as usize]);
+            let position = |j: usize| Vec3::from(positions.at(indices[face * 3 + j] as usize));
             let p1 = position(k);
             let e1 = position((k + 2) % 3) - p1;
             let e2 = position((k + 1) % 3) - p1;
@@ -1040,7 +1044,7 @@ fn groups_of(
 /// order.
 #[allow(clippy::too_many_arguments)]
 pub fn assemble(
-    mesh: &Mesh,
+    mesh: &MeshView,
     normals: &[[f32; 3]],
     adjacency: &Adjacency,
     welded: &[u32],
@@ -1093,7 +1097,7 @@ enum FramesOf<'a> {
 /// [`assemble`], with the frames from `frames_of`.
 #[allow(clippy::too_many_arguments)]
 fn assemble_with(
-    mesh: &Mesh,
+    mesh: &MeshView,
     normals: &[[f32; 3]],
     adjacency: &Adjacency,
     welded: &[u32],
@@ -1274,7 +1278,21 @@ const EXTRA: u32 = 1 << 31;
 
 /// Validates the mesh and runs steps 1-6 on the CPU (rayon across faces and vertices; the
 /// result does not depend on the thread count). `context` names the mesh in errors.
-pub fn compute(mesh: &Mesh, context: &str) -> Result<Tangents> {
+pub fn compute<'a>(mesh: impl Into<MeshView<'a>>, context: &str) -> Result<Tangents> {
+    let mesh = &mesh.into();
+    match mesh.packed() {
+        Some((positions, uvs)) => compute_with(mesh, positions, uvs, context),
+        None => compute_with(mesh, mesh.positions, mesh.uvs, context),
+    }
+}
+
+/// [`compute`], reading positions and uvs through `positions` and `uvs` (the mesh's own).
+fn compute_with(
+    mesh: &MeshView,
+    positions: impl Attribute<3>,
+    uvs: impl Attribute<2>,
+    context: &str,
+) -> Result<Tangents> {
     crate::tangents::validate(mesh, context)?;
     let largest = mesh.indices.len().max(mesh.vertex_count());
     if largest > GROUP_ID as usize {
@@ -1286,23 +1304,23 @@ pub fn compute(mesh: &Mesh, context: &str) -> Result<Tangents> {
             },
         });
     }
-    let vertex_adjacency = Adjacency::build(&mesh.indices, mesh.vertex_count());
-    let normals = unit_normals(mesh, &vertex_adjacency);
-    let welded = weld(&mesh.positions, &normals, &mesh.uvs);
+    let vertex_adjacency = Adjacency::build(mesh.indices, mesh.vertex_count());
+    let normals = unit_normals(*mesh, &vertex_adjacency);
+    let welded = weld(positions, &normals, uvs);
     // Most files are already welded: then the welded topology is the input's.
     let nothing_welded = welded.iter().enumerate().all(|(v, &w)| w as usize == v);
     let (corners, adjacency) = if nothing_welded {
         (
-            Cow::Borrowed(&mesh.indices[..]),
+            Cow::Borrowed(mesh.indices),
             Cow::Borrowed(&vertex_adjacency),
         )
     } else {
-        let corners = welded_corners(&mesh.indices, &welded);
+        let corners = welded_corners(mesh.indices, &welded);
         let adjacency = Adjacency::build(&corners, mesh.vertex_count());
         (Cow::Owned(corners), Cow::Owned(adjacency))
     };
     let infos: Vec<FaceInfo> = map_indices(mesh.triangle_count(), |f| {
-        face_info(&mesh.positions, &mesh.uvs, &mesh.indices, f)
+        face_info(positions, uvs, mesh.indices, f)
     });
     let degenerate: Vec<bool> = map_indices(infos.len(), |f| infos[f].flags & DEGENERATE != 0);
     let neighbors = all_face_neighbors(&corners, &degenerate, &adjacency);
@@ -1331,7 +1349,14 @@ pub fn compute(mesh: &Mesh, context: &str) -> Result<Tangents> {
             ..
         } = scratch;
         vectors.clear();
-        slot_vectors_batch(mesh, &topology, vertex_range.clone(), batch, vectors);
+        slot_vectors_batch(
+            positions,
+            mesh.indices,
+            &topology,
+            vertex_range.clone(),
+            batch,
+            vectors,
+        );
         let first = offsets[vertex_range.start] as usize;
         let row =
             |vertex: usize| offsets[vertex] as usize - first..offsets[vertex + 1] as usize - first;
@@ -1406,6 +1431,8 @@ fn fill_rows<T: Send + bytemuck::Zeroable + Clone, S: Default>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::view::{Strided, Uvs};
+    use crate::Mesh;
 
     #[test]
     fn batched_slot_vectors_have_the_scalar_bits() {
@@ -1443,10 +1470,11 @@ mod tests {
             stretched_u,
             degenerate,
         ] {
+            let view = MeshView::from(&mesh);
             let adjacency = Adjacency::build(&mesh.indices, mesh.vertex_count());
             let normals = unit_normals(&mesh, &adjacency);
             let infos: Vec<FaceInfo> = (0..mesh.triangle_count())
-                .map(|f| face_info(&mesh.positions, &mesh.uvs, &mesh.indices, f))
+                .map(|f| face_info(view.positions, view.uvs, view.indices, f))
                 .collect();
             let topology = Topology {
                 normals: &normals,
@@ -1458,7 +1486,7 @@ mod tests {
             };
             let (mut scalar, mut batched) = (Vec::new(), Vec::new());
             for vertex in 0..mesh.vertex_count() {
-                slot_vectors(&mesh, &topology, vertex, &mut scalar);
+                slot_vectors(view.positions, view.indices, &topology, vertex, &mut scalar);
             }
             // Ranges that start and end inside a lane group, of changing lengths, with one
             // scratch (so a short range follows a long one that left lanes behind).
@@ -1466,7 +1494,14 @@ mod tests {
             let (mut start, mut lengths) = (0, [40, 13, 5].into_iter().cycle());
             while start < mesh.vertex_count() {
                 let end = (start + lengths.next().unwrap()).min(mesh.vertex_count());
-                slot_vectors_batch(&mesh, &topology, start..end, &mut scratch, &mut batched);
+                slot_vectors_batch(
+                    view.positions,
+                    view.indices,
+                    &topology,
+                    start..end,
+                    &mut scratch,
+                    &mut batched,
+                );
                 start = end;
             }
             let bits = |v: &SlotVectors| {
@@ -1506,12 +1541,13 @@ mod tests {
             ),
             (degenerate, false),
         ] {
+            let view = MeshView::from(&mesh);
             let adjacency = Adjacency::build(&mesh.indices, mesh.vertex_count());
             let normals = unit_normals(&mesh, &adjacency);
             let triangles = 0..mesh.triangle_count();
             let infos: Vec<FaceInfo> = triangles
                 .clone()
-                .map(|f| face_info(&mesh.positions, &mesh.uvs, &mesh.indices, f))
+                .map(|f| face_info(view.positions, view.uvs, view.indices, f))
                 .collect();
             let degenerate: Vec<bool> = infos.iter().map(|i| i.flags & DEGENERATE != 0).collect();
             let neighbors: Vec<[u32; 3]> = triangles
@@ -1534,7 +1570,13 @@ mod tests {
             let mut simple_vertices = 0;
             for vertex in 0..mesh.vertex_count() {
                 vectors.clear();
-                slot_vectors(&mesh, &topology, vertex, &mut vectors);
+                slot_vectors(
+                    view.positions,
+                    view.indices,
+                    &topology,
+                    vertex,
+                    &mut vectors,
+                );
                 let empty = <CornerFrame as bytemuck::Zeroable>::zeroed();
                 with.clear();
                 with.resize(vectors.len(), empty);
@@ -1577,10 +1619,11 @@ mod tests {
             degenerate,
             tangled,
         ] {
+            let view = MeshView::from(&mesh);
             let adjacency = Adjacency::build(&mesh.indices, mesh.vertex_count());
             let degenerate: Vec<bool> = (0..mesh.triangle_count())
                 .map(|f| {
-                    face_info(&mesh.positions, &mesh.uvs, &mesh.indices, f).flags & DEGENERATE != 0
+                    face_info(view.positions, view.uvs, view.indices, f).flags & DEGENERATE != 0
                 })
                 .collect();
             let one_by_one: Vec<[u32; 3]> = (0..mesh.triangle_count())
@@ -1627,6 +1670,7 @@ mod tests {
         let positions = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [-0.0, 0.0, 0.0]];
         let normals = [[0.0, 0.0, 1.0]; 3];
         let uvs = [[0.0, 0.0], [1.0, 0.0], [0.0, -0.0]];
-        assert_eq!(weld(&positions, &normals, &uvs), vec![0, 1, 0]);
+        let (positions, uvs) = (Strided::from_slice(&positions), Strided::from_slice(&uvs));
+        assert_eq!(weld(positions, &normals, Uvs::v_up(uvs)), vec![0, 1, 0]);
     }
 }

@@ -3,6 +3,7 @@
 
 use crate::error::{Error, MeshProblem, Result};
 use crate::mesh::Mesh;
+use crate::view::MeshView;
 
 /// Counts of what happened to a mesh.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -72,8 +73,8 @@ impl Tangents {
     }
 }
 
-/// [`Mesh::validate`] plus "at least one triangle", as the error both backends report.
-pub fn validate(mesh: &Mesh, context: &str) -> Result<()> {
+/// [`MeshView::validate`] plus "at least one triangle", as the error both backends report.
+pub fn validate(mesh: &MeshView, context: &str) -> Result<()> {
     mesh.validate().map_err(|problem| Error::InvalidMesh {
         context: context.to_string(),
         problem,

@@ -734,9 +734,9 @@ fn the_final_vertex_buffer_and_draw_written_on_the_gpu_equal_a_cpu_copy() {
                     let normals = mesh.normals.as_ref().unwrap();
                     if tbn::math::normalized(normals[s as usize].into()).is_none() {
                         let n = tbn::lengyel::unit_normal(
-                            &mesh.positions,
+                            tbn::Strided::from_slice(&mesh.positions),
                             &mesh.indices,
-                            normals,
+                            tbn::Strided::from_slice(normals),
                             &adjacency,
                             s as usize,
                         );

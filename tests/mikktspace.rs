@@ -19,8 +19,9 @@ fn per_corner(result: &tbn::Tangents) -> Vec<[f32; 4]> {
 
 /// Whether corner `c`'s face has a tangent of its own (w is only defined there).
 fn ordinary_corner(mesh: &Mesh) -> impl Fn(usize) -> bool + '_ {
+    let view = tbn::MeshView::from(mesh);
     let infos: Vec<_> = (0..mesh.triangle_count())
-        .map(|f| mikktspace::face_info(&mesh.positions, &mesh.uvs, &mesh.indices, f))
+        .map(|f| mikktspace::face_info(view.positions, view.uvs, view.indices, f))
         .collect();
     move |c| infos[c / 3].flags & (DEGENERATE | GROUP_WITH_ANY) == 0
 }

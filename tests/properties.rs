@@ -70,7 +70,8 @@ fn check_invariants(mesh: &Mesh, algorithm: Algorithm) -> Result<(), TestCaseErr
             prop_assert!(t[3] == 1.0 || t[3] == -1.0);
         }
         for (f, tri) in out.indices.chunks_exact(3).enumerate() {
-            let own = tbn::mikktspace::face_info(&mesh.positions, &mesh.uvs, &mesh.indices, f);
+            let view = tbn::MeshView::from(mesh);
+            let own = tbn::mikktspace::face_info(view.positions, view.uvs, view.indices, f);
             if algorithm == Algorithm::Mikktspace && own.flags & tbn::mikktspace::DEGENERATE != 0 {
                 continue;
             }

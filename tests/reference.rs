@@ -282,8 +282,8 @@ fn lengyel_fused_path_gives_the_bits_of_the_steps_one_by_one() {
         let records: Vec<_> = faces
             .clone()
             .map(|f| {
-                let normals = &prepared.normals;
-                lengyel::face_record(&mesh.positions, &mesh.uvs, normals, &mesh.indices, f)
+                let view = tbn::MeshView::from(&mesh);
+                lengyel::face_record(view.positions, view.uvs, &prepared.normals, view.indices, f)
             })
             .collect();
         let orientations: Vec<f32> = faces

@@ -1,55 +1,63 @@
 //! The CPU entry points, shaped like meshoptimizer's `meshopt_generateTangents`: strided
 //! attribute pointers (strides in bytes), optional indices, per-corner output; and a variant
-//! that returns tbn's vertex split.
+//! that returns tbn's vertex split. Both read the caller's buffers where they lie, through a
+//! borrowed [`MeshView`] (no copy of the vertices; NULL indices become the identity list).
 
 use crate::{algorithm, check_flags, guard, tbn_status, Failure, TBN_INDICES_U16, TBN_UV_V_DOWN};
-use tbn_core::{Mesh, Tangents};
+use std::borrow::Cow;
+use tbn_core::{MeshView, Strided, Tangents, Uvs};
 
-/// Reads `count` items of `N` floats, `stride` bytes apart, from a C pointer.
+/// `count` items of `N` floats, `stride` bytes apart, borrowed from a C pointer.
 ///
 /// # Safety
-/// `data` points at `count` items `stride` bytes apart (each `N` floats), readable.
-unsafe fn strided<const N: usize>(
+/// `data` points at `count` items `stride` bytes apart (each `N` floats), readable for `'a`.
+unsafe fn strided<'a, const N: usize>(
     data: *const f32,
     count: usize,
     stride: usize,
-    name: &str,
-) -> Result<Vec<[f32; N]>, Failure> {
+    attribute: &'static str,
+) -> Result<Strided<'a, N>, Failure> {
     if data.is_null() {
-        return Err(Failure::null(name));
+        return Err(Failure::null(attribute));
     }
-    if stride < 4 * N {
-        return Err(Failure::invalid(format!(
-            "{name}: stride {stride} is smaller than the attribute ({} bytes)",
-            4 * N
-        )));
+    // The bytes from the first item to the end of the last; Strided::new checks the stride.
+    let span = match count.checked_sub(1) {
+        None => Some(0),
+        Some(last) => last.checked_mul(stride).and_then(|b| b.checked_add(4 * N)),
     }
-    if count
-        .checked_mul(stride)
-        .is_none_or(|bytes| bytes > isize::MAX as usize)
-    {
-        return Err(Failure::invalid(format!(
-            "{name}: {count} items of {stride} bytes overflow"
-        )));
-    }
-    let bytes = data as *const u8;
-    Ok((0..count)
-        .map(|i| {
-            std::array::from_fn(|k| {
-                // SAFETY: item i lies at i * stride bytes (within count * stride, checked above,
-                // which the caller guarantees readable); unaligned reads allow any stride.
-                unsafe { (bytes.add(i * stride + 4 * k) as *const f32).read_unaligned() }
-            })
-        })
-        .collect())
+    .filter(|&bytes| bytes <= isize::MAX as usize)
+    .ok_or_else(|| {
+        Failure::invalid(format!(
+            "{attribute}: {count} items of {stride} bytes overflow"
+        ))
+    })?;
+    // SAFETY: the caller guarantees `span` readable bytes from `data` (the last item ends
+    // there) for 'a; the span fits in isize (checked).
+    let bytes = unsafe { std::slice::from_raw_parts(data as *const u8, span) };
+    Ok(Strided::new(attribute, bytes, stride, count)?)
 }
 
-/// The mesh the C arguments describe, copied (v flipped for `TBN_UV_V_DOWN`).
+/// The indices the C arguments give: the caller's, borrowed, or for NULL the identity (corner
+/// `i` is vertex `i`).
+///
+/// # Safety
+/// A non-NULL `indices` holds `index_count` readable u32s for `'a`.
+unsafe fn indices_from<'a>(indices: *const u32, index_count: usize) -> Cow<'a, [u32]> {
+    if indices.is_null() {
+        Cow::Owned((0..index_count as u32).collect())
+    } else {
+        // SAFETY: the caller's contract.
+        Cow::Borrowed(unsafe { std::slice::from_raw_parts(indices, index_count) })
+    }
+}
+
+/// Checks the arguments every CPU entry point takes and computes the tangents of the mesh they
+/// describe, read where it lies (no copy of the vertices).
 ///
 /// # Safety
 /// As for [`tbn_generate_tangents`].
 #[allow(clippy::too_many_arguments)]
-unsafe fn mesh_from(
+unsafe fn compute(
     indices: *const u32,
     index_count: usize,
     positions: *const f32,
@@ -60,7 +68,7 @@ unsafe fn mesh_from(
     uvs: *const f32,
     uvs_stride: usize,
     flags: u32,
-) -> Result<Mesh, Failure> {
+) -> Result<Tangents, Failure> {
     check_flags(flags)?;
     if flags & TBN_INDICES_U16 != 0 {
         return Err(Failure::invalid(
@@ -75,40 +83,26 @@ unsafe fn mesh_from(
     if u32::try_from(vertex_count).is_err() || u32::try_from(index_count).is_err() {
         return Err(Failure::invalid("more than 2^32 - 1 vertices or indices"));
     }
-    // SAFETY: the caller's contract: each pointer holds its attribute for every vertex.
-    let (positions, mut uvs) = unsafe {
-        (
-            strided::<3>(positions, vertex_count, positions_stride, "positions")?,
-            strided::<2>(uvs, vertex_count, uvs_stride, "uvs")?,
-        )
-    };
+    // SAFETY (all four): the caller's contract, each pointer holds its attribute for every
+    // vertex (or the indices), readable for this call.
+    let positions = unsafe { strided(positions, vertex_count, positions_stride, "positions")? };
+    let uvs = unsafe { strided(uvs, vertex_count, uvs_stride, "uvs")? };
     let normals = if normals.is_null() {
         None
     } else {
-        // SAFETY: as above.
-        Some(unsafe { strided::<3>(normals, vertex_count, normals_stride, "normals")? })
+        Some(unsafe { strided(normals, vertex_count, normals_stride, "normals")? })
     };
-    if flags & TBN_UV_V_DOWN != 0 {
-        // As tbn's glTF loader reads them.
-        for uv in &mut uvs {
-            uv[1] = 1.0 - uv[1];
-        }
-    }
-    let indices = if indices.is_null() {
-        (0..index_count as u32).collect()
-    } else {
-        // SAFETY: the caller's contract: `indices` holds `index_count` readable u32s.
-        unsafe { std::slice::from_raw_parts(indices, index_count) }.to_vec()
-    };
-    Ok(Mesh {
+    let indices = unsafe { indices_from(indices, index_count) };
+    let mesh = MeshView {
         positions,
-        uvs,
+        uvs: Uvs {
+            values: uvs,
+            // As tbn's glTF loader reads them.
+            v_down: flags & TBN_UV_V_DOWN != 0,
+        },
         normals,
-        indices,
-    })
-}
-
-fn compute(mesh: &Mesh, flags: u32) -> Result<Tangents, Failure> {
+        indices: &indices,
+    };
     let context = "mesh";
     Ok(match algorithm(flags) {
         tbn_core::Algorithm::Lengyel => tbn_core::lengyel::compute(mesh, context)?,
@@ -148,8 +142,8 @@ pub unsafe extern "C" fn tbn_generate_tangents(
             return Err(Failure::null("result"));
         }
         // SAFETY: the caller's contract (see above).
-        let mesh = unsafe {
-            mesh_from(
+        let tangents = unsafe {
+            compute(
                 indices,
                 index_count,
                 positions,
@@ -162,7 +156,6 @@ pub unsafe extern "C" fn tbn_generate_tangents(
                 flags,
             )?
         };
-        let tangents = compute(&mesh, flags)?;
         // SAFETY: `result` holds index_count * 4 writable floats (caller's contract).
         let out = unsafe { std::slice::from_raw_parts_mut(result, 4 * index_count) };
         for (corner, &vertex) in out.chunks_exact_mut(4).zip(&tangents.indices) {
@@ -229,8 +222,8 @@ pub unsafe extern "C" fn tbn_generate_tangents_split(
             }
         }
         // SAFETY: the caller's contract (see above).
-        let mesh = unsafe {
-            mesh_from(
+        let tangents = unsafe {
+            compute(
                 indices,
                 index_count,
                 positions,
@@ -243,7 +236,6 @@ pub unsafe extern "C" fn tbn_generate_tangents_split(
                 flags,
             )?
         };
-        let tangents = compute(&mesh, flags)?;
         let count = tangents.tangents.len();
         // SAFETY: one writable size_t (caller's contract).
         unsafe { result_vertex_count.write(count) };

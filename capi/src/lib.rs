@@ -97,9 +97,16 @@ pub(crate) fn problem_status(problem: &MeshProblem) -> tbn_status {
         MeshProblem::NonFinite { .. } => tbn_status::TBN_ERROR_NON_FINITE,
         MeshProblem::NoTriangles => tbn_status::TBN_ERROR_EMPTY_MESH,
         MeshProblem::TooLarge { .. } => tbn_status::TBN_ERROR_OUT_OF_MEMORY,
-        MeshProblem::IndexCountNotMultipleOf3(_) | MeshProblem::CountMismatch { .. } => {
-            tbn_status::TBN_ERROR_INVALID_ARGUMENT
-        }
+        MeshProblem::IndexCountNotMultipleOf3(_)
+        | MeshProblem::CountMismatch { .. }
+        | MeshProblem::StrideTooSmall { .. }
+        | MeshProblem::BufferTooSmall { .. } => tbn_status::TBN_ERROR_INVALID_ARGUMENT,
+    }
+}
+
+impl From<MeshProblem> for Failure {
+    fn from(problem: MeshProblem) -> Self {
+        Failure(problem_status(&problem), problem.to_string())
     }
 }
 

@@ -28,7 +28,8 @@ fn pieces(mesh: &Mesh, algorithm: Algorithm) -> Vec<Vec<u32>> {
         Algorithm::Mikktspace => {
             let adjacency = crate::mesh::Adjacency::build(&mesh.indices, mesh.vertex_count());
             let normals = crate::lengyel::unit_normals(mesh, &adjacency);
-            crate::mikktspace::weld(&mesh.positions, &normals, &mesh.uvs)
+            let view = crate::MeshView::from(mesh);
+            crate::mikktspace::weld(view.positions, &normals, view.uvs)
         }
     };
     let mut parent: Vec<u32> = (0..mesh.vertex_count() as u32).collect();
@@ -186,7 +187,7 @@ impl Gpu {
         context: &str,
         overrides: &LimitOverrides,
     ) -> Result<(Tangents, GpuTimings, usize)> {
-        crate::tangents::validate(mesh, context)?;
+        crate::tangents::validate(&mesh.into(), context)?;
         let pieces = pieces(mesh, algorithm);
         if pieces.len() < 2 {
             return Err(Error::GpuOutOfMemory(format!(

@@ -81,7 +81,7 @@ impl Gpu {
         context: &str,
         overrides: &LimitOverrides,
     ) -> Result<(Tangents, GpuTimings)> {
-        validate(mesh, context)?;
+        validate(&mesh.into(), context)?;
         self.pipelines.run(
             algorithm,
             self.context.queue(),

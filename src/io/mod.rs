@@ -8,6 +8,7 @@ mod obj;
 
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
+use crate::view::Strided;
 use serde_json::Value;
 use std::io::Write;
 use std::path::{Component, Path, PathBuf};
@@ -248,7 +249,13 @@ fn repair_written_normals(primitive: &mut ScenePrimitive) -> usize {
     let mesh = &primitive.mesh;
     let adjacency = crate::mesh::Adjacency::build(&mesh.indices, mesh.vertex_count());
     for &v in &broken {
-        let n = crate::lengyel::unit_normal(&mesh.positions, &mesh.indices, normals, &adjacency, v);
+        let n = crate::lengyel::unit_normal(
+            Strided::from_slice(&mesh.positions),
+            &mesh.indices,
+            Strided::from_slice(normals),
+            &adjacency,
+            v,
+        );
         let bytes: &[u8] = bytemuck::cast_slice(&n);
         attribute.data[12 * v..12 * v + 12].copy_from_slice(bytes);
     }

@@ -349,7 +349,7 @@ fn smooth_normals_sparse(flat_positions: &[f32], indices: &[u32]) -> Vec<[f32; 3
         .chunks_exact(3)
         .map(|c| [c[0], c[1], c[2]])
         .collect();
-    smooth_normals(&positions, indices)
+    smooth_normals(crate::Strided::from_slice(&positions), indices)
 }
 
 fn collect4<T: Copy, E>(items: [Result<T, E>; 4]) -> Result<[T; 4], E> {
