@@ -170,19 +170,26 @@ struct RunArgs {
     /// clearcoat), as gltfpack does. Primitives without texture coordinates never get tangents.
     #[arg(long)]
     only_normal_mapped: bool,
+    /// The texture coordinates the tangents follow, TEXCOORD_<N>, for every primitive. Without
+    /// it each primitive follows its normal texture's texCoord, then the clearcoat normal
+    /// texture's, then TEXCOORD_0. A primitive without the set is left without TANGENT.
+    #[arg(long, value_name = "N")]
+    uv_set: Option<u32>,
     #[command(flatten)]
     limits: LimitArgs,
 }
 
 impl RunArgs {
     /// Loads `input` and decides which primitives get tangents (`--overwrite`,
-    /// `--only-normal-mapped`); the primitives left out are named in the scene's warnings.
+    /// `--only-normal-mapped`, `--uv-set`); the primitives left out are named in the scene's
+    /// warnings.
     fn load_scene(&self, input: &Path) -> anyhow::Result<Scene> {
         let mut scene = tbn::io::load(input, &self.limits.limits())?;
         let left_out = scene.apply_tangent_policy(&tbn::io::TangentPolicy {
             overwrite: self.overwrite,
             only_normal_mapped: self.only_normal_mapped,
-        });
+            uv_set: self.uv_set,
+        })?;
         scene.warnings.extend(left_out);
         Ok(scene)
     }

@@ -373,3 +373,140 @@ fn meshopt_compressed_files_decode_with_each_filter_and_match_the_same_file_unco
     );
     fixtures::assert_valid(&[dir.path().join("packed.glb")]);
 }
+
+/// Every attribute (and morph-target attribute) of primitive 0, corner by corner: the element
+/// bytes each corner reads, by semantic.
+fn corner_elements(path: &std::path::Path) -> Vec<(String, Vec<Vec<u8>>)> {
+    let scene = tbn::io::load(path, &Default::default()).unwrap();
+    let primitive = &scene.primitives[0];
+    let attributes = primitive.attributes.iter().map(|a| (a.semantic.clone(), a));
+    let targets = primitive
+        .targets
+        .iter()
+        .enumerate()
+        .flat_map(|(t, target)| {
+            target
+                .iter()
+                .map(move |a| (format!("target {t} {}", a.semantic), a))
+        });
+    attributes
+        .chain(targets)
+        .map(|(name, a)| {
+            let corners = primitive.mesh.indices.iter().map(|&v| {
+                let start = v as usize * a.element_size;
+                a.data[start..start + a.element_size].to_vec()
+            });
+            (name, corners.collect())
+        })
+        .collect()
+}
+
+#[test]
+fn sparse_and_zero_filled_accessors_stay_sparse_across_a_split() {
+    let dir = tempfile::tempdir().unwrap();
+    // A quad whose second triangle has mirrored UVs: vertices 0 and 2 split.
+    let positions: [f32; 12] = [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 1.0, 0.0];
+    let normals: [f32; 12] = [0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0];
+    let uvs: [f32; 8] = [0.0, 0.0, 1.0, 0.0, 1.0, 1.0, 2.0, 0.0];
+    let indices: [u32; 6] = [0, 1, 2, 0, 2, 3];
+    let colours: [f32; 16] = [1.0; 16];
+    let red: [f32; 4] = [1.0, 0.0, 0.0, 1.0];
+    let moved: [f32; 6] = [0.0, 0.0, 0.5, 0.0, 0.0, -0.5];
+    let mut blob = Vec::new();
+    let views: Vec<usize> = [
+        bytemuck::cast_slice::<f32, u8>(&positions),
+        bytemuck::cast_slice(&normals),
+        bytemuck::cast_slice(&uvs),
+        bytemuck::cast_slice(&indices),
+        bytemuck::cast_slice(&colours),
+        bytemuck::cast_slice(&[2u16, 0]), // colour: sparse index 2 (padded)
+        bytemuck::cast_slice(&red),
+        bytemuck::cast_slice(&[0u16, 2]), // morph target: sparse indices 0 and 2
+        bytemuck::cast_slice(&moved),
+    ]
+    .iter()
+    .map(|bytes| append(&mut blob, bytes))
+    .collect();
+    let lengths = [48, 48, 32, 24, 64, 2, 16, 4, 24];
+    let buffer_views: Vec<Value> = views
+        .iter()
+        .zip(lengths)
+        .map(|(&offset, length)| json!({ "buffer": 0, "byteOffset": offset, "byteLength": length }))
+        .collect();
+    let doc = json!({
+        "asset": { "version": "2.0" },
+        "scenes": [{ "nodes": [0] }], "nodes": [{ "mesh": 0 }],
+        "meshes": [{
+            "primitives": [{
+                "attributes": { "POSITION": 0, "NORMAL": 1, "TEXCOORD_0": 2, "COLOR_0": 4, "_WEIGHT": 5 },
+                "indices": 3,
+                "targets": [{ "POSITION": 6 }]
+            }],
+            "weights": [0.5]
+        }],
+        "buffers": [data_buffer(&blob)],
+        "bufferViews": buffer_views,
+        "accessors": [
+            { "bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC3", "min": [0, 0, 0], "max": [1, 1, 0] },
+            { "bufferView": 1, "componentType": 5126, "count": 4, "type": "VEC3" },
+            { "bufferView": 2, "componentType": 5126, "count": 4, "type": "VEC2" },
+            { "bufferView": 3, "componentType": 5125, "count": 6, "type": "SCALAR" },
+            { "bufferView": 4, "componentType": 5126, "count": 4, "type": "VEC4",
+              "sparse": { "count": 1, "indices": { "bufferView": 5, "componentType": 5123 }, "values": { "bufferView": 6 } } },
+            { "componentType": 5126, "count": 4, "type": "SCALAR" },
+            { "componentType": 5126, "count": 4, "type": "VEC3", "min": [0, 0, -0.5], "max": [0, 0, 0.5],
+              "sparse": { "count": 2, "indices": { "bufferView": 7, "componentType": 5123 }, "values": { "bufferView": 8 } } }
+        ]
+    });
+    let input = dir.path().join("in.gltf");
+    std::fs::write(&input, serde_json::to_vec(&doc).unwrap()).unwrap();
+    assert_valid(std::slice::from_ref(&input));
+    for algorithm in ["mikktspace", "lengyel"] {
+        let output = dir.path().join(format!("{algorithm}.gltf"));
+        let name = output.file_name().unwrap().to_str().unwrap();
+        let out = tbn_in(
+            dir.path(),
+            &[
+                "in.gltf",
+                name,
+                "--backend",
+                "cpu",
+                "--algorithm",
+                algorithm,
+            ],
+        );
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let written: Value = serde_json::from_slice(&std::fs::read(&output).unwrap()).unwrap();
+        let primitive = &written["meshes"][0]["primitives"][0];
+        let accessor = |index: &Value| &written["accessors"][index.as_u64().unwrap() as usize];
+        assert_eq!(
+            accessor(&primitive["attributes"]["POSITION"])["count"],
+            6,
+            "{algorithm}: split"
+        );
+        // The colour: its base and one set element, now also set on vertex 2's copy.
+        let colour = accessor(&primitive["attributes"]["COLOR_0"]);
+        assert!(colour["bufferView"].is_u64(), "{algorithm}: {colour}");
+        assert_eq!(colour["sparse"]["count"], 2, "{algorithm}: {colour}");
+        // The zero-filled attribute: still no data at all.
+        let weight = accessor(&primitive["attributes"]["_WEIGHT"]);
+        assert!(
+            weight.get("bufferView").is_none() && weight.get("sparse").is_none(),
+            "{weight}"
+        );
+        // The morph target: zeros plus vertices 0 and 2, and both their copies.
+        let target = accessor(&primitive["targets"][0]["POSITION"]);
+        assert!(target.get("bufferView").is_none(), "{algorithm}: {target}");
+        assert_eq!(target["sparse"]["count"], 4, "{algorithm}: {target}");
+        assert_eq!(
+            corner_elements(&output),
+            corner_elements(&input),
+            "{algorithm}"
+        );
+        assert_valid(&[output]);
+    }
+}

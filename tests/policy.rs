@@ -226,6 +226,39 @@ fn only_normal_mapped_follows_the_material_and_the_uv_set_its_normal_texture_nam
 }
 
 #[test]
+fn uv_set_overrides_the_normal_texture_and_leaves_primitives_without_that_set() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut doc = triangle_gltf();
+    let turned: [[f32; 2]; 3] = [[0.0, 0.0], [0.0, 1.0], [1.0, 0.0]];
+    let second = add_accessor(&mut doc, bytemuck::cast_slice(&turned), 5126, 3, "VEC2");
+    doc["images"] = json!([{ "uri": "missing.png" }]);
+    doc["textures"] = json!([{ "source": 0 }]);
+    doc["materials"] = json!([{ "normalTexture": { "index": 0 } }]);
+    doc["meshes"][0]["primitives"] = json!([
+        primitive(&[("TEXCOORD_1", second)], &[], Some(0)),
+        primitive(&[], &[], Some(0)),
+    ]);
+    let (by_material, _) = run(dir.path(), &doc, &[]);
+    let (overridden, stderr) = run(dir.path(), &doc, &["--uv-set", "1", "-q"]);
+    let first = |written: &[Written]| written[0].1.as_ref().expect("computed")[0];
+    assert_eq!(
+        first(&by_material),
+        [1.0, 0.0, 0.0, 1.0],
+        "texCoord 0 by default"
+    );
+    // What the material gives when its normal texture names TEXCOORD_1.
+    doc["materials"][0]["normalTexture"]["texCoord"] = 1.into();
+    let (by_texcoord_1, _) = run(dir.path(), &doc, &[]);
+    assert_eq!(first(&overridden), first(&by_texcoord_1));
+    assert_ne!(first(&overridden), first(&by_material));
+    assert_eq!(overridden[1].1, None, "no TEXCOORD_1: no TANGENT");
+    assert!(
+        stderr.contains("primitive 1: no TEXCOORD_1: left without TANGENT"),
+        "{stderr}"
+    );
+}
+
+#[test]
 fn a_zero_normal_is_written_as_the_normal_tbn_used_and_the_tangents_do_not_change() {
     let dir = tempfile::tempdir().unwrap();
     let mut doc = triangle_gltf();

@@ -7,7 +7,7 @@
 use super::files::{write_files, Placement, Target};
 use super::{
     folder_of, read_capped, resolve_inside, FileId, Limits, PrimitiveCopy, RawAttribute, Scene,
-    ScenePrimitive,
+    ScenePrimitive, Sparse,
 };
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
@@ -103,6 +103,7 @@ struct AccessorData {
     count: usize,
     components: usize,
     bytes: Vec<u8>,
+    sparse: Option<Sparse>,
 }
 
 fn component_size(component_type: u32) -> Option<usize> {
@@ -283,10 +284,21 @@ impl Source<'_> {
         if view_index.is_none() {
             bytes = zeroed(total, self.path, &here)?;
         }
-        if let Some(sparse) = accessor.get("sparse") {
-            self.apply_sparse(sparse, &here, count, element, &mut bytes)?;
-        }
+        let sparse = match accessor.get("sparse") {
+            Some(sparse) => {
+                let base = view_index.is_some().then(|| bytes.clone());
+                let indices = self.apply_sparse(sparse, &here, count, element, &mut bytes)?;
+                Some(Sparse { indices, base })
+            }
+            // All zeros: written again with no data.
+            None if view_index.is_none() => Some(Sparse {
+                indices: Vec::new(),
+                base: None,
+            }),
+            None => None,
+        };
         Ok(AccessorData {
+            sparse,
             component_type,
             kind,
             normalized: accessor["normalized"].as_bool().unwrap_or(false),
@@ -303,7 +315,7 @@ impl Source<'_> {
         count: usize,
         element: usize,
         bytes: &mut [u8],
-    ) -> Result<()> {
+    ) -> Result<Vec<u32>> {
         let sparse_count = get_usize(sparse, "count").unwrap_or(0);
         let index_type = get_usize(&sparse["indices"], "componentType").unwrap_or(0) as u32;
         let index_size = match index_type {
@@ -327,6 +339,7 @@ impl Source<'_> {
         };
         let indices = slice(&sparse["indices"], index_size)?;
         let values = slice(&sparse["values"], element)?;
+        let mut targets = Vec::with_capacity(sparse_count);
         for (k, raw) in indices.chunks_exact(index_size).enumerate() {
             let target = raw
                 .iter()
@@ -335,10 +348,14 @@ impl Source<'_> {
             if target >= count {
                 return Err(self.error(format!("{here}: sparse index {target} >= count {count}")));
             }
+            targets.push(target as u32);
             bytes[target * element..(target + 1) * element]
                 .copy_from_slice(&values[k * element..(k + 1) * element]);
         }
-        Ok(())
+        // The specification asks for increasing indices; the last value set wins either way.
+        targets.sort_unstable();
+        targets.dedup();
+        Ok(targets)
     }
 
     fn raw_attribute(&self, semantic: &str, index: usize, what: &str) -> Result<RawAttribute> {
@@ -365,8 +382,28 @@ impl Source<'_> {
             kind: data.kind,
             normalized: data.normalized,
             data: data.bytes,
+            sparse: data.sparse,
         })
     }
+}
+
+/// Whether the document uses KHR_mesh_quantization (which allows more attribute types).
+pub(super) fn uses_quantization(json: &Value) -> bool {
+    json["extensionsUsed"]
+        .as_array()
+        .is_some_and(|used| used.iter().any(|e| e == "KHR_mesh_quantization"))
+}
+
+/// A `TEXCOORD_n` attribute as the math reads it: floats (normalised integers scaled), v-up.
+pub(super) fn texture_coordinates(
+    attribute: &RawAttribute,
+    what: &str,
+    path: &Path,
+    quantized: bool,
+) -> Result<Vec<[f32; 2]>> {
+    Ok(super::flip_v(&to_vectors(
+        attribute, what, path, quantized,
+    )?))
 }
 
 /// Float vectors from a raw attribute: floats as they are, normalised integers scaled to [0, 1].
@@ -1062,20 +1099,13 @@ fn load_primitive(
 
     let (uv_set, _) = tangent_uv_set(source.json, primitive);
     let uv_name = format!("TEXCOORD_{uv_set}");
-    let quantized = source.json["extensionsUsed"]
-        .as_array()
-        .is_some_and(|used| used.iter().any(|e| e == "KHR_mesh_quantization"));
+    let quantized = uses_quantization(source.json);
     let uv_attribute = attributes.iter().find(|a| a.semantic == uv_name);
     let missing_uvs = uv_attribute.is_none();
     let mesh = Mesh {
         positions: to_vectors(position, &format!("{label} POSITION"), path, quantized)?,
         uvs: match uv_attribute {
-            Some(a) => super::flip_v(&to_vectors(
-                a,
-                &format!("{label} {uv_name}"),
-                path,
-                quantized,
-            )?),
+            Some(a) => texture_coordinates(a, &format!("{label} {uv_name}"), path, quantized)?,
             None => vec![[0.0, 0.0]; vertex_count],
         },
         normals: attributes
@@ -1121,10 +1151,7 @@ fn load_primitive(
 /// own vertex (all attributes and targets follow).
 fn with_flat_normals(loaded: LoadedPrimitive) -> LoadedPrimitive {
     let corners = &loaded.mesh.indices;
-    let gather = |a: &RawAttribute| RawAttribute {
-        data: a.gather(corners, a.element_size),
-        ..a.clone()
-    };
+    let gather = |a: &RawAttribute| a.gathered(corners);
     let normals: Vec<[f32; 3]> = corners
         .chunks_exact(3)
         .flat_map(|tri| {
@@ -1198,7 +1225,8 @@ struct NewView {
 #[derive(serde::Serialize)]
 #[serde(rename_all = "camelCase")]
 struct NewAccessor {
-    buffer_view: usize,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    buffer_view: Option<usize>,
     component_type: u32,
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     normalized: bool,
@@ -1209,12 +1237,15 @@ struct NewAccessor {
     min: Option<Value>,
     #[serde(skip_serializing_if = "Option::is_none")]
     max: Option<Value>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    sparse: Option<Value>,
 }
 
 impl NewAccessor {
     fn new(buffer_view: usize, component_type: u32, count: usize, kind: &str) -> Self {
         NewAccessor {
-            buffer_view,
+            buffer_view: Some(buffer_view),
+            sparse: None,
             component_type,
             normalized: false,
             count,
@@ -1272,33 +1303,76 @@ impl Assembly {
     }
 
     /// A vertex attribute accessor: `attribute`'s elements for `source`, each element padded to
-    /// 4 bytes as glTF requires of vertex data. POSITION gets its min and max.
+    /// 4 bytes as glTF requires of vertex data. POSITION gets its min and max. A sparse
+    /// attribute stays sparse: its base (zeros, or the base's elements for `source`) and a
+    /// sparse section setting every element copied from a set one.
     fn push_attribute(&mut self, attribute: &RawAttribute, source: &[u32]) -> usize {
-        let stride = attribute.element_size.next_multiple_of(4);
-        let view = self.push_view_with(
-            source.len() * stride,
-            Some(ARRAY_BUFFER),
-            // Matrices always say their stride: their columns carry padding.
-            (stride != attribute.element_size || attribute.kind.starts_with("MAT"))
-                .then_some(stride),
-            |out| attribute.gather_into(source, stride, out),
-        );
-        let data = &self.blob[self.blob.len() - source.len() * stride..];
-        let mut accessor = NewAccessor::new(
-            view,
-            attribute.component_type,
-            source.len(),
-            &attribute.kind,
-        );
+        let size = attribute.element_size;
+        let element = |v: usize| {
+            let start = source[v] as usize * size;
+            &attribute.data[start..start + size]
+        };
+        let stride = size.next_multiple_of(4);
+        // Matrices always say their stride: their columns carry padding.
+        let stated_stride = (stride != size || attribute.kind.starts_with("MAT")).then_some(stride);
+        let sparse = attribute
+            .sparse
+            .as_ref()
+            .map(|s| s.gathered(source, size, attribute.count()));
+        let view = match &sparse {
+            None => Some(self.push_view_with(
+                source.len() * stride,
+                Some(ARRAY_BUFFER),
+                stated_stride,
+                |out| attribute.gather_into(source, stride, out),
+            )),
+            Some(Sparse {
+                base: Some(base), ..
+            }) => Some(self.push_view_with(
+                source.len() * stride,
+                Some(ARRAY_BUFFER),
+                stated_stride,
+                |out| {
+                    for (slot, item) in out.chunks_exact_mut(stride).zip(base.chunks_exact(size)) {
+                        slot[..size].copy_from_slice(item);
+                    }
+                },
+            )),
+            Some(Sparse { base: None, .. }) => None,
+        };
+        let mut accessor =
+            NewAccessor::new(0, attribute.component_type, source.len(), &attribute.kind);
+        accessor.buffer_view = view;
         accessor.normalized = attribute.normalized;
+        if let Some(sparse) = sparse.filter(|s| !s.indices.is_empty()) {
+            let (index_type, index_bytes): (u32, Vec<u8>) = if source.len() <= 1 << 16 {
+                let short: Vec<u16> = sparse.indices.iter().map(|&i| i as u16).collect();
+                (5123, bytemuck::cast_slice(&short).to_vec())
+            } else {
+                (5125, bytemuck::cast_slice(&sparse.indices).to_vec())
+            };
+            let indices_view = self.push_view(&index_bytes, None, None);
+            let values_view = self.push_view_with(sparse.indices.len() * size, None, None, |out| {
+                for (slot, &v) in out.chunks_exact_mut(size).zip(&sparse.indices) {
+                    slot.copy_from_slice(element(v as usize));
+                }
+            });
+            accessor.sparse = Some(json!({
+                "count": sparse.indices.len(),
+                "indices": { "bufferView": indices_view, "componentType": index_type },
+                "values": { "bufferView": values_view },
+            }));
+        }
         // The specification requires POSITION's bounds, in the stored (not normalized) values,
         // whatever its component type (KHR_mesh_quantization stores integers).
         if attribute.semantic == "POSITION" && attribute.kind == "VEC3" {
-            if let Some(size) = component_size(attribute.component_type) {
+            if let Some(component) = component_size(attribute.component_type) {
                 let (mut min, mut max) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
-                for element in data.chunks_exact(stride) {
+                for v in 0..source.len() {
+                    let item = element(v);
                     for k in 0..3 {
-                        let value = component_value(attribute.component_type, &element[size * k..]);
+                        let value =
+                            component_value(attribute.component_type, &item[component * k..]);
                         min[k] = min[k].min(value);
                         max[k] = max[k].max(value);
                     }

@@ -56,6 +56,43 @@ pub struct RawAttribute {
     pub element_size: usize,
     /// The elements, tightly packed, little-endian.
     pub data: Vec<u8>,
+    /// How the file stored it when it was a sparse accessor, so that the output stays sparse.
+    pub sparse: Option<Sparse>,
+}
+
+/// A sparse accessor's layout: the elements its sparse section sets (their values are in
+/// [`RawAttribute::data`]) over a base of zeros or of the base's own elements.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sparse {
+    /// The elements the sparse section sets, ascending.
+    pub indices: Vec<u32>,
+    /// The base's elements before the sparse section, tightly packed; `None` for an accessor
+    /// with no bufferView (zeros).
+    pub base: Option<Vec<u8>>,
+}
+
+impl Sparse {
+    /// The layout of the elements `source[0], source[1], ...` of an attribute whose elements
+    /// are `element_size` bytes: every element copied from a set one is set.
+    pub fn gathered(&self, source: &[u32], element_size: usize, count: usize) -> Sparse {
+        let mut set = vec![false; count];
+        for &i in &self.indices {
+            set[i as usize] = true;
+        }
+        Sparse {
+            indices: (0..source.len() as u32)
+                .filter(|&v| set[source[v as usize] as usize])
+                .collect(),
+            base: self.base.as_ref().map(|base| {
+                let mut out = Vec::with_capacity(source.len() * element_size);
+                for &s in source {
+                    let start = s as usize * element_size;
+                    out.extend_from_slice(&base[start..start + element_size]);
+                }
+                out
+            }),
+        }
+    }
 }
 
 impl RawAttribute {
@@ -74,6 +111,19 @@ impl RawAttribute {
             normalized: false,
             element_size: 4 * N,
             data: bytemuck::cast_slice(elements).to_vec(),
+            sparse: None,
+        }
+    }
+
+    /// The attribute of the elements `source[0], source[1], ...` (sparse stays sparse).
+    pub fn gathered(&self, source: &[u32]) -> RawAttribute {
+        RawAttribute {
+            data: self.gather(source, self.element_size),
+            sparse: self
+                .sparse
+                .as_ref()
+                .map(|s| s.gathered(source, self.element_size, self.count())),
+            ..self.clone()
         }
     }
 
@@ -140,6 +190,9 @@ pub struct TangentPolicy {
     pub overwrite: bool,
     /// Only primitives whose material has a normal texture.
     pub only_normal_mapped: bool,
+    /// The texture coordinates the tangents follow (`TEXCOORD_n`) for every primitive, instead
+    /// of the normal texture's; a primitive without that set is left without tangents.
+    pub uv_set: Option<u32>,
 }
 
 /// A primitive whose geometry is that of an earlier one (the same accessors), written with the
@@ -181,12 +234,28 @@ impl Scene {
     /// and not without a normal texture when `policy.only_normal_mapped`. A glTF primitive
     /// left out is written as it is (with the primitives that share its accessors); an OBJ
     /// object is written without `TANGENT`. Returns one line per primitive left out, saying
-    /// why.
-    pub fn apply_tangent_policy(&mut self, policy: &TangentPolicy) -> Vec<String> {
+    /// why; an error when the chosen UV set cannot be read as texture coordinates.
+    pub fn apply_tangent_policy(&mut self, policy: &TangentPolicy) -> Result<Vec<String>> {
         let mut lines = Vec::new();
         let mut kept = Vec::new();
         let mut renumbered = Vec::new();
+        let quantized = gltf::uses_quantization(&self.json);
         for mut primitive in std::mem::take(&mut self.primitives) {
+            if let Some(set) = policy.uv_set {
+                let name = format!("TEXCOORD_{set}");
+                if primitive.uv_source.as_deref() != Some(name.as_str()) {
+                    let attribute = primitive.attributes.iter().find(|a| a.semantic == name);
+                    primitive.uv_source = match attribute {
+                        Some(attribute) => {
+                            let what = format!("{} {name}", primitive.label);
+                            primitive.mesh.uvs =
+                                gltf::texture_coordinates(attribute, &what, &self.path, quantized)?;
+                            Some(name)
+                        }
+                        None => None,
+                    };
+                }
+            }
             // A primitive of the input's document can stay as it is; one tbn builds (OBJ) is
             // written without tangents instead.
             let in_document = self.json["meshes"][primitive.mesh_index]["primitives"]
@@ -196,7 +265,10 @@ impl Scene {
             let reason = if primitive.has_tangents && !policy.overwrite {
                 Some("kept its TANGENT (--overwrite replaces it)".to_string())
             } else if primitive.uv_source.is_none() {
-                Some("no texture coordinates: left without TANGENT".to_string())
+                Some(match policy.uv_set {
+                    Some(set) => format!("no TEXCOORD_{set}: left without TANGENT"),
+                    None => "no texture coordinates: left without TANGENT".to_string(),
+                })
             } else if policy.only_normal_mapped && !primitive.normal_mapped {
                 Some("no normal texture: left without TANGENT".to_string())
             } else {
@@ -221,7 +293,7 @@ impl Scene {
             }
             None => false,
         });
-        lines
+        Ok(lines)
     }
 }
 
