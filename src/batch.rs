@@ -218,7 +218,12 @@ fn process(
     if let Some(parent) = job.output.parent() {
         std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, e))?;
     }
-    tbn::io::write_gltf_consuming(scene, &computed.results, &job.output)?;
+    tbn::io::write_gltf_consuming(
+        scene,
+        &computed.results,
+        &job.output,
+        args.tangent_format.into(),
+    )?;
     let mut stats = tbn::Stats::default();
     for r in &computed.results {
         stats += r.stats;

@@ -175,6 +175,11 @@ struct RunArgs {
     /// texture's, then TEXCOORD_0. A primitive without the set is left without TANGENT.
     #[arg(long, value_name = "N")]
     uv_set: Option<u32>,
+    /// How the written TANGENTs are stored. The integer formats are KHR_mesh_quantization's
+    /// (added to the file's required extensions): snorm16 is within 0.002 degrees of the
+    /// float tangent, snorm8 within 0.4 degrees; w is always exact.
+    #[arg(long, value_enum, default_value_t = TangentFormat::Float)]
+    tangent_format: TangentFormat,
     #[command(flatten)]
     limits: LimitArgs,
 }
@@ -231,6 +236,26 @@ impl From<Algorithm> for tbn::Algorithm {
         match a {
             Algorithm::Mikktspace => tbn::Algorithm::Mikktspace,
             Algorithm::Lengyel => tbn::Algorithm::Lengyel,
+        }
+    }
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum TangentFormat {
+    /// 32-bit floats (16 bytes per vertex).
+    Float,
+    /// Normalized 16-bit integers (8 bytes; adds KHR_mesh_quantization).
+    Snorm16,
+    /// Normalized 8-bit integers (4 bytes; adds KHR_mesh_quantization).
+    Snorm8,
+}
+
+impl From<TangentFormat> for tbn::packing::TangentFormat {
+    fn from(f: TangentFormat) -> Self {
+        match f {
+            TangentFormat::Float => tbn::packing::TangentFormat::Float,
+            TangentFormat::Snorm16 => tbn::packing::TangentFormat::Snorm16,
+            TangentFormat::Snorm8 => tbn::packing::TangentFormat::Snorm8,
         }
     }
 }
@@ -477,7 +502,12 @@ fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         .iter()
         .filter(|p| p.normals_generated)
         .count();
-    warnings.extend(tbn::io::write_gltf_consuming(scene, results, &output)?);
+    warnings.extend(tbn::io::write_gltf_consuming(
+        scene,
+        results,
+        &output,
+        args.tangent_format.into(),
+    )?);
     let written = Instant::now();
     spinner.finish_and_clear();
 

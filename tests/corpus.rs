@@ -23,7 +23,7 @@ fn convert(input: &Path, output: &Path, algorithm: Algorithm) {
                 .unwrap_or_else(|e| panic!("{e}"))
         })
         .collect();
-    io::write_gltf(&scene, &results, output).unwrap();
+    io::write_gltf(&scene, &results, output, Default::default()).unwrap();
 }
 
 #[test]
@@ -60,7 +60,7 @@ fn every_corpus_file_converts_and_passes_the_validator() {
             let output = dir
                 .path()
                 .join(format!("generated-{name}-{}.glb", algorithm.name()));
-            io::write_gltf(&scene, &results, &output).unwrap();
+            io::write_gltf(&scene, &results, &output, Default::default()).unwrap();
             outputs.push(output);
             inputs.push(PathBuf::new());
         }
@@ -180,7 +180,13 @@ fn nothing_is_lost_and_split_vertices_carry_every_attribute() {
     );
     let out_dir = tempfile::tempdir().unwrap();
     let output = out_dir.path().join("rich-out.glb");
-    io::write_gltf(&scene, std::slice::from_ref(&result), &output).unwrap();
+    io::write_gltf(
+        &scene,
+        std::slice::from_ref(&result),
+        &output,
+        Default::default(),
+    )
+    .unwrap();
 
     let written = io::load(&output, &Limits::default()).unwrap();
     let json = &written.json;
@@ -243,7 +249,13 @@ fn nothing_is_lost_and_split_vertices_carry_every_attribute() {
 
     // A .gltf output beside its .bin validates too.
     let gltf_output = out_dir.path().join("rich-out.gltf");
-    io::write_gltf(&scene, std::slice::from_ref(&result), &gltf_output).unwrap();
+    io::write_gltf(
+        &scene,
+        std::slice::from_ref(&result),
+        &gltf_output,
+        Default::default(),
+    )
+    .unwrap();
     if let Some(reports) = validate(&[output, gltf_output]) {
         for (file, errors, messages) in reports {
             assert_eq!(errors, 0, "{file}: {messages:?}");
@@ -321,7 +333,13 @@ fn replaced_attributes_are_dropped_and_every_other_reference_is_renumbered() {
     let primitive = &scene.primitives[0];
     let result = tbn::mikktspace::compute(&primitive.mesh, &primitive.label).unwrap();
     let output = dir.path().join("pruned.glb");
-    io::write_gltf(&scene, std::slice::from_ref(&result), &output).unwrap();
+    io::write_gltf(
+        &scene,
+        std::slice::from_ref(&result),
+        &output,
+        Default::default(),
+    )
+    .unwrap();
     let written = io::load(&output, &Limits::default()).unwrap();
     let json = &written.json;
     // Kept: POSITION (the points use it) and the three animation and skin accessors, in their
@@ -387,7 +405,7 @@ fn strips_and_fans_become_triangles_and_points_pass_through() {
         .map(|p| tbn::mikktspace::compute(&p.mesh, &p.label).unwrap())
         .collect();
     let output = dir.path().join("modes.glb");
-    io::write_gltf(&scene, &results, &output).unwrap();
+    io::write_gltf(&scene, &results, &output, Default::default()).unwrap();
     let written = io::load(&output, &Limits::default()).unwrap();
     assert_eq!(written.json["meshes"][0]["primitives"][0]["mode"], 4);
     assert_eq!(written.json["meshes"][0]["primitives"][2]["mode"], 0);
@@ -447,7 +465,7 @@ fn obj_objects_become_meshes_with_material_names() {
         .map(|p| tbn::mikktspace::compute(&p.mesh, &p.label).unwrap())
         .collect();
     let output = dir.path().join("two.glb");
-    io::write_gltf(&scene, &results, &output).unwrap();
+    io::write_gltf(&scene, &results, &output, Default::default()).unwrap();
     let written = io::load(&output, &Limits::default()).unwrap();
     let names: Vec<&str> = written.json["meshes"]
         .as_array()

@@ -510,3 +510,67 @@ fn sparse_and_zero_filled_accessors_stay_sparse_across_a_split() {
         assert_valid(&[output]);
     }
 }
+
+#[test]
+fn integer_tangents_are_quantization_clean_and_read_back_within_their_error() {
+    let dir = tempfile::tempdir().unwrap();
+    fixtures::generate_torus(dir.path(), "torus.glb", 2000);
+    let load = |name: &str| {
+        let scene = tbn::io::load(&dir.path().join(name), &Default::default()).unwrap();
+        let primitive = scene.primitives.into_iter().next().unwrap();
+        (
+            primitive.tangents.expect("a TANGENT"),
+            primitive.mesh.indices,
+        )
+    };
+    let mut sizes = Vec::new();
+    for format in ["float", "snorm16", "snorm8"] {
+        let name = format!("{format}.glb");
+        let out = tbn_in(
+            dir.path(),
+            &[
+                "torus.glb",
+                &name,
+                "--backend",
+                "cpu",
+                "--tangent-format",
+                format,
+            ],
+        );
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        sizes.push(std::fs::metadata(dir.path().join(&name)).unwrap().len());
+        assert_valid(&[dir.path().join(&name)]);
+    }
+    // Same vertices and splits; the stored tangents within each format's stated error.
+    let (float, indices) = load("float.glb");
+    for (format, bound) in [("snorm16", 0.002), ("snorm8", 0.4)] {
+        let (stored, stored_indices) = load(&format!("{format}.glb"));
+        assert_eq!(stored_indices, indices, "{format}");
+        for (a, b) in float.iter().zip(&stored) {
+            assert!(
+                tbn::tangents::angle_degrees(*a, *b) <= bound,
+                "{format}: {a:?} {b:?}"
+            );
+            assert_eq!(a[3], b[3], "{format}: w");
+        }
+        let glb = std::fs::read(dir.path().join(format!("{format}.glb"))).unwrap();
+        let json_length = u32::from_le_bytes(glb[12..16].try_into().unwrap()) as usize;
+        let doc: Value = serde_json::from_slice(&glb[20..20 + json_length]).unwrap();
+        for list in ["extensionsUsed", "extensionsRequired"] {
+            assert!(
+                doc[list]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .any(|e| e == "KHR_mesh_quantization"),
+                "{format}: {list}"
+            );
+        }
+    }
+    // 16, 8 and 4 bytes of tangent per vertex.
+    assert!(sizes[0] > sizes[1] && sizes[1] > sizes[2], "{sizes:?}");
+}

@@ -24,7 +24,7 @@ fuzz_target!(|data: &[u8]| {
     let dir = tempfile::tempdir().expect("a temporary folder");
     for output in ["out.glb", "out.gltf"] {
         let output = dir.path().join(output);
-        if tbn::io::write_gltf(&scene, &results, &output).is_err() {
+        if tbn::io::write_gltf(&scene, &results, &output, Default::default()).is_err() {
             continue;
         }
         let again = tbn::io::load(&output, &tbn::io::Limits::default())

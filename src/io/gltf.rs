@@ -11,6 +11,7 @@ use super::{
 };
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
+use crate::packing::TangentFormat;
 use crate::tangents::Tangents;
 use base64::Engine as _;
 use serde_json::{json, Map, Value};
@@ -1002,19 +1003,16 @@ fn load_primitive(
             .collect()
     };
     let mut attributes = read_all(attribute_map, "")?;
+    // The file's own tangents, float or (KHR_mesh_quantization) normalized integers.
     let tangents = attributes
         .iter()
-        .find(|a| a.semantic == "TANGENT" && a.component_type == 5126 && a.kind == "VEC4")
-        .map(|a| {
-            a.data
-                .chunks_exact(16)
-                .map(|e| {
-                    std::array::from_fn(|k| {
-                        f32::from_le_bytes(e[4 * k..4 * k + 4].try_into().expect("4 bytes"))
-                    })
-                })
-                .collect::<Vec<[f32; 4]>>()
-        });
+        .find(|a| {
+            a.semantic == "TANGENT"
+                && a.kind == "VEC4"
+                && (a.component_type == FLOAT
+                    || (a.normalized && matches!(a.component_type, 5120 | 5122)))
+        })
+        .and_then(|a| to_vectors::<4>(a, "TANGENT", source.path, true).ok());
     attributes.retain(|a| a.semantic != "TANGENT");
     let position = attributes
         .iter()
@@ -1395,13 +1393,19 @@ impl Assembly {
 
 /// Writes `scene` with `results` (one per primitive) to `output` as `.glb` or `.gltf` (+ `.bin`
 /// beside it), atomically. Returns warnings (images that could not be embedded).
-pub fn write_gltf(scene: &Scene, results: &[Tangents], output: &Path) -> Result<Vec<String>> {
+/// `format` is how the TANGENTs are stored (with KHR_mesh_quantization for the integer ones).
+pub fn write_gltf(
+    scene: &Scene,
+    results: &[Tangents],
+    output: &Path,
+    format: TangentFormat,
+) -> Result<Vec<String>> {
     assert_eq!(
         scene.primitives.len(),
         results.len(),
         "one result per primitive"
     );
-    write(scene, scene.json.clone(), results, true, output)
+    write(scene, scene.json.clone(), results, Some(format), output)
 }
 
 /// [`write_gltf`] that consumes the scene, so its glTF document is changed in place instead of
@@ -1410,6 +1414,7 @@ pub fn write_gltf_consuming(
     mut scene: Scene,
     results: &[Tangents],
     output: &Path,
+    format: TangentFormat,
 ) -> Result<Vec<String>> {
     assert_eq!(
         scene.primitives.len(),
@@ -1417,7 +1422,7 @@ pub fn write_gltf_consuming(
         "one result per primitive"
     );
     let json = std::mem::take(&mut scene.json);
-    write(&scene, json, results, true, output)
+    write(&scene, json, results, Some(format), output)
 }
 
 /// Writes `scene` as it is, without computing or adding tangents (for `tbn generate`).
@@ -1427,15 +1432,16 @@ pub fn write_gltf_without_tangents(scene: &Scene, output: &Path) -> Result<Vec<S
         .iter()
         .map(|p| Tangents::unchanged(&p.mesh))
         .collect();
-    write(scene, scene.json.clone(), &unchanged, false, output)
+    write(scene, scene.json.clone(), &unchanged, None, output)
 }
 
-/// Writes `json` (the scene's document, to be changed into the output's) with the scene's data.
+/// Writes `json` (the scene's document, to be changed into the output's) with the scene's data
+/// and, with a `tangent_format`, the computed tangents stored that way.
 fn write(
     scene: &Scene,
     mut json: Value,
     results: &[Tangents],
-    with_tangents: bool,
+    tangent_format: Option<TangentFormat>,
     output: &Path,
 ) -> Result<Vec<String>> {
     let binary = output
@@ -1479,6 +1485,7 @@ fn write(
         .sum();
     let mut assembly = keep_input_data(scene, &mut json, new_bytes)?;
     let mut warnings = Vec::new();
+    let mut quantized_tangents = false;
     embed_images(scene, &mut json, &mut assembly, &mut warnings)?;
 
     for (primitive, result) in scene.primitives.iter().zip(results) {
@@ -1487,19 +1494,15 @@ fn write(
             let accessor = assembly.push_attribute(attribute, &result.source);
             attributes.insert(attribute.semantic.clone(), accessor.into());
         }
-        if with_tangents && primitive.compute {
-            let view = assembly.push_view(
-                bytemuck::cast_slice(&result.tangents),
-                Some(ARRAY_BUFFER),
-                None,
-            );
-            assembly.accessors.push(Entry::New(NewAccessor::new(
-                view,
-                FLOAT,
-                result.tangents.len(),
-                "VEC4",
-            )));
+        if let Some(format) = tangent_format.filter(|_| primitive.compute) {
+            let view =
+                assembly.push_view(&format.encode(&result.tangents), Some(ARRAY_BUFFER), None);
+            let mut accessor =
+                NewAccessor::new(view, format.component_type(), result.tangents.len(), "VEC4");
+            accessor.normalized = format != TangentFormat::Float;
+            assembly.accessors.push(Entry::New(accessor));
             attributes.insert("TANGENT".into(), (assembly.accessors.len() - 1).into());
+            quantized_tangents |= format != TangentFormat::Float;
         }
         let index_view = assembly.push_view(
             bytemuck::cast_slice(&result.indices),
@@ -1536,6 +1539,18 @@ fn write(
         slot["mode"] = 4.into();
         if !targets.is_empty() {
             slot["targets"] = Value::Array(targets);
+        }
+    }
+    if quantized_tangents {
+        // Integer tangents are KHR_mesh_quantization's; a reader without it must refuse the
+        // file rather than misread it.
+        for list in ["extensionsUsed", "extensionsRequired"] {
+            let names = json[list].as_array().cloned().unwrap_or_default();
+            if !names.iter().any(|n| n == "KHR_mesh_quantization") {
+                let mut names = names;
+                names.push("KHR_mesh_quantization".into());
+                json[list] = Value::Array(names);
+            }
         }
     }
     for copy in &scene.copies {
