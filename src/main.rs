@@ -102,6 +102,11 @@ enum Command {
         /// Smallest share of corners (percent) whose w must agree.
         #[arg(long, default_value_t = 100.0)]
         min_w_agreement: f64,
+        /// Compare corner by corner without checking that the corners' positions match: for a
+        /// quantized or re-encoded copy of the same triangles, whose positions are stored in
+        /// another space (KHR_mesh_quantization moves the offset and scale into the node).
+        #[arg(long)]
+        any_positions: bool,
         /// Machine-readable output on stdout.
         #[arg(long)]
         json: bool,
@@ -314,9 +319,20 @@ fn main() -> ExitCode {
                 b,
                 max_angle,
                 min_w_agreement,
+                any_positions,
                 json,
                 limits,
-            }) => compare(a, b, *max_angle, *min_w_agreement, *json, &limits.limits()),
+            }) => compare(
+                a,
+                b,
+                &CompareLimits {
+                    max_angle: *max_angle,
+                    min_w_agreement: *min_w_agreement,
+                    check_positions: !*any_positions,
+                },
+                *json,
+                &limits.limits(),
+            ),
             Some(Command::Generate {
                 kind,
                 output,
@@ -975,14 +991,29 @@ fn corner_tangents(scene: &Scene) -> Vec<Corners> {
         .collect()
 }
 
+/// What `tbn compare` holds two files to.
+#[derive(Clone, Copy)]
+struct CompareLimits {
+    /// Largest angle (degrees) between corresponding tangents.
+    max_angle: f64,
+    /// Smallest share of corners (percent) whose w agrees.
+    min_w_agreement: f64,
+    /// Whether corresponding corners must be at the same position.
+    check_positions: bool,
+}
+
 fn compare(
     a: &Path,
     b: &Path,
-    max_angle: f64,
-    min_w_agreement: f64,
+    tolerance: &CompareLimits,
     as_json: bool,
     limits: &Limits,
 ) -> anyhow::Result<ExitCode> {
+    let CompareLimits {
+        max_angle,
+        min_w_agreement,
+        check_positions,
+    } = *tolerance;
     let (scene_a, scene_b) = (tbn::io::load(a, limits)?, tbn::io::load(b, limits)?);
     let (corners_a, corners_b) = (corner_tangents(&scene_a), corner_tangents(&scene_b));
     if corners_a.len() != corners_b.len() {
@@ -1010,7 +1041,7 @@ fn compare(
                 (None, _) => "the first file",
                 _ => "the second file",
             };
-            not_compared.push(format!("{label_b}: no float VEC4 TANGENT in {missing}"));
+            not_compared.push(format!("{label_b}: no TANGENT in {missing}"));
             continue;
         };
         compared += 1;
@@ -1027,7 +1058,7 @@ fn compare(
             .fold(0f32, |m, x| m.max(x.abs()))
             .max(1e-30);
         for (c, (pa, pb)) in positions_a.iter().zip(positions_b).enumerate() {
-            if (0..3).any(|k| (pa[k] - pb[k]).abs() > 1e-5 * extent) {
+            if check_positions && (0..3).any(|k| (pa[k] - pb[k]).abs() > 1e-5 * extent) {
                 bail!(Error::Usage(format!(
                     "{label}: corner {c} is at {pa:?} in one file and {pb:?} in the other: not the same triangles"
                 )));

@@ -304,7 +304,7 @@ fn compare_takes_the_primitives_with_tangents_on_both_sides_and_info_lists_every
     assert_eq!(report["corners"], 3);
     let skipped = report["not_compared"][0].as_str().unwrap();
     assert!(
-        skipped.contains("primitive 1: no float VEC4 TANGENT in either file"),
+        skipped.contains("primitive 1: no TANGENT in either file"),
         "{skipped}"
     );
     let out = tbn_in(dir.path(), &["info", "a.gltf", "--json"]);
