@@ -3,7 +3,7 @@
 
 mod fixtures;
 
-use fixtures::{assert_valid, tbn_in, triangle_gltf};
+use fixtures::{assert_valid, corner_elements, tbn_in, triangle_gltf};
 use serde_json::{json, Value};
 
 #[test]
@@ -372,33 +372,6 @@ fn meshopt_compressed_files_decode_with_each_filter_and_match_the_same_file_unco
         "a carried attribute decoded as meshopt does"
     );
     fixtures::assert_valid(&[dir.path().join("packed.glb")]);
-}
-
-/// Every attribute (and morph-target attribute) of primitive 0, corner by corner: the element
-/// bytes each corner reads, by semantic.
-fn corner_elements(path: &std::path::Path) -> Vec<(String, Vec<Vec<u8>>)> {
-    let scene = tbn::io::load(path, &Default::default()).unwrap();
-    let primitive = &scene.primitives[0];
-    let attributes = primitive.attributes.iter().map(|a| (a.semantic.clone(), a));
-    let targets = primitive
-        .targets
-        .iter()
-        .enumerate()
-        .flat_map(|(t, target)| {
-            target
-                .iter()
-                .map(move |a| (format!("target {t} {}", a.semantic), a))
-        });
-    attributes
-        .chain(targets)
-        .map(|(name, a)| {
-            let corners = primitive.mesh.indices.iter().map(|&v| {
-                let start = v as usize * a.element_size;
-                a.data[start..start + a.element_size].to_vec()
-            });
-            (name, corners.collect())
-        })
-        .collect()
 }
 
 #[test]
