@@ -20,6 +20,21 @@
 // GPU input only: 16-bit indices.
 #define TBN_INDICES_U16 4
 
+// [`tbn_pack_tangents`] and [`crate::tbn_final_vertices::tangent_format`]: four 32-bit floats.
+#define TBN_TANGENT_FLOAT 0
+
+// Normalized 16-bit integers ×4 (xyzw): 2 words.
+#define TBN_TANGENT_SNORM16 1
+
+// Normalized 8-bit integers ×4 (xyzw): 1 word.
+#define TBN_TANGENT_SNORM8 2
+
+// The direction octahedral in two snorm16 halves, the sign of w in the lowest bit: 1 word.
+#define TBN_TANGENT_OCTAHEDRAL16 3
+
+// The frame as a unit quaternion, snorm16 ×4, the sign of its w the bitangent sign: 2 words.
+#define TBN_TANGENT_QTANGENT16 4
+
 // Words of the info buffer's header; the split sources follow.
 #define TBN_INFO_WORDS 12
 
@@ -142,7 +157,7 @@ typedef struct tbn_final_vertices {
   uint32_t copy_count;
   // The engine's streams.
   struct tbn_vertex_copy copies[TBN_MAX_VERTEX_COPIES];
-  // Where the `vec4` tangents go (with `TBN_FINAL_TANGENTS`).
+  // Where the tangents go (with `TBN_FINAL_TANGENTS`), stored as `tangent_format` says.
   struct tbn_vertex_stream tangents;
   // Where replaced normals go (with `TBN_FINAL_NORMALS`).
   struct tbn_vertex_stream normals;
@@ -150,6 +165,9 @@ typedef struct tbn_final_vertices {
   struct tbn_buffer_range draw;
   // `TBN_FINAL_*` bits.
   uint32_t flags;
+  // How the tangents are stored: a `TBN_TANGENT_*` value (0, `TBN_TANGENT_FLOAT`, is four
+  // floats; the others are [`crate::tbn_pack_tangents`]'s bits).
+  uint32_t tangent_format;
 } tbn_final_vertices;
 
 // What [`tbn_gpu_record`] writes; sizes from [`tbn_gpu_output_sizes`].
@@ -245,6 +263,26 @@ enum tbn_status tbn_generate_tangents_split(float *result_tangents,
                                             const float *uvs,
                                             size_t uvs_stride,
                                             uint32_t flags);
+
+// 32-bit words per tangent stored in `format` (a `TBN_TANGENT_*` value): 4, 2, 1, 1, 2; 0 for
+// an unknown value.
+uint32_t tbn_tangent_format_words(uint32_t format);
+
+// Packs `count` tangents (4 floats each: xyz and w, as [`tbn_generate_tangents`] gives them)
+// into `result`, [`tbn_tangent_format_words`] words each, with the bits the GPU's final vertex
+// pass writes. `normals` (3 floats each, `normals_stride` bytes apart, normalised as tbn's
+// passes normalise them) are needed by `TBN_TANGENT_QTANGENT16` only and may be NULL
+// otherwise; a normal that cannot be normalised (zero or not finite) is refused.
+//
+// # Safety
+// `tangents` holds `4 * count` readable floats, `result` `words * count` writable words, and a
+// non-NULL `normals` `count` normals `normals_stride` bytes apart.
+enum tbn_status tbn_pack_tangents(uint32_t *result,
+                                  uint32_t format,
+                                  const float *tangents,
+                                  const float *normals,
+                                  size_t normals_stride,
+                                  size_t count);
 
 // Builds the pipelines of both algorithms on the engine's device, after checking it (Vulkan
 // 1.0, 27 storage buffers per stage). `pipeline_cache` is a `VkPipelineCache` or 0.

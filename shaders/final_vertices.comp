@@ -29,6 +29,7 @@ layout(push_constant) uniform FinalParams {
     uint tangents_offset;   // words, binding 1
     uint input_normal_offset; // words, binding 3
     uint input_normal_stride;
+    uint tangent_format;    // mode 1: 0 float, 1 snorm16, 2 snorm8, 3 octahedral16, 4 qtangent16
 } params;
 
 layout(std430, set = 0, binding = 0) readonly buffer F0 { uint v[]; } info_in;
@@ -41,6 +42,87 @@ layout(std430, set = 0, binding = 6) writeonly buffer F6 { uint v[]; } draw_out;
 
 #define INFO_WORDS 12u
 #define NONE 0xffffffffu
+
+// The stored tangent formats, operation for operation as src/packing.rs (its module docs are
+// the specification).
+int snorm16(float x) { return int(roundEven(clamp(x, -1.0, 1.0) * 32767.0)); }
+int snorm8(float x) { return int(roundEven(clamp(x, -1.0, 1.0) * 127.0)); }
+uint halves(int low, int high) { return (uint(low) & 0xffffu) | (uint(high) << 16); }
+float sign_not_zero(float x) { return x >= 0.0 ? 1.0 : -1.0; }
+
+vec2 octahedral(vec3 v) {
+    precise float l1 = abs(v.x) + abs(v.y) + abs(v.z);
+    precise float x = v.x / l1;
+    precise float y = v.y / l1;
+    if (v.z < 0.0) {
+        precise float fx = (1.0 - abs(y)) * sign_not_zero(x);
+        precise float fy = (1.0 - abs(x)) * sign_not_zero(y);
+        return vec2(fx, fy);
+    }
+    return vec2(x, y);
+}
+
+vec4 qtangent(vec4 tangent, vec3 n) {
+    vec3 t = tangent.xyz;
+    vec3 b = cross3(n, t);
+    // m[row][column] of the columns t, b, n.
+    float m00 = t.x, m01 = b.x, m02 = n.x;
+    float m10 = t.y, m11 = b.y, m12 = n.y;
+    float m20 = t.z, m21 = b.z, m22 = n.z;
+    precise float trace = m00 + m11 + m22;
+    precise vec4 q;
+    if (trace > 0.0) {
+        precise float s = sqrt(trace + 1.0) * 2.0;
+        q = vec4((m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s, 0.25 * s);
+    } else if (m00 > m11 && m00 > m22) {
+        precise float s = sqrt(1.0 + m00 - m11 - m22) * 2.0;
+        q = vec4(0.25 * s, (m01 + m10) / s, (m02 + m20) / s, (m21 - m12) / s);
+    } else if (m11 > m22) {
+        precise float s = sqrt(1.0 + m11 - m00 - m22) * 2.0;
+        q = vec4((m01 + m10) / s, 0.25 * s, (m12 + m21) / s, (m02 - m20) / s);
+    } else {
+        precise float s = sqrt(1.0 + m22 - m00 - m11) * 2.0;
+        q = vec4((m02 + m20) / s, (m12 + m21) / s, 0.25 * s, (m10 - m01) / s);
+    }
+    precise float length = sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w);
+    precise vec4 unit = q / length;
+    if (unit.w < 0.0) {
+        unit = -unit;
+    }
+    unit.w = max(unit.w, uintBitsToFloat(0x38000100u)); // 1 / 32767 in f32, as packing.rs has it
+    if (tangent.w < 0.0) {
+        unit = -unit;
+    }
+    return unit;
+}
+
+// The words of `tangent` (at unit normal `n`) in `format`; `count` of them are used.
+uvec4 encode_tangent(uint format, vec4 tangent, vec3 n, out uint count) {
+    if (format == 1u) {
+        count = 2u;
+        return uvec4(halves(snorm16(tangent.x), snorm16(tangent.y)),
+                     halves(snorm16(tangent.z), snorm16(tangent.w)), 0u, 0u);
+    }
+    if (format == 2u) {
+        count = 1u;
+        uint word = (uint(snorm8(tangent.x)) & 0xffu) | ((uint(snorm8(tangent.y)) & 0xffu) << 8)
+            | ((uint(snorm8(tangent.z)) & 0xffu) << 16) | (uint(snorm8(tangent.w)) << 24);
+        return uvec4(word, 0u, 0u, 0u);
+    }
+    if (format == 3u) {
+        count = 1u;
+        vec2 p = octahedral(tangent.xyz);
+        int sign_bit = tangent.w < 0.0 ? 1 : 0;
+        return uvec4(halves(snorm16(p.x), (snorm16(p.y) & ~1) | sign_bit), 0u, 0u, 0u);
+    }
+    if (format == 4u) {
+        count = 2u;
+        vec4 q = qtangent(tangent, n);
+        return uvec4(halves(snorm16(q.x), snorm16(q.y)), halves(snorm16(q.z), snorm16(q.w)), 0u, 0u);
+    }
+    count = 4u;
+    return floatBitsToUint(tangent);
+}
 
 void main() {
     uint item = gl_GlobalInvocationID.x;
@@ -74,8 +156,16 @@ void main() {
     }
     uint to = params.destination_offset + i * params.destination_stride;
     if (params.mode == 1u) {
-        for (uint k = 0u; k < 4u; k++) {
-            destination_out.v[to + k] = tangents_in.v[params.tangents_offset + 4u * i + k];
+        uint t = params.tangents_offset + 4u * i;
+        vec4 tangent = uintBitsToFloat(uvec4(tangents_in.v[t], tangents_in.v[t + 1u],
+                                             tangents_in.v[t + 2u], tangents_in.v[t + 3u]));
+        // The unit normal the passes used for the source vertex (vertex scratch NORMALS).
+        vec3 n = uintBitsToFloat(uvec3(vertex_scratch.v[3u * source], vertex_scratch.v[3u * source + 1u],
+                                       vertex_scratch.v[3u * source + 2u]));
+        uint count;
+        uvec4 words = encode_tangent(params.tangent_format, tangent, n, count);
+        for (uint k = 0u; k < count; k++) {
+            destination_out.v[to + k] = words[k];
         }
         return;
     }

@@ -887,3 +887,80 @@ fn the_final_vertex_buffer_and_draw_written_on_the_gpu_equal_a_cpu_copy() {
     }
     close_clean(engine, &[]);
 }
+
+#[test]
+fn packed_tangents_written_on_the_gpu_have_the_cpu_encoders_bits() {
+    use tbn::gpu::{BufferRange, FinalVertices};
+    use tbn::packing::TangentFormat;
+    let Some(engine) = engine() else { return };
+    {
+        let core = pipelines(&engine);
+        let mut mesh = tbn::generate::mirrored_torus(20, 10);
+        let mut normals = tbn::lengyel::input_normals(&mesh).into_owned();
+        normals[7] = [0.0; 3]; // the QTangent frame is made with tbn's replacement
+        mesh.normals = Some(normals);
+        let adjacency = tbn::mesh::Adjacency::build(&mesh.indices, mesh.vertex_count());
+        let unit_normals = tbn::lengyel::unit_normals(&mesh, &adjacency);
+        let upload = engine::upload(&engine, &mesh, Layout::Interleaved);
+        let usage = tbn::gpu::REQUIREMENTS.buffer_usage | vk::BufferUsageFlags::TRANSFER_SRC;
+        for algorithm in [Algorithm::Mikktspace, Algorithm::Lengyel] {
+            let expected = algorithm.compute_cpu(&mesh, "torus").unwrap();
+            let (v, f) = (mesh.vertex_count() as u32, mesh.triangle_count() as u32);
+            // Room for the most output vertices there can be.
+            let most = tbn::gpu::output_sizes(algorithm, v, f).tangents as usize / 16;
+            for format in TangentFormat::ALL {
+                // Each packed tangent at word 1 of a 3-word vertex (QTangent and snorm16 fill
+                // two words, the others one or, for float, a 5-word vertex).
+                let stride = format.words() + 1;
+                let destination = engine.buffer(
+                    4 * (stride * most) as u64,
+                    usage,
+                    vk::MemoryPropertyFlags::DEVICE_LOCAL,
+                );
+                let mut outputs = engine::outputs(&engine, &upload.input);
+                outputs.output.vertices = Some(FinalVertices {
+                    tangents: Some(tbn::gpu::VertexStream {
+                        range: BufferRange {
+                            buffer: destination.buffer,
+                            offset: 0,
+                            size: destination.size,
+                        },
+                        offset: 4,
+                        stride: 4 * stride as u64,
+                    }),
+                    tangent_format: format,
+                    ..FinalVertices::default()
+                });
+                let mut scratch = scratch_for(&core, &mesh);
+                record_and_wait(
+                    &engine,
+                    &core,
+                    &mut scratch,
+                    algorithm,
+                    &upload.input,
+                    &outputs.output,
+                );
+                let words: Vec<u32> =
+                    bytemuck::pod_collect_to_vec(&engine.read(&destination, 0, destination.size));
+                for (i, (&source, &tangent)) in
+                    expected.source.iter().zip(&expected.tangents).enumerate()
+                {
+                    let cpu = format.encode(tangent, unit_normals[source as usize]);
+                    let gpu = &words[i * stride + 1..i * stride + 1 + format.words()];
+                    assert_eq!(
+                        gpu,
+                        &cpu[..format.words()],
+                        "{algorithm:?} {format:?} vertex {i}"
+                    );
+                }
+                drop(scratch);
+                engine.destroy(destination);
+                engine.destroy(outputs.buffer);
+            }
+        }
+        for buffer in upload.buffers {
+            engine.destroy(buffer);
+        }
+    }
+    close_clean(engine, &[]);
+}

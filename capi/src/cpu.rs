@@ -5,6 +5,7 @@
 
 use crate::{algorithm, check_flags, guard, tbn_status, Failure, TBN_INDICES_U16, TBN_UV_V_DOWN};
 use std::borrow::Cow;
+use tbn_core::packing::TangentFormat;
 use tbn_core::{MeshView, Strided, Tangents, Uvs};
 
 /// `count` items of `N` floats, `stride` bytes apart, borrowed from a C pointer.
@@ -251,6 +252,106 @@ pub unsafe extern "C" fn tbn_generate_tangents_split(
             std::slice::from_raw_parts_mut(result_sources, count).copy_from_slice(&tangents.source);
             std::slice::from_raw_parts_mut(result_indices, index_count)
                 .copy_from_slice(&tangents.indices);
+        }
+        Ok(())
+    })
+}
+
+/// [`tbn_pack_tangents`] and [`crate::tbn_final_vertices::tangent_format`]: four 32-bit floats.
+pub const TBN_TANGENT_FLOAT: u32 = 0;
+/// Normalized 16-bit integers ×4 (xyzw): 2 words.
+pub const TBN_TANGENT_SNORM16: u32 = 1;
+/// Normalized 8-bit integers ×4 (xyzw): 1 word.
+pub const TBN_TANGENT_SNORM8: u32 = 2;
+/// The direction octahedral in two snorm16 halves, the sign of w in the lowest bit: 1 word.
+pub const TBN_TANGENT_OCTAHEDRAL16: u32 = 3;
+/// The frame as a unit quaternion, snorm16 ×4, the sign of its w the bitangent sign: 2 words.
+pub const TBN_TANGENT_QTANGENT16: u32 = 4;
+
+/// The format a `TBN_TANGENT_*` value names.
+pub(crate) fn tangent_format(value: u32) -> Result<TangentFormat, Failure> {
+    match value {
+        TBN_TANGENT_FLOAT => Ok(TangentFormat::Float),
+        TBN_TANGENT_SNORM16 => Ok(TangentFormat::Snorm16),
+        TBN_TANGENT_SNORM8 => Ok(TangentFormat::Snorm8),
+        TBN_TANGENT_OCTAHEDRAL16 => Ok(TangentFormat::Octahedral16),
+        TBN_TANGENT_QTANGENT16 => Ok(TangentFormat::QTangent16),
+        _ => Err(Failure::invalid(format!("unknown tangent format {value}"))),
+    }
+}
+
+/// 32-bit words per tangent stored in `format` (a `TBN_TANGENT_*` value): 4, 2, 1, 1, 2; 0 for
+/// an unknown value.
+#[no_mangle]
+pub extern "C" fn tbn_tangent_format_words(format: u32) -> u32 {
+    tangent_format(format).map_or(0, |f| f.words() as u32)
+}
+
+/// Packs `count` tangents (4 floats each: xyz and w, as [`tbn_generate_tangents`] gives them)
+/// into `result`, [`tbn_tangent_format_words`] words each, with the bits the GPU's final vertex
+/// pass writes. `normals` (3 floats each, `normals_stride` bytes apart, normalised as tbn's
+/// passes normalise them) are needed by `TBN_TANGENT_QTANGENT16` only and may be NULL
+/// otherwise; a normal that cannot be normalised (zero or not finite) is refused.
+///
+/// # Safety
+/// `tangents` holds `4 * count` readable floats, `result` `words * count` writable words, and a
+/// non-NULL `normals` `count` normals `normals_stride` bytes apart.
+#[no_mangle]
+pub unsafe extern "C" fn tbn_pack_tangents(
+    result: *mut u32,
+    format: u32,
+    tangents: *const f32,
+    normals: *const f32,
+    normals_stride: usize,
+    count: usize,
+) -> tbn_status {
+    guard(|| {
+        let format = tangent_format(format)?;
+        if result.is_null() {
+            return Err(Failure::null("result"));
+        }
+        if tangents.is_null() {
+            return Err(Failure::null("tangents"));
+        }
+        let normals = if format == TangentFormat::QTangent16 || !normals.is_null() {
+            // SAFETY: the caller's contract: `count` normals `normals_stride` bytes apart.
+            Some(unsafe { strided::<3>(normals, count, normals_stride, "normals")? })
+        } else {
+            None
+        };
+        let words = format.words();
+        if count
+            .checked_mul(4 * words)
+            .is_none_or(|b| b > isize::MAX as usize)
+        {
+            return Err(Failure::invalid(format!("{count} tangents overflow")));
+        }
+        // SAFETY: `4 * count` readable floats and `words * count` writable words (caller's
+        // contract; the sizes fit in isize, checked above).
+        let (tangents, out) = unsafe {
+            (
+                std::slice::from_raw_parts(tangents, 4 * count),
+                std::slice::from_raw_parts_mut(result, words * count),
+            )
+        };
+        for (i, (tangent, slot)) in tangents
+            .chunks_exact(4)
+            .zip(out.chunks_exact_mut(words))
+            .enumerate()
+        {
+            let normal = match &normals {
+                Some(normals) => tbn_core::math::normalized(normals.get(i).into())
+                    .ok_or_else(|| {
+                        Failure::new(
+                            tbn_status::TBN_ERROR_NON_FINITE,
+                            format!("normal {i} cannot be normalised"),
+                        )
+                    })?
+                    .to_array(),
+                None => [0.0, 0.0, 1.0],
+            };
+            let tangent = [tangent[0], tangent[1], tangent[2], tangent[3]];
+            slot.copy_from_slice(&format.encode(tangent, normal)[..words]);
         }
         Ok(())
     })

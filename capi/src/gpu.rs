@@ -125,7 +125,7 @@ pub struct tbn_final_vertices {
     pub copy_count: u32,
     /// The engine's streams.
     pub copies: [tbn_vertex_copy; TBN_MAX_VERTEX_COPIES as usize],
-    /// Where the `vec4` tangents go (with `TBN_FINAL_TANGENTS`).
+    /// Where the tangents go (with `TBN_FINAL_TANGENTS`), stored as `tangent_format` says.
     pub tangents: tbn_vertex_stream,
     /// Where replaced normals go (with `TBN_FINAL_NORMALS`).
     pub normals: tbn_vertex_stream,
@@ -133,6 +133,9 @@ pub struct tbn_final_vertices {
     pub draw: tbn_buffer_range,
     /// `TBN_FINAL_*` bits.
     pub flags: u32,
+    /// How the tangents are stored: a `TBN_TANGENT_*` value (0, `TBN_TANGENT_FLOAT`, is four
+    /// floats; the others are [`crate::tbn_pack_tangents`]'s bits).
+    pub tangent_format: u32,
 }
 
 fn final_vertices(f: &tbn_final_vertices) -> Result<FinalVertices, Failure> {
@@ -157,6 +160,7 @@ fn final_vertices(f: &tbn_final_vertices) -> Result<FinalVertices, Failure> {
         });
     }
     out.tangents = (f.flags & TBN_FINAL_TANGENTS != 0).then(|| stream(&f.tangents));
+    out.tangent_format = crate::cpu::tangent_format(f.tangent_format)?;
     out.normals = (f.flags & TBN_FINAL_NORMALS != 0).then(|| stream(&f.normals));
     out.draw = (f.flags & TBN_FINAL_DRAW != 0).then(|| range(&f.draw));
     Ok(out)

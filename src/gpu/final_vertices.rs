@@ -12,6 +12,7 @@ use super::core::{
     VertexStream,
 };
 use crate::error::{Error, Result};
+use crate::packing::TangentFormat;
 use ash::vk;
 
 /// Engine streams [`FinalVertices::copies`] can hold.
@@ -48,8 +49,13 @@ pub struct VertexCopy {
 pub struct FinalVertices {
     /// The engine's streams, copied first.
     pub copies: [Option<VertexCopy>; MAX_VERTEX_COPIES],
-    /// Where each output vertex's `vec4` tangent goes (in a copy's destination, after the copy).
+    /// Where each output vertex's tangent goes (in a copy's destination, after the copy),
+    /// stored as `tangent_format` says.
     pub tangents: Option<VertexStream>,
+    /// How the tangents are stored: float4 by default, or packed ([`TangentFormat`]:
+    /// snorm16x4, snorm8x4, octahedral, or a QTangent quaternion of the whole frame, made with
+    /// the unit normal the passes used).
+    pub tangent_format: TangentFormat,
     /// Where each output vertex's normal goes when tbn replaced its source's (the others keep
     /// what the copy wrote): usually the normal attribute of a copy's destination.
     pub normals: Option<VertexStream>,
@@ -76,9 +82,21 @@ pub(super) struct FinalParams {
     tangents_offset: u32,
     input_normal_offset: u32,
     input_normal_stride: u32,
+    tangent_format: u32,
 }
 
 const NONE: u32 = u32::MAX;
+
+/// `FinalParams::tangent_format`: the shader's number for each format.
+fn format_code(format: TangentFormat) -> u32 {
+    match format {
+        TangentFormat::Float => 0,
+        TangentFormat::Snorm16 => 1,
+        TangentFormat::Snorm8 => 2,
+        TangentFormat::Octahedral16 => 3,
+        TangentFormat::QTangent16 => 4,
+    }
+}
 /// Bindings, in the shader's order.
 const INFO: usize = 0;
 const TANGENTS: usize = 1;
@@ -197,6 +215,7 @@ impl FinalPlan {
             tangents_offset: tangents.lead_words,
             input_normal_offset: input_normals.lead_words,
             input_normal_stride: stride(normals_in.stride, "input normal")?,
+            tangent_format: format_code(vertices.tangent_format),
             draw_offset: NONE,
             ..FinalParams::default()
         };
@@ -247,7 +266,12 @@ impl FinalPlan {
         }
         let copies = dispatches.len();
         let streams = [
-            (vertices.tangents, 1, 16, "tangent"),
+            (
+                vertices.tangents,
+                1,
+                4 * vertices.tangent_format.words() as u64,
+                "tangent",
+            ),
             (vertices.normals, 2, 12, "normal"),
         ];
         for (stream, mode, bytes, name) in streams {
@@ -542,10 +566,43 @@ mod tests {
                 stride: 52,
             }),
             draw: Some(range(6, 20, 20)),
+            tangent_format: TangentFormat::Float,
         };
         let scratch = range(7, 0, 4096);
         let plan = FinalPlan::new(&input, &output, &vertices, &scratch, 20, 16, 1 << 27).unwrap();
         assert_eq!((plan.dispatches.len(), plan.copies, plan.items), (3, 1, 20));
+        // A packed tangent needs only its own words after the last vertex's start: 8 bytes of
+        // QTangent fit where 16 bytes of float do not.
+        let packed = |format: TangentFormat| FinalVertices {
+            tangents: Some(VertexStream {
+                range: range(5, 0, 19 * 12 + 8),
+                offset: 0,
+                stride: 12,
+            }),
+            tangent_format: format,
+            ..FinalVertices::default()
+        };
+        let qtangent = FinalPlan::new(
+            &input,
+            &output,
+            &packed(TangentFormat::QTangent16),
+            &scratch,
+            20,
+            16,
+            1 << 27,
+        )
+        .unwrap();
+        assert_eq!(qtangent.dispatches[0].params.tangent_format, 4);
+        assert!(FinalPlan::new(
+            &input,
+            &output,
+            &packed(TangentFormat::Float),
+            &scratch,
+            20,
+            16,
+            1 << 27
+        )
+        .is_err());
         let [copy, tangents, normals] = [0, 1, 2].map(|k| plan.dispatches[k]);
         assert_eq!((copy.params.mode, copy.params.words), (0, 9));
         assert_eq!(

@@ -1444,6 +1444,12 @@ fn write(
     tangent_format: Option<TangentFormat>,
     output: &Path,
 ) -> Result<Vec<String>> {
+    if let Some(format) = tangent_format.filter(|f| f.gltf_component_type().is_none()) {
+        return Err(Error::Usage(format!(
+            "glTF has no TANGENT type for {}: write float, snorm16 or snorm8",
+            format.name()
+        )));
+    }
     let binary = output
         .extension()
         .map(|e| e.eq_ignore_ascii_case("glb"))
@@ -1495,10 +1501,15 @@ fn write(
             attributes.insert(attribute.semantic.clone(), accessor.into());
         }
         if let Some(format) = tangent_format.filter(|_| primitive.compute) {
-            let view =
-                assembly.push_view(&format.encode(&result.tangents), Some(ARRAY_BUFFER), None);
+            let (Some(bytes), Some(component_type)) = (
+                format.encode_for_gltf(&result.tangents),
+                format.gltf_component_type(),
+            ) else {
+                unreachable!("write checked the format first");
+            };
+            let view = assembly.push_view(&bytes, Some(ARRAY_BUFFER), None);
             let mut accessor =
-                NewAccessor::new(view, format.component_type(), result.tangents.len(), "VEC4");
+                NewAccessor::new(view, component_type, result.tangents.len(), "VEC4");
             accessor.normalized = format != TangentFormat::Float;
             assembly.accessors.push(Entry::New(accessor));
             attributes.insert("TANGENT".into(), (assembly.accessors.len() - 1).into());

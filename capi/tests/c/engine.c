@@ -281,8 +281,12 @@ typedef struct GpuResult {
     uint32_t *sources;
 } GpuResult;
 
+/* Records tbn with the final vertex pass writing the tangents as `tangent_format`, runs it, and
+ * checks the final vertices against their sources and, for a packed format, against
+ * tbn_pack_tangents of the float tangents. */
 static GpuResult gpu_run(Gpu *gpu, tbn_gpu *core, tbn_scratch *scratch, uint32_t flags,
-                         const Vertex *vertices, uint32_t v, const uint32_t *indices, uint32_t f) {
+                         uint32_t tangent_format, const Vertex *vertices, uint32_t v,
+                         const uint32_t *indices, uint32_t f) {
     DEVICE_FN(vkAllocateCommandBuffers);
     DEVICE_FN(vkBeginCommandBuffer);
     DEVICE_FN(vkEndCommandBuffer);
@@ -321,6 +325,7 @@ static GpuResult gpu_run(Gpu *gpu, tbn_gpu *core, tbn_scratch *scratch, uint32_t
         .normals = {whole(&final_vertices), offsetof(Final, vertex.normal), sizeof(Final)},
         .draw = whole(&draw),
         .flags = TBN_FINAL_TANGENTS | TBN_FINAL_NORMALS | TBN_FINAL_DRAW,
+        .tangent_format = tangent_format,
     };
     tbn_mesh_output output = {whole(&tangents), whole(&out_indices), whole(&info), &final};
     VkCommandBufferAllocateInfo allocate = {.sType = VK_STRUCTURE_TYPE_COMMAND_BUFFER_ALLOCATE_INFO,
@@ -364,10 +369,17 @@ static GpuResult gpu_run(Gpu *gpu, tbn_gpu *core, tbn_scratch *scratch, uint32_t
         /* The final vertices: each its source's vertex and its own tangent (the test mesh has
          * no normal for tbn to replace); the draw: every index, one instance. */
         const Final *written = final_vertices.mapped;
+        uint32_t packed_words = tbn_tangent_format_words(tangent_format);
         int mismatches = 0;
         for (uint32_t i = 0; i < out.vertex_count && out.decoded == TBN_OK; i++) {
-            if (memcmp(&written[i].vertex, &vertices[out.sources[i]], sizeof(Vertex)) != 0 ||
-                memcmp(written[i].tangent, out.tangents + 4 * i, sizeof(float) * 4) != 0)
+            uint32_t packed[4];
+            const Vertex *source = &vertices[out.sources[i]];
+            expect_status("tbn_pack_tangents",
+                          tbn_pack_tangents(packed, tangent_format, out.tangents + 4 * i,
+                                            source->normal, sizeof(Vertex), 1),
+                          TBN_OK);
+            if (memcmp(&written[i].vertex, source, sizeof(Vertex)) != 0 ||
+                memcmp(written[i].tangent, packed, 4 * packed_words) != 0)
                 mismatches++;
         }
         CHECK(mismatches == 0, "%d final vertices differ from their sources", mismatches);
@@ -463,7 +475,7 @@ int main(int argc, char **argv) {
     expect_status("tbn_scratch_create", tbn_scratch_create(core, 0, v, f, &scratch), TBN_OK);
     uint32_t flags[2] = {0, TBN_LENGYEL};
     for (int k = 0; k < 2; k++) {
-        GpuResult r = gpu_run(&gpu, core, scratch, flags[k], vertices, v, indices, f);
+        GpuResult r = gpu_run(&gpu, core, scratch, flags[k], TBN_TANGENT_FLOAT, vertices, v, indices, f);
         expect_status("gpu record", r.recorded, TBN_OK);
         expect_status("gpu info", r.decoded, TBN_OK);
         write_split(out, r.vertex_count, r.tangents, r.indices, n, r.sources);
@@ -471,11 +483,29 @@ int main(int argc, char **argv) {
         free(r.indices);
         free(r.sources);
     }
+    /* Packed tangents from the final vertex pass: the bits tbn_pack_tangents gives. */
+    uint32_t packed_formats[4] = {TBN_TANGENT_SNORM16, TBN_TANGENT_SNORM8, TBN_TANGENT_OCTAHEDRAL16,
+                                  TBN_TANGENT_QTANGENT16};
+    for (int k = 0; k < 4; k++) {
+        GpuResult r = gpu_run(&gpu, core, scratch, TBN_LENGYEL, packed_formats[k], vertices, v,
+                              indices, f);
+        expect_status("gpu record, packed", r.recorded, TBN_OK);
+        free(r.tangents);
+        free(r.indices);
+        free(r.sources);
+    }
+    expect_status("tbn_pack_tangents, unknown format",
+                  tbn_pack_tangents(packed_formats, 9, vertices[0].normal, NULL, 0, 1),
+                  TBN_ERROR_INVALID_ARGUMENT);
+    expect_status("tbn_pack_tangents, QTangent without normals",
+                  tbn_pack_tangents(packed_formats, TBN_TANGENT_QTANGENT16, vertices[0].normal, NULL,
+                                    0, 1),
+                  TBN_ERROR_NULL_POINTER);
     /* Bad values on the GPU: reported in the info header, outputs in bounds. */
     uint32_t *bad = malloc(sizeof(uint32_t) * n);
     memcpy(bad, indices, sizeof(uint32_t) * n);
     bad[5] = 0x3fffffffu;
-    GpuResult r = gpu_run(&gpu, core, scratch, 0, vertices, v, bad, f);
+    GpuResult r = gpu_run(&gpu, core, scratch, 0, TBN_TANGENT_FLOAT, vertices, v, bad, f);
     expect_status("gpu record, bad index", r.recorded, TBN_OK);
     expect_status("gpu info, index 0x3fffffff", r.decoded, TBN_ERROR_INDEX_OUT_OF_RANGE);
     for (size_t c = 0; c < n; c++)
@@ -486,7 +516,7 @@ int main(int argc, char **argv) {
     Vertex *broken = malloc(sizeof(Vertex) * v);
     memcpy(broken, vertices, sizeof(Vertex) * v);
     broken[2].normal[0] = NAN;
-    r = gpu_run(&gpu, core, scratch, TBN_LENGYEL, broken, v, indices, f);
+    r = gpu_run(&gpu, core, scratch, TBN_LENGYEL, TBN_TANGENT_FLOAT, broken, v, indices, f);
     expect_status("gpu info, NaN normal", r.decoded, TBN_ERROR_NON_FINITE);
     free(r.tangents);
     free(r.indices);
@@ -494,7 +524,7 @@ int main(int argc, char **argv) {
     /* A scratch of a smaller capacity refuses the mesh; NULL arguments are refused. */
     tbn_scratch *small = NULL;
     expect_status("tbn_scratch_create, small", tbn_scratch_create(core, 0, 3, 1, &small), TBN_OK);
-    r = gpu_run(&gpu, core, small, 0, vertices, v, indices, f);
+    r = gpu_run(&gpu, core, small, 0, TBN_TANGENT_FLOAT, vertices, v, indices, f);
     expect_status("gpu record, scratch too small", r.recorded, TBN_ERROR_USAGE);
     expect_status("gpu record, NULL input", tbn_gpu_record(core, gpu.device, scratch, 0, NULL, NULL),
                   TBN_ERROR_NULL_POINTER);
