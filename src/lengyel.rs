@@ -439,6 +439,7 @@ pub fn assemble(indices: &[u32], orientations: &[f32], slots: &[VertexSlots]) ->
         }
     });
     Tangents {
+        morph_targets: Vec::new(),
         stats: Stats {
             triangles: indices.len() / 3,
             vertices_in: vertex_count,
@@ -709,6 +710,7 @@ fn compute_with(
         .enumerate()
         .for_each(patch);
     Tangents {
+        morph_targets: Vec::new(),
         stats: Stats {
             triangles: records.len(),
             vertices_in: vertex_count,

@@ -21,6 +21,7 @@ pub mod math;
 pub mod memory;
 pub mod mesh;
 pub mod mikktspace;
+pub mod morph;
 pub mod packing;
 pub(crate) mod parallel;
 pub mod tangents;

@@ -630,19 +630,30 @@ struct Computed {
     notes: Vec<String>,
 }
 
-fn cpu_results(scene: &Scene, algorithm: tbn::Algorithm) -> anyhow::Result<Vec<Tangents>> {
-    scene
-        .primitives
-        .iter()
-        .map(|p| {
-            if !p.compute {
-                return Ok(Tangents::unchanged(&p.mesh));
-            }
-            algorithm
-                .compute_cpu(&p.mesh, &p.label)
-                .map_err(anyhow::Error::from)
-        })
-        .collect()
+/// The CPU backend's results for every primitive, morph targets included, and the notes the
+/// targets gave.
+fn cpu_results(
+    scene: &Scene,
+    algorithm: tbn::Algorithm,
+) -> anyhow::Result<(Vec<Tangents>, Vec<String>)> {
+    let mut notes = Vec::new();
+    let mut results = Vec::with_capacity(scene.primitives.len());
+    for p in &scene.primitives {
+        if !p.compute {
+            results.push(Tangents::unchanged(&p.mesh));
+            continue;
+        }
+        let mut tangents = algorithm.compute_cpu(&p.mesh, &p.label)?;
+        if !p.targets.is_empty() {
+            let (targets, lines) = scene.target_tangents(p, &tangents, |mesh, label| {
+                algorithm.compute_cpu(mesh, label)
+            })?;
+            tangents.morph_targets = targets;
+            notes.extend(lines);
+        }
+        results.push(tangents);
+    }
+    Ok((results, notes))
 }
 
 /// `TBN_INJECT_FAULT=allocation|submit|wait:N:oom|lost`, a test hook that makes one Vulkan
@@ -714,6 +725,15 @@ fn gpu_results(
             }
             other => other?,
         };
+        let mut tangents = tangents;
+        if !primitive.targets.is_empty() {
+            let (targets, lines) = scene.target_tangents(primitive, &tangents, |mesh, label| {
+                gpu.compute(mesh, algorithm, label, &overrides)
+                    .map(|(tangents, _)| tangents)
+            })?;
+            tangents.morph_targets = targets;
+            notes.extend(lines);
+        }
         total = GpuTimings {
             upload: total.upload + t.upload,
             adjacency_pass: add(total.adjacency_pass, t.adjacency_pass),
@@ -837,10 +857,12 @@ fn compute_scene_on(
 fn cpu_computed(
     scene: &Scene,
     algorithm: tbn::Algorithm,
-    notes: Vec<String>,
+    mut notes: Vec<String>,
 ) -> anyhow::Result<Computed> {
+    let (results, target_notes) = cpu_results(scene, algorithm)?;
+    notes.extend(target_notes);
     Ok(Computed {
-        results: cpu_results(scene, algorithm)?,
+        results,
         backend: "cpu",
         device: format!("cpu ({} threads)", rayon::current_num_threads()),
         gpu_timings: None,
@@ -892,13 +914,22 @@ fn verify(
     algorithm: tbn::Algorithm,
     gpu: &[Tangents],
 ) -> anyhow::Result<serde_json::Value> {
-    let cpu = cpu_results(scene, algorithm)?;
+    let (cpu, _) = cpu_results(scene, algorithm)?;
     let (mut max_angle, mut max_length_error, mut w_mismatches, mut split_mismatches) =
         (0f64, 0f64, 0usize, 0usize);
+    let target_bits = |t: &Tangents| -> Vec<Option<Vec<[u32; 3]>>> {
+        t.morph_targets
+            .iter()
+            .map(|d| {
+                d.as_ref()
+                    .map(|d| d.iter().map(|v| v.map(f32::to_bits)).collect())
+            })
+            .collect()
+    };
     let mut identical = 0usize;
     let mut total = 0usize;
     for (c, g) in cpu.iter().zip(gpu) {
-        if c.indices != g.indices || c.source != g.source {
+        if c.indices != g.indices || c.source != g.source || target_bits(c) != target_bits(g) {
             split_mismatches += 1;
         }
         for (a, b) in c.tangents.iter().zip(&g.tangents) {
@@ -1256,7 +1287,7 @@ fn preview(
     }
     let scene = tbn::io::load(input, limits)?;
     tbn::io::check_output(output, &scene.reads)?;
-    let results = cpu_results(&scene, algorithm)?;
+    let (results, _) = cpu_results(&scene, algorithm)?;
     let mut vertices = Vec::new();
     let mut indices = Vec::new();
     for (primitive, result) in scene.primitives.iter().zip(&results) {

@@ -1256,6 +1256,7 @@ fn assemble_with(
     );
     let fallback_vertices = count_where(&fallback, |&f| f);
     Tangents {
+        morph_targets: Vec::new(),
         stats: Stats {
             triangles: mesh.triangle_count(),
             vertices_in: vertex_count,

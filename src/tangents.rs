@@ -52,6 +52,10 @@ pub struct Tangents {
     pub fallback: Vec<bool>,
     /// What happened.
     pub stats: Stats,
+    /// Per morph target, the TANGENT displacement of each output vertex on this split
+    /// ([`crate::morph`]); `None` for a target that moves no position or normal. Empty until
+    /// the targets are computed (`tbn::io::target_tangents`).
+    pub morph_targets: crate::morph::MorphTangents,
 }
 
 impl Tangents {
@@ -69,6 +73,7 @@ impl Tangents {
                 vertices_out: mesh.vertex_count(),
                 ..Stats::default()
             },
+            morph_targets: Vec::new(),
         }
     }
 }

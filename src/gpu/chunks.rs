@@ -166,6 +166,7 @@ fn merge(mesh: &Mesh, chunks: &[Chunk], results: &[Tangents]) -> Tangents {
         stats += result.stats;
     }
     Tangents {
+        morph_targets: Vec::new(),
         tangents,
         indices,
         source,

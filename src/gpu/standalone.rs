@@ -402,6 +402,7 @@ impl TangentPipelines {
         };
         Ok((
             Tangents {
+                morph_targets: Vec::new(),
                 tangents,
                 indices,
                 source,

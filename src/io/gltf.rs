@@ -410,7 +410,7 @@ pub(super) fn texture_coordinates(
 /// Float vectors from a raw attribute: floats as they are, normalised integers scaled to [0, 1].
 /// The attribute's elements as float vectors. Without KHR_mesh_quantization (`quantized`) only
 /// the core types (float, normalized unsigned bytes and shorts) are read.
-fn to_vectors<const N: usize>(
+pub(super) fn to_vectors<const N: usize>(
     attribute: &RawAttribute,
     what: &str,
     path: &Path,
@@ -1486,7 +1486,9 @@ fn write(
                 .chain(primitive.targets.iter().flatten())
                 .map(|a| a.element_size.next_multiple_of(4) + 4)
                 .sum();
-            per_vertex * result.source.len() + 20 * result.tangents.len() + 4 * result.indices.len()
+            per_vertex * result.source.len()
+                + (20 + 16 * result.morph_targets.len()) * result.tangents.len()
+                + 4 * result.indices.len()
         })
         .sum();
     let mut assembly = keep_input_data(scene, &mut json, new_bytes)?;
@@ -1527,12 +1529,17 @@ fn write(
             "SCALAR",
         )));
         let indices = assembly.accessors.len() - 1;
+        // A computed primitive's targets get their own TANGENT displacements (float: the
+        // difference of two unit vectors needs [-2, 2]) in place of the file's.
+        let computed = tangent_format.is_some() && primitive.compute;
         let targets: Vec<Value> = primitive
             .targets
             .iter()
-            .map(|target| {
-                let map: Map<String, Value> = target
+            .enumerate()
+            .map(|(k, target)| {
+                let mut map: Map<String, Value> = target
                     .iter()
+                    .filter(|a| !(computed && a.semantic == "TANGENT"))
                     .map(|a| {
                         (
                             a.semantic.clone(),
@@ -1540,6 +1547,21 @@ fn write(
                         )
                     })
                     .collect();
+                if let Some(Some(displacements)) = result.morph_targets.get(k).filter(|_| computed)
+                {
+                    let view = assembly.push_view(
+                        bytemuck::cast_slice(displacements),
+                        Some(ARRAY_BUFFER),
+                        None,
+                    );
+                    assembly.accessors.push(Entry::New(NewAccessor::new(
+                        view,
+                        FLOAT,
+                        displacements.len(),
+                        "VEC3",
+                    )));
+                    map.insert("TANGENT".into(), (assembly.accessors.len() - 1).into());
+                }
                 Value::Object(map)
             })
             .collect();

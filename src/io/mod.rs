@@ -8,6 +8,7 @@ mod obj;
 
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
+use crate::tangents::Tangents;
 use crate::view::Strided;
 use serde_json::Value;
 use std::io::Write;
@@ -229,6 +230,62 @@ pub struct Scene {
 }
 
 impl Scene {
+    /// The tangents of each morph target of `primitive` on the split of `base` (its computed
+    /// tangents; see [`crate::morph`]), each morphed mesh computed by `compute` (the backend
+    /// that computed `base`, so that both backends give the same bits): one entry per target,
+    /// `None` for a target that moves no position or normal. Also one line per target whose
+    /// folds the base's split or handedness overrides.
+    pub fn target_tangents(
+        &self,
+        primitive: &ScenePrimitive,
+        base: &Tangents,
+        mut compute: impl FnMut(&Mesh, &str) -> Result<Tangents>,
+    ) -> Result<(crate::morph::MorphTangents, Vec<String>)> {
+        let quantized = gltf::uses_quantization(&self.json);
+        let mut targets = Vec::with_capacity(primitive.targets.len());
+        let mut lines = Vec::new();
+        for (k, target) in primitive.targets.iter().enumerate() {
+            let label = format!("{} morph target {k}", primitive.label);
+            let vectors = |semantic: &str| -> Result<Option<Vec<[f32; 3]>>> {
+                target
+                    .iter()
+                    .find(|a| a.semantic == semantic)
+                    .map(|a| {
+                        gltf::to_vectors::<3>(
+                            a,
+                            &format!("{label} {semantic}"),
+                            &self.path,
+                            quantized,
+                        )
+                    })
+                    .transpose()
+            };
+            let (positions, normals) = (vectors("POSITION")?, vectors("NORMAL")?);
+            if positions.is_none() && normals.is_none() {
+                targets.push(None);
+                continue;
+            }
+            let zeros = vec![[0.0; 3]; primitive.mesh.vertex_count()];
+            let mesh = crate::morph::morphed_mesh(
+                &primitive.mesh,
+                positions.as_deref().unwrap_or(&zeros),
+                normals.as_deref(),
+                primitive.normals_generated,
+            );
+            let morphed = compute(&mesh, &label)?;
+            let result = crate::morph::displacements(base, &morphed);
+            if result.split_disagreements + result.handedness_changes > 0 {
+                lines.push(format!(
+                    "{label}: folds the mesh: {} vertices keep the base's split and {} its w \
+                     (glTF cannot displace either)",
+                    result.split_disagreements, result.handedness_changes
+                ));
+            }
+            targets.push(Some(result.displacements));
+        }
+        Ok((targets, lines))
+    }
+
     /// Decides, per primitive, whether tbn computes its tangents: not when the file has a
     /// `TANGENT` for it (unless `policy.overwrite`), not when it has no texture coordinates,
     /// and not without a normal texture when `policy.only_normal_mapped`. A glTF primitive

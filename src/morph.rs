@@ -1,0 +1,96 @@
+//! Morph-target tangents: for a target that moves positions (and normals), the tangents of the
+//! fully morphed mesh (weight 1), as displacements of the base's tangents, on the base's vertex
+//! split (one index buffer for all targets, as glTF requires).
+//!
+//! The morphed mesh is computed whole, by either algorithm and either backend. Each output
+//! vertex of the base then takes the morphed tangent at its first corner (in index order): the
+//! morphed mesh's split may differ from the base's where a target changes which faces are
+//! mirrored (a fold), and the base's split wins there; such vertices are counted. glTF cannot
+//! displace w, so a vertex whose handedness the target flips keeps the base's w (counted too).
+
+use crate::tangents::Tangents;
+use crate::Mesh;
+
+/// Per morph target of a primitive, the TANGENT displacement of each output vertex; `None` for
+/// a target that moves no position or normal (its tangents are the base's).
+pub type MorphTangents = Vec<Option<Vec<[f32; 3]>>>;
+
+/// A target's tangents on the base's split.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TargetTangents {
+    /// The TANGENT displacement of each base output vertex: the morphed tangent's xyz minus the
+    /// base's (zero for a vertex no triangle uses).
+    pub displacements: Vec<[f32; 3]>,
+    /// Base output vertices whose corners the morphed mesh gives different tangents.
+    pub split_disagreements: usize,
+    /// Base output vertices whose morphed w differs from the base's.
+    pub handedness_changes: usize,
+}
+
+/// The mesh `base` becomes at weight 1 of a target with these displacements (one per input
+/// vertex). Without normal displacements the base's normals are kept, unless `normals_derived`
+/// (the base's normals were computed from its positions, not read): then the morphed mesh has
+/// none and the algorithms derive them from the morphed positions.
+pub fn morphed_mesh(
+    base: &Mesh,
+    positions: &[[f32; 3]],
+    normals: Option<&[[f32; 3]]>,
+    normals_derived: bool,
+) -> Mesh {
+    let add = |a: &[[f32; 3]], b: &[[f32; 3]]| -> Vec<[f32; 3]> {
+        a.iter()
+            .zip(b)
+            .map(|(a, b)| [a[0] + b[0], a[1] + b[1], a[2] + b[2]])
+            .collect()
+    };
+    let morphed_normals = match (&base.normals, normals) {
+        (Some(base), Some(displacements)) => Some(add(base, displacements)),
+        (Some(base), None) if !normals_derived => Some(base.clone()),
+        _ => None,
+    };
+    Mesh {
+        positions: add(&base.positions, positions),
+        uvs: base.uvs.clone(),
+        normals: morphed_normals,
+        indices: base.indices.clone(),
+    }
+}
+
+/// The target's tangents on the base's split, from the base's and the morphed mesh's results
+/// (see the module docs).
+pub fn displacements(base: &Tangents, morphed: &Tangents) -> TargetTangents {
+    assert_eq!(
+        base.indices.len(),
+        morphed.indices.len(),
+        "the morphed mesh has the base's triangles"
+    );
+    let count = base.tangents.len();
+    let mut first = vec![u32::MAX; count];
+    let mut disagrees = vec![false; count];
+    for (corner, &vertex) in base.indices.iter().enumerate() {
+        let v = vertex as usize;
+        let target = morphed.tangents[morphed.indices[corner] as usize];
+        if first[v] == u32::MAX {
+            first[v] = corner as u32;
+        } else if morphed.tangents[morphed.indices[first[v] as usize] as usize] != target {
+            disagrees[v] = true;
+        }
+    }
+    let mut handedness_changes = 0;
+    let displacements = (0..count)
+        .map(|v| {
+            if first[v] == u32::MAX {
+                return [0.0; 3];
+            }
+            let target = morphed.tangents[morphed.indices[first[v] as usize] as usize];
+            let own = base.tangents[v];
+            handedness_changes += usize::from(target[3] != own[3]);
+            [target[0] - own[0], target[1] - own[1], target[2] - own[2]]
+        })
+        .collect();
+    TargetTangents {
+        displacements,
+        split_disagreements: disagrees.iter().filter(|&&d| d).count(),
+        handedness_changes,
+    }
+}
