@@ -85,6 +85,13 @@ enum Command {
         /// Vulkan device that renders: an index from `tbn devices` or part of its name.
         #[arg(long)]
         device: Option<String>,
+        /// Show morph target N applied (tbn computes its tangents, and the preview blends them
+        /// as an engine would), so that the tangents can be seen to follow the deformation.
+        #[arg(long, value_name = "N")]
+        target: Option<usize>,
+        /// The weight of --target (1 is the fully morphed mesh).
+        #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
+        weight: f32,
         #[command(flatten)]
         limits: LimitArgs,
     },
@@ -304,14 +311,20 @@ fn main() -> ExitCode {
                 pitch,
                 algorithm,
                 device,
+                target,
+                weight,
                 limits,
             }) => preview(
                 input,
                 output,
-                *size,
-                (*yaw, *pitch),
+                &Camera {
+                    size: *size,
+                    yaw: *yaw,
+                    pitch: *pitch,
+                },
                 (*algorithm).into(),
                 device,
+                target.map(|t| (t, *weight)),
                 &limits.limits(),
             ),
             Some(Command::Compare {
@@ -1267,15 +1280,32 @@ fn encode_png(image: &tbn::gpu::preview::Image) -> anyhow::Result<Vec<u8>> {
     Ok(bytes)
 }
 
+/// How `tbn preview` looks at the mesh.
+#[derive(Clone, Copy)]
+struct Camera {
+    /// Image width and height.
+    size: (u32, u32),
+    /// Degrees around the vertical axis.
+    yaw: f32,
+    /// Degrees above the horizon.
+    pitch: f32,
+}
+
+/// `target`: a morph target and its weight to show applied.
 fn preview(
     input: &Path,
     output: &Path,
-    (width, height): (u32, u32),
-    (yaw, pitch): (f32, f32),
+    camera: &Camera,
     algorithm: tbn::Algorithm,
     device: &Option<String>,
+    target: Option<(usize, f32)>,
     limits: &Limits,
 ) -> anyhow::Result<ExitCode> {
+    let Camera {
+        size: (width, height),
+        yaw,
+        pitch,
+    } = *camera;
     if !output
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("png"))
@@ -1290,10 +1320,44 @@ fn preview(
     let (results, _) = cpu_results(&scene, algorithm)?;
     let mut vertices = Vec::new();
     let mut indices = Vec::new();
+    let mut morphed_primitives = 0;
     for (primitive, result) in scene.primitives.iter().zip(&results) {
         let base = vertices.len() as u32;
-        vertices.extend(tbn::gpu::preview::vertices(&primitive.mesh, result));
+        let blended = match target {
+            Some((k, weight)) if k < primitive.targets.len() => {
+                let (positions, normals) =
+                    scene.target_vectors(primitive, k, "POSITION", "NORMAL")?;
+                let zeros = vec![[0.0; 3]; primitive.mesh.vertex_count()];
+                let none = vec![[0.0; 3]; result.tangents.len()];
+                let tangents = result
+                    .morph_targets
+                    .get(k)
+                    .and_then(Option::as_ref)
+                    .unwrap_or(&none);
+                morphed_primitives += 1;
+                Some(tbn::morph::blended(
+                    &primitive.mesh,
+                    result,
+                    positions.as_deref().unwrap_or(&zeros),
+                    normals.as_deref(),
+                    tangents,
+                    weight,
+                ))
+            }
+            _ => None,
+        };
+        let (mesh, result) = match &blended {
+            Some((mesh, tangents)) => (mesh, tangents),
+            None => (&primitive.mesh, result),
+        };
+        vertices.extend(tbn::gpu::preview::vertices(mesh, result));
         indices.extend(result.indices.iter().map(|&i| base + i));
+    }
+    if let Some((k, _)) = target.filter(|_| morphed_primitives == 0) {
+        bail!(Error::Usage(format!(
+            "{}: no primitive has morph target {k}",
+            input.display()
+        )));
     }
     let normal_map = match scene.primitives.as_slice() {
         [only] => tbn::io::normal_texture_bytes(&scene, only).and_then(|b| decode_normal_map(&b)),

@@ -56,6 +56,36 @@ pub fn morphed_mesh(
     }
 }
 
+/// What an engine draws at `weight` of one target: the mesh with positions (and normals) moved
+/// by `weight` times the target's displacements, and each output vertex's tangent moved by
+/// `weight` times its TANGENT displacement and renormalised, w kept.
+pub fn blended(
+    base_mesh: &Mesh,
+    base: &Tangents,
+    positions: &[[f32; 3]],
+    normals: Option<&[[f32; 3]]>,
+    tangents: &[[f32; 3]],
+    weight: f32,
+) -> (Mesh, Tangents) {
+    let scaled =
+        |d: &[[f32; 3]]| -> Vec<[f32; 3]> { d.iter().map(|v| v.map(|x| x * weight)).collect() };
+    let normals = normals.map(scaled);
+    let mesh = morphed_mesh(base_mesh, &scaled(positions), normals.as_deref(), false);
+    let mut moved = base.clone();
+    for (t, d) in moved.tangents.iter_mut().zip(tangents) {
+        let v = glam::Vec3::new(
+            t[0] + weight * d[0],
+            t[1] + weight * d[1],
+            t[2] + weight * d[2],
+        );
+        let v = v
+            .try_normalize()
+            .unwrap_or(glam::Vec3::new(t[0], t[1], t[2]));
+        *t = [v.x, v.y, v.z, t[3]];
+    }
+    (mesh, moved)
+}
+
 /// The target's tangents on the base's split, from the base's and the morphed mesh's results
 /// (see the module docs).
 pub fn displacements(base: &Tangents, morphed: &Tangents) -> TargetTangents {

@@ -253,3 +253,37 @@ fn the_command_line_writes_target_tangents_the_morphed_mesh_has() {
         );
     }
 }
+
+#[test]
+fn preview_shows_a_chosen_target_at_a_weight() {
+    let Some(gpu) = common::gpu() else { return };
+    drop(gpu);
+    let dir = tempfile::tempdir().unwrap();
+    morph_gltf(dir.path());
+    let render = |name: &str, extra: &[&str]| {
+        let mut args = vec!["preview", "morph.gltf", "-o", name, "--size", "256x256"];
+        args.extend(extra);
+        let out = fixtures::tbn_in(dir.path(), &args);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        std::fs::read(dir.path().join(name)).unwrap()
+    };
+    let rest = render("rest.png", &[]);
+    assert_eq!(
+        render("zero.png", &["--target", "0", "--weight", "0"]),
+        rest
+    );
+    assert_ne!(
+        render("bulged.png", &["--target", "0", "--weight", "1"]),
+        rest
+    );
+    let out = fixtures::tbn_in(
+        dir.path(),
+        &["preview", "morph.gltf", "-o", "none.png", "--target", "5"],
+    );
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no primitive has morph target 5"));
+}

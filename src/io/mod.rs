@@ -241,26 +241,11 @@ impl Scene {
         base: &Tangents,
         mut compute: impl FnMut(&Mesh, &str) -> Result<Tangents>,
     ) -> Result<(crate::morph::MorphTangents, Vec<String>)> {
-        let quantized = gltf::uses_quantization(&self.json);
         let mut targets = Vec::with_capacity(primitive.targets.len());
         let mut lines = Vec::new();
-        for (k, target) in primitive.targets.iter().enumerate() {
+        for k in 0..primitive.targets.len() {
             let label = format!("{} morph target {k}", primitive.label);
-            let vectors = |semantic: &str| -> Result<Option<Vec<[f32; 3]>>> {
-                target
-                    .iter()
-                    .find(|a| a.semantic == semantic)
-                    .map(|a| {
-                        gltf::to_vectors::<3>(
-                            a,
-                            &format!("{label} {semantic}"),
-                            &self.path,
-                            quantized,
-                        )
-                    })
-                    .transpose()
-            };
-            let (positions, normals) = (vectors("POSITION")?, vectors("NORMAL")?);
+            let (positions, normals) = self.target_vectors(primitive, k, "POSITION", "NORMAL")?;
             if positions.is_none() && normals.is_none() {
                 targets.push(None);
                 continue;
@@ -284,6 +269,30 @@ impl Scene {
             targets.push(Some(result.displacements));
         }
         Ok((targets, lines))
+    }
+
+    /// Two displacement attributes (`POSITION`, `NORMAL`, `TANGENT`) of morph target `k` of
+    /// `primitive` as float vectors (quantized types decoded), each `None` when the target
+    /// lacks it.
+    #[allow(clippy::type_complexity)]
+    pub fn target_vectors(
+        &self,
+        primitive: &ScenePrimitive,
+        k: usize,
+        first: &str,
+        second: &str,
+    ) -> Result<(Option<Vec<[f32; 3]>>, Option<Vec<[f32; 3]>>)> {
+        let quantized = gltf::uses_quantization(&self.json);
+        let target = &primitive.targets[k];
+        let vectors = |semantic: &str| -> Result<Option<Vec<[f32; 3]>>> {
+            let what = format!("{} morph target {k} {semantic}", primitive.label);
+            target
+                .iter()
+                .find(|a| a.semantic == semantic)
+                .map(|a| gltf::to_vectors::<3>(a, &what, &self.path, quantized))
+                .transpose()
+        };
+        Ok((vectors(first)?, vectors(second)?))
     }
 
     /// Decides, per primitive, whether tbn computes its tangents: not when the file has a
