@@ -89,20 +89,33 @@ pub fn blended(
 /// The target's tangents on the base's split, from the base's and the morphed mesh's results
 /// (see the module docs).
 pub fn displacements(base: &Tangents, morphed: &Tangents) -> TargetTangents {
+    displacements_of(
+        (&base.indices, &base.tangents),
+        (&morphed.indices, &morphed.tangents),
+    )
+}
+
+/// [`displacements`] from plain buffers, the (indices, tangents) of the base and of the morphed
+/// mesh: what an engine reads back from two GPU recordings (the base's buffers and the
+/// displaced ones) gives the CPU's bits.
+pub fn displacements_of(
+    (base_indices, base_tangents): (&[u32], &[[f32; 4]]),
+    (morphed_indices, morphed_tangents): (&[u32], &[[f32; 4]]),
+) -> TargetTangents {
     assert_eq!(
-        base.indices.len(),
-        morphed.indices.len(),
+        base_indices.len(),
+        morphed_indices.len(),
         "the morphed mesh has the base's triangles"
     );
-    let count = base.tangents.len();
+    let count = base_tangents.len();
     let mut first = vec![u32::MAX; count];
     let mut disagrees = vec![false; count];
-    for (corner, &vertex) in base.indices.iter().enumerate() {
+    let morphed_at = |corner: usize| morphed_tangents[morphed_indices[corner] as usize];
+    for (corner, &vertex) in base_indices.iter().enumerate() {
         let v = vertex as usize;
-        let target = morphed.tangents[morphed.indices[corner] as usize];
         if first[v] == u32::MAX {
             first[v] = corner as u32;
-        } else if morphed.tangents[morphed.indices[first[v] as usize] as usize] != target {
+        } else if morphed_at(first[v] as usize) != morphed_at(corner) {
             disagrees[v] = true;
         }
     }
@@ -112,8 +125,8 @@ pub fn displacements(base: &Tangents, morphed: &Tangents) -> TargetTangents {
             if first[v] == u32::MAX {
                 return [0.0; 3];
             }
-            let target = morphed.tangents[morphed.indices[first[v] as usize] as usize];
-            let own = base.tangents[v];
+            let target = morphed_at(first[v] as usize);
+            let own = base_tangents[v];
             handedness_changes += usize::from(target[3] != own[3]);
             [target[0] - own[0], target[1] - own[1], target[2] - own[2]]
         })
