@@ -12,22 +12,15 @@ import { spawnSync } from 'node:child_process';
 import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
-import validator from 'gltf-validator';
 
-const tbn = path.resolve(path.dirname(new URL(import.meta.url).pathname), '../target/release/tbn');
+const root = path.resolve(path.dirname(new URL(import.meta.url).pathname), '..');
+const tbn = path.join(root, 'target/release/tbn');
 const scratch = fs.mkdtempSync(path.join(os.tmpdir(), 'tbn-corpus-'));
 
-async function validatorErrors(file) {
-  const report = await validator.validateBytes(new Uint8Array(fs.readFileSync(file)), {
-    uri: file,
-    maxIssues: 0,
-    externalResourceFunction: (uri) =>
-      new Promise((resolve, reject) => {
-        fs.readFile(path.join(path.dirname(file), decodeURIComponent(uri)), (err, data) =>
-          err ? reject(err) : resolve(new Uint8Array(data)));
-      }),
-  });
-  return report.issues.numErrors;
+/** The validator's error count for `file`, from tests/validate.mjs (the tests' own runner). */
+function validatorErrors(file) {
+  const run = spawnSync('node', [path.join(root, 'tests/validate.mjs'), file], { encoding: 'utf8' });
+  return JSON.parse(run.stdout.trim().split('\n')[0]).errors;
 }
 
 const files = process.argv.slice(2);
@@ -47,8 +40,8 @@ for (const file of files) {
     name,
     triangles,
     exit: `${run.status}${firstError}`,
-    errorsIn: await validatorErrors(file),
-    errorsOut: run.status === 0 ? await validatorErrors(output) : '',
+    errorsIn: validatorErrors(file),
+    errorsOut: run.status === 0 ? validatorErrors(output) : '',
     sizeIn: fs.statSync(file).size,
     sizeOut: run.status === 0 ? fs.statSync(output).size : '',
   });
