@@ -41,6 +41,25 @@ fn fold(mesh: &Mesh) -> Vec<[f32; 3]> {
         .collect()
 }
 
+/// A target with normals: positions stretched 1.5x along z, and each normal displacement the
+/// change to the stretched surface's normal (n scaled by 1/1.5 in z, renormalised).
+fn stretch(mesh: &Mesh) -> (Vec<[f32; 3]>, Vec<[f32; 3]>) {
+    let normals = mesh.normals.as_ref().expect("smooth normals");
+    let positions = mesh
+        .positions
+        .iter()
+        .map(|p| [0.0, 0.0, 0.5 * p[2]])
+        .collect();
+    let turned = normals
+        .iter()
+        .map(|n| {
+            let m = glam::Vec3::new(n[0], n[1], n[2] / 1.5).normalize();
+            [m.x - n[0], m.y - n[1], m.z - n[2]]
+        })
+        .collect();
+    (positions, turned)
+}
+
 /// The tangent of each corner after the target: base plus displacement, with the base's w.
 fn morphed_corners(base: &tbn::Tangents, target: &morph::TargetTangents) -> Vec<[f32; 4]> {
     base.indices
@@ -143,6 +162,13 @@ fn morph_gltf(dir: &std::path::Path) -> std::path::PathBuf {
     let (bulge, fold) = (bulge(&mesh), fold(&mesh));
     let b = push(bytemuck::cast_slice(&bulge));
     let f = push(bytemuck::cast_slice(&fold));
+    // Target 2 moves positions and normals, as AnimatedMorphCube's do: the torus stretched
+    // along z, its normals turned to match. (A target TANGENT needs a base TANGENT, which this
+    // file has not: the validator says MESH_PRIMITIVE_MORPH_TARGET_NO_BASE_ACCESSOR.)
+    let (stretch, turn) = stretch(&mesh);
+    let s = push(bytemuck::cast_slice(&stretch));
+    let r = push(bytemuck::cast_slice(&turn));
+    let (smin, smax) = bounds(&stretch);
     let (pmin, pmax) = bounds(&mesh.positions);
     let (bmin, bmax) = bounds(&bulge);
     let (fmin, fmax) = bounds(&fold);
@@ -154,9 +180,13 @@ fn morph_gltf(dir: &std::path::Path) -> std::path::PathBuf {
             "primitives": [{
                 "attributes": { "POSITION": 0, "NORMAL": 1, "TEXCOORD_0": 2 },
                 "indices": 3,
-                "targets": [{ "POSITION": 4 }, { "POSITION": 5 }]
+                "targets": [
+                    { "POSITION": 4 },
+                    { "POSITION": 5 },
+                    { "POSITION": 6, "NORMAL": 7 }
+                ]
             }],
-            "weights": [0.5, 0.0]
+            "weights": [0.5, 0.0, 0.25]
         }],
         "buffers": [{
             "byteLength": blob.len(),
@@ -169,7 +199,9 @@ fn morph_gltf(dir: &std::path::Path) -> std::path::PathBuf {
             { "bufferView": t, "componentType": 5126, "count": v, "type": "VEC2" },
             { "bufferView": i, "componentType": 5125, "count": mesh.indices.len(), "type": "SCALAR" },
             { "bufferView": b, "componentType": 5126, "count": v, "type": "VEC3", "min": bmin, "max": bmax },
-            { "bufferView": f, "componentType": 5126, "count": v, "type": "VEC3", "min": fmin, "max": fmax }
+            { "bufferView": f, "componentType": 5126, "count": v, "type": "VEC3", "min": fmin, "max": fmax },
+            { "bufferView": s, "componentType": 5126, "count": v, "type": "VEC3", "min": smin, "max": smax },
+            { "bufferView": r, "componentType": 5126, "count": v, "type": "VEC3" }
         ]
     });
     let path = dir.join("morph.gltf");
@@ -197,25 +229,32 @@ fn the_command_line_writes_target_tangents_the_morphed_mesh_has() {
     let scene = tbn::io::load(&output, &Default::default()).unwrap();
     let primitive = &scene.primitives[0];
     let base = primitive.tangents.as_ref().unwrap();
-    let target = &primitive.targets[0];
-    let decode = |semantic: &str| -> Vec<[f32; 3]> {
-        let a = target.iter().find(|a| a.semantic == semantic).unwrap();
-        bytemuck::pod_collect_to_vec(&a.data)
-    };
-    let (moved, tangent_displacement) = (decode("POSITION"), decode("TANGENT"));
-    let morphed_mesh = morph::morphed_mesh(&primitive.mesh, &moved, None, false);
-    let morphed = Algorithm::Mikktspace
-        .compute_cpu(&morphed_mesh, "morphed")
-        .unwrap();
-    for (c, &v) in primitive.mesh.indices.iter().enumerate() {
-        let (t, d) = (base[v as usize], tangent_displacement[v as usize]);
-        let ours = [t[0] + d[0], t[1] + d[1], t[2] + d[2], t[3]];
-        let theirs = morphed.tangents[morphed.indices[c] as usize];
-        let angle = tbn::tangents::angle_degrees(ours, theirs);
+    for k in [0, 2] {
+        let target = &primitive.targets[k];
+        let decode = |semantic: &str| -> Option<Vec<[f32; 3]>> {
+            let a = target.iter().find(|a| a.semantic == semantic)?;
+            Some(bytemuck::pod_collect_to_vec(&a.data))
+        };
+        let (moved, turned) = (decode("POSITION").unwrap(), decode("NORMAL"));
+        let tangent_displacement = decode("TANGENT").unwrap();
         assert!(
-            angle <= 0.01 && ours[3] == theirs[3],
-            "corner {c}: {angle} degrees"
+            tangent_displacement.iter().any(|d| *d != [0.0; 3]),
+            "target {k}"
         );
+        let morphed_mesh = morph::morphed_mesh(&primitive.mesh, &moved, turned.as_deref(), false);
+        let morphed = Algorithm::Mikktspace
+            .compute_cpu(&morphed_mesh, "morphed")
+            .unwrap();
+        for (c, &v) in primitive.mesh.indices.iter().enumerate() {
+            let (t, d) = (base[v as usize], tangent_displacement[v as usize]);
+            let ours = [t[0] + d[0], t[1] + d[1], t[2] + d[2], t[3]];
+            let theirs = morphed.tangents[morphed.indices[c] as usize];
+            let angle = tbn::tangents::angle_degrees(ours, theirs);
+            assert!(
+                angle <= 0.01 && ours[3] == theirs[3],
+                "target {k} corner {c}: {angle} degrees"
+            );
+        }
     }
     let written: Value = {
         let glb = std::fs::read(&output).unwrap();
@@ -223,7 +262,7 @@ fn the_command_line_writes_target_tangents_the_morphed_mesh_has() {
         serde_json::from_slice(&glb[20..20 + length]).unwrap()
     };
     let targets = &written["meshes"][0]["primitives"][0]["targets"];
-    for k in 0..2 {
+    for k in 0..3 {
         let accessor = &written["accessors"][targets[k]["TANGENT"].as_u64().unwrap() as usize];
         assert_eq!(
             (
