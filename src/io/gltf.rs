@@ -1547,7 +1547,14 @@ fn write(
                         )
                     })
                     .collect();
-                if let Some(Some(displacements)) = result.morph_targets.get(k).filter(|_| computed)
+                // All zeros (a target that moves the tangents nowhere): nothing to write.
+                let moved = |d: &&Vec<[f32; 3]>| d.iter().any(|v| *v != [0.0; 3]);
+                if let Some(displacements) = result
+                    .morph_targets
+                    .get(k)
+                    .and_then(Option::as_ref)
+                    .filter(moved)
+                    .filter(|_| computed)
                 {
                     let view = assembly.push_view(
                         bytemuck::cast_slice(displacements),
