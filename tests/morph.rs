@@ -326,3 +326,60 @@ fn preview_shows_a_chosen_target_at_a_weight() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("no primitive has morph target 5"));
 }
+
+#[test]
+fn target_tangents_follow_the_base_policy_kept_unless_overwrite() {
+    let dir = tempfile::tempdir().unwrap();
+    morph_gltf(dir.path());
+    let run = |args: &[&str]| {
+        let out = fixtures::tbn_in(dir.path(), args);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+    // Authored: Lengyel's tangents, targets included. Then MikkTSpace over that file, without
+    // and with --overwrite, and straight from the untangented file.
+    run(&[
+        "morph.gltf",
+        "lengyel.glb",
+        "--backend",
+        "cpu",
+        "--algorithm",
+        "lengyel",
+    ]);
+    run(&["lengyel.glb", "kept.glb", "--backend", "cpu"]);
+    run(&[
+        "lengyel.glb",
+        "replaced.glb",
+        "--backend",
+        "cpu",
+        "--overwrite",
+    ]);
+    run(&["morph.gltf", "mikktspace.glb", "--backend", "cpu"]);
+    let target_tangents = |name: &str| -> Vec<Vec<u8>> {
+        let scene = tbn::io::load(&dir.path().join(name), &Default::default()).unwrap();
+        scene.primitives[0]
+            .targets
+            .iter()
+            .map(|t| {
+                t.iter()
+                    .find(|a| a.semantic == "TANGENT")
+                    .expect("a target TANGENT")
+                    .data
+                    .clone()
+            })
+            .collect()
+    };
+    assert_eq!(target_tangents("kept.glb"), target_tangents("lengyel.glb"));
+    assert_eq!(
+        target_tangents("replaced.glb"),
+        target_tangents("mikktspace.glb")
+    );
+    assert_ne!(
+        target_tangents("replaced.glb"),
+        target_tangents("lengyel.glb")
+    );
+    fixtures::assert_valid(&[dir.path().join("kept.glb"), dir.path().join("replaced.glb")]);
+}
