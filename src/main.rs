@@ -1325,8 +1325,7 @@ fn preview(
         let base = vertices.len() as u32;
         let blended = match target {
             Some((k, weight)) if k < primitive.targets.len() => {
-                let (positions, normals) =
-                    scene.target_vectors(primitive, k, "POSITION", "NORMAL")?;
+                let (positions, normals) = scene.target_displacements(primitive, k)?;
                 let zeros = vec![[0.0; 3]; primitive.mesh.vertex_count()];
                 let none = vec![[0.0; 3]; result.tangents.len()];
                 let tangents = result

@@ -245,7 +245,7 @@ impl Scene {
         let mut lines = Vec::new();
         for k in 0..primitive.targets.len() {
             let label = format!("{} morph target {k}", primitive.label);
-            let (positions, normals) = self.target_vectors(primitive, k, "POSITION", "NORMAL")?;
+            let (positions, normals) = self.target_displacements(primitive, k)?;
             if positions.is_none() && normals.is_none() {
                 targets.push(None);
                 continue;
@@ -271,16 +271,13 @@ impl Scene {
         Ok((targets, lines))
     }
 
-    /// Two displacement attributes (`POSITION`, `NORMAL`, `TANGENT`) of morph target `k` of
-    /// `primitive` as float vectors (quantized types decoded), each `None` when the target
-    /// lacks it.
+    /// The POSITION and NORMAL displacements of morph target `k` of `primitive` as float
+    /// vectors (quantized types decoded), each `None` when the target lacks it.
     #[allow(clippy::type_complexity)]
-    pub fn target_vectors(
+    pub fn target_displacements(
         &self,
         primitive: &ScenePrimitive,
         k: usize,
-        first: &str,
-        second: &str,
     ) -> Result<(Option<Vec<[f32; 3]>>, Option<Vec<[f32; 3]>>)> {
         let quantized = gltf::uses_quantization(&self.json);
         let target = &primitive.targets[k];
@@ -292,7 +289,7 @@ impl Scene {
                 .map(|a| gltf::to_vectors::<3>(a, &what, &self.path, quantized))
                 .transpose()
         };
-        Ok((vectors(first)?, vectors(second)?))
+        Ok((vectors("POSITION")?, vectors("NORMAL")?))
     }
 
     /// Decides, per primitive, whether tbn computes its tangents: not when the file has a
