@@ -530,9 +530,7 @@ fn integer_tangents_are_quantization_clean_and_read_back_within_their_error() {
             );
             assert_eq!(a[3], b[3], "{format}: w");
         }
-        let glb = std::fs::read(dir.path().join(format!("{format}.glb"))).unwrap();
-        let json_length = u32::from_le_bytes(glb[12..16].try_into().unwrap()) as usize;
-        let doc: Value = serde_json::from_slice(&glb[20..20 + json_length]).unwrap();
+        let doc = fixtures::glb_json(&dir.path().join(format!("{format}.glb")));
         for list in ["extensionsUsed", "extensionsRequired"] {
             assert!(
                 doc[list]

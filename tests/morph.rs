@@ -6,7 +6,7 @@
 mod common;
 mod fixtures;
 
-use serde_json::{json, Value};
+use serde_json::json;
 use tbn::{morph, Algorithm, Mesh};
 
 /// A smooth target: the torus bulged and twisted (positions only).
@@ -256,11 +256,7 @@ fn the_command_line_writes_target_tangents_the_morphed_mesh_has() {
             );
         }
     }
-    let written: Value = {
-        let glb = std::fs::read(&output).unwrap();
-        let length = u32::from_le_bytes(glb[12..16].try_into().unwrap()) as usize;
-        serde_json::from_slice(&glb[20..20 + length]).unwrap()
-    };
+    let written = fixtures::glb_json(&output);
     let targets = &written["meshes"][0]["primitives"][0]["targets"];
     for k in 0..3 {
         let accessor = &written["accessors"][targets[k]["TANGENT"].as_u64().unwrap() as usize];
