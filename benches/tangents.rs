@@ -96,9 +96,9 @@ fn measure(
     } else {
         5
     };
-    let normals = tbn::lengyel::input_normals(mesh);
+    let normals = tbn::normals::input_normals(mesh);
     let adjacency = tbn::mesh::Adjacency::build(&mesh.indices, mesh.vertex_count());
-    let unit = tbn::lengyel::unit_normals(mesh, &adjacency);
+    let unit = tbn::normals::unit_normals(mesh, &adjacency);
     let algorithms = [tbn::Algorithm::Mikktspace, tbn::Algorithm::Lengyel];
     // Seconds per method: bevy, meshopt compatible, meshopt default, floor, then per algorithm
     // cpu x1, cpu, gpu.

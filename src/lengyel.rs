@@ -22,7 +22,7 @@
 //!    `+1` group keeps the vertex, the `-1` group gets a new vertex appended after the originals.
 //!    Every triangle's three corners therefore share `w`.
 //!
-//! Before step 1 every vertex normal is normalised ([`unit_normal`]); a zero-length one is
+//! Before step 1 every vertex normal is normalised ([`crate::normals::unit_normal`]); a zero-length one is
 //! replaced by the normalised sum of its faces' `p × q`.
 //!
 //! **Fallback.** When a group has no usable tangent (only degenerate faces, an isolated vertex,
@@ -31,10 +31,11 @@
 //! finite, unit and orthogonal to `N`, with the group's `w`.
 
 use crate::error::Result;
-use crate::math::{cross, dot, fallback_tangent, max_abs, normalized};
-use crate::mesh::{Adjacency, Mesh};
+use crate::math::{cross, dot, fallback_tangent, max_abs};
+use crate::mesh::Adjacency;
+use crate::normals::{prepare, Prepared};
 use crate::parallel::{count_both, count_where, map_indices};
-use crate::tangents::{validate, Stats, Tangents};
+use crate::tangents::{Stats, Tangents};
 use crate::view::{Attribute, MeshView};
 use glam::{Mat3, Vec2, Vec3};
 use std::sync::atomic::{AtomicBool, Ordering::Relaxed};
@@ -454,110 +455,6 @@ pub fn assemble(indices: &[u32], orientations: &[f32], slots: &[VertexSlots]) ->
         source,
         fallback,
     }
-}
-
-/// The normals the math starts from: the mesh's own, or angle-weighted smooth normals when it has
-/// none. This is what the GPU backend uploads.
-pub fn input_normals(mesh: &Mesh) -> std::borrow::Cow<'_, [[f32; 3]]> {
-    match &mesh.normals {
-        Some(normals) => std::borrow::Cow::Borrowed(normals),
-        None => std::borrow::Cow::Owned(crate::mesh::smooth_normals(
-            &mesh.positions[..],
-            &mesh.indices,
-        )),
-    }
-}
-
-/// `f(v, n)` for every vertex `v` and its [`input_normals`] `n` of a borrowed mesh, in vertex
-/// order (in parallel with the `parallel` feature); packed normals are read by plain indexing.
-fn map_input_normals<T: Send>(
-    mesh: &MeshView,
-    f: impl Fn(usize, [f32; 3]) -> T + Sync + Send,
-) -> Vec<T> {
-    let count = mesh.vertex_count();
-    match mesh.normals {
-        Some(normals) => match normals.as_slice() {
-            Some(packed) => map_indices(count, |v| f(v, packed[v])),
-            None => map_indices(count, |v| f(v, normals.get(v))),
-        },
-        None => {
-            let smooth = crate::mesh::smooth_normals(mesh.positions, mesh.indices);
-            map_indices(count, |v| f(v, smooth[v]))
-        }
-    }
-}
-
-/// Step 0 for vertex `vertex` (GPU: `sort_normals.comp`): its input normal normalised; a zero
-/// or non-finite one is replaced by the normalised sum of the unnormalised normals `p × q` of
-/// its faces, in adjacency order, and by +Z when that is zero too.
-pub fn unit_normal(
-    positions: impl Attribute<3>,
-    indices: &[u32],
-    normals: impl Attribute<3>,
-    adjacency: &Adjacency,
-    vertex: usize,
-) -> [f32; 3] {
-    repaired_normal(positions, indices, normals.at(vertex), adjacency, vertex)
-}
-
-/// [`unit_normal`] of vertex `vertex` whose input normal is `input`.
-fn repaired_normal(
-    positions: impl Attribute<3>,
-    indices: &[u32],
-    input: [f32; 3],
-    adjacency: &Adjacency,
-    vertex: usize,
-) -> [f32; 3] {
-    if let Some(n) = normalized(Vec3::from(input)) {
-        return n.to_array();
-    }
-    let mut sum = Vec3::ZERO;
-    for &corner in adjacency.corners_of(vertex) {
-        let face = corner as usize / 3;
-        let p = [0, 1, 2].map(|k| Vec3::from(positions.at(indices[face * 3 + k] as usize)));
-        sum += cross(p[1] - p[0], p[2] - p[0]);
-    }
-    normalized(sum).unwrap_or(Vec3::Z).to_array()
-}
-
-/// [`unit_normal`] for every vertex.
-pub fn unit_normals<'a>(mesh: impl Into<MeshView<'a>>, adjacency: &Adjacency) -> Vec<[f32; 3]> {
-    let mesh = mesh.into();
-    map_input_normals(&mesh, |v, input| {
-        repaired_normal(mesh.positions, mesh.indices, input, adjacency, v)
-    })
-}
-
-/// Everything a backend needs besides the mesh itself: its unit normals.
-#[derive(Debug, Clone)]
-pub struct Prepared {
-    /// Unit vertex normals ([`unit_normal`]).
-    pub normals: Vec<[f32; 3]>,
-}
-
-/// Validates the mesh and computes its unit normals ([`unit_normals`]; an adjacency is built for
-/// them only when some input normal cannot be normalised).
-pub fn prepare<'a>(mesh: impl Into<MeshView<'a>>, context: &str) -> Result<Prepared> {
-    let mesh = mesh.into();
-    validate(&mesh, context)?;
-    // One pass, which notes whether some normal cannot be normalised.
-    let unusable = AtomicBool::new(false);
-    let direct: Vec<[f32; 3]> = map_input_normals(&mesh, |_, input| {
-        normalized(Vec3::from(input)).map_or_else(
-            || {
-                unusable.store(true, Relaxed);
-                [0.0; 3]
-            },
-            |n| n.to_array(),
-        )
-    });
-    if !unusable.into_inner() {
-        return Ok(Prepared { normals: direct });
-    }
-    let adjacency = Adjacency::build(mesh.indices, mesh.vertex_count());
-    Ok(Prepared {
-        normals: unit_normals(mesh, &adjacency),
-    })
 }
 
 /// Runs steps 1-4 on the CPU (rayon across faces and vertices; the result does not depend on the

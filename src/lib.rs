@@ -22,6 +22,7 @@ pub mod memory;
 pub mod mesh;
 pub mod mikktspace;
 pub mod morph;
+pub mod normals;
 pub mod packing;
 pub(crate) mod parallel;
 pub mod tangents;

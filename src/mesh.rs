@@ -1,10 +1,9 @@
-//! The mesh model (indexed triangles as plain buffers), its validation, smooth normals and the
-//! vertex-to-corner adjacency that both backends gather over.
+//! The mesh model (indexed triangles as plain buffers), its validation and the vertex-to-corner
+//! adjacency that both backends gather over.
 
 use crate::error::MeshProblem;
 use crate::parallel::{for_each_part, part_bounds, parts, write_zeros};
-use crate::view::{Attribute, MeshView};
-use glam::Vec3;
+use crate::view::MeshView;
 
 /// An indexed triangle mesh, as plain buffers.
 ///
@@ -39,37 +38,16 @@ impl Mesh {
         MeshView::from(self).validate()
     }
 
-    /// Fills in missing normals with angle-weighted smooth normals (see [`smooth_normals`]).
+    /// Fills in missing normals with angle-weighted smooth normals (see [`crate::normals::smooth_normals`]).
     pub fn with_smooth_normals(mut self) -> Self {
         if self.normals.is_none() {
-            self.normals = Some(smooth_normals(&self.positions[..], &self.indices));
+            self.normals = Some(crate::normals::smooth_normals(
+                &self.positions[..],
+                &self.indices,
+            ));
         }
         self
     }
-}
-
-/// Angle-weighted vertex normals (Thürmer and Wüthrich 1998): each triangle adds its unit normal
-/// times the corner angle at the vertex. Vertices are the ones the indices name, so callers that
-/// want normals smooth across UV seams pass position indices. Vertices with no usable face get
-/// +Z; the result is always unit length.
-pub fn smooth_normals(positions: impl Attribute<3>, indices: &[u32]) -> Vec<[f32; 3]> {
-    let mut sums = vec![Vec3::ZERO; positions.count()];
-    for tri in indices.chunks_exact(3) {
-        let p = [0, 1, 2].map(|k| Vec3::from(positions.at(tri[k] as usize)));
-        let face_normal = (p[1] - p[0]).cross(p[2] - p[0]).normalize_or_zero();
-        if face_normal == Vec3::ZERO {
-            continue;
-        }
-        for k in 0..3 {
-            let e1 = (p[(k + 1) % 3] - p[k]).normalize_or_zero();
-            let e2 = (p[(k + 2) % 3] - p[k]).normalize_or_zero();
-            let angle = e1.dot(e2).clamp(-1.0, 1.0).acos();
-            sums[tri[k] as usize] += face_normal * angle;
-        }
-    }
-    sums.into_iter()
-        .map(|n| n.try_normalize().unwrap_or(Vec3::Z).to_array())
-        .collect()
 }
 
 /// Vertex-to-corner adjacency in compressed sparse rows: the corners of vertex `v` are

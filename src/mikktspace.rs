@@ -52,9 +52,9 @@
 //! computes the same bits).
 
 use crate::error::{Error, MeshProblem, Result};
-use crate::lengyel::unit_normals;
 use crate::math::{dot, fallback_tangent, max_abs, normalized};
 use crate::mesh::Adjacency;
+use crate::normals::unit_normals;
 use crate::parallel::{count_both, count_where, map_indices};
 use crate::tangents::{Stats, Tangents};
 use crate::view::{Attribute, MeshView};

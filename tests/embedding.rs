@@ -356,7 +356,7 @@ fn bad_indices_and_non_finite_values_give_the_cpus_problem_and_stay_in_bounds() 
                     0 => mesh.positions[5][1] = value,
                     1 => mesh.uvs[9][0] = value,
                     _ => {
-                        let mut normals = tbn::lengyel::input_normals(&mesh).into_owned();
+                        let mut normals = tbn::normals::input_normals(&mesh).into_owned();
                         normals[3][2] = value;
                         normals[20][0] = value;
                         mesh.normals = Some(normals);
@@ -704,7 +704,7 @@ fn the_final_vertex_buffer_and_draw_written_on_the_gpu_equal_a_cpu_copy() {
     {
         let core = pipelines(&engine);
         let mut mesh = tbn::generate::mirrored_torus(20, 10);
-        let mut normals = tbn::lengyel::input_normals(&mesh).into_owned();
+        let mut normals = tbn::normals::input_normals(&mesh).into_owned();
         normals[7] = [0.0; 3]; // replaced by tbn: the final vertices get the replacement
         mesh.normals = Some(normals);
         let words = engine_vertices(&mesh);
@@ -733,7 +733,7 @@ fn the_final_vertex_buffer_and_draw_written_on_the_gpu_equal_a_cpu_copy() {
                     out[..WORDS].copy_from_slice(&words[s as usize]);
                     let normals = mesh.normals.as_ref().unwrap();
                     if tbn::math::normalized(normals[s as usize].into()).is_none() {
-                        let n = tbn::lengyel::unit_normal(
+                        let n = tbn::normals::unit_normal(
                             tbn::Strided::from_slice(&mesh.positions),
                             &mesh.indices,
                             tbn::Strided::from_slice(normals),
@@ -896,11 +896,11 @@ fn packed_tangents_written_on_the_gpu_have_the_cpu_encoders_bits() {
     {
         let core = pipelines(&engine);
         let mut mesh = tbn::generate::mirrored_torus(20, 10);
-        let mut normals = tbn::lengyel::input_normals(&mesh).into_owned();
+        let mut normals = tbn::normals::input_normals(&mesh).into_owned();
         normals[7] = [0.0; 3]; // the QTangent frame is made with tbn's replacement
         mesh.normals = Some(normals);
         let adjacency = tbn::mesh::Adjacency::build(&mesh.indices, mesh.vertex_count());
-        let unit_normals = tbn::lengyel::unit_normals(&mesh, &adjacency);
+        let unit_normals = tbn::normals::unit_normals(&mesh, &adjacency);
         let upload = engine::upload(&engine, &mesh, Layout::Interleaved);
         let usage = tbn::gpu::REQUIREMENTS.buffer_usage | vk::BufferUsageFlags::TRANSFER_SRC;
         for algorithm in [Algorithm::Mikktspace, Algorithm::Lengyel] {

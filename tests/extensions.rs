@@ -150,7 +150,7 @@ fn meshopt_compressed_files_decode_with_each_filter_and_match_the_same_file_unco
     let dir = tempfile::tempdir().unwrap();
     let mesh = tbn::generate::mirrored_torus(24, 12);
     let v = mesh.vertex_count();
-    let normals = tbn::lengyel::input_normals(&mesh).into_owned();
+    let normals = tbn::normals::input_normals(&mesh).into_owned();
     let uvs = tbn::io::flip_v(&mesh.uvs); // glTF's v-down
                                           // Each stream as meshoptimizer's encoder and filters would leave it.
     let oct: Vec<[i16; 4]> = meshopt::encode_filter_oct(

@@ -43,7 +43,7 @@ fn agreement(
     let ours = per_corner(&mikktspace::compute(mesh, "test").unwrap());
     let ordinary = ordinary_corner(mesh);
     let adjacency = tbn::mesh::Adjacency::build(&mesh.indices, mesh.vertex_count());
-    let normals = tbn::lengyel::unit_normals(mesh, &adjacency);
+    let normals = tbn::normals::unit_normals(mesh, &adjacency);
     // MikkTSpace's answer is no tangent at all: its default on corners no group reached, or a
     // zero vector where every face tangent is parallel to the normal (inconsistent normals).
     let unreached = |c: usize| {
@@ -275,7 +275,7 @@ fn opposite_members_and_cancelled_sums() {
         ],
     };
     let out = mikktspace::compute(&mesh, "regression").unwrap();
-    let normals = tbn::lengyel::prepare(&mesh, "regression").unwrap().normals;
+    let normals = tbn::normals::prepare(&mesh, "regression").unwrap().normals;
     for (v, t) in out.tangents.iter().enumerate() {
         let n = glam::Vec3::from(normals[out.source[v] as usize]);
         let xyz = glam::Vec3::new(t[0], t[1], t[2]);
@@ -334,7 +334,7 @@ fn generated_and_corpus_meshes_agree_with_meshopt_compatible() {
     eprintln!("| mesh | corners | meshopt within 0.01 deg of bevy | tbn within 0.01 deg of meshopt there | w agree |");
     for (name, mesh) in &meshes {
         let adjacency = tbn::mesh::Adjacency::build(&mesh.indices, mesh.vertex_count());
-        let normals = tbn::lengyel::unit_normals(mesh, &adjacency);
+        let normals = tbn::normals::unit_normals(mesh, &adjacency);
         let meshopt = common::meshopt_tangents(mesh, &normals, true);
         let bevy = common::bevy_tangents(mesh, &normals);
         let ours = per_corner(&mikktspace::compute(mesh, "test").unwrap());

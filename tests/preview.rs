@@ -125,7 +125,7 @@ fn broken_tangents_change_the_lighting() {
     let correct = tbn::mikktspace::compute(&mesh, "torus").unwrap();
     // Tangents turned 90 degrees about the normal: still unit and orthogonal, but wrong.
     let mut broken = correct.clone();
-    let normals = tbn::lengyel::prepare(&mesh, "torus").unwrap().normals;
+    let normals = tbn::normals::prepare(&mesh, "torus").unwrap().normals;
     for (t, &s) in broken.tangents.iter_mut().zip(&broken.source) {
         let n = glam::Vec3::from(normals[s as usize]);
         let turned = n.cross(glam::Vec3::new(t[0], t[1], t[2]));

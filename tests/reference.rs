@@ -5,8 +5,8 @@
 mod common;
 
 use glam::{Vec2, Vec3};
-use tbn::generate;
 use tbn::lengyel::{self, face_frame, vertex_tangent_space_matrix};
+use tbn::{generate, normals};
 use tbn::{Mesh, MeshProblem, Tangents};
 
 fn quad(uvs: [[f32; 2]; 4]) -> Mesh {
@@ -25,7 +25,7 @@ fn quad(uvs: [[f32; 2]; 4]) -> Mesh {
 
 /// Checks the invariants every output must satisfy, with the normals the math used.
 fn assert_invariants(mesh: &Mesh, out: &Tangents) {
-    let normals = lengyel::prepare(mesh, "t").unwrap().normals;
+    let normals = normals::prepare(mesh, "t").unwrap().normals;
     assert_eq!(out.tangents.len(), out.source.len());
     for (v, t) in out.tangents.iter().enumerate() {
         assert!(
@@ -276,7 +276,7 @@ fn lengyel_fused_path_gives_the_bits_of_the_steps_one_by_one() {
         ("slivers", slivers),
     ];
     for (name, mesh) in meshes {
-        let prepared = lengyel::prepare(&mesh, name).unwrap();
+        let prepared = normals::prepare(&mesh, name).unwrap();
         let adjacency = tbn::mesh::Adjacency::build(&mesh.indices, mesh.vertex_count());
         let faces = 0..mesh.triangle_count();
         let records: Vec<_> = faces
@@ -355,7 +355,7 @@ fn zero_normals_are_replaced_by_smooth_ones() {
     let mut mesh = quad([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]);
     mesh.normals.as_mut().unwrap()[1] = [0.0, 0.0, 0.0];
     assert_eq!(
-        lengyel::prepare(&mesh, "t").unwrap().normals[1],
+        normals::prepare(&mesh, "t").unwrap().normals[1],
         [0.0, 0.0, 1.0]
     );
     let out = lengyel::compute(&mesh, "quad").unwrap();

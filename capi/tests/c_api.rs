@@ -102,7 +102,7 @@ fn per_corner_bits(t: &Tangents) -> Vec<u32> {
 fn a_c_engine_gets_the_rust_results_bit_for_bit_and_every_bad_input_its_status() {
     let dir = tempfile::tempdir().unwrap();
     let mut mesh = tbn_core::generate::mirrored_torus(24, 12);
-    mesh.normals = Some(tbn_core::lengyel::input_normals(&mesh).into_owned());
+    mesh.normals = Some(tbn_core::normals::input_normals(&mesh).into_owned());
     write_mesh(&mesh, &dir.path().join("mesh.bin"));
     let program = compile(dir.path());
     let validation = std::env::var("TBN_VALIDATION").unwrap_or_else(|_| "core".into());

@@ -362,7 +362,7 @@ fn whole(buffer: &Buffer) -> tbn::gpu::BufferRange {
 }
 
 pub fn upload(engine: &Engine, mesh: &tbn::Mesh, layout: Layout) -> Uploaded {
-    let normals = tbn::lengyel::input_normals(mesh);
+    let normals = tbn::normals::input_normals(mesh);
     let vertices = mesh.vertex_count() as u32;
     let index_buffer = engine.device_buffer(
         bytemuck::cast_slice(&mesh.indices),

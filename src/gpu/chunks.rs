@@ -27,7 +27,7 @@ fn pieces(mesh: &Mesh, algorithm: Algorithm) -> Vec<Vec<u32>> {
         Algorithm::Lengyel => identity,
         Algorithm::Mikktspace => {
             let adjacency = crate::mesh::Adjacency::build(&mesh.indices, mesh.vertex_count());
-            let normals = crate::lengyel::unit_normals(mesh, &adjacency);
+            let normals = crate::normals::unit_normals(mesh, &adjacency);
             let view = crate::MeshView::from(mesh);
             crate::mikktspace::weld(view.positions, &normals, view.uvs)
         }

@@ -817,7 +817,7 @@ pub fn render(context: &Context, request: &PreviewRequest) -> Result<Image> {
 /// one output vertex) and fallback tangents ([`crate::Tangents::fallback`]).
 pub fn vertices(mesh: &crate::Mesh, tangents: &crate::Tangents) -> Vec<Vertex> {
     let adjacency = crate::mesh::Adjacency::build(&mesh.indices, mesh.vertex_count());
-    let normals = crate::lengyel::unit_normals(mesh, &adjacency);
+    let normals = crate::normals::unit_normals(mesh, &adjacency);
     let mut copies = vec![0u32; mesh.vertex_count()];
     for &s in &tangents.source {
         copies[s as usize] += 1;

@@ -9,8 +9,8 @@ use super::core::{
 use super::info::{InfoHeader, INFO_WORDS};
 use super::scratch::{Scratch, ScratchCapacity};
 use crate::error::{Error, Result};
-use crate::lengyel::input_normals;
 use crate::mesh::Mesh;
+use crate::normals::input_normals;
 use crate::tangents::{Stats, Tangents};
 use crate::Algorithm;
 use ash::vk;

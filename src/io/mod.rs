@@ -361,7 +361,7 @@ impl Scene {
 }
 
 /// The normals the output's `NORMAL` holds: the file's own, with every zero or non-finite one
-/// (which the math replaced, [`crate::lengyel::unit_normal`]) written as its replacement.
+/// (which the math replaced, [`crate::normals::unit_normal`]) written as its replacement.
 /// Changes only the written float `NORMAL` attribute, not the mesh the math reads, so the
 /// tangents keep their bits. Returns how many normals were replaced.
 fn repair_written_normals(primitive: &mut ScenePrimitive) -> usize {
@@ -384,7 +384,7 @@ fn repair_written_normals(primitive: &mut ScenePrimitive) -> usize {
     let mesh = &primitive.mesh;
     let adjacency = crate::mesh::Adjacency::build(&mesh.indices, mesh.vertex_count());
     for &v in &broken {
-        let n = crate::lengyel::unit_normal(
+        let n = crate::normals::unit_normal(
             Strided::from_slice(&mesh.positions),
             &mesh.indices,
             Strided::from_slice(normals),

@@ -7,7 +7,8 @@ use super::{
     ScenePrimitive,
 };
 use crate::error::{Error, MeshProblem, Result};
-use crate::mesh::{smooth_normals, Mesh};
+use crate::mesh::Mesh;
+use crate::normals::smooth_normals;
 use std::collections::HashMap;
 use std::path::Path;
 

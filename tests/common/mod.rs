@@ -138,7 +138,7 @@ pub fn meshopt_tangents(mesh: &tbn::Mesh, normals: &[[f32; 3]], compatible: bool
 /// [`bevy_tangents`] fed the unit normals tbn uses.
 pub fn mikktspace_oracle(mesh: &tbn::Mesh) -> Vec<[f32; 4]> {
     let adjacency = tbn::mesh::Adjacency::build(&mesh.indices, mesh.vertex_count());
-    bevy_tangents(mesh, &tbn::lengyel::unit_normals(mesh, &adjacency))
+    bevy_tangents(mesh, &tbn::normals::unit_normals(mesh, &adjacency))
 }
 
 /// Agreement of per-corner tangents `ours` with `reference`: corners within 0.01 degrees, w
