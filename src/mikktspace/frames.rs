@@ -1,0 +1,104 @@
+//! The per-corner vector math of step 5: projection onto the tangent plane, a face's weighted
+//! contribution, the final normalisation and the arc cosine the GPU computes bit for bit.
+
+use super::faces::FaceInfo;
+use crate::math::{dot, max_abs, normalized};
+use crate::view::Attribute;
+use glam::{Vec3, Vec4};
+
+/// Step 5's output for one corner: its group's tangent and the group word
+/// (id in [`GROUP_ID`], plus [`W_NEGATIVE`] and [`FALLBACK`]).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub(crate) struct CornerFrame {
+    /// Unit tangent, orthogonal to the vertex normal.
+    pub t: [f32; 3],
+    /// Group id and flags.
+    pub group: u32,
+}
+
+/// `v` projected onto the plane of unit `n` and normalised (left as it is when zero).
+/// GPU twin: `project` in `shaders/mikk_common.glsl`.
+pub(crate) fn project(n: Vec3, v: Vec3) -> Vec3 {
+    let projected = v - n * dot(n, v);
+    normalized(projected).unwrap_or(projected)
+}
+
+/// The angle-weighted, projected tangent of face `face`'s corner `k` at normal `n` (xyz) and
+/// the angle (w). GPU twin: `corner_contribution` in `shaders/mikk_common.glsl`.
+pub(crate) fn corner_contribution(
+    positions: impl Attribute<3>,
+    indices: &[u32],
+    info: &FaceInfo,
+    n: Vec3,
+    face: usize,
+    k: usize,
+) -> Vec4 {
+    let project = |v: Vec3| project(n, v);
+    let position = |j: usize| Vec3::from(positions.at(indices[face * 3 + j] as usize));
+    let p1 = position(k);
+    let v1 = project(position((k + 2) % 3) - p1);
+    let v2 = project(position((k + 1) % 3) - p1);
+    let cos = dot(v1, v2);
+    let cos = if cos.is_nan() {
+        0.0
+    } else {
+        cos.clamp(-1.0, 1.0)
+    };
+    let angle = arc_cosine(cos);
+    (project(Vec3::from(info.os)) * angle).extend(angle)
+}
+
+/// A group's sum is *cancelled* when its length is below this share of the summed angles: the
+/// direction left is rounding noise, and the fallback is used instead.
+pub(crate) const CANCELLED: f32 = 1e-4;
+
+/// The unit tangent from a group's summed contributions (xyz) and angles (w): re-projected onto
+/// the tangent plane, or `None` when the sum is zero, cancelled or parallel to `n`.
+/// GPU twin: `final_tangent` in `shaders/mikk_common.glsl`.
+pub(crate) fn final_tangent(n: Vec3, sum: Vec4) -> Option<Vec3> {
+    let t = sum.truncate();
+    let scale = max_abs(t);
+    if !(t.is_finite() && scale > 0.0 && scale > CANCELLED * sum.w) {
+        return None;
+    }
+    let s = t / scale;
+    let projected = s - n * dot(n, s);
+    if dot(projected, projected) > dot(s, s) * 1e-12 {
+        normalized(projected)
+    } else {
+        None
+    }
+}
+
+/// The polynomial of [`arc_cosine`], as published (a0 is 1.5707963050, not pi / 2).
+#[allow(clippy::approx_constant)]
+pub(super) const ARC_COSINE_COEFFICIENTS: [f32; 8] = [
+    1.570_796_3,
+    -0.214_598_8,
+    0.088_978_99,
+    -0.050_174_303,
+    0.030_891_88,
+    -0.017_088_126,
+    0.006_670_09,
+    -0.001_262_491_1,
+];
+
+/// `acos(x)` for `x` in `[-1, 1]` from Abramowitz and Stegun 4.4.46 (error under 2e-8 before
+/// rounding): `sqrt(1 - |x|)` times a degree-7 polynomial, reflected for negative `x`. Plain
+/// `f32` operations only, so the GPU (`arc_cosine` in `shaders/mikk_common.glsl`) computes the
+/// same bits where its `sqrt` is correctly rounded (lavapipe), instead of its own `acos`.
+pub(crate) fn arc_cosine(x: f32) -> f32 {
+    const A: [f32; 8] = ARC_COSINE_COEFFICIENTS;
+    let a = x.abs();
+    let mut p = A[7];
+    for k in (0..7).rev() {
+        p = p * a + A[k];
+    }
+    let r = (1.0 - a).sqrt() * p;
+    if x < 0.0 {
+        std::f32::consts::PI - r
+    } else {
+        r
+    }
+}

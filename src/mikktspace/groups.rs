@@ -1,0 +1,470 @@
+//! Step 5: the groups of faces around each welded vertex and their tangents.
+
+use super::faces::{corner_at, slot_of, FaceInfo};
+use super::frames::{
+    corner_contribution, final_tangent, project, CornerFrame, ARC_COSINE_COEFFICIENTS,
+};
+use super::{DEGENERATE, FALLBACK, GROUP_ID, GROUP_WITH_ANY, NO_NEIGHBOR, W_NEGATIVE};
+use crate::math::{dot, fallback_tangent, max_abs};
+use crate::mesh::Adjacency;
+use crate::view::Attribute;
+use glam::{Vec3, Vec4};
+
+/// Everything steps 3-5 read.
+pub(crate) struct Topology<'a> {
+    /// Unit vertex normals.
+    pub normals: &'a [[f32; 3]],
+    /// Welded vertex of each corner.
+    pub corners: &'a [u32],
+    /// Adjacency of the welded vertices.
+    pub adjacency: &'a Adjacency,
+    /// Step 2 per face.
+    pub infos: &'a [FaceInfo],
+    /// Step 3 per face.
+    pub neighbors: &'a [[u32; 3]],
+    /// Step 4 per face.
+    pub preserving: &'a [bool],
+}
+
+/// What [`vertex_groups`] needs of each slot (corner) of a welded vertex with normal `n`: the
+/// face's tangent and bitangent projected on the tangent plane ([`project`]), and for an
+/// ordinary face the [`corner_contribution`] (zero otherwise). See [`slot_vectors`].
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub(crate) struct SlotVectors {
+    /// `project(n, os)`.
+    pub tangent: Vec3,
+    /// `project(n, ot)`.
+    pub bitangent: Vec3,
+    /// The angle-weighted projected tangent (xyz) and the angle (w).
+    pub contribution: Vec4,
+}
+
+/// The [`SlotVectors`] of welded vertex `vertex`'s slots, in row order, appended to `out`.
+#[cfg_attr(
+    not(test),
+    expect(
+        dead_code,
+        reason = "the one-item statement of the step; compute runs its batched twin, held to it by the unit tests"
+    )
+)]
+pub(crate) fn slot_vectors(
+    positions: impl Attribute<3>,
+    indices: &[u32],
+    topology: &Topology,
+    vertex: usize,
+    out: &mut Vec<SlotVectors>,
+) {
+    let n = Vec3::from(topology.normals[vertex]);
+    for &c in topology.adjacency.corners_of(vertex) {
+        let info = &topology.infos[c as usize / 3];
+        out.push(SlotVectors {
+            tangent: project(n, Vec3::from(info.os)),
+            bitangent: project(n, Vec3::from(info.ot)),
+            contribution: if info.flags & GROUP_WITH_ANY == 0 {
+                corner_contribution(positions, indices, info, n, c as usize / 3, c as usize % 3)
+            } else {
+                Vec4::ZERO
+            },
+        });
+    }
+}
+
+/// Lanes of [`slot_vectors_batch`].
+const LANES: usize = 8;
+
+/// Scratch space of [`slot_vectors_batch`], reused from one call to the next: its inputs, in
+/// lanes.
+#[derive(Debug, Default)]
+pub(crate) struct BatchScratch {
+    lanes: Vec<[[f32; LANES]; 16]>,
+}
+
+/// [`slot_vectors`] for every welded vertex in `vertices`, appended to `out` in row order,
+/// computed eight slots at a time: the same IEEE operations in the same order as the scalar
+/// functions, lane by lane, so the same bits (lanes whose scalar code would take another branch
+/// are computed anyway and replaced by that branch's value).
+pub(crate) fn slot_vectors_batch(
+    positions: impl Attribute<3>,
+    indices: &[u32],
+    topology: &Topology,
+    vertices: std::ops::Range<usize>,
+    scratch: &mut BatchScratch,
+    out: &mut Vec<SlotVectors>,
+) {
+    use wide::f32x8;
+    let adjacency = topology.adjacency;
+    let (first, last) = (
+        adjacency.offsets[vertices.start] as usize,
+        adjacency.offsets[vertices.end] as usize,
+    );
+    let count = last - first;
+    let padded = count.next_multiple_of(LANES);
+    // Per slot: the normal, os, ot, the edges to the previous and next corner, and whether the
+    // face is ordinary (1) or groups with any (0); written straight into the lanes, one block
+    // of LANES slots per item (component-major), so that each lane vector is one load. The
+    // lanes past the last slot keep what an earlier call left there: they are computed and
+    // dropped.
+    let lanes = &mut scratch.lanes;
+    if lanes.len() < padded / LANES {
+        lanes.resize(padded / LANES, [[0.0; LANES]; 16]);
+    }
+    let inputs = &mut lanes[..padded / LANES];
+    let mut slot = 0;
+    for vertex in vertices {
+        let n = topology.normals[vertex];
+        for &c in adjacency.corners_of(vertex) {
+            let (face, k) = (c as usize / 3, c as usize % 3);
+            let info = &topology.infos[face];
+            let position = |j: usize| Vec3::from(positions.at(indices[face * 3 + j] as usize));
+            let p1 = position(k);
+            let e1 = position((k + 2) % 3) - p1;
+            let e2 = position((k + 1) % 3) - p1;
+            let ordinary = if info.flags & GROUP_WITH_ANY == 0 {
+                1.0
+            } else {
+                0.0
+            };
+            let record = [
+                n[0], n[1], n[2], info.os[0], info.os[1], info.os[2], info.ot[0], info.ot[1],
+                info.ot[2], e1.x, e1.y, e1.z, e2.x, e2.y, e2.z, ordinary,
+            ];
+            let block = &mut inputs[slot / LANES];
+            for (component, value) in record.into_iter().enumerate() {
+                block[component][slot % LANES] = value;
+            }
+            slot += 1;
+        }
+    }
+    type V = [f32x8; 3];
+    let dot = |a: &V, b: &V| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+    // `project`: `v - n (n . v)`, normalised as `normalized` does, else left as it is.
+    let project = |n: &V, v: &V| -> V {
+        let d = dot(n, v);
+        let p = [v[0] - n[0] * d, v[1] - n[1] * d, v[2] - n[2] * d];
+        let a = p.map(|x| x.abs());
+        let scale = a[0].max(a[1]).max(a[2]);
+        let infinity = f32x8::splat(f32::INFINITY);
+        let usable = a[0].simd_lt(infinity)
+            & a[1].simd_lt(infinity)
+            & a[2].simd_lt(infinity)
+            & scale.simd_gt(f32x8::ZERO);
+        let s = p.map(|x| x / scale);
+        let length = dot(&s, &s).sqrt();
+        [0, 1, 2].map(|i| usable.bitselect(s[i] / length, p[i]))
+    };
+    const A: [f32; 8] = ARC_COSINE_COEFFICIENTS;
+    out.reserve(count);
+    for block in &*inputs {
+        let lane = |i: usize| f32x8::new(block[i]);
+        let n = [lane(0), lane(1), lane(2)];
+        let tangent = project(&n, &[lane(3), lane(4), lane(5)]);
+        let bitangent = project(&n, &[lane(6), lane(7), lane(8)]);
+        // corner_contribution and arc_cosine.
+        let v1 = project(&n, &[lane(9), lane(10), lane(11)]);
+        let v2 = project(&n, &[lane(12), lane(13), lane(14)]);
+        let cos = dot(&v1, &v2);
+        let cos = cos
+            .is_nan()
+            .bitselect(f32x8::ZERO, cos.max(f32x8::splat(-1.0)).min(f32x8::ONE));
+        let a = cos.abs();
+        let mut p = f32x8::splat(A[7]);
+        for k in (0..7).rev() {
+            p = p * a + f32x8::splat(A[k]);
+        }
+        let r = (f32x8::ONE - a).sqrt() * p;
+        let angle = cos
+            .simd_lt(f32x8::ZERO)
+            .bitselect(f32x8::splat(std::f32::consts::PI) - r, r);
+        let ordinary = lane(15).simd_gt(f32x8::ZERO);
+        let weighted = tangent.map(|t| ordinary.bitselect(t * angle, f32x8::ZERO));
+        let angle = ordinary.bitselect(angle, f32x8::ZERO);
+        let columns = |v: &V| v.map(|x| x.to_array());
+        let (t, b, w) = (columns(&tangent), columns(&bitangent), columns(&weighted));
+        let angle = angle.to_array();
+        for l in 0..LANES {
+            out.push(SlotVectors {
+                tangent: Vec3::new(t[0][l], t[1][l], t[2][l]),
+                bitangent: Vec3::new(b[0][l], b[1][l], b[2][l]),
+                contribution: Vec4::new(w[0][l], w[1][l], w[2][l], angle[l]),
+            });
+        }
+    }
+    out.truncate(out.len() - (padded - count));
+}
+
+/// How far inside the half-space of their sum every member of a *simple* group must lie,
+/// relative to the sum's largest component; `SIMPLE_MARGIN` in `shaders/mikk_common.glsl`.
+pub(crate) const SIMPLE_MARGIN: f32 = 1e-3;
+
+/// Groups with more members than this skip the sub-group test (it is quadratic) and sum all
+/// their members, as a simple group does; `EXACT_LIMIT` in `shaders/mikk_common.glsl`.
+pub(crate) const EXACT_LIMIT: usize = 64;
+
+/// Scratch space of [`vertex_groups`], reused from one vertex to the next (no allocation per
+/// vertex).
+#[derive(Debug, Default)]
+pub(crate) struct GroupScratch {
+    slot_flags: Vec<u32>,
+    parent: Vec<u32>,
+    roots: Vec<u32>,
+    group_sums: Vec<(Vec3, Vec3, Vec4)>,
+    members: Vec<usize>,
+    head: Vec<u32>,
+    next: Vec<u32>,
+    simple: Vec<bool>,
+}
+
+/// Step 5 for welded vertex `vertex`: writes the frames of its corners, in adjacency order, to
+/// `frames` (one per corner of its row), from its slots' `vectors` ([`slot_vectors`]).
+#[cfg_attr(
+    not(test),
+    expect(
+        dead_code,
+        reason = "the one-item statement of the step; compute runs its batched twin, held to it by the unit tests"
+    )
+)]
+pub(crate) fn vertex_groups(
+    topology: &Topology,
+    vertex: usize,
+    vectors: &[SlotVectors],
+    work: &mut GroupScratch,
+    frames: &mut [CornerFrame],
+) {
+    if let Some(group) = groups_of(topology, vertex, vectors, work, frames, true) {
+        frames.fill(group.frame(topology.normals[vertex]));
+    }
+}
+
+/// A vertex whose corners are all one simple group of ordinary faces, as [`groups_of`] finds
+/// it: every corner's frame is the one from the group's sum and word.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct OneGroup {
+    /// The group's summed contributions.
+    sum: Vec4,
+    /// The group word: the vertex's first slot and [`W_NEGATIVE`].
+    word: u32,
+}
+
+impl OneGroup {
+    /// The frame of every corner of the vertex, whose unit normal is `n`.
+    pub(super) fn frame(&self, n: [f32; 3]) -> CornerFrame {
+        let n = Vec3::from(n);
+        let (t, fallback) = match final_tangent(n, self.sum) {
+            Some(t) => (t, 0),
+            None => (fallback_tangent(n), FALLBACK),
+        };
+        CornerFrame {
+            t: t.to_array(),
+            group: self.word | fallback,
+        }
+    }
+}
+
+/// [`vertex_groups`]; `shortcut` allows the path for a vertex with one simple group (the tests
+/// compare it with the general path), which leaves `frames` to the caller and returns the
+/// group (so that a caller with many vertices can finish them together, whose independent
+/// divisions then overlap).
+pub(super) fn groups_of(
+    topology: &Topology,
+    vertex: usize,
+    vectors: &[SlotVectors],
+    work: &mut GroupScratch,
+    frames: &mut [CornerFrame],
+    shortcut: bool,
+) -> Option<OneGroup> {
+    let scratch = vectors;
+    let GroupScratch {
+        slot_flags,
+        parent,
+        roots,
+        group_sums,
+        members,
+        head,
+        next,
+        simple,
+    } = work;
+    let Topology {
+        normals,
+        corners,
+        adjacency,
+        infos,
+        neighbors,
+        preserving,
+    } = *topology;
+    let list = adjacency.corners_of(vertex);
+    let first_slot = adjacency.offsets[vertex];
+    let n = Vec3::from(normals[vertex]);
+    slot_flags.clear();
+    slot_flags.extend(list.iter().map(|&c| infos[c as usize / 3].flags));
+    let slot_flags = &*slot_flags;
+    let degenerate = |s: usize| slot_flags[s] & DEGENERATE != 0;
+    parent.clear();
+    parent.extend(0..list.len() as u32);
+    fn find(parent: &mut [u32], mut s: u32) -> u32 {
+        while parent[s as usize] != s {
+            let up = parent[parent[s as usize] as usize];
+            parent[s as usize] = up;
+            s = up;
+        }
+        s
+    }
+    for (s, &c) in list.iter().enumerate() {
+        let face = c / 3;
+        if degenerate(s) {
+            continue;
+        }
+        let next = neighbors[face as usize][(c % 3) as usize];
+        if next == NO_NEIGHBOR || preserving[next as usize] != preserving[face as usize] {
+            continue;
+        }
+        let next_corner = next * 3 + corner_at(corners, next, vertex as u32) as u32;
+        let t = slot_of(list, next_corner);
+        let (a, b) = (find(parent, s as u32), find(parent, t));
+        let (low, high) = (a.min(b), a.max(b));
+        parent[high as usize] = low;
+    }
+    // The common vertex: every face ordinary, one group, and the group simple. Its frames are
+    // those of the general path below (the same sums in the same order, the word of its first
+    // slot), found without the group lists.
+    if shortcut
+        && slot_flags.iter().all(|&f| f & GROUP_WITH_ANY == 0)
+        && (0..list.len() as u32).all(|s| find(parent, s) == 0)
+    {
+        let (mut mt, mut mb, mut sum) = (Vec3::ZERO, Vec3::ZERO, Vec4::ZERO);
+        for v in scratch {
+            mt += v.tangent;
+            mb += v.bitangent;
+            sum += v.contribution;
+        }
+        let simple = list.len() > EXACT_LIMIT
+            || scratch.iter().all(|v| {
+                dot(v.tangent, mt) > SIMPLE_MARGIN * max_abs(mt)
+                    && dot(v.bitangent, mb) > SIMPLE_MARGIN * max_abs(mb)
+            });
+        if simple {
+            let w = match list.first() {
+                Some(&c) if !preserving[c as usize / 3] => W_NEGATIVE,
+                _ => 0,
+            };
+            return Some(OneGroup {
+                sum,
+                word: first_slot | w,
+            });
+        }
+    }
+    let ordinary = |s: usize| slot_flags[s] & GROUP_WITH_ANY == 0;
+    roots.clear();
+    roots.extend((0..list.len() as u32).map(|s| find(parent, s)));
+    // A group is *simple* when all its projected tangents (and bitangents) lie strictly on one
+    // side of their sum: then no two point exactly opposite and MikkTSpace's sub-groups are the
+    // whole group. Otherwise each corner sums only the faces not opposite to its own (up to
+    // EXACT_LIMIT members; larger groups are treated as simple).
+    group_sums.clear();
+    group_sums.resize(list.len(), (Vec3::ZERO, Vec3::ZERO, Vec4::ZERO));
+    for s in 0..list.len() {
+        if ordinary(s) && !degenerate(s) {
+            let r = roots[s] as usize;
+            group_sums[r].0 += scratch[s].tangent;
+            group_sums[r].1 += scratch[s].bitangent;
+            group_sums[r].2 += scratch[s].contribution;
+        }
+    }
+    // Each group's members in ascending order, as a linked list (GPU: ROOT and NEXT).
+    members.clear();
+    members.resize(list.len(), 0);
+    head.clear();
+    head.resize(list.len(), NO_NEIGHBOR);
+    next.clear();
+    next.resize(list.len(), NO_NEIGHBOR);
+    for s in (0..list.len()).rev() {
+        if !degenerate(s) {
+            let r = roots[s] as usize;
+            members[r] += 1;
+            next[s] = head[r];
+            head[r] = s as u32;
+        }
+    }
+    let (head, next) = (&*head, &*next);
+    let group = |r: usize| {
+        let first = Some(head[r]).filter(|&m| m != NO_NEIGHBOR);
+        std::iter::successors(first, |&m| {
+            Some(next[m as usize]).filter(|&n| n != NO_NEIGHBOR)
+        })
+        .map(|m| m as usize)
+    };
+    simple.clear();
+    simple.resize(list.len(), true);
+    for s in 0..list.len() {
+        if ordinary(s) && !degenerate(s) && members[roots[s] as usize] <= EXACT_LIMIT {
+            let r = roots[s] as usize;
+            let (mt, mb, _) = group_sums[r];
+            if !(dot(scratch[s].tangent, mt) > SIMPLE_MARGIN * max_abs(mt)
+                && dot(scratch[s].bitangent, mb) > SIMPLE_MARGIN * max_abs(mb))
+            {
+                simple[r] = false;
+            }
+        }
+    }
+    debug_assert_eq!((frames.len(), vectors.len()), (list.len(), list.len()));
+    for s in 0..list.len() {
+        if degenerate(s) {
+            continue;
+        }
+        let r = roots[s] as usize;
+        if simple[r] && r != s {
+            // Every member of a simple group has the root's frame (same sum, same word).
+            frames[s] = frames[r];
+            continue;
+        }
+        let sum = if simple[r] || !ordinary(s) {
+            group_sums[r].2
+        } else {
+            let mut sum = Vec4::ZERO;
+            for t in group(r) {
+                let member = t == s
+                    || (dot(scratch[s].tangent, scratch[t].tangent) > -1.0
+                        && dot(scratch[s].bitangent, scratch[t].bitangent) > -1.0);
+                if ordinary(t) && member {
+                    sum += scratch[t].contribution;
+                }
+            }
+            sum
+        };
+        let w = if preserving[list[s] as usize / 3] {
+            0
+        } else {
+            W_NEGATIVE
+        };
+        let (t, fallback) = match final_tangent(n, sum) {
+            Some(t) => (t, 0),
+            None => (fallback_tangent(n), FALLBACK),
+        };
+        // The group word names the first member of the group with the same tangent bits.
+        let first = group(r)
+            .take_while(|&e| e != s)
+            .find(|&e| frames[e].t == t.to_array() && frames[e].group & FALLBACK == fallback)
+            .map_or(first_slot + s as u32, |e| frames[e].group & GROUP_ID);
+        frames[s] = CornerFrame {
+            t: t.to_array(),
+            group: first | w | fallback,
+        };
+    }
+    // Degenerate corners copy the first ordinary corner's frame but form their own group
+    // (GROUP_ID), so that a group word's first slot is always its first corner.
+    let donor = (0..list.len()).find(|&s| !degenerate(s));
+    let donor = donor
+        .map(|s| CornerFrame {
+            t: frames[s].t,
+            group: GROUP_ID | (frames[s].group & (W_NEGATIVE | FALLBACK)),
+        })
+        .unwrap_or(CornerFrame {
+            t: fallback_tangent(n).to_array(),
+            group: GROUP_ID | FALLBACK,
+        });
+    for (s, frame) in frames.iter_mut().enumerate() {
+        if degenerate(s) {
+            *frame = donor;
+        }
+    }
+    None
+}

@@ -1,0 +1,242 @@
+//! The CPU twin of the `mikktspace` algorithm: MikkTSpace's rules (Morten Mikkelsen's reference
+//! C code, as ported by the `bevy_mikktspace` crate) restated as independent per-face and
+//! per-vertex steps, so that the GPU backend runs the same steps as compute passes and every
+//! step gives the same result on both. Tangents match what normal-map bakers (Blender,
+//! Substance, xNormal, Marmoset, Unity) use.
+//!
+//! The steps, each in its own file (GPU pass in parentheses):
+//!
+//! 1. `weld.rs`, `weld` (GPU: `weld_insert`, `weld_resolve`): vertices with identical position,
+//!    unit normal and UV bits (`-0.0` taken as `0.0`) are one *welded* vertex, named by its lowest
+//!    index. The topology below is that of welded vertices ([`Adjacency`] over the welded index
+//!    buffer).
+//! 2. `faces.rs`, [`face_info`] (GPU: `mikk_faces`): a face is *degenerate* when two of its corners
+//!    share a position; it takes no part in the math. Otherwise, with `d1 = p2 - p1`,
+//!    `d2 = p3 - p1` and UV edges `(s1, t1)`, `(s2, t2)`: `area = s1 t2 - t1 s2`, the face is *orientation
+//!    preserving* when `area > 0` and its tangent is `os = sign(area) * normalize(t2 d1 - t1 d2)`.
+//!    A face with `|area|` or the tangent/bitangent magnitudes at most `f32::MIN_POSITIVE` *groups
+//!    with any* (MikkTSpace's `GROUP_WITH_ANY`): it contributes nothing and joins whichever group
+//!    reaches it.
+//! 3. `faces.rs`, `face_neighbors` (GPU: `mikk_neighbors`): across each edge `a → b`, the neighbour
+//!    is the lowest face with the edge `b → a`, provided this face is the lowest with `a → b` (so
+//!    the relation is symmetric, and on manifold edges it is MikkTSpace's pairing).
+//! 4. `faces.rs`, `face_orientation` (GPU: `mikk_orientation`): a group-with-any face takes the
+//!    orientation of the lowest-numbered ordinary face reached by walking around each of its
+//!    corners through group-with-any faces; with none, it is orientation preserving.
+//! 5. `groups.rs`, `vertex_groups` (GPU: `mikk_groups`, one welded vertex each): the faces around
+//!    the vertex form *groups*: connected through shared edges, with equal orientation. Each
+//!    group's tangent is `normalize(Σ angle · normalize(os - n (n · os)))` over its ordinary faces,
+//!    where `angle` is the corner angle measured in the tangent plane of the vertex normal `n`; `w`
+//!    is +1 for orientation-preserving groups, -1 otherwise. As in MikkTSpace's *sub-groups*, a
+//!    face whose projected tangent or bitangent points exactly opposite to this corner's face's is
+//!    left out of this corner's sum (tested only in groups of at most `EXACT_LIMIT` (64) members
+//!    whose directions do not all lie on one side of their sum). A sum below `CANCELLED` (1e-4) of
+//!    its summed angles is noise and takes the fallback. A degenerate face's corner copies the
+//!    frame of the first ordinary corner of its welded vertex, in a group of its own.
+//! 6. `assemble.rs`, `assemble` (GPU: `mikk_assemble_count`, `mikk_assemble`): corners of one input
+//!    vertex that belong to one group share an output vertex; each further group of the vertex adds
+//!    a vertex after the `V` originals (vertex order, then order of first corner).
+//!
+//! **Fallback.** A group with no usable sum (only group-with-any faces, or sums that cancel),
+//! a degenerate face with no ordinary neighbour and an isolated vertex get Duff et al.'s
+//! orthonormal-basis tangent ([`crate::math::fallback_tangent`]); the last two with `w = +1`.
+//!
+//! Known differences from the C code, all on faces without a tangent of their own or on
+//! non-manifold topology: MikkTSpace gives group-with-any faces the orientation of the first
+//! group (in face order) that reaches them, and leaves corners no group reaches at `(1, 0, 0)`,
+//! `w = -1` (tbn: the fallback), as it returns a zero vector where every face tangent is
+//! parallel to the normal; it pairs the extra faces of a non-manifold edge among themselves;
+//! it takes a degenerate corner's donor in its own reordered face list. Vector lengths are
+//! taken after scaling by the largest component (no underflow), the final sum is re-projected
+//! onto the tangent plane, and corner angles use `arc_cosine` (a polynomial, so that the GPU
+//! computes the same bits).
+
+use crate::error::{Error, MeshProblem, Result};
+use crate::mesh::Adjacency;
+use crate::normals::unit_normals;
+use crate::parallel::map_indices;
+use crate::tangents::Tangents;
+use crate::view::{Attribute, MeshView};
+use std::borrow::Cow;
+
+mod assemble;
+mod faces;
+mod frames;
+mod groups;
+#[cfg(test)]
+mod tests;
+mod weld;
+
+use assemble::{assemble, BlockScratch, FramesOf};
+use faces::{all_face_neighbors, face_orientation, welded_corners};
+pub use faces::{face_info, FaceInfo};
+use frames::CornerFrame;
+use groups::{groups_of, slot_vectors_batch, Topology};
+pub(crate) use weld::weld;
+
+/// Face flag: the UV area is positive (MikkTSpace's `ORIENT_PRESERVING`).
+pub const PRESERVING: u32 = 1;
+/// Face flag: no usable tangent of its own; joins any group (`GROUP_WITH_ANY`).
+pub const GROUP_WITH_ANY: u32 = 2;
+/// Face flag: two corners share a position; excluded from everything.
+pub const DEGENERATE: u32 = 4;
+/// "No neighbour across this edge".
+pub(crate) const NO_NEIGHBOR: u32 = u32::MAX;
+/// Bits of [`CornerFrame::group`] that name the group (the welded-adjacency slot of its root).
+pub(crate) const GROUP_ID: u32 = 0x3FFF_FFFF;
+/// [`CornerFrame::group`] bit: `w = -1`.
+pub(crate) const W_NEGATIVE: u32 = 1 << 30;
+/// [`CornerFrame::group`] bit: the tangent is the fallback.
+pub(crate) const FALLBACK: u32 = 1 << 31;
+
+/// Validates the mesh and runs steps 1-6 on the CPU (rayon across faces and vertices; the
+/// result does not depend on the thread count). `context` names the mesh in errors.
+pub fn compute<'a>(mesh: impl Into<MeshView<'a>>, context: &str) -> Result<Tangents> {
+    let mesh = &mesh.into();
+    match mesh.packed() {
+        Some((positions, uvs)) => compute_with(mesh, positions, uvs, context),
+        None => compute_with(mesh, mesh.positions, mesh.uvs, context),
+    }
+}
+
+/// [`compute`], reading positions and uvs through `positions` and `uvs` (the mesh's own).
+fn compute_with(
+    mesh: &MeshView,
+    positions: impl Attribute<3>,
+    uvs: impl Attribute<2>,
+    context: &str,
+) -> Result<Tangents> {
+    crate::tangents::validate(mesh, context)?;
+    let largest = mesh.indices.len().max(mesh.vertex_count());
+    if largest > GROUP_ID as usize {
+        return Err(Error::InvalidMesh {
+            context: context.to_string(),
+            problem: MeshProblem::TooLarge {
+                count: largest,
+                limit: GROUP_ID as usize,
+            },
+        });
+    }
+    let vertex_adjacency = Adjacency::build(mesh.indices, mesh.vertex_count());
+    let normals = unit_normals(*mesh, &vertex_adjacency);
+    let welded = weld(positions, &normals, uvs);
+    // Most files are already welded: then the welded topology is the input's.
+    let nothing_welded = welded.iter().enumerate().all(|(v, &w)| w as usize == v);
+    let (corners, adjacency) = if nothing_welded {
+        (
+            Cow::Borrowed(mesh.indices),
+            Cow::Borrowed(&vertex_adjacency),
+        )
+    } else {
+        let corners = welded_corners(mesh.indices, &welded);
+        let adjacency = Adjacency::build(&corners, mesh.vertex_count());
+        (Cow::Owned(corners), Cow::Owned(adjacency))
+    };
+    let infos: Vec<FaceInfo> = map_indices(mesh.triangle_count(), |f| {
+        face_info(positions, uvs, mesh.indices, f)
+    });
+    let degenerate: Vec<bool> = map_indices(infos.len(), |f| infos[f].flags & DEGENERATE != 0);
+    let neighbors = all_face_neighbors(&corners, &degenerate, &adjacency);
+    drop(degenerate);
+    let preserving: Vec<bool> = map_indices(mesh.triangle_count(), |f| {
+        face_orientation(&corners, &infos, &neighbors, &adjacency, f)
+    });
+    let topology = Topology {
+        normals: &normals,
+        corners: &corners,
+        adjacency: &adjacency,
+        infos: &infos,
+        neighbors: &neighbors,
+        preserving: &preserving,
+    };
+    let offsets = &adjacency.offsets;
+    // Step 5 for a range of welded vertices: the frames of their rows' slots.
+    let frames_of_rows = |vertex_range: std::ops::Range<usize>,
+                          frames: &mut [CornerFrame],
+                          scratch: &mut BlockScratch| {
+        let BlockScratch {
+            groups,
+            batch,
+            vectors,
+            one_group,
+            ..
+        } = scratch;
+        vectors.clear();
+        slot_vectors_batch(
+            positions,
+            mesh.indices,
+            &topology,
+            vertex_range.clone(),
+            batch,
+            vectors,
+        );
+        let first = offsets[vertex_range.start] as usize;
+        let row =
+            |vertex: usize| offsets[vertex] as usize - first..offsets[vertex + 1] as usize - first;
+        one_group.clear();
+        for vertex in vertex_range {
+            let slots = row(vertex);
+            let frames = &mut frames[slots.clone()];
+            if let Some(group) = groups_of(&topology, vertex, &vectors[slots], groups, frames, true)
+            {
+                one_group.push((vertex, group));
+            }
+        }
+        for &(vertex, group) in &*one_group {
+            frames[row(vertex)].fill(group.frame(normals[vertex]));
+        }
+    };
+    let slot_frames;
+    let frames_of = if nothing_welded {
+        FramesOf::PerBlock(&frames_of_rows)
+    } else {
+        slot_frames = fill_rows(offsets, frames_of_rows);
+        FramesOf::Computed(&slot_frames)
+    };
+    Ok(assemble(
+        mesh,
+        &normals,
+        &vertex_adjacency,
+        &welded,
+        &adjacency,
+        frames_of,
+        &infos,
+        &preserving,
+    ))
+}
+
+/// One item per adjacency slot: runs `fill(vertices, items, scratch)` over blocks of vertices
+/// (in parallel with the `parallel` feature), `items` being the block's slots of the one
+/// output array and `scratch` reused by one worker from block to block.
+fn fill_rows<T: Send + bytemuck::Zeroable + Clone, S: Default>(
+    offsets: &[u32],
+    fill: impl Fn(std::ops::Range<usize>, &mut [T], &mut S) + Sync + Send,
+) -> Vec<T> {
+    const BLOCK: usize = 2048;
+    let vertices = offsets.len() - 1;
+    // Zeroed pages, first touched by the block that writes them (in parallel).
+    let mut out: Vec<T> = bytemuck::zeroed_vec(offsets[vertices] as usize);
+    let mut blocks = Vec::with_capacity(vertices.div_ceil(BLOCK));
+    let mut rest = &mut out[..];
+    for start in (0..vertices).step_by(BLOCK) {
+        let range = start..(start + BLOCK).min(vertices);
+        let (items, tail) = rest.split_at_mut((offsets[range.end] - offsets[range.start]) as usize);
+        rest = tail;
+        blocks.push((range, items));
+    }
+    #[cfg(feature = "parallel")]
+    if blocks.len() > 1 {
+        use rayon::prelude::*;
+        blocks
+            .into_par_iter()
+            .for_each_init(S::default, |scratch, (range, items)| {
+                fill(range, items, scratch)
+            });
+        return out;
+    }
+    let mut scratch = S::default();
+    blocks
+        .into_iter()
+        .for_each(|(range, items)| fill(range, items, &mut scratch));
+    out
+}

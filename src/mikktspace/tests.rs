@@ -1,0 +1,246 @@
+//! Unit tests of the steps against each other and the scalar paths.
+
+use super::faces::*;
+use super::frames::*;
+use super::groups::*;
+use super::weld::*;
+use super::*;
+use crate::view::{Strided, Uvs};
+use crate::Mesh;
+
+#[test]
+fn batched_slot_vectors_have_the_scalar_bits() {
+    let scaled = |mut mesh: Mesh, factor: f32| {
+        mesh.positions
+            .iter_mut()
+            .flatten()
+            .for_each(|x| *x *= factor);
+        mesh
+    };
+    let mut degenerate = crate::generate::mirrored_torus(12, 6);
+    // Collapse some faces (two corners at one position) and flatten some UVs.
+    for f in (0..degenerate.triangle_count()).step_by(5) {
+        let [a, b] = [0, 1].map(|k| degenerate.indices[f * 3 + k] as usize);
+        degenerate.positions[b] = degenerate.positions[a];
+    }
+    for uv in degenerate.uvs.iter_mut().step_by(7) {
+        *uv = [0.25, 0.25];
+    }
+    let mut stretched_u = scaled(crate::generate::grid(7, 1.0, false), 3e37);
+    stretched_u.uvs.iter_mut().for_each(|uv| uv[0] *= 1e3);
+    for mesh in [
+        crate::generate::mirrored_torus(16, 8),
+        crate::generate::uv_sphere(12, 7),
+        crate::generate::grid(9, 4.0, false).with_smooth_normals(),
+        scaled(crate::generate::uv_sphere(9, 5), 1e-20),
+        scaled(
+            crate::generate::grid(7, 1.0, true).with_smooth_normals(),
+            1e18,
+        ),
+        // |os| / |area| about the smallest normal f32, and below it (subnormal positions).
+        scaled(crate::generate::uv_sphere(9, 5), 1e-37),
+        scaled(crate::generate::uv_sphere(9, 5), 1e-40),
+        // Huge positions and u: ot overflows while os stays finite.
+        stretched_u,
+        degenerate,
+    ] {
+        let view = MeshView::from(&mesh);
+        let adjacency = Adjacency::build(&mesh.indices, mesh.vertex_count());
+        let normals = unit_normals(&mesh, &adjacency);
+        let infos: Vec<FaceInfo> = (0..mesh.triangle_count())
+            .map(|f| face_info(view.positions, view.uvs, view.indices, f))
+            .collect();
+        let topology = Topology {
+            normals: &normals,
+            corners: &mesh.indices,
+            adjacency: &adjacency,
+            infos: &infos,
+            neighbors: &[],
+            preserving: &[],
+        };
+        let (mut scalar, mut batched) = (Vec::new(), Vec::new());
+        for vertex in 0..mesh.vertex_count() {
+            slot_vectors(view.positions, view.indices, &topology, vertex, &mut scalar);
+        }
+        // Ranges that start and end inside a lane group, of changing lengths, with one
+        // scratch (so a short range follows a long one that left lanes behind).
+        let mut scratch = BatchScratch::default();
+        let (mut start, mut lengths) = (0, [40, 13, 5].into_iter().cycle());
+        while start < mesh.vertex_count() {
+            let end = (start + lengths.next().unwrap()).min(mesh.vertex_count());
+            slot_vectors_batch(
+                view.positions,
+                view.indices,
+                &topology,
+                start..end,
+                &mut scratch,
+                &mut batched,
+            );
+            start = end;
+        }
+        let bits = |v: &SlotVectors| {
+            let [t, b] = [v.tangent, v.bitangent].map(|x| x.to_array().map(f32::to_bits));
+            (t, b, v.contribution.to_array().map(f32::to_bits))
+        };
+        assert_eq!(scalar.len(), batched.len());
+        for (slot, (a, b)) in scalar.iter().zip(&batched).enumerate() {
+            assert_eq!(bits(a), bits(b), "slot {slot}: {a:?} vs {b:?}");
+        }
+    }
+}
+
+/// A mirrored torus with every seventh face collapsed (two corners at one position).
+fn collapsed_torus() -> Mesh {
+    let mut mesh = crate::generate::mirrored_torus(24, 12);
+    for f in (0..mesh.triangle_count()).step_by(7) {
+        let [a, b] = [0, 1].map(|k| mesh.indices[f * 3 + k] as usize);
+        mesh.positions[b] = mesh.positions[a];
+    }
+    mesh
+}
+
+#[test]
+fn the_one_simple_group_shortcut_gives_the_general_frames() {
+    let degenerate = collapsed_torus();
+    for (mesh, mostly_simple) in [
+        (crate::generate::mirrored_torus(32, 16), true),
+        (crate::generate::uv_sphere(24, 12), true),
+        (
+            crate::generate::grid(20, 30.0, false).with_smooth_normals(),
+            true,
+        ),
+        (
+            crate::generate::grid(21, 1.0, true).with_smooth_normals(),
+            true,
+        ),
+        (degenerate, false),
+    ] {
+        let view = MeshView::from(&mesh);
+        let adjacency = Adjacency::build(&mesh.indices, mesh.vertex_count());
+        let normals = unit_normals(&mesh, &adjacency);
+        let triangles = 0..mesh.triangle_count();
+        let infos: Vec<FaceInfo> = triangles
+            .clone()
+            .map(|f| face_info(view.positions, view.uvs, view.indices, f))
+            .collect();
+        let degenerate: Vec<bool> = infos.iter().map(|i| i.flags & DEGENERATE != 0).collect();
+        let neighbors: Vec<[u32; 3]> = triangles
+            .clone()
+            .map(|f| face_neighbors(&mesh.indices, &degenerate, &adjacency, f))
+            .collect();
+        let preserving: Vec<bool> = triangles
+            .map(|f| face_orientation(&mesh.indices, &infos, &neighbors, &adjacency, f))
+            .collect();
+        let topology = Topology {
+            normals: &normals,
+            corners: &mesh.indices,
+            adjacency: &adjacency,
+            infos: &infos,
+            neighbors: &neighbors,
+            preserving: &preserving,
+        };
+        let mut work = GroupScratch::default();
+        let (mut vectors, mut with, mut without) = (Vec::new(), Vec::new(), Vec::new());
+        let mut simple_vertices = 0;
+        for vertex in 0..mesh.vertex_count() {
+            vectors.clear();
+            slot_vectors(
+                view.positions,
+                view.indices,
+                &topology,
+                vertex,
+                &mut vectors,
+            );
+            let empty = <CornerFrame as bytemuck::Zeroable>::zeroed();
+            with.clear();
+            with.resize(vectors.len(), empty);
+            without.clear();
+            without.resize(vectors.len(), empty);
+            vertex_groups(&topology, vertex, &vectors, &mut work, &mut with);
+            let general = groups_of(&topology, vertex, &vectors, &mut work, &mut without, false);
+            assert!(general.is_none(), "the general path writes every frame");
+            let bits = |f: &[CornerFrame]| -> Vec<[u32; 4]> {
+                f.iter().map(|f| bytemuck::cast(*f)).collect()
+            };
+            assert_eq!(bits(&with), bits(&without), "vertex {vertex}");
+            let first = without.first().map(|f| f.group);
+            simple_vertices += usize::from(without.iter().all(|f| Some(f.group) == first));
+        }
+        // Most vertices of a smooth mesh have one simple group: the shortcut is what runs.
+        let share = simple_vertices as f64 / mesh.vertex_count() as f64;
+        assert!(share > 0.5 || !mostly_simple, "{share}");
+    }
+}
+
+#[test]
+fn neighbours_from_the_vertex_rows_are_those_of_each_face() {
+    let degenerate = collapsed_torus();
+    // Non-manifold edges (three and four faces on one edge, both windings) and a fan of
+    // 80 faces round vertex 0, whose row takes the long-row path.
+    let mut tangled = crate::generate::grid(12, 1.0, false);
+    let copies: Vec<u32> = tangled.indices[..60].to_vec();
+    tangled.indices.extend(&copies);
+    tangled
+        .indices
+        .extend(copies.chunks(3).flat_map(|t| [t[0], t[2], t[1]]));
+    for k in 1..=80u32 {
+        tangled.indices.extend([0, k % 100 + 1, (k + 1) % 100 + 1]);
+    }
+    for mesh in [
+        crate::generate::mirrored_torus(32, 16),
+        crate::generate::grid(20, 30.0, false),
+        degenerate,
+        tangled,
+    ] {
+        let view = MeshView::from(&mesh);
+        let adjacency = Adjacency::build(&mesh.indices, mesh.vertex_count());
+        let degenerate: Vec<bool> = (0..mesh.triangle_count())
+            .map(|f| face_info(view.positions, view.uvs, view.indices, f).flags & DEGENERATE != 0)
+            .collect();
+        let one_by_one: Vec<[u32; 3]> = (0..mesh.triangle_count())
+            .map(|f| face_neighbors(&mesh.indices, &degenerate, &adjacency, f))
+            .collect();
+        let all = all_face_neighbors(&mesh.indices, &degenerate, &adjacency);
+        assert_eq!(all, one_by_one);
+        assert!(all.iter().flatten().any(|&n| n != NO_NEIGHBOR));
+    }
+}
+
+#[test]
+fn sorting_by_hash_buckets_is_a_full_sort() {
+    let mut state = 0x2545_f491_4f6c_dd1du64;
+    let mut random = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state
+    };
+    for n in [0, 1, 2, 7, 100, 5000, 70_000] {
+        // Spread hashes, hashes sharing their top bits, and repeated hashes.
+        for shape in 0..3 {
+            let items: Vec<(u64, u32)> = (0..n as u32)
+                .map(|v| {
+                    let h = random();
+                    let h = match shape {
+                        0 => h,
+                        1 => h >> 20,
+                        _ => h % 5,
+                    };
+                    (h, v ^ 0x55)
+                })
+                .collect();
+            let mut expected = items.clone();
+            expected.sort_unstable();
+            assert_eq!(sort_by_hash(items), expected, "{n} items, shape {shape}");
+        }
+    }
+}
+
+#[test]
+fn weld_names_the_lowest_identical_vertex() {
+    let positions = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [-0.0, 0.0, 0.0]];
+    let normals = [[0.0, 0.0, 1.0]; 3];
+    let uvs = [[0.0, 0.0], [1.0, 0.0], [0.0, -0.0]];
+    let (positions, uvs) = (Strided::from_slice(&positions), Strided::from_slice(&uvs));
+    assert_eq!(weld(positions, &normals, Uvs::v_up(uvs)), vec![0, 1, 0]);
+}

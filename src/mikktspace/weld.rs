@@ -1,0 +1,122 @@
+//! Step 1: welding vertices with identical position, unit normal and UV bits.
+
+use crate::parallel::map_indices;
+use crate::view::Attribute;
+
+/// The weld key of vertex `v`: its position, unit normal and UV bits, with `-0.0` as `0.0`.
+/// GPU twin: `weld_key` in `shaders/mikk_common.glsl`.
+pub(crate) fn weld_key(
+    positions: impl Attribute<3>,
+    normals: &[[f32; 3]],
+    uvs: impl Attribute<2>,
+    v: usize,
+) -> [u32; 8] {
+    let [px, py, pz] = positions.at(v);
+    let [nx, ny, nz] = normals[v];
+    let [u, w] = uvs.at(v);
+    [px, py, pz, nx, ny, nz, u, w].map(|x| (x + 0.0).to_bits())
+}
+
+/// Step 1: for each vertex, the lowest-numbered vertex with the same [`weld_key`].
+///
+/// The vertices are sorted by a hash of their key (`sort_by_hash`); within a run of equal
+/// hashes, by key, so equal keys are adjacent and the first of each is the lowest vertex.
+/// Sorting keeps the cost `n log n` whatever the keys (no hash-table worst case) and gives the
+/// same answer on any thread count.
+pub(crate) fn weld(
+    positions: impl Attribute<3>,
+    normals: &[[f32; 3]],
+    uvs: impl Attribute<2>,
+) -> Vec<u32> {
+    let key = |v: u32| weld_key(positions, normals, uvs, v as usize);
+    let order = sort_by_hash(map_indices(positions.count(), |v| {
+        (key_hash(&key(v as u32)), v as u32)
+    }));
+    let mut welded = vec![0u32; positions.count()];
+    let mut run: Vec<([u32; 8], u32)> = Vec::new();
+    for same_hash in order.chunk_by(|a, b| a.0 == b.0) {
+        if let [(_, v)] = same_hash {
+            welded[*v as usize] = *v;
+            continue;
+        }
+        run.clear();
+        run.extend(same_hash.iter().map(|&(_, v)| (key(v), v)));
+        run.sort_unstable();
+        for same_key in run.chunk_by(|a, b| a.0 == b.0) {
+            for &(_, v) in same_key {
+                welded[v as usize] = same_key[0].1;
+            }
+        }
+    }
+    welded
+}
+
+/// `items` in ascending order, the result a full sort would give: each worker splits its share
+/// of the items by the hash's top 6 bits; then each of those 64 partitions (in parallel) is
+/// gathered from the shares in their order, counting-sorted by the next 10 bits inside its
+/// own part of the output (a few hundred kilobytes, so the scattered writes stay in cache),
+/// and each of those small buckets sorted.
+pub(super) fn sort_by_hash(mut items: Vec<(u64, u32)>) -> Vec<(u64, u32)> {
+    const PARTITION_BITS: u32 = 6;
+    const PARTITIONS: usize = 1 << PARTITION_BITS;
+    const BUCKET_BITS: u32 = 10;
+    let n = items.len();
+    if n < 1 << 14 {
+        items.sort_unstable();
+        return items;
+    }
+    let partition = |hash: u64| (hash >> (64 - PARTITION_BITS)) as usize;
+    let bucket = |hash: u64| {
+        ((hash >> (64 - PARTITION_BITS - BUCKET_BITS)) & ((1 << BUCKET_BITS) - 1)) as usize
+    };
+    let shares = crate::parallel::parts(n);
+    let share = n.div_ceil(shares);
+    let split: Vec<Vec<Vec<(u64, u32)>>> = map_indices(shares, |k| {
+        // Grown as they fill (measured: faster than reserving each partition's share).
+        let mut out: Vec<Vec<(u64, u32)>> = (0..PARTITIONS).map(|_| Vec::new()).collect();
+        for &item in &items[(k * share).min(n)..((k + 1) * share).min(n)] {
+            out[partition(item.0)].push(item);
+        }
+        out
+    });
+    drop(items);
+    let mut bounds = vec![0usize; PARTITIONS + 1];
+    for p in 0..PARTITIONS {
+        bounds[p + 1] = bounds[p] + split.iter().map(|parts| parts[p].len()).sum::<usize>();
+    }
+    let mut sorted = vec![(0u64, 0u32); n];
+    crate::parallel::for_each_part(&mut sorted, &bounds, |p, out| {
+        let members = || split.iter().flat_map(|parts| &parts[p]);
+        let mut starts = vec![0usize; (1 << BUCKET_BITS) + 1];
+        for &(hash, _) in members() {
+            starts[bucket(hash) + 1] += 1;
+        }
+        for b in 0..1 << BUCKET_BITS {
+            starts[b + 1] += starts[b];
+        }
+        let mut cursor = starts.clone();
+        for &item in members() {
+            let slot = &mut cursor[bucket(item.0)];
+            out[*slot] = item;
+            *slot += 1;
+        }
+        for b in 0..1 << BUCKET_BITS {
+            out[starts[b]..starts[b + 1]].sort_unstable();
+        }
+    });
+    sorted
+}
+
+/// A 64-bit hash of a weld key (multiply-rotate per word, then a final avalanche). Collisions
+/// cost time, never correctness: [`weld`] compares whole keys within a run of equal hashes.
+fn key_hash(key: &[u32; 8]) -> u64 {
+    let mut h = 0x9E37_79B9_7F4A_7C15u64;
+    for &word in key {
+        h = (h ^ word as u64)
+            .wrapping_mul(0x51_7c_c1_b7_27_22_0a_95)
+            .rotate_left(29);
+    }
+    h ^= h >> 33;
+    h = h.wrapping_mul(0xff51_afd7_ed55_8ccd);
+    h ^ (h >> 33)
+}
