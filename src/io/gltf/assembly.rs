@@ -1,0 +1,210 @@
+//! The output's new buffer views and accessors, assembled next to the kept ones.
+
+use super::accessors::{component_size, component_value};
+use super::{ARRAY_BUFFER, FLOAT};
+use crate::io::{RawAttribute, Sparse};
+use serde_json::{json, Map, Value};
+
+/// The output buffer being assembled: one binary blob, with its bufferViews and accessors.
+pub(super) struct Assembly {
+    pub(super) blob: Vec<u8>,
+    pub(super) views: Vec<Entry<NewView>>,
+    pub(super) accessors: Vec<Entry<NewAccessor>>,
+}
+
+/// An accessor or bufferView of the output: one kept from the input as it was, or a new one,
+/// typed (a JSON tree of each took about 1 KB; documents of many primitives have millions).
+#[derive(serde::Serialize)]
+#[serde(untagged)]
+pub(super) enum Entry<T> {
+    Kept(Value),
+    New(T),
+}
+
+#[derive(serde::Serialize)]
+#[serde(rename_all = "camelCase")]
+pub(super) struct NewView {
+    buffer: u32,
+    byte_offset: usize,
+    byte_length: usize,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    byte_stride: Option<usize>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    target: Option<u32>,
+}
+
+#[derive(serde::Serialize)]
+#[serde(rename_all = "camelCase")]
+pub(super) struct NewAccessor {
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub(super) buffer_view: Option<usize>,
+    pub(super) component_type: u32,
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub(super) normalized: bool,
+    pub(super) count: usize,
+    #[serde(rename = "type")]
+    pub(super) kind: &'static str,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub(super) min: Option<Value>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub(super) max: Option<Value>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub(super) sparse: Option<Value>,
+}
+
+impl NewAccessor {
+    pub(super) fn new(buffer_view: usize, component_type: u32, count: usize, kind: &str) -> Self {
+        NewAccessor {
+            buffer_view: Some(buffer_view),
+            sparse: None,
+            component_type,
+            normalized: false,
+            count,
+            kind: static_kind(kind),
+            min: None,
+            max: None,
+        }
+    }
+}
+
+/// The accessor type names as static strings (every new accessor has one).
+fn static_kind(kind: &str) -> &'static str {
+    ["SCALAR", "VEC2", "VEC3", "VEC4", "MAT2", "MAT3", "MAT4"]
+        .into_iter()
+        .find(|k| *k == kind)
+        .unwrap_or("SCALAR")
+}
+
+/// The output document: the input's, with the accessors and bufferViews of the assembly.
+#[derive(serde::Serialize)]
+pub(super) struct Document<'a> {
+    #[serde(flatten)]
+    pub(super) rest: &'a Map<String, Value>,
+    pub(super) accessors: &'a [Entry<NewAccessor>],
+    #[serde(rename = "bufferViews")]
+    pub(super) views: &'a [Entry<NewView>],
+}
+
+impl Assembly {
+    pub(super) fn push_view(
+        &mut self,
+        bytes: &[u8],
+        target: Option<u32>,
+        stride: Option<usize>,
+    ) -> usize {
+        self.push_view_with(bytes.len(), target, stride, |view| {
+            view.copy_from_slice(bytes)
+        })
+    }
+
+    /// Appends a bufferView of `length` bytes (4-aligned) that `fill` writes in place.
+    pub(super) fn push_view_with(
+        &mut self,
+        length: usize,
+        target: Option<u32>,
+        stride: Option<usize>,
+        fill: impl FnOnce(&mut [u8]),
+    ) -> usize {
+        let start = self.blob.len().next_multiple_of(4);
+        self.blob.resize(start + length, 0);
+        fill(&mut self.blob[start..]);
+        self.views.push(Entry::New(NewView {
+            buffer: 0,
+            byte_offset: start,
+            byte_length: length,
+            byte_stride: stride,
+            target,
+        }));
+        self.views.len() - 1
+    }
+
+    /// A vertex attribute accessor: `attribute`'s elements for `source`, each element padded to
+    /// 4 bytes as glTF requires of vertex data. POSITION gets its min and max. A sparse
+    /// attribute stays sparse: its base (zeros, or the base's elements for `source`) and a
+    /// sparse section setting every element copied from a set one.
+    pub(super) fn push_attribute(&mut self, attribute: &RawAttribute, source: &[u32]) -> usize {
+        let size = attribute.element_size;
+        let element = |v: usize| {
+            let start = source[v] as usize * size;
+            &attribute.data[start..start + size]
+        };
+        let stride = size.next_multiple_of(4);
+        // Matrices always say their stride: their columns carry padding.
+        let stated_stride = (stride != size || attribute.kind.starts_with("MAT")).then_some(stride);
+        let sparse = attribute
+            .sparse
+            .as_ref()
+            .map(|s| s.gathered(source, size, attribute.count()));
+        let view = match &sparse {
+            None => Some(self.push_view_with(
+                source.len() * stride,
+                Some(ARRAY_BUFFER),
+                stated_stride,
+                |out| attribute.gather_into(source, stride, out),
+            )),
+            Some(Sparse {
+                base: Some(base), ..
+            }) => Some(self.push_view_with(
+                source.len() * stride,
+                Some(ARRAY_BUFFER),
+                stated_stride,
+                |out| {
+                    for (slot, item) in out.chunks_exact_mut(stride).zip(base.chunks_exact(size)) {
+                        slot[..size].copy_from_slice(item);
+                    }
+                },
+            )),
+            Some(Sparse { base: None, .. }) => None,
+        };
+        let mut accessor =
+            NewAccessor::new(0, attribute.component_type, source.len(), &attribute.kind);
+        accessor.buffer_view = view;
+        accessor.normalized = attribute.normalized;
+        if let Some(sparse) = sparse.filter(|s| !s.indices.is_empty()) {
+            let (index_type, index_bytes): (u32, Vec<u8>) = if source.len() <= 1 << 16 {
+                let short: Vec<u16> = sparse.indices.iter().map(|&i| i as u16).collect();
+                (5123, bytemuck::cast_slice(&short).to_vec())
+            } else {
+                (5125, bytemuck::cast_slice(&sparse.indices).to_vec())
+            };
+            let indices_view = self.push_view(&index_bytes, None, None);
+            let values_view = self.push_view_with(sparse.indices.len() * size, None, None, |out| {
+                for (slot, &v) in out.chunks_exact_mut(size).zip(&sparse.indices) {
+                    slot.copy_from_slice(element(v as usize));
+                }
+            });
+            accessor.sparse = Some(json!({
+                "count": sparse.indices.len(),
+                "indices": { "bufferView": indices_view, "componentType": index_type },
+                "values": { "bufferView": values_view },
+            }));
+        }
+        // The specification requires POSITION's bounds, in the stored (not normalized) values,
+        // whatever its component type (KHR_mesh_quantization stores integers).
+        if attribute.semantic == "POSITION" && attribute.kind == "VEC3" {
+            if let Some(component) = component_size(attribute.component_type) {
+                let (mut min, mut max) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+                for v in 0..source.len() {
+                    let item = element(v);
+                    for k in 0..3 {
+                        let value =
+                            component_value(attribute.component_type, &item[component * k..]);
+                        min[k] = min[k].min(value);
+                        max[k] = max[k].max(value);
+                    }
+                }
+                let bound = |values: [f64; 3]| -> Value {
+                    if attribute.component_type == FLOAT {
+                        json!(values.map(|v| v as f32))
+                    } else {
+                        json!(values.map(|v| v as i64))
+                    }
+                };
+                accessor.min = Some(bound(min));
+                accessor.max = Some(bound(max));
+            }
+        }
+        self.accessors.push(Entry::New(accessor));
+        self.accessors.len() - 1
+    }
+}

@@ -1,0 +1,161 @@
+//! Images: the files a glTF reads, embedding them in a GLB output, and the normal map's bytes
+//! for the preview.
+
+use super::assembly::Assembly;
+use super::read::{decode_data_uri, percent_decode};
+use crate::error::{Error, Result};
+use crate::io::{folder_of, read_capped, resolve_inside, FileId, Scene, ScenePrimitive};
+use serde_json::Value;
+use std::path::Path;
+
+/// The files the document's images name (those that resolve inside the input's folder), which
+/// the writer reads to embed them.
+pub(super) fn image_files(path: &Path, json: &Value) -> Vec<FileId> {
+    let folder = folder_of(path);
+    json["images"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(|image| image["uri"].as_str())
+        .filter(|uri| !uri.starts_with("data:"))
+        .filter_map(percent_decode)
+        .filter_map(|decoded| resolve_inside(&folder, &decoded, path, "image").ok())
+        .filter_map(|file| FileId::of(&file))
+        .collect()
+}
+
+/// Moves images that name a file beside the input into the output buffer, so the output is
+/// self-contained wherever it is written. Images that cannot be read keep their uri.
+pub(super) fn embed_images(
+    scene: &Scene,
+    json: &mut Value,
+    assembly: &mut Assembly,
+    warnings: &mut Vec<String>,
+) -> Result<()> {
+    let folder = folder_of(&scene.path);
+    let Some(images) = json.get_mut("images").and_then(Value::as_array_mut) else {
+        return Ok(());
+    };
+    // Images that name one file (by identity) share one bufferView: a document may name the
+    // same large texture thousands of times.
+    let mut embedded: std::collections::HashMap<FileId, (usize, &'static str)> = Default::default();
+    for (index, image) in images.iter_mut().enumerate() {
+        let Some(uri) = image["uri"].as_str() else {
+            continue;
+        };
+        let what = format!("images[{index}]");
+        if uri.starts_with("data:") {
+            // A data URI moves into the buffer too: 3/4 of its size, and a GLB must not carry
+            // one (the validator's DATA_URI_GLB).
+            let Some(bytes) = decode_data_uri(uri) else {
+                warnings.push(format!("{what}: malformed data: uri; kept"));
+                continue;
+            };
+            let Some(mime) = image_mime_type(&bytes) else {
+                warnings.push(format!("{what}: unknown image type; uri kept"));
+                continue;
+            };
+            crate::memory::ensure_memory(
+                assembly.blob.len() + bytes.len(),
+                &format!("{}: embedding {what}", scene.path.display()),
+            )?;
+            let view = assembly.push_view(&bytes, None, None);
+            let object = image.as_object_mut().expect("images are objects");
+            object.remove("uri");
+            object.insert("bufferView".into(), view.into());
+            object.insert("mimeType".into(), mime.into());
+            continue;
+        }
+        let file = percent_decode(uri)
+            .ok_or_else(|| Error::format(&scene.path, format!("{what}: bad uri")))
+            .and_then(|decoded| resolve_inside(&folder, &decoded, &scene.path, &what));
+        let known = file
+            .as_ref()
+            .ok()
+            .and_then(|f| FileId::of(f))
+            .and_then(|id| embedded.get(&id).copied());
+        let placed = match known {
+            Some(placed) => Ok(Some(placed)),
+            None => file
+                .and_then(|file| read_capped(&file, 1 << 30))
+                .and_then(|(bytes, id)| {
+                    let Some(mime) = image_mime_type(&bytes) else {
+                        return Ok(None);
+                    };
+                    // The output buffer grows by the image (and may move while it does).
+                    crate::memory::ensure_memory(
+                        assembly.blob.len() + bytes.len(),
+                        &format!("{}: embedding {what}", scene.path.display()),
+                    )?;
+                    let view = assembly.push_view(&bytes, None, None);
+                    embedded.insert(id, (view, mime));
+                    Ok(Some((view, mime)))
+                }),
+        };
+        match placed {
+            Ok(Some((view, mime))) => {
+                let object = image.as_object_mut().expect("images are objects");
+                object.remove("uri");
+                object.insert("bufferView".into(), view.into());
+                object.insert("mimeType".into(), mime.into());
+            }
+            Ok(None) => warnings.push(format!("{what}: unknown image type; uri kept")),
+            Err(e @ Error::OutOfMemory(_)) => return Err(e),
+            Err(e) => warnings.push(format!("{e}; uri kept")),
+        }
+    }
+    Ok(())
+}
+
+fn image_mime_type(bytes: &[u8]) -> Option<&'static str> {
+    if bytes.starts_with(b"\x89PNG") {
+        Some("image/png")
+    } else if bytes.starts_with(&[0xFF, 0xD8, 0xFF]) {
+        Some("image/jpeg")
+    } else if bytes.len() > 12 && &bytes[0..4] == b"RIFF" && &bytes[8..12] == b"WEBP" {
+        Some("image/webp")
+    } else if bytes.starts_with(b"\xABKTX 20") {
+        Some("image/ktx2")
+    } else {
+        None
+    }
+}
+
+pub(super) fn percent_encode(name: &str) -> String {
+    name.bytes()
+        .map(|b| match b {
+            b'A'..=b'Z' | b'a'..=b'z' | b'0'..=b'9' | b'-' | b'_' | b'.' | b'~' => {
+                (b as char).to_string()
+            }
+            _ => format!("%{b:02X}"),
+        })
+        .collect()
+}
+
+/// The encoded bytes (PNG, JPEG, ...) of the normal texture of `primitive`'s material, if it
+/// has one that can be read: a bufferView, a base64 `data:` uri, or a file beside the input.
+pub fn normal_texture_bytes(scene: &Scene, primitive: &ScenePrimitive) -> Option<Vec<u8>> {
+    let json = &scene.json;
+    let material = json["meshes"][primitive.mesh_index]["primitives"][primitive.primitive_index]
+        ["material"]
+        .as_u64()?;
+    let texture = json["materials"][material as usize]["normalTexture"]["index"].as_u64()?;
+    let image = json["textures"][texture as usize]["source"].as_u64()?;
+    let image = &json["images"][image as usize];
+    if let Some(view) = image["bufferView"].as_u64() {
+        let view = &json["bufferViews"][view as usize];
+        let buffer = scene.buffers.get(view["buffer"].as_u64()? as usize)?;
+        let offset = view["byteOffset"].as_u64().unwrap_or(0) as usize;
+        let length = view["byteLength"].as_u64()? as usize;
+        return buffer
+            .get(offset..offset.checked_add(length)?)
+            .map(<[u8]>::to_vec);
+    }
+    let uri = image["uri"].as_str()?;
+    if uri.starts_with("data:") {
+        return decode_data_uri(uri);
+    }
+    let decoded = percent_decode(uri)?;
+    let file = resolve_inside(&folder_of(&scene.path), &decoded, &scene.path, "image").ok()?;
+    read_capped(&file, 1 << 28).ok().map(|(bytes, _)| bytes)
+}

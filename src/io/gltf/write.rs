@@ -1,0 +1,305 @@
+//! Writing the output: the input's JSON with each processed primitive's new accessors, one
+//! merged buffer, as `.glb` or `.gltf` + `.bin`.
+
+use super::assembly::{Document, Entry, NewAccessor};
+use super::glb::glb_header;
+use super::images::{embed_images, percent_encode};
+use super::kept::{keep_input_data, plan_bin};
+use super::{ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, FLOAT};
+use crate::error::{Error, Result};
+use crate::io::files::{write_files, Placement, Target};
+use crate::io::Scene;
+use crate::packing::TangentFormat;
+use crate::tangents::Tangents;
+use serde_json::{json, Map, Value};
+use std::path::Path;
+
+/// Writes `scene` with `results` (one per primitive) to `output` as `.glb` or `.gltf` (+ `.bin`
+/// beside it), atomically. Returns warnings (images that could not be embedded).
+/// `format` is how the TANGENTs are stored (with KHR_mesh_quantization for the integer ones).
+pub fn write_gltf(
+    scene: &Scene,
+    results: &[Tangents],
+    output: &Path,
+    format: TangentFormat,
+) -> Result<Vec<String>> {
+    assert_eq!(
+        scene.primitives.len(),
+        results.len(),
+        "one result per primitive"
+    );
+    write(scene, scene.json.clone(), results, Some(format), output)
+}
+
+/// [`write_gltf`] that consumes the scene, so its glTF document is changed in place instead of
+/// copied (for documents of many primitives that copy is most of the memory).
+pub fn write_gltf_consuming(
+    mut scene: Scene,
+    results: &[Tangents],
+    output: &Path,
+    format: TangentFormat,
+) -> Result<Vec<String>> {
+    assert_eq!(
+        scene.primitives.len(),
+        results.len(),
+        "one result per primitive"
+    );
+    let json = std::mem::take(&mut scene.json);
+    write(&scene, json, results, Some(format), output)
+}
+
+/// Writes `scene` as it is, without computing or adding tangents (for `tbn generate`).
+pub fn write_gltf_without_tangents(scene: &Scene, output: &Path) -> Result<Vec<String>> {
+    let unchanged: Vec<Tangents> = scene
+        .primitives
+        .iter()
+        .map(|p| Tangents::unchanged(&p.mesh))
+        .collect();
+    write(scene, scene.json.clone(), &unchanged, None, output)
+}
+
+/// Writes `json` (the scene's document, to be changed into the output's) with the scene's data
+/// and, with a `tangent_format`, the computed tangents stored that way.
+pub(super) fn write(
+    scene: &Scene,
+    mut json: Value,
+    results: &[Tangents],
+    tangent_format: Option<TangentFormat>,
+    output: &Path,
+) -> Result<Vec<String>> {
+    if let Some(format) = tangent_format.filter(|f| f.gltf_component_type().is_none()) {
+        return Err(Error::Usage(format!(
+            "glTF has no TANGENT type for {}: write float, snorm16 or snorm8",
+            format.name()
+        )));
+    }
+    let binary = output
+        .extension()
+        .map(|e| e.eq_ignore_ascii_case("glb"))
+        .unwrap_or(false);
+    crate::io::check_output(output, &scene.reads)?;
+    // The processed primitives get new data; their old accessors are referenced no more.
+    let slots = scene
+        .primitives
+        .iter()
+        .map(|p| (p.mesh_index, p.primitive_index))
+        .chain(
+            scene
+                .copies
+                .iter()
+                .map(|c| (c.mesh_index, c.primitive_index)),
+        );
+    for (mesh_index, primitive_index) in slots {
+        if let Some(slot) =
+            json["meshes"][mesh_index]["primitives"][primitive_index].as_object_mut()
+        {
+            for key in ["attributes", "indices", "targets"] {
+                slot.remove(key);
+            }
+        }
+    }
+    let new_bytes: usize = scene
+        .primitives
+        .iter()
+        .zip(results)
+        .map(|(primitive, result)| {
+            let per_vertex: usize = primitive
+                .attributes
+                .iter()
+                .chain(primitive.targets.iter().flatten())
+                .map(|a| a.element_size.next_multiple_of(4) + 4)
+                .sum();
+            per_vertex * result.source.len()
+                + (20 + 16 * result.morph_targets.len()) * result.tangents.len()
+                + 4 * result.indices.len()
+        })
+        .sum();
+    let mut assembly = keep_input_data(scene, &mut json, new_bytes)?;
+    let mut warnings = Vec::new();
+    let mut quantized_tangents = false;
+    embed_images(scene, &mut json, &mut assembly, &mut warnings)?;
+
+    for (primitive, result) in scene.primitives.iter().zip(results) {
+        let mut attributes = Map::new();
+        for attribute in &primitive.attributes {
+            let accessor = assembly.push_attribute(attribute, &result.source);
+            attributes.insert(attribute.semantic.clone(), accessor.into());
+        }
+        if let Some(format) = tangent_format.filter(|_| primitive.compute) {
+            let (Some(bytes), Some(component_type)) = (
+                format.encode_for_gltf(&result.tangents),
+                format.gltf_component_type(),
+            ) else {
+                unreachable!("write checked the format first");
+            };
+            let view = assembly.push_view(&bytes, Some(ARRAY_BUFFER), None);
+            let mut accessor =
+                NewAccessor::new(view, component_type, result.tangents.len(), "VEC4");
+            accessor.normalized = format != TangentFormat::Float;
+            assembly.accessors.push(Entry::New(accessor));
+            attributes.insert("TANGENT".into(), (assembly.accessors.len() - 1).into());
+            quantized_tangents |= format != TangentFormat::Float;
+        }
+        let index_view = assembly.push_view(
+            bytemuck::cast_slice(&result.indices),
+            Some(ELEMENT_ARRAY_BUFFER),
+            None,
+        );
+        assembly.accessors.push(Entry::New(NewAccessor::new(
+            index_view,
+            5125,
+            result.indices.len(),
+            "SCALAR",
+        )));
+        let indices = assembly.accessors.len() - 1;
+        // A computed primitive's targets get their own TANGENT displacements (float: the
+        // difference of two unit vectors needs [-2, 2]) in place of the file's.
+        let computed = tangent_format.is_some() && primitive.compute;
+        let targets: Vec<Value> = primitive
+            .targets
+            .iter()
+            .enumerate()
+            .map(|(k, target)| {
+                let mut map: Map<String, Value> = target
+                    .iter()
+                    .filter(|a| !(computed && a.semantic == "TANGENT"))
+                    .map(|a| {
+                        (
+                            a.semantic.clone(),
+                            assembly.push_attribute(a, &result.source).into(),
+                        )
+                    })
+                    .collect();
+                // All zeros (a target that moves the tangents nowhere): nothing to write.
+                let moved = |d: &&Vec<[f32; 3]>| d.iter().any(|v| *v != [0.0; 3]);
+                if let Some(displacements) = result
+                    .morph_targets
+                    .get(k)
+                    .and_then(Option::as_ref)
+                    .filter(moved)
+                    .filter(|_| computed)
+                {
+                    let view = assembly.push_view(
+                        bytemuck::cast_slice(displacements),
+                        Some(ARRAY_BUFFER),
+                        None,
+                    );
+                    assembly.accessors.push(Entry::New(NewAccessor::new(
+                        view,
+                        FLOAT,
+                        displacements.len(),
+                        "VEC3",
+                    )));
+                    map.insert("TANGENT".into(), (assembly.accessors.len() - 1).into());
+                }
+                Value::Object(map)
+            })
+            .collect();
+        let slot =
+            &mut json["meshes"][primitive.mesh_index]["primitives"][primitive.primitive_index];
+        slot["attributes"] = Value::Object(attributes);
+        slot["indices"] = indices.into();
+        slot["mode"] = 4.into();
+        if !targets.is_empty() {
+            slot["targets"] = Value::Array(targets);
+        }
+    }
+    if quantized_tangents {
+        // Integer tangents are KHR_mesh_quantization's; a reader without it must refuse the
+        // file rather than misread it.
+        for list in ["extensionsUsed", "extensionsRequired"] {
+            let names = json[list].as_array().cloned().unwrap_or_default();
+            if !names.iter().any(|n| n == "KHR_mesh_quantization") {
+                let mut names = names;
+                names.push("KHR_mesh_quantization".into());
+                json[list] = Value::Array(names);
+            }
+        }
+    }
+    for copy in &scene.copies {
+        let of = &scene.primitives[copy.of];
+        let written = json["meshes"][of.mesh_index]["primitives"][of.primitive_index].clone();
+        let slot = &mut json["meshes"][copy.mesh_index]["primitives"][copy.primitive_index];
+        for key in ["attributes", "indices", "mode", "targets"] {
+            if let Some(value) = written.get(key) {
+                slot[key] = value.clone();
+            }
+        }
+    }
+
+    let mut blob = assembly.blob;
+    let mut buffer = json!({ "byteLength": blob.len() });
+    let bin = if binary {
+        None
+    } else {
+        let plan = plan_bin(output, &scene.reads)?;
+        buffer["uri"] = percent_encode(&plan.name).into();
+        warnings.extend(plan.warning.clone());
+        Some(plan)
+    };
+    json["buffers"] = json!([buffer]);
+    let rest = json.as_object_mut().expect("a glTF document is an object");
+    rest.shift_remove("accessors");
+    rest.shift_remove("bufferViews");
+    let document = Document {
+        rest,
+        accessors: &assembly.accessors,
+        views: &assembly.views,
+    };
+    let mut text =
+        serde_json::to_vec(&document).map_err(|e| Error::format(output, e.to_string()))?;
+    match bin {
+        None => {
+            let header = glb_header(&mut text, &mut blob).ok_or_else(|| {
+                Error::format(
+                    output,
+                    "the output would pass the 4 GiB limit of a .glb; write .gltf instead",
+                )
+            })?;
+            let bin_header = &header[20..];
+            let pieces: &[&[u8]] = if blob.is_empty() {
+                &[&header[..20], &text]
+            } else {
+                &[&header[..20], &text, bin_header, &blob]
+            };
+            write_files(&[Target {
+                path: output.to_path_buf(),
+                placement: Placement::Replace,
+                pieces,
+            }])?;
+        }
+        Some(plan) => {
+            // The `.bin` under a name nothing else uses, then the `.gltf` that names it: a
+            // reader finds the old pair or the new one, whenever the run stops.
+            write_files(&[
+                Target {
+                    path: plan.path.clone(),
+                    placement: Placement::New,
+                    pieces: &[&blob],
+                },
+                Target {
+                    path: output.to_path_buf(),
+                    placement: Placement::Replace,
+                    pieces: &[&text],
+                },
+            ])?;
+            for stale in &plan.stale {
+                let _ = std::fs::remove_file(stale);
+            }
+        }
+    }
+    Ok(warnings)
+}
+
+/// An empty output buffer with room for `bytes`, or [`Error::OutOfMemory`].
+pub(super) fn output_buffer(scene: &Scene, bytes: usize) -> Result<Vec<u8>> {
+    let mut blob = Vec::new();
+    blob.try_reserve_exact(bytes).map_err(|_| {
+        Error::OutOfMemory(format!(
+            "{}: the output buffer needs {} MiB",
+            scene.path.display(),
+            bytes.div_ceil(1 << 20)
+        ))
+    })?;
+    Ok(blob)
+}
