@@ -33,12 +33,23 @@ pub use memory::ensure_memory;
 
 /// Which tangent algorithm to run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum Algorithm {
     /// MikkTSpace's rules ([`mikktspace`]): matches Blender, Substance, xNormal, Marmoset and
     /// Unity bakes, and the glTF specification's choice for missing tangents.
     #[default]
+    #[cfg_attr(
+        feature = "cli",
+        value(
+            help = "MikkTSpace's rules: what Blender, Substance, xNormal, Marmoset and Unity bake with"
+        )
+    )]
     Mikktspace,
     /// Lengyel's method: summed face tangents, split at mirror seams ([`lengyel`]).
+    #[cfg_attr(
+        feature = "cli",
+        value(help = "Lengyel's method: summed face tangents, split at mirror seams")
+    )]
     Lengyel,
 }
 

@@ -1047,7 +1047,7 @@ fn preview_writes_a_png_and_refuses_other_names() {
 #[test]
 fn auto_uses_the_cpu_rather_than_a_software_driver_unless_asked() {
     let Some(gpu) = common::gpu() else { return };
-    let software = gpu.info().kind == "CPU";
+    let software = gpu.info().kind == tbn::gpu::DeviceKind::Cpu;
     drop(gpu);
     let dir = tempfile::tempdir().unwrap();
     let out = tbn_in(dir.path(), &["--json"]);
@@ -1056,7 +1056,7 @@ fn auto_uses_the_cpu_rather_than_a_software_driver_unless_asked() {
     let only_software = tbn::gpu::list_devices()
         .unwrap()
         .iter()
-        .all(|d| d.kind == "CPU");
+        .all(|d| d.kind == tbn::gpu::DeviceKind::Cpu);
     let expected = if only_software { "cpu" } else { "gpu" };
     assert_eq!(report["backend"], expected, "{report}");
     assert_eq!(

@@ -38,8 +38,8 @@ pub struct DeviceInfo {
     pub index: usize,
     /// The device name.
     pub name: String,
-    /// Discrete GPU, integrated GPU, virtual GPU, CPU or other.
-    pub kind: &'static str,
+    /// What kind of device it is (a software driver such as lavapipe is [`DeviceKind::Cpu`]).
+    pub kind: DeviceKind,
     /// Driver name and version string.
     pub driver: String,
     /// Vulkan version the device supports.
@@ -95,13 +95,48 @@ fn check_address_space_for_drivers() -> Result<()> {
     }
 }
 
-fn kind_name(kind: vk::PhysicalDeviceType) -> &'static str {
-    match kind {
-        vk::PhysicalDeviceType::DISCRETE_GPU => "discrete GPU",
-        vk::PhysicalDeviceType::INTEGRATED_GPU => "integrated GPU",
-        vk::PhysicalDeviceType::VIRTUAL_GPU => "virtual GPU",
-        vk::PhysicalDeviceType::CPU => "CPU",
-        _ => "other",
+/// The kind of a physical device, as Vulkan reports it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DeviceKind {
+    /// A discrete GPU.
+    DiscreteGpu,
+    /// A GPU integrated with the CPU.
+    IntegratedGpu,
+    /// A GPU of a virtual machine.
+    VirtualGpu,
+    /// Vulkan on the CPU: a software driver (lavapipe, SwiftShader).
+    Cpu,
+    /// Anything else.
+    Other,
+}
+
+impl DeviceKind {
+    fn of(kind: vk::PhysicalDeviceType) -> Self {
+        match kind {
+            vk::PhysicalDeviceType::DISCRETE_GPU => DeviceKind::DiscreteGpu,
+            vk::PhysicalDeviceType::INTEGRATED_GPU => DeviceKind::IntegratedGpu,
+            vk::PhysicalDeviceType::VIRTUAL_GPU => DeviceKind::VirtualGpu,
+            vk::PhysicalDeviceType::CPU => DeviceKind::Cpu,
+            _ => DeviceKind::Other,
+        }
+    }
+
+    /// How `tbn devices` names it: "discrete GPU", "integrated GPU", "virtual GPU", "CPU" or
+    /// "other".
+    pub fn name(self) -> &'static str {
+        match self {
+            DeviceKind::DiscreteGpu => "discrete GPU",
+            DeviceKind::IntegratedGpu => "integrated GPU",
+            DeviceKind::VirtualGpu => "virtual GPU",
+            DeviceKind::Cpu => "CPU",
+            DeviceKind::Other => "other",
+        }
+    }
+}
+
+impl std::fmt::Display for DeviceKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
     }
 }
 
@@ -197,7 +232,7 @@ fn describe(instance: &ash::Instance, index: usize, device: vk::PhysicalDevice) 
             .device_name_as_c_str()
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_default(),
-        kind: kind_name(properties.device_type),
+        kind: DeviceKind::of(properties.device_type),
         driver: format!(
             "{} {}",
             driver

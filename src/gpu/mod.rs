@@ -17,7 +17,7 @@ pub use self::core::{
     InjectedFault, LimitOverrides, MeshInput, MeshOutput, OutputSizes, PipelineOptions, Recorded,
     Requirements, TangentPipelines, VertexCopy, VertexStream, REQUIREMENTS,
 };
-pub use context::{list_devices, Context, ContextOptions, DeviceInfo, Validation};
+pub use context::{list_devices, Context, ContextOptions, DeviceInfo, DeviceKind, Validation};
 pub use info::{InfoHeader, INFO_WORDS};
 pub use scratch::{Scratch, ScratchCapacity};
 

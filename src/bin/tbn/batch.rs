@@ -3,10 +3,10 @@
 //! share one Vulkan device, whose queue takes one mesh at a time. A bad file is reported and
 //! the others go on; a summary table ends the run. Progress bars go to stderr, only on a terminal.
 
-use crate::{
-    check_output_name, compute_scene_on, effective_backend, one_line, open_gpu, verify, Backend,
-    RunArgs,
-};
+use crate::args::{Backend, RunArgs};
+use crate::backend::{compute_scene_on, effective_backend, open_gpu, Ran};
+use crate::one_line;
+use crate::run::{check_output_name, verify};
 use anyhow::bail;
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
@@ -52,7 +52,7 @@ struct Row {
 struct Done {
     stats: tbn::Stats,
     milliseconds: f64,
-    backend: &'static str,
+    backend: Ran,
     mismatch: bool,
 }
 
@@ -206,7 +206,7 @@ fn process(
         }
         Err(reason) => compute_scene_on(&scene, algorithm, backend, Err(reason))?,
     };
-    let mismatch = if args.verify && computed.backend == "gpu" {
+    let mismatch = if args.verify && computed.backend == Ran::Gpu {
         match verify(&scene, algorithm, &computed.results) {
             Ok(_) => false,
             Err(e) if matches!(e.downcast_ref::<Error>(), Some(Error::Mismatch(_))) => true,

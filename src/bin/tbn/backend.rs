@@ -1,0 +1,302 @@
+//! Which backend runs a scene (the CPU reference or Vulkan compute), falling back to the CPU
+//! where `--backend auto` allows, with the notes the report carries.
+
+use crate::args::{Backend, RunArgs};
+use crate::one_line;
+use anyhow::bail;
+use tbn::gpu::{ContextOptions, Gpu, GpuTimings, LimitOverrides, Validation};
+use tbn::io::Scene;
+use tbn::{Error, Tangents};
+
+/// Results of one backend over a scene, with what ran them.
+pub(crate) struct Computed {
+    pub(crate) results: Vec<Tangents>,
+    pub(crate) backend: Ran,
+    pub(crate) device: String,
+    pub(crate) gpu_timings: Option<GpuTimings>,
+    pub(crate) notes: Vec<String>,
+}
+
+/// The backend that ran: what `--backend auto` turned out to be.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub(crate) enum Ran {
+    /// The CPU reference.
+    Cpu,
+    /// Vulkan compute.
+    Gpu,
+}
+
+impl std::fmt::Display for Ran {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Ran::Cpu => "cpu",
+            Ran::Gpu => "gpu",
+        })
+    }
+}
+
+/// The CPU backend's results for every primitive, morph targets included, and the notes the
+/// targets gave.
+pub(crate) fn cpu_results(
+    scene: &Scene,
+    algorithm: tbn::Algorithm,
+) -> anyhow::Result<(Vec<Tangents>, Vec<String>)> {
+    let mut notes = Vec::new();
+    let mut results = Vec::with_capacity(scene.primitives.len());
+    for p in &scene.primitives {
+        if !p.compute {
+            results.push(Tangents::unchanged(&p.mesh));
+            continue;
+        }
+        let mut tangents = algorithm.compute_cpu(&p.mesh, &p.label)?;
+        if !p.targets.is_empty() {
+            let (targets, lines) = scene.target_tangents(p, &tangents, |mesh, label| {
+                algorithm.compute_cpu(mesh, label)
+            })?;
+            tangents.morph_targets = targets;
+            notes.extend(lines);
+        }
+        results.push(tangents);
+    }
+    Ok((results, notes))
+}
+
+/// `TBN_INJECT_FAULT=allocation|submit|wait:N:oom|lost`, a test hook that makes one Vulkan
+/// call fail (see `tests/faults.rs`).
+fn injected_fault() -> Option<tbn::gpu::InjectedFault> {
+    use tbn::gpu::{FaultPoint, InjectedFault};
+    let spec = std::env::var("TBN_INJECT_FAULT").ok()?;
+    let mut parts = spec.split(':');
+    let point = match parts.next()? {
+        "allocation" => FaultPoint::Allocation,
+        "submit" => FaultPoint::Submit,
+        "wait" => FaultPoint::Wait,
+        _ => return None,
+    };
+    let nth = parts.next()?.parse().ok()?;
+    let result = match parts.next()? {
+        "oom" => ash::vk::Result::ERROR_OUT_OF_DEVICE_MEMORY,
+        "lost" => ash::vk::Result::ERROR_DEVICE_LOST,
+        _ => return None,
+    };
+    Some(InjectedFault { point, nth, result })
+}
+
+/// Results of the GPU backend, with notes. With `chunks`, a primitive the device has no memory
+/// for runs again in smaller chunks of whole pieces (see `tbn::gpu::chunks`).
+fn gpu_results(
+    gpu: &Gpu,
+    scene: &Scene,
+    algorithm: tbn::Algorithm,
+    chunks: bool,
+) -> anyhow::Result<(Vec<Tangents>, GpuTimings, Vec<String>)> {
+    let overrides = LimitOverrides {
+        fault: injected_fault(),
+        // Test hook: `TBN_DEVICE_MEMORY=bytes` behaves like a device with that much memory.
+        device_memory: std::env::var("TBN_DEVICE_MEMORY")
+            .ok()
+            .and_then(|v| v.parse().ok()),
+        ..Default::default()
+    };
+    let mut notes = Vec::new();
+    let mut total = GpuTimings::default();
+    let mut results = Vec::new();
+    let add = |a: Option<f64>, b: Option<f64>| match (a, b) {
+        (None, None) => None,
+        (a, b) => Some(a.unwrap_or(0.0) + b.unwrap_or(0.0)),
+    };
+    for primitive in &scene.primitives {
+        let (mesh, label) = (&primitive.mesh, &primitive.label);
+        if !primitive.compute {
+            results.push(Tangents::unchanged(mesh));
+            continue;
+        }
+        let (tangents, t) = match gpu.compute(mesh, algorithm, label, &overrides) {
+            Err(e) if chunks && e.is_gpu_out_of_memory() => {
+                let message = e.to_string();
+                let (tangents, t, count) = gpu
+                    .compute_in_chunks(mesh, algorithm, label, &overrides)
+                    .map_err(|e| {
+                        if e.is_gpu_out_of_memory() {
+                            Error::GpuOutOfMemory(format!("{message}; {e}"))
+                        } else {
+                            e
+                        }
+                    })?;
+                notes.push(format!(
+                    "{message}; ran {label} in {count} smaller chunks instead"
+                ));
+                (tangents, t)
+            }
+            other => other?,
+        };
+        let mut tangents = tangents;
+        if !primitive.targets.is_empty() {
+            let (targets, lines) = scene.target_tangents(primitive, &tangents, |mesh, label| {
+                gpu.compute(mesh, algorithm, label, &overrides)
+                    .map(|(tangents, _)| tangents)
+            })?;
+            tangents.morph_targets = targets;
+            notes.extend(lines);
+        }
+        total = GpuTimings {
+            upload: total.upload + t.upload,
+            adjacency_pass: add(total.adjacency_pass, t.adjacency_pass),
+            face_pass: add(total.face_pass, t.face_pass),
+            assemble_pass: add(total.assemble_pass, t.assemble_pass),
+            resolve_pass: add(total.resolve_pass, t.resolve_pass),
+            vertex_pass: add(total.vertex_pass, t.vertex_pass),
+            download: total.download + t.download,
+            total: total.total + t.total,
+            dispatches: total.dispatches + t.dispatches,
+            windows: total.windows.max(t.windows),
+        };
+        results.push(tangents);
+    }
+    fail_on_validation(gpu.take_messages())?;
+    Ok((results, total, notes))
+}
+
+/// `--backend auto` without `--device` or `--verify` runs on the CPU when the only Vulkan
+/// devices are software drivers (lavapipe): they run the same math on the same cores, slower.
+pub(crate) fn effective_backend(args: &RunArgs) -> Backend {
+    let software_only = || {
+        tbn::gpu::list_devices().map_or(true, |devices| {
+            devices.iter().all(|d| d.kind == tbn::gpu::DeviceKind::Cpu)
+        })
+    };
+    if args.backend == Backend::Auto && args.device.is_none() && !args.verify && software_only() {
+        Backend::Cpu
+    } else {
+        args.backend
+    }
+}
+
+pub(crate) fn open_gpu(device: &Option<String>, algorithm: tbn::Algorithm) -> tbn::Result<Gpu> {
+    Gpu::for_algorithms(
+        &ContextOptions {
+            device: device.clone(),
+            validation: validation_from_env(),
+            graphics: false,
+        },
+        &[algorithm],
+    )
+}
+
+pub(crate) fn compute_scene(
+    scene: &Scene,
+    algorithm: tbn::Algorithm,
+    backend: Backend,
+    device: &Option<String>,
+) -> anyhow::Result<Computed> {
+    if backend == Backend::Cpu {
+        return cpu_computed(scene, algorithm, Vec::new());
+    }
+    let note = match open_gpu(device, algorithm) {
+        Ok(gpu) => match try_gpu(scene, algorithm, backend, &gpu)? {
+            Ok(computed) => return Ok(computed),
+            // The device is closed here, so its memory is free again before the CPU starts.
+            Err(note) => note,
+        },
+        Err(e) if backend == Backend::Auto => format!("{e}; used the CPU"),
+        Err(e) => return Err(e.into()),
+    };
+    cpu_computed(scene, algorithm, vec![note])
+}
+
+/// [`compute_scene`] with the device already opened and kept open (or the reason there is
+/// none), for batches.
+pub(crate) fn compute_scene_on(
+    scene: &Scene,
+    algorithm: tbn::Algorithm,
+    backend: Backend,
+    gpu: Result<&Gpu, String>,
+) -> anyhow::Result<Computed> {
+    if backend == Backend::Cpu {
+        return cpu_computed(scene, algorithm, Vec::new());
+    }
+    let note = match gpu {
+        Ok(gpu) => match try_gpu(scene, algorithm, backend, gpu)? {
+            Ok(computed) => return Ok(computed),
+            Err(note) => note,
+        },
+        Err(e) => format!("{e}; used the CPU"),
+    };
+    cpu_computed(scene, algorithm, vec![note])
+}
+
+/// The CPU backend's results, with `notes` for the report.
+fn cpu_computed(
+    scene: &Scene,
+    algorithm: tbn::Algorithm,
+    mut notes: Vec<String>,
+) -> anyhow::Result<Computed> {
+    let (results, target_notes) = cpu_results(scene, algorithm)?;
+    notes.extend(target_notes);
+    Ok(Computed {
+        results,
+        backend: Ran::Cpu,
+        device: format!("cpu ({} threads)", rayon::current_num_threads()),
+        gpu_timings: None,
+        notes,
+    })
+}
+
+/// The GPU backend's results; `Ok(Err(note))` when `--backend auto` should use the CPU instead
+/// (a device error or out-of-memory that smaller chunks did not cure).
+fn try_gpu(
+    scene: &Scene,
+    algorithm: tbn::Algorithm,
+    backend: Backend,
+    gpu: &Gpu,
+) -> anyhow::Result<Result<Computed, String>> {
+    match gpu_results(gpu, scene, algorithm, backend == Backend::Auto) {
+        Ok((results, timings, notes)) => Ok(Ok(Computed {
+            results,
+            backend: Ran::Gpu,
+            device: gpu.info().name.clone(),
+            gpu_timings: Some(timings),
+            notes,
+        })),
+        Err(e)
+            if backend == Backend::Auto
+                && matches!(
+                    e.downcast_ref::<Error>(),
+                    Some(
+                        Error::Gpu(_)
+                            | Error::Vulkan { .. }
+                            | Error::Unsupported(_)
+                            | Error::GpuOutOfMemory(_)
+                            | Error::OutOfMemory(_)
+                    )
+                ) =>
+        {
+            Ok(Err(format!("{}; used the CPU", one_line(&e))))
+        }
+        Err(e) => Err(e),
+    }
+}
+
+/// The validation mode from `TBN_VALIDATION=off|core|sync` (off by default).
+pub(crate) fn validation_from_env() -> Validation {
+    match std::env::var("TBN_VALIDATION").as_deref() {
+        Ok("core") => Validation::Core,
+        Ok("sync") => Validation::Synchronization,
+        _ => Validation::Off,
+    }
+}
+
+/// Prints the validation layers' messages (TBN_VALIDATION) and fails when there are any.
+pub(crate) fn fail_on_validation(messages: Vec<String>) -> anyhow::Result<()> {
+    for message in &messages {
+        eprintln!("tbn: validation: {}", message.replace('\n', " "));
+    }
+    if !messages.is_empty() {
+        bail!(Error::Gpu(format!(
+            "{} validation message(s)",
+            messages.len()
+        )));
+    }
+    Ok(())
+}

@@ -1,0 +1,228 @@
+//! `tbn preview`: a PNG of the mesh lit with its normal map and its tangents as colours.
+
+use crate::backend::cpu_results;
+use crate::backend::{fail_on_validation, validation_from_env};
+use anyhow::bail;
+use std::path::Path;
+use std::process::ExitCode;
+use tbn::gpu::ContextOptions;
+use tbn::io::Limits;
+use tbn::Error;
+
+pub(crate) fn parse_size(text: &str) -> Result<(u32, u32), String> {
+    let (w, h) = text
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("'{text}' is not WIDTHxHEIGHT"))?;
+    let parse = |s: &str| match s.trim().parse::<u32>() {
+        Ok(v) if (16..=8192).contains(&v) => Ok(v),
+        _ => Err(format!("'{s}' is not a size from 16 to 8192")),
+    };
+    Ok((parse(w)?, parse(h)?))
+}
+
+/// The largest normal map `preview` decodes (16384 x 16384, the usual Vulkan image limit).
+const MOST_NORMAL_MAP_PIXELS: u64 = 16384 * 16384;
+
+/// Decodes a PNG or JPEG normal map to RGBA8 (other formats: `None`, and the procedural pattern).
+fn decode_normal_map(bytes: &[u8]) -> Option<tbn::gpu::preview::Image> {
+    if bytes.starts_with(&[0xFF, 0xD8]) {
+        return decode_jpeg(bytes);
+    }
+    let mut decoder = png::Decoder::new(std::io::Cursor::new(bytes));
+    decoder.set_transformations(png::Transformations::normalize_to_color8());
+    let mut reader = decoder.read_info().ok()?;
+    // The header's size is the file's word: a 200-byte PNG may declare 100000 x 100000 pixels.
+    let (width, height) = (reader.info().width as u64, reader.info().height as u64);
+    if width * height > MOST_NORMAL_MAP_PIXELS {
+        eprintln!(
+            "tbn: warning: the normal map is {width}x{height}, over {MOST_NORMAL_MAP_PIXELS} pixels; not used"
+        );
+        return None;
+    }
+    let size = reader.output_buffer_size()?;
+    if let Err(error) = tbn::memory::ensure_memory(size.saturating_mul(2), "the normal map") {
+        eprintln!("tbn: warning: {error}; not used");
+        return None;
+    }
+    let mut buffer = vec![0; size];
+    let info = reader.next_frame(&mut buffer).ok()?;
+    let pixels = &buffer[..info.buffer_size()];
+    let rgba = match info.color_type {
+        png::ColorType::Rgba => pixels.to_vec(),
+        png::ColorType::Rgb => pixels
+            .chunks_exact(3)
+            .flat_map(|p| [p[0], p[1], p[2], 255])
+            .collect(),
+        _ => return None,
+    };
+    Some(tbn::gpu::preview::Image {
+        width: info.width,
+        height: info.height,
+        rgba,
+    })
+}
+
+/// Decodes a JPEG normal map to RGBA8 (zune-jpeg), within the same size and memory checks.
+fn decode_jpeg(bytes: &[u8]) -> Option<tbn::gpu::preview::Image> {
+    use zune_jpeg::zune_core::colorspace::ColorSpace;
+    use zune_jpeg::zune_core::options::DecoderOptions;
+    let side = 16384;
+    let options = DecoderOptions::default()
+        .jpeg_set_out_colorspace(ColorSpace::RGBA)
+        .set_max_width(side)
+        .set_max_height(side);
+    let mut decoder =
+        zune_jpeg::JpegDecoder::new_with_options(std::io::Cursor::new(bytes), options);
+    if let Err(error) = decoder.decode_headers() {
+        eprintln!("tbn: warning: the JPEG normal map cannot be read ({error}); not used");
+        return None;
+    }
+    let info = decoder.info()?;
+    let size = decoder.output_buffer_size()?;
+    if let Err(error) = tbn::memory::ensure_memory(size.saturating_mul(2), "the normal map") {
+        eprintln!("tbn: warning: {error}; not used");
+        return None;
+    }
+    let rgba = decoder
+        .decode()
+        .map_err(|error| {
+            eprintln!("tbn: warning: the JPEG normal map cannot be decoded ({error}); not used")
+        })
+        .ok()?;
+    Some(tbn::gpu::preview::Image {
+        width: info.width as u32,
+        height: info.height as u32,
+        rgba,
+    })
+}
+
+/// Encodes RGBA8 pixels as PNG.
+fn encode_png(image: &tbn::gpu::preview::Image) -> anyhow::Result<Vec<u8>> {
+    let mut bytes = Vec::new();
+    let mut encoder = png::Encoder::new(&mut bytes, image.width, image.height);
+    encoder.set_color(png::ColorType::Rgba);
+    encoder.set_depth(png::BitDepth::Eight);
+    let mut writer = encoder.write_header()?;
+    writer.write_image_data(&image.rgba)?;
+    writer.finish()?;
+    Ok(bytes)
+}
+
+/// How `tbn preview` looks at the mesh.
+#[derive(Clone, Copy)]
+pub(crate) struct Camera {
+    /// Image width and height.
+    pub(crate) size: (u32, u32),
+    /// Degrees around the vertical axis.
+    pub(crate) yaw: f32,
+    /// Degrees above the horizon.
+    pub(crate) pitch: f32,
+}
+
+/// `target`: a morph target and its weight to show applied.
+pub(crate) fn preview(
+    input: &Path,
+    output: &Path,
+    camera: &Camera,
+    algorithm: tbn::Algorithm,
+    device: &Option<String>,
+    target: Option<(usize, f32)>,
+    limits: &Limits,
+) -> anyhow::Result<ExitCode> {
+    let Camera {
+        size: (width, height),
+        yaw,
+        pitch,
+    } = *camera;
+    if !output
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("png"))
+    {
+        bail!(Error::Usage(format!(
+            "{}: the preview must end in .png",
+            output.display()
+        )));
+    }
+    let scene = tbn::io::load(input, limits)?;
+    tbn::io::check_output(output, &scene.reads)?;
+    let (results, _) = cpu_results(&scene, algorithm)?;
+    let mut vertices = Vec::new();
+    let mut indices = Vec::new();
+    let mut morphed_primitives = 0;
+    for (primitive, result) in scene.primitives.iter().zip(&results) {
+        let base = vertices.len() as u32;
+        let blended = match target {
+            Some((k, weight)) if k < primitive.targets.len() => {
+                let (positions, normals) = scene.target_displacements(primitive, k)?;
+                let zeros = vec![[0.0; 3]; primitive.mesh.vertex_count()];
+                let none = vec![[0.0; 3]; result.tangents.len()];
+                let tangents = result
+                    .morph_targets
+                    .get(k)
+                    .and_then(Option::as_ref)
+                    .unwrap_or(&none);
+                morphed_primitives += 1;
+                Some(tbn::morph::blended(
+                    &primitive.mesh,
+                    result,
+                    positions.as_deref().unwrap_or(&zeros),
+                    normals.as_deref(),
+                    tangents,
+                    weight,
+                ))
+            }
+            _ => None,
+        };
+        let (mesh, result) = match &blended {
+            Some((mesh, tangents)) => (mesh, tangents),
+            None => (&primitive.mesh, result),
+        };
+        vertices.extend(tbn::gpu::preview::vertices(mesh, result));
+        indices.extend(result.indices.iter().map(|&i| base + i));
+    }
+    if let Some((k, _)) = target.filter(|_| morphed_primitives == 0) {
+        bail!(Error::Usage(format!(
+            "{}: no primitive has morph target {k}",
+            input.display()
+        )));
+    }
+    let normal_map = match scene.primitives.as_slice() {
+        [only] => tbn::io::normal_texture_bytes(&scene, only).and_then(|b| decode_normal_map(&b)),
+        _ => None,
+    };
+    let context = tbn::gpu::Context::new(&ContextOptions {
+        device: device.clone(),
+        validation: validation_from_env(),
+        graphics: true,
+    })?;
+    let image = tbn::gpu::preview::render(
+        &context,
+        &tbn::gpu::preview::PreviewRequest {
+            vertices: &vertices,
+            indices: &indices,
+            normal_map: normal_map.as_ref(),
+            width,
+            height,
+            yaw_degrees: yaw,
+            pitch_degrees: pitch,
+        },
+    )?;
+    fail_on_validation(context.take_messages())?;
+    tbn::io::write_file(output, &encode_png(&image)?, &scene.reads)?;
+    println!(
+        "{} -> {}: {}x{} preview of {} triangles ({} tangents, rendered on {}), normal map: {}",
+        input.display(),
+        output.display(),
+        image.width,
+        image.height,
+        indices.len() / 3,
+        algorithm.name(),
+        context.info().name,
+        if normal_map.is_some() {
+            "the file's"
+        } else {
+            "procedural"
+        }
+    );
+    Ok(ExitCode::SUCCESS)
+}
