@@ -166,7 +166,7 @@ fn measure(
             triangles: mesh.triangle_count(),
             cpu1: best[4 + 3 * k],
             cpu: best[5 + 3 * k],
-            gpu: timings[k].map(|t| (best[6 + 3 * k], t)),
+            gpu: timings[k].take().map(|t| (best[6 + 3 * k], t)),
             peer: best[0],
             meshopt: best[1],
             meshopt_default: best[2],
@@ -316,7 +316,7 @@ fn main() {
             "gpu ns"
         );
         for r in rows.iter().filter(|r| r.algorithm == algorithm) {
-            let gpu_s = r.gpu.map(|g| g.0);
+            let gpu_s = r.gpu.as_ref().map(|g| g.0);
             let share = |k: usize| {
                 r.agreement
                     .map_or("-".into(), |a| format!("{:.2}%", 100.0 * a[k]))
@@ -347,9 +347,15 @@ fn main() {
                          "meshopt_compatible": r.meshopt, "meshopt_default": r.meshopt_default, "floor": r.floor },
             "agreement_with_meshopt_compatible": r.agreement.map(|a| serde_json::json!({
                 "tbn_within_0_01_deg": a[0], "tbn_w": a[1], "bevy_within_0_01_deg": a[2], "bevy_w": a[3] })),
-            "gpu_passes_ms": r.gpu.map(|(_, t)| serde_json::json!({
-                "upload": t.upload, "adjacency": t.adjacency_pass, "face": t.face_pass, "resolve": t.resolve_pass,
-                "vertex": t.vertex_pass, "assemble": t.assemble_pass, "download": t.download })),
+            "gpu_passes_ms": r.gpu.as_ref().map(|(_, t)| {
+                let mut passes = serde_json::Map::new();
+                passes.insert("upload".into(), t.upload.into());
+                for stage in &t.stages {
+                    passes.insert(stage.name.into(), stage.milliseconds.into());
+                }
+                passes.insert("download".into(), t.download.into());
+                passes
+            }),
         }));
         }
     }

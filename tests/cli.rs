@@ -659,18 +659,27 @@ fn gpu_backend_and_verify() {
     assert!(report["device"].as_str().unwrap().len() > 2);
     assert_eq!(report["verify"]["w_mismatches"], 0);
     assert!(report["verify"]["max_angle_degrees"].as_f64().unwrap() <= 0.001);
-    for pass in [
-        "face_pass",
-        "resolve_pass",
-        "vertex_pass",
-        "upload",
-        "download",
-    ] {
-        assert!(
-            report["timings_ms"]["gpu"][pass].as_f64().is_some(),
-            "{pass}"
-        );
+    let gpu_timings = &report["timings_ms"]["gpu"];
+    for figure in ["upload", "download", "total"] {
+        assert!(gpu_timings[figure].as_f64().is_some(), "{figure}");
     }
+    // lavapipe has timestamps: every stage of the algorithm that ran, by its name, in order.
+    let stages: Vec<&str> = gpu_timings["stages"]
+        .as_object()
+        .unwrap()
+        .iter()
+        .map(|(name, ms)| {
+            assert!(ms.as_f64().unwrap() >= 0.0, "{name}");
+            name.as_str()
+        })
+        .collect();
+    let algorithm = report["algorithm"].as_str().unwrap();
+    let algorithm = if algorithm == "lengyel" {
+        tbn::Algorithm::Lengyel
+    } else {
+        tbn::Algorithm::Mikktspace
+    };
+    assert_eq!(stages, tbn::gpu::stage_names(algorithm));
     let devices = tbn(&["devices".as_ref()]);
     assert!(devices.status.success());
     assert!(String::from_utf8_lossy(&devices.stdout).contains("maxStorageBufferRange"));

@@ -204,11 +204,7 @@ impl Gpu {
             for chunk in &chunks {
                 match self.compute(&chunk_mesh(mesh, chunk), algorithm, context, overrides) {
                     Ok((result, t)) => {
-                        timings.upload += t.upload;
-                        timings.download += t.download;
-                        timings.total += t.total;
-                        timings.dispatches += t.dispatches;
-                        timings.windows = timings.windows.max(t.windows);
+                        timings.add(&t);
                         results.push(result);
                     }
                     Err(e) => {

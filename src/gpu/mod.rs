@@ -13,9 +13,9 @@ pub mod scratch;
 mod standalone;
 
 pub use self::core::{
-    check_support, output_sizes, BufferRange, FaultPoint, FinalVertices, GpuTimings, IndexType,
-    InjectedFault, LimitOverrides, MeshInput, MeshOutput, OutputSizes, PipelineOptions, Recorded,
-    Requirements, TangentPipelines, VertexCopy, VertexStream, REQUIREMENTS,
+    check_support, output_sizes, stage_names, BufferRange, FaultPoint, FinalVertices, GpuTimings,
+    IndexType, InjectedFault, LimitOverrides, MeshInput, MeshOutput, OutputSizes, PipelineOptions,
+    Recorded, Requirements, StageTime, TangentPipelines, VertexCopy, VertexStream, REQUIREMENTS,
 };
 pub use context::{list_devices, Context, ContextOptions, DeviceInfo, DeviceKind, Validation};
 pub use info::{InfoHeader, INFO_WORDS};

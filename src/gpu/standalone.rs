@@ -2,9 +2,9 @@
 //! [`TangentPipelines::record`]'s passes, for the command line and the tests.
 
 use super::core::{
-    output_sizes, vulkan_error, Allocation, BufferRange, FaultPoint, Faults, GpuTimings,
-    LimitOverrides, MeshInput, MeshOutput, Recorded, Shared, TangentPipelines, VertexStream,
-    REQUIREMENTS,
+    output_sizes, stage_names, vulkan_error, Allocation, BufferRange, FaultPoint, Faults,
+    GpuTimings, LimitOverrides, MeshInput, MeshOutput, Recorded, Shared, StageTime,
+    TangentPipelines, VertexStream, REQUIREMENTS,
 };
 use super::info::{InfoHeader, INFO_WORDS};
 use super::scratch::{Scratch, ScratchCapacity};
@@ -411,11 +411,13 @@ impl TangentPipelines {
             },
             GpuTimings {
                 upload: host_upload + ms(0, 1).unwrap_or(0.0),
-                adjacency_pass: ms(1, 2),
-                face_pass: ms(2, 3),
-                resolve_pass: ms(3, 4),
-                vertex_pass: ms(4, 5),
-                assemble_pass: ms(5, 6),
+                stages: stage_names(algorithm)
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(k, &name)| {
+                        ms(k + 1, k + 2).map(|milliseconds| StageTime { name, milliseconds })
+                    })
+                    .collect(),
                 download: host_download + ms(6, 7).unwrap_or(0.0),
                 total: started.elapsed().as_secs_f64() * 1e3,
                 dispatches,

@@ -18,8 +18,7 @@ pub(crate) struct Computed {
 }
 
 /// The backend that ran: what `--backend auto` turned out to be.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
-#[serde(rename_all = "lowercase")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum Ran {
     /// The CPU reference.
     Cpu,
@@ -102,10 +101,6 @@ fn gpu_results(
     let mut notes = Vec::new();
     let mut total = GpuTimings::default();
     let mut results = Vec::new();
-    let add = |a: Option<f64>, b: Option<f64>| match (a, b) {
-        (None, None) => None,
-        (a, b) => Some(a.unwrap_or(0.0) + b.unwrap_or(0.0)),
-    };
     for primitive in &scene.primitives {
         let (mesh, label) = (&primitive.mesh, &primitive.label);
         if !primitive.compute {
@@ -140,18 +135,7 @@ fn gpu_results(
             tangents.morph_targets = targets;
             notes.extend(lines);
         }
-        total = GpuTimings {
-            upload: total.upload + t.upload,
-            adjacency_pass: add(total.adjacency_pass, t.adjacency_pass),
-            face_pass: add(total.face_pass, t.face_pass),
-            assemble_pass: add(total.assemble_pass, t.assemble_pass),
-            resolve_pass: add(total.resolve_pass, t.resolve_pass),
-            vertex_pass: add(total.vertex_pass, t.vertex_pass),
-            download: total.download + t.download,
-            total: total.total + t.total,
-            dispatches: total.dispatches + t.dispatches,
-            windows: total.windows.max(t.windows),
-        };
+        total.add(&t);
         results.push(tangents);
     }
     fail_on_validation(gpu.take_messages())?;

@@ -197,7 +197,7 @@ fn process(
     for warning in &scene.warnings {
         eprintln!("tbn: warning: {}", tbn::io::printable(warning, 2000));
     }
-    let algorithm = tbn::Algorithm::from(args.algorithm);
+    let algorithm = args.algorithm;
     let computed = match gpu {
         // The device's queue takes one mesh at a time; loading and writing run in parallel.
         Ok(gpu) => {
@@ -248,7 +248,7 @@ pub fn run(args: &RunArgs, out_dir: &Path) -> anyhow::Result<ExitCode> {
     // Each worker's first allocation happens here, not inside a file's job.
     tbn::memory::touch_worker_heaps();
     std::fs::create_dir_all(out_dir).map_err(|e| Error::io(out_dir, e))?;
-    let algorithm = tbn::Algorithm::from(args.algorithm);
+    let algorithm = args.algorithm;
     let backend = effective_backend(args);
     let gpu = match backend {
         Backend::Cpu => Err(String::new()),

@@ -36,6 +36,7 @@ mod compare;
 mod generate;
 mod info;
 mod preview;
+mod report;
 mod run;
 
 fn main() -> ExitCode {

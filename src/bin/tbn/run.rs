@@ -2,9 +2,9 @@
 
 use crate::args::RunArgs;
 use crate::backend::{compute_scene, cpu_results, effective_backend, Ran};
+use crate::report::{RunReport, Timings, Verification};
 use crate::stdout;
 use anyhow::bail;
-use serde_json::json;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -93,82 +93,37 @@ pub(crate) fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         total += r.stats;
     }
     let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
-    let report = json!({
-        "input": input,
-        "output": output.display().to_string(),
-        "algorithm": algorithm.name(),
-        "backend": computed_scene.backend,
-        "device": computed_scene.device,
-        "primitives": results.len(),
-        "triangles": total.triangles,
-        "vertices_in": total.vertices_in,
-        "vertices_out": total.vertices_out,
-        "split_vertices": total.split_vertices,
-        "degenerate_faces": total.degenerate_faces,
-        "mirrored_faces": total.mirrored_faces,
-        "fallback_vertices": total.fallback_vertices,
-        "generated_normals": generated_normals,
-        "timings_ms": {
-            "load": ms(started, loaded),
-            "compute": ms(loaded, computed),
-            "verify": ms(computed, verified),
-            "write": ms(verified, written),
-            "gpu": computed_scene.gpu_timings.map(|t| json!({
-                "upload": t.upload,
-                "adjacency_pass": t.adjacency_pass,
-                "face_pass": t.face_pass,
-                "assemble_pass": t.assemble_pass,
-                "resolve_pass": t.resolve_pass,
-                "vertex_pass": t.vertex_pass,
-                "download": t.download,
-                "total": t.total,
-                "dispatches": t.dispatches,
-                "windows": t.windows,
-            })),
-            "total": ms(started, written),
+    let report = RunReport {
+        input,
+        output: output.display().to_string(),
+        algorithm: algorithm.name(),
+        backend: computed_scene.backend,
+        device: computed_scene.device,
+        primitives: results.len(),
+        totals: total,
+        generated_normals,
+        timings_ms: Timings {
+            load: ms(started, loaded),
+            compute: ms(loaded, computed),
+            verify: ms(computed, verified),
+            write: ms(verified, written),
+            gpu: computed_scene.gpu_timings,
+            total: ms(started, written),
         },
-        "verify": verification,
-        "warnings": warnings,
-    });
+        verify: verification,
+        warnings,
+    };
     let mut stdout = stdout();
     if args.json {
         writeln!(stdout, "{}", serde_json::to_string_pretty(&report)?)?;
     } else {
         // --quiet silences information, not warnings.
-        for warning in &warnings {
+        for warning in &report.warnings {
             eprintln!("tbn: warning: {}", tbn::io::printable(warning, 2000));
         }
     }
     if !args.json && !args.quiet {
-        writeln!(
-            stdout,
-            "{} -> {}: {} primitive(s), {} triangles, {} -> {} vertices ({} split at mirror seams), \
-             {} degenerate faces, {} fallback tangents; {} on {} ({}) in {:.1} ms (total {:.1} ms){}",
-            report["input"].as_str().unwrap_or_default(),
-            report["output"].as_str().unwrap_or_default(),
-            results.len(),
-            report["triangles"],
-            report["vertices_in"],
-            report["vertices_out"],
-            report["split_vertices"],
-            report["degenerate_faces"],
-            report["fallback_vertices"],
-            algorithm.name(),
-            computed_scene.backend,
-            computed_scene.device,
-            report["timings_ms"]["compute"].as_f64().unwrap_or(0.0),
-            report["timings_ms"]["total"].as_f64().unwrap_or(0.0),
-            match &verification {
-                Some(v) => format!(
-                    "; verified against the CPU: max angle {:.2e} degrees, {} w mismatches, {}/{} vertices bit-identical",
-                    v["max_angle_degrees"].as_f64().unwrap_or(0.0),
-                    v["w_mismatches"],
-                    v["bit_identical_vertices"],
-                    v["vertices"]
-                ),
-                None => String::new(),
-            }
-        )?;
+        writeln!(stdout, "{}", report.summary())?;
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -203,7 +158,7 @@ pub(crate) fn verify(
     scene: &Scene,
     algorithm: tbn::Algorithm,
     gpu: &[Tangents],
-) -> anyhow::Result<serde_json::Value> {
+) -> anyhow::Result<Verification> {
     let (cpu, _) = cpu_results(scene, algorithm)?;
     let (mut max_angle, mut max_length_error, mut w_mismatches, mut split_mismatches) =
         (0f64, 0f64, 0usize, 0usize);
@@ -231,17 +186,17 @@ pub(crate) fn verify(
             w_mismatches += usize::from(a[3] != b[3]);
         }
     }
-    let report = json!({
-        "max_angle_degrees": max_angle,
-        "max_length_error": max_length_error,
-        "w_mismatches": w_mismatches,
-        "primitives_with_different_splits": split_mismatches,
-        "bit_identical_vertices": identical,
-        "vertices": total,
-        "tolerance_degrees": VERIFY_MAX_DEGREES,
-    });
+    let report = Verification {
+        max_angle_degrees: max_angle,
+        max_length_error,
+        w_mismatches,
+        primitives_with_different_splits: split_mismatches,
+        bit_identical_vertices: identical,
+        vertices: total,
+        tolerance_degrees: VERIFY_MAX_DEGREES,
+    };
     if max_angle > VERIFY_MAX_DEGREES || w_mismatches > 0 || split_mismatches > 0 {
-        eprintln!("tbn: verify: {report}");
+        eprintln!("tbn: verify: {}", serde_json::to_string(&report)?);
         bail!(Error::Mismatch(format!(
             "GPU and CPU differ: max angle {max_angle:.6} degrees, {w_mismatches} w mismatches, {split_mismatches} primitives split differently"
         )));
