@@ -7,10 +7,12 @@
 //! The layout arithmetic (`FinalPlan::new`) is safe code; only `FinalPass`'s Vulkan calls
 //! are `unsafe`.
 
-use super::core::{
-    compute_layouts, compute_pipeline, dispatch_in_chunks, BufferRange, MeshInput, MeshOutput,
-    VertexStream,
-};
+use super::buffers::BufferRange;
+use super::buffers::VertexStream;
+use super::buffers::{MeshInput, MeshOutput};
+use super::pipelines::compute_layouts;
+use super::pipelines::compute_pipeline;
+use super::pipelines::dispatch_in_chunks;
 use crate::error::{Error, Result};
 use crate::packing::TangentFormat;
 use ash::vk;
@@ -498,7 +500,7 @@ impl FinalPass {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::gpu::core::IndexType;
+    use crate::gpu::IndexType;
     use ash::vk::Handle;
 
     fn range(buffer: u64, offset: u64, size: u64) -> BufferRange {

@@ -3,23 +3,37 @@
 //! a device, with its [`scratch`] memory and the [`info`] header it writes; `standalone` runs
 //! the core on tbn's own buffers; [`preview`] renders a mesh's tangents headless.
 
+mod bindings;
+mod buffers;
 pub mod chunks;
 pub mod context;
 pub mod core;
 pub mod final_vertices;
 pub mod info;
+mod memory;
+mod pipelines;
 pub mod preview;
+mod record;
 pub mod scratch;
 mod standalone;
+mod testing;
+mod timings;
 
 pub use self::core::{
-    check_support, output_sizes, stage_names, BufferRange, FaultPoint, FinalVertices, GpuTimings,
-    IndexType, InjectedFault, LimitOverrides, MeshInput, MeshOutput, OutputSizes, PipelineOptions,
-    Recorded, Requirements, StageTime, TangentPipelines, VertexCopy, VertexStream, REQUIREMENTS,
+    check_support, PipelineOptions, Recorded, Requirements, TangentPipelines, REQUIREMENTS,
+};
+pub use buffers::{
+    output_sizes, BufferRange, IndexType, MeshInput, MeshOutput, OutputSizes, VertexStream,
 };
 pub use context::{list_devices, Context, ContextOptions, DeviceInfo, DeviceKind, Validation};
+pub use final_vertices::{FinalVertices, VertexCopy};
 pub use info::{InfoHeader, INFO_WORDS};
+pub use memory::find_memory_type;
 pub use scratch::{Scratch, ScratchCapacity};
+pub use testing::LimitOverrides;
+#[doc(hidden)]
+pub use testing::{FaultPoint, InjectedFault};
+pub use timings::{stage_names, GpuTimings, StageTime};
 
 use crate::error::Result;
 use crate::mesh::Mesh;

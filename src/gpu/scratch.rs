@@ -2,8 +2,10 @@
 //! one buffer (vertex words, then face words) and one descriptor set, so recording a mesh
 //! allocates nothing.
 
-use super::core::{vulkan_error, Faults, ScratchLayout, Shared};
+use super::core::{vulkan_error, Shared};
 use super::final_vertices::{FINAL_BINDINGS, FINAL_SETS};
+use super::pipelines::CHUNK;
+use super::testing::Faults;
 use crate::error::Result;
 use crate::Algorithm;
 use ash::vk;
@@ -85,7 +87,7 @@ impl Scratch {
         let final_descriptors = (FINAL_SETS * FINAL_BINDINGS) as u32;
         let pool_sizes = [vk::DescriptorPoolSize::default()
             .ty(vk::DescriptorType::STORAGE_BUFFER)
-            .descriptor_count(super::core::DESCRIPTORS + final_descriptors)];
+            .descriptor_count(super::pipelines::DESCRIPTORS + final_descriptors)];
         let pool_info = vk::DescriptorPoolCreateInfo::default()
             .max_sets(1 + FINAL_SETS as u32)
             .pool_sizes(&pool_sizes);
@@ -147,11 +149,31 @@ impl Drop for Scratch {
             unsafe { device.destroy_descriptor_pool(self.descriptor_pool, None) };
             self.shared.live_objects.fetch_sub(1, Ordering::Relaxed);
         }
-        self.shared.free(super::core::Allocation {
+        self.shared.free(super::memory::Allocation {
             buffer: self.buffer,
             memory: self.memory,
             size: 0,
             mapped: std::ptr::null_mut(),
         });
+    }
+}
+
+/// Sizes of the two scratch regions, in words; the layout is in `shaders/common.glsl`.
+pub(super) struct ScratchLayout {
+    pub(super) vertex_words: u64,
+    pub(super) face_words: u64,
+}
+
+impl ScratchLayout {
+    pub(super) fn new(algorithm: Algorithm, vertices: u64, faces: u64) -> Self {
+        let chunks = (vertices + 1).div_ceil(CHUNK);
+        ScratchLayout {
+            // The last 4 words: the input check's reports (`PROBLEMS` in the shaders).
+            vertex_words: 14 * vertices + 2 + chunks + 4,
+            face_words: match algorithm {
+                Algorithm::Lengyel => 8 * faces,
+                Algorithm::Mikktspace => 29 * faces,
+            },
+        }
     }
 }

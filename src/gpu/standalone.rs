@@ -1,13 +1,19 @@
 //! The standalone path: tbn's own buffers, command buffer and fence around
 //! [`TangentPipelines::record`]'s passes, for the command line and the tests.
 
-use super::core::{
-    output_sizes, stage_names, vulkan_error, Allocation, BufferRange, FaultPoint, Faults,
-    GpuTimings, LimitOverrides, MeshInput, MeshOutput, Recorded, Shared, StageTime,
-    TangentPipelines, VertexStream, REQUIREMENTS,
-};
+use super::buffers::output_sizes;
+use super::buffers::BufferRange;
+use super::buffers::VertexStream;
+use super::buffers::{MeshInput, MeshOutput};
+use super::core::{vulkan_error, Recorded, Shared, TangentPipelines, REQUIREMENTS};
 use super::info::{InfoHeader, INFO_WORDS};
+use super::memory::Allocation;
 use super::scratch::{Scratch, ScratchCapacity};
+use super::testing::FaultPoint;
+use super::testing::{Faults, LimitOverrides};
+use super::timings::stage_names;
+use super::timings::GpuTimings;
+use super::timings::StageTime;
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
 use crate::normals::input_normals;
