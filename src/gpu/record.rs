@@ -1,13 +1,11 @@
 //! Recording the passes: the checks before anything is recorded, the descriptor writes and the
 //! passes with their barriers.
 
-use super::bindings::{Binding, Params, FLAG_INDICES_U16, FLAG_UV_V_DOWN};
-use super::buffers::{output_sizes, BufferRange, IndexType, MeshInput, MeshOutput, VertexStream};
+use super::bindings::{lay_out, BindingLayout, Params, ScratchRanges, WindowLimits};
+use super::buffers::{output_sizes, BufferRange, MeshInput, MeshOutput};
 use super::core::{Recorded, Shared};
 use super::final_vertices::FinalPlan;
-use super::pipelines::{
-    dispatch_in_chunks, Pass, WindowCounts, BINDINGS, CHUNK, PARTS, PASSES, USUAL,
-};
+use super::pipelines::{dispatch_in_chunks, Pass, CHUNK, PARTS, PASSES};
 use super::scratch::Scratch;
 use super::scratch::ScratchLayout;
 use super::testing::LimitOverrides;
@@ -56,6 +54,101 @@ impl Shared {
                 g.min(self.limits.max_compute_work_group_count[0])
             })
             .max(1) as u64;
+        let layout = ScratchLayout::new(algorithm, vertices, faces);
+        self.check_recording(scratch, algorithm, faces, &layout)?;
+        let scratch_ranges = ScratchRanges {
+            vertex: BufferRange {
+                buffer: scratch.buffer,
+                offset: 0,
+                size: 4 * layout.vertex_words,
+            },
+            face: BufferRange {
+                buffer: scratch.buffer,
+                offset: scratch.face_offset,
+                size: 4 * layout.face_words,
+            },
+        };
+        let vertex_scratch = scratch_ranges.vertex;
+        let sizes = output_sizes(algorithm, input.vertex_count, input.triangle_count);
+        let limits = WindowLimits {
+            alignment,
+            window_bytes,
+        };
+        let bound = lay_out(input, output, scratch_ranges, &sizes, limits, |buffer| {
+            // SAFETY: a non-null buffer of this device (caller's contract).
+            unsafe { self.device.get_buffer_memory_requirements(buffer) }.size
+        })?;
+        let BindingLayout {
+            descriptors,
+            mut params,
+            window_counts,
+            windows_needed,
+        } = bound;
+        params.reverse_rows = u32::from(overrides.reverse_adjacency_rows);
+        let infos: Vec<[vk::DescriptorBufferInfo; PARTS]> = descriptors
+            .iter()
+            .map(|parts| {
+                parts.map(|(buffer, offset, range)| {
+                    vk::DescriptorBufferInfo::default()
+                        .buffer(buffer)
+                        .offset(offset)
+                        .range(range)
+                })
+            })
+            .collect();
+
+        let final_plan = match &output.vertices {
+            Some(vertices) => Some(FinalPlan::new(
+                input,
+                output,
+                vertices,
+                &vertex_scratch,
+                // The most output vertices the algorithm can make.
+                sizes.tangents / 16,
+                alignment,
+                window_bytes,
+            )?),
+            None => None,
+        };
+        let pipelines = self.pipelines_for(&window_counts)?;
+
+        let recording = Recording {
+            command_buffer,
+            set: scratch.set,
+            final_sets: &scratch.final_sets,
+            vertex_scratch,
+            pipelines: &pipelines,
+            algorithm,
+            params,
+            vertices,
+            faces,
+            max_groups,
+            final_plan: final_plan.as_ref(),
+            timestamps,
+        };
+        // SAFETY: the scratch is not pending, so its sets are not in use; the command buffer is
+        // recording and the buffers are valid (caller's contract).
+        let dispatches = unsafe {
+            self.write_descriptor_sets(&recording, &infos);
+            self.record_passes(&recording)
+        };
+        scratch.pending = true;
+        Ok(Recorded {
+            dispatches,
+            windows: windows_needed,
+        })
+    }
+
+    /// What [`Shared::record_with`] refuses before recording anything: pipelines built without
+    /// the algorithm, a mesh past mikktspace's corner limit, and a scratch of other pipelines,
+    /// still pending or too small for `layout`.
+    fn check_recording(
+        &self,
+        scratch: &Scratch,
+        algorithm: Algorithm,
+        faces: u64,
+        layout: &ScratchLayout,
+    ) -> Result<()> {
         if PASSES.iter().any(|(pass, _)| {
             pass.used_by(algorithm) && self.pipelines[*pass as usize] == vk::Pipeline::null()
         }) {
@@ -70,7 +163,6 @@ impl Shared {
                 crate::mikktspace::GROUP_ID
             )));
         }
-        let layout = ScratchLayout::new(algorithm, vertices, faces);
         if !std::ptr::eq(Arc::as_ptr(&scratch.shared), self) {
             return Err(Error::Usage(
                 "the scratch was made by other pipelines".into(),
@@ -88,179 +180,27 @@ impl Shared {
                 scratch.vertex_words, scratch.face_words, layout.vertex_words, layout.face_words
             )));
         }
-        let vertex_scratch = BufferRange {
-            buffer: scratch.buffer,
-            offset: 0,
-            size: 4 * layout.vertex_words,
-        };
-        let face_scratch = BufferRange {
-            buffer: scratch.buffer,
-            offset: scratch.face_offset,
-            size: 4 * layout.face_words,
-        };
+        Ok(())
+    }
 
-        // Each binding: a range, the word offset of its data inside the bound range, and the
-        // bytes that must be reachable.
-        let stream_end =
-            |s: &VertexStream, words: u64| s.offset + (vertices - 1) * s.stride + 4 * words;
-        let sizes = output_sizes(algorithm, input.vertex_count, input.triangle_count);
-        let index_bytes = match input.index_type {
-            IndexType::U32 => 12 * faces,
-            IndexType::U16 => (6 * faces).div_ceil(4) * 4,
-        };
-        let bindings: [(Binding, BufferRange, u64, &str); BINDINGS] = [
-            (Binding::IndexIn, input.indices, index_bytes, "indices"),
-            (
-                Binding::PositionIn,
-                input.positions.range,
-                stream_end(&input.positions, 3),
-                "positions",
-            ),
-            (
-                Binding::UvIn,
-                input.uvs.range,
-                stream_end(&input.uvs, 2),
-                "uvs",
-            ),
-            (
-                Binding::NormalIn,
-                input.normals.range,
-                stream_end(&input.normals, 3),
-                "normals",
-            ),
-            (
-                Binding::VertexScratch,
-                vertex_scratch,
-                4 * layout.vertex_words,
-                "scratch",
-            ),
-            (
-                Binding::FaceScratch,
-                face_scratch,
-                4 * layout.face_words,
-                "scratch",
-            ),
-            (
-                Binding::TangentOut,
-                output.tangents,
-                sizes.tangents,
-                "tangents",
-            ),
-            (
-                Binding::IndexOut,
-                output.indices,
-                sizes.indices,
-                "output indices",
-            ),
-            (Binding::InfoOut, output.info, sizes.info, "info"),
-        ];
-        for stream in [&input.positions, &input.uvs, &input.normals] {
-            if stream.offset % 4 != 0 || stream.stride % 4 != 0 || stream.stride == 0 {
-                return Err(Error::Usage(
-                    "vertex stream offsets and strides must be non-zero multiples of 4".into(),
-                ));
-            }
-        }
-        let mut params = Params {
-            vertices: vertices as u32,
-            faces: faces as u32,
-            position_stride: (input.positions.stride / 4) as u32,
-            uv_stride: (input.uvs.stride / 4) as u32,
-            normal_stride: (input.normals.stride / 4) as u32,
-            reverse_rows: u32::from(overrides.reverse_adjacency_rows),
-            ..Params::default()
-        };
-        let mut infos: Vec<[vk::DescriptorBufferInfo; PARTS]> = Vec::new();
-        let mut window_counts: WindowCounts = USUAL;
-        window_counts[BINDINGS] = if input.uvs_v_down { FLAG_UV_V_DOWN } else { 0 }
-            | match input.index_type {
-                IndexType::U32 => 0,
-                IndexType::U16 => FLAG_INDICES_U16,
-            };
-        let mut windows_needed = 1;
-        for (binding, range, needed, name) in bindings {
-            if range.offset % 4 != 0 || range.size < needed {
-                return Err(Error::Usage(format!(
-                    "the {name} range holds {} bytes at offset {}, {needed} needed (offsets multiples of 4)",
-                    range.size, range.offset
-                )));
-            }
-            if range.buffer == vk::Buffer::null() {
-                return Err(Error::Usage(format!("the {name} buffer is null")));
-            }
-            // SAFETY: the buffer is a valid buffer of this device (caller's contract).
-            let held = unsafe { self.device.get_buffer_memory_requirements(range.buffer) }.size;
-            if range
-                .offset
-                .checked_add(needed)
-                .is_none_or(|end| end > held)
-            {
-                return Err(Error::Usage(format!(
-                    "the {name} range ends past its buffer ({needed} bytes at offset {}, the buffer holds at most {held})",
-                    range.offset
-                )));
-            }
-            // Bind from the aligned offset below the range; the data starts `lead` bytes in.
-            let bind_offset = range.offset / alignment * alignment;
-            let lead = range.offset - bind_offset;
-            let reach = lead + needed;
-            let windows = reach.div_ceil(window_bytes);
-            if windows > PARTS as u64 {
-                return Err(Error::Unsupported(format!(
-                    "the {name} binding needs {windows} windows of maxStorageBufferRange ({window_bytes} bytes), more than {PARTS}"
-                )));
-            }
-            windows_needed = windows_needed.max(windows as u32);
-            window_counts[binding as usize] = windows as u32;
-            let end = bind_offset + reach;
-            infos.push(std::array::from_fn(|p| {
-                let offset = bind_offset + (p as u64).min(windows - 1) * window_bytes;
-                vk::DescriptorBufferInfo::default()
-                    .buffer(range.buffer)
-                    .offset(offset)
-                    .range(window_bytes.min(end - offset))
-            }));
-            params.window[binding as usize] = (window_bytes / 4) as u32;
-            let lead_words = (lead / 4) as u32;
-            match binding {
-                Binding::IndexIn => params.index_offset = lead_words,
-                Binding::PositionIn => {
-                    params.position_offset = lead_words + (input.positions.offset / 4) as u32
-                }
-                Binding::UvIn => params.uv_offset = lead_words + (input.uvs.offset / 4) as u32,
-                Binding::NormalIn => {
-                    params.normal_offset = lead_words + (input.normals.offset / 4) as u32
-                }
-                Binding::TangentOut => params.tangent_offset = lead_words,
-                Binding::IndexOut => params.index_out_offset = lead_words,
-                Binding::InfoOut => params.info_offset = lead_words,
-                Binding::VertexScratch | Binding::FaceScratch => {}
-            }
-        }
-
-        let final_plan = match &output.vertices {
-            Some(vertices) => Some(FinalPlan::new(
-                input,
-                output,
-                vertices,
-                &vertex_scratch,
-                // The most output vertices the algorithm can make.
-                sizes.tangents / 16,
-                alignment,
-                window_bytes,
-            )?),
-            None => None,
-        };
-        let pipelines = self.pipelines_for(&window_counts)?;
-
+    /// Writes the descriptor sets of `recording`: the final pass's, if any, and the main set's
+    /// `infos` (one array of windows per binding).
+    ///
+    /// # Safety
+    /// The sets are not in use (the scratch is not pending) and the buffers are valid.
+    unsafe fn write_descriptor_sets(
+        &self,
+        recording: &Recording,
+        infos: &[[vk::DescriptorBufferInfo; PARTS]],
+    ) {
         let device = &self.device;
-        let set = scratch.set;
-        if let Some(plan) = &final_plan {
+        let set = recording.set;
+        if let Some(plan) = recording.final_plan {
             // SAFETY: the scratch's own sets of the final pass's layout, not in use (the scratch
             // is not pending); the buffers are valid (caller's contract).
             unsafe {
                 self.final_pass
-                    .write_sets(device, plan, &scratch.final_sets)
+                    .write_sets(device, plan, recording.final_sets)
             };
         }
         let writes: Vec<vk::WriteDescriptorSet> = infos
@@ -277,7 +217,30 @@ impl Shared {
         // SAFETY: the set is the scratch's and not in use (it is not pending); the buffers are
         // valid (caller's contract).
         unsafe { device.update_descriptor_sets(&writes, &[]) };
+    }
 
+    /// Records the scratch fill, every pass of `recording.algorithm` with the barrier after each,
+    /// the final vertices if any and the timestamps; returns the dispatches recorded.
+    ///
+    /// # Safety
+    /// The command buffer is recording; its buffers, the scratch and the sets written by
+    /// [`Shared::write_descriptor_sets`] stay alive until the commands complete.
+    unsafe fn record_passes(&self, recording: &Recording) -> u32 {
+        let Recording {
+            command_buffer,
+            set,
+            final_sets,
+            vertex_scratch,
+            pipelines,
+            algorithm,
+            params,
+            vertices,
+            faces,
+            max_groups,
+            final_plan,
+            timestamps,
+        } = *recording;
+        let device = &self.device;
         let compute = vk::PipelineStageFlags::COMPUTE_SHADER;
         let barrier = |src: vk::AccessFlags, dst: vk::AccessFlags| {
             [vk::MemoryBarrier::default()
@@ -401,22 +364,14 @@ impl Shared {
                 max_groups,
                 params,
             );
-            if let Some(plan) = &final_plan {
-                dispatches += self.final_pass.record(
-                    device,
-                    command_buffer,
-                    plan,
-                    &scratch.final_sets,
-                    max_groups,
-                );
+            if let Some(plan) = final_plan {
+                dispatches +=
+                    self.final_pass
+                        .record(device, command_buffer, plan, final_sets, max_groups);
             }
             timestamp(5);
         }
-        scratch.pending = true;
-        Ok(Recorded {
-            dispatches,
-            windows: windows_needed,
-        })
+        dispatches
     }
 
     /// Records a pass (its `pipeline`) over `items` items in dispatches of at most `max_groups`
@@ -451,4 +406,22 @@ impl Shared {
             )
         }
     }
+}
+
+/// What [`Shared::record_passes`] records: the command buffer, the scratch's sets, the
+/// pipelines specialised for the layout, and the mesh's counts.
+#[derive(Clone, Copy)]
+struct Recording<'a> {
+    command_buffer: vk::CommandBuffer,
+    set: vk::DescriptorSet,
+    final_sets: &'a [vk::DescriptorSet],
+    vertex_scratch: BufferRange,
+    pipelines: &'a [vk::Pipeline],
+    algorithm: Algorithm,
+    params: Params,
+    vertices: u64,
+    faces: u64,
+    max_groups: u64,
+    final_plan: Option<&'a FinalPlan>,
+    timestamps: Option<(vk::QueryPool, u32)>,
 }
