@@ -141,14 +141,7 @@ impl Engine {
     }
 
     fn memory_type(&self, bits: u32, flags: vk::MemoryPropertyFlags) -> u32 {
-        (0..self.memory.memory_type_count)
-            .find(|&i| {
-                bits & (1 << i) != 0
-                    && self.memory.memory_types[i as usize]
-                        .property_flags
-                        .contains(flags)
-            })
-            .expect("memory type")
+        tbn::gpu::find_memory_type(&self.memory, bits, flags).expect("memory type")
     }
 
     pub fn buffer(
