@@ -22,10 +22,10 @@ void main() {
     uint v = params.base + item;
     vec4 plus = vertex_slot(v, 0u);
     vec4 minus = vertex_slot(v, 1u);
-    write_vec(6u, params.tangent_offset + 4u * v, finished(plus.w != 0.0 ? plus : minus), 4u);
+    write_vec(TANGENT_OUT, params.tangent_offset + 4u * v, finished(plus.w != 0.0 ? plus : minus), 4u);
     if (plus.w != 0.0 && minus.w != 0.0) {
         uint k = vertex_scratch_read(PREFIX() + v);
-        write_vec(6u, params.tangent_offset + 4u * (params.vertices + k), finished(minus), 4u);
+        write_vec(TANGENT_OUT, params.tangent_offset + 4u * (params.vertices + k), finished(minus), 4u);
         info_out_write(params.info_offset + INFO_REMAP + k, v);
     }
     if (v == 0u) {

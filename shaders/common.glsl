@@ -1,6 +1,6 @@
 // Shared by every pass of both algorithms: bindings, push constants, word accessors, the
-// checked input readers and float helpers. Rust twins: `gpu::core::Binding` and
-// `gpu::core::Params`; the float helpers mirror `math::dot` and `math::cross` operation for
+// checked input readers and float helpers. Rust twins: `gpu::bindings::Binding` and
+// `gpu::bindings::Params`; the float helpers mirror `math::dot` and `math::cross` operation for
 // operation.
 //
 // Every binding is a buffer of 32-bit words seen through PARTS windows of at most
@@ -56,238 +56,75 @@ layout(constant_id = 9) const uint INPUT_FLAGS = 0u;
 #define FLAG_UV_V_DOWN 1u    // uvs as glTF stores them: tbn reads 1 - v
 #define FLAG_INDICES_U16 2u  // two 16-bit indices per word, the first in the low half
 
-layout(std430, set = 0, binding = 0) restrict buffer B0 { uint v[]; } index_in[PARTS];
-layout(std430, set = 0, binding = 1) restrict buffer B1 { uint v[]; } position_in[PARTS];
-layout(std430, set = 0, binding = 2) restrict buffer B2 { uint v[]; } uv_in[PARTS];
-layout(std430, set = 0, binding = 3) restrict buffer B3 { uint v[]; } normal_in[PARTS];
+// The bindings, as numbered in `gpu::bindings::Binding`. The caller's inputs are readonly.
+#define INDEX_IN 0u
+#define POSITION_IN 1u
+#define UV_IN 2u
+#define NORMAL_IN 3u
+#define VERTEX_SCRATCH 4u
+#define FACE_SCRATCH 5u
+#define TANGENT_OUT 6u
+#define INDEX_OUT 7u
+#define INFO_OUT 8u
+
+layout(std430, set = 0, binding = 0) restrict readonly buffer B0 { uint v[]; } index_in[PARTS];
+layout(std430, set = 0, binding = 1) restrict readonly buffer B1 { uint v[]; } position_in[PARTS];
+layout(std430, set = 0, binding = 2) restrict readonly buffer B2 { uint v[]; } uv_in[PARTS];
+layout(std430, set = 0, binding = 3) restrict readonly buffer B3 { uint v[]; } normal_in[PARTS];
 layout(std430, set = 0, binding = 4) restrict buffer B4 { uint v[]; } vertex_scratch[PARTS];
 layout(std430, set = 0, binding = 5) restrict buffer B5 { uint v[]; } face_scratch[PARTS];
 layout(std430, set = 0, binding = 6) restrict buffer B6 { uint v[]; } tangent_out[PARTS];
 layout(std430, set = 0, binding = 7) restrict buffer B7 { uint v[]; } index_out[PARTS];
 layout(std430, set = 0, binding = 8) restrict buffer B8 { uint v[]; } info_out[PARTS];
 
-uint index_in_read(uint w) {
-    if (WINDOWS_0 == 1u) { return index_in[0].v[w]; }
-    uint window = params.window[0];
-    if (w < window) { return index_in[0].v[w]; }
-    if (WINDOWS_0 == 2u || w < 2u * window) { return index_in[1].v[w - window]; }
-    return index_in[2].v[w - 2u * window];
-}
-void index_in_write(uint w, uint value) {
-    if (WINDOWS_0 == 1u) { index_in[0].v[w] = value; return; }
-    uint window = params.window[0];
-    if (w < window) { index_in[0].v[w] = value; return; }
-    if (WINDOWS_0 == 2u || w < 2u * window) { index_in[1].v[w - window] = value; return; }
-    index_in[2].v[w - 2u * window] = value;
-}
-uint index_in_add(uint w, uint value) {
-    if (WINDOWS_0 == 1u) { return atomicAdd(index_in[0].v[w], value); }
-    uint window = params.window[0];
-    if (w < window) { return atomicAdd(index_in[0].v[w], value); }
-    if (WINDOWS_0 == 2u || w < 2u * window) { return atomicAdd(index_in[1].v[w - window], value); }
-    return atomicAdd(index_in[2].v[w - 2u * window], value);
-}
+// One accessor of word w of a binding: `ACCESS(word)` applied to the window that holds it. With
+// one window (WINDOWS == 1, a specialisation constant) it is the plain access; otherwise the
+// window is found by comparing w with the words per window.
+#define WINDOWED(BUFFER, BINDING, WINDOWS, ACCESS) \
+    if (WINDOWS == 1u) { ACCESS(BUFFER[0].v[w]); } \
+    uint window = params.window[BINDING]; \
+    if (w < window) { ACCESS(BUFFER[0].v[w]); } \
+    if (WINDOWS == 2u || w < 2u * window) { ACCESS(BUFFER[1].v[w - window]); } \
+    ACCESS(BUFFER[2].v[w - 2u * window]);
+#define LOAD(word) return word
+#define STORE(word) word = value; return
+#define ATOMIC_ADD(word) return atomicAdd(word, value)
+#define ATOMIC_MIN(word) return atomicMin(word, value)
+#define ATOMIC_MAX(word) return atomicMax(word, value)
+#define ATOMIC_COMPARE_SWAP(word) return atomicCompSwap(word, expected, value)
 
-uint position_in_read(uint w) {
-    if (WINDOWS_1 == 1u) { return position_in[0].v[w]; }
-    uint window = params.window[1];
-    if (w < window) { return position_in[0].v[w]; }
-    if (WINDOWS_1 == 2u || w < 2u * window) { return position_in[1].v[w - window]; }
-    return position_in[2].v[w - 2u * window];
-}
-void position_in_write(uint w, uint value) {
-    if (WINDOWS_1 == 1u) { position_in[0].v[w] = value; return; }
-    uint window = params.window[1];
-    if (w < window) { position_in[0].v[w] = value; return; }
-    if (WINDOWS_1 == 2u || w < 2u * window) { position_in[1].v[w - window] = value; return; }
-    position_in[2].v[w - 2u * window] = value;
-}
-uint position_in_add(uint w, uint value) {
-    if (WINDOWS_1 == 1u) { return atomicAdd(position_in[0].v[w], value); }
-    uint window = params.window[1];
-    if (w < window) { return atomicAdd(position_in[0].v[w], value); }
-    if (WINDOWS_1 == 2u || w < 2u * window) { return atomicAdd(position_in[1].v[w - window], value); }
-    return atomicAdd(position_in[2].v[w - 2u * window], value);
-}
+// The accessors the passes use: NAME_read(w), NAME_write(w, value) and the atomics, each
+// returning the old value.
+#define READER(NAME, BINDING, WINDOWS) \
+    uint NAME##_read(uint w) { WINDOWED(NAME, BINDING, WINDOWS, LOAD) }
+#define WRITER(NAME, BINDING, WINDOWS) \
+    void NAME##_write(uint w, uint value) { WINDOWED(NAME, BINDING, WINDOWS, STORE) }
+#define ATOMIC(NAME, OP, BINDING, WINDOWS, ACCESS) \
+    uint NAME##_##OP(uint w, uint value) { WINDOWED(NAME, BINDING, WINDOWS, ACCESS) }
 
-uint uv_in_read(uint w) {
-    if (WINDOWS_2 == 1u) { return uv_in[0].v[w]; }
-    uint window = params.window[2];
-    if (w < window) { return uv_in[0].v[w]; }
-    if (WINDOWS_2 == 2u || w < 2u * window) { return uv_in[1].v[w - window]; }
-    return uv_in[2].v[w - 2u * window];
-}
-void uv_in_write(uint w, uint value) {
-    if (WINDOWS_2 == 1u) { uv_in[0].v[w] = value; return; }
-    uint window = params.window[2];
-    if (w < window) { uv_in[0].v[w] = value; return; }
-    if (WINDOWS_2 == 2u || w < 2u * window) { uv_in[1].v[w - window] = value; return; }
-    uv_in[2].v[w - 2u * window] = value;
-}
-uint uv_in_add(uint w, uint value) {
-    if (WINDOWS_2 == 1u) { return atomicAdd(uv_in[0].v[w], value); }
-    uint window = params.window[2];
-    if (w < window) { return atomicAdd(uv_in[0].v[w], value); }
-    if (WINDOWS_2 == 2u || w < 2u * window) { return atomicAdd(uv_in[1].v[w - window], value); }
-    return atomicAdd(uv_in[2].v[w - 2u * window], value);
-}
-
-uint normal_in_read(uint w) {
-    if (WINDOWS_3 == 1u) { return normal_in[0].v[w]; }
-    uint window = params.window[3];
-    if (w < window) { return normal_in[0].v[w]; }
-    if (WINDOWS_3 == 2u || w < 2u * window) { return normal_in[1].v[w - window]; }
-    return normal_in[2].v[w - 2u * window];
-}
-void normal_in_write(uint w, uint value) {
-    if (WINDOWS_3 == 1u) { normal_in[0].v[w] = value; return; }
-    uint window = params.window[3];
-    if (w < window) { normal_in[0].v[w] = value; return; }
-    if (WINDOWS_3 == 2u || w < 2u * window) { normal_in[1].v[w - window] = value; return; }
-    normal_in[2].v[w - 2u * window] = value;
-}
-uint normal_in_add(uint w, uint value) {
-    if (WINDOWS_3 == 1u) { return atomicAdd(normal_in[0].v[w], value); }
-    uint window = params.window[3];
-    if (w < window) { return atomicAdd(normal_in[0].v[w], value); }
-    if (WINDOWS_3 == 2u || w < 2u * window) { return atomicAdd(normal_in[1].v[w - window], value); }
-    return atomicAdd(normal_in[2].v[w - 2u * window], value);
-}
-
-uint vertex_scratch_read(uint w) {
-    if (WINDOWS_4 == 1u) { return vertex_scratch[0].v[w]; }
-    uint window = params.window[4];
-    if (w < window) { return vertex_scratch[0].v[w]; }
-    if (WINDOWS_4 == 2u || w < 2u * window) { return vertex_scratch[1].v[w - window]; }
-    return vertex_scratch[2].v[w - 2u * window];
-}
-void vertex_scratch_write(uint w, uint value) {
-    if (WINDOWS_4 == 1u) { vertex_scratch[0].v[w] = value; return; }
-    uint window = params.window[4];
-    if (w < window) { vertex_scratch[0].v[w] = value; return; }
-    if (WINDOWS_4 == 2u || w < 2u * window) { vertex_scratch[1].v[w - window] = value; return; }
-    vertex_scratch[2].v[w - 2u * window] = value;
-}
+READER(index_in, INDEX_IN, WINDOWS_0)
+READER(position_in, POSITION_IN, WINDOWS_1)
+READER(uv_in, UV_IN, WINDOWS_2)
+READER(normal_in, NORMAL_IN, WINDOWS_3)
+READER(vertex_scratch, VERTEX_SCRATCH, WINDOWS_4)
+WRITER(vertex_scratch, VERTEX_SCRATCH, WINDOWS_4)
+ATOMIC(vertex_scratch, add, VERTEX_SCRATCH, WINDOWS_4, ATOMIC_ADD)
+ATOMIC(vertex_scratch, min, VERTEX_SCRATCH, WINDOWS_4, ATOMIC_MIN)
+ATOMIC(vertex_scratch, max, VERTEX_SCRATCH, WINDOWS_4, ATOMIC_MAX)
 uint vertex_scratch_compare_swap(uint w, uint expected, uint value) {
-    if (WINDOWS_4 == 1u) { return atomicCompSwap(vertex_scratch[0].v[w], expected, value); }
-    uint window = params.window[4];
-    if (w < window) { return atomicCompSwap(vertex_scratch[0].v[w], expected, value); }
-    if (WINDOWS_4 == 2u || w < 2u * window) { return atomicCompSwap(vertex_scratch[1].v[w - window], expected, value); }
-    return atomicCompSwap(vertex_scratch[2].v[w - 2u * window], expected, value);
+    WINDOWED(vertex_scratch, VERTEX_SCRATCH, WINDOWS_4, ATOMIC_COMPARE_SWAP)
 }
-uint vertex_scratch_min(uint w, uint value) {
-    if (WINDOWS_4 == 1u) { return atomicMin(vertex_scratch[0].v[w], value); }
-    uint window = params.window[4];
-    if (w < window) { return atomicMin(vertex_scratch[0].v[w], value); }
-    if (WINDOWS_4 == 2u || w < 2u * window) { return atomicMin(vertex_scratch[1].v[w - window], value); }
-    return atomicMin(vertex_scratch[2].v[w - 2u * window], value);
-}
-uint vertex_scratch_max(uint w, uint value) {
-    if (WINDOWS_4 == 1u) { return atomicMax(vertex_scratch[0].v[w], value); }
-    uint window = params.window[4];
-    if (w < window) { return atomicMax(vertex_scratch[0].v[w], value); }
-    if (WINDOWS_4 == 2u || w < 2u * window) { return atomicMax(vertex_scratch[1].v[w - window], value); }
-    return atomicMax(vertex_scratch[2].v[w - 2u * window], value);
-}
-uint vertex_scratch_add(uint w, uint value) {
-    if (WINDOWS_4 == 1u) { return atomicAdd(vertex_scratch[0].v[w], value); }
-    uint window = params.window[4];
-    if (w < window) { return atomicAdd(vertex_scratch[0].v[w], value); }
-    if (WINDOWS_4 == 2u || w < 2u * window) { return atomicAdd(vertex_scratch[1].v[w - window], value); }
-    return atomicAdd(vertex_scratch[2].v[w - 2u * window], value);
-}
-
-uint face_scratch_read(uint w) {
-    if (WINDOWS_5 == 1u) { return face_scratch[0].v[w]; }
-    uint window = params.window[5];
-    if (w < window) { return face_scratch[0].v[w]; }
-    if (WINDOWS_5 == 2u || w < 2u * window) { return face_scratch[1].v[w - window]; }
-    return face_scratch[2].v[w - 2u * window];
-}
-void face_scratch_write(uint w, uint value) {
-    if (WINDOWS_5 == 1u) { face_scratch[0].v[w] = value; return; }
-    uint window = params.window[5];
-    if (w < window) { face_scratch[0].v[w] = value; return; }
-    if (WINDOWS_5 == 2u || w < 2u * window) { face_scratch[1].v[w - window] = value; return; }
-    face_scratch[2].v[w - 2u * window] = value;
-}
-uint face_scratch_add(uint w, uint value) {
-    if (WINDOWS_5 == 1u) { return atomicAdd(face_scratch[0].v[w], value); }
-    uint window = params.window[5];
-    if (w < window) { return atomicAdd(face_scratch[0].v[w], value); }
-    if (WINDOWS_5 == 2u || w < 2u * window) { return atomicAdd(face_scratch[1].v[w - window], value); }
-    return atomicAdd(face_scratch[2].v[w - 2u * window], value);
-}
-
-uint tangent_out_read(uint w) {
-    if (WINDOWS_6 == 1u) { return tangent_out[0].v[w]; }
-    uint window = params.window[6];
-    if (w < window) { return tangent_out[0].v[w]; }
-    if (WINDOWS_6 == 2u || w < 2u * window) { return tangent_out[1].v[w - window]; }
-    return tangent_out[2].v[w - 2u * window];
-}
-void tangent_out_write(uint w, uint value) {
-    if (WINDOWS_6 == 1u) { tangent_out[0].v[w] = value; return; }
-    uint window = params.window[6];
-    if (w < window) { tangent_out[0].v[w] = value; return; }
-    if (WINDOWS_6 == 2u || w < 2u * window) { tangent_out[1].v[w - window] = value; return; }
-    tangent_out[2].v[w - 2u * window] = value;
-}
-uint tangent_out_add(uint w, uint value) {
-    if (WINDOWS_6 == 1u) { return atomicAdd(tangent_out[0].v[w], value); }
-    uint window = params.window[6];
-    if (w < window) { return atomicAdd(tangent_out[0].v[w], value); }
-    if (WINDOWS_6 == 2u || w < 2u * window) { return atomicAdd(tangent_out[1].v[w - window], value); }
-    return atomicAdd(tangent_out[2].v[w - 2u * window], value);
-}
-
-uint index_out_read(uint w) {
-    if (WINDOWS_7 == 1u) { return index_out[0].v[w]; }
-    uint window = params.window[7];
-    if (w < window) { return index_out[0].v[w]; }
-    if (WINDOWS_7 == 2u || w < 2u * window) { return index_out[1].v[w - window]; }
-    return index_out[2].v[w - 2u * window];
-}
-void index_out_write(uint w, uint value) {
-    if (WINDOWS_7 == 1u) { index_out[0].v[w] = value; return; }
-    uint window = params.window[7];
-    if (w < window) { index_out[0].v[w] = value; return; }
-    if (WINDOWS_7 == 2u || w < 2u * window) { index_out[1].v[w - window] = value; return; }
-    index_out[2].v[w - 2u * window] = value;
-}
-uint index_out_add(uint w, uint value) {
-    if (WINDOWS_7 == 1u) { return atomicAdd(index_out[0].v[w], value); }
-    uint window = params.window[7];
-    if (w < window) { return atomicAdd(index_out[0].v[w], value); }
-    if (WINDOWS_7 == 2u || w < 2u * window) { return atomicAdd(index_out[1].v[w - window], value); }
-    return atomicAdd(index_out[2].v[w - 2u * window], value);
-}
-
-uint info_out_read(uint w) {
-    if (WINDOWS_8 == 1u) { return info_out[0].v[w]; }
-    uint window = params.window[8];
-    if (w < window) { return info_out[0].v[w]; }
-    if (WINDOWS_8 == 2u || w < 2u * window) { return info_out[1].v[w - window]; }
-    return info_out[2].v[w - 2u * window];
-}
-void info_out_write(uint w, uint value) {
-    if (WINDOWS_8 == 1u) { info_out[0].v[w] = value; return; }
-    uint window = params.window[8];
-    if (w < window) { info_out[0].v[w] = value; return; }
-    if (WINDOWS_8 == 2u || w < 2u * window) { info_out[1].v[w - window] = value; return; }
-    info_out[2].v[w - 2u * window] = value;
-}
-uint info_out_add(uint w, uint value) {
-    if (WINDOWS_8 == 1u) { return atomicAdd(info_out[0].v[w], value); }
-    uint window = params.window[8];
-    if (w < window) { return atomicAdd(info_out[0].v[w], value); }
-    if (WINDOWS_8 == 2u || w < 2u * window) { return atomicAdd(info_out[1].v[w - window], value); }
-    return atomicAdd(info_out[2].v[w - 2u * window], value);
-}
+READER(face_scratch, FACE_SCRATCH, WINDOWS_5)
+WRITER(face_scratch, FACE_SCRATCH, WINDOWS_5)
+WRITER(tangent_out, TANGENT_OUT, WINDOWS_6)
+READER(index_out, INDEX_OUT, WINDOWS_7)
+WRITER(index_out, INDEX_OUT, WINDOWS_7)
+WRITER(info_out, INFO_OUT, WINDOWS_8)
+ATOMIC(info_out, add, INFO_OUT, WINDOWS_8, ATOMIC_ADD)
 
 // Vertex scratch (binding 4), in words: unit normals 3V | adjacency offsets V+1 | slots 8V |
 // split prefix V+1 | cursor V | scan chunk totals | 4 input-check reports. Face scratch (binding 5): records 4F |
-// orientations F | adjacency corners 3F. Rust twin: `gpu::lengyel::ScratchLayout`.
+// orientations F | adjacency corners 3F. Rust twin: `gpu::scratch::ScratchLayout`.
 uint NORMALS() { return 0u; }
 uint OFFSETS() { return 3u * params.vertices; }
 uint SLOTS() { return 4u * params.vertices + 1u; }
@@ -305,7 +142,7 @@ uint CORNERS() { return 5u * params.faces; }
 // hash table (a power of two of at least 2V slots, under 4V), the welded vertex of each vertex and
 // the welded adjacency's offsets and cursor. Face scratch: flags F | orientation F | neighbours 3F
 // | CORNERS 3F | welded adjacency 3F | corner frames 4 per corner | group root and next member per
-// welded-adjacency slot. Rust twin: `gpu::core::ScratchLayout`.
+// welded-adjacency slot. Rust twin: `gpu::scratch::ScratchLayout`.
 uint HASH() { return SLOTS(); }
 uint hash_size() {
     uint x = 2u * params.vertices;
@@ -335,11 +172,11 @@ uint NEXT() { return 26u * params.faces; }
 
 float read_float(uint b, uint w) {
     switch (b) {
-    case 1u: return uintBitsToFloat(position_in_read(w));
-    case 2u: return uintBitsToFloat(uv_in_read(w));
-    case 3u: return uintBitsToFloat(normal_in_read(w));
-    case 4u: return uintBitsToFloat(vertex_scratch_read(w));
-    case 5u: return uintBitsToFloat(face_scratch_read(w));
+    case POSITION_IN: return uintBitsToFloat(position_in_read(w));
+    case UV_IN: return uintBitsToFloat(uv_in_read(w));
+    case NORMAL_IN: return uintBitsToFloat(normal_in_read(w));
+    case VERTEX_SCRATCH: return uintBitsToFloat(vertex_scratch_read(w));
+    case FACE_SCRATCH: return uintBitsToFloat(face_scratch_read(w));
     }
     return 0.0;
 }
@@ -363,12 +200,12 @@ uint corner_vertex(uint c) {
 // The caller's attributes as stored (sort_normals reports non-finite ones) ...
 vec3 stored_position(uint v) {
     uint w = params.position_offset + v * params.position_stride;
-    return vec3(read_float(1u, w), read_float(1u, w + 1u), read_float(1u, w + 2u));
+    return vec3(read_float(POSITION_IN, w), read_float(POSITION_IN, w + 1u), read_float(POSITION_IN, w + 2u));
 }
 
 vec2 stored_uv(uint v) {
     uint w = params.uv_offset + v * params.uv_stride;
-    vec2 uv = vec2(read_float(2u, w), read_float(2u, w + 1u));
+    vec2 uv = vec2(read_float(UV_IN, w), read_float(UV_IN, w + 1u));
     if ((INPUT_FLAGS & FLAG_UV_V_DOWN) != 0u) {
         precise float up = 1.0 - uv.y;
         uv.y = up;
@@ -378,7 +215,7 @@ vec2 stored_uv(uint v) {
 
 vec3 stored_normal(uint v) {
     uint w = params.normal_offset + v * params.normal_stride;
-    return vec3(read_float(3u, w), read_float(3u, w + 1u), read_float(3u, w + 2u));
+    return vec3(read_float(NORMAL_IN, w), read_float(NORMAL_IN, w + 1u), read_float(NORMAL_IN, w + 2u));
 }
 
 // ... and as the passes read them: a vector with a NaN or infinite coordinate reads as zero, so
@@ -401,7 +238,7 @@ vec3 input_normal(uint v) {
 
 vec3 unit_normal(uint v) {
     uint w = NORMALS() + 3u * v;
-    return vec3(read_float(4u, w), read_float(4u, w + 1u), read_float(4u, w + 2u));
+    return vec3(read_float(VERTEX_SCRATCH, w), read_float(VERTEX_SCRATCH, w + 1u), read_float(VERTEX_SCRATCH, w + 2u));
 }
 
 uint adjacency_offset(uint v) { return vertex_scratch_read(OFFSETS() + v); }
@@ -409,23 +246,23 @@ uint adjacency_corner(uint i) { return face_scratch_read(CORNERS() + i); }
 
 vec4 face_record(uint f) {
     uint w = RECORDS() + 4u * f;
-    return vec4(read_float(5u, w), read_float(5u, w + 1u), read_float(5u, w + 2u), read_float(5u, w + 3u));
+    return vec4(read_float(FACE_SCRATCH, w), read_float(FACE_SCRATCH, w + 1u), read_float(FACE_SCRATCH, w + 2u), read_float(FACE_SCRATCH, w + 3u));
 }
 
-float face_orientation(uint f) { return read_float(5u, ORIENTATIONS() + f); }
+float face_orientation(uint f) { return read_float(FACE_SCRATCH, ORIENTATIONS() + f); }
 
 vec4 vertex_slot(uint v, uint slot) {
     uint w = SLOTS() + 8u * v + 4u * slot;
-    return vec4(read_float(4u, w), read_float(4u, w + 1u), read_float(4u, w + 2u), read_float(4u, w + 3u));
+    return vec4(read_float(VERTEX_SCRATCH, w), read_float(VERTEX_SCRATCH, w + 1u), read_float(VERTEX_SCRATCH, w + 2u), read_float(VERTEX_SCRATCH, w + 3u));
 }
 
 void write_vec(uint b, uint w, vec4 value, uint n) {
     for (uint k = 0u; k < n; k++) {
         uint bits = floatBitsToUint(value[k]);
         switch (b) {
-        case 4u: vertex_scratch_write(w + k, bits); break;
-        case 5u: face_scratch_write(w + k, bits); break;
-        case 6u: tangent_out_write(w + k, bits); break;
+        case VERTEX_SCRATCH: vertex_scratch_write(w + k, bits); break;
+        case FACE_SCRATCH: face_scratch_write(w + k, bits); break;
+        case TANGENT_OUT: tangent_out_write(w + k, bits); break;
         }
     }
 }

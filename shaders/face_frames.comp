@@ -35,5 +35,5 @@ void main() {
 
     bool usable = det != 0.0 && n != vec3(0.0) && finite3(t) && finite3(b)
         && handedness != 0.0 && !isinf(handedness) && !isnan(handedness);
-    write_vec(5u, RECORDS() + 4u * face, usable ? vec4(t, handedness > 0.0 ? 1.0 : -1.0) : vec4(0.0), 4u);
+    write_vec(FACE_SCRATCH, RECORDS() + 4u * face, usable ? vec4(t, handedness > 0.0 ? 1.0 : -1.0) : vec4(0.0), 4u);
 }

@@ -19,7 +19,7 @@ void main() {
         info_out_write(params.info_offset + INFO_SPLITS, vertex_scratch_read(PREFIX() + params.vertices));
     }
     if (n == 0u) {
-        write_vec(6u, params.tangent_offset + 4u * v, vec4(fallback_tangent(unit_normal(v)), 1.0), 4u);
+        write_vec(TANGENT_OUT, params.tangent_offset + 4u * v, vec4(fallback_tangent(unit_normal(v)), 1.0), 4u);
         return;
     }
     uint extra = vertex_scratch_read(PREFIX() + v);
@@ -42,7 +42,7 @@ void main() {
             }
             distinct += 1u;
             float w = (group & W_NEGATIVE) != 0u ? -1.0 : 1.0;
-            write_vec(6u, params.tangent_offset + 4u * out_vertex, vec4(corner_frame(c).xyz, w), 4u);
+            write_vec(TANGENT_OUT, params.tangent_offset + 4u * out_vertex, vec4(corner_frame(c).xyz, w), 4u);
         }
         index_out_write(params.index_out_offset + c, out_vertex);
     }

@@ -196,11 +196,11 @@ bool final_tangent(vec3 n, vec4 sum, out vec3 result) {
 
 vec4 corner_frame(uint c) {
     uint w = FRAMES() + 4u * c;
-    return vec4(read_float(5u, w), read_float(5u, w + 1u), read_float(5u, w + 2u), read_float(5u, w + 3u));
+    return vec4(read_float(FACE_SCRATCH, w), read_float(FACE_SCRATCH, w + 1u), read_float(FACE_SCRATCH, w + 2u), read_float(FACE_SCRATCH, w + 3u));
 }
 uint corner_group(uint c) { return face_scratch_read(FRAMES() + 4u * c + 3u); }
 void write_frame(uint c, vec3 t, uint group) {
-    write_vec(5u, FRAMES() + 4u * c, vec4(t, 0.0), 3u);
+    write_vec(FACE_SCRATCH, FRAMES() + 4u * c, vec4(t, 0.0), 3u);
     face_scratch_write(FRAMES() + 4u * c + 3u, group);
 }
 

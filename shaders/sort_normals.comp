@@ -111,5 +111,5 @@ void main() {
             result = vec3(0.0, 0.0, 1.0);
         }
     }
-    write_vec(4u, NORMALS() + 3u * v, vec4(result, 0.0), 3u);
+    write_vec(VERTEX_SCRATCH, NORMALS() + 3u * v, vec4(result, 0.0), 3u);
 }

@@ -48,7 +48,7 @@ void main() {
     if (!has_plus && !has_minus) {
         has_plus = true;
     }
-    write_vec(4u, SLOTS() + 8u * v, has_plus ? orthonormal_tangent(n, sum_plus, 1.0) : vec4(0.0), 4u);
-    write_vec(4u, SLOTS() + 8u * v + 4u, has_minus ? orthonormal_tangent(n, sum_minus, -1.0) : vec4(0.0), 4u);
+    write_vec(VERTEX_SCRATCH, SLOTS() + 8u * v, has_plus ? orthonormal_tangent(n, sum_plus, 1.0) : vec4(0.0), 4u);
+    write_vec(VERTEX_SCRATCH, SLOTS() + 8u * v + 4u, has_minus ? orthonormal_tangent(n, sum_minus, -1.0) : vec4(0.0), 4u);
     vertex_scratch_write(PREFIX() + v, (has_plus && has_minus) ? 1u : 0u);
 }
