@@ -3,22 +3,22 @@
 //!
 //! The algorithm, in four steps that the GPU backend mirrors one dispatch each:
 //!
-//! 1. [`face_record`] (GPU: `face_frames.comp`): Lengyel's per-face frame. With
+//! 1. `face_record` (GPU: `face_frames.comp`): Lengyel's per-face frame. With
 //!    `p = v2 - v1`, `q = v3 - v1`, `n = p × q`, `s1 = u2 - u1`, `t1 = v2 - v1`, `s2 = u3 - u1`,
 //!    `t2 = v3 - v1` and `det = s1 t2 - s2 t1`:
 //!    `t = (p t2 - q t1) / det` and `b = (q s1 - p s2) / det`. The face's *orientation* is
 //!    `sign(dot(cross(n̄, t), b))`, where `n̄` is the sum of its three vertex normals: the glTF
 //!    handedness `w` this face alone would give. A face is *degenerate* (orientation 0) when
 //!    `det = 0`, its area is exactly zero, or `t`/`b` are not finite.
-//! 2. [`resolve_orientation`] (GPU: `resolve_orientation.comp`): a degenerate face takes the
+//! 2. `resolve_orientation` (GPU: `resolve_orientation.comp`): a degenerate face takes the
 //!    orientation of the first non-degenerate face around its first, then second, then third
 //!    corner (adjacency order), else +1. Every face now has a `w`.
-//! 3. [`vertex_slots`] (GPU: `vertex_frames.comp`): each vertex sums the raw `t` of its
+//! 3. `vertex_slots` (GPU: `vertex_frames.comp`): each vertex sums the raw `t` of its
 //!    non-degenerate faces separately per orientation (a fixed gather order, no atomics). The
 //!    weighting is Lengyel's: unnormalised `t`, so a face counts in proportion to its
 //!    position-per-UV scale. Each sum is Gram-Schmidt orthogonalised against the unit vertex
 //!    normal, `t' = normalize(T - N (N · T))`, and takes its group's orientation as `w`.
-//! 4. [`assemble`]: a vertex whose faces have both orientations (a mirror seam) is split: the
+//! 4. `assemble`: a vertex whose faces have both orientations (a mirror seam) is split: the
 //!    `+1` group keeps the vertex, the `-1` group gets a new vertex appended after the originals.
 //!    Every triangle's three corners therefore share `w`.
 //!
@@ -95,7 +95,7 @@ pub fn face_frame(v: [Vec3; 3], uv: [Vec2; 3]) -> FaceFrame {
 /// Pass 1's output for one face. GPU twin: `FaceRecord` in `shaders/face_frames.comp`.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
-pub struct FaceRecord {
+pub(crate) struct FaceRecord {
     /// Lengyel's `t`, or zero for a degenerate face.
     pub t: [f32; 3],
     /// +1 or -1 (the face's `w`), 0 for a degenerate face.
@@ -107,7 +107,7 @@ pub struct FaceRecord {
 /// computed tangent and ±2 when the fallback was used ([`assemble`] turns that into ±1).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
-pub struct VertexSlots {
+pub(crate) struct VertexSlots {
     /// The frame of the faces with orientation +1.
     pub plus: [f32; 4],
     /// The frame of the faces with orientation -1.
@@ -115,7 +115,7 @@ pub struct VertexSlots {
 }
 
 /// Step 1 for face `face` of a validated mesh with unit `normals`.
-pub fn face_record(
+pub(crate) fn face_record(
     positions: impl Attribute<3>,
     uvs: impl Attribute<2>,
     normals: &[[f32; 3]],
@@ -152,7 +152,14 @@ pub fn face_record(
 
 /// Step 2: every face's `w`: ±1 from its own frame, ±2 for a degenerate face that took a
 /// neighbour's (or +2 when none has one). GPU twin: `shaders/resolve_orientation.comp`.
-pub fn resolve_orientation(
+#[cfg_attr(
+    not(test),
+    expect(
+        dead_code,
+        reason = "the one-item statement of the step; compute runs its fused twin, held to it by the unit tests"
+    )
+)]
+pub(crate) fn resolve_orientation(
     records: &[FaceRecord],
     indices: &[u32],
     adjacency: &Adjacency,
@@ -235,7 +242,14 @@ fn orthonormal_lanes(
 }
 
 /// Step 3 for vertex `vertex`.
-pub fn vertex_slots(
+#[cfg_attr(
+    not(test),
+    expect(
+        dead_code,
+        reason = "the one-item statement of the step; compute runs its fused twin, held to it by the unit tests"
+    )
+)]
+pub(crate) fn vertex_slots(
     normals: &[[f32; 3]],
     records: &[FaceRecord],
     orientations: &[f32],
@@ -411,7 +425,14 @@ fn vertex_tangents(
 
 /// Step 4: splits mirror-seam vertices and builds the output buffers from the per-face
 /// orientations and per-vertex slots (from either backend; shared so both split alike).
-pub fn assemble(indices: &[u32], orientations: &[f32], slots: &[VertexSlots]) -> Tangents {
+#[cfg_attr(
+    not(test),
+    expect(
+        dead_code,
+        reason = "the one-item statement of the step; compute runs its fused twin, held to it by the unit tests"
+    )
+)]
+pub(crate) fn assemble(indices: &[u32], orientations: &[f32], slots: &[VertexSlots]) -> Tangents {
     let vertex_count = slots.len();
     let mut tangents = Vec::with_capacity(vertex_count);
     let mut source: Vec<u32> = (0..vertex_count as u32).collect();
@@ -514,7 +535,7 @@ fn resolve_degenerate(records: &mut [FaceRecord], indices: &[u32], vertex_count:
 /// degenerate faces only, then [`vertex_slots`] and [`assemble`] fused into one pass over each
 /// vertex range with no adjacency (see `vertex_tangents`); the same bits as the steps one after
 /// the other (`tests/reference.rs` checks).
-pub fn compute_prepared<'a>(mesh: impl Into<MeshView<'a>>, prepared: &Prepared) -> Tangents {
+pub(crate) fn compute_prepared<'a>(mesh: impl Into<MeshView<'a>>, prepared: &Prepared) -> Tangents {
     let mesh = mesh.into();
     match mesh.packed() {
         Some((positions, uvs)) => compute_with(&mesh, positions, uvs, prepared),
@@ -621,5 +642,72 @@ fn compute_with(
         indices: new_indices,
         source,
         fallback,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn bits(t: &Tangents) -> Vec<[u32; 4]> {
+        t.tangents.iter().map(|v| v.map(f32::to_bits)).collect()
+    }
+
+    /// `compute` fuses steps 2-4 and skips the adjacency; its output must be the bits of
+    /// the four documented steps run one after the other, with the adjacency.
+    #[test]
+    fn lengyel_fused_path_gives_the_bits_of_the_steps_one_by_one() {
+        // A mirrored grid (a split seam), a noisy one (a few faces
+        // flipped by the noise), a torus, and a mesh with slivers, a face with repeated vertices and
+        // an unused vertex; large enough to use several vertex ranges.
+        let mut slivers = crate::generate::grid(60, 2.0, true);
+        for face in (0..slivers.indices.len() / 3).step_by(97) {
+            let k = face * 3;
+            slivers.indices[k + 1] = slivers.indices[k];
+        }
+        slivers.indices.extend_from_slice(&[5, 5, 5]);
+        slivers.positions.push([9.0, 9.0, 9.0]);
+        slivers.uvs.push([0.5, 0.5]);
+        let meshes = [
+            (
+                "mirrored grid",
+                crate::generate::grid(71, 1.0, true).with_smooth_normals(),
+            ),
+            (
+                "noisy grid",
+                crate::generate::grid(70, 40.0, false).with_smooth_normals(),
+            ),
+            ("torus", crate::generate::mirrored_torus(64, 32)),
+            ("slivers", slivers),
+        ];
+        for (name, mesh) in meshes {
+            let prepared = crate::normals::prepare(&mesh, name).unwrap();
+            let adjacency = crate::mesh::Adjacency::build(&mesh.indices, mesh.vertex_count());
+            let faces = 0..mesh.triangle_count();
+            let records: Vec<_> = faces
+                .clone()
+                .map(|f| {
+                    let view = crate::MeshView::from(&mesh);
+                    face_record(view.positions, view.uvs, &prepared.normals, view.indices, f)
+                })
+                .collect();
+            let orientations: Vec<f32> = faces
+                .map(|f| resolve_orientation(&records, &mesh.indices, &adjacency, f))
+                .collect();
+            let slots: Vec<_> = (0..mesh.vertex_count())
+                .map(|v| vertex_slots(&prepared.normals, &records, &orientations, &adjacency, v))
+                .collect();
+            let expected = assemble(&mesh.indices, &orientations, &slots);
+            let fused = compute(&mesh, name).unwrap();
+            assert_eq!(bits(&fused), bits(&expected), "{name}");
+            assert_eq!(fused.indices, expected.indices, "{name}");
+            assert_eq!(fused.source, expected.source, "{name}");
+            assert_eq!(fused.fallback, expected.fallback, "{name}");
+            assert_eq!(fused.stats, expected.stats, "{name}");
+            if name == "slivers" {
+                assert!(fused.stats.degenerate_faces > 0 && fused.stats.fallback_vertices > 0);
+            }
+            assert!(fused.stats.split_vertices > 0, "{name}: {:?}", fused.stats);
+        }
     }
 }

@@ -5,13 +5,13 @@ use glam::Vec3;
 
 /// `a · b`, summed left to right; `face_frames.comp` has the same `dot3`.
 #[inline]
-pub fn dot(a: Vec3, b: Vec3) -> f32 {
+pub(crate) fn dot(a: Vec3, b: Vec3) -> f32 {
     a.x * b.x + a.y * b.y + a.z * b.z
 }
 
 /// `a × b`; `face_frames.comp` has the same `cross3`.
 #[inline]
-pub fn cross(a: Vec3, b: Vec3) -> Vec3 {
+pub(crate) fn cross(a: Vec3, b: Vec3) -> Vec3 {
     Vec3::new(
         a.y * b.z - b.y * a.z,
         a.z * b.x - b.z * a.x,
@@ -30,7 +30,7 @@ pub fn fallback_tangent(n: Vec3) -> Vec3 {
 
 /// The largest absolute component; `max_abs3` in `shaders/common.glsl`.
 #[inline]
-pub fn max_abs(v: Vec3) -> f32 {
+pub(crate) fn max_abs(v: Vec3) -> f32 {
     v.x.abs().max(v.y.abs()).max(v.z.abs())
 }
 
