@@ -2,6 +2,13 @@
 //! device for the CLI and tests; [`core`] is the embeddable core (both algorithms) that borrows
 //! a device, with its [`scratch`] memory and the [`info`] header it writes; `standalone` runs
 //! the core on tbn's own buffers; [`preview`] renders a mesh's tangents headless.
+//!
+//! Inside the core: `buffers` are the engine's ranges as the core reads and writes them,
+//! `bindings` lays them out over the descriptor windows (safe arithmetic, unit-tested, before
+//! anything is recorded), `pipelines` builds the passes, `record` checks a recording and
+//! records the passes with their barriers, [`final_vertices`] is the optional last pass,
+//! `memory` allocates tbn's own buffers, `timings` names each algorithm's stages and `testing`
+//! holds the fault and limit hooks the tests use.
 
 mod bindings;
 mod buffers;
