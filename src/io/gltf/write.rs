@@ -1,14 +1,14 @@
 //! Writing the output: the input's JSON with each processed primitive's new accessors, one
 //! merged buffer, as `.glb` or `.gltf` + `.bin`.
 
-use super::assembly::{Document, Entry, NewAccessor};
+use super::assembly::{Assembly, Document, Entry, NewAccessor};
 use super::glb::glb_header;
 use super::images::{embed_images, percent_encode};
 use super::kept::{keep_input_data, plan_bin};
 use super::{ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, FLOAT};
 use crate::error::{Error, Result};
 use crate::io::files::{write_files, Placement, Target};
-use crate::io::Scene;
+use crate::io::{FileId, Scene, ScenePrimitive};
 use crate::packing::TangentFormat;
 use crate::tangents::Tangents;
 use serde_json::{json, Map, Value};
@@ -98,7 +98,49 @@ pub(super) fn write(
             }
         }
     }
-    let new_bytes: usize = scene
+    let mut assembly = keep_input_data(scene, &mut json, new_bytes(scene, results))?;
+    let mut warnings = Vec::new();
+    let mut quantized_tangents = false;
+    embed_images(scene, &mut json, &mut assembly, &mut warnings)?;
+    for (primitive, result) in scene.primitives.iter().zip(results) {
+        write_primitive(&mut json, &mut assembly, primitive, result, tangent_format);
+        quantized_tangents |= primitive.compute
+            && tangent_format.is_some_and(|format| format != TangentFormat::Float);
+    }
+    if quantized_tangents {
+        require_quantization(&mut json);
+    }
+    for copy in &scene.copies {
+        let of = &scene.primitives[copy.of];
+        let written = json["meshes"][of.mesh_index]["primitives"][of.primitive_index].clone();
+        let slot = &mut json["meshes"][copy.mesh_index]["primitives"][copy.primitive_index];
+        for key in ["attributes", "indices", "mode", "targets"] {
+            if let Some(value) = written.get(key) {
+                slot[key] = value.clone();
+            }
+        }
+    }
+
+    write_document(json, assembly, output, binary, &scene.reads, &mut warnings)?;
+    Ok(warnings)
+}
+
+/// An empty output buffer with room for `bytes`, or [`Error::OutOfMemory`].
+pub(super) fn output_buffer(scene: &Scene, bytes: usize) -> Result<Vec<u8>> {
+    let mut blob = Vec::new();
+    blob.try_reserve_exact(bytes).map_err(|_| {
+        Error::OutOfMemory(format!(
+            "{}: the output buffer needs {} MiB",
+            scene.path.display(),
+            bytes.div_ceil(1 << 20)
+        ))
+    })?;
+    Ok(blob)
+}
+
+/// About how many bytes the processed primitives' new data takes, to size the buffer once.
+fn new_bytes(scene: &Scene, results: &[Tangents]) -> usize {
+    scene
         .primitives
         .iter()
         .zip(results)
@@ -113,126 +155,130 @@ pub(super) fn write(
                 + (20 + 16 * result.morph_targets.len()) * result.tangents.len()
                 + 4 * result.indices.len()
         })
-        .sum();
-    let mut assembly = keep_input_data(scene, &mut json, new_bytes)?;
-    let mut warnings = Vec::new();
-    let mut quantized_tangents = false;
-    embed_images(scene, &mut json, &mut assembly, &mut warnings)?;
+        .sum()
+}
 
-    for (primitive, result) in scene.primitives.iter().zip(results) {
-        let mut attributes = Map::new();
-        for attribute in &primitive.attributes {
-            let accessor = assembly.push_attribute(attribute, &result.source);
-            attributes.insert(attribute.semantic.clone(), accessor.into());
-        }
-        if let Some(format) = tangent_format.filter(|_| primitive.compute) {
-            let (Some(bytes), Some(component_type)) = (
-                format.encode_for_gltf(&result.tangents),
-                format.gltf_component_type(),
-            ) else {
-                unreachable!("write checked the format first");
-            };
-            let view = assembly.push_view(&bytes, Some(ARRAY_BUFFER), None);
-            let mut accessor =
-                NewAccessor::new(view, component_type, result.tangents.len(), "VEC4");
-            accessor.normalized = format != TangentFormat::Float;
-            assembly.accessors.push(Entry::New(accessor));
-            attributes.insert("TANGENT".into(), (assembly.accessors.len() - 1).into());
-            quantized_tangents |= format != TangentFormat::Float;
-        }
-        let index_view = assembly.push_view(
-            bytemuck::cast_slice(&result.indices),
-            Some(ELEMENT_ARRAY_BUFFER),
-            None,
-        );
-        assembly.accessors.push(Entry::New(NewAccessor::new(
-            index_view,
-            5125,
-            result.indices.len(),
-            "SCALAR",
-        )));
-        let indices = assembly.accessors.len() - 1;
-        // A computed primitive's targets get their own TANGENT displacements (float: the
-        // difference of two unit vectors needs [-2, 2]) in place of the file's.
-        let computed = tangent_format.is_some() && primitive.compute;
-        let targets: Vec<Value> = primitive
-            .targets
-            .iter()
-            .enumerate()
-            .map(|(k, target)| {
-                let mut map: Map<String, Value> = target
-                    .iter()
-                    .filter(|a| !(computed && a.semantic == "TANGENT"))
-                    .map(|a| {
-                        (
-                            a.semantic.clone(),
-                            assembly.push_attribute(a, &result.source).into(),
-                        )
-                    })
-                    .collect();
-                // All zeros (a target that moves the tangents nowhere): nothing to write.
-                let moved = |d: &&Vec<[f32; 3]>| d.iter().any(|v| *v != [0.0; 3]);
-                if let Some(displacements) = result
-                    .morph_targets
-                    .get(k)
-                    .and_then(Option::as_ref)
-                    .filter(moved)
-                    .filter(|_| computed)
-                {
-                    let view = assembly.push_view(
-                        bytemuck::cast_slice(displacements),
-                        Some(ARRAY_BUFFER),
-                        None,
-                    );
-                    assembly.accessors.push(Entry::New(NewAccessor::new(
-                        view,
-                        FLOAT,
-                        displacements.len(),
-                        "VEC3",
-                    )));
-                    map.insert("TANGENT".into(), (assembly.accessors.len() - 1).into());
-                }
-                Value::Object(map)
-            })
-            .collect();
-        let slot =
-            &mut json["meshes"][primitive.mesh_index]["primitives"][primitive.primitive_index];
-        slot["attributes"] = Value::Object(attributes);
-        slot["indices"] = indices.into();
-        slot["mode"] = 4.into();
-        if !targets.is_empty() {
-            slot["targets"] = Value::Array(targets);
-        }
+/// Writes one processed primitive: its attributes remapped to the split vertices, its TANGENT
+/// in `tangent_format` (when it was computed), the new indices and its morph targets (with
+/// their TANGENT displacements when computed), into `json`'s slot for it.
+fn write_primitive(
+    json: &mut Value,
+    assembly: &mut Assembly,
+    primitive: &ScenePrimitive,
+    result: &Tangents,
+    tangent_format: Option<TangentFormat>,
+) {
+    let mut attributes = Map::new();
+    for attribute in &primitive.attributes {
+        let accessor = assembly.push_attribute(attribute, &result.source);
+        attributes.insert(attribute.semantic.clone(), accessor.into());
     }
-    if quantized_tangents {
-        // Integer tangents are KHR_mesh_quantization's; a reader without it must refuse the
-        // file rather than misread it.
-        for list in ["extensionsUsed", "extensionsRequired"] {
-            let names = json[list].as_array().cloned().unwrap_or_default();
-            if !names.iter().any(|n| n == "KHR_mesh_quantization") {
-                let mut names = names;
-                names.push("KHR_mesh_quantization".into());
-                json[list] = Value::Array(names);
+    if let Some(format) = tangent_format.filter(|_| primitive.compute) {
+        let (Some(bytes), Some(component_type)) = (
+            format.encode_for_gltf(&result.tangents),
+            format.gltf_component_type(),
+        ) else {
+            unreachable!("write checked the format first");
+        };
+        let view = assembly.push_view(&bytes, Some(ARRAY_BUFFER), None);
+        let mut accessor = NewAccessor::new(view, component_type, result.tangents.len(), "VEC4");
+        accessor.normalized = format != TangentFormat::Float;
+        assembly.accessors.push(Entry::New(accessor));
+        attributes.insert("TANGENT".into(), (assembly.accessors.len() - 1).into());
+    }
+    let index_view = assembly.push_view(
+        bytemuck::cast_slice(&result.indices),
+        Some(ELEMENT_ARRAY_BUFFER),
+        None,
+    );
+    assembly.accessors.push(Entry::New(NewAccessor::new(
+        index_view,
+        5125,
+        result.indices.len(),
+        "SCALAR",
+    )));
+    let indices = assembly.accessors.len() - 1;
+    // A computed primitive's targets get their own TANGENT displacements (float: the
+    // difference of two unit vectors needs [-2, 2]) in place of the file's.
+    let computed = tangent_format.is_some() && primitive.compute;
+    let targets: Vec<Value> = primitive
+        .targets
+        .iter()
+        .enumerate()
+        .map(|(k, target)| {
+            let mut map: Map<String, Value> = target
+                .iter()
+                .filter(|a| !(computed && a.semantic == "TANGENT"))
+                .map(|a| {
+                    (
+                        a.semantic.clone(),
+                        assembly.push_attribute(a, &result.source).into(),
+                    )
+                })
+                .collect();
+            // All zeros (a target that moves the tangents nowhere): nothing to write.
+            let moved = |d: &&Vec<[f32; 3]>| d.iter().any(|v| *v != [0.0; 3]);
+            if let Some(displacements) = result
+                .morph_targets
+                .get(k)
+                .and_then(Option::as_ref)
+                .filter(moved)
+                .filter(|_| computed)
+            {
+                let view = assembly.push_view(
+                    bytemuck::cast_slice(displacements),
+                    Some(ARRAY_BUFFER),
+                    None,
+                );
+                assembly.accessors.push(Entry::New(NewAccessor::new(
+                    view,
+                    FLOAT,
+                    displacements.len(),
+                    "VEC3",
+                )));
+                map.insert("TANGENT".into(), (assembly.accessors.len() - 1).into());
             }
-        }
+            Value::Object(map)
+        })
+        .collect();
+    let slot = &mut json["meshes"][primitive.mesh_index]["primitives"][primitive.primitive_index];
+    slot["attributes"] = Value::Object(attributes);
+    slot["indices"] = indices.into();
+    slot["mode"] = 4.into();
+    if !targets.is_empty() {
+        slot["targets"] = Value::Array(targets);
     }
-    for copy in &scene.copies {
-        let of = &scene.primitives[copy.of];
-        let written = json["meshes"][of.mesh_index]["primitives"][of.primitive_index].clone();
-        let slot = &mut json["meshes"][copy.mesh_index]["primitives"][copy.primitive_index];
-        for key in ["attributes", "indices", "mode", "targets"] {
-            if let Some(value) = written.get(key) {
-                slot[key] = value.clone();
-            }
-        }
-    }
+}
 
+/// Integer tangents are KHR_mesh_quantization's; a reader without it must refuse the file
+/// rather than misread it: the extension is used and required.
+fn require_quantization(json: &mut Value) {
+    for list in ["extensionsUsed", "extensionsRequired"] {
+        let names = json[list].as_array().cloned().unwrap_or_default();
+        if !names.iter().any(|n| n == "KHR_mesh_quantization") {
+            let mut names = names;
+            names.push("KHR_mesh_quantization".into());
+            json[list] = Value::Array(names);
+        }
+    }
+}
+
+/// Serialises `json` with `assembly`'s views and accessors and writes the output: one `.glb`,
+/// or a `.bin` under a fresh name and then the `.gltf` that names it.
+fn write_document(
+    mut json: Value,
+    assembly: Assembly,
+    output: &Path,
+    binary: bool,
+    reads: &[FileId],
+    warnings: &mut Vec<String>,
+) -> Result<()> {
     let mut blob = assembly.blob;
     let mut buffer = json!({ "byteLength": blob.len() });
     let bin = if binary {
         None
     } else {
-        let plan = plan_bin(output, &scene.reads)?;
+        let plan = plan_bin(output, reads)?;
         buffer["uri"] = percent_encode(&plan.name).into();
         warnings.extend(plan.warning.clone());
         Some(plan)
@@ -288,18 +334,5 @@ pub(super) fn write(
             }
         }
     }
-    Ok(warnings)
-}
-
-/// An empty output buffer with room for `bytes`, or [`Error::OutOfMemory`].
-pub(super) fn output_buffer(scene: &Scene, bytes: usize) -> Result<Vec<u8>> {
-    let mut blob = Vec::new();
-    blob.try_reserve_exact(bytes).map_err(|_| {
-        Error::OutOfMemory(format!(
-            "{}: the output buffer needs {} MiB",
-            scene.path.display(),
-            bytes.div_ceil(1 << 20)
-        ))
-    })?;
-    Ok(blob)
+    Ok(())
 }
