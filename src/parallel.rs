@@ -101,6 +101,32 @@ pub(crate) fn map_indices<T: Send>(n: usize, f: impl Fn(usize) -> T + Sync + Sen
     (0..n).map(f).collect()
 }
 
+/// `n` items written block by block: `fill(start, items)` writes items `start..start +
+/// items.len()`, in blocks of `block` items (across rayon's threads with the `parallel` feature,
+/// from [`SERIAL_BELOW`] items). The vector starts zeroed, so each page is first touched by the
+/// thread that writes it.
+pub(crate) fn fill_blocks<T: Send + bytemuck::Zeroable>(
+    n: usize,
+    block: usize,
+    fill: impl Fn(usize, &mut [T]) + Sync + Send,
+) -> Vec<T> {
+    let mut items: Vec<T> = bytemuck::zeroed_vec(n);
+    #[cfg(feature = "parallel")]
+    if n >= SERIAL_BELOW {
+        use rayon::prelude::*;
+        items
+            .par_chunks_mut(block)
+            .enumerate()
+            .for_each(|(k, chunk)| fill(k * block, chunk));
+        return items;
+    }
+    items
+        .chunks_mut(block)
+        .enumerate()
+        .for_each(|(k, chunk)| fill(k * block, chunk));
+    items
+}
+
 /// Runs `work(k, items)` on each part `k` of `items`, from `bounds[k]` to `bounds[k + 1]` (in
 /// parallel with the `parallel` feature); the results in part order.
 pub(crate) fn for_each_part<T: Send, R: Send>(

@@ -2,7 +2,7 @@
 
 use super::faces::FaceInfo;
 use super::frames::CornerFrame;
-use super::groups::{BatchScratch, GroupScratch, OneGroup, SlotVectors};
+use super::groups::{GroupScratch, OneGroup, SlotVectors};
 use super::{DEGENERATE, FALLBACK, GROUP_ID, GROUP_WITH_ANY, W_NEGATIVE};
 use crate::math::fallback_tangent;
 use crate::mesh::Adjacency;
@@ -15,7 +15,6 @@ use glam::Vec3;
 #[derive(Default)]
 pub(super) struct BlockScratch {
     pub(super) groups: GroupScratch,
-    pub(super) batch: BatchScratch,
     pub(super) vectors: Vec<SlotVectors>,
     /// The block's vertices with [`OneGroup`] and their group.
     pub(super) one_group: Vec<(usize, OneGroup)>,

@@ -4,7 +4,6 @@
 use super::{DEGENERATE, GROUP_WITH_ANY, NO_NEIGHBOR, PRESERVING};
 use crate::math::{dot, normalized};
 use crate::mesh::Adjacency;
-use crate::parallel::map_indices;
 use crate::view::Attribute;
 use glam::{Vec2, Vec3};
 
@@ -16,7 +15,8 @@ fn not_zero(x: f32) -> bool {
 
 /// Step 2's output for one face. GPU twin: `face_vectors` in `shaders/mikk_common.glsl`
 /// (the GPU keeps only the flags and recomputes the vectors where it needs them).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct FaceInfo {
     /// The normalised, orientation-signed face tangent; zero when the face has none.
     pub os: [f32; 3],
@@ -81,38 +81,135 @@ pub fn face_info(
     }
 }
 
+/// Faces of one block of [`face_infos`].
+const LANES: usize = 8;
+
+/// [`face_info`] for faces `first..first + out.len()`, written to `out`, eight faces at a time:
+/// the same IEEE operations in the same order as [`face_info`], lane by lane, so the same bits
+/// (every lane computes every branch; each keeps the one [`face_info`] takes).
+pub(crate) fn face_infos(
+    positions: impl Attribute<3>,
+    uvs: impl Attribute<2>,
+    indices: &[u32],
+    first: usize,
+    out: &mut [FaceInfo],
+) {
+    use wide::f32x8;
+    type V = [f32x8; 3];
+    let mut blocks = out.chunks_exact_mut(LANES);
+    let mut face = first;
+    for block in &mut blocks {
+        // Per lane: the three positions and the three uvs, component-major.
+        let mut lanes = [[0.0f32; LANES]; 15];
+        for l in 0..LANES {
+            let corner = &indices[(face + l) * 3..(face + l) * 3 + 3];
+            for (j, &i) in corner.iter().enumerate() {
+                let [x, y, z] = positions.at(i as usize);
+                let [u, v] = uvs.at(i as usize);
+                lanes[j * 3][l] = x;
+                lanes[j * 3 + 1][l] = y;
+                lanes[j * 3 + 2][l] = z;
+                lanes[9 + j * 2][l] = u;
+                lanes[10 + j * 2][l] = v;
+            }
+        }
+        let lane = |i: usize| f32x8::new(lanes[i]);
+        let p = [0, 1, 2].map(|j| [lane(j * 3), lane(j * 3 + 1), lane(j * 3 + 2)]);
+        let same = |a: &V, b: &V| a[0].simd_eq(b[0]) & a[1].simd_eq(b[1]) & a[2].simd_eq(b[2]);
+        let degenerate = same(&p[0], &p[1]) | same(&p[0], &p[2]) | same(&p[1], &p[2]);
+        let (s1, t1) = (lane(11) - lane(9), lane(12) - lane(10));
+        let (s2, t2) = (lane(13) - lane(9), lane(14) - lane(10));
+        let d1 = [0, 1, 2].map(|i| p[1][i] - p[0][i]);
+        let d2 = [0, 1, 2].map(|i| p[2][i] - p[0][i]);
+        let area = s1 * t2 - t1 * s2;
+        let os: V = [0, 1, 2].map(|i| d1[i] * t2 - d2[i] * t1);
+        let ot: V = [0, 1, 2].map(|i| d2[i] * s1 - d1[i] * s2);
+        let infinity = f32x8::splat(f32::INFINITY);
+        let minimum = f32x8::splat(f32::MIN_POSITIVE);
+        let finite = |v: &V| {
+            v[0].abs().simd_lt(infinity)
+                & v[1].abs().simd_lt(infinity)
+                & v[2].abs().simd_lt(infinity)
+        };
+        let preserving = area.simd_gt(f32x8::ZERO);
+        let usable = area.abs().simd_gt(minimum) & finite(&os) & finite(&ot);
+        let sign = preserving.bitselect(f32x8::ONE, f32x8::splat(-1.0));
+        let dot = |a: &V, b: &V| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+        // `normalized` (finite where used) and the magnitude test of its vector.
+        let unit_and_magnitude = |v: &V| {
+            let scale = v[0].abs().max(v[1].abs()).max(v[2].abs());
+            let some = scale.simd_gt(f32x8::ZERO);
+            let s = v.map(|x| x / scale);
+            let length = dot(&s, &s).sqrt();
+            let unit = s.map(|x| x / length);
+            let magnitude = some & (dot(v, &unit) / area.abs()).abs().simd_gt(minimum);
+            (
+                unit.map(|u| some.bitselect(u * sign, f32x8::ZERO)),
+                magnitude,
+            )
+        };
+        let (tangent, os_magnitude) = unit_and_magnitude(&os);
+        let (bitangent, ot_magnitude) = unit_and_magnitude(&ot);
+        let kept = usable & !degenerate;
+        let columns = |v: &V| v.map(|x| kept.bitselect(x, f32x8::ZERO).to_array());
+        let (tangent, bitangent) = (columns(&tangent), columns(&bitangent));
+        let [degenerate, preserving, usable, magnitudes] =
+            [degenerate, preserving, usable, os_magnitude & ot_magnitude]
+                .map(|mask| mask.to_bitmask());
+        for (l, info) in block.iter_mut().enumerate() {
+            let bit = |mask: u32| mask >> l & 1 != 0;
+            let flags = if bit(degenerate) {
+                DEGENERATE | GROUP_WITH_ANY
+            } else {
+                let preserving = if bit(preserving) { PRESERVING } else { 0 };
+                let own = bit(usable) && bit(magnitudes);
+                preserving | if own { 0 } else { GROUP_WITH_ANY }
+            };
+            *info = FaceInfo {
+                os: [tangent[0][l], tangent[1][l], tangent[2][l]],
+                ot: [bitangent[0][l], bitangent[1][l], bitangent[2][l]],
+                flags,
+            };
+        }
+        face += LANES;
+    }
+    for (l, info) in blocks.into_remainder().iter_mut().enumerate() {
+        *info = face_info(positions, uvs, indices, face + l);
+    }
+}
+
 /// The welded vertex of each corner.
 pub(super) fn welded_corners(indices: &[u32], welded: &[u32]) -> Vec<u32> {
     indices.iter().map(|&v| welded[v as usize]).collect()
 }
 
 /// Step 3 for face `face`: its neighbour across edges 0→1, 1→2 and 2→0 (or [`NO_NEIGHBOR`]).
-/// `corners` are the welded corners, `adjacency` their vertex-to-corner adjacency, `degenerate`
-/// the [`DEGENERATE`] flag of each face.
+/// `corners` are the welded corners, `adjacency` their vertex-to-corner adjacency, `infos` step
+/// 2's output per face (its [`DEGENERATE`] flag).
 #[cfg_attr(
     not(test),
     expect(
         dead_code,
-        reason = "the one-item statement of the step; compute runs its batched twin, held to it by the unit tests"
+        reason = "the one-item statement of the step; compute runs its per-row twin, held to it by the unit tests"
     )
 )]
 pub(crate) fn face_neighbors(
     corners: &[u32],
-    degenerate: &[bool],
+    infos: &[FaceInfo],
     adjacency: &Adjacency,
     face: usize,
 ) -> [u32; 3] {
-    if degenerate[face] {
+    if infos[face].flags & DEGENERATE != 0 {
         return [NO_NEIGHBOR; 3];
     }
-    [0, 1, 2].map(|k| edge_neighbor(corners, degenerate, adjacency, face, k))
+    [0, 1, 2].map(|k| edge_neighbor(corners, infos, adjacency, face, k))
 }
 
 /// Step 3 for edge `k` (from corner `k` to corner `k + 1`) of non-degenerate face `face`: the
 /// lowest non-degenerate face with the reverse edge, when `face` is the lowest with this one.
 fn edge_neighbor(
     corners: &[u32],
-    degenerate: &[bool],
+    infos: &[FaceInfo],
     adjacency: &Adjacency,
     face: usize,
     k: usize,
@@ -139,7 +236,7 @@ fn edge_neighbor(
             break;
         }
         let g = c / 3;
-        if degenerate[g as usize] {
+        if infos[g as usize].flags & DEGENERATE != 0 {
             continue;
         }
         let j = c as usize % 3;
@@ -165,83 +262,65 @@ fn edge_neighbor(
     }
 }
 
-/// Rows longer than this take [`edge_neighbor`] per corner in [`all_face_neighbors`] (its
-/// per-row search is quadratic).
+/// Rows longer than this take [`edge_neighbor`] per corner in [`row_links`] (its per-row
+/// search is quadratic).
 const SHORT_ROW: usize = 32;
 
-/// [`face_neighbors`] for every face, from the vertices' side: every edge a -> b of a face
-/// has its corner at a, and a's row holds every face with a -> b (the corner's next vertex is
-/// b) or b -> a (its previous vertex is b), lowest first; so one pass over each row answers
-/// all the edges leaving its vertex. Vertex blocks run in parallel and write disjoint corners.
-pub(crate) fn all_face_neighbors(
+/// Step 3 from the vertex's side, as steps 4 and 5 use it: for each slot of welded vertex
+/// `vertex`'s row, the slot in the same row of its face's neighbour across the edge leaving
+/// the vertex (the face's corner `k` to `k + 1`), or [`NO_NEIGHBOR`]; written to `links`.
+///
+/// Every edge a -> b of a face has its corner at a, and a's row holds every face with a -> b
+/// (the corner's next vertex is b) or b -> a (its previous vertex is b), lowest first; so the
+/// row alone answers all the edges leaving its vertex, and the neighbour's corner at a is in
+/// it. `ends` is scratch space.
+pub(crate) fn row_links(
     corners: &[u32],
-    degenerate: &[bool],
+    infos: &[FaceInfo],
     adjacency: &Adjacency,
-) -> Vec<[u32; 3]> {
-    use std::sync::atomic::{AtomicU32, Ordering::Relaxed};
-    const BLOCK: usize = 4096;
-    let by_corner: Vec<AtomicU32> = map_indices(corners.len(), |_| AtomicU32::new(NO_NEIGHBOR));
-    let vertex_count = adjacency.offsets.len() - 1;
-    let block = |b: usize| {
-        let (mut next, mut previous) = (Vec::new(), Vec::new());
-        for a in b * BLOCK..((b + 1) * BLOCK).min(vertex_count) {
-            let row = adjacency.corners_of(a);
-            if row.len() > SHORT_ROW {
-                for &c in row {
-                    let (face, k) = (c as usize / 3, c as usize % 3);
-                    if !degenerate[face] {
-                        let neighbor = edge_neighbor(corners, degenerate, adjacency, face, k);
-                        by_corner[c as usize].store(neighbor, Relaxed);
-                    }
-                }
-                continue;
+    vertex: usize,
+    ends: &mut Vec<[u32; 2]>,
+    links: &mut Vec<u32>,
+) {
+    let row = adjacency.corners_of(vertex);
+    links.clear();
+    if row.len() > SHORT_ROW {
+        links.extend(row.iter().map(|&c| {
+            let (face, k) = (c as usize / 3, c as usize % 3);
+            if infos[face].flags & DEGENERATE != 0 {
+                return NO_NEIGHBOR;
             }
-            next.clear();
-            previous.clear();
-            for &c in row {
-                let (g, j) = (c as usize / 3, c as usize % 3);
-                // A degenerate face matches nothing (no vertex is NO_NEIGHBOR).
-                let (n, p) = if degenerate[g] {
-                    (NO_NEIGHBOR, NO_NEIGHBOR)
-                } else {
-                    (corners[g * 3 + (j + 1) % 3], corners[g * 3 + (j + 2) % 3])
-                };
-                next.push(n);
-                previous.push(p);
+            match edge_neighbor(corners, infos, adjacency, face, k) {
+                NO_NEIGHBOR => NO_NEIGHBOR,
+                g => slot_of(row, g * 3 + corner_at(corners, g, vertex as u32) as u32),
             }
-            for (e, &c) in row.iter().enumerate() {
-                let b = next[e];
-                if b == NO_NEIGHBOR {
-                    continue;
-                }
-                // The first corner with a -> b exists (this one): its face must be this one.
-                let lowest_ab = next.iter().position(|&n| n == b).unwrap_or(e);
-                if row[lowest_ab] / 3 != c / 3 {
-                    continue;
-                }
-                if let Some(lowest_ba) = previous.iter().position(|&p| p == b) {
-                    by_corner[c as usize].store(row[lowest_ba] / 3, Relaxed);
+        }));
+        return;
+    }
+    ends.clear();
+    // A degenerate face matches nothing (no vertex is NO_NEIGHBOR).
+    ends.extend(row.iter().map(|&c| {
+        let (g, j) = (c as usize / 3, c as usize % 3);
+        if infos[g].flags & DEGENERATE != 0 {
+            [NO_NEIGHBOR; 2]
+        } else {
+            [corners[g * 3 + (j + 1) % 3], corners[g * 3 + (j + 2) % 3]]
+        }
+    }));
+    for (e, &c) in row.iter().enumerate() {
+        let b = ends[e][0];
+        let mut link = NO_NEIGHBOR;
+        if b != NO_NEIGHBOR {
+            // The first corner with a -> b exists (this one): its face must be this one.
+            let lowest_ab = ends.iter().position(|end| end[0] == b).unwrap_or(e);
+            if row[lowest_ab] / 3 == c / 3 {
+                if let Some(lowest_ba) = ends.iter().position(|end| end[1] == b) {
+                    link = lowest_ba as u32;
                 }
             }
         }
-    };
-    let blocks = vertex_count.div_ceil(BLOCK);
-    #[cfg(feature = "parallel")]
-    {
-        use rayon::prelude::*;
-        (0..blocks).into_par_iter().for_each(block);
+        links.push(link);
     }
-    #[cfg(not(feature = "parallel"))]
-    (0..blocks).for_each(block);
-    // Corner f * 3 + k is face f's edge k: the same words, reused in place (copied when the
-    // allocation's capacity is not a whole number of faces).
-    let by_corner: Vec<u32> = by_corner.into_iter().map(AtomicU32::into_inner).collect();
-    bytemuck::allocation::try_cast_vec(by_corner).unwrap_or_else(|(_, words)| {
-        words
-            .chunks_exact(3)
-            .map(|edges| [edges[0], edges[1], edges[2]])
-            .collect()
-    })
 }
 
 /// The slot of corner `c` in the ascending `row` that holds it: a branch-free count of the
@@ -273,11 +352,12 @@ pub(super) fn corner_at(corners: &[u32], face: u32, vertex: u32) -> usize {
     }
 }
 
-/// Step 4 for face `face`: whether it is orientation preserving (see the module docs).
+/// Step 4 for face `face`: whether it is orientation preserving (see the module docs). The
+/// neighbours a walk crosses are found as it goes ([`edge_neighbor`]): only faces without a
+/// tangent of their own walk.
 pub(crate) fn face_orientation(
     corners: &[u32],
     infos: &[FaceInfo],
-    neighbors: &[[u32; 3]],
     adjacency: &Adjacency,
     face: usize,
 ) -> bool {
@@ -293,7 +373,8 @@ pub(crate) fn face_orientation(
             let (mut current, mut corner) = (face as u32, k);
             for _ in 0..limit {
                 let edge = if forward { corner } else { (corner + 2) % 3 };
-                let next = neighbors[current as usize][edge];
+                // Neighbours are never degenerate, so every face walked through has its own.
+                let next = edge_neighbor(corners, infos, adjacency, current as usize, edge);
                 if next == NO_NEIGHBOR || next == face as u32 {
                     break;
                 }

@@ -1,6 +1,6 @@
 //! Step 5: the groups of faces around each welded vertex and their tangents.
 
-use super::faces::{corner_at, slot_of, FaceInfo};
+use super::faces::{row_links, FaceInfo};
 use super::frames::{
     corner_contribution, final_tangent, project, CornerFrame, ARC_COSINE_COEFFICIENTS,
 };
@@ -20,8 +20,6 @@ pub(crate) struct Topology<'a> {
     pub adjacency: &'a Adjacency,
     /// Step 2 per face.
     pub infos: &'a [FaceInfo],
-    /// Step 3 per face.
-    pub neighbors: &'a [[u32; 3]],
     /// Step 4 per face.
     pub preserving: &'a [bool],
 }
@@ -72,12 +70,10 @@ pub(crate) fn slot_vectors(
 /// Lanes of [`slot_vectors_batch`].
 const LANES: usize = 8;
 
-/// Scratch space of [`slot_vectors_batch`], reused from one call to the next: its inputs, in
-/// lanes.
-#[derive(Debug, Default)]
-pub(crate) struct BatchScratch {
-    lanes: Vec<[[f32; LANES]; 16]>,
-}
+/// One block of [`LANES`] slots' inputs, component-major (so that each lane vector is one
+/// load): the normal, os, ot, the edges to the previous and next corner, and whether the face
+/// is ordinary (1) or groups with any (0).
+type Lanes = [[f32; LANES]; 16];
 
 /// [`slot_vectors`] for every welded vertex in `vertices`, appended to `out` in row order,
 /// computed eight slots at a time: the same IEEE operations in the same order as the scalar
@@ -88,34 +84,24 @@ pub(crate) fn slot_vectors_batch(
     indices: &[u32],
     topology: &Topology,
     vertices: std::ops::Range<usize>,
-    scratch: &mut BatchScratch,
     out: &mut Vec<SlotVectors>,
 ) {
-    use wide::f32x8;
     let adjacency = topology.adjacency;
-    let (first, last) = (
-        adjacency.offsets[vertices.start] as usize,
-        adjacency.offsets[vertices.end] as usize,
-    );
-    let count = last - first;
-    let padded = count.next_multiple_of(LANES);
-    // Per slot: the normal, os, ot, the edges to the previous and next corner, and whether the
-    // face is ordinary (1) or groups with any (0); written straight into the lanes, one block
-    // of LANES slots per item (component-major), so that each lane vector is one load. The
-    // lanes past the last slot keep what an earlier call left there: they are computed and
-    // dropped.
-    let lanes = &mut scratch.lanes;
-    if lanes.len() < padded / LANES {
-        lanes.resize(padded / LANES, [[0.0; LANES]; 16]);
-    }
-    let inputs = &mut lanes[..padded / LANES];
-    let mut slot = 0;
+    let first = adjacency.offsets[vertices.start] as usize;
+    let count = adjacency.offsets[vertices.end] as usize - first;
+    let base = out.len();
+    out.resize(base + count, SlotVectors::default());
+    let mut blocks = out[base..].chunks_mut(LANES);
+    // Lanes past the last slot keep what the block before left there: computed and dropped.
+    let mut lanes: Lanes = [[0.0; LANES]; 16];
+    let mut filled = 0;
     for vertex in vertices {
         let n = topology.normals[vertex];
         for &c in adjacency.corners_of(vertex) {
             let (face, k) = (c as usize / 3, c as usize % 3);
             let info = &topology.infos[face];
-            let position = |j: usize| Vec3::from(positions.at(indices[face * 3 + j] as usize));
+            let corner = &indices[face * 3..face * 3 + 3];
+            let position = |j: usize| Vec3::from(positions.at(corner[j] as usize));
             let p1 = position(k);
             let e1 = position((k + 2) % 3) - p1;
             let e2 = position((k + 1) % 3) - p1;
@@ -128,13 +114,26 @@ pub(crate) fn slot_vectors_batch(
                 n[0], n[1], n[2], info.os[0], info.os[1], info.os[2], info.ot[0], info.ot[1],
                 info.ot[2], e1.x, e1.y, e1.z, e2.x, e2.y, e2.z, ordinary,
             ];
-            let block = &mut inputs[slot / LANES];
             for (component, value) in record.into_iter().enumerate() {
-                block[component][slot % LANES] = value;
+                lanes[component][filled] = value;
             }
-            slot += 1;
+            filled += 1;
+            if filled == LANES {
+                let block = blocks.next().expect("a block per eight slots");
+                slot_vectors_of_lanes(&lanes, block);
+                filled = 0;
+            }
         }
     }
+    if let Some(block) = blocks.next() {
+        slot_vectors_of_lanes(&lanes, block);
+    }
+}
+
+/// The [`SlotVectors`] of one block of lanes, for as many slots as `out` holds.
+#[inline(always)]
+fn slot_vectors_of_lanes(lanes: &Lanes, out: &mut [SlotVectors]) {
+    use wide::f32x8;
     type V = [f32x8; 3];
     let dot = |a: &V, b: &V| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
     // `project`: `v - n (n . v)`, normalised as `normalized` does, else left as it is.
@@ -153,43 +152,39 @@ pub(crate) fn slot_vectors_batch(
         [0, 1, 2].map(|i| usable.bitselect(s[i] / length, p[i]))
     };
     const A: [f32; 8] = ARC_COSINE_COEFFICIENTS;
-    out.reserve(count);
-    for block in &*inputs {
-        let lane = |i: usize| f32x8::new(block[i]);
-        let n = [lane(0), lane(1), lane(2)];
-        let tangent = project(&n, &[lane(3), lane(4), lane(5)]);
-        let bitangent = project(&n, &[lane(6), lane(7), lane(8)]);
-        // corner_contribution and arc_cosine.
-        let v1 = project(&n, &[lane(9), lane(10), lane(11)]);
-        let v2 = project(&n, &[lane(12), lane(13), lane(14)]);
-        let cos = dot(&v1, &v2);
-        let cos = cos
-            .is_nan()
-            .bitselect(f32x8::ZERO, cos.max(f32x8::splat(-1.0)).min(f32x8::ONE));
-        let a = cos.abs();
-        let mut p = f32x8::splat(A[7]);
-        for k in (0..7).rev() {
-            p = p * a + f32x8::splat(A[k]);
-        }
-        let r = (f32x8::ONE - a).sqrt() * p;
-        let angle = cos
-            .simd_lt(f32x8::ZERO)
-            .bitselect(f32x8::splat(std::f32::consts::PI) - r, r);
-        let ordinary = lane(15).simd_gt(f32x8::ZERO);
-        let weighted = tangent.map(|t| ordinary.bitselect(t * angle, f32x8::ZERO));
-        let angle = ordinary.bitselect(angle, f32x8::ZERO);
-        let columns = |v: &V| v.map(|x| x.to_array());
-        let (t, b, w) = (columns(&tangent), columns(&bitangent), columns(&weighted));
-        let angle = angle.to_array();
-        for l in 0..LANES {
-            out.push(SlotVectors {
-                tangent: Vec3::new(t[0][l], t[1][l], t[2][l]),
-                bitangent: Vec3::new(b[0][l], b[1][l], b[2][l]),
-                contribution: Vec4::new(w[0][l], w[1][l], w[2][l], angle[l]),
-            });
-        }
+    let lane = |i: usize| f32x8::new(lanes[i]);
+    let n = [lane(0), lane(1), lane(2)];
+    let tangent = project(&n, &[lane(3), lane(4), lane(5)]);
+    let bitangent = project(&n, &[lane(6), lane(7), lane(8)]);
+    // corner_contribution and arc_cosine.
+    let v1 = project(&n, &[lane(9), lane(10), lane(11)]);
+    let v2 = project(&n, &[lane(12), lane(13), lane(14)]);
+    let cos = dot(&v1, &v2);
+    let cos = cos
+        .is_nan()
+        .bitselect(f32x8::ZERO, cos.max(f32x8::splat(-1.0)).min(f32x8::ONE));
+    let a = cos.abs();
+    let mut p = f32x8::splat(A[7]);
+    for k in (0..7).rev() {
+        p = p * a + f32x8::splat(A[k]);
     }
-    out.truncate(out.len() - (padded - count));
+    let r = (f32x8::ONE - a).sqrt() * p;
+    let angle = cos
+        .simd_lt(f32x8::ZERO)
+        .bitselect(f32x8::splat(std::f32::consts::PI) - r, r);
+    let ordinary = lane(15).simd_gt(f32x8::ZERO);
+    let weighted = tangent.map(|t| ordinary.bitselect(t * angle, f32x8::ZERO));
+    let angle = ordinary.bitselect(angle, f32x8::ZERO);
+    let columns = |v: &V| v.map(|x| x.to_array());
+    let (t, b, w) = (columns(&tangent), columns(&bitangent), columns(&weighted));
+    let angle = angle.to_array();
+    for (l, slot) in out.iter_mut().enumerate() {
+        *slot = SlotVectors {
+            tangent: Vec3::new(t[0][l], t[1][l], t[2][l]),
+            bitangent: Vec3::new(b[0][l], b[1][l], b[2][l]),
+            contribution: Vec4::new(w[0][l], w[1][l], w[2][l], angle[l]),
+        };
+    }
 }
 
 /// How far inside the half-space of their sum every member of a *simple* group must lie,
@@ -205,6 +200,8 @@ pub(crate) const EXACT_LIMIT: usize = 64;
 #[derive(Debug, Default)]
 pub(crate) struct GroupScratch {
     slot_flags: Vec<u32>,
+    ends: Vec<[u32; 2]>,
+    links: Vec<u32>,
     parent: Vec<u32>,
     roots: Vec<u32>,
     group_sums: Vec<(Vec3, Vec3, Vec4)>,
@@ -260,6 +257,38 @@ impl OneGroup {
     }
 }
 
+/// Whether the slots joined by `links` (each slot's link to the next around the vertex, or
+/// [`NO_NEIGHBOR`]) are one group. A slot has at most one link out and one in (only the lowest
+/// face with an edge a -> b links, to the one slot whose previous vertex is b), so the group of
+/// slot 0 is a chain or a ring: walk it forward, then, for a chain, backward.
+fn one_chain(links: &[u32]) -> bool {
+    let slots = links.len();
+    if slots == 0 {
+        return true;
+    }
+    let (mut reached, mut s) = (1, 0u32);
+    loop {
+        match links[s as usize] {
+            NO_NEIGHBOR => break,
+            0 => return reached == slots,
+            t => s = t,
+        }
+        reached += 1;
+        if reached > slots {
+            return false;
+        }
+    }
+    s = 0;
+    while let Some(p) = links.iter().position(|&t| t == s) {
+        s = p as u32;
+        reached += 1;
+        if reached > slots {
+            return false;
+        }
+    }
+    reached == slots
+}
+
 /// [`vertex_groups`]; `shortcut` allows the path for a vertex with one simple group (the tests
 /// compare it with the general path), which leaves `frames` to the caller and returns the
 /// group (so that a caller with many vertices can finish them together, whose independent
@@ -275,6 +304,8 @@ pub(super) fn groups_of(
     let scratch = vectors;
     let GroupScratch {
         slot_flags,
+        ends,
+        links,
         parent,
         roots,
         group_sums,
@@ -288,7 +319,6 @@ pub(super) fn groups_of(
         corners,
         adjacency,
         infos,
-        neighbors,
         preserving,
     } = *topology;
     let list = adjacency.corners_of(vertex);
@@ -298,38 +328,22 @@ pub(super) fn groups_of(
     slot_flags.extend(list.iter().map(|&c| infos[c as usize / 3].flags));
     let slot_flags = &*slot_flags;
     let degenerate = |s: usize| slot_flags[s] & DEGENERATE != 0;
-    parent.clear();
-    parent.extend(0..list.len() as u32);
-    fn find(parent: &mut [u32], mut s: u32) -> u32 {
-        while parent[s as usize] != s {
-            let up = parent[parent[s as usize] as usize];
-            parent[s as usize] = up;
-            s = up;
-        }
-        s
-    }
+    // Step 3 at this vertex: each slot's neighbour across the edge leaving it, as a slot, kept
+    // where the two faces join one group (neither degenerate, equal orientation).
+    row_links(corners, infos, adjacency, vertex, ends, links);
     for (s, &c) in list.iter().enumerate() {
-        let face = c / 3;
-        if degenerate(s) {
-            continue;
+        let t = links[s];
+        if t != NO_NEIGHBOR
+            && (degenerate(s)
+                || preserving[list[t as usize] as usize / 3] != preserving[c as usize / 3])
+        {
+            links[s] = NO_NEIGHBOR;
         }
-        let next = neighbors[face as usize][(c % 3) as usize];
-        if next == NO_NEIGHBOR || preserving[next as usize] != preserving[face as usize] {
-            continue;
-        }
-        let next_corner = next * 3 + corner_at(corners, next, vertex as u32) as u32;
-        let t = slot_of(list, next_corner);
-        let (a, b) = (find(parent, s as u32), find(parent, t));
-        let (low, high) = (a.min(b), a.max(b));
-        parent[high as usize] = low;
     }
     // The common vertex: every face ordinary, one group, and the group simple. Its frames are
     // those of the general path below (the same sums in the same order, the word of its first
     // slot), found without the group lists.
-    if shortcut
-        && slot_flags.iter().all(|&f| f & GROUP_WITH_ANY == 0)
-        && (0..list.len() as u32).all(|s| find(parent, s) == 0)
-    {
+    if shortcut && slot_flags.iter().all(|&f| f & GROUP_WITH_ANY == 0) && one_chain(links) {
         let (mut mt, mut mb, mut sum) = (Vec3::ZERO, Vec3::ZERO, Vec4::ZERO);
         for v in scratch {
             mt += v.tangent;
@@ -350,6 +364,23 @@ pub(super) fn groups_of(
                 sum,
                 word: first_slot | w,
             });
+        }
+    }
+    parent.clear();
+    parent.extend(0..list.len() as u32);
+    fn find(parent: &mut [u32], mut s: u32) -> u32 {
+        while parent[s as usize] != s {
+            let up = parent[parent[s as usize] as usize];
+            parent[s as usize] = up;
+            s = up;
+        }
+        s
+    }
+    for (s, &t) in links.iter().enumerate() {
+        if t != NO_NEIGHBOR {
+            let (a, b) = (find(parent, s as u32), find(parent, t));
+            let (low, high) = (a.min(b), a.max(b));
+            parent[high as usize] = low;
         }
     }
     let ordinary = |s: usize| slot_flags[s] & GROUP_WITH_ANY == 0;

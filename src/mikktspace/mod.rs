@@ -19,7 +19,9 @@
 //!    reaches it.
 //! 3. `faces.rs`, `face_neighbors` (GPU: `mikk_neighbors`): across each edge `a → b`, the neighbour
 //!    is the lowest face with the edge `b → a`, provided this face is the lowest with `a → b` (so
-//!    the relation is symmetric, and on manifold edges it is MikkTSpace's pairing).
+//!    the relation is symmetric, and on manifold edges it is MikkTSpace's pairing). The CPU keeps
+//!    no array of them: step 5 reads them from each vertex's row (`row_links`), step 4 finds the
+//!    few it walks through as it goes.
 //! 4. `faces.rs`, `face_orientation` (GPU: `mikk_orientation`): a group-with-any face takes the
 //!    orientation of the lowest-numbered ordinary face reached by walking around each of its
 //!    corners through group-with-any faces; with none, it is orientation preserving.
@@ -54,7 +56,7 @@
 use crate::error::{Error, MeshProblem, Result};
 use crate::mesh::Adjacency;
 use crate::normals::unit_normals;
-use crate::parallel::map_indices;
+use crate::parallel::{fill_blocks, map_indices};
 use crate::tangents::Tangents;
 use crate::view::{Attribute, MeshView};
 use std::borrow::Cow;
@@ -68,8 +70,8 @@ mod tests;
 mod weld;
 
 use assemble::{assemble, BlockScratch, FramesOf};
-use faces::{all_face_neighbors, face_orientation, welded_corners};
 pub use faces::{face_info, FaceInfo};
+use faces::{face_infos, face_orientation, welded_corners};
 use frames::CornerFrame;
 use groups::{groups_of, slot_vectors_batch, Topology};
 pub(crate) use weld::weld;
@@ -132,21 +134,17 @@ fn compute_with(
         let adjacency = Adjacency::build(&corners, mesh.vertex_count());
         (Cow::Owned(corners), Cow::Owned(adjacency))
     };
-    let infos: Vec<FaceInfo> = map_indices(mesh.triangle_count(), |f| {
-        face_info(positions, uvs, mesh.indices, f)
+    let infos: Vec<FaceInfo> = fill_blocks(mesh.triangle_count(), 4096, |first, infos| {
+        face_infos(positions, uvs, mesh.indices, first, infos)
     });
-    let degenerate: Vec<bool> = map_indices(infos.len(), |f| infos[f].flags & DEGENERATE != 0);
-    let neighbors = all_face_neighbors(&corners, &degenerate, &adjacency);
-    drop(degenerate);
     let preserving: Vec<bool> = map_indices(mesh.triangle_count(), |f| {
-        face_orientation(&corners, &infos, &neighbors, &adjacency, f)
+        face_orientation(&corners, &infos, &adjacency, f)
     });
     let topology = Topology {
         normals: &normals,
         corners: &corners,
         adjacency: &adjacency,
         infos: &infos,
-        neighbors: &neighbors,
         preserving: &preserving,
     };
     let offsets = &adjacency.offsets;
@@ -156,7 +154,6 @@ fn compute_with(
                           scratch: &mut BlockScratch| {
         let BlockScratch {
             groups,
-            batch,
             vectors,
             one_group,
             ..
@@ -167,7 +164,6 @@ fn compute_with(
             mesh.indices,
             &topology,
             vertex_range.clone(),
-            batch,
             vectors,
         );
         let first = offsets[vertex_range.start] as usize;

@@ -8,8 +8,9 @@ use super::*;
 use crate::view::{Strided, Uvs};
 use crate::Mesh;
 
-#[test]
-fn batched_slot_vectors_have_the_scalar_bits() {
+/// Meshes whose faces take every branch of steps 2 and 5: degenerate and flat-UV faces,
+/// magnitudes around the smallest normal `f32`, overflowing bitangents.
+fn every_branch() -> Vec<Mesh> {
     let scaled = |mut mesh: Mesh, factor: f32| {
         mesh.positions
             .iter_mut()
@@ -28,7 +29,7 @@ fn batched_slot_vectors_have_the_scalar_bits() {
     }
     let mut stretched_u = scaled(crate::generate::grid(7, 1.0, false), 3e37);
     stretched_u.uvs.iter_mut().for_each(|uv| uv[0] *= 1e3);
-    for mesh in [
+    vec![
         crate::generate::mirrored_torus(16, 8),
         crate::generate::uv_sphere(12, 7),
         crate::generate::grid(9, 4.0, false).with_smooth_normals(),
@@ -43,7 +44,48 @@ fn batched_slot_vectors_have_the_scalar_bits() {
         // Huge positions and u: ot overflows while os stays finite.
         stretched_u,
         degenerate,
-    ] {
+    ]
+}
+
+#[test]
+fn batched_face_infos_have_the_scalar_bits() {
+    let mut seen = [false; 4];
+    for mesh in every_branch() {
+        let view = MeshView::from(&mesh);
+        let faces = mesh.triangle_count();
+        let scalar: Vec<FaceInfo> = (0..faces)
+            .map(|f| face_info(view.positions, view.uvs, view.indices, f))
+            .collect();
+        // Ranges starting anywhere, with and without a partial block at the end.
+        for first in [0, 3, 8] {
+            let mut batched = vec![<FaceInfo as bytemuck::Zeroable>::zeroed(); faces - first];
+            face_infos(view.positions, view.uvs, view.indices, first, &mut batched);
+            for (k, (a, b)) in scalar[first..].iter().zip(&batched).enumerate() {
+                let bits = |i: &FaceInfo| -> [u32; 7] { bytemuck::cast(*i) };
+                assert_eq!(bits(a), bits(b), "face {}: {a:?} vs {b:?}", first + k);
+            }
+        }
+        for info in &scalar {
+            let flat = info.flags & GROUP_WITH_ANY != 0 && info.flags & DEGENERATE == 0;
+            let own = info.flags & GROUP_WITH_ANY == 0;
+            let kinds = [
+                info.flags & DEGENERATE != 0,
+                flat,
+                own,
+                own && info.flags & PRESERVING == 0,
+            ];
+            for (seen, kind) in seen.iter_mut().zip(kinds) {
+                *seen |= kind;
+            }
+        }
+    }
+    // Degenerate, group-with-any, ordinary and mirrored faces all took part.
+    assert_eq!(seen, [true; 4]);
+}
+
+#[test]
+fn batched_slot_vectors_have_the_scalar_bits() {
+    for mesh in every_branch() {
         let view = MeshView::from(&mesh);
         let adjacency = Adjacency::build(&mesh.indices, mesh.vertex_count());
         let normals = unit_normals(&mesh, &adjacency);
@@ -55,16 +97,14 @@ fn batched_slot_vectors_have_the_scalar_bits() {
             corners: &mesh.indices,
             adjacency: &adjacency,
             infos: &infos,
-            neighbors: &[],
             preserving: &[],
         };
         let (mut scalar, mut batched) = (Vec::new(), Vec::new());
         for vertex in 0..mesh.vertex_count() {
             slot_vectors(view.positions, view.indices, &topology, vertex, &mut scalar);
         }
-        // Ranges that start and end inside a lane group, of changing lengths, with one
-        // scratch (so a short range follows a long one that left lanes behind).
-        let mut scratch = BatchScratch::default();
+        // Ranges that start and end inside a lane group, of changing lengths (so a range's
+        // last block keeps lanes of the block before).
         let (mut start, mut lengths) = (0, [40, 13, 5].into_iter().cycle());
         while start < mesh.vertex_count() {
             let end = (start + lengths.next().unwrap()).min(mesh.vertex_count());
@@ -73,7 +113,6 @@ fn batched_slot_vectors_have_the_scalar_bits() {
                 view.indices,
                 &topology,
                 start..end,
-                &mut scratch,
                 &mut batched,
             );
             start = end;
@@ -123,20 +162,14 @@ fn the_one_simple_group_shortcut_gives_the_general_frames() {
             .clone()
             .map(|f| face_info(view.positions, view.uvs, view.indices, f))
             .collect();
-        let degenerate: Vec<bool> = infos.iter().map(|i| i.flags & DEGENERATE != 0).collect();
-        let neighbors: Vec<[u32; 3]> = triangles
-            .clone()
-            .map(|f| face_neighbors(&mesh.indices, &degenerate, &adjacency, f))
-            .collect();
         let preserving: Vec<bool> = triangles
-            .map(|f| face_orientation(&mesh.indices, &infos, &neighbors, &adjacency, f))
+            .map(|f| face_orientation(&mesh.indices, &infos, &adjacency, f))
             .collect();
         let topology = Topology {
             normals: &normals,
             corners: &mesh.indices,
             adjacency: &adjacency,
             infos: &infos,
-            neighbors: &neighbors,
             preserving: &preserving,
         };
         let mut work = GroupScratch::default();
@@ -194,15 +227,35 @@ fn neighbours_from_the_vertex_rows_are_those_of_each_face() {
     ] {
         let view = MeshView::from(&mesh);
         let adjacency = Adjacency::build(&mesh.indices, mesh.vertex_count());
-        let degenerate: Vec<bool> = (0..mesh.triangle_count())
-            .map(|f| face_info(view.positions, view.uvs, view.indices, f).flags & DEGENERATE != 0)
+        let infos: Vec<FaceInfo> = (0..mesh.triangle_count())
+            .map(|f| face_info(view.positions, view.uvs, view.indices, f))
             .collect();
         let one_by_one: Vec<[u32; 3]> = (0..mesh.triangle_count())
-            .map(|f| face_neighbors(&mesh.indices, &degenerate, &adjacency, f))
+            .map(|f| face_neighbors(&mesh.indices, &infos, &adjacency, f))
             .collect();
-        let all = all_face_neighbors(&mesh.indices, &degenerate, &adjacency);
-        assert_eq!(all, one_by_one);
-        assert!(all.iter().flatten().any(|&n| n != NO_NEIGHBOR));
+        // Each slot's link, as the face it names, is that face's neighbour across the edge
+        // leaving the vertex.
+        let mut from_rows = vec![[NO_NEIGHBOR; 3]; mesh.triangle_count()];
+        let (mut ends, mut links) = (Vec::new(), Vec::new());
+        for vertex in 0..mesh.vertex_count() {
+            row_links(
+                &mesh.indices,
+                &infos,
+                &adjacency,
+                vertex,
+                &mut ends,
+                &mut links,
+            );
+            let row = adjacency.corners_of(vertex);
+            assert_eq!(links.len(), row.len());
+            for (&c, &t) in row.iter().zip(&links) {
+                if t != NO_NEIGHBOR {
+                    from_rows[c as usize / 3][c as usize % 3] = row[t as usize] / 3;
+                }
+            }
+        }
+        assert_eq!(from_rows, one_by_one);
+        assert!(from_rows.iter().flatten().any(|&n| n != NO_NEIGHBOR));
     }
 }
 
@@ -218,7 +271,7 @@ fn sorting_by_hash_buckets_is_a_full_sort() {
     for n in [0, 1, 2, 7, 100, 5000, 70_000] {
         // Spread hashes, hashes sharing their top bits, and repeated hashes.
         for shape in 0..3 {
-            let items: Vec<(u64, u32)> = (0..n as u32)
+            let items: Vec<u64> = (0..n as u64)
                 .map(|v| {
                     let h = random();
                     let h = match shape {
@@ -226,7 +279,7 @@ fn sorting_by_hash_buckets_is_a_full_sort() {
                         1 => h >> 20,
                         _ => h % 5,
                     };
-                    (h, v ^ 0x55)
+                    h & !u64::from(u32::MAX) | (v ^ 0x55)
                 })
                 .collect();
             let mut expected = items.clone();

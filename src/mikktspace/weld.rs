@@ -19,8 +19,9 @@ pub(crate) fn weld_key(
 
 /// Step 1: for each vertex, the lowest-numbered vertex with the same [`weld_key`].
 ///
-/// The vertices are sorted by a hash of their key (`sort_by_hash`); within a run of equal
-/// hashes, by key, so equal keys are adjacent and the first of each is the lowest vertex.
+/// The vertices are sorted by a 32-bit hash of their key (`sort_by_hash` of one word per vertex:
+/// the hash above the vertex number); within a run of equal hashes, by key, so equal keys are
+/// adjacent and the first of each is the lowest vertex.
 /// Sorting keeps the cost `n log n` whatever the keys (no hash-table worst case) and gives the
 /// same answer on any thread count.
 pub(crate) fn weld(
@@ -30,17 +31,22 @@ pub(crate) fn weld(
 ) -> Vec<u32> {
     let key = |v: u32| weld_key(positions, normals, uvs, v as usize);
     let order = sort_by_hash(map_indices(positions.count(), |v| {
-        (key_hash(&key(v as u32)), v as u32)
+        key_hash(&key(v as u32)) & !u64::from(u32::MAX) | v as u64
     }));
+    let vertex = |item: u64| item as u32;
     let mut welded = vec![0u32; positions.count()];
     let mut run: Vec<([u32; 8], u32)> = Vec::new();
-    for same_hash in order.chunk_by(|a, b| a.0 == b.0) {
-        if let [(_, v)] = same_hash {
-            welded[*v as usize] = *v;
+    for same_hash in order.chunk_by(|a, b| a >> 32 == b >> 32) {
+        if let [item] = same_hash {
+            welded[vertex(*item) as usize] = vertex(*item);
             continue;
         }
         run.clear();
-        run.extend(same_hash.iter().map(|&(_, v)| (key(v), v)));
+        run.extend(
+            same_hash
+                .iter()
+                .map(|&item| (key(vertex(item)), vertex(item))),
+        );
         run.sort_unstable();
         for same_key in run.chunk_by(|a, b| a.0 == b.0) {
             for &(_, v) in same_key {
@@ -52,11 +58,11 @@ pub(crate) fn weld(
 }
 
 /// `items` in ascending order, the result a full sort would give: each worker splits its share
-/// of the items by the hash's top 6 bits; then each of those 64 partitions (in parallel) is
+/// of the items by their top 6 bits; then each of those 64 partitions (in parallel) is
 /// gathered from the shares in their order, counting-sorted by the next 10 bits inside its
 /// own part of the output (a few hundred kilobytes, so the scattered writes stay in cache),
 /// and each of those small buckets sorted.
-pub(super) fn sort_by_hash(mut items: Vec<(u64, u32)>) -> Vec<(u64, u32)> {
+pub(super) fn sort_by_hash(mut items: Vec<u64>) -> Vec<u64> {
     const PARTITION_BITS: u32 = 6;
     const PARTITIONS: usize = 1 << PARTITION_BITS;
     const BUCKET_BITS: u32 = 10;
@@ -71,11 +77,11 @@ pub(super) fn sort_by_hash(mut items: Vec<(u64, u32)>) -> Vec<(u64, u32)> {
     };
     let shares = crate::parallel::parts(n);
     let share = n.div_ceil(shares);
-    let split: Vec<Vec<Vec<(u64, u32)>>> = map_indices(shares, |k| {
+    let split: Vec<Vec<Vec<u64>>> = map_indices(shares, |k| {
         // Grown as they fill (measured: faster than reserving each partition's share).
-        let mut out: Vec<Vec<(u64, u32)>> = (0..PARTITIONS).map(|_| Vec::new()).collect();
+        let mut out: Vec<Vec<u64>> = (0..PARTITIONS).map(|_| Vec::new()).collect();
         for &item in &items[(k * share).min(n)..((k + 1) * share).min(n)] {
-            out[partition(item.0)].push(item);
+            out[partition(item)].push(item);
         }
         out
     });
@@ -84,19 +90,19 @@ pub(super) fn sort_by_hash(mut items: Vec<(u64, u32)>) -> Vec<(u64, u32)> {
     for p in 0..PARTITIONS {
         bounds[p + 1] = bounds[p] + split.iter().map(|parts| parts[p].len()).sum::<usize>();
     }
-    let mut sorted = vec![(0u64, 0u32); n];
+    let mut sorted = vec![0u64; n];
     crate::parallel::for_each_part(&mut sorted, &bounds, |p, out| {
         let members = || split.iter().flat_map(|parts| &parts[p]);
         let mut starts = vec![0usize; (1 << BUCKET_BITS) + 1];
-        for &(hash, _) in members() {
-            starts[bucket(hash) + 1] += 1;
+        for &item in members() {
+            starts[bucket(item) + 1] += 1;
         }
         for b in 0..1 << BUCKET_BITS {
             starts[b + 1] += starts[b];
         }
         let mut cursor = starts.clone();
         for &item in members() {
-            let slot = &mut cursor[bucket(item.0)];
+            let slot = &mut cursor[bucket(item)];
             out[*slot] = item;
             *slot += 1;
         }
