@@ -1,6 +1,6 @@
 //! Step 6: one output vertex per group of each input vertex, and the index buffer over them.
 
-use super::faces::FaceInfo;
+use super::faces::{FaceInfo, SlotFace};
 use super::frames::CornerFrame;
 use super::groups::{GroupScratch, OneGroup, SlotVectors};
 use super::{DEGENERATE, FALLBACK, GROUP_ID, GROUP_WITH_ANY, W_NEGATIVE};
@@ -16,6 +16,8 @@ use glam::Vec3;
 pub(super) struct BlockScratch {
     pub(super) groups: GroupScratch,
     pub(super) vectors: Vec<SlotVectors>,
+    /// The block's slots' faces.
+    pub(super) faces: Vec<SlotFace>,
     /// The block's vertices with [`OneGroup`] and their group.
     pub(super) one_group: Vec<(usize, OneGroup)>,
     /// The block's frames ([`FramesOf::PerBlock`]).
@@ -23,7 +25,7 @@ pub(super) struct BlockScratch {
 }
 
 /// Step 5 for a block of vertices: `fill(vertices, frames, scratch)` writes the frames of
-/// every slot of their rows.
+/// the slots of their rows (see [`FramesOf::PerBlock`]).
 pub(super) trait FillBlock:
     Fn(std::ops::Range<usize>, &mut [CornerFrame], &mut BlockScratch) + Sync
 {
@@ -36,9 +38,10 @@ pub(super) enum FramesOf<'a> {
     /// Every welded row's frames, in slot order.
     Computed(&'a [CornerFrame]),
     /// Nothing was welded (each vertex is its own welded vertex): each block of vertices
-    /// computes its own rows' frames (`fill(vertices, frames)`, one per slot of the block's
-    /// rows), so steps 5 and 6 run in one pass over the block, without an array of every
-    /// slot's frame.
+    /// computes its own rows' frames (`fill(vertices, frames, scratch)`, one per slot of the
+    /// block's rows, but for the vertices of one simple group, which it lists in the scratch's
+    /// `one_group` instead), so steps 5 and 6 run in one pass over the block, without an array
+    /// of every slot's frame.
     PerBlock(&'a (dyn FillBlock + 'a)),
 }
 
@@ -86,7 +89,10 @@ pub(super) fn assemble(
             let mut block_frames = std::mem::take(&mut scratch.frames);
             // `slot_frames[slot - first_slot]` is the frame of welded slot `slot`.
             let (slot_frames, first_slot) = match frames_of {
-                FramesOf::Computed(all) => (all, 0),
+                FramesOf::Computed(all) => {
+                    scratch.one_group.clear();
+                    (all, 0)
+                }
                 FramesOf::PerBlock(fill) => {
                     let rows = welded_adjacency.offsets[vertices.start] as usize
                         ..welded_adjacency.offsets[vertices.end] as usize;
@@ -96,15 +102,29 @@ pub(super) fn assemble(
                     (&block_frames[..rows.len()], rows.start)
                 }
             };
+            // The block's vertices of one simple group ([`FramesOf::PerBlock`]), in vertex order.
+            let mut one_group = scratch.one_group.iter().peekable();
             for (i, (tangent, is_fallback)) in
                 tangents.iter_mut().zip(fallback.iter_mut()).enumerate()
             {
                 let v = b * BLOCK + i;
                 let list = adjacency.corners_of(v);
+                let group = one_group.next_if(|g| g.0 == v).map(|g| g.1);
                 if list.is_empty() {
                     let t = fallback_tangent(Vec3::from(normals[v]));
                     *tangent = [t.x, t.y, t.z, 1.0];
                     *is_fallback = true;
+                    continue;
+                }
+                if let Some(group) = group {
+                    // Nothing welded, so the vertex's row is its welded row: every corner is
+                    // in the one group, whose first corner makes the vertex's own output.
+                    let frame = group.frame(normals[v]);
+                    *tangent = finish(&frame);
+                    *is_fallback = frame.group & FALLBACK != 0;
+                    for &c in list {
+                        corner_outputs[c as usize].store(v as u32, Relaxed);
+                    }
                     continue;
                 }
                 distinct.clear();

@@ -266,23 +266,58 @@ fn edge_neighbor(
 /// search is quadratic).
 const SHORT_ROW: usize = 32;
 
+/// What steps 3 and 5 read of the face of a slot (a corner in a welded vertex's row), gathered
+/// once per slot.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub(crate) struct SlotFace {
+    /// The welded vertices after and before the corner in its face; [`NO_NEIGHBOR`] twice for a
+    /// degenerate face, which matches nothing (no vertex is [`NO_NEIGHBOR`]).
+    pub ends: [u32; 2],
+    /// The face's step 2 flags.
+    pub flags: u32,
+    /// Step 4: whether the face is orientation preserving.
+    pub preserving: bool,
+}
+
+impl SlotFace {
+    /// The [`SlotFace`] of corner `c`, from the welded `corners`, step 2's `infos` and step 4's
+    /// `preserving`.
+    #[inline]
+    pub(crate) fn of(corners: &[u32], infos: &[FaceInfo], preserving: &[bool], c: u32) -> Self {
+        let (g, j) = (c as usize / 3, c as usize % 3);
+        let flags = infos[g].flags;
+        let ends = if flags & DEGENERATE != 0 {
+            [NO_NEIGHBOR; 2]
+        } else {
+            [corners[g * 3 + (j + 1) % 3], corners[g * 3 + (j + 2) % 3]]
+        };
+        SlotFace {
+            ends,
+            flags,
+            preserving: preserving[g],
+        }
+    }
+}
+
 /// Step 3 from the vertex's side, as steps 4 and 5 use it: for each slot of welded vertex
 /// `vertex`'s row, the slot in the same row of its face's neighbour across the edge leaving
 /// the vertex (the face's corner `k` to `k + 1`), or [`NO_NEIGHBOR`]; written to `links`.
+/// `slots` are the row's [`SlotFace`]s.
 ///
 /// Every edge a -> b of a face has its corner at a, and a's row holds every face with a -> b
 /// (the corner's next vertex is b) or b -> a (its previous vertex is b), lowest first; so the
 /// row alone answers all the edges leaving its vertex, and the neighbour's corner at a is in
-/// it. `ends` is scratch space.
+/// it.
 pub(crate) fn row_links(
     corners: &[u32],
     infos: &[FaceInfo],
     adjacency: &Adjacency,
     vertex: usize,
-    ends: &mut Vec<[u32; 2]>,
+    slots: &[SlotFace],
     links: &mut Vec<u32>,
 ) {
     let row = adjacency.corners_of(vertex);
+    debug_assert_eq!(slots.len(), row.len());
     links.clear();
     if row.len() > SHORT_ROW {
         links.extend(row.iter().map(|&c| {
@@ -297,24 +332,14 @@ pub(crate) fn row_links(
         }));
         return;
     }
-    ends.clear();
-    // A degenerate face matches nothing (no vertex is NO_NEIGHBOR).
-    ends.extend(row.iter().map(|&c| {
-        let (g, j) = (c as usize / 3, c as usize % 3);
-        if infos[g].flags & DEGENERATE != 0 {
-            [NO_NEIGHBOR; 2]
-        } else {
-            [corners[g * 3 + (j + 1) % 3], corners[g * 3 + (j + 2) % 3]]
-        }
-    }));
     for (e, &c) in row.iter().enumerate() {
-        let b = ends[e][0];
+        let b = slots[e].ends[0];
         let mut link = NO_NEIGHBOR;
         if b != NO_NEIGHBOR {
             // The first corner with a -> b exists (this one): its face must be this one.
-            let lowest_ab = ends.iter().position(|end| end[0] == b).unwrap_or(e);
+            let lowest_ab = slots.iter().position(|f| f.ends[0] == b).unwrap_or(e);
             if row[lowest_ab] / 3 == c / 3 {
-                if let Some(lowest_ba) = ends.iter().position(|end| end[1] == b) {
+                if let Some(lowest_ba) = slots.iter().position(|f| f.ends[1] == b) {
                     link = lowest_ba as u32;
                 }
             }

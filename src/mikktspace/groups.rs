@@ -1,6 +1,6 @@
 //! Step 5: the groups of faces around each welded vertex and their tangents.
 
-use super::faces::{row_links, FaceInfo};
+use super::faces::{row_links, FaceInfo, SlotFace};
 use super::frames::{
     corner_contribution, final_tangent, project, CornerFrame, ARC_COSINE_COEFFICIENTS,
 };
@@ -78,13 +78,15 @@ type Lanes = [[f32; LANES]; 16];
 /// [`slot_vectors`] for every welded vertex in `vertices`, appended to `out` in row order,
 /// computed eight slots at a time: the same IEEE operations in the same order as the scalar
 /// functions, lane by lane, so the same bits (lanes whose scalar code would take another branch
-/// are computed anyway and replaced by that branch's value).
+/// are computed anyway and replaced by that branch's value). Each slot's [`SlotFace`] is
+/// appended to `faces` on the way.
 pub(crate) fn slot_vectors_batch(
     positions: impl Attribute<3>,
     indices: &[u32],
     topology: &Topology,
     vertices: std::ops::Range<usize>,
     out: &mut Vec<SlotVectors>,
+    faces: &mut Vec<SlotFace>,
 ) {
     let adjacency = topology.adjacency;
     let first = adjacency.offsets[vertices.start] as usize;
@@ -100,6 +102,12 @@ pub(crate) fn slot_vectors_batch(
         for &c in adjacency.corners_of(vertex) {
             let (face, k) = (c as usize / 3, c as usize % 3);
             let info = &topology.infos[face];
+            faces.push(SlotFace::of(
+                topology.corners,
+                topology.infos,
+                topology.preserving,
+                c,
+            ));
             let corner = &indices[face * 3..face * 3 + 3];
             let position = |j: usize| Vec3::from(positions.at(corner[j] as usize));
             let p1 = position(k);
@@ -199,8 +207,6 @@ pub(crate) const EXACT_LIMIT: usize = 64;
 /// vertex).
 #[derive(Debug, Default)]
 pub(crate) struct GroupScratch {
-    slot_flags: Vec<u32>,
-    ends: Vec<[u32; 2]>,
     links: Vec<u32>,
     parent: Vec<u32>,
     roots: Vec<u32>,
@@ -227,7 +233,13 @@ pub(crate) fn vertex_groups(
     work: &mut GroupScratch,
     frames: &mut [CornerFrame],
 ) {
-    if let Some(group) = groups_of(topology, vertex, vectors, work, frames, true) {
+    let faces: Vec<SlotFace> = topology
+        .adjacency
+        .corners_of(vertex)
+        .iter()
+        .map(|&c| SlotFace::of(topology.corners, topology.infos, topology.preserving, c))
+        .collect();
+    if let Some(group) = groups_of(topology, vertex, vectors, &faces, work, frames, true) {
         frames.fill(group.frame(topology.normals[vertex]));
     }
 }
@@ -297,14 +309,13 @@ pub(super) fn groups_of(
     topology: &Topology,
     vertex: usize,
     vectors: &[SlotVectors],
+    faces: &[SlotFace],
     work: &mut GroupScratch,
     frames: &mut [CornerFrame],
     shortcut: bool,
 ) -> Option<OneGroup> {
     let scratch = vectors;
     let GroupScratch {
-        slot_flags,
-        ends,
         links,
         parent,
         roots,
@@ -319,31 +330,28 @@ pub(super) fn groups_of(
         corners,
         adjacency,
         infos,
-        preserving,
+        ..
     } = *topology;
     let list = adjacency.corners_of(vertex);
     let first_slot = adjacency.offsets[vertex];
     let n = Vec3::from(normals[vertex]);
-    slot_flags.clear();
-    slot_flags.extend(list.iter().map(|&c| infos[c as usize / 3].flags));
-    let slot_flags = &*slot_flags;
-    let degenerate = |s: usize| slot_flags[s] & DEGENERATE != 0;
+    debug_assert_eq!(faces.len(), list.len());
+    let degenerate = |s: usize| faces[s].flags & DEGENERATE != 0;
     // Step 3 at this vertex: each slot's neighbour across the edge leaving it, as a slot, kept
     // where the two faces join one group (neither degenerate, equal orientation).
-    row_links(corners, infos, adjacency, vertex, ends, links);
-    for (s, &c) in list.iter().enumerate() {
-        let t = links[s];
+    row_links(corners, infos, adjacency, vertex, faces, links);
+    for (s, link) in links.iter_mut().enumerate() {
+        let t = *link;
         if t != NO_NEIGHBOR
-            && (degenerate(s)
-                || preserving[list[t as usize] as usize / 3] != preserving[c as usize / 3])
+            && (degenerate(s) || faces[t as usize].preserving != faces[s].preserving)
         {
-            links[s] = NO_NEIGHBOR;
+            *link = NO_NEIGHBOR;
         }
     }
     // The common vertex: every face ordinary, one group, and the group simple. Its frames are
     // those of the general path below (the same sums in the same order, the word of its first
     // slot), found without the group lists.
-    if shortcut && slot_flags.iter().all(|&f| f & GROUP_WITH_ANY == 0) && one_chain(links) {
+    if shortcut && faces.iter().all(|f| f.flags & GROUP_WITH_ANY == 0) && one_chain(links) {
         let (mut mt, mut mb, mut sum) = (Vec3::ZERO, Vec3::ZERO, Vec4::ZERO);
         for v in scratch {
             mt += v.tangent;
@@ -356,8 +364,8 @@ pub(super) fn groups_of(
                     && dot(v.bitangent, mb) > SIMPLE_MARGIN * max_abs(mb)
             });
         if simple {
-            let w = match list.first() {
-                Some(&c) if !preserving[c as usize / 3] => W_NEGATIVE,
+            let w = match faces.first() {
+                Some(f) if !f.preserving => W_NEGATIVE,
                 _ => 0,
             };
             return Some(OneGroup {
@@ -383,7 +391,7 @@ pub(super) fn groups_of(
             parent[high as usize] = low;
         }
     }
-    let ordinary = |s: usize| slot_flags[s] & GROUP_WITH_ANY == 0;
+    let ordinary = |s: usize| faces[s].flags & GROUP_WITH_ANY == 0;
     roots.clear();
     roots.extend((0..list.len() as u32).map(|s| find(parent, s)));
     // A group is *simple* when all its projected tangents (and bitangents) lie strictly on one
@@ -461,11 +469,7 @@ pub(super) fn groups_of(
             }
             sum
         };
-        let w = if preserving[list[s] as usize / 3] {
-            0
-        } else {
-            W_NEGATIVE
-        };
+        let w = if faces[s].preserving { 0 } else { W_NEGATIVE };
         let (t, fallback) = match final_tangent(n, sum) {
             Some(t) => (t, 0),
             None => (fallback_tangent(n), FALLBACK),

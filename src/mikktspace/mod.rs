@@ -148,23 +148,27 @@ fn compute_with(
         preserving: &preserving,
     };
     let offsets = &adjacency.offsets;
-    // Step 5 for a range of welded vertices: the frames of their rows' slots.
+    // Step 5 for a range of welded vertices: the frames of their rows' slots, but for the
+    // vertices of one simple group, listed in the scratch's `one_group` instead.
     let frames_of_rows = |vertex_range: std::ops::Range<usize>,
                           frames: &mut [CornerFrame],
                           scratch: &mut BlockScratch| {
         let BlockScratch {
             groups,
             vectors,
+            faces,
             one_group,
             ..
         } = scratch;
         vectors.clear();
+        faces.clear();
         slot_vectors_batch(
             positions,
             mesh.indices,
             &topology,
             vertex_range.clone(),
             vectors,
+            faces,
         );
         let first = offsets[vertex_range.start] as usize;
         let row =
@@ -173,20 +177,25 @@ fn compute_with(
         for vertex in vertex_range {
             let slots = row(vertex);
             let frames = &mut frames[slots.clone()];
-            if let Some(group) = groups_of(&topology, vertex, &vectors[slots], groups, frames, true)
+            let (vectors, faces) = (&vectors[slots.clone()], &faces[slots]);
+            if let Some(group) = groups_of(&topology, vertex, vectors, faces, groups, frames, true)
             {
                 one_group.push((vertex, group));
             }
-        }
-        for &(vertex, group) in &*one_group {
-            frames[row(vertex)].fill(group.frame(normals[vertex]));
         }
     };
     let slot_frames;
     let frames_of = if nothing_welded {
         FramesOf::PerBlock(&frames_of_rows)
     } else {
-        slot_frames = fill_rows(offsets, frames_of_rows);
+        slot_frames = fill_rows(offsets, |vertices, frames, scratch: &mut BlockScratch| {
+            let first = offsets[vertices.start] as usize;
+            frames_of_rows(vertices, frames, scratch);
+            for &(vertex, group) in &scratch.one_group {
+                let row = offsets[vertex] as usize - first..offsets[vertex + 1] as usize - first;
+                frames[row].fill(group.frame(normals[vertex]));
+            }
+        });
         FramesOf::Computed(&slot_frames)
     };
     Ok(assemble(

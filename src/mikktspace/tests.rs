@@ -92,14 +92,17 @@ fn batched_slot_vectors_have_the_scalar_bits() {
         let infos: Vec<FaceInfo> = (0..mesh.triangle_count())
             .map(|f| face_info(view.positions, view.uvs, view.indices, f))
             .collect();
+        let preserving: Vec<bool> = (0..mesh.triangle_count())
+            .map(|f| face_orientation(&mesh.indices, &infos, &adjacency, f))
+            .collect();
         let topology = Topology {
             normals: &normals,
             corners: &mesh.indices,
             adjacency: &adjacency,
             infos: &infos,
-            preserving: &[],
+            preserving: &preserving,
         };
-        let (mut scalar, mut batched) = (Vec::new(), Vec::new());
+        let (mut scalar, mut batched, mut faces) = (Vec::new(), Vec::new(), Vec::new());
         for vertex in 0..mesh.vertex_count() {
             slot_vectors(view.positions, view.indices, &topology, vertex, &mut scalar);
         }
@@ -114,9 +117,15 @@ fn batched_slot_vectors_have_the_scalar_bits() {
                 &topology,
                 start..end,
                 &mut batched,
+                &mut faces,
             );
             start = end;
         }
+        let one_by_one: Vec<SlotFace> = (0..mesh.vertex_count())
+            .flat_map(|v| adjacency.corners_of(v))
+            .map(|&c| SlotFace::of(&mesh.indices, &infos, &preserving, c))
+            .collect();
+        assert_eq!(faces, one_by_one);
         let bits = |v: &SlotVectors| {
             let [t, b] = [v.tangent, v.bitangent].map(|x| x.to_array().map(f32::to_bits));
             (t, b, v.contribution.to_array().map(f32::to_bits))
@@ -190,7 +199,20 @@ fn the_one_simple_group_shortcut_gives_the_general_frames() {
             without.clear();
             without.resize(vectors.len(), empty);
             vertex_groups(&topology, vertex, &vectors, &mut work, &mut with);
-            let general = groups_of(&topology, vertex, &vectors, &mut work, &mut without, false);
+            let faces: Vec<SlotFace> = adjacency
+                .corners_of(vertex)
+                .iter()
+                .map(|&c| SlotFace::of(&mesh.indices, &infos, &preserving, c))
+                .collect();
+            let general = groups_of(
+                &topology,
+                vertex,
+                &vectors,
+                &faces,
+                &mut work,
+                &mut without,
+                false,
+            );
             assert!(general.is_none(), "the general path writes every frame");
             let bits = |f: &[CornerFrame]| -> Vec<[u32; 4]> {
                 f.iter().map(|f| bytemuck::cast(*f)).collect()
@@ -236,14 +258,20 @@ fn neighbours_from_the_vertex_rows_are_those_of_each_face() {
         // Each slot's link, as the face it names, is that face's neighbour across the edge
         // leaving the vertex.
         let mut from_rows = vec![[NO_NEIGHBOR; 3]; mesh.triangle_count()];
-        let (mut ends, mut links) = (Vec::new(), Vec::new());
+        let mut links = Vec::new();
+        let preserving = vec![true; mesh.triangle_count()];
         for vertex in 0..mesh.vertex_count() {
+            let slots: Vec<SlotFace> = adjacency
+                .corners_of(vertex)
+                .iter()
+                .map(|&c| SlotFace::of(&mesh.indices, &infos, &preserving, c))
+                .collect();
             row_links(
                 &mesh.indices,
                 &infos,
                 &adjacency,
                 vertex,
-                &mut ends,
+                &slots,
                 &mut links,
             );
             let row = adjacency.corners_of(vertex);
