@@ -152,13 +152,13 @@ impl TangentFormat {
     pub fn encode_for_gltf(self, tangents: &[[f32; 4]]) -> Option<Vec<u8>> {
         self.gltf_component_type()?;
         let words = self.words();
-        Some(
-            tangents
-                .iter()
-                .flat_map(|&t| self.encode(t, [0.0, 0.0, 1.0])[..words].to_vec())
-                .flat_map(u32::to_le_bytes)
-                .collect(),
-        )
+        let mut bytes = Vec::with_capacity(tangents.len() * words * 4);
+        for &t in tangents {
+            for word in &self.encode(t, [0.0, 0.0, 1.0])[..words] {
+                bytes.extend_from_slice(&word.to_le_bytes());
+            }
+        }
+        Some(bytes)
     }
 }
 
