@@ -6,7 +6,7 @@ use super::groups::{GroupScratch, OneGroup, SlotVectors};
 use super::{DEGENERATE, FALLBACK, GROUP_ID, GROUP_WITH_ANY, W_NEGATIVE};
 use crate::math::fallback_tangent;
 use crate::mesh::Adjacency;
-use crate::parallel::{count_both, count_where, map_indices};
+use crate::parallel::{count_both, count_where, for_each_part, map_indices, part_bounds, parts};
 use crate::tangents::{Stats, Tangents};
 use crate::view::MeshView;
 use glam::Vec3;
@@ -20,6 +20,8 @@ pub(super) struct BlockScratch {
     pub(super) faces: Vec<SlotFace>,
     /// The block's vertices with [`OneGroup`] and their group.
     pub(super) one_group: Vec<(usize, OneGroup)>,
+    /// The frame of each of them.
+    pub(super) one_frame: Vec<(usize, CornerFrame)>,
     /// The block's frames ([`FramesOf::PerBlock`]).
     pub(super) frames: Vec<CornerFrame>,
 }
@@ -40,7 +42,7 @@ pub(super) enum FramesOf<'a> {
     /// Nothing was welded (each vertex is its own welded vertex): each block of vertices
     /// computes its own rows' frames (`fill(vertices, frames, scratch)`, one per slot of the
     /// block's rows, but for the vertices of one simple group, which it lists in the scratch's
-    /// `one_group` instead), so steps 5 and 6 run in one pass over the block, without an array
+    /// `one_frame` instead), so steps 5 and 6 run in one pass over the block, without an array
     /// of every slot's frame.
     PerBlock(&'a (dyn FillBlock + 'a)),
 }
@@ -90,7 +92,7 @@ pub(super) fn assemble(
             // `slot_frames[slot - first_slot]` is the frame of welded slot `slot`.
             let (slot_frames, first_slot) = match frames_of {
                 FramesOf::Computed(all) => {
-                    scratch.one_group.clear();
+                    scratch.one_frame.clear();
                     (all, 0)
                 }
                 FramesOf::PerBlock(fill) => {
@@ -103,23 +105,22 @@ pub(super) fn assemble(
                 }
             };
             // The block's vertices of one simple group ([`FramesOf::PerBlock`]), in vertex order.
-            let mut one_group = scratch.one_group.iter().peekable();
+            let mut one_frame = scratch.one_frame.iter().peekable();
             for (i, (tangent, is_fallback)) in
                 tangents.iter_mut().zip(fallback.iter_mut()).enumerate()
             {
                 let v = b * BLOCK + i;
                 let list = adjacency.corners_of(v);
-                let group = one_group.next_if(|g| g.0 == v).map(|g| g.1);
+                let one_frame = one_frame.next_if(|g| g.0 == v).map(|g| g.1);
                 if list.is_empty() {
                     let t = fallback_tangent(Vec3::from(normals[v]));
                     *tangent = [t.x, t.y, t.z, 1.0];
                     *is_fallback = true;
                     continue;
                 }
-                if let Some(group) = group {
+                if let Some(frame) = one_frame {
                     // Nothing welded, so the vertex's row is its welded row: every corner is
                     // in the one group, whose first corner makes the vertex's own output.
-                    let frame = group.frame(normals[v]);
                     *tangent = finish(&frame);
                     *is_fallback = frame.group & FALLBACK != 0;
                     for &c in list {
@@ -216,14 +217,23 @@ pub(super) fn assemble(
             source.push(v);
         }
     }
-    let indices = map_indices(mesh.indices.len(), |c| {
-        let out = corner_outputs[c].load(Relaxed);
-        if out & EXTRA != 0 {
-            first_extra[mesh.indices[c] as usize / BLOCK] + (out & !EXTRA)
-        } else {
-            out
-        }
-    });
+    // The corner outputs become the index buffer in place (the same words, one allocation),
+    // the extra vertices' numbers made final where marked.
+    let mut indices: Vec<u32> = corner_outputs
+        .into_iter()
+        .map(AtomicU32::into_inner)
+        .collect();
+    if extra_count > 0 {
+        let bounds = part_bounds(indices.len(), parts(indices.len()));
+        for_each_part(&mut indices, &bounds, |part, outs| {
+            let first = bounds[part];
+            for (c, out) in (first..).zip(outs) {
+                if *out & EXTRA != 0 {
+                    *out = first_extra[mesh.indices[c] as usize / BLOCK] + (*out & !EXTRA);
+                }
+            }
+        });
+    }
     let (degenerate_faces, mirrored_faces) = count_both(
         infos.len(),
         |f| infos[f].flags & (GROUP_WITH_ANY | DEGENERATE) != 0,

@@ -2,7 +2,7 @@
 
 use super::faces::{row_links, FaceInfo, SlotFace};
 use super::frames::{
-    corner_contribution, final_tangent, project, CornerFrame, ARC_COSINE_COEFFICIENTS,
+    corner_contribution, final_tangent, project, CornerFrame, ARC_COSINE_COEFFICIENTS, CANCELLED,
 };
 use super::{DEGENERATE, FALLBACK, GROUP_ID, GROUP_WITH_ANY, NO_NEIGHBOR, W_NEGATIVE};
 use crate::math::{dot, fallback_tangent, max_abs};
@@ -249,9 +249,9 @@ pub(crate) fn vertex_groups(
 #[derive(Debug, Clone, Copy)]
 pub(super) struct OneGroup {
     /// The group's summed contributions.
-    sum: Vec4,
+    pub(super) sum: Vec4,
     /// The group word: the vertex's first slot and [`W_NEGATIVE`].
-    word: u32,
+    pub(super) word: u32,
 }
 
 impl OneGroup {
@@ -299,6 +299,72 @@ fn one_chain(links: &[u32]) -> bool {
         }
     }
     reached == slots
+}
+
+/// [`OneGroup::frame`] of each `(vertex, group)` in `groups` (vertex normal `normals[vertex]`),
+/// eight at a time: the same IEEE operations as [`final_tangent`] lane by lane, the fallback
+/// taken where it gives none. Written over the groups' entries as `(vertex, frame)`.
+pub(super) fn one_group_frames(
+    normals: &[[f32; 3]],
+    groups: &[(usize, OneGroup)],
+    out: &mut Vec<(usize, CornerFrame)>,
+) {
+    use wide::f32x8;
+    type V = [f32x8; 3];
+    const LANES: usize = 8;
+    out.clear();
+    let mut blocks = groups.chunks_exact(LANES);
+    for block in &mut blocks {
+        let column = |f: &dyn Fn(&(usize, OneGroup)) -> f32| {
+            f32x8::new(std::array::from_fn(|l| f(&block[l])))
+        };
+        let n: V = [0, 1, 2].map(|i| column(&|g| normals[g.0][i]));
+        let t: V = [0, 1, 2].map(|i| column(&|g| g.1.sum[i]));
+        let angles = column(&|g| g.1.sum.w);
+        let dot = |a: &V, b: &V| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+        let infinity = f32x8::splat(f32::INFINITY);
+        let finite = |v: &V| {
+            v[0].abs().simd_lt(infinity)
+                & v[1].abs().simd_lt(infinity)
+                & v[2].abs().simd_lt(infinity)
+        };
+        let max_abs = |v: &V| v[0].abs().max(v[1].abs()).max(v[2].abs());
+        let scale = max_abs(&t);
+        let summed = finite(&t)
+            & scale.simd_gt(f32x8::ZERO)
+            & scale.simd_gt(f32x8::splat(CANCELLED) * angles);
+        let s = t.map(|x| x / scale);
+        let d = dot(&n, &s);
+        let projected: V = [0, 1, 2].map(|i| s[i] - n[i] * d);
+        let off_normal = dot(&projected, &projected).simd_gt(dot(&s, &s) * f32x8::splat(1e-12));
+        // `normalized(projected)`.
+        let scale = max_abs(&projected);
+        let unit_scaled = finite(&projected) & scale.simd_gt(f32x8::ZERO);
+        let p = projected.map(|x| x / scale);
+        let length = dot(&p, &p).sqrt();
+        let unit = p.map(|x| (x / length).to_array());
+        let found = (summed & off_normal & unit_scaled).to_bitmask();
+        for (l, &(vertex, group)) in block.iter().enumerate() {
+            let frame = if found >> l & 1 != 0 {
+                CornerFrame {
+                    t: [unit[0][l], unit[1][l], unit[2][l]],
+                    group: group.word,
+                }
+            } else {
+                CornerFrame {
+                    t: fallback_tangent(Vec3::from(normals[vertex])).to_array(),
+                    group: group.word | FALLBACK,
+                }
+            };
+            out.push((vertex, frame));
+        }
+    }
+    out.extend(
+        blocks
+            .remainder()
+            .iter()
+            .map(|&(vertex, group)| (vertex, group.frame(normals[vertex]))),
+    );
 }
 
 /// [`vertex_groups`]; `shortcut` allows the path for a vertex with one simple group (the tests

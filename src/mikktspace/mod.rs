@@ -73,7 +73,7 @@ use assemble::{assemble, BlockScratch, FramesOf};
 pub use faces::{face_info, FaceInfo};
 use faces::{face_infos, face_orientation, welded_corners};
 use frames::CornerFrame;
-use groups::{groups_of, slot_vectors_batch, Topology};
+use groups::{groups_of, one_group_frames, slot_vectors_batch, Topology};
 pub(crate) use weld::weld;
 
 /// Face flag: the UV area is positive (MikkTSpace's `ORIENT_PRESERVING`).
@@ -149,7 +149,7 @@ fn compute_with(
     };
     let offsets = &adjacency.offsets;
     // Step 5 for a range of welded vertices: the frames of their rows' slots, but for the
-    // vertices of one simple group, listed in the scratch's `one_group` instead.
+    // vertices of one simple group, listed with their frame in the scratch's `one_frame` instead.
     let frames_of_rows = |vertex_range: std::ops::Range<usize>,
                           frames: &mut [CornerFrame],
                           scratch: &mut BlockScratch| {
@@ -158,6 +158,7 @@ fn compute_with(
             vectors,
             faces,
             one_group,
+            one_frame,
             ..
         } = scratch;
         vectors.clear();
@@ -183,6 +184,7 @@ fn compute_with(
                 one_group.push((vertex, group));
             }
         }
+        one_group_frames(&normals, one_group, one_frame);
     };
     let slot_frames;
     let frames_of = if nothing_welded {
@@ -191,9 +193,9 @@ fn compute_with(
         slot_frames = fill_rows(offsets, |vertices, frames, scratch: &mut BlockScratch| {
             let first = offsets[vertices.start] as usize;
             frames_of_rows(vertices, frames, scratch);
-            for &(vertex, group) in &scratch.one_group {
+            for &(vertex, frame) in &scratch.one_frame {
                 let row = offsets[vertex] as usize - first..offsets[vertex + 1] as usize - first;
-                frames[row].fill(group.frame(normals[vertex]));
+                frames[row].fill(frame);
             }
         });
         FramesOf::Computed(&slot_frames)

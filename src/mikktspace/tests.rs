@@ -7,6 +7,7 @@ use super::weld::*;
 use super::*;
 use crate::view::{Strided, Uvs};
 use crate::Mesh;
+use glam::Vec3;
 
 /// Meshes whose faces take every branch of steps 2 and 5: degenerate and flat-UV faces,
 /// magnitudes around the smallest normal `f32`, overflowing bitangents.
@@ -135,6 +136,61 @@ fn batched_slot_vectors_have_the_scalar_bits() {
             assert_eq!(bits(a), bits(b), "slot {slot}: {a:?} vs {b:?}");
         }
     }
+}
+
+#[test]
+fn batched_one_group_frames_have_the_scalar_bits() {
+    let mut state = 0x9e37_79b9_7f4a_7c15u64;
+    let mut random = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
+    };
+    let normals: Vec<[f32; 3]> = (0..203)
+        .map(|k| {
+            let n = Vec3::new(random(), random(), random()).normalize_or(Vec3::Z);
+            if k % 17 == 0 {
+                [0.0, 0.0, 1.0]
+            } else {
+                n.to_array()
+            }
+        })
+        .collect();
+    let groups: Vec<(usize, OneGroup)> = (0..normals.len())
+        .map(|v| {
+            let n = Vec3::from(normals[v]);
+            let t = Vec3::new(random(), random(), random());
+            // Ordinary sums, cancelled ones, ones along the normal, zero, huge and non-finite.
+            let (t, w) = match v % 7 {
+                0 => (t * 1e-9, 1.0),
+                1 => (n * 3.0, 2.0),
+                2 => (Vec3::ZERO, 0.0),
+                3 => (t * 3e38, 5.0),
+                4 => (Vec3::new(f32::NAN, 1.0, 0.0), 1.0),
+                _ => (t, random().abs() * 6.0),
+            };
+            let word = v as u32 | if v % 2 == 0 { W_NEGATIVE } else { 0 };
+            (
+                v,
+                OneGroup {
+                    sum: t.extend(w),
+                    word,
+                },
+            )
+        })
+        .collect();
+    let mut batched = Vec::new();
+    one_group_frames(&normals, &groups, &mut batched);
+    assert_eq!(batched.len(), groups.len());
+    let mut fallbacks = 0;
+    for (&(v, group), &(u, frame)) in groups.iter().zip(&batched) {
+        let scalar = group.frame(normals[v]);
+        let bits = |f: CornerFrame| -> [u32; 4] { bytemuck::cast(f) };
+        assert_eq!((v, bits(scalar)), (u, bits(frame)), "{group:?}");
+        fallbacks += usize::from(frame.group & FALLBACK != 0);
+    }
+    assert!(fallbacks > 0 && fallbacks < groups.len());
 }
 
 /// A mirrored torus with every seventh face collapsed (two corners at one position).
