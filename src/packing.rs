@@ -151,14 +151,22 @@ impl TangentFormat {
     /// for a format glTF has no type for.
     pub fn encode_for_gltf(self, tangents: &[[f32; 4]]) -> Option<Vec<u8>> {
         self.gltf_component_type()?;
+        let mut bytes = vec![0; tangents.len() * self.words() * 4];
+        self.encode_for_gltf_into(tangents, &mut bytes);
+        Some(bytes)
+    }
+
+    /// [`TangentFormat::encode_for_gltf`] written into `out`, `4 words()` bytes per tangent.
+    pub fn encode_for_gltf_into(self, tangents: &[[f32; 4]], out: &mut [u8]) {
         let words = self.words();
-        let mut bytes = Vec::with_capacity(tangents.len() * words * 4);
-        for &t in tangents {
-            for word in &self.encode(t, [0.0, 0.0, 1.0])[..words] {
-                bytes.extend_from_slice(&word.to_le_bytes());
+        for (&t, bytes) in tangents.iter().zip(out.chunks_exact_mut(words * 4)) {
+            for (word, slot) in self.encode(t, [0.0, 0.0, 1.0])[..words]
+                .iter()
+                .zip(bytes.chunks_exact_mut(4))
+            {
+                slot.copy_from_slice(&word.to_le_bytes());
             }
         }
-        Some(bytes)
     }
 }
 

@@ -93,6 +93,7 @@ pub(crate) fn slot_vectors_batch(
     let count = adjacency.offsets[vertices.end] as usize - first;
     let base = out.len();
     out.resize(base + count, SlotVectors::default());
+    faces.reserve(count);
     let mut blocks = out[base..].chunks_mut(LANES);
     // Lanes past the last slot keep what the block before left there: computed and dropped.
     let mut lanes: Lanes = [[0.0; LANES]; 16];
@@ -102,12 +103,17 @@ pub(crate) fn slot_vectors_batch(
         for &c in adjacency.corners_of(vertex) {
             let (face, k) = (c as usize / 3, c as usize % 3);
             let info = &topology.infos[face];
-            faces.push(SlotFace::of(
-                topology.corners,
-                topology.infos,
-                topology.preserving,
-                c,
-            ));
+            // SlotFace::of, from the face words already read.
+            let welded = &topology.corners[face * 3..face * 3 + 3];
+            faces.push(SlotFace {
+                ends: if info.flags & DEGENERATE != 0 {
+                    [NO_NEIGHBOR; 2]
+                } else {
+                    [welded[(k + 1) % 3], welded[(k + 2) % 3]]
+                },
+                flags: info.flags,
+                preserving: topology.preserving[face],
+            });
             let corner = &indices[face * 3..face * 3 + 3];
             let position = |j: usize| Vec3::from(positions.at(corner[j] as usize));
             let p1 = position(k);

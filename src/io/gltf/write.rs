@@ -174,13 +174,13 @@ fn write_primitive(
         attributes.insert(attribute.semantic.clone(), accessor.into());
     }
     if let Some(format) = tangent_format.filter(|_| primitive.compute) {
-        let (Some(bytes), Some(component_type)) = (
-            format.encode_for_gltf(&result.tangents),
-            format.gltf_component_type(),
-        ) else {
+        let Some(component_type) = format.gltf_component_type() else {
             unreachable!("write checked the format first");
         };
-        let view = assembly.push_view(&bytes, Some(ARRAY_BUFFER), None);
+        let length = result.tangents.len() * format.words() * 4;
+        let view = assembly.push_view_with(length, Some(ARRAY_BUFFER), None, |out| {
+            format.encode_for_gltf_into(&result.tangents, out)
+        });
         let mut accessor = NewAccessor::new(view, component_type, result.tangents.len(), "VEC4");
         accessor.normalized = format != TangentFormat::Float;
         assembly.accessors.push(Entry::New(accessor));
