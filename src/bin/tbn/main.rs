@@ -41,7 +41,7 @@ mod run;
 
 fn main() -> ExitCode {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
-    one_malloc_heap_under_an_address_space_limit();
+    malloc_settings_read_at_start();
     tbn::io::install_panic_hook();
     let cli = Cli::parse();
     let result = start_worker_threads()
@@ -126,18 +126,28 @@ fn main() -> ExitCode {
     }
 }
 
-/// Under an address-space limit (`ulimit -v`) glibc's per-thread malloc heaps (64 MiB of address
-/// space each, reserved when a thread first allocates, or not, depending on what is left at that
-/// moment) make the memory checks guesses: the same run finished, was refused or aborted from
-/// one try to the next. With one heap for all threads (`MALLOC_ARENA_MAX=1`, which glibc reads
-/// only as a process starts) the checks see the address space as it is, so tbn runs itself again
-/// with it, once. If that cannot be done the run goes on as it is.
+/// Settings of glibc's malloc that it reads only as a process starts, so tbn runs itself again
+/// with them, once (if that cannot be done the run goes on as it is):
+///
+/// - Huge pages (`GLIBC_TUNABLES=glibc.malloc.hugetlb=1`): malloc asks the kernel for
+///   transparent huge pages (`madvise`) for its large blocks. A run over a 1M-triangle mesh
+///   touches about 160 MB of fresh memory, and where the kernel gives huge pages only on
+///   request (its common default) every 4 KiB page is otherwise a fault of its own: about
+///   40,000 of them, 2.4 us each on the machines measured (`docs/performance.md`). A
+///   `glibc.malloc.hugetlb` the caller set is kept.
+/// - Under an address-space limit (`ulimit -v`), one heap for all threads
+///   (`MALLOC_ARENA_MAX=1`) and no huge pages: glibc's per-thread heaps (64 MiB of address
+///   space each, reserved when a thread first allocates, or not, depending on what is left at
+///   that moment) make the memory checks guesses (the same run finished, was refused or
+///   aborted from one try to the next), and huge-page alignment would take more of it.
 #[cfg(all(target_os = "linux", target_env = "gnu"))]
-fn one_malloc_heap_under_an_address_space_limit() {
+fn malloc_settings_read_at_start() {
     use std::os::unix::process::CommandExt;
-    if tbn::memory::address_space_limit().is_none()
-        || std::env::var_os("MALLOC_ARENA_MAX").is_some()
-    {
+    let limited = tbn::memory::address_space_limit().is_some();
+    let tunables = std::env::var("GLIBC_TUNABLES").unwrap_or_default();
+    let huge_pages = !limited && !tunables.contains("glibc.malloc.hugetlb");
+    let one_heap = limited && std::env::var_os("MALLOC_ARENA_MAX").is_none();
+    if !huge_pages && !one_heap {
         return;
     }
     let Ok(executable) = std::env::current_exe() else {
@@ -148,8 +158,20 @@ fn one_malloc_heap_under_an_address_space_limit() {
     if let Some(name) = arguments.next() {
         command.arg0(name);
     }
+    command.args(arguments);
+    if huge_pages {
+        let joined = if tunables.is_empty() {
+            "glibc.malloc.hugetlb=1".to_string()
+        } else {
+            format!("{tunables}:glibc.malloc.hugetlb=1")
+        };
+        command.env("GLIBC_TUNABLES", joined);
+    }
+    if one_heap {
+        command.env("MALLOC_ARENA_MAX", "1");
+    }
     // `exec` returns only when it failed.
-    let _ = command.args(arguments).env("MALLOC_ARENA_MAX", "1").exec();
+    let _ = command.exec();
 }
 
 /// Starts the worker threads, as many as the cores (or `RAYON_NUM_THREADS`) and an
