@@ -90,11 +90,11 @@ fn measure(
     single: &rayon::ThreadPool,
 ) -> Vec<Row> {
     // Best of five up to 1M triangles (one run of a 1M mesh varies by 10-20 % on a shared
-    // machine), the same count for every column; two from 4M on.
-    let runs = if mesh.triangle_count() >= 4_000_000 {
-        2
-    } else {
-        5
+    // machine), the same count for every column; three at 4M, two from 10M on.
+    let runs = match mesh.triangle_count() {
+        n if n >= 10_000_000 => 2,
+        n if n >= 4_000_000 => 3,
+        _ => 5,
     };
     let normals = tbn::normals::input_normals(mesh);
     let adjacency = tbn::mesh::Adjacency::build(&mesh.indices, mesh.vertex_count());
