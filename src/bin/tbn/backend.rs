@@ -144,17 +144,47 @@ fn gpu_results(
 
 /// `--backend auto` without `--device` or `--verify` runs on the CPU when the only Vulkan
 /// devices are software drivers (lavapipe): they run the same math on the same cores, slower.
+/// Where the kernel offers no GPU at all ([`no_gpu_device_node`]) the Vulkan loader is not
+/// asked.
 pub(crate) fn effective_backend(args: &RunArgs) -> Backend {
     let software_only = || {
-        tbn::gpu::list_devices().map_or(true, |devices| {
-            devices.iter().all(|d| d.kind == tbn::gpu::DeviceKind::Cpu)
-        })
+        no_gpu_device_node()
+            || tbn::gpu::list_devices().map_or(true, |devices| {
+                devices.iter().all(|d| d.kind == tbn::gpu::DeviceKind::Cpu)
+            })
     };
     if args.backend == Backend::Auto && args.device.is_none() && !args.verify && software_only() {
         Backend::Cpu
     } else {
         args.backend
     }
+}
+
+/// Whether this Linux machine has no device node a hardware Vulkan driver could use: every
+/// one works through a DRM render node (`/dev/dri/renderD*`: Mesa's drivers, AMDVLK), NVIDIA's
+/// (`/dev/nvidia*`) or WSL's (`/dev/dxg`). With none, the loader could list only software
+/// devices, and asking it loads every installed driver first (Mesa's three and LLVM on this
+/// project's machines: about a fifth of the CPU time of a 1M-triangle run). Elsewhere, and when
+/// `/dev` cannot be read, the loader is asked.
+fn no_gpu_device_node() -> bool {
+    if !cfg!(target_os = "linux") {
+        return false;
+    }
+    let names = |dir: &str| -> std::io::Result<Vec<String>> {
+        Ok(std::fs::read_dir(dir)?
+            .flatten()
+            .map(|entry| entry.file_name().to_string_lossy().into_owned())
+            .collect())
+    };
+    let Ok(devices) = names("/dev") else {
+        return false;
+    };
+    // No /dev/dri: no DRM device at all.
+    let render_nodes = names("/dev/dri").unwrap_or_default();
+    !(render_nodes.iter().any(|n| n.starts_with("renderD"))
+        || devices
+            .iter()
+            .any(|n| n.starts_with("nvidia") || n == "dxg"))
 }
 
 pub(crate) fn open_gpu(device: &Option<String>, algorithm: tbn::Algorithm) -> tbn::Result<Gpu> {
