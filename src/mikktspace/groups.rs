@@ -103,17 +103,12 @@ pub(crate) fn slot_vectors_batch(
         for &c in adjacency.corners_of(vertex) {
             let (face, k) = (c as usize / 3, c as usize % 3);
             let info = &topology.infos[face];
-            // SlotFace::of, from the face words already read.
-            let welded = &topology.corners[face * 3..face * 3 + 3];
-            faces.push(SlotFace {
-                ends: if info.flags & DEGENERATE != 0 {
-                    [NO_NEIGHBOR; 2]
-                } else {
-                    [welded[(k + 1) % 3], welded[(k + 2) % 3]]
-                },
-                flags: info.flags,
-                preserving: topology.preserving[face],
-            });
+            faces.push(SlotFace::of(
+                topology.corners,
+                topology.infos,
+                topology.preserving,
+                c,
+            ));
             let corner = &indices[face * 3..face * 3 + 3];
             let position = |j: usize| Vec3::from(positions.at(corner[j] as usize));
             let p1 = position(k);
