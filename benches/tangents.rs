@@ -1,7 +1,7 @@
 //! `cargo bench`: tbn against the tools people use, in one run. Not part of the test suite.
 //!
-//! For generated meshes (a smooth sphere, a noisy grid, a mirrored grid) of 10k to 10M
-//! triangles and the corpus files, it measures for both algorithms the CPU reference single- and
+//! For generated meshes (a smooth sphere, a noisy grid, a mirrored grid) of 10k to 4M
+//! triangles (10M with `TBN_BENCH_MAX=10000000`) and the corpus files, it measures for both algorithms the CPU reference single- and
 //! multi-threaded, the GPU backend (upload, each pass, download from timestamp queries), the
 //! peers (meshoptimizer 1.3's `meshopt_generateTangents` through the `meshopt` crate, in its
 //! MikkTSpace-compatible and default modes, single-threaded as it is; `bevy_mikktspace`, a port
@@ -12,7 +12,8 @@
 //! `gltf-transform tangents` when `node_modules/.bin/gltf-transform` exists, with peak memory
 //! (`TBN_BENCH_NO_END_TO_END=1` skips that part).
 //! Prints a table (million triangles per second, ratio to the peer, ratio to the floor) and
-//! writes it as JSON to target/bench.json. `TBN_BENCH_MAX=1000000` caps the sizes.
+//! writes it as JSON to target/bench.json. `TBN_BENCH_MAX` sets the largest size (4M by
+//! default, so the run stays under 10 minutes on two cores).
 
 #[path = "../tests/common/mod.rs"]
 mod common;
@@ -227,7 +228,7 @@ fn main() {
     let max: usize = std::env::var("TBN_BENCH_MAX")
         .ok()
         .and_then(|v| v.parse().ok())
-        .unwrap_or(10_000_000);
+        .unwrap_or(4_000_000);
     let gpu = tbn::gpu::Gpu::new(&Default::default())
         .map_err(|e| eprintln!("no GPU backend: {e}"))
         .ok();
