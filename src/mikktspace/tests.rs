@@ -9,6 +9,45 @@ use crate::view::{Strided, Uvs};
 use crate::Mesh;
 use glam::Vec3;
 
+/// A mesh's adjacency, unit normals and steps 2 and 4 one face at a time (nothing welded):
+/// what the step tests build their [`Topology`] from.
+struct Steps {
+    adjacency: Adjacency,
+    normals: Vec<[f32; 3]>,
+    infos: Vec<FaceInfo>,
+    preserving: Vec<bool>,
+}
+
+impl Steps {
+    fn of(mesh: &Mesh) -> Self {
+        let view = MeshView::from(mesh);
+        let adjacency = Adjacency::build(&mesh.indices, mesh.vertex_count());
+        let normals = unit_normals(mesh, &adjacency);
+        let infos: Vec<FaceInfo> = (0..mesh.triangle_count())
+            .map(|f| face_info(view.positions, view.uvs, view.indices, f))
+            .collect();
+        let preserving = (0..mesh.triangle_count())
+            .map(|f| face_orientation(&mesh.indices, &infos, &adjacency, f))
+            .collect();
+        Steps {
+            adjacency,
+            normals,
+            infos,
+            preserving,
+        }
+    }
+
+    fn topology<'a>(&'a self, mesh: &'a Mesh) -> Topology<'a> {
+        Topology {
+            normals: &self.normals,
+            corners: &mesh.indices,
+            adjacency: &self.adjacency,
+            infos: &self.infos,
+            preserving: &self.preserving,
+        }
+    }
+}
+
 /// Meshes whose faces take every branch of steps 2 and 5: degenerate and flat-UV faces,
 /// magnitudes around the smallest normal `f32`, overflowing bitangents.
 fn every_branch() -> Vec<Mesh> {
@@ -88,21 +127,8 @@ fn batched_face_infos_have_the_scalar_bits() {
 fn batched_slot_vectors_have_the_scalar_bits() {
     for mesh in every_branch() {
         let view = MeshView::from(&mesh);
-        let adjacency = Adjacency::build(&mesh.indices, mesh.vertex_count());
-        let normals = unit_normals(&mesh, &adjacency);
-        let infos: Vec<FaceInfo> = (0..mesh.triangle_count())
-            .map(|f| face_info(view.positions, view.uvs, view.indices, f))
-            .collect();
-        let preserving: Vec<bool> = (0..mesh.triangle_count())
-            .map(|f| face_orientation(&mesh.indices, &infos, &adjacency, f))
-            .collect();
-        let topology = Topology {
-            normals: &normals,
-            corners: &mesh.indices,
-            adjacency: &adjacency,
-            infos: &infos,
-            preserving: &preserving,
-        };
+        let steps = Steps::of(&mesh);
+        let topology = steps.topology(&mesh);
         let (mut scalar, mut batched, mut faces) = (Vec::new(), Vec::new(), Vec::new());
         for vertex in 0..mesh.vertex_count() {
             slot_vectors(view.positions, view.indices, &topology, vertex, &mut scalar);
@@ -123,8 +149,8 @@ fn batched_slot_vectors_have_the_scalar_bits() {
             start = end;
         }
         let one_by_one: Vec<SlotFace> = (0..mesh.vertex_count())
-            .flat_map(|v| adjacency.corners_of(v))
-            .map(|&c| SlotFace::of(&mesh.indices, &infos, &preserving, c))
+            .flat_map(|v| topology.adjacency.corners_of(v))
+            .map(|&c| SlotFace::of(&mesh.indices, topology.infos, topology.preserving, c))
             .collect();
         assert_eq!(faces, one_by_one);
         let bits = |v: &SlotVectors| {
@@ -220,23 +246,8 @@ fn the_one_simple_group_shortcut_gives_the_general_frames() {
         (degenerate, false),
     ] {
         let view = MeshView::from(&mesh);
-        let adjacency = Adjacency::build(&mesh.indices, mesh.vertex_count());
-        let normals = unit_normals(&mesh, &adjacency);
-        let triangles = 0..mesh.triangle_count();
-        let infos: Vec<FaceInfo> = triangles
-            .clone()
-            .map(|f| face_info(view.positions, view.uvs, view.indices, f))
-            .collect();
-        let preserving: Vec<bool> = triangles
-            .map(|f| face_orientation(&mesh.indices, &infos, &adjacency, f))
-            .collect();
-        let topology = Topology {
-            normals: &normals,
-            corners: &mesh.indices,
-            adjacency: &adjacency,
-            infos: &infos,
-            preserving: &preserving,
-        };
+        let steps = Steps::of(&mesh);
+        let topology = steps.topology(&mesh);
         let mut work = GroupScratch::default();
         let (mut vectors, mut with, mut without) = (Vec::new(), Vec::new(), Vec::new());
         let mut simple_vertices = 0;
@@ -255,10 +266,11 @@ fn the_one_simple_group_shortcut_gives_the_general_frames() {
             without.clear();
             without.resize(vectors.len(), empty);
             vertex_groups(&topology, vertex, &vectors, &mut work, &mut with);
-            let faces: Vec<SlotFace> = adjacency
+            let faces: Vec<SlotFace> = topology
+                .adjacency
                 .corners_of(vertex)
                 .iter()
-                .map(|&c| SlotFace::of(&mesh.indices, &infos, &preserving, c))
+                .map(|&c| SlotFace::of(&mesh.indices, topology.infos, topology.preserving, c))
                 .collect();
             let general = groups_of(
                 &topology,
