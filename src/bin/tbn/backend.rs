@@ -164,7 +164,7 @@ pub(crate) fn effective_backend(args: &RunArgs) -> Backend {
 /// one works through a DRM render node (`/dev/dri/renderD*`: Mesa's drivers, AMDVLK), NVIDIA's
 /// (`/dev/nvidia*`) or WSL's (`/dev/dxg`). With none, the loader could list only software
 /// devices, and asking it loads every installed driver first (Mesa's three and LLVM on this
-/// project's machines: about a fifth of the CPU time of a 1M-triangle run). Elsewhere, and when
+/// project's machines: about a quarter more CPU time for a 1M-triangle run). Elsewhere, and when
 /// `/dev` cannot be read, the loader is asked.
 fn no_gpu_device_node() -> bool {
     if !cfg!(target_os = "linux") {
