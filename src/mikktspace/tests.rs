@@ -9,6 +9,16 @@ use crate::view::{Strided, Uvs};
 use crate::Mesh;
 use glam::Vec3;
 
+/// A xorshift64 sequence from `state` (not zero): reproducible pseudo-random test inputs.
+fn xorshift(mut state: u64) -> impl FnMut() -> u64 {
+    move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state
+    }
+}
+
 /// A mesh's adjacency, unit normals and steps 2 and 4 one face at a time (nothing welded):
 /// what the step tests build their [`Topology`] from.
 struct Steps {
@@ -166,13 +176,8 @@ fn batched_slot_vectors_have_the_scalar_bits() {
 
 #[test]
 fn batched_one_group_frames_have_the_scalar_bits() {
-    let mut state = 0x9e37_79b9_7f4a_7c15u64;
-    let mut random = move || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        (state >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
-    };
+    let mut bits = xorshift(0x9e37_79b9_7f4a_7c15);
+    let mut random = move || (bits() >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0;
     let normals: Vec<[f32; 3]> = (0..203)
         .map(|k| {
             let n = Vec3::new(random(), random(), random()).normalize_or(Vec3::Z);
@@ -357,13 +362,7 @@ fn neighbours_from_the_vertex_rows_are_those_of_each_face() {
 
 #[test]
 fn sorting_by_hash_buckets_is_a_full_sort() {
-    let mut state = 0x2545_f491_4f6c_dd1du64;
-    let mut random = move || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        state
-    };
+    let mut random = xorshift(0x2545_f491_4f6c_dd1d);
     for n in [0, 1, 2, 7, 100, 5000, 70_000] {
         // Spread hashes, hashes sharing their top bits, and repeated hashes.
         for shape in 0..3 {
