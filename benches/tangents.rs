@@ -271,7 +271,7 @@ fn main() {
             rows.extend(measured);
         }
     }
-    let corpus = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data");
+    let corpus = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
     for file in [
         "NormalTangentMirrorTest/NormalTangentMirrorTest.glb",
         "NormalTangentTest/NormalTangentTest.glb",

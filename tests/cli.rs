@@ -1,5 +1,5 @@
 //! The real `tbn` binary: success paths, `info`, `devices`, `--json`, `--verify`, and bad inputs
-//! from ../shared/docs/robustness.md (each: exit 2, one line naming the problem, no panic, no
+//! from docs/robustness.md (each: exit 2, one line naming the problem, no panic, no
 //! output or temporary file).
 
 mod common;

@@ -1,4 +1,4 @@
-//! Whole-file conversions: every mesh in ../shared/data and the generated fixtures convert to
+//! Whole-file conversions: every mesh in tests/data and the generated fixtures convert to
 //! .glb and .gltf, keep everything else in the file, and pass the Khronos glTF validator
 //! (npm gltf-validator, through tests/validate.mjs) with 0 errors.
 

@@ -1,5 +1,5 @@
 //! The mikktspace CPU twin against the independent oracle (`bevy_mikktspace`, a port of the
-//! original C code) and the expected answers in ../shared/data.
+//! original C code) and the expected answers in tests/data.
 
 mod common;
 

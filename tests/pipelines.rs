@@ -56,7 +56,7 @@ fn errors(file: &Path) -> Option<u64> {
 #[test]
 fn quantized_and_meshopt_compressed_files_keep_their_attributes_and_match_float() {
     let dir = tempfile::tempdir().unwrap();
-    let corpus = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data");
+    let corpus = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data");
     let inputs: Vec<PathBuf> = [
         "NormalTangentTest/NormalTangentTest.glb",
         "NormalTangentMirrorTest/NormalTangentMirrorTest.glb",

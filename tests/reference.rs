@@ -1,6 +1,6 @@
 //! Tests of the CPU reference itself: analytic cases, invariants on generated meshes, mirror-seam
 //! splitting, fallbacks, determinism across thread counts, and the expected answers in
-//! ../shared/data.
+//! tests/data.
 
 mod common;
 

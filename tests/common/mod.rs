@@ -44,21 +44,17 @@ pub fn assert_no_validation_messages(gpu: &Gpu) {
     );
 }
 
-/// `../shared/data`, or a panic that says where it was looked for.
+/// The test corpus, `tests/data` (real meshes, each folder with its licence and source).
 pub fn corpus() -> PathBuf {
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data");
-    assert!(
-        root.is_dir(),
-        "the corpus folder {} is missing (tests read ../shared/data)",
-        root.display()
-    );
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+    assert!(root.is_dir(), "the corpus folder {} is missing", root.display());
     root
 }
 
 #[allow(unused_imports)]
 pub use tbn::tangents::angle_degrees;
 
-/// Every .obj, .gltf and .glb under `../shared/data`, sorted.
+/// Every .obj, .gltf and .glb under `tests/data`, sorted.
 pub fn corpus_mesh_files() -> Vec<PathBuf> {
     let mut files = Vec::new();
     let mut stack = vec![corpus()];
