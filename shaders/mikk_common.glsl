@@ -23,12 +23,19 @@ uint canonical(float x) {
     return bits == 0x80000000u ? 0u : bits;
 }
 
+// mikktspace::WeldNormals: the input normal's bits where it can be normalised (finite and not
+// zero), the unit normal's where sort_normals repaired it.
+vec3 weld_normal(uint v) {
+    vec3 n = input_normal(v);
+    return n != vec3(0.0) ? n : unit_normal(v);
+}
+
 uint weld_key(uint v, uint k) {
     if (k < 3u) {
         return canonical(vertex_position(v)[k]);
     }
     if (k < 6u) {
-        return canonical(unit_normal(v)[k - 3u]);
+        return canonical(weld_normal(v)[k - 3u]);
     }
     return canonical(vertex_uv(v)[k - 6u]);
 }

@@ -4,7 +4,7 @@
 #include "mikk_common.glsl"
 
 // Weld 1/2, one invocation per vertex: inserts the vertex into an open-addressing hash table
-// keyed by its position, unit normal and UV bits. A slot holds vertex + 1 (0 = empty). The
+// keyed by its position, weld normal and UV bits. A slot holds vertex + 1 (0 = empty). The
 // first vertex to reach an empty slot claims it; a vertex whose key is already there lowers the
 // slot to the smaller index (atomicMin), so after the pass each key's slot holds its lowest
 // vertex whatever the scheduling. Slots only ever change between vertices of one key.

@@ -40,6 +40,20 @@ fn agreement(
     reference: &[[f32; 4]],
     unreached_value: [f32; 4],
 ) -> Agreement {
+    agreement_with(name, mesh, reference, unreached_value, true)
+}
+
+/// [`agreement`]; with `well_conditioned` false, corners whose face tangent lies within 8
+/// degrees of the vertex normal, or where the reference sum cancelled to a zero vector, are left
+/// out: there the tangent is rounding noise, so an oracle fed normals one ulp off answers
+/// something else (a zero vector, or any direction).
+fn agreement_with(
+    name: &str,
+    mesh: &Mesh,
+    reference: &[[f32; 4]],
+    unreached_value: [f32; 4],
+    well_conditioned: bool,
+) -> Agreement {
     let ours = per_corner(&mikktspace::compute(mesh, "test").unwrap());
     let ordinary = ordinary_corner(mesh);
     let adjacency = tbn::mesh::Adjacency::build(&mesh.indices, mesh.vertex_count());
@@ -55,11 +69,33 @@ fn agreement(
     let mut kept_ordinary = Vec::new();
     let mut unreached_count = 0;
     for c in 0..ours.len() {
+        if !well_conditioned {
+            let view = tbn::MeshView::from(mesh);
+            let os = mikktspace::face_info(view.positions, view.uvs, view.indices, c / 3).os;
+            let n = normals[mesh.indices[c] as usize];
+            let parallel = glam::Vec3::from(os).dot(glam::Vec3::from(n)).abs() > 0.99;
+            if parallel || reference[c][..3] == [0.0; 3] {
+                continue;
+            }
+        }
         if unreached(c) {
             unreached_count += 1;
             let n = glam::Vec3::from(normals[mesh.indices[c] as usize]);
             let t = glam::Vec3::new(ours[c][0], ours[c][1], ours[c][2]);
-            assert_eq!(t, tbn::math::fallback_tangent(n), "{name} corner {c}");
+            assert_eq!(
+                t,
+                tbn::math::fallback_tangent(n),
+                "{name} corner {c}: flags {}, ours {:?}, reference {r:?}",
+                mikktspace::face_info(
+                    tbn::MeshView::from(mesh).positions,
+                    tbn::MeshView::from(mesh).uvs,
+                    &mesh.indices,
+                    c / 3
+                )
+                .flags,
+                ours[c],
+                r = reference[c]
+            );
         } else {
             kept_ours.push(ours[c]);
             kept_reference.push(reference[c]);
@@ -150,6 +186,73 @@ fn generated_meshes_agree_with_bevy_mikktspace() {
         let oracle = mikktspace_oracle(mesh);
         let a = agreement(name, mesh, &oracle, UNREACHED);
         assert_agrees(name, &a);
+    }
+}
+
+/// `mesh` with every corner its own vertex (the copies identical in position, normal and uv, as
+/// when a second UV set, a colour or a skin weight splits them in a file) and, with `nudge`, the
+/// normal of every other copy one ulp off in its largest component (as a normal decoded from
+/// compressed storage comes back): MikkTSpace welds the first kind and keeps the second apart.
+fn unwelded(mesh: &Mesh, nudge: bool) -> Mesh {
+    let mesh = mesh.clone().with_smooth_normals();
+    let normals = mesh.normals.as_ref().unwrap();
+    let corner = |c: usize| mesh.indices[c] as usize;
+    let copy_normal = |c: usize| {
+        let mut n = normals[corner(c)];
+        let largest = (0..3)
+            .max_by(|&a, &b| n[a].abs().total_cmp(&n[b].abs()))
+            .unwrap();
+        if nudge && c % 2 == 1 && n[largest] != 0.0 {
+            n[largest] = f32::from_bits(n[largest].to_bits() - 1);
+        }
+        n
+    };
+    let corners = 0..mesh.indices.len();
+    Mesh {
+        positions: corners.clone().map(|c| mesh.positions[corner(c)]).collect(),
+        uvs: corners.clone().map(|c| mesh.uvs[corner(c)]).collect(),
+        normals: Some(corners.clone().map(copy_normal).collect()),
+        indices: corners.map(|c| c as u32).collect(),
+    }
+}
+
+/// MikkTSpace sees only what its callbacks return: vertices equal in position, normal and uv
+/// bits are one vertex, whatever else tells them apart, and normals that differ in any bit keep
+/// vertices apart even where they normalise to the same vector.
+#[test]
+fn only_position_normal_and_uv_bits_decide_the_weld() {
+    let mut meshes = vec![
+        (
+            "mirrored torus".to_string(),
+            tbn::generate::mirrored_torus(24, 12),
+        ),
+        ("uv sphere".to_string(), tbn::generate::uv_sphere(24, 12)),
+    ];
+    for file in common::corpus_mesh_files() {
+        let scene = io::load(&file, &Limits::default()).unwrap();
+        let short = file
+            .strip_prefix(common::corpus())
+            .unwrap()
+            .display()
+            .to_string();
+        meshes.extend(
+            scene
+                .primitives
+                .into_iter()
+                .map(|p| (short.clone(), p.mesh)),
+        );
+    }
+    for (name, mesh) in &meshes {
+        for nudge in [false, true] {
+            let variant = unwelded(mesh, nudge);
+            let name = format!(
+                "{name}, unwelded{}",
+                if nudge { ", normals nudged" } else { "" }
+            );
+            let oracle = mikktspace_oracle(&variant);
+            let a = agreement_with(&name, &variant, &oracle, UNREACHED, !nudge);
+            assert_agrees(&name, &a);
+        }
     }
 }
 

@@ -26,10 +26,19 @@ fn pieces(mesh: &Mesh, algorithm: Algorithm) -> Vec<Vec<u32>> {
     let key = match algorithm {
         Algorithm::Lengyel => identity,
         Algorithm::Mikktspace => {
+            // The input normals the GPU is given (smooth ones when the mesh has none).
+            let input = crate::normals::input_normals(mesh);
+            let view = crate::MeshView {
+                normals: Some(crate::Strided::from_slice(&input)),
+                ..crate::MeshView::from(mesh)
+            };
             let adjacency = crate::mesh::Adjacency::build(&mesh.indices, mesh.vertex_count());
-            let normals = crate::normals::unit_normals(mesh, &adjacency);
-            let view = crate::MeshView::from(mesh);
-            crate::mikktspace::weld(view.positions, &normals, view.uvs)
+            let normals = crate::normals::unit_normals(view, &adjacency);
+            let weld_normals = crate::mikktspace::WeldNormals {
+                input: view.normals,
+                unit: &normals,
+            };
+            crate::mikktspace::weld(view.positions, weld_normals, view.uvs)
         }
     };
     let mut parent: Vec<u32> = (0..mesh.vertex_count() as u32).collect();

@@ -7,8 +7,10 @@
 //! The steps, each in its own file (GPU pass in parentheses):
 //!
 //! 1. `weld.rs`, `weld` (GPU: `weld_insert`, `weld_resolve`): vertices with identical position,
-//!    unit normal and UV bits (`-0.0` taken as `0.0`) are one *welded* vertex, named by its lowest
-//!    index. The topology below is that of welded vertices ([`Adjacency`] over the welded index
+//!    input normal and UV bits (`-0.0` taken as `0.0`; the unit normal where the input had to be
+//!    repaired) are one *welded* vertex, named by its lowest index: MikkTSpace compares what its
+//!    callbacks return, so nothing else a file stores (a second UV set, colours, skin weights)
+//!    keeps copies apart, and normals one bit apart do. The topology below is that of welded vertices ([`Adjacency`] over the welded index
 //!    buffer).
 //! 2. `faces.rs`, [`face_info`] (GPU: `mikk_faces`): a face is *degenerate* when two of its corners
 //!    share a position; it takes no part in the math. Otherwise, with `d1 = p2 - p1`,
@@ -55,10 +57,10 @@
 
 use crate::error::{Error, MeshProblem, Result};
 use crate::mesh::Adjacency;
-use crate::normals::unit_normals;
+use crate::normals::{smooth_normals, unit_normals};
 use crate::parallel::{fill_blocks, map_indices};
 use crate::tangents::Tangents;
-use crate::view::{Attribute, MeshView};
+use crate::view::{Attribute, MeshView, Strided};
 use std::borrow::Cow;
 
 mod assemble;
@@ -74,7 +76,7 @@ pub use faces::{face_info, FaceInfo};
 use faces::{face_infos, face_orientation, welded_corners};
 use frames::CornerFrame;
 use groups::{groups_of, one_group_frames, slot_vectors_batch, Topology};
-pub(crate) use weld::weld;
+pub(crate) use weld::{weld, WeldNormals};
 
 /// Face flag: the UV area is positive (MikkTSpace's `ORIENT_PRESERVING`).
 pub const PRESERVING: u32 = 1;
@@ -94,7 +96,21 @@ pub(crate) const FALLBACK: u32 = 1 << 31;
 /// Validates the mesh and runs steps 1-6 on the CPU (rayon across faces and vertices; the
 /// result does not depend on the thread count). `context` names the mesh in errors.
 pub fn compute<'a>(mesh: impl Into<MeshView<'a>>, context: &str) -> Result<Tangents> {
-    let mesh = &mesh.into();
+    let mesh = mesh.into();
+    crate::tangents::validate(&mesh, context)?;
+    // A mesh without normals is given smooth ones, as the GPU backend uploads them: they are
+    // its input normals, welded on bit for bit.
+    let smooth;
+    let mesh = &match mesh.normals {
+        Some(_) => mesh,
+        None => {
+            smooth = smooth_normals(mesh.positions, mesh.indices);
+            MeshView {
+                normals: Some(Strided::from_slice(&smooth)),
+                ..mesh
+            }
+        }
+    };
     match mesh.packed() {
         Some((positions, uvs)) => compute_with(mesh, positions, uvs, context),
         None => compute_with(mesh, mesh.positions, mesh.uvs, context),
@@ -108,7 +124,6 @@ fn compute_with(
     uvs: impl Attribute<2>,
     context: &str,
 ) -> Result<Tangents> {
-    crate::tangents::validate(mesh, context)?;
     let largest = mesh.indices.len().max(mesh.vertex_count());
     if largest > GROUP_ID as usize {
         return Err(Error::InvalidMesh {
@@ -121,7 +136,11 @@ fn compute_with(
     }
     let vertex_adjacency = Adjacency::build(mesh.indices, mesh.vertex_count());
     let normals = unit_normals(*mesh, &vertex_adjacency);
-    let welded = weld(positions, &normals, uvs);
+    let weld_normals = WeldNormals {
+        input: mesh.normals,
+        unit: &normals,
+    };
+    let welded = weld(positions, weld_normals, uvs);
     // Most files are already welded: then the welded topology is the input's.
     let nothing_welded = welded.iter().enumerate().all(|(v, &w)| w as usize == v);
     let (corners, adjacency) = if nothing_welded {

@@ -390,5 +390,25 @@ fn weld_names_the_lowest_identical_vertex() {
     let normals = [[0.0, 0.0, 1.0]; 3];
     let uvs = [[0.0, 0.0], [1.0, 0.0], [0.0, -0.0]];
     let (positions, uvs) = (Strided::from_slice(&positions), Strided::from_slice(&uvs));
-    assert_eq!(weld(positions, &normals, Uvs::v_up(uvs)), vec![0, 1, 0]);
+    assert_eq!(weld(positions, &normals[..], Uvs::v_up(uvs)), vec![0, 1, 0]);
+}
+
+#[test]
+fn weld_compares_input_normal_bits_and_repaired_unit_normals() {
+    let positions = [[0.0, 0.0, 0.0]; 4];
+    // One bit apart (they normalise to one vector), identical, and two zero normals repaired.
+    let input = [
+        [0.0, 0.0, 1.0],
+        [0.0, 0.0, 0.99999994],
+        [0.0, 0.0, 1.0],
+        [0.0; 3],
+    ];
+    let unit = [[0.0, 0.0, 1.0]; 4];
+    let uvs = [[0.0, 0.0]; 4];
+    let normals = WeldNormals {
+        input: Some(Strided::from_slice(&input)),
+        unit: &unit,
+    };
+    let (positions, uvs) = (Strided::from_slice(&positions), Strided::from_slice(&uvs));
+    assert_eq!(weld(positions, normals, Uvs::v_up(uvs)), vec![0, 1, 0, 0]);
 }

@@ -1,18 +1,45 @@
-//! Step 1: welding vertices with identical position, unit normal and UV bits.
+//! Step 1: welding vertices with identical position, input normal and UV bits.
 
+use crate::math::normalized;
 use crate::parallel::map_indices;
-use crate::view::Attribute;
+use crate::view::{Attribute, Strided};
+use glam::Vec3;
 
-/// The weld key of vertex `v`: its position, unit normal and UV bits, with `-0.0` as `0.0`.
-/// GPU twin: `weld_key` in `shaders/mikk_common.glsl`.
+/// The normal each vertex welds on: its input normal, bit for bit, where that can be normalised
+/// (MikkTSpace compares what its callback returns, so copies whose normals differ in the last bit
+/// stay apart even where they normalise to one vector); its unit normal where the input was
+/// repaired or the mesh has none. GPU twin: `weld_normal` in `shaders/mikk_common.glsl`.
+#[derive(Clone, Copy)]
+pub(crate) struct WeldNormals<'a> {
+    /// The mesh's own normals, when it has them.
+    pub input: Option<Strided<'a, 3>>,
+    /// The unit normals the math uses ([`crate::normals::unit_normals`]).
+    pub unit: &'a [[f32; 3]],
+}
+
+impl Attribute<3> for WeldNormals<'_> {
+    fn count(&self) -> usize {
+        self.unit.len()
+    }
+    #[inline(always)]
+    fn at(&self, v: usize) -> [f32; 3] {
+        match self.input.map(|input| input.get(v)) {
+            Some(n) if normalized(Vec3::from(n)).is_some() => n,
+            _ => self.unit[v],
+        }
+    }
+}
+
+/// The weld key of vertex `v`: its position, weld normal ([`WeldNormals`]) and UV bits, with
+/// `-0.0` as `0.0`. GPU twin: `weld_key` in `shaders/mikk_common.glsl`.
 pub(crate) fn weld_key(
     positions: impl Attribute<3>,
-    normals: &[[f32; 3]],
+    normals: impl Attribute<3>,
     uvs: impl Attribute<2>,
     v: usize,
 ) -> [u32; 8] {
     let [px, py, pz] = positions.at(v);
-    let [nx, ny, nz] = normals[v];
+    let [nx, ny, nz] = normals.at(v);
     let [u, w] = uvs.at(v);
     [px, py, pz, nx, ny, nz, u, w].map(|x| (x + 0.0).to_bits())
 }
@@ -26,7 +53,7 @@ pub(crate) fn weld_key(
 /// same answer on any thread count.
 pub(crate) fn weld(
     positions: impl Attribute<3>,
-    normals: &[[f32; 3]],
+    normals: impl Attribute<3>,
     uvs: impl Attribute<2>,
 ) -> Vec<u32> {
     let key = |v: u32| weld_key(positions, normals, uvs, v as usize);

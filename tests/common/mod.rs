@@ -47,7 +47,11 @@ pub fn assert_no_validation_messages(gpu: &Gpu) {
 /// The test corpus, `tests/data` (real meshes, each folder with its licence and source).
 pub fn corpus() -> PathBuf {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data");
-    assert!(root.is_dir(), "the corpus folder {} is missing", root.display());
+    assert!(
+        root.is_dir(),
+        "the corpus folder {} is missing",
+        root.display()
+    );
     root
 }
 
@@ -131,10 +135,37 @@ pub fn meshopt_tangents(mesh: &tbn::Mesh, normals: &[[f32; 3]], compatible: bool
     meshopt::generate_tangents(Some(&mesh.indices), &mesh.positions, normals, uvs, options)
 }
 
-/// [`bevy_tangents`] fed the unit normals tbn uses.
+/// [`bevy_tangents`] fed tbn's unit normals, welded as MikkTSpace welds the mesh's own: where
+/// copies of a vertex have normals that differ in their input bits but normalise to one vector,
+/// each further input is fed one ulp further off (a change of about 1e-5 degrees), so that the
+/// oracle keeps them apart as the C code given the input normals would.
 pub fn mikktspace_oracle(mesh: &tbn::Mesh) -> Vec<[f32; 4]> {
     let adjacency = tbn::mesh::Adjacency::build(&mesh.indices, mesh.vertex_count());
-    bevy_tangents(mesh, &tbn::normals::unit_normals(mesh, &adjacency))
+    let mut normals = tbn::normals::unit_normals(mesh, &adjacency);
+    if let Some(input) = &mesh.normals {
+        let bits = |v: &[f32]| v.iter().map(|x| (x + 0.0).to_bits()).collect::<Vec<u32>>();
+        let mut seen: std::collections::HashMap<Vec<u32>, Vec<Vec<u32>>> = Default::default();
+        for v in 0..mesh.vertex_count() {
+            if tbn::math::normalized(glam::Vec3::from(input[v])).is_none() {
+                continue; // repaired: welds on its unit normal
+            }
+            let key = [&mesh.positions[v][..], &normals[v], &mesh.uvs[v]].concat();
+            let inputs = seen.entry(bits(&key)).or_default();
+            let distinct = match inputs.iter().position(|i| *i == bits(&input[v])) {
+                Some(k) => k,
+                None => {
+                    inputs.push(bits(&input[v]));
+                    inputs.len() - 1
+                }
+            };
+            let n = &mut normals[v];
+            let largest = (0..3)
+                .max_by(|&a, &b| n[a].abs().total_cmp(&n[b].abs()))
+                .unwrap();
+            n[largest] = f32::from_bits(n[largest].to_bits() - distinct as u32);
+        }
+    }
+    bevy_tangents(mesh, &normals)
 }
 
 /// Agreement of per-corner tangents `ours` with `reference`: corners within 0.01 degrees, w
