@@ -17,6 +17,8 @@
 
 #[path = "../tests/common/mod.rs"]
 mod common;
+#[path = "../tests/fixtures/mod.rs"]
+mod fixtures;
 
 use std::path::Path;
 use std::process::Command;
@@ -278,7 +280,7 @@ fn main() {
         "obj/spot/spot_triangulated.obj",
         "obj/materialx/teapot.obj",
     ] {
-        if let Ok(scene) = tbn::io::load(&corpus.join(file), &Default::default()) {
+        if let Ok(scene) = tbn_formats::load(&corpus.join(file), &Default::default()) {
             let mesh = &scene.primitives[0].mesh;
             rows.extend(measure(
                 file.rsplit('/').next().unwrap_or(file),
@@ -364,7 +366,7 @@ fn main() {
 
     // End to end on a 1M-triangle .glb, next to gltf-transform.
     let dir = tempfile::tempdir().unwrap();
-    let tbn = env!("CARGO_BIN_EXE_tbn");
+    let tbn = fixtures::tbn_exe().to_str().expect("a UTF-8 target path");
     let mut end_to_end = serde_json::Value::Null;
     // TBN_BENCH_NO_END_TO_END=1 (scripts/device-check) skips it.
     let end_to_end_wanted = std::env::var("TBN_BENCH_NO_END_TO_END").map_or(true, |v| v != "1");

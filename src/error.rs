@@ -73,6 +73,7 @@ pub enum MeshProblem {
 
 /// Every error tbn reports. The `Display` form is one line with its context.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum Error {
     /// A mesh failed validation; `context` names the file and primitive.
     #[error("{context}: {problem}")]
@@ -125,7 +126,16 @@ pub enum Error {
     /// Two results that should agree do not (CPU versus GPU verification).
     #[error("verification failed: {0}")]
     Mismatch(String),
-    /// The caller asked for something that is not possible (bad flag combination, same input and output).
+    /// An argument is out of its range: a buffer range too small for what it must hold, a
+    /// stride that is not a non-zero multiple of 4, a scratch too small for the mesh.
+    #[error("{0}")]
+    InvalidArgument(String),
+    /// A required handle or buffer is null (named).
+    #[error("the {0} is null")]
+    NullHandle(String),
+    /// A call out of order or on the wrong object (a pending scratch recorded again, a scratch
+    /// of other pipelines), or something the caller asked for that is not possible (a bad flag
+    /// combination, the same input and output).
     #[error("{0}")]
     Usage(String),
 }

@@ -613,11 +613,17 @@ fn compute_with(
     };
     const CHUNK: usize = 3 << 14;
     #[cfg(feature = "parallel")]
-    {
+    if crate::parallel::workers_allowed() {
         use rayon::prelude::*;
         new_indices
             .par_chunks_mut(CHUNK)
             .zip(indices.par_chunks(CHUNK))
+            .enumerate()
+            .for_each(patch);
+    } else {
+        new_indices
+            .chunks_mut(CHUNK)
+            .zip(indices.chunks(CHUNK))
             .enumerate()
             .for_each(patch);
     }

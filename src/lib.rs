@@ -2,20 +2,19 @@
 //!
 //! Two algorithms ([`Algorithm`]): [`mikktspace`] (the default, what normal-map bakers use) and
 //! [`lengyel`] (Lengyel's method). Each module is the CPU reference and the specification; the
-//! `gpu` module runs the same steps as Vulkan compute passes. [`io`] reads OBJ and glTF and
-//! writes glTF.
+//! `gpu` module runs the same steps as Vulkan compute passes. Mesh files (OBJ, glTF) are the
+//! `tbn-formats` crate's, the command line the `tbn-cli` crate's.
 //!
 //! Conventions: texture coordinates inside the library are v-up (OBJ); `TANGENT.w` follows glTF,
 //! `bitangent = cross(normal, tangent.xyz) * w`; the tangent-space matrix has rows `t`, `n`, `b`.
 
 #![warn(missing_docs)]
 
+pub mod cpu;
 pub mod error;
 pub mod generate;
 #[cfg(feature = "gpu")]
 pub mod gpu;
-#[cfg(feature = "cli")]
-pub mod io;
 pub mod lengyel;
 pub mod math;
 pub mod memory;
@@ -28,38 +27,47 @@ pub(crate) mod parallel;
 pub mod tangents;
 pub mod view;
 
+pub use cpu::{CpuOptions, Threads};
 pub use error::{Error, MeshProblem, Result};
 pub use memory::ensure_memory;
 
 /// Which tangent algorithm to run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
-#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
+#[non_exhaustive]
 pub enum Algorithm {
     /// MikkTSpace's rules ([`mikktspace`]): matches Blender, Substance, xNormal, Marmoset and
     /// Unity bakes, and the glTF specification's choice for missing tangents.
     #[default]
-    #[cfg_attr(
-        feature = "cli",
-        value(
-            help = "MikkTSpace's rules: what Blender, Substance, xNormal, Marmoset and Unity bake with"
-        )
-    )]
     Mikktspace,
     /// Lengyel's method: summed face tangents, split at mirror seams ([`lengyel`]).
-    #[cfg_attr(
-        feature = "cli",
-        value(help = "Lengyel's method: summed face tangents, split at mirror seams")
-    )]
     Lengyel,
 }
 
 impl Algorithm {
+    /// Every algorithm, in the order of their C values (`TBN_ALGORITHM_*`).
+    pub const ALL: [Algorithm; 2] = [Algorithm::Mikktspace, Algorithm::Lengyel];
+
     /// The name used on the command line and in reports.
     pub fn name(self) -> &'static str {
         match self {
             Algorithm::Mikktspace => "mikktspace",
             Algorithm::Lengyel => "lengyel",
         }
+    }
+
+    /// One line on what the algorithm is, for help texts.
+    pub fn summary(self) -> &'static str {
+        match self {
+            Algorithm::Mikktspace => {
+                "MikkTSpace's rules: what Blender, Substance, xNormal, Marmoset and Unity bake with"
+            }
+            Algorithm::Lengyel => "Lengyel's method: summed face tangents, split at mirror seams",
+        }
+    }
+
+    /// The algorithm called `name` ([`Algorithm::name`]).
+    pub fn from_name(name: &str) -> Option<Algorithm> {
+        Algorithm::ALL.into_iter().find(|a| a.name() == name)
     }
 
     /// An upper bound on the memory the CPU backend allocates for a mesh (the sum of its
@@ -80,22 +88,19 @@ impl Algorithm {
             .saturating_add(vertices.saturating_mul(per_vertex))
     }
 
-    /// Validates `mesh` and computes its tangents on the CPU. `context` names it in errors;
-    /// [`Error::OutOfMemory`] when the system refuses [`Algorithm::cpu_working_memory`].
-    ///
-    /// `mesh` is a [`&Mesh`](Mesh) or a [`MeshView`] of buffers that live elsewhere (an engine's
-    /// interleaved vertices, read where they lie).
-    pub fn compute_cpu<'a>(self, mesh: impl Into<MeshView<'a>>, context: &str) -> Result<Tangents> {
-        let mesh = mesh.into();
-        memory::touch_worker_heaps();
-        memory::ensure_memory(
-            self.cpu_working_memory(mesh.triangle_count(), mesh.vertex_count()),
-            &format!("{context}: {} on the CPU", self.name()),
-        )?;
+    /// The most output vertices the algorithm makes for a mesh of `corners` indices and
+    /// `vertices` vertices (each split adds at most one vertex per corner for MikkTSpace, one
+    /// per vertex for Lengyel's method, whose seams split a vertex in two).
+    pub fn max_output_vertices(self, corners: usize, vertices: usize) -> usize {
         match self {
-            Algorithm::Mikktspace => mikktspace::compute(mesh, context),
-            Algorithm::Lengyel => lengyel::compute(mesh, context),
+            Algorithm::Mikktspace => vertices.saturating_add(corners),
+            Algorithm::Lengyel => vertices.saturating_mul(2),
         }
+    }
+
+    /// [`cpu::compute`] with this algorithm on the current pool.
+    pub fn compute_cpu<'a>(self, mesh: impl Into<MeshView<'a>>, context: &str) -> Result<Tangents> {
+        cpu::compute(mesh, &CpuOptions::new(self), context)
     }
 }
 pub use mesh::Mesh;

@@ -2,6 +2,34 @@
 //! without it): part counts and bounds, parallel maps and counts. Results never depend on how
 //! many threads ran.
 
+use std::cell::Cell;
+
+thread_local! {
+    /// Set while a call runs with [`crate::Threads::Calling`].
+    static CALLING_THREAD_ONLY: Cell<bool> = const { Cell::new(false) };
+}
+
+/// Whether steps may hand work to worker threads: with the `parallel` feature, unless this call
+/// runs on the calling thread only ([`on_calling_thread`]).
+#[inline]
+pub(crate) fn workers_allowed() -> bool {
+    cfg!(feature = "parallel") && !CALLING_THREAD_ONLY.with(Cell::get)
+}
+
+/// Runs `work` with every step on this thread: no worker thread is started or woken. Nothing
+/// inside hands work to a pool, so the flag (thread-local) is seen by all of it.
+pub(crate) fn on_calling_thread<R>(work: impl FnOnce() -> R) -> R {
+    /// Restores the flag as it was, also when `work` unwinds.
+    struct Restore(bool);
+    impl Drop for Restore {
+        fn drop(&mut self) {
+            CALLING_THREAD_ONLY.with(|flag| flag.set(self.0));
+        }
+    }
+    let _restore = Restore(CALLING_THREAD_ONLY.with(|flag| flag.replace(true)));
+    work()
+}
+
 /// Below this many items a step runs on the calling thread: handing it to the worker threads
 /// (a wake-up and a wait, tens of microseconds) costs more than the work. Results do not depend
 /// on it.
@@ -13,7 +41,7 @@ pub(crate) const SERIAL_BELOW: usize = 4096;
 pub(crate) fn all_of<T: Sync>(items: &[T], test: impl Fn(&T) -> bool + Sync) -> bool {
     let chunk = |part: &[T]| part.iter().fold(true, |ok, item| ok & test(item));
     #[cfg(feature = "parallel")]
-    if items.len() >= SERIAL_BELOW {
+    if items.len() >= SERIAL_BELOW && workers_allowed() {
         use rayon::prelude::*;
         return items.par_chunks(1 << 16).all(chunk);
     }
@@ -35,7 +63,7 @@ pub(crate) fn count_both(
     let counts = |i: usize| (usize::from(first(i)), usize::from(second(i)));
     let add = |a: (usize, usize), b: (usize, usize)| (a.0 + b.0, a.1 + b.1);
     #[cfg(feature = "parallel")]
-    if n >= SERIAL_BELOW {
+    if n >= SERIAL_BELOW && workers_allowed() {
         use rayon::prelude::*;
         return (0..n)
             .into_par_iter()
@@ -49,7 +77,7 @@ pub(crate) fn count_both(
 /// How many of `0..n` pass `test` (in parallel with the `parallel` feature).
 pub(crate) fn count_indices(n: usize, test: impl Fn(usize) -> bool + Sync + Send) -> usize {
     #[cfg(feature = "parallel")]
-    if n >= SERIAL_BELOW {
+    if n >= SERIAL_BELOW && workers_allowed() {
         use rayon::prelude::*;
         return (0..n)
             .into_par_iter()
@@ -73,7 +101,7 @@ pub(crate) fn write_zeros<T: bytemuck::Zeroable>(items: &mut [T]) {
 /// small mesh.
 pub(crate) fn parts(corners: usize) -> usize {
     #[cfg(feature = "parallel")]
-    if corners >= SERIAL_BELOW {
+    if corners >= SERIAL_BELOW && workers_allowed() {
         return rayon::current_num_threads().clamp(1, 8);
     }
     let _ = corners;
@@ -90,7 +118,7 @@ pub(crate) fn part_bounds(count: usize, parts: usize) -> Vec<usize> {
 /// so the result is the same.
 pub(crate) fn map_indices<T: Send>(n: usize, f: impl Fn(usize) -> T + Sync + Send) -> Vec<T> {
     #[cfg(feature = "parallel")]
-    if n >= SERIAL_BELOW {
+    if n >= SERIAL_BELOW && workers_allowed() {
         use rayon::prelude::*;
         return (0..n)
             .into_par_iter()
@@ -112,7 +140,7 @@ pub(crate) fn fill_blocks<T: Send + bytemuck::Zeroable>(
 ) -> Vec<T> {
     let mut items: Vec<T> = bytemuck::zeroed_vec(n);
     #[cfg(feature = "parallel")]
-    if n >= SERIAL_BELOW {
+    if n >= SERIAL_BELOW && workers_allowed() {
         use rayon::prelude::*;
         items
             .par_chunks_mut(block)
@@ -142,7 +170,7 @@ pub(crate) fn for_each_part<T: Send, R: Send>(
         rest = tail;
     }
     #[cfg(feature = "parallel")]
-    if pieces.len() > 1 {
+    if pieces.len() > 1 && workers_allowed() {
         use rayon::prelude::*;
         return pieces
             .into_par_iter()

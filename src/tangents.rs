@@ -7,7 +7,6 @@ use crate::view::MeshView;
 
 /// Counts of what happened to a mesh.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-#[cfg_attr(feature = "cli", derive(serde::Serialize))]
 pub struct Stats {
     /// Triangles processed.
     pub triangles: usize,

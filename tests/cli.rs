@@ -556,7 +556,7 @@ fn converts_obj_gltf_and_glb_and_reports_json() {
         for stage in ["load", "compute", "write", "total"] {
             assert!(report["timings_ms"][stage].as_f64().is_some(), "{stage}");
         }
-        let written = tbn::io::load(&dir.path().join(output), &Default::default()).unwrap();
+        let written = tbn_formats::load(&dir.path().join(output), &Default::default()).unwrap();
         assert_eq!(written.primitives.len(), 1);
     }
     assert!(
@@ -585,7 +585,7 @@ fn no_arguments_runs_the_demo_torus() {
         "{stdout}"
     );
     assert!(stdout.contains("split at mirror seams"), "{stdout}");
-    let scene = tbn::io::load(&dir.path().join("tbn-demo.glb"), &Default::default()).unwrap();
+    let scene = tbn_formats::load(&dir.path().join("tbn-demo.glb"), &Default::default()).unwrap();
     assert!(scene.primitives[0]
         .attributes
         .iter()
@@ -597,7 +597,7 @@ fn info_prints_diagnostics_and_writes_nothing() {
     let root = common::corpus();
     let dir = tempfile::tempdir().unwrap();
     let input = root.join("NormalTangentMirrorTest/NormalTangentMirrorTest.glb");
-    let out = Command::new(env!("CARGO_BIN_EXE_tbn"))
+    let out = Command::new(fixtures::tbn_exe())
         .args([
             std::ffi::OsStr::new("info"),
             input.as_os_str(),
@@ -635,7 +635,7 @@ fn gpu_backend_and_verify() {
     let dir = tempfile::tempdir().unwrap();
     let root = common::corpus();
     let input = root.join("NormalTangentTest/NormalTangentTest.glb");
-    let out = Command::new(env!("CARGO_BIN_EXE_tbn"))
+    let out = Command::new(fixtures::tbn_exe())
         .args([
             input.as_os_str(),
             "out.glb".as_ref(),
@@ -1112,7 +1112,7 @@ fn no_address_space_limit_aborts_the_process() {
                 match run.status.code() {
                     Some(0) => {
                         finished += 1;
-                        tbn::io::load(&output, &tbn::io::Limits::default()).unwrap();
+                        tbn_formats::load(&output, &tbn_formats::Limits::default()).unwrap();
                     }
                     Some(2) => {
                         refused += 1;

@@ -9,8 +9,8 @@ use fixtures::validate;
 
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
-use tbn::io::{self, Limits};
 use tbn::Algorithm;
+use tbn_formats::{self as io, Limits};
 
 fn convert(input: &Path, output: &Path, algorithm: Algorithm) {
     let scene = io::load(input, &Limits::default()).unwrap_or_else(|e| panic!("{e}"));
@@ -264,7 +264,7 @@ fn nothing_is_lost_and_split_vertices_carry_every_attribute() {
 }
 
 /// The bytes of accessor `index` of a loaded document (tightly packed views only).
-fn accessor_bytes(scene: &tbn::io::Scene, index: usize) -> Vec<u8> {
+fn accessor_bytes(scene: &tbn_formats::Scene, index: usize) -> Vec<u8> {
     let accessor = &scene.json["accessors"][index];
     let view = &scene.json["bufferViews"][accessor["bufferView"].as_u64().unwrap() as usize];
     let start = view["byteOffset"].as_u64().unwrap_or(0) as usize

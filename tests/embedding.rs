@@ -454,9 +454,9 @@ fn sixteen_bit_indices_and_v_down_uvs_give_the_same_bits_as_their_u32_v_up_twins
         let core = pipelines(&engine);
         let mut mesh = tbn::generate::mirrored_torus(30, 14);
         let mut v_down = mesh.clone();
-        v_down.uvs = tbn::io::flip_v(&mesh.uvs);
+        v_down.uvs = tbn_formats::flip_v(&mesh.uvs);
         // What the GPU reads back from v-down data: 1 - (1 - v), not always v.
-        mesh.uvs = tbn::io::flip_v(&v_down.uvs);
+        mesh.uvs = tbn_formats::flip_v(&v_down.uvs);
         for algorithm in [Algorithm::Mikktspace, Algorithm::Lengyel] {
             let run = |mesh: &tbn::Mesh, u16_indices: bool, uvs_v_down: bool| {
                 let mut upload = engine::upload(&engine, mesh, Layout::Interleaved);

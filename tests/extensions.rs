@@ -151,8 +151,8 @@ fn meshopt_compressed_files_decode_with_each_filter_and_match_the_same_file_unco
     let mesh = tbn::generate::mirrored_torus(24, 12);
     let v = mesh.vertex_count();
     let normals = tbn::normals::input_normals(&mesh).into_owned();
-    let uvs = tbn::io::flip_v(&mesh.uvs); // glTF's v-down
-                                          // Each stream as meshoptimizer's encoder and filters would leave it.
+    let uvs = tbn_formats::flip_v(&mesh.uvs); // glTF's v-down
+                                              // Each stream as meshoptimizer's encoder and filters would leave it.
     let oct: Vec<[i16; 4]> = meshopt::encode_filter_oct(
         &normals
             .iter()
@@ -489,7 +489,7 @@ fn integer_tangents_are_quantization_clean_and_read_back_within_their_error() {
     let dir = tempfile::tempdir().unwrap();
     fixtures::generate_torus(dir.path(), "torus.glb", 2000);
     let load = |name: &str| {
-        let scene = tbn::io::load(&dir.path().join(name), &Default::default()).unwrap();
+        let scene = tbn_formats::load(&dir.path().join(name), &Default::default()).unwrap();
         let primitive = scene.primitives.into_iter().next().unwrap();
         (
             primitive.tangents.expect("a TANGENT"),

@@ -2,6 +2,8 @@
 //! wait: one clear error, a device that still works afterwards, a clean teardown under the
 //! validation layers, and no output file from the command line.
 
+mod fixtures;
+
 mod common;
 
 use ash::vk;
@@ -89,7 +91,7 @@ fn run_cli(fault: &str, backend: &str) -> (std::process::Output, tempfile::TempD
     )
     .unwrap();
     // `--device 0`: auto uses a software driver only when asked.
-    let output = Command::new(env!("CARGO_BIN_EXE_tbn"))
+    let output = Command::new(fixtures::tbn_exe())
         .args([
             "quad.obj",
             "out.glb",
@@ -249,9 +251,9 @@ fn auto_backend_says_it_used_smaller_chunks() {
         tbn::generate::mirrored_torus(30, 16),
     ]);
     let budget = device_bytes(&scene_mesh, Algorithm::Mikktspace) * 7 / 10;
-    let scene = tbn::io::scene_from_mesh("two-tori", scene_mesh);
-    tbn::io::write_gltf_without_tangents(&scene, &dir.path().join("two.glb")).unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_tbn"))
+    let scene = tbn_formats::scene_from_mesh("two-tori", scene_mesh);
+    tbn_formats::write_gltf_without_tangents(&scene, &dir.path().join("two.glb")).unwrap();
+    let out = Command::new(fixtures::tbn_exe())
         .args(["two.glb", "out.glb", "--device", "0"])
         .env("TBN_DEVICE_MEMORY", budget.to_string())
         .current_dir(dir.path())

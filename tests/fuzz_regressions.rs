@@ -8,12 +8,12 @@ fn fuzz_crashers_are_clean_errors() {
     for entry in std::fs::read_dir(&dir).unwrap() {
         let path = entry.unwrap().path();
         let bytes = std::fs::read(&path).unwrap();
-        let limits = tbn::io::Limits {
+        let limits = tbn_formats::Limits {
             max_file_bytes: 1 << 20,
             max_elements: 1 << 16,
             max_json_bytes: 1 << 20,
         };
-        let error = tbn::io::load_bytes(&path, &bytes, &limits)
+        let error = tbn_formats::load_bytes(&path, &bytes, &limits)
             .expect_err("a crasher is not a valid file")
             .to_string();
         // The loader turns third-party panics into "... (panic message)" errors as a backstop;

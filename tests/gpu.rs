@@ -17,6 +17,7 @@ fn passes(algorithm: Algorithm) -> u32 {
     match algorithm {
         Algorithm::Lengyel => 14,
         Algorithm::Mikktspace => 23,
+        other => panic!("no pass count for {}", other.name()),
     }
 }
 
@@ -81,7 +82,7 @@ fn corpus_meshes() -> Vec<(String, Mesh)> {
     files
         .iter()
         .flat_map(|path| {
-            let scene = tbn::io::load(path, &Default::default()).unwrap();
+            let scene = tbn_formats::load(path, &Default::default()).unwrap();
             scene
                 .primitives
                 .into_iter()

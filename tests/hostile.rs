@@ -266,7 +266,7 @@ fn inputs_and_buffers_that_are_fifos_are_refused_without_blocking() {
 /// Starts tbn on `args` in `dir` and sends `signal` after `delay`; returns whether it was
 /// still running then.
 fn kill_after(dir: &Path, args: &[&str], signal: &str, delay: std::time::Duration) {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_tbn"))
+    let mut child = Command::new(fixtures::tbn_exe())
         .args(args)
         .current_dir(dir)
         .stdout(Stdio::null())
@@ -467,7 +467,7 @@ fn an_error_with_stderr_on_a_full_disk_exits_2_not_an_abort() {
         .write(true)
         .open("/dev/full")
         .unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_tbn"))
+    let out = Command::new(fixtures::tbn_exe())
         .args(["missing.obj", "out.glb"])
         .current_dir(dir.path())
         .stderr(full)
@@ -838,7 +838,7 @@ fn an_output_name_that_is_not_utf8_is_refused() {
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(dir.path().join("in.glb"), glb(&triangle_gltf(), &[])).unwrap();
     let name = std::ffi::OsStr::from_bytes(b"out\xff.gltf");
-    let out = Command::new(env!("CARGO_BIN_EXE_tbn"))
+    let out = Command::new(fixtures::tbn_exe())
         .arg("in.glb")
         .arg(name)
         .args(["--backend", "cpu"])
@@ -919,11 +919,12 @@ fn a_closed_or_full_stdout_never_hides_a_failure() {
     std::fs::create_dir(&input).unwrap();
     std::fs::write(input.join("good.obj"), CUBE_OBJ).unwrap();
     std::fs::write(input.join("bad.obj"), "v 0 0 0\nf 1 2 3\n").unwrap();
-    let tbn = env!("CARGO_BIN_EXE_tbn");
+    let tbn = fixtures::tbn_exe();
     let closed = Command::new("bash")
         .arg("-c")
         .arg(format!(
-            "'{tbn}' in --out-dir out --backend cpu | true; echo ${{PIPESTATUS[0]}}"
+            "'{}' in --out-dir out --backend cpu | true; echo ${{PIPESTATUS[0]}}",
+            tbn.display()
         ))
         .current_dir(dir.path())
         .output()
@@ -1014,7 +1015,7 @@ fn a_batch_of_100000_tiny_files_with_link_loops_converts_each_once() {
     }
     std::fs::write(input.join("0/0/bad.obj"), "v 0 0 0\nf 1 2 3\n").unwrap();
     let started = std::time::Instant::now();
-    let out = Command::new(env!("CARGO_BIN_EXE_tbn"))
+    let out = Command::new(fixtures::tbn_exe())
         .args(["in", "--out-dir", "out", "--backend", "cpu", "--json"])
         .current_dir(dir.path())
         .output()

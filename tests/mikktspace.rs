@@ -4,9 +4,9 @@
 mod common;
 
 use common::{mikktspace_oracle, Agreement};
-use tbn::io::{self, Limits};
 use tbn::mikktspace::{self, DEGENERATE, GROUP_WITH_ANY};
 use tbn::Mesh;
+use tbn_formats::{self as io, Limits};
 
 /// Output tangent of every corner (index order).
 fn per_corner(result: &tbn::Tangents) -> Vec<[f32; 4]> {

@@ -144,7 +144,7 @@ fn morph_gltf(dir: &std::path::Path) -> std::path::PathBuf {
         blob.extend_from_slice(bytes);
         views.len() - 1
     };
-    let uvs = tbn::io::flip_v(&mesh.uvs);
+    let uvs = tbn_formats::flip_v(&mesh.uvs);
     let v = mesh.vertex_count();
     let p = push(bytemuck::cast_slice(&mesh.positions));
     let n = push(bytemuck::cast_slice(mesh.normals.as_ref().unwrap()));
@@ -226,7 +226,7 @@ fn the_command_line_writes_target_tangents_the_morphed_mesh_has() {
     fixtures::assert_valid(std::slice::from_ref(&output));
     // Read back: base TANGENT plus target 0's displacement is tbn's tangent of the mesh moved
     // by target 0, corner by corner.
-    let scene = tbn::io::load(&output, &Default::default()).unwrap();
+    let scene = tbn_formats::load(&output, &Default::default()).unwrap();
     let primitive = &scene.primitives[0];
     let base = primitive.tangents.as_ref().unwrap();
     for k in [0, 2] {
@@ -355,7 +355,7 @@ fn target_tangents_follow_the_base_policy_kept_unless_overwrite() {
     ]);
     run(&["morph.gltf", "mikktspace.glb", "--backend", "cpu"]);
     let target_tangents = |name: &str| -> Vec<Vec<u8>> {
-        let scene = tbn::io::load(&dir.path().join(name), &Default::default()).unwrap();
+        let scene = tbn_formats::load(&dir.path().join(name), &Default::default()).unwrap();
         scene.primitives[0]
             .targets
             .iter()

@@ -34,7 +34,7 @@ fn run_tbn(dir: &Path, input: &Path, output: &str) -> PathBuf {
 
 /// The tangents of every primitive, per corner.
 fn corner_tangents(path: &Path) -> Vec<Vec<[f32; 4]>> {
-    let scene = tbn::io::load(path, &Default::default()).unwrap();
+    let scene = tbn_formats::load(path, &Default::default()).unwrap();
     scene
         .primitives
         .iter()

@@ -2,6 +2,8 @@
 //! stored image (regenerate with TBN_UPDATE_GOLDEN=1), and deliberately broken tangents showing
 //! as different lighting.
 
+mod fixtures;
+
 mod common;
 
 use tbn::gpu::preview::{self, Image, PreviewRequest};
@@ -153,7 +155,7 @@ fn preview_with_normal_map(
     name: &str,
     image: Option<(&str, &[u8])>,
 ) -> Image {
-    let generated = std::process::Command::new(env!("CARGO_BIN_EXE_tbn"))
+    let generated = std::process::Command::new(fixtures::tbn_exe())
         .args(["generate", "torus", "t.gltf", "--triangles", "2000"])
         .current_dir(dir)
         .output()
@@ -177,7 +179,7 @@ fn preview_with_normal_map(
         serde_json::to_vec(&doc).unwrap(),
     )
     .unwrap();
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_tbn"))
+    let out = std::process::Command::new(fixtures::tbn_exe())
         .args([
             "preview",
             &format!("{name}.gltf"),

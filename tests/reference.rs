@@ -318,7 +318,7 @@ fn huge_coordinates_with_small_triangles_stay_finite() {
 #[test]
 fn corpus_cube_obj_matches_its_expected_tangents() {
     let root = common::corpus();
-    let scene = tbn::io::load(
+    let scene = tbn_formats::load(
         &root.join("obj/mikktspace-crate-cube/cube.obj"),
         &Default::default(),
     )
@@ -366,7 +366,7 @@ fn corpus_cube_obj_matches_its_expected_tangents() {
 #[test]
 fn corpus_cube_glb_matches_its_expected_tangents_with_the_gltf_w_flip() {
     let root = common::corpus();
-    let scene = tbn::io::load(
+    let scene = tbn_formats::load(
         &root.join("mikktspace-wasm-cube/cube.glb"),
         &Default::default(),
     )
@@ -410,7 +410,7 @@ fn corpus_mirror_test_agrees_with_blender_on_w_at_every_corner() {
     let root = common::corpus();
     let path = root.join("NormalTangentMirrorTest/NormalTangentMirrorTest.glb");
     let (document, buffers, _) = gltf::import(&path).unwrap();
-    let scene = tbn::io::load(&path, &Default::default()).unwrap();
+    let scene = tbn_formats::load(&path, &Default::default()).unwrap();
     let gltf_primitive = document
         .meshes()
         .next()

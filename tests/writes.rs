@@ -1,12 +1,14 @@
 //! Safe writes: the target is the old file or the complete new one, also when tbn is killed
 //! mid-write; read-only folders and full disks give one clean error and leave nothing behind.
 
+mod fixtures;
+
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 fn tbn() -> Command {
-    let mut command = Command::new(env!("CARGO_BIN_EXE_tbn"));
+    let mut command = Command::new(fixtures::tbn_exe());
     command.env("RUST_BACKTRACE", "0");
     command
 }
@@ -166,7 +168,7 @@ fn new_outputs_get_the_usual_permissions_and_replaced_ones_keep_theirs() {
             .arg("-c")
             .arg(format!(
                 "umask 022; exec '{}' -q",
-                env!("CARGO_BIN_EXE_tbn")
+                fixtures::tbn_exe().display()
             ))
             .current_dir(dir.path())
             .status()

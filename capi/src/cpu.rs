@@ -1,9 +1,10 @@
 //! The CPU entry points, shaped like meshoptimizer's `meshopt_generateTangents`: strided
 //! attribute pointers (strides in bytes), optional indices, per-corner output; and a variant
 //! that returns tbn's vertex split. Both read the caller's buffers where they lie, through a
-//! borrowed [`MeshView`] (no copy of the vertices; NULL indices become the identity list).
+//! borrowed `MeshView` (no copy of the vertices; NULL indices become the identity list).
 
-use crate::{algorithm, check_flags, guard, tbn_status, Failure, TBN_INDICES_U16, TBN_UV_V_DOWN};
+use crate::{algorithm, check_flags, guard, tbn_status, Failure};
+use crate::{TBN_INDICES_U16, TBN_SINGLE_THREAD, TBN_UV_V_DOWN};
 use std::borrow::Cow;
 use tbn_core::packing::TangentFormat;
 use tbn_core::{MeshView, Strided, Tangents, Uvs};
@@ -56,7 +57,7 @@ unsafe fn indices_from<'a>(indices: *const u32, index_count: usize) -> Cow<'a, [
 /// describe, read where it lies (no copy of the vertices).
 ///
 /// # Safety
-/// As for [`tbn_generate_tangents`].
+/// As for `tbn_generate_tangents`.
 #[allow(clippy::too_many_arguments)]
 unsafe fn compute(
     indices: *const u32,
@@ -104,20 +105,22 @@ unsafe fn compute(
         normals,
         indices: &indices,
     };
-    let context = "mesh";
-    Ok(match algorithm(flags) {
-        tbn_core::Algorithm::Lengyel => tbn_core::lengyel::compute(mesh, context)?,
-        tbn_core::Algorithm::Mikktspace => tbn_core::mikktspace::compute(mesh, context)?,
-    })
+    let threads = if flags & TBN_SINGLE_THREAD != 0 {
+        tbn_core::Threads::Calling
+    } else {
+        tbn_core::Threads::CurrentPool
+    };
+    let options = tbn_core::CpuOptions::new(algorithm(flags)?).on(threads);
+    Ok(tbn_core::cpu::compute(mesh, &options, "mesh")?)
 }
 
 /// Tangents per corner: `result` receives `index_count * 4` floats, the tangent xyz and w
 /// (glTF's sign) of each corner, MikkTSpace by default or Lengyel's method with
-/// `TBN_LENGYEL`. Strides are in bytes and at least the attribute's size. `indices` may be
-/// NULL (corner `i` is vertex `i`); `normals` may be NULL (tbn computes area-weighted ones).
+/// `TBN_ALGORITHM_LENGYEL`. Strides are in bytes and at least the attribute's size. `indices` may be
+/// NULL (corner `i` is vertex `i`); `normals` may be NULL (tbn computes angle-weighted smooth ones).
 /// With `TBN_UV_V_DOWN` the uvs are read as glTF stores them.
 ///
-/// Returns `TBN_OK`, or a status with [`crate::tbn_last_error`] set: NULL pointers, strides
+/// Returns `TBN_OK`, or a status with `tbn_last_error` set: NULL pointers, strides
 /// smaller than the attribute, an index count that is not a multiple of 3, indices out of
 /// range, non-finite input, out of memory.
 ///
@@ -166,31 +169,28 @@ pub unsafe extern "C" fn tbn_generate_tangents(
     })
 }
 
-/// The most output vertices [`tbn_generate_tangents_split`] can make for a mesh:
-/// `2 V` with `TBN_LENGYEL`, `V + index_count` with MikkTSpace.
+/// The most output vertices `tbn_generate_tangents_split` can make for a mesh:
+/// `2 V` with `TBN_ALGORITHM_LENGYEL`, `V + index_count` with MikkTSpace.
 #[no_mangle]
 pub extern "C" fn tbn_max_output_vertices(
     index_count: usize,
     vertex_count: usize,
     flags: u32,
 ) -> usize {
-    match algorithm(flags) {
-        tbn_core::Algorithm::Lengyel => vertex_count.saturating_mul(2),
-        tbn_core::Algorithm::Mikktspace => vertex_count.saturating_add(index_count),
-    }
+    algorithm(flags).map_or(0, |a| a.max_output_vertices(index_count, vertex_count))
 }
 
 /// Tangents per vertex after tbn's split at mirrored-UV seams: `result_tangents` receives 4
 /// floats per output vertex, `result_indices` the `index_count` new indices, `result_sources`
 /// the input vertex each output vertex copies (the first `vertex_count` are the input's own),
 /// and `*result_vertex_count` the output vertex count. `capacity` is the room (in vertices) of
-/// `result_tangents` and `result_sources`: [`tbn_max_output_vertices`] is always enough; with
+/// `result_tangents` and `result_sources`: `tbn_max_output_vertices` is always enough; with
 /// less, a mesh that needs more fails with `TBN_ERROR_INVALID_ARGUMENT` and
 /// `*result_vertex_count` says how many it needs. The inputs are as for
-/// [`tbn_generate_tangents`].
+/// `tbn_generate_tangents`.
 ///
 /// # Safety
-/// As for [`tbn_generate_tangents`]; `result_tangents` holds `capacity * 4` writable floats,
+/// As for `tbn_generate_tangents`; `result_tangents` holds `capacity * 4` writable floats,
 /// `result_sources` `capacity` and `result_indices` `index_count` writable `uint32_t`, and
 /// `result_vertex_count` one `size_t`.
 #[no_mangle]
@@ -257,7 +257,7 @@ pub unsafe extern "C" fn tbn_generate_tangents_split(
     })
 }
 
-/// [`tbn_pack_tangents`] and [`crate::tbn_final_vertices::tangent_format`]: four 32-bit floats.
+/// `tbn_pack_tangents` and `tbn_final_vertices.tangent_format`: four 32-bit floats.
 pub const TBN_TANGENT_FLOAT: u32 = 0;
 /// Normalized 16-bit integers ×4 (xyzw): 2 words.
 pub const TBN_TANGENT_SNORM16: u32 = 1;
@@ -287,8 +287,8 @@ pub extern "C" fn tbn_tangent_format_words(format: u32) -> u32 {
     tangent_format(format).map_or(0, |f| f.words() as u32)
 }
 
-/// Packs `count` tangents (4 floats each: xyz and w, as [`tbn_generate_tangents`] gives them)
-/// into `result`, [`tbn_tangent_format_words`] words each, with the bits the GPU's final vertex
+/// Packs `count` tangents (4 floats each: xyz and w, as `tbn_generate_tangents` gives them)
+/// into `result`, `tbn_tangent_format_words` words each, with the bits the GPU's final vertex
 /// pass writes. `normals` (3 floats each, `normals_stride` bytes apart, normalised as tbn's
 /// passes normalise them) are needed by `TBN_TANGENT_QTANGENT16` only and may be NULL
 /// otherwise; a normal that cannot be normalised (zero or not finite) is refused.

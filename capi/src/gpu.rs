@@ -5,7 +5,7 @@
 //! the scratch retired only after its command buffer completed.
 
 use crate::{algorithm, check_flags, guard, problem_status, tbn_status, Failure};
-use crate::{TBN_INDICES_U16, TBN_UV_V_DOWN};
+use crate::{TBN_INDICES_U16, TBN_SINGLE_THREAD, TBN_UV_V_DOWN};
 use ash::vk::{self, Handle};
 use std::ffi::{c_char, c_void};
 use tbn_core::gpu::{
@@ -55,7 +55,7 @@ pub struct tbn_vertex_stream {
     pub stride: u64,
 }
 
-/// What [`tbn_gpu_record`] reads: indices (32-bit, or 16-bit with `TBN_INDICES_U16`), `vec3`
+/// What `tbn_gpu_record` reads: indices (32-bit, or 16-bit with `TBN_INDICES_U16`), `vec3`
 /// positions, `vec2` uvs (v-down with `TBN_UV_V_DOWN`) and `vec3` normals.
 #[repr(C)]
 #[derive(Debug, Clone, Copy)]
@@ -74,7 +74,7 @@ pub struct tbn_mesh_input {
     pub normals: tbn_vertex_stream,
 }
 
-/// What [`tbn_gpu_record`] writes; sizes from [`tbn_gpu_output_sizes`].
+/// What `tbn_gpu_record` writes; sizes from `tbn_gpu_output_sizes`.
 #[repr(C)]
 #[derive(Debug, Clone, Copy)]
 pub struct tbn_mesh_output {
@@ -88,16 +88,16 @@ pub struct tbn_mesh_output {
     pub vertices: *const tbn_final_vertices,
 }
 
-/// Most engine streams a [`tbn_final_vertices`] copies.
+/// Most engine streams a `tbn_final_vertices` copies.
 pub const TBN_MAX_VERTEX_COPIES: u32 = 8;
 const _: () =
     assert!(TBN_MAX_VERTEX_COPIES as usize == tbn_core::gpu::final_vertices::MAX_VERTEX_COPIES);
 
-/// [`tbn_final_vertices::flags`]: write the tangents.
+/// `tbn_final_vertices.flags`: write the tangents.
 pub const TBN_FINAL_TANGENTS: u32 = 1;
-/// [`tbn_final_vertices::flags`]: write the normals tbn replaced.
+/// `tbn_final_vertices.flags`: write the normals tbn replaced.
 pub const TBN_FINAL_NORMALS: u32 = 2;
-/// [`tbn_final_vertices::flags`]: write the `VkDrawIndexedIndirectCommand`.
+/// `tbn_final_vertices.flags`: write the `VkDrawIndexedIndirectCommand`.
 pub const TBN_FINAL_DRAW: u32 = 4;
 
 /// One engine stream copied for every output vertex from its source vertex.
@@ -134,7 +134,7 @@ pub struct tbn_final_vertices {
     /// `TBN_FINAL_*` bits.
     pub flags: u32,
     /// How the tangents are stored: a `TBN_TANGENT_*` value (0, `TBN_TANGENT_FLOAT`, is four
-    /// floats; the others are [`crate::tbn_pack_tangents`]'s bits).
+    /// floats; the others are `tbn_pack_tangents`'s bits).
     pub tangent_format: u32,
 }
 
@@ -159,11 +159,29 @@ fn final_vertices(f: &tbn_final_vertices) -> Result<FinalVertices, Failure> {
             words: c.words,
         });
     }
+    let known = TBN_FINAL_TANGENTS | TBN_FINAL_NORMALS | TBN_FINAL_DRAW;
+    if f.flags & !known != 0 {
+        return Err(Failure::invalid(format!(
+            "unknown tbn_final_vertices.flags {:#x}",
+            f.flags & !known
+        )));
+    }
     out.tangents = (f.flags & TBN_FINAL_TANGENTS != 0).then(|| stream(&f.tangents));
     out.tangent_format = crate::cpu::tangent_format(f.tangent_format)?;
     out.normals = (f.flags & TBN_FINAL_NORMALS != 0).then(|| stream(&f.normals));
     out.draw = (f.flags & TBN_FINAL_DRAW != 0).then(|| range(&f.draw));
     Ok(out)
+}
+
+/// [`check_flags`], and no flag that only the CPU entry points take.
+fn check_gpu_flags(flags: u32) -> Result<(), Failure> {
+    check_flags(flags)?;
+    if flags & TBN_SINGLE_THREAD != 0 {
+        return Err(Failure::invalid(
+            "TBN_SINGLE_THREAD is for the CPU entry points; the GPU core starts no thread",
+        ));
+    }
+    Ok(())
 }
 
 /// Byte sizes of the three output ranges.
@@ -178,7 +196,7 @@ pub struct tbn_output_sizes {
     pub info: u64,
 }
 
-/// The info header, decoded by [`tbn_decode_info`].
+/// The info header, decoded by `tbn_decode_info`.
 #[repr(C)]
 #[derive(Debug, Clone, Copy)]
 pub struct tbn_info {
@@ -255,7 +273,7 @@ pub unsafe extern "C" fn tbn_gpu_create(
 /// Destroys the pipelines (NULL: nothing). Scratch objects still alive keep what they need.
 ///
 /// # Safety
-/// `gpu` came from [`tbn_gpu_create`] and is not used again.
+/// `gpu` came from `tbn_gpu_create` and is not used again.
 #[no_mangle]
 pub unsafe extern "C" fn tbn_gpu_destroy(gpu: *mut tbn_gpu) {
     if !gpu.is_null() {
@@ -264,14 +282,21 @@ pub unsafe extern "C" fn tbn_gpu_destroy(gpu: *mut tbn_gpu) {
     }
 }
 
-/// The output sizes a mesh needs (`TBN_LENGYEL` in `flags` for Lengyel's method).
+/// The output sizes a mesh needs (`TBN_ALGORITHM_LENGYEL` in `flags` for Lengyel's method).
 #[no_mangle]
 pub extern "C" fn tbn_gpu_output_sizes(
     flags: u32,
     vertex_count: u32,
     triangle_count: u32,
 ) -> tbn_output_sizes {
-    let sizes = tbn_core::gpu::output_sizes(algorithm(flags), vertex_count, triangle_count);
+    let Ok(algorithm) = algorithm(flags) else {
+        return tbn_output_sizes {
+            tangents: 0,
+            indices: 0,
+            info: 0,
+        };
+    };
+    let sizes = tbn_core::gpu::output_sizes(algorithm, vertex_count, triangle_count);
     tbn_output_sizes {
         tangents: sizes.tangents,
         indices: sizes.indices,
@@ -283,7 +308,7 @@ pub extern "C" fn tbn_gpu_output_sizes(
 /// allocation, one descriptor pool), for the algorithm `flags` names.
 ///
 /// # Safety
-/// `gpu` came from [`tbn_gpu_create`]; `out` is writable.
+/// `gpu` came from `tbn_gpu_create`; `out` is writable.
 #[no_mangle]
 pub unsafe extern "C" fn tbn_scratch_create(
     gpu: *const tbn_gpu,
@@ -293,14 +318,14 @@ pub unsafe extern "C" fn tbn_scratch_create(
     out: *mut *mut tbn_scratch,
 ) -> tbn_status {
     guard(|| {
-        check_flags(flags)?;
+        check_gpu_flags(flags)?;
         if out.is_null() {
             return Err(Failure::null("out"));
         }
         // SAFETY: a live tbn_gpu (caller's contract).
         let gpu = unsafe { gpu.as_ref() }.ok_or_else(|| Failure::null("gpu"))?;
         let scratch = gpu.pipelines.create_scratch(ScratchCapacity {
-            algorithm: algorithm(flags),
+            algorithm: algorithm(flags)?,
             vertices: max_vertices,
             triangles: max_triangles,
         })?;
@@ -314,7 +339,7 @@ pub unsafe extern "C" fn tbn_scratch_create(
 ///
 /// # Safety
 /// Every command buffer recorded with it since it was last retired has completed (or will
-/// never run); `scratch` came from [`tbn_scratch_create`].
+/// never run); `scratch` came from `tbn_scratch_create`.
 #[no_mangle]
 pub unsafe extern "C" fn tbn_scratch_retire(scratch: *mut tbn_scratch) -> tbn_status {
     guard(|| {
@@ -330,7 +355,7 @@ pub unsafe extern "C" fn tbn_scratch_retire(scratch: *mut tbn_scratch) -> tbn_st
 /// uses, so that nothing the GPU may still use is destroyed.
 ///
 /// # Safety
-/// `scratch` came from [`tbn_scratch_create`] and is not used again.
+/// `scratch` came from `tbn_scratch_create` and is not used again.
 #[no_mangle]
 pub unsafe extern "C" fn tbn_scratch_destroy(scratch: *mut tbn_scratch) {
     if !scratch.is_null() {
@@ -357,14 +382,16 @@ fn stream(s: &tbn_vertex_stream) -> VertexStream {
 
 /// Records every pass for one mesh into the engine's `command_buffer` (a `VkCommandBuffer` in
 /// the recording state, on a queue with compute), with `scratch`, which becomes pending.
-/// `flags`: `TBN_LENGYEL`, `TBN_UV_V_DOWN`, `TBN_INDICES_U16`. Refuses (recording nothing) a
-/// pending scratch, ranges too small or past their buffer, offsets and strides that are not
-/// multiples of 4. Bad index or float values are not refused: the GPU reports them in the
-/// info header ([`tbn_decode_info`]) and stays in bounds.
+/// `flags`: a `TBN_ALGORITHM_*` value, `TBN_UV_V_DOWN`, `TBN_INDICES_U16`. Refuses (recording
+/// nothing, with the status the table at `tbn_status` gives) a pending scratch, ranges smaller
+/// than what they must hold, offsets and strides that are not multiples of 4. Bad index or
+/// float values are not refused: the GPU reports them in the info header (`tbn_decode_info`)
+/// and stays in bounds.
 ///
 /// # Safety
 /// The buffers are valid `STORAGE_BUFFER` buffers of the device, bound to memory, holding their
-/// ranges, outputs overlapping nothing; they and `scratch` stay alive until the command buffer
+/// ranges (tbn cannot know a `VkBuffer`'s size: a range that runs past its buffer is the
+/// caller's error, not refused), outputs overlapping nothing; they and `scratch` stay alive until the command buffer
 /// completes, and the scratch is retired only then. `gpu`, `scratch`, `input` and `output` are
 /// live objects of tbn or readable structs.
 #[no_mangle]
@@ -377,7 +404,7 @@ pub unsafe extern "C" fn tbn_gpu_record(
     output: *const tbn_mesh_output,
 ) -> tbn_status {
     guard(|| {
-        check_flags(flags)?;
+        check_gpu_flags(flags)?;
         // SAFETY: live tbn objects and readable structs, or NULL (caller's contract).
         let (gpu, scratch, input, output) = unsafe {
             (
@@ -420,7 +447,7 @@ pub unsafe extern "C" fn tbn_gpu_record(
             gpu.pipelines.record(
                 vk::CommandBuffer::from_raw(command_buffer as u64),
                 &mut scratch.scratch,
-                algorithm(flags),
+                algorithm(flags)?,
                 &input,
                 &output,
             )?
@@ -431,7 +458,7 @@ pub unsafe extern "C" fn tbn_gpu_record(
 
 /// Decodes the first `TBN_INFO_WORDS` words of an info buffer (read back by the engine) for a
 /// mesh of `vertex_count` vertices into `out`. Returns `out->problem`: `TBN_OK`, or the status
-/// of the first problem of the input, with [`crate::tbn_last_error`] the message the CPU would
+/// of the first problem of the input, with `tbn_last_error` the message the CPU would
 /// give.
 ///
 /// # Safety

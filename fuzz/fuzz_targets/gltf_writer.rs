@@ -6,10 +6,10 @@ use libfuzzer_sys::fuzz_target;
 use std::path::Path;
 
 fuzz_target!(|data: &[u8]| {
-    let limits = tbn::io::Limits { max_file_bytes: 1 << 20, max_elements: 1 << 16, max_json_bytes: 1 << 20 };
+    let limits = tbn_formats::Limits { max_file_bytes: 1 << 20, max_elements: 1 << 16, max_json_bytes: 1 << 20 };
     let name = if data.starts_with(b"glTF") { "fuzz.glb" } else { "fuzz.gltf" };
     let path = Path::new("/nonexistent-tbn-fuzz").join(name);
-    let Ok(scene) = tbn::io::load_bytes(&path, data, &limits) else {
+    let Ok(scene) = tbn_formats::load_bytes(&path, data, &limits) else {
         return;
     };
     let results: Vec<tbn::Tangents> = match scene
@@ -24,12 +24,12 @@ fuzz_target!(|data: &[u8]| {
     let dir = tempfile::tempdir().expect("a temporary folder");
     for output in ["out.glb", "out.gltf"] {
         let output = dir.path().join(output);
-        if tbn::io::write_gltf(&scene, &results, &output, Default::default()).is_err() {
+        if tbn_formats::write_gltf(&scene, &results, &output, Default::default()).is_err() {
             continue;
         }
-        let again = tbn::io::load(&output, &tbn::io::Limits::default())
+        let again = tbn_formats::load(&output, &tbn_formats::Limits::default())
             .unwrap_or_else(|e| panic!("tbn cannot read its own output: {e}"));
-        let triangles = |s: &tbn::io::Scene| -> usize {
+        let triangles = |s: &tbn_formats::Scene| -> usize {
             s.primitives.iter().map(|p| p.mesh.triangle_count()).sum::<usize>()
                 + s.copies.iter().map(|c| s.primitives[c.of].mesh.triangle_count()).sum::<usize>()
         };

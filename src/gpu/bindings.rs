@@ -84,7 +84,7 @@ pub(super) fn windows(
         .checked_add(needed)
         .is_none_or(|end| end > held)
     {
-        return Err(Error::Usage(format!(
+        return Err(Error::InvalidArgument(format!(
             "the {name} range ends past its buffer ({needed} bytes at offset {}, the buffer holds at most {held})",
             range.offset
         )));
@@ -202,7 +202,7 @@ pub(super) fn lay_out(
     ];
     for stream in [&input.positions, &input.uvs, &input.normals] {
         if stream.offset % 4 != 0 || stream.stride % 4 != 0 || stream.stride == 0 {
-            return Err(Error::Usage(
+            return Err(Error::InvalidArgument(
                 "vertex stream offsets and strides must be non-zero multiples of 4".into(),
             ));
         }
@@ -227,13 +227,13 @@ pub(super) fn lay_out(
         };
     for (binding, range, needed, name) in bindings {
         if range.offset % 4 != 0 || range.size < needed {
-            return Err(Error::Usage(format!(
+            return Err(Error::InvalidArgument(format!(
                 "the {name} range holds {} bytes at offset {}, {needed} needed (offsets multiples of 4)",
                 range.size, range.offset
             )));
         }
         if range.buffer == vk::Buffer::null() {
-            return Err(Error::Usage(format!("the {name} buffer is null")));
+            return Err(Error::NullHandle(format!("{name} buffer")));
         }
         let windows = windows(&range, needed, held(range.buffer), limits, name)?;
         let b = binding as usize;
@@ -314,11 +314,11 @@ mod tests {
         );
         let past = windows(&range(1, 64, 100), 100, 128, LIMITS, "uvs").unwrap_err();
         assert!(
-            matches!(&past, Error::Usage(m) if m.contains("uvs range ends past its buffer")),
+            matches!(&past, Error::InvalidArgument(m) if m.contains("uvs range ends past its buffer")),
             "{past}"
         );
         let wraps = windows(&range(1, u64::MAX - 3, 8), 8, u64::MAX, LIMITS, "info").unwrap_err();
-        assert!(matches!(wraps, Error::Usage(_)));
+        assert!(matches!(wraps, Error::InvalidArgument(_)));
     }
 
     /// A mesh of `v` vertices and `f` triangles, interleaved: positions, uvs and normals in one

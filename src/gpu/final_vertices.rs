@@ -128,7 +128,7 @@ fn bind(
 ) -> Result<Bound> {
     let start = range.offset + offset;
     if start % 4 != 0 || offset + needed > range.size {
-        return Err(Error::Usage(format!(
+        return Err(Error::InvalidArgument(format!(
             "the final {name} range holds {} bytes at offset {}, {} needed (multiples of 4)",
             range.size,
             range.offset,
@@ -203,12 +203,13 @@ impl FinalPlan {
         };
         let stride = |bytes: u64, name: &str| -> Result<u32> {
             if bytes % 4 != 0 || bytes == 0 {
-                return Err(Error::Usage(format!(
+                return Err(Error::InvalidArgument(format!(
                     "the final {name} stride {bytes} is not a non-zero multiple of 4"
                 )));
             }
-            u32::try_from(bytes / 4)
-                .map_err(|_| Error::Usage(format!("the final {name} stride {bytes} is too large")))
+            u32::try_from(bytes / 4).map_err(|_| {
+                Error::InvalidArgument(format!("the final {name} stride {bytes} is too large"))
+            })
         };
         let base = FinalParams {
             vertices: input.vertex_count,
@@ -236,7 +237,7 @@ impl FinalPlan {
         for copy in vertices.copies.iter().flatten() {
             let words = copy.words as u64;
             if words == 0 || 4 * words > copy.source_stride || 4 * words > copy.destination_stride {
-                return Err(Error::Usage(format!(
+                return Err(Error::InvalidArgument(format!(
                     "a final copy of {words} words does not fit its strides ({} and {} bytes)",
                     copy.source_stride, copy.destination_stride
                 )));
@@ -655,15 +656,24 @@ mod tests {
             destination: range(5, 0, 36 * 19),
             ..copy
         };
-        assert!(matches!(plan(&with(short), 1 << 20), Err(Error::Usage(_))));
+        assert!(matches!(
+            plan(&with(short), 1 << 20),
+            Err(Error::InvalidArgument(_))
+        ));
         let wide = VertexCopy { words: 10, ..copy };
-        assert!(matches!(plan(&with(wide), 1 << 20), Err(Error::Usage(_))));
+        assert!(matches!(
+            plan(&with(wide), 1 << 20),
+            Err(Error::InvalidArgument(_))
+        ));
         let odd = VertexCopy {
             source_stride: 38,
             source: range(1, 0, 400),
             ..copy
         };
-        assert!(matches!(plan(&with(odd), 1 << 20), Err(Error::Usage(_))));
+        assert!(matches!(
+            plan(&with(odd), 1 << 20),
+            Err(Error::InvalidArgument(_))
+        ));
         assert!(matches!(plan(&with(copy), 256), Err(Error::Unsupported(_))));
         let draw_only = FinalVertices {
             draw: Some(range(6, 0, 20)),

@@ -9,7 +9,7 @@ use super::pipelines::{dispatch_in_chunks, Pass, CHUNK, PARTS, PASSES};
 use super::scratch::Scratch;
 use super::scratch::ScratchLayout;
 use super::testing::LimitOverrides;
-use crate::error::{Error, Result};
+use crate::error::{Error, MeshProblem, Result};
 use crate::Algorithm;
 use ash::vk;
 use std::sync::Arc;
@@ -34,7 +34,10 @@ impl Shared {
         let vertices = input.vertex_count as u64;
         let faces = input.triangle_count as u64;
         if vertices == 0 || faces == 0 {
-            return Err(Error::Usage("a mesh needs at least one triangle".into()));
+            return Err(Error::InvalidMesh {
+                context: "the GPU mesh".into(),
+                problem: MeshProblem::NoTriangles,
+            });
         }
         let max_range = overrides
             .max_storage_buffer_range
@@ -158,10 +161,13 @@ impl Shared {
             )));
         }
         if algorithm == Algorithm::Mikktspace && 3 * faces > crate::mikktspace::GROUP_ID as u64 {
-            return Err(Error::Usage(format!(
-                "mikktspace handles at most {} corners per mesh",
-                crate::mikktspace::GROUP_ID
-            )));
+            return Err(Error::InvalidMesh {
+                context: "the GPU mesh".into(),
+                problem: MeshProblem::TooLarge {
+                    count: 3 * faces as usize,
+                    limit: crate::mikktspace::GROUP_ID as usize,
+                },
+            });
         }
         if !std::ptr::eq(Arc::as_ptr(&scratch.shared), self) {
             return Err(Error::Usage(
@@ -175,7 +181,7 @@ impl Shared {
             ));
         }
         if layout.vertex_words > scratch.vertex_words || layout.face_words > scratch.face_words {
-            return Err(Error::Usage(format!(
+            return Err(Error::InvalidArgument(format!(
                 "the scratch holds {} + {} words, this mesh needs {} + {}",
                 scratch.vertex_words, scratch.face_words, layout.vertex_words, layout.face_words
             )));

@@ -182,18 +182,20 @@ pub(super) fn assemble(
             scratch.frames = block_frames;
             extras
         };
-    #[cfg(feature = "parallel")]
-    let extras: Vec<Vec<([f32; 4], bool, u32)>> = {
-        use rayon::prelude::*;
-        tangents
-            .par_chunks_mut(BLOCK)
-            .zip(fallback.par_chunks_mut(BLOCK))
-            .enumerate()
-            .map_init(BlockScratch::default, block)
-            .collect()
-    };
-    #[cfg(not(feature = "parallel"))]
-    let extras: Vec<Vec<([f32; 4], bool, u32)>> = {
+    let extras: Vec<Vec<([f32; 4], bool, u32)>> = if crate::parallel::workers_allowed() {
+        #[cfg(feature = "parallel")]
+        {
+            use rayon::prelude::*;
+            tangents
+                .par_chunks_mut(BLOCK)
+                .zip(fallback.par_chunks_mut(BLOCK))
+                .enumerate()
+                .map_init(BlockScratch::default, block)
+                .collect()
+        }
+        #[cfg(not(feature = "parallel"))]
+        unreachable!("workers are allowed only with the parallel feature")
+    } else {
         let mut scratch = BlockScratch::default();
         tangents
             .chunks_mut(BLOCK)

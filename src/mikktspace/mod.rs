@@ -251,7 +251,7 @@ fn fill_rows<T: Send + bytemuck::Zeroable + Clone, S: Default>(
         blocks.push((range, items));
     }
     #[cfg(feature = "parallel")]
-    if blocks.len() > 1 {
+    if blocks.len() > 1 && crate::parallel::workers_allowed() {
         use rayon::prelude::*;
         blocks
             .into_par_iter()

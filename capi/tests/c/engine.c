@@ -82,6 +82,15 @@ static void cpu_bad_inputs(const uint32_t *indices, size_t index_count, const Ve
                   TBN_ERROR_INVALID_ARGUMENT);
     expect_status("unknown flag", per_corner(result, indices, index_count, vertices, v, 1u << 20),
                   TBN_ERROR_INVALID_ARGUMENT);
+    expect_status("unknown algorithm", per_corner(result, indices, index_count, vertices, v, 7),
+                  TBN_ERROR_INVALID_ARGUMENT);
+    expect_status("no triangles", per_corner(result, indices, 0, vertices, v, 0),
+                  TBN_ERROR_EMPTY_MESH);
+    /* The message of the last failure stays through a success. */
+    expect_status("a success after a failure", per_corner(result, indices, index_count, vertices, v, 0),
+                  TBN_OK);
+    CHECK(strstr(tbn_last_error(), "no triangles") != NULL, "tbn_last_error() after a success: '%s'",
+          tbn_last_error());
     uint32_t values[2] = {v, 0x3fffffffu};
     for (int k = 0; k < 2; k++) {
         memcpy(bad, indices, sizeof(uint32_t) * index_count);
@@ -96,7 +105,7 @@ static void cpu_bad_inputs(const uint32_t *indices, size_t index_count, const Ve
                   TBN_ERROR_NON_FINITE);
     memcpy(broken, vertices, sizeof(Vertex) * v);
     broken[5].uv[0] = INFINITY;
-    expect_status("infinite uv", per_corner(result, indices, index_count, broken, v, TBN_LENGYEL),
+    expect_status("infinite uv", per_corner(result, indices, index_count, broken, v, TBN_ALGORITHM_LENGYEL),
                   TBN_ERROR_NON_FINITE);
     free(result);
     free(bad);
@@ -284,9 +293,43 @@ typedef struct GpuResult {
 /* Records tbn with the final vertex pass writing the tangents as `tangent_format`, runs it, and
  * checks the final vertices against their sources and, for a packed format, against
  * tbn_pack_tangents of the float tangents. */
+/* A change to the inputs gpu_run records with: each row of the status table's GPU column. */
+typedef void (*Tweak)(tbn_mesh_input *input, tbn_final_vertices *final);
+
+static GpuResult gpu_run_tweaked(Gpu *gpu, tbn_gpu *core, tbn_scratch *scratch, uint32_t flags,
+                                 uint32_t tangent_format, const Vertex *vertices, uint32_t v,
+                                 const uint32_t *indices, uint32_t f, Tweak tweak);
+
 static GpuResult gpu_run(Gpu *gpu, tbn_gpu *core, tbn_scratch *scratch, uint32_t flags,
                          uint32_t tangent_format, const Vertex *vertices, uint32_t v,
                          const uint32_t *indices, uint32_t f) {
+    return gpu_run_tweaked(gpu, core, scratch, flags, tangent_format, vertices, v, indices, f, NULL);
+}
+
+static void odd_stride(tbn_mesh_input *input, tbn_final_vertices *final) {
+    (void)final;
+    input->positions.stride = 6;
+}
+static void null_index_buffer(tbn_mesh_input *input, tbn_final_vertices *final) {
+    (void)final;
+    input->indices.buffer = 0;
+}
+static void no_triangles(tbn_mesh_input *input, tbn_final_vertices *final) {
+    (void)final;
+    input->triangle_count = 0;
+}
+static void short_index_range(tbn_mesh_input *input, tbn_final_vertices *final) {
+    (void)final;
+    input->indices.size = 8;
+}
+static void unknown_final_flag(tbn_mesh_input *input, tbn_final_vertices *final) {
+    (void)input;
+    final->flags |= 1u << 9;
+}
+
+static GpuResult gpu_run_tweaked(Gpu *gpu, tbn_gpu *core, tbn_scratch *scratch, uint32_t flags,
+                                 uint32_t tangent_format, const Vertex *vertices, uint32_t v,
+                                 const uint32_t *indices, uint32_t f, Tweak tweak) {
     DEVICE_FN(vkAllocateCommandBuffers);
     DEVICE_FN(vkBeginCommandBuffer);
     DEVICE_FN(vkEndCommandBuffer);
@@ -302,6 +345,8 @@ static GpuResult gpu_run(Gpu *gpu, tbn_gpu *core, tbn_scratch *scratch, uint32_t
     memcpy(vertex_buffer.mapped, vertices, sizeof(Vertex) * v);
     memcpy(index_buffer.mapped, indices, sizeof(uint32_t) * 3 * f);
     tbn_output_sizes sizes = tbn_gpu_output_sizes(flags, v, f);
+    /* Flags naming no algorithm have no sizes (zeros): record with MikkTSpace's, to be refused. */
+    if (sizes.tangents == 0) sizes = tbn_gpu_output_sizes(0, v, f);
     Buffer tangents = buffer_new(gpu, sizes.tangents);
     Buffer out_indices = buffer_new(gpu, sizes.indices);
     Buffer info = buffer_new(gpu, sizes.info);
@@ -327,6 +372,7 @@ static GpuResult gpu_run(Gpu *gpu, tbn_gpu *core, tbn_scratch *scratch, uint32_t
         .flags = TBN_FINAL_TANGENTS | TBN_FINAL_NORMALS | TBN_FINAL_DRAW,
         .tangent_format = tangent_format,
     };
+    if (tweak) tweak(&input, &final);
     tbn_mesh_output output = {whole(&tangents), whole(&out_indices), whole(&info), &final};
     VkCommandBufferAllocateInfo allocate = {.sType = VK_STRUCTURE_TYPE_COMMAND_BUFFER_ALLOCATE_INFO,
                                             .commandPool = gpu->pool,
@@ -432,7 +478,7 @@ int main(int argc, char **argv) {
     expect_status("per corner, mikktspace", per_corner(corners, indices, n, vertices, v, 0), TBN_OK);
     fwrite(corners, sizeof(float), 4 * n, out);
     expect_status("per corner, lengyel",
-                  per_corner(corners, indices, n, vertices, v, TBN_LENGYEL), TBN_OK);
+                  per_corner(corners, indices, n, vertices, v, TBN_ALGORITHM_LENGYEL), TBN_OK);
     fwrite(corners, sizeof(float), 4 * n, out);
     /* Unindexed input: every corner its own vertex; the same per-corner tangents. */
     Vertex *unindexed = malloc(sizeof(Vertex) * n);
@@ -473,7 +519,7 @@ int main(int argc, char **argv) {
                   TBN_OK);
     tbn_scratch *scratch = NULL;
     expect_status("tbn_scratch_create", tbn_scratch_create(core, 0, v, f, &scratch), TBN_OK);
-    uint32_t flags[2] = {0, TBN_LENGYEL};
+    uint32_t flags[2] = {0, TBN_ALGORITHM_LENGYEL};
     for (int k = 0; k < 2; k++) {
         GpuResult r = gpu_run(&gpu, core, scratch, flags[k], TBN_TANGENT_FLOAT, vertices, v, indices, f);
         expect_status("gpu record", r.recorded, TBN_OK);
@@ -487,7 +533,7 @@ int main(int argc, char **argv) {
     uint32_t packed_formats[4] = {TBN_TANGENT_SNORM16, TBN_TANGENT_SNORM8, TBN_TANGENT_OCTAHEDRAL16,
                                   TBN_TANGENT_QTANGENT16};
     for (int k = 0; k < 4; k++) {
-        GpuResult r = gpu_run(&gpu, core, scratch, TBN_LENGYEL, packed_formats[k], vertices, v,
+        GpuResult r = gpu_run(&gpu, core, scratch, TBN_ALGORITHM_LENGYEL, packed_formats[k], vertices, v,
                               indices, f);
         expect_status("gpu record, packed", r.recorded, TBN_OK);
         free(r.tangents);
@@ -516,7 +562,7 @@ int main(int argc, char **argv) {
     Vertex *broken = malloc(sizeof(Vertex) * v);
     memcpy(broken, vertices, sizeof(Vertex) * v);
     broken[2].normal[0] = NAN;
-    r = gpu_run(&gpu, core, scratch, TBN_LENGYEL, TBN_TANGENT_FLOAT, broken, v, indices, f);
+    r = gpu_run(&gpu, core, scratch, TBN_ALGORITHM_LENGYEL, TBN_TANGENT_FLOAT, broken, v, indices, f);
     expect_status("gpu info, NaN normal", r.decoded, TBN_ERROR_NON_FINITE);
     free(r.tangents);
     free(r.indices);
@@ -525,7 +571,28 @@ int main(int argc, char **argv) {
     tbn_scratch *small = NULL;
     expect_status("tbn_scratch_create, small", tbn_scratch_create(core, 0, 3, 1, &small), TBN_OK);
     r = gpu_run(&gpu, core, small, 0, TBN_TANGENT_FLOAT, vertices, v, indices, f);
-    expect_status("gpu record, scratch too small", r.recorded, TBN_ERROR_USAGE);
+    expect_status("gpu record, scratch too small", r.recorded, TBN_ERROR_INVALID_ARGUMENT);
+    /* The status table, GPU column: the CPU's statuses for the same problems. */
+    struct {
+        const char *what;
+        Tweak tweak;
+        uint32_t flags;
+        tbn_status want;
+    } rows[] = {
+        {"gpu record, position stride 6", odd_stride, 0, TBN_ERROR_INVALID_ARGUMENT},
+        {"gpu record, index buffer 0", null_index_buffer, 0, TBN_ERROR_NULL_POINTER},
+        {"gpu record, no triangles", no_triangles, 0, TBN_ERROR_EMPTY_MESH},
+        {"gpu record, index range too small", short_index_range, 0, TBN_ERROR_INVALID_ARGUMENT},
+        {"gpu record, unknown final flag", unknown_final_flag, 0, TBN_ERROR_INVALID_ARGUMENT},
+        {"gpu record, unknown algorithm", NULL, 7, TBN_ERROR_INVALID_ARGUMENT},
+        {"gpu record, TBN_SINGLE_THREAD is for the CPU", NULL, TBN_SINGLE_THREAD,
+         TBN_ERROR_INVALID_ARGUMENT},
+    };
+    for (size_t k = 0; k < sizeof rows / sizeof rows[0]; k++) {
+        r = gpu_run_tweaked(&gpu, core, scratch, rows[k].flags, TBN_TANGENT_FLOAT, vertices, v,
+                            indices, f, rows[k].tweak);
+        expect_status(rows[k].what, r.recorded, rows[k].want);
+    }
     expect_status("gpu record, NULL input", tbn_gpu_record(core, gpu.device, scratch, 0, NULL, NULL),
                   TBN_ERROR_NULL_POINTER);
     expect_status("tbn_gpu_create, NULL device",

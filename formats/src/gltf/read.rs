@@ -11,20 +11,20 @@ use super::checks::{
 use super::glb::{parse_glb, GLB_MAGIC};
 use super::images::image_files;
 use super::FLOAT;
-use crate::error::{Error, Result};
-use crate::io::{
+use crate::{
     folder_of, read_capped, resolve_inside, FileId, Limits, PrimitiveCopy, RawAttribute, Scene,
     ScenePrimitive,
 };
-use crate::mesh::Mesh;
 use base64::Engine as _;
 use serde_json::{Map, Value};
 use std::borrow::Cow;
 use std::path::Path;
+use tbn::error::{Error, Result};
+use tbn::mesh::Mesh;
 
 /// Loads a glTF or GLB file's contents; owned contents give their BIN chunk to the scene
 /// without a copy.
-pub(in crate::io) fn load(path: &Path, bytes: Cow<'_, [u8]>, limits: &Limits) -> Result<Scene> {
+pub(crate) fn load(path: &Path, bytes: Cow<'_, [u8]>, limits: &Limits) -> Result<Scene> {
     let (json_range, bin_range) = if bytes.starts_with(GLB_MAGIC) {
         parse_glb(path, &bytes)?
     } else {
@@ -87,8 +87,7 @@ pub(in crate::io) fn load(path: &Path, bytes: Cow<'_, [u8]>, limits: &Limits) ->
     let mut reads = image_files(path, &json);
     let mut buffers = load_buffers(path, &json, bin, limits, &mut reads)?;
     let mut json = json;
-    let decoded =
-        crate::io::meshopt::decompress(path, &mut json, &mut buffers, limits.max_file_bytes)?;
+    let decoded = crate::meshopt::decompress(path, &mut json, &mut buffers, limits.max_file_bytes)?;
     let source = Source {
         path,
         json: &json,
@@ -118,7 +117,7 @@ pub(in crate::io) fn load(path: &Path, bytes: Cow<'_, [u8]>, limits: &Limits) ->
             let label = match mesh["name"].as_str() {
                 Some(name) => format!(
                     "mesh {mesh_index} '{}' primitive {primitive_index}",
-                    crate::io::name_for_message(name)
+                    crate::name_for_message(name)
                 ),
                 None => format!("mesh {mesh_index} primitive {primitive_index}"),
             };
@@ -192,7 +191,7 @@ fn load_buffers(
         let what = format!("buffers[{index}]");
         let mut data = match buffer["uri"].as_str() {
             // meshopt's fallback buffer: the compressed views decode into buffers of their own.
-            None if crate::io::meshopt::is_fallback(buffer) && !(index == 0 && bin.is_some()) => {
+            None if crate::meshopt::is_fallback(buffer) && !(index == 0 && bin.is_some()) => {
                 buffers.push(Vec::new());
                 continue;
             }
@@ -217,7 +216,7 @@ fn load_buffers(
                         path,
                         format!(
                             "{what}: uri '{}' is not valid percent-encoded UTF-8",
-                            crate::io::name_for_message(uri)
+                            crate::name_for_message(uri)
                         ),
                     )
                 })?;
@@ -357,7 +356,7 @@ fn load_primitive(
         if attribute.count() != vertex_count {
             return Err(Error::InvalidMesh {
                 context: format!("{}: {label}", path.display()),
-                problem: crate::MeshProblem::CountMismatch {
+                problem: tbn::MeshProblem::CountMismatch {
                     attribute: attribute.semantic.clone(),
                     expected: vertex_count,
                     found: attribute.count(),
@@ -395,7 +394,7 @@ fn load_primitive(
     if mode == 4 && list.len() % 3 != 0 {
         return Err(Error::InvalidMesh {
             context: format!("{}: {label}", path.display()),
-            problem: crate::MeshProblem::IndexCountNotMultipleOf3(list.len()),
+            problem: tbn::MeshProblem::IndexCountNotMultipleOf3(list.len()),
         });
     }
     if mode != 4 {
@@ -404,13 +403,13 @@ fn load_primitive(
         if listed > source.limits.max_elements {
             return Err(Error::InvalidMesh {
                 context: format!("{}: {label}", path.display()),
-                problem: crate::MeshProblem::TooLarge {
+                problem: tbn::MeshProblem::TooLarge {
                     count: listed,
                     limit: source.limits.max_elements,
                 },
             });
         }
-        crate::memory::ensure_memory(
+        tbn::memory::ensure_memory(
             listed.saturating_mul(4),
             &format!("{}: {label}: the strip or fan as triangles", path.display()),
         )?;
@@ -445,7 +444,7 @@ fn load_primitive(
     {
         return Err(Error::InvalidMesh {
             context: format!("{}: {label}", path.display()),
-            problem: crate::MeshProblem::CountMismatch {
+            problem: tbn::MeshProblem::CountMismatch {
                 attribute: "TANGENT".into(),
                 expected: mesh.vertex_count(),
                 found: tangents.as_ref().map_or(0, Vec::len),

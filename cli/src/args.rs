@@ -3,8 +3,8 @@
 use crate::preview::parse_size;
 use clap::{Parser, Subcommand, ValueEnum};
 use std::path::{Path, PathBuf};
-use tbn::io::{Limits, Scene};
 use tbn::Algorithm;
+use tbn_formats::{Limits, Scene};
 
 #[derive(Parser)]
 #[command(
@@ -55,7 +55,7 @@ pub(crate) enum Command {
         #[arg(long, default_value_t = 25.0, allow_negative_numbers = true)]
         pitch: f32,
         /// Tangent algorithm.
-        #[arg(long, value_enum, default_value_t = Algorithm::Mikktspace)]
+        #[arg(long, default_value = "mikktspace", value_parser = algorithm_parser())]
         algorithm: Algorithm,
         /// Vulkan device that renders: an index from `tbn devices` or part of its name.
         #[arg(long)]
@@ -129,7 +129,7 @@ pub(crate) struct RunArgs {
     #[arg(long)]
     pub(crate) out_dir: Option<PathBuf>,
     /// Tangent algorithm.
-    #[arg(long, value_enum, default_value_t = Algorithm::Mikktspace)]
+    #[arg(long, default_value = "mikktspace", value_parser = algorithm_parser())]
     pub(crate) algorithm: Algorithm,
     /// Where the math runs: auto takes a hardware GPU when there is one and otherwise the CPU
     /// (a software Vulkan driver such as lavapipe is slower than the CPU backend; --device or
@@ -176,8 +176,8 @@ impl RunArgs {
     /// `--only-normal-mapped`, `--uv-set`); the primitives left out are named in the scene's
     /// warnings.
     pub(crate) fn load_scene(&self, input: &Path) -> anyhow::Result<Scene> {
-        let mut scene = tbn::io::load(input, &self.limits.limits())?;
-        let left_out = scene.apply_tangent_policy(&tbn::io::TangentPolicy {
+        let mut scene = tbn_formats::load(input, &self.limits.limits())?;
+        let left_out = scene.apply_tangent_policy(&tbn_formats::TangentPolicy {
             overwrite: self.overwrite,
             only_normal_mapped: self.only_normal_mapped,
             uv_set: self.uv_set,
@@ -238,4 +238,12 @@ pub(crate) enum Backend {
     Gpu,
     /// The CPU reference implementation (multi-threaded).
     Cpu,
+}
+
+/// `--algorithm`: the library's algorithms by name, each with its summary in `--help`.
+fn algorithm_parser() -> impl clap::builder::TypedValueParser<Value = Algorithm> {
+    use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser};
+    let names = Algorithm::ALL.map(|a| PossibleValue::new(a.name()).help(a.summary()));
+    PossibleValuesParser::new(names)
+        .map(|name| Algorithm::from_name(&name).expect("clap accepts only the names it was given"))
 }

@@ -2,10 +2,10 @@
 //! substitution, as vectors of floats or indices.
 
 use super::FLOAT;
-use crate::error::{Error, Result};
-use crate::io::{Limits, RawAttribute, Sparse};
+use crate::{Limits, RawAttribute, Sparse};
 use serde_json::Value;
 use std::path::Path;
+use tbn::error::{Error, Result};
 
 /// What accessor reads need: the document, its buffers and where errors point.
 pub(super) struct Source<'a> {
@@ -78,7 +78,7 @@ const ZERO_FILLED_SLACK: usize = 64 << 20;
 
 /// `bytes` zeroed bytes, or an out-of-memory error naming `what` if the system refuses them.
 fn zeroed(bytes: usize, path: &Path, what: &str) -> Result<Vec<u8>> {
-    crate::memory::ensure_memory(bytes, &format!("{}: {what}", path.display()))?;
+    tbn::memory::ensure_memory(bytes, &format!("{}: {what}", path.display()))?;
     let mut data = Vec::new();
     data.try_reserve_exact(bytes).map_err(|_| {
         Error::OutOfMemory(format!(
@@ -315,20 +315,20 @@ impl Source<'_> {
 }
 
 /// Whether the document uses KHR_mesh_quantization (which allows more attribute types).
-pub(in crate::io) fn uses_quantization(json: &Value) -> bool {
+pub(crate) fn uses_quantization(json: &Value) -> bool {
     json["extensionsUsed"]
         .as_array()
         .is_some_and(|used| used.iter().any(|e| e == "KHR_mesh_quantization"))
 }
 
 /// A `TEXCOORD_n` attribute as the math reads it: floats (normalised integers scaled), v-up.
-pub(in crate::io) fn texture_coordinates(
+pub(crate) fn texture_coordinates(
     attribute: &RawAttribute,
     what: &str,
     path: &Path,
     quantized: bool,
 ) -> Result<Vec<[f32; 2]>> {
-    Ok(crate::io::flip_v(&to_vectors(
+    Ok(crate::flip_v(&to_vectors(
         attribute, what, path, quantized,
     )?))
 }
@@ -336,7 +336,7 @@ pub(in crate::io) fn texture_coordinates(
 /// Float vectors from a raw attribute: floats as they are, normalised integers scaled to [0, 1].
 /// The attribute's elements as float vectors. Without KHR_mesh_quantization (`quantized`) only
 /// the core types (float, normalized unsigned bytes and shorts) are read.
-pub(in crate::io) fn to_vectors<const N: usize>(
+pub(crate) fn to_vectors<const N: usize>(
     attribute: &RawAttribute,
     what: &str,
     path: &Path,

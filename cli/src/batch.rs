@@ -18,8 +18,8 @@ use std::process::ExitCode;
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 use tbn::gpu::Gpu;
-use tbn::io::FileId;
 use tbn::Error;
+use tbn_formats::FileId;
 
 /// Meshes at least this large get a spinner of their own while they compute.
 const SPINNER_TRIANGLES: usize = 2_000_000;
@@ -193,9 +193,9 @@ fn process(
         )));
     }
     let scene = args.load_scene(&job.input)?;
-    tbn::io::check_output(&job.output, &scene.reads)?;
+    tbn_formats::check_output(&job.output, &scene.reads)?;
     for warning in &scene.warnings {
-        eprintln!("tbn: warning: {}", tbn::io::printable(warning, 2000));
+        eprintln!("tbn: warning: {}", tbn_formats::printable(warning, 2000));
     }
     let algorithm = args.algorithm;
     let computed = match gpu {
@@ -218,7 +218,7 @@ fn process(
     if let Some(parent) = job.output.parent() {
         std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, e))?;
     }
-    tbn::io::write_gltf_consuming(
+    tbn_formats::write_gltf_consuming(
         scene,
         &computed.results,
         &job.output,
@@ -246,7 +246,7 @@ pub fn run(args: &RunArgs, out_dir: &Path) -> anyhow::Result<ExitCode> {
     let inputs: HashSet<FileId> = jobs.iter().filter_map(|j| FileId::of(&j.input)).collect();
     let created = first_missing_folder(out_dir);
     // Each worker's first allocation happens here, not inside a file's job.
-    tbn::memory::touch_worker_heaps();
+    crate::threads::touch_worker_heaps();
     std::fs::create_dir_all(out_dir).map_err(|e| Error::io(out_dir, e))?;
     let algorithm = args.algorithm;
     let backend = effective_backend(args);
@@ -277,7 +277,7 @@ pub fn run(args: &RunArgs, out_dir: &Path) -> anyhow::Result<ExitCode> {
                 gpu.as_ref().map_err(Clone::clone),
                 &inputs,
             )
-            .map_err(|e| tbn::io::printable(&one_line(&e), 2000));
+            .map_err(|e| tbn_formats::printable(&one_line(&e), 2000));
             bar.inc(1);
             if let Some(name) = job.input.file_name() {
                 bar.set_message(name.to_string_lossy().into_owned());
@@ -306,7 +306,7 @@ pub fn run(args: &RunArgs, out_dir: &Path) -> anyhow::Result<ExitCode> {
         eprintln!(
             "tbn: warning: did not follow {} link(s) leading out of the input folders, such as {}",
             outside_links.len(),
-            tbn::io::printable(&outside_links[0].display().to_string(), 200)
+            tbn_formats::printable(&outside_links[0].display().to_string(), 200)
         );
     }
     for row in &rows {

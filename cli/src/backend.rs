@@ -5,8 +5,8 @@ use crate::args::{Backend, RunArgs};
 use crate::one_line;
 use anyhow::bail;
 use tbn::gpu::{ContextOptions, Gpu, GpuTimings, LimitOverrides, Validation};
-use tbn::io::Scene;
 use tbn::{Error, Tangents};
+use tbn_formats::Scene;
 
 /// Results of one backend over a scene, with what ran them.
 pub(crate) struct Computed {

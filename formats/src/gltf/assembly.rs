@@ -2,7 +2,7 @@
 
 use super::accessors::{component_size, component_value};
 use super::{ARRAY_BUFFER, FLOAT};
-use crate::io::{RawAttribute, Sparse};
+use crate::{RawAttribute, Sparse};
 use serde_json::{json, Map, Value};
 
 /// The output buffer being assembled: one binary blob, with its bufferViews and accessors.

@@ -3,10 +3,10 @@
 
 use super::assembly::Assembly;
 use super::read::{decode_data_uri, percent_decode};
-use crate::error::{Error, Result};
-use crate::io::{folder_of, read_capped, resolve_inside, FileId, Scene, ScenePrimitive};
+use crate::{folder_of, read_capped, resolve_inside, FileId, Scene, ScenePrimitive};
 use serde_json::Value;
 use std::path::Path;
+use tbn::error::{Error, Result};
 
 /// The files the document's images name (those that resolve inside the input's folder), which
 /// the writer reads to embed them.
@@ -55,7 +55,7 @@ pub(super) fn embed_images(
                 warnings.push(format!("{what}: unknown image type; uri kept"));
                 continue;
             };
-            crate::memory::ensure_memory(
+            tbn::memory::ensure_memory(
                 assembly.blob.len() + bytes.len(),
                 &format!("{}: embedding {what}", scene.path.display()),
             )?;
@@ -83,7 +83,7 @@ pub(super) fn embed_images(
                         return Ok(None);
                     };
                     // The output buffer grows by the image (and may move while it does).
-                    crate::memory::ensure_memory(
+                    tbn::memory::ensure_memory(
                         assembly.blob.len() + bytes.len(),
                         &format!("{}: embedding {what}", scene.path.display()),
                     )?;

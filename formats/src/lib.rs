@@ -6,13 +6,13 @@ mod gltf;
 mod meshopt;
 mod obj;
 
-use crate::error::{Error, Result};
-use crate::mesh::Mesh;
-use crate::tangents::Tangents;
-use crate::view::Strided;
 use serde_json::Value;
 use std::io::Write;
 use std::path::{Component, Path, PathBuf};
+use tbn::error::{Error, Result};
+use tbn::mesh::Mesh;
+use tbn::tangents::Tangents;
+use tbn::view::Strided;
 
 pub(crate) use self::files::read_capped;
 pub use self::files::{remove_temporary_files_on_signals, FileId};
@@ -231,7 +231,7 @@ pub struct Scene {
 
 impl Scene {
     /// The tangents of each morph target of `primitive` on the split of `base` (its computed
-    /// tangents; see [`crate::morph`]), each morphed mesh computed by `compute` (the backend
+    /// tangents; see [`tbn::morph`]), each morphed mesh computed by `compute` (the backend
     /// that computed `base`, so that both backends give the same bits): one entry per target,
     /// `None` for a target that moves no position or normal. Also one line per target whose
     /// folds the base's split or handedness overrides.
@@ -240,7 +240,7 @@ impl Scene {
         primitive: &ScenePrimitive,
         base: &Tangents,
         mut compute: impl FnMut(&Mesh, &str) -> Result<Tangents>,
-    ) -> Result<(crate::morph::MorphTangents, Vec<String>)> {
+    ) -> Result<(tbn::morph::MorphTangents, Vec<String>)> {
         let mut targets = Vec::with_capacity(primitive.targets.len());
         let mut lines = Vec::new();
         for k in 0..primitive.targets.len() {
@@ -251,14 +251,14 @@ impl Scene {
                 continue;
             }
             let zeros = vec![[0.0; 3]; primitive.mesh.vertex_count()];
-            let mesh = crate::morph::morphed_mesh(
+            let mesh = tbn::morph::morphed_mesh(
                 &primitive.mesh,
                 positions.as_deref().unwrap_or(&zeros),
                 normals.as_deref(),
                 primitive.normals_generated,
             );
             let morphed = compute(&mesh, &label)?;
-            let result = crate::morph::displacements(base, &morphed);
+            let result = tbn::morph::displacements(base, &morphed);
             if result.split_disagreements + result.handedness_changes > 0 {
                 lines.push(format!(
                     "{label}: folds the mesh: {} vertices keep the base's split and {} its w \
@@ -361,7 +361,7 @@ impl Scene {
 }
 
 /// The normals the output's `NORMAL` holds: the file's own, with every zero or non-finite one
-/// (which the math replaced, [`crate::normals::unit_normal`]) written as its replacement.
+/// (which the math replaced, [`tbn::normals::unit_normal`]) written as its replacement.
 /// Changes only the written float `NORMAL` attribute, not the mesh the math reads, so the
 /// tangents keep their bits. Returns how many normals were replaced.
 fn repair_written_normals(primitive: &mut ScenePrimitive) -> usize {
@@ -369,7 +369,7 @@ fn repair_written_normals(primitive: &mut ScenePrimitive) -> usize {
         return 0;
     };
     let broken: Vec<usize> = (0..normals.len())
-        .filter(|&v| crate::math::normalized(glam::Vec3::from(normals[v])).is_none())
+        .filter(|&v| tbn::math::normalized(glam::Vec3::from(normals[v])).is_none())
         .collect();
     let Some(attribute) = primitive
         .attributes
@@ -382,9 +382,9 @@ fn repair_written_normals(primitive: &mut ScenePrimitive) -> usize {
         return 0;
     }
     let mesh = &primitive.mesh;
-    let adjacency = crate::mesh::Adjacency::build(&mesh.indices, mesh.vertex_count());
+    let adjacency = tbn::mesh::Adjacency::build(&mesh.indices, mesh.vertex_count());
     for &v in &broken {
-        let n = crate::normals::unit_normal(
+        let n = tbn::normals::unit_normal(
             Strided::from_slice(&mesh.positions),
             &mesh.indices,
             Strided::from_slice(normals),
@@ -427,7 +427,7 @@ pub fn load_bytes(path: &Path, bytes: &[u8], limits: &Limits) -> Result<Scene> {
 fn load_contents(path: &Path, bytes: std::borrow::Cow<'_, [u8]>, limits: &Limits) -> Result<Scene> {
     // The scene holds the file's data about three times over while it is built (buffers,
     // attributes, the math input).
-    crate::ensure_memory(
+    tbn::ensure_memory(
         bytes.len().saturating_mul(3),
         &format!("{}: loading", path.display()),
     )?;

@@ -16,7 +16,7 @@ pub(crate) struct RunReport {
     pub(crate) device: String,
     pub(crate) primitives: usize,
     /// Totals over the primitives (`triangles`, `vertices_in`, ... as fields of the report).
-    #[serde(flatten)]
+    #[serde(flatten, serialize_with = "stats_fields")]
     pub(crate) totals: Stats,
     pub(crate) generated_normals: usize,
     pub(crate) timings_ms: Timings,
@@ -108,4 +108,17 @@ impl Serialize for Ran {
     fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
         serializer.serialize_str(&self.to_string())
     }
+}
+
+/// The counts of [`Stats`] as fields of the report.
+fn stats_fields<S: Serializer>(stats: &Stats, serializer: S) -> Result<S::Ok, S::Error> {
+    let mut map = serializer.serialize_map(Some(7))?;
+    map.serialize_entry("triangles", &stats.triangles)?;
+    map.serialize_entry("vertices_in", &stats.vertices_in)?;
+    map.serialize_entry("vertices_out", &stats.vertices_out)?;
+    map.serialize_entry("split_vertices", &stats.split_vertices)?;
+    map.serialize_entry("degenerate_faces", &stats.degenerate_faces)?;
+    map.serialize_entry("mirrored_faces", &stats.mirrored_faces)?;
+    map.serialize_entry("fallback_vertices", &stats.fallback_vertices)?;
+    map.end()
 }

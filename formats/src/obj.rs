@@ -6,11 +6,11 @@ use super::{
     folder_of, new_gltf_json, read_capped, resolve_inside, Limits, RawAttribute, Scene,
     ScenePrimitive,
 };
-use crate::error::{Error, MeshProblem, Result};
-use crate::mesh::Mesh;
-use crate::normals::smooth_normals;
 use std::collections::HashMap;
 use std::path::Path;
+use tbn::error::{Error, MeshProblem, Result};
+use tbn::mesh::Mesh;
+use tbn::normals::smooth_normals;
 
 const MISSING: u32 = u32::MAX;
 
@@ -350,7 +350,7 @@ fn smooth_normals_sparse(flat_positions: &[f32], indices: &[u32]) -> Vec<[f32; 3
         .chunks_exact(3)
         .map(|c| [c[0], c[1], c[2]])
         .collect();
-    smooth_normals(crate::Strided::from_slice(&positions), indices)
+    smooth_normals(tbn::Strided::from_slice(&positions), indices)
 }
 
 fn collect4<T: Copy, E>(items: [Result<T, E>; 4]) -> Result<[T; 4], E> {

@@ -9,8 +9,8 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
-use tbn::io::Scene;
 use tbn::{Error, Tangents};
+use tbn_formats::Scene;
 
 /// Refuses an output that is not `.glb` or `.gltf`, or that is the input file itself (the
 /// files the input names are checked once it is loaded, and again as it is written).
@@ -26,8 +26,8 @@ pub(crate) fn check_output_name(input: &Path, output: &Path) -> anyhow::Result<(
             output.display()
         )));
     }
-    let input_file: Vec<_> = tbn::io::FileId::of(input).into_iter().collect();
-    tbn::io::check_output(output, &input_file)?;
+    let input_file: Vec<_> = tbn_formats::FileId::of(input).into_iter().collect();
+    tbn_formats::check_output(output, &input_file)?;
     Ok(())
 }
 
@@ -79,7 +79,7 @@ pub(crate) fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         .iter()
         .filter(|p| p.normals_generated)
         .count();
-    warnings.extend(tbn::io::write_gltf_consuming(
+    warnings.extend(tbn_formats::write_gltf_consuming(
         scene,
         results,
         &output,
@@ -119,7 +119,7 @@ pub(crate) fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
     } else {
         // --quiet silences information, not warnings.
         for warning in &report.warnings {
-            eprintln!("tbn: warning: {}", tbn::io::printable(warning, 2000));
+            eprintln!("tbn: warning: {}", tbn_formats::printable(warning, 2000));
         }
     }
     if !args.json && !args.quiet {
@@ -134,14 +134,14 @@ fn load_input(args: &RunArgs) -> anyhow::Result<(Scene, PathBuf)> {
         [input, output] => {
             check_output_name(input, output)?;
             let scene = args.load_scene(input)?;
-            tbn::io::check_output(output, &scene.reads)?;
+            tbn_formats::check_output(output, &scene.reads)?;
             (scene, output.clone())
         }
         [_] => bail!(Error::Usage(
             "missing OUTPUT: tbn INPUT OUTPUT.glb (see tbn --help)".into()
         )),
         [] => (
-            tbn::io::scene_from_mesh("mirrored-torus", tbn::generate::mirrored_torus(96, 48)),
+            tbn_formats::scene_from_mesh("mirrored-torus", tbn::generate::mirrored_torus(96, 48)),
             PathBuf::from("tbn-demo.glb"),
         ),
         _ => bail!(Error::Usage(

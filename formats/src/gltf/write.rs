@@ -6,13 +6,13 @@ use super::glb::glb_header;
 use super::images::{embed_images, percent_encode};
 use super::kept::{keep_input_data, plan_bin};
 use super::{ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, FLOAT};
-use crate::error::{Error, Result};
-use crate::io::files::{write_files, Placement, Target};
-use crate::io::{FileId, Scene, ScenePrimitive};
-use crate::packing::TangentFormat;
-use crate::tangents::Tangents;
+use crate::files::{write_files, Placement, Target};
+use crate::{FileId, Scene, ScenePrimitive};
 use serde_json::{json, Map, Value};
 use std::path::Path;
+use tbn::error::{Error, Result};
+use tbn::packing::TangentFormat;
+use tbn::tangents::Tangents;
 
 /// Writes `scene` with `results` (one per primitive) to `output` as `.glb` or `.gltf` (+ `.bin`
 /// beside it), atomically. Returns warnings (images that could not be embedded).
@@ -77,7 +77,7 @@ pub(super) fn write(
         .extension()
         .map(|e| e.eq_ignore_ascii_case("glb"))
         .unwrap_or(false);
-    crate::io::check_output(output, &scene.reads)?;
+    crate::check_output(output, &scene.reads)?;
     // The processed primitives get new data; their old accessors are referenced no more.
     let slots = scene
         .primitives

@@ -38,21 +38,24 @@ mod info;
 mod preview;
 mod report;
 mod run;
+mod threads;
 
 fn main() -> ExitCode {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     malloc_settings_read_at_start();
-    tbn::io::install_panic_hook();
+    tbn_formats::install_panic_hook();
     let cli = Cli::parse();
     let result = start_worker_threads()
-        .and_then(|()| match tbn::io::remove_temporary_files_on_signals() {
-            Err(error @ Error::OutOfMemory(_)) => Err(error.into()),
-            Err(error) => {
-                eprintln!("tbn: warning: {error}");
-                Ok(())
-            }
-            Ok(()) => Ok(()),
-        })
+        .and_then(
+            |()| match tbn_formats::remove_temporary_files_on_signals() {
+                Err(error @ Error::OutOfMemory(_)) => Err(error.into()),
+                Err(error) => {
+                    eprintln!("tbn: warning: {error}");
+                    Ok(())
+                }
+                Ok(()) => Ok(()),
+            },
+        )
         .and_then(|()| match &cli.command {
             Some(Command::Info {
                 input,
@@ -120,7 +123,7 @@ fn main() -> ExitCode {
                 Some(Error::Mismatch(_)) => 1,
                 _ => 2,
             };
-            eprintln!("tbn: {}", tbn::io::printable(&one_line(&error), 2000));
+            eprintln!("tbn: {}", tbn_formats::printable(&one_line(&error), 2000));
             ExitCode::from(code)
         }
     }
@@ -175,16 +178,18 @@ fn malloc_settings_read_at_start() {
 }
 
 /// Starts the worker threads, as many as the cores (or `RAYON_NUM_THREADS`) and an
-/// address-space limit allow ([`tbn::memory::worker_threads`]); one that cannot start is an
+/// address-space limit allow ([`crate::threads::worker_threads`]); one that cannot start is an
 /// out-of-memory error, not a panic inside the first parallel step.
 fn start_worker_threads() -> anyhow::Result<()> {
-    let threads = tbn::memory::worker_threads();
+    let threads = crate::threads::worker_threads();
     rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build_global()
         .map_err(|error| {
-            Error::OutOfMemory(format!("cannot start {threads} worker threads: {error}")).into()
-        })
+            Error::OutOfMemory(format!("cannot start {threads} worker threads: {error}"))
+        })?;
+    crate::threads::touch_worker_heaps();
+    Ok(())
 }
 
 /// The error and its causes on one line.

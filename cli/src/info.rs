@@ -5,7 +5,7 @@ use serde_json::json;
 use std::io::Write;
 use std::path::Path;
 use std::process::ExitCode;
-use tbn::io::Limits;
+use tbn_formats::Limits;
 
 pub(crate) fn devices() -> anyhow::Result<ExitCode> {
     let devices = tbn::gpu::list_devices()?;
@@ -34,7 +34,7 @@ pub(crate) fn devices() -> anyhow::Result<ExitCode> {
 }
 
 pub(crate) fn info(input: &Path, as_json: bool, limits: &Limits) -> anyhow::Result<ExitCode> {
-    let scene = tbn::io::load(input, limits)?;
+    let scene = tbn_formats::load(input, limits)?;
     let mut rows = Vec::new();
     for primitive in &scene.primitives {
         let tangents = tbn::mikktspace::compute(&primitive.mesh, &primitive.label)?;

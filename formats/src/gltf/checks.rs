@@ -2,19 +2,19 @@
 //! `gltf` crate's validation does not cover.
 
 use super::kept::names_no_binary_data;
-use crate::error::{Error, Result};
 use serde_json::Value;
 use std::path::Path;
+use tbn::error::{Error, Result};
 
 /// Required extensions that change how geometry is stored, which tbn cannot read (meshopt's
-/// it decodes, `crate::io::meshopt`).
+/// it decodes, `crate::meshopt`).
 const UNREADABLE_EXTENSIONS: &[&str] = &["KHR_draco_mesh_compression"];
 
 /// Refuses, before anything else is read, what tbn cannot carry through faithfully: a required
 /// extension it does not know (a loader must refuse those), and compressed geometry (decoding
 /// it is not supported yet; keeping it beside re-split attributes would leave stale data).
 pub(super) fn check_extensions(path: &Path, json: &Value) -> Result<()> {
-    let name = |e: &Value| crate::io::name_for_message(e.as_str().unwrap_or("?"));
+    let name = |e: &Value| crate::name_for_message(e.as_str().unwrap_or("?"));
     for extension in json["extensionsRequired"].as_array().into_iter().flatten() {
         let text = extension.as_str().unwrap_or("");
         if UNREADABLE_EXTENSIONS.contains(&text) {
@@ -23,7 +23,7 @@ pub(super) fn check_extensions(path: &Path, json: &Value) -> Result<()> {
                 format!("extensionsRequired names {text}, which tbn cannot decode (decompress the file first)"),
             ));
         }
-        if crate::io::meshopt::NAMES.contains(&text) {
+        if crate::meshopt::NAMES.contains(&text) {
             continue; // decoded as the buffers load
         }
         if !names_no_binary_data(text) {
@@ -181,7 +181,7 @@ pub(super) fn validate(path: &Path, root: &gltf::json::Root) -> Result<()> {
     let mut first: Option<String> = None;
     // gltf-json's validation itself panics on some dangling references (a POSITION naming a
     // missing accessor); such a panic is reported as the invalid reference it is.
-    crate::io::guarded(|| {
+    crate::guarded(|| {
         root.validate(root, gltf::json::Path::new, &mut |where_, error| {
             if first.is_some() || error == ValidationError::Unsupported {
                 return;

@@ -6,8 +6,8 @@ use anyhow::bail;
 use std::path::Path;
 use std::process::ExitCode;
 use tbn::gpu::ContextOptions;
-use tbn::io::Limits;
 use tbn::Error;
+use tbn_formats::Limits;
 
 pub(crate) fn parse_size(text: &str) -> Result<(u32, u32), String> {
     let (w, h) = text
@@ -143,8 +143,8 @@ pub(crate) fn preview(
             output.display()
         )));
     }
-    let scene = tbn::io::load(input, limits)?;
-    tbn::io::check_output(output, &scene.reads)?;
+    let scene = tbn_formats::load(input, limits)?;
+    tbn_formats::check_output(output, &scene.reads)?;
     let (results, _) = cpu_results(&scene, algorithm)?;
     let mut vertices = Vec::new();
     let mut indices = Vec::new();
@@ -187,7 +187,9 @@ pub(crate) fn preview(
         )));
     }
     let normal_map = match scene.primitives.as_slice() {
-        [only] => tbn::io::normal_texture_bytes(&scene, only).and_then(|b| decode_normal_map(&b)),
+        [only] => {
+            tbn_formats::normal_texture_bytes(&scene, only).and_then(|b| decode_normal_map(&b))
+        }
         _ => None,
     };
     let context = tbn::gpu::Context::new(&ContextOptions {
@@ -208,7 +210,7 @@ pub(crate) fn preview(
         },
     )?;
     fail_on_validation(context.take_messages())?;
-    tbn::io::write_file(output, &encode_png(&image)?, &scene.reads)?;
+    tbn_formats::write_file(output, &encode_png(&image)?, &scene.reads)?;
     println!(
         "{} -> {}: {}x{} preview of {} triangles ({} tangents, rendered on {}), normal map: {}",
         input.display(),

@@ -25,7 +25,7 @@ pub(crate) fn generate(kind: MeshKind, output: &Path, triangles: u64) -> anyhow:
             output.display()
         )));
     }
-    tbn::io::check_output(output, &[])?;
+    tbn_formats::check_output(output, &[])?;
     // The mesh (about 40 bytes a triangle with its normals) and the file being assembled.
     tbn::memory::ensure_memory(
         (triangles as usize).saturating_mul(100),
@@ -39,8 +39,8 @@ pub(crate) fn generate(kind: MeshKind, output: &Path, triangles: u64) -> anyhow:
         MeshKind::MirroredGrid => ("mirrored-grid", g::grid(side(2.0), 1.0, true)),
     };
     let count = mesh.triangle_count();
-    let scene = tbn::io::scene_from_mesh(name, mesh.with_smooth_normals());
-    tbn::io::write_gltf_without_tangents(&scene, output)?;
+    let scene = tbn_formats::scene_from_mesh(name, mesh.with_smooth_normals());
+    tbn_formats::write_gltf_without_tangents(&scene, output)?;
     println!("{}: {name}, {count} triangles", output.display());
     Ok(ExitCode::SUCCESS)
 }

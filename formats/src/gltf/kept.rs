@@ -5,10 +5,10 @@ use super::accessors::get_usize;
 use super::assembly::{Assembly, Entry};
 use super::read::percent_decode;
 use super::write::output_buffer;
-use crate::error::{Error, Result};
-use crate::io::{folder_of, read_capped, FileId, Scene};
+use crate::{folder_of, read_capped, FileId, Scene};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
+use tbn::error::{Error, Result};
 
 /// Where a `.gltf` output's buffer goes.
 pub(super) struct BinPlan {

@@ -3,9 +3,9 @@
 //! own, filters undone, and the extension leaves the document. The output is written
 //! uncompressed (tbn re-splits vertices, so the encoded streams could not be kept).
 
-use crate::error::{Error, Result};
 use serde_json::Value;
 use std::path::Path;
+use tbn::error::{Error, Result};
 
 /// The extension names, the older first.
 pub(super) const NAMES: [&str; 2] = ["EXT_meshopt_compression", "KHR_meshopt_compression"];
@@ -140,7 +140,7 @@ pub(super) fn decompress(
                 "{count} elements of {stride} bytes cannot come from {length} compressed bytes"
             )));
         }
-        crate::memory::ensure_memory(
+        tbn::memory::ensure_memory(
             decoded_bytes as usize,
             &format!("{}: decoding {what}", path.display()),
         )?;

@@ -6,8 +6,8 @@ use serde_json::json;
 use std::io::Write;
 use std::path::Path;
 use std::process::ExitCode;
-use tbn::io::{Limits, Scene};
 use tbn::Error;
+use tbn_formats::{Limits, Scene};
 
 /// One primitive's label, corner positions and corner tangents (index order).
 /// A primitive's label, corner positions and corner tangents (`None` without a float `VEC4`
@@ -56,7 +56,7 @@ pub(crate) fn compare(
         min_w_agreement,
         check_positions,
     } = *tolerance;
-    let (scene_a, scene_b) = (tbn::io::load(a, limits)?, tbn::io::load(b, limits)?);
+    let (scene_a, scene_b) = (tbn_formats::load(a, limits)?, tbn_formats::load(b, limits)?);
     let (corners_a, corners_b) = (corner_tangents(&scene_a), corner_tangents(&scene_b));
     if corners_a.len() != corners_b.len() {
         bail!(Error::Usage(format!(
