@@ -592,6 +592,37 @@ fn no_arguments_runs_the_demo_torus() {
         .any(|a| a.semantic == "NORMAL"));
 }
 
+/// The first command a newcomer runs shows the Vulkan path wherever a Vulkan driver is installed
+/// (lavapipe here), verified against the CPU; with no driver it says so and runs on the CPU.
+#[test]
+fn the_demo_runs_on_vulkan_where_a_driver_is_installed_and_says_why_not_elsewhere() {
+    let dir = tempfile::tempdir().unwrap();
+    if common::gpu().is_some() {
+        let out = tbn_in(dir.path(), &[]);
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(stdout.contains(" on gpu ("), "{stdout}");
+        assert!(stdout.contains("verified against the CPU"), "{stdout}");
+    }
+    let out = std::process::Command::new(fixtures::tbn_exe())
+        .current_dir(dir.path())
+        .env("VK_ICD_FILENAMES", dir.path().join("no-driver.json"))
+        .env("VK_DRIVER_FILES", dir.path().join("no-driver.json"))
+        .output()
+        .unwrap();
+    let (stdout, stderr) = (
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr),
+    );
+    assert!(out.status.success(), "{stderr}");
+    assert!(stdout.contains(" on cpu ("), "{stdout}");
+    assert!(stderr.contains("the demo ran on the CPU"), "{stderr}");
+}
+
 #[test]
 fn info_prints_diagnostics_and_writes_nothing() {
     let root = common::corpus();

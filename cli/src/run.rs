@@ -1,6 +1,6 @@
 //! `tbn INPUT OUTPUT`: load, compute on the chosen backend, optionally verify, write, report.
 
-use crate::args::RunArgs;
+use crate::args::{Backend, RunArgs};
 use crate::backend::{compute_scene, cpu_results, effective_backend, Ran};
 use crate::report::{RunReport, Timings, Verification};
 use crate::stdout;
@@ -50,6 +50,7 @@ pub(crate) fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         (scene, backend)
     });
     let (scene, output) = scene?;
+    let (backend, verify_gpu, demo_note) = demo_backend(args, backend);
     let loaded = Instant::now();
     let algorithm = args.algorithm;
     let triangles: usize = scene
@@ -61,7 +62,7 @@ pub(crate) fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
     let computed_scene = compute_scene(&scene, algorithm, backend, &args.device)?;
     spinner.set_message(format!("{}: writing", scene.path.display()));
     let computed = Instant::now();
-    let verification = match (args.verify, computed_scene.backend) {
+    let verification = match (verify_gpu, computed_scene.backend) {
         (false, _) => None,
         (true, Ran::Gpu) => Some(verify(&scene, algorithm, &computed_scene.results)?),
         (true, _) => bail!(Error::Usage(format!(
@@ -73,6 +74,7 @@ pub(crate) fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
     let results = &computed_scene.results;
     let mut warnings = scene.warnings.clone();
     warnings.extend(computed_scene.notes.iter().cloned());
+    warnings.extend(demo_note);
     let input = scene.path.display().to_string();
     let generated_normals = scene
         .primitives
@@ -126,6 +128,31 @@ pub(crate) fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         writeln!(stdout, "{}", report.summary())?;
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// The backend and `--verify` of this run. With no input and no backend named, the demo shows
+/// the Vulkan path whenever any Vulkan driver is installed (lavapipe included), verified
+/// against the CPU as `--verify` does; with none it runs on the CPU and says why.
+fn demo_backend(args: &RunArgs, backend: Backend) -> (Backend, bool, Option<String>) {
+    let demo = args.paths.is_empty() && args.backend == Backend::Auto && args.device.is_none();
+    if !demo {
+        return (backend, args.verify, None);
+    }
+    match tbn::gpu::list_devices() {
+        Ok(devices) if !devices.is_empty() => (Backend::Gpu, true, None),
+        Ok(_) => (
+            Backend::Cpu,
+            args.verify,
+            Some("the demo ran on the CPU: the Vulkan loader lists no device (install a driver; Mesa's lavapipe runs anywhere)".into()),
+        ),
+        Err(error) => (
+            Backend::Cpu,
+            args.verify,
+            Some(format!(
+                "the demo ran on the CPU: no Vulkan driver ({error}; install one: Mesa's lavapipe runs anywhere)"
+            )),
+        ),
+    }
 }
 
 /// The scene to process and where its output goes: the input, or the demo mesh without one.
