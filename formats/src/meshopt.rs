@@ -74,7 +74,8 @@ fn unfilter(data: &mut Vec<u8>, filter: &str, stride: usize) -> Option<()> {
     Some(())
 }
 
-/// Decodes one compressed view's stream (`mode`, `count` elements of `stride` bytes).
+/// Decodes one compressed view's stream (`mode`, `count` elements of `stride` bytes), whose
+/// shape [`check_stream`] accepted.
 fn decode(encoded: &[u8], mode: &str, count: usize, stride: usize) -> Option<Vec<u8>> {
     let indices = |decoded: std::result::Result<Vec<u32>, _>| -> Option<Vec<u8>> {
         Some(bytemuck::cast_slice(&decoded.ok()?).to_vec())
@@ -92,9 +93,78 @@ fn decode(encoded: &[u8], mode: &str, count: usize, stride: usize) -> Option<Vec
     }
 }
 
+/// Vertices per block of meshoptimizer's vertex codec (`getVertexBlockSize`).
+fn vertex_block(stride: u64) -> u64 {
+    ((8192 / stride) & !15).min(256)
+}
+
+/// Checks a stream's shape against every precondition meshoptimizer's decoders assert (an
+/// assertion there aborts the process) and against the format's own bounds, before anything
+/// is allocated: `Err` says what is wrong. The smallest encoding of `count` elements (the
+/// format's floor, so a stream shorter than it cannot decode to them): the vertex codec (v1,
+/// the smaller) spends a header byte, `stride / 4` control bytes per block of up to 256
+/// vertices and a tail of `stride + stride / 4` bytes (at least 24); the index codec a header
+/// byte, a code byte per triangle and a 16-byte tail; the index sequence codec a header byte, a
+/// byte per index and a 4-byte tail (`meshopt_decodeIndexBuffer`, `_Sequence`).
+fn check_stream(
+    mode: &str,
+    filter: &str,
+    count: u64,
+    stride: u64,
+    length: u64,
+) -> std::result::Result<(), String> {
+    let smallest = match mode {
+        "ATTRIBUTES" => {
+            if stride == 0 || stride % 4 != 0 || stride > 256 {
+                return Err(format!(
+                    "ATTRIBUTES byteStride {stride} is not a multiple of 4 from 4 to 256"
+                ));
+            }
+            let blocks = count.div_ceil(vertex_block(stride));
+            let tail = (stride + stride / 4).max(24);
+            1 + blocks.saturating_mul(stride / 4) + tail
+        }
+        "TRIANGLES" | "INDICES" => {
+            if stride != 2 && stride != 4 {
+                return Err(format!("{mode} byteStride {stride} is not 2 or 4"));
+            }
+            if filter != "NONE" {
+                return Err(format!("{mode} streams take no filter ({filter})"));
+            }
+            if mode == "TRIANGLES" {
+                if count % 3 != 0 {
+                    return Err(format!(
+                        "a TRIANGLES stream of {count} indices is not whole triangles"
+                    ));
+                }
+                1 + count / 3 + 16
+            } else {
+                1 + count + 4
+            }
+        }
+        _ => return Err(format!("unknown mode '{mode}'")),
+    };
+    if length < smallest {
+        return Err(format!(
+            "{count} elements of {stride} bytes cannot come from {length} compressed bytes (the {mode} codec needs at least {smallest})"
+        ));
+    }
+    Ok(())
+}
+
+/// The most bytes all compressed views of a file may decode to together, for `real` bytes of
+/// buffers: what meshoptimizer's best ratio (1024x, an all-zero vertex stream) makes of them,
+/// and at most `most_bytes`. Views that share one stream count it each time they decode it.
+fn decoded_budget(real: u64, most_bytes: u64) -> u64 {
+    real.saturating_mul(1024)
+        .saturating_add(64 << 10)
+        .min(most_bytes)
+}
+
 /// Decodes every compressed bufferView of `json` into a new entry of `buffers` (and of the
 /// document's `buffers`), points the view at it and removes the extension from the view and the
-/// document. `most_bytes` caps one decoded view. Returns the extension names that were used.
+/// document. All views together decode to at most [`decoded_budget`] of `most_bytes`, checked
+/// before each view allocates. Returns the extension names that were used.
 pub(super) fn decompress(
     path: &Path,
     json: &mut Value,
@@ -102,6 +172,9 @@ pub(super) fn decompress(
     most_bytes: u64,
 ) -> Result<Vec<&'static str>> {
     let mut used = Vec::new();
+    let real: u64 = buffers.iter().map(|b| b.len() as u64).sum();
+    let budget = decoded_budget(real, most_bytes);
+    let mut decoded_total = 0u64;
     let view_count = json["bufferViews"].as_array().map_or(0, Vec::len);
     for v in 0..view_count {
         let Some(&name) = NAMES
@@ -125,21 +198,19 @@ pub(super) fn decompress(
         let offset = number("byteOffset").unwrap_or(0);
         let mode = ext["mode"].as_str().unwrap_or("").to_string();
         let filter = ext["filter"].as_str().unwrap_or("NONE").to_string();
+        check_stream(&mode, &filter, count, stride, length).map_err(|why| bad(&why))?;
         let decoded_bytes = count
             .checked_mul(stride)
-            .filter(|&n| n <= most_bytes)
+            .filter(|&n| decoded_total.checked_add(n).is_some_and(|t| t <= budget))
             .ok_or_else(|| {
                 bad(&format!(
-                    "{count} elements of {stride} bytes exceed the limits"
+                    "{count} elements of {stride} bytes would take the decoded views past {} MiB, \
+                     the most {} MiB of buffers can decode to",
+                    budget.div_ceil(1 << 20),
+                    real.div_ceil(1 << 20)
                 ))
             })?;
-        // meshoptimizer's codecs shrink data by well under 256x (a 2-bit header per 16 bytes is
-        // their floor), so a stream claiming more is refused before its output is allocated.
-        if decoded_bytes > (64 << 20) + 256 * length {
-            return Err(bad(&format!(
-                "{count} elements of {stride} bytes cannot come from {length} compressed bytes"
-            )));
-        }
+        decoded_total += decoded_bytes;
         tbn::memory::ensure_memory(
             decoded_bytes as usize,
             &format!("{}: decoding {what}", path.display()),
@@ -201,4 +272,58 @@ pub(super) fn decompress(
 
 fn get(value: &Value, key: &str) -> Option<u64> {
     value[key].as_u64()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn streams_meshoptimizer_would_assert_on_are_refused_before_the_call() {
+        for (mode, filter, count, stride) in [
+            ("TRIANGLES", "NONE", 4, 4),
+            ("TRIANGLES", "NONE", 3, 3),
+            ("INDICES", "NONE", 3, 8),
+            ("INDICES", "OCTAHEDRAL", 3, 4),
+            ("ATTRIBUTES", "NONE", 3, 6),
+            ("ATTRIBUTES", "NONE", 3, 260),
+            ("ATTRIBUTES", "NONE", 3, 0),
+            ("OTHER", "NONE", 3, 4),
+        ] {
+            assert!(
+                check_stream(mode, filter, count, stride, 1 << 20).is_err(),
+                "{mode} {count} {stride}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_floor_is_the_codecs_own() {
+        // 128 MiB of zeros in 4-byte elements: 131072 blocks of 256, a control byte each.
+        let count = 32 << 20;
+        let smallest = 1 + (count / 256) + 24;
+        assert!(check_stream("ATTRIBUTES", "NONE", count, 4, smallest).is_ok());
+        assert!(check_stream("ATTRIBUTES", "NONE", count, 4, smallest - 1).is_err());
+        assert!(check_stream("TRIANGLES", "NONE", 3000, 4, 1 + 1000 + 16).is_ok());
+        assert!(check_stream("TRIANGLES", "NONE", 3000, 4, 1000 + 16).is_err());
+        assert_eq!(decoded_budget(65 << 10, 4 << 30), (65 << 20) + (64 << 10));
+    }
+
+    /// A real meshoptimizer encoding of all-zero attributes (about 1000x) decodes, and a
+    /// truncated one is refused by the decoder itself, not by an assertion.
+    #[test]
+    fn an_all_zero_stream_decodes_at_the_codecs_best_ratio() {
+        let zeros = vec![[0u8; 4]; 1 << 20];
+        let encoded = meshopt::encode_vertex_buffer(&zeros).unwrap();
+        assert!(
+            encoded.len() * 900 < zeros.len() * 4,
+            "{} bytes",
+            encoded.len()
+        );
+        check_stream("ATTRIBUTES", "NONE", 1 << 20, 4, encoded.len() as u64).unwrap();
+        let decoded = decode(&encoded, "ATTRIBUTES", 1 << 20, 4).unwrap();
+        assert_eq!(decoded.len(), 4 << 20);
+        assert!(decoded.iter().all(|&b| b == 0));
+        assert!(decode(&encoded[..encoded.len() / 2], "ATTRIBUTES", 1 << 20, 4).is_none());
+    }
 }
