@@ -186,3 +186,38 @@ fn new_outputs_get_the_usual_permissions_and_replaced_ones_keep_theirs() {
     assert!(run().success());
     assert_eq!(mode(), 0o640);
 }
+
+/// A file-size limit (`ulimit -f`) below the output: SIGXFSZ would end the process with no
+/// word and a temporary file left; each writer instead exits 2 with one line and leaves
+/// nothing (a batch removes the folder it made).
+#[test]
+fn a_file_size_limit_is_one_error_and_leaves_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    generate(&dir.path().join("big.glb"), 100_000);
+    let exe = fixtures::tbn_exe().display().to_string();
+    for args in [
+        "big.glb out.glb --backend cpu",
+        "big.glb out.gltf --backend cpu",
+        "big.glb --out-dir o --backend cpu -q",
+    ] {
+        let out = Command::new("bash")
+            .arg("-c")
+            .arg(format!("ulimit -f 100; exec '{exe}' {args}"))
+            .current_dir(dir.path())
+            .env("RUST_BACKTRACE", "0")
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args}: {stderr}");
+        assert!(stderr.contains("File too large"), "{args}: {stderr}");
+        if !args.contains("--out-dir") {
+            assert_eq!(stderr.lines().count(), 1, "{args}: {stderr}");
+        }
+        let mut left: Vec<String> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        left.sort();
+        assert_eq!(left, ["big.glb"], "{args}");
+    }
+}

@@ -44,6 +44,9 @@ fn main() -> ExitCode {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     malloc_settings_read_at_start();
     tbn_formats::install_panic_hook();
+    if let Err(error) = tbn_formats::file_size_limit_as_error() {
+        eprintln!("tbn: warning: {error}");
+    }
     let cli = Cli::parse();
     let result = start_worker_threads()
         .and_then(

@@ -299,6 +299,17 @@ fn temporaries() -> std::sync::MutexGuard<'static, Vec<PathBuf>> {
         .unwrap_or_else(|poisoned| poisoned.into_inner())
 }
 
+/// Makes a write past the file-size limit (`ulimit -f`) fail with `EFBIG` ("File too large"),
+/// an error the writers report and clean up after, instead of SIGXFSZ ending the process with
+/// no message and a temporary file left. (A caught signal makes the write fail; the handler
+/// does nothing else.) SIGPIPE is left as it is. For binaries, once, before anything is written.
+pub fn file_size_limit_as_error() -> Result<()> {
+    let caught = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    signal_hook::flag::register(signal_hook::consts::SIGXFSZ, caught)
+        .map(|_| ())
+        .map_err(|e| Error::io("the SIGXFSZ handler", e))
+}
+
 /// Starts a thread that, when SIGINT, SIGTERM or SIGHUP arrives, removes the temporary names of
 /// writes in progress and then ends the process as the signal would have (exit status and
 /// all). For binaries; a library leaves signals to its application. Unnamed files need none of

@@ -15,7 +15,7 @@ use tbn::tangents::Tangents;
 use tbn::view::Strided;
 
 pub(crate) use self::files::read_capped;
-pub use self::files::{remove_temporary_files_on_signals, FileId};
+pub use self::files::{file_size_limit_as_error, remove_temporary_files_on_signals, FileId};
 pub use self::gltf::{
     normal_texture_bytes, write_gltf, write_gltf_consuming, write_gltf_without_tangents,
 };

@@ -73,6 +73,7 @@ use crate::error::{Error, Result};
 use crate::Algorithm;
 use ash::vk;
 use std::collections::HashMap;
+use std::ffi::{c_void, CStr};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
@@ -281,10 +282,29 @@ impl TangentPipelines {
         let static_fn = ash::StaticFn {
             get_instance_proc_addr,
         };
+        let address =
+            |f: vk::PFN_vkVoidFunction| f.map_or(std::ptr::null(), |f| f as *const c_void);
+        // A NULL address would become ash's stub, which panics when called: inside a C caller's
+        // `extern "C"` frame, an abort. Every Vulkan 1.0 command must resolve first.
+        // SAFETY: the caller's `vkGetInstanceProcAddr` with its instance (caller's contract);
+        // asking for an address calls nothing.
+        let missing = first_null(
+            |load| ash::InstanceFnV1_0::load(load),
+            |name| address(unsafe { get_instance_proc_addr(instance, name.as_ptr()) }),
+        );
+        check_loaded(missing, "instance")?;
+        // SAFETY: as above; every 1.0 instance command resolved, vkGetDeviceProcAddr included.
+        let instance = unsafe { ash::Instance::load(&static_fn, instance) };
+        let get_device_proc_addr = instance.fp_v1_0().get_device_proc_addr;
+        // SAFETY: the instance's vkGetDeviceProcAddr with the caller's device.
+        let missing = first_null(
+            |load| ash::DeviceFnV1_0::load(load),
+            |name| address(unsafe { get_device_proc_addr(device, name.as_ptr()) }),
+        );
+        check_loaded(missing, "device")?;
         // SAFETY: guaranteed by the caller (see above); loading function pointers does not
-        // take ownership of the handles.
+        // take ownership of the handles, and every 1.0 command resolved.
         unsafe {
-            let instance = ash::Instance::load(&static_fn, instance);
             let device = ash::Device::load(instance.fp_v1_0(), device);
             Self::new(&instance, physical_device, &device, options)
         }
@@ -388,5 +408,32 @@ impl Drop for Shared {
                 .destroy_descriptor_set_layout(self.set_layout, None);
         }
         self.final_pass.destroy(&self.device);
+    }
+}
+
+/// The first command `load` asks for whose `address` is NULL, if any.
+fn first_null<T>(
+    load: impl FnOnce(&mut dyn FnMut(&CStr) -> *const c_void) -> T,
+    mut address: impl FnMut(&CStr) -> *const c_void,
+) -> Option<String> {
+    let mut missing = None;
+    load(&mut |name: &CStr| {
+        let found = address(name);
+        if found.is_null() && missing.is_none() {
+            missing = Some(name.to_string_lossy().into_owned());
+        }
+        found
+    });
+    missing
+}
+
+/// An [`Error::Gpu`] naming the first `level` command the caller's proc-address function did
+/// not give.
+fn check_loaded(missing: Option<String>, level: &str) -> Result<()> {
+    match missing {
+        Some(name) => Err(Error::Gpu(format!(
+            "the {level} proc-address function returns NULL for {name}, a Vulkan 1.0 command tbn calls"
+        ))),
+        None => Ok(()),
     }
 }

@@ -116,6 +116,22 @@ static void cpu_bad_inputs(const uint32_t *indices, size_t index_count, const Ve
 
 static PFN_vkGetInstanceProcAddr get_instance_proc_addr;
 
+/* Loader stubs that lose a command: tbn_gpu_create must answer with a status, not abort. */
+static PFN_vkGetDeviceProcAddr real_get_device_proc_addr;
+static PFN_vkVoidFunction VKAPI_CALL without_device_proc_addr(VkInstance instance,
+                                                              const char *name) {
+    if (strcmp(name, "vkGetDeviceProcAddr") == 0) return NULL;
+    return get_instance_proc_addr(instance, name);
+}
+static PFN_vkVoidFunction VKAPI_CALL device_without_dispatch(VkDevice device, const char *name) {
+    if (strcmp(name, "vkCmdDispatch") == 0) return NULL;
+    return real_get_device_proc_addr(device, name);
+}
+static PFN_vkVoidFunction VKAPI_CALL without_dispatch(VkInstance instance, const char *name) {
+    if (strcmp(name, "vkGetDeviceProcAddr") == 0) return (PFN_vkVoidFunction)device_without_dispatch;
+    return get_instance_proc_addr(instance, name);
+}
+
 typedef struct Gpu {
     VkInstance instance;
     VkDebugUtilsMessengerEXT messenger;
@@ -599,6 +615,20 @@ int main(int argc, char **argv) {
                   tbn_gpu_create((tbn_get_instance_proc_addr)get_instance_proc_addr, gpu.instance,
                                  gpu.physical_device, NULL, 0, &core),
                   TBN_ERROR_NULL_POINTER);
+    real_get_device_proc_addr =
+        (PFN_vkGetDeviceProcAddr)get_instance_proc_addr(gpu.instance, "vkGetDeviceProcAddr");
+    tbn_gpu *never = NULL;
+    expect_status("tbn_gpu_create, no vkGetDeviceProcAddr",
+                  tbn_gpu_create((tbn_get_instance_proc_addr)without_device_proc_addr,
+                                 gpu.instance, gpu.physical_device, gpu.device, 0, &never),
+                  TBN_ERROR_VULKAN);
+    CHECK(strstr(tbn_last_error(), "vkGetDeviceProcAddr") != NULL, "message: %s", tbn_last_error());
+    expect_status("tbn_gpu_create, no vkCmdDispatch",
+                  tbn_gpu_create((tbn_get_instance_proc_addr)without_dispatch, gpu.instance,
+                                 gpu.physical_device, gpu.device, 0, &never),
+                  TBN_ERROR_VULKAN);
+    CHECK(strstr(tbn_last_error(), "vkCmdDispatch") != NULL, "message: %s", tbn_last_error());
+    CHECK(never == NULL, "a failed tbn_gpu_create wrote its result");
     tbn_scratch_destroy(small);
     tbn_scratch_destroy(scratch);
     tbn_gpu_destroy(core);
