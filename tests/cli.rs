@@ -1193,3 +1193,73 @@ fn an_address_space_limit_too_small_for_lavapipe_falls_back_to_the_cpu() {
         assert!(!dir.path().join("gpu.glb").exists());
     }
 }
+
+/// `compare` reads its files as strictly as the main command: every primitive of the document
+/// counts (also one that shares another's accessors), and a tangent glTF refuses (w = 0) agrees
+/// with nothing.
+#[test]
+fn compare_lists_every_primitive_and_counts_invalid_tangents_as_disagreeing() {
+    let dir = tempfile::tempdir().unwrap();
+    generate_torus(dir.path(), "plain.glb", 200);
+    let out = tbn_in(
+        dir.path(),
+        &["plain.glb", "a.gltf", "--backend", "cpu", "-q"],
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let a: Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("a.gltf")).unwrap()).unwrap();
+    // B: the same mesh with a second primitive reading the same accessors.
+    let mut b = a.clone();
+    let first = b["meshes"][0]["primitives"][0].clone();
+    b["meshes"][0]["primitives"]
+        .as_array_mut()
+        .unwrap()
+        .push(first);
+    std::fs::write(dir.path().join("b.gltf"), serde_json::to_vec(&b).unwrap()).unwrap();
+    let out = tbn_in(dir.path(), &["compare", "a.gltf", "b.gltf"]);
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("has 1 triangle primitives, b.gltf has 2")
+    );
+    // C: every w set to 0 (its own buffer file, the same JSON otherwise).
+    let tangent = a["meshes"][0]["primitives"][0]["attributes"]["TANGENT"]
+        .as_u64()
+        .unwrap() as usize;
+    let view = &a["bufferViews"][a["accessors"][tangent]["bufferView"].as_u64().unwrap() as usize];
+    let start = view["byteOffset"].as_u64().unwrap_or(0) as usize
+        + a["accessors"][tangent]["byteOffset"].as_u64().unwrap_or(0) as usize;
+    let count = a["accessors"][tangent]["count"].as_u64().unwrap() as usize;
+    let stride = view["byteStride"].as_u64().unwrap_or(16) as usize;
+    let bin = a["buffers"][0]["uri"].as_str().unwrap();
+    let mut bytes = std::fs::read(dir.path().join(bin)).unwrap();
+    for k in 0..count {
+        let w = start + k * stride + 12;
+        bytes[w..w + 4].copy_from_slice(&0f32.to_le_bytes());
+    }
+    std::fs::write(dir.path().join("c.bin"), bytes).unwrap();
+    let mut c = a.clone();
+    c["buffers"][0]["uri"] = "c.bin".into();
+    std::fs::write(dir.path().join("c.gltf"), serde_json::to_vec(&c).unwrap()).unwrap();
+    let out = tbn_in(dir.path(), &["compare", "a.gltf", "c.gltf", "--json"]);
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    let report: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(report["w_agreeing_corners"], 0, "{report}");
+    assert_eq!(
+        report["invalid_tangents"]["b"], report["corners"],
+        "{report}"
+    );
+}

@@ -14,23 +14,45 @@ use tbn_formats::{Limits, Scene};
 /// `TANGENT`).
 type Corners = (String, Vec<[f32; 3]>, Option<Vec<[f32; 4]>>);
 
-/// Per-corner positions and tangents of every triangle primitive of a glTF file, in index order.
+/// Per-corner positions and tangents of every triangle primitive of a glTF file, in index
+/// order, one entry per primitive of the document (mesh by mesh): primitives that share their
+/// accessors with another are listed each time, as the file has them.
 fn corner_tangents(scene: &Scene) -> Vec<Corners> {
-    scene
+    let corners = |p: &tbn_formats::ScenePrimitive, label: String| -> Corners {
+        let positions = p.mesh.indices.iter().map(|&i| p.mesh.positions[i as usize]);
+        let tangents = p.tangents.as_ref().map(|tangents| {
+            p.mesh
+                .indices
+                .iter()
+                .map(|&i| tangents[i as usize])
+                .collect()
+        });
+        (label, positions.collect(), tangents)
+    };
+    let mut listed: Vec<(usize, usize, Corners)> = scene
         .primitives
         .iter()
-        .map(|p| {
-            let positions = p.mesh.indices.iter().map(|&i| p.mesh.positions[i as usize]);
-            let tangents = p.tangents.as_ref().map(|tangents| {
-                p.mesh
-                    .indices
-                    .iter()
-                    .map(|&i| tangents[i as usize])
-                    .collect()
-            });
-            (p.label.clone(), positions.collect(), tangents)
-        })
-        .collect()
+        .map(|p| (p.mesh_index, p.primitive_index, corners(p, p.label.clone())))
+        .collect();
+    listed.extend(scene.copies.iter().map(|copy| {
+        let label = format!(
+            "mesh {} primitive {} (the accessors of {})",
+            copy.mesh_index, copy.primitive_index, scene.primitives[copy.of].label
+        );
+        let entry = corners(&scene.primitives[copy.of], label);
+        (copy.mesh_index, copy.primitive_index, entry)
+    }));
+    listed.sort_by_key(|(mesh, primitive, _)| (*mesh, *primitive));
+    listed.into_iter().map(|(_, _, corners)| corners).collect()
+}
+
+/// Whether `t` is a tangent glTF accepts: finite, xyz of unit length (within the validator's
+/// 0.00674) and w exactly +1 or -1. An invalid tangent agrees with nothing.
+fn valid_tangent(t: &[f32; 4]) -> bool {
+    let length = (t[0] as f64).hypot(t[1] as f64).hypot(t[2] as f64);
+    t.iter().all(|x| x.is_finite())
+        && (length - 1.0).abs() <= 0.00674
+        && (t[3] == 1.0 || t[3] == -1.0)
 }
 
 /// What `tbn compare` holds two files to.
@@ -74,6 +96,8 @@ pub(crate) fn compare(
     // Primitives with a TANGENT on one side only are listed, not compared.
     let mut not_compared = Vec::new();
     let mut compared = 0;
+    // Corners whose tangent glTF would refuse, in each file.
+    let mut invalid = [0usize; 2];
     for ((label, positions_a, tangents_a), (label_b, positions_b, tangents_b)) in
         corners_a.iter().zip(&corners_b)
     {
@@ -107,12 +131,17 @@ pub(crate) fn compare(
             }
         }
         for (c, (ta, tb)) in tangents_a.iter().zip(tangents_b).enumerate() {
-            let angle = tbn::tangents::angle_degrees(*ta, *tb);
-            let angle = if angle.is_nan() { 180.0 } else { angle };
+            let (valid_a, valid_b) = (valid_tangent(ta), valid_tangent(tb));
+            invalid[0] += usize::from(!valid_a);
+            invalid[1] += usize::from(!valid_b);
+            let angle = match tbn::tangents::angle_degrees(*ta, *tb) {
+                angle if valid_a && valid_b && !angle.is_nan() => angle,
+                _ => 180.0,
+            };
             for (count, limit) in within.iter_mut().zip(thresholds) {
                 *count += usize::from(angle <= limit);
             }
-            w_agree += usize::from(ta[3].signum() == tb[3].signum());
+            w_agree += usize::from(valid_a && valid_b && ta[3] == tb[3]);
             if angle > largest.0 || corners == 0 {
                 largest = (angle, label.clone(), c);
             }
@@ -143,6 +172,7 @@ pub(crate) fn compare(
         "min_w_agreement": min_w_agreement,
         "passed": passed,
         "primitives_compared": compared,
+        "invalid_tangents": { "a": invalid[0], "b": invalid[1] },
         "not_compared": not_compared,
     });
     let mut stdout = stdout();
@@ -168,6 +198,13 @@ pub(crate) fn compare(
                 format!("BEYOND TOLERANCE (--max-angle {max_angle}, --min-w-agreement {min_w_agreement})")
             }
         )?;
+        if invalid != [0, 0] {
+            writeln!(
+                stdout,
+                "  invalid tangents (not unit, w not +-1, or not finite): {} in the first file, {} in the second; none agrees",
+                invalid[0], invalid[1]
+            )?;
+        }
         for line in &not_compared {
             writeln!(stdout, "  not compared: {line}")?;
         }
