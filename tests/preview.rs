@@ -242,3 +242,64 @@ fn a_jpeg_normal_map_lights_the_preview_as_the_same_png_does() {
         "JPEG vs PNG {same}, vs procedural {other}"
     );
 }
+
+/// A normal map wider than the device's image limit (32768 x 2 against lavapipe's 16384) is
+/// sampled at the preview's size instead of breaking `vkCreateImage`'s limit, with a warning;
+/// the renderer refuses any image past the limit before a Vulkan call.
+#[test]
+fn images_are_checked_against_the_devices_limits() {
+    if context().is_none() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let (width, height) = (32768u32, 2u32);
+    let mut png_bytes = Vec::new();
+    {
+        let mut encoder = png::Encoder::new(&mut png_bytes, width, height);
+        encoder.set_color(png::ColorType::Rgb);
+        encoder.set_depth(png::BitDepth::Eight);
+        let rgb: Vec<u8> = (0..width * height).flat_map(|_| [128, 128, 255]).collect();
+        encoder
+            .write_header()
+            .unwrap()
+            .write_image_data(&rgb)
+            .unwrap();
+    }
+    preview_with_normal_map(dir.path(), "wide", Some(("image/png", &png_bytes)));
+    let out = std::process::Command::new(fixtures::tbn_exe())
+        .args(["preview", "wide.gltf", "-o", "again.png", "--size", "64x64"])
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stderr.contains("sampled at 4096x1"), "{stderr}");
+    // The renderer itself refuses an image past the limit before any Vulkan call.
+    let context = context().unwrap();
+    let most = context.info().max_image_dimension_2d;
+    let mesh = tbn::generate::mirrored_torus(12, 6);
+    let tangents = tbn::Algorithm::Mikktspace
+        .compute_cpu(&mesh, "torus")
+        .unwrap();
+    let vertices = preview::vertices(&mesh, &tangents);
+    let wide = Image {
+        width: most + 1,
+        height: 1,
+        rgba: vec![128; 4 * (most as usize + 1)],
+    };
+    let refused = preview::render(
+        &context,
+        &PreviewRequest {
+            vertices: &vertices,
+            indices: &tangents.indices,
+            normal_map: Some(&wide),
+            width: 64,
+            height: 64,
+            yaw_degrees: 0.0,
+            pitch_degrees: 0.0,
+        },
+    );
+    let error = refused.err().expect("refused").to_string();
+    assert!(error.contains("maxImageDimension2D"), "{error}");
+    assert!(context.take_messages().is_empty());
+}

@@ -20,53 +20,78 @@ pub(crate) fn parse_size(text: &str) -> Result<(u32, u32), String> {
     Ok((parse(w)?, parse(h)?))
 }
 
-/// The largest normal map `preview` decodes (16384 x 16384, the usual Vulkan image limit).
-const MOST_NORMAL_MAP_PIXELS: u64 = 16384 * 16384;
+/// The longest side of the normal map the preview samples: larger PNG maps are decoded at an
+/// integer fraction of their size (every k-th pixel of every k-th row, row by row, so a huge
+/// map never takes its full size in memory), larger JPEG maps are left out with a warning.
+const PREVIEW_MAP_SIDE: u64 = 4096;
 
-/// Decodes a PNG or JPEG normal map to RGBA8 (other formats: `None`, and the procedural pattern).
-fn decode_normal_map(bytes: &[u8]) -> Option<tbn::gpu::preview::Image> {
+/// Decodes a PNG or JPEG normal map to RGBA8 for a device whose images reach `most_side`
+/// pixels per side (other formats, or a map that cannot be had: `None`, and the procedural
+/// pattern, with a warning saying why).
+fn decode_normal_map(bytes: &[u8], most_side: u32) -> Option<tbn::gpu::preview::Image> {
+    let side = PREVIEW_MAP_SIDE.min(most_side as u64);
     if bytes.starts_with(&[0xFF, 0xD8]) {
-        return decode_jpeg(bytes);
+        return decode_jpeg(bytes, side as usize);
     }
     let mut decoder = png::Decoder::new(std::io::Cursor::new(bytes));
     decoder.set_transformations(png::Transformations::normalize_to_color8());
     let mut reader = decoder.read_info().ok()?;
-    // The header's size is the file's word: a 200-byte PNG may declare 100000 x 100000 pixels.
+    // The header's size is the file's word: a 200-byte PNG may declare 100000 x 100000 pixels,
+    // so nothing is allocated for it beyond one row and the decimated map.
     let (width, height) = (reader.info().width as u64, reader.info().height as u64);
-    if width * height > MOST_NORMAL_MAP_PIXELS {
+    let step = width.max(height).div_ceil(side).max(1);
+    if step > 1 && reader.info().interlaced {
         eprintln!(
-            "tbn: warning: the normal map is {width}x{height}, over {MOST_NORMAL_MAP_PIXELS} pixels; not used"
+            "tbn: warning: the normal map is an interlaced {width}x{height} PNG, over {side} pixels a side; not used"
         );
         return None;
     }
-    let size = reader.output_buffer_size()?;
+    let (out_width, out_height) = (width.div_ceil(step), height.div_ceil(step));
+    let (color, _) = reader.output_color_type();
+    let channels = match color {
+        png::ColorType::Rgba => 4,
+        png::ColorType::Rgb => 3,
+        _ => return None,
+    };
+    let size = (out_width * out_height * 4) as usize;
     if let Err(error) = tbn::memory::ensure_memory(size.saturating_mul(2), "the normal map") {
         eprintln!("tbn: warning: {error}; not used");
         return None;
     }
-    let mut buffer = vec![0; size];
-    let info = reader.next_frame(&mut buffer).ok()?;
-    let pixels = &buffer[..info.buffer_size()];
-    let rgba = match info.color_type {
-        png::ColorType::Rgba => pixels.to_vec(),
-        png::ColorType::Rgb => pixels
-            .chunks_exact(3)
-            .flat_map(|p| [p[0], p[1], p[2], 255])
-            .collect(),
-        _ => return None,
-    };
+    let mut rgba = Vec::with_capacity(size);
+    let mut y = 0u64;
+    while let Ok(Some(row)) = reader.next_row() {
+        if y % step == 0 {
+            for pixel in row.data().chunks_exact(channels).step_by(step as usize) {
+                rgba.extend_from_slice(&pixel[..3]);
+                rgba.push(if channels == 4 { pixel[3] } else { 255 });
+            }
+        }
+        y += 1;
+    }
+    if rgba.len() != size {
+        eprintln!(
+            "tbn: warning: the {width}x{height} PNG normal map is truncated or corrupt; not used"
+        );
+        return None;
+    }
+    if step > 1 {
+        eprintln!(
+            "tbn: warning: the {width}x{height} normal map is sampled at {out_width}x{out_height} for the preview"
+        );
+    }
     Some(tbn::gpu::preview::Image {
-        width: info.width,
-        height: info.height,
+        width: out_width as u32,
+        height: out_height as u32,
         rgba,
     })
 }
 
-/// Decodes a JPEG normal map to RGBA8 (zune-jpeg), within the same size and memory checks.
-fn decode_jpeg(bytes: &[u8]) -> Option<tbn::gpu::preview::Image> {
+/// Decodes a JPEG normal map of at most `side` pixels a side to RGBA8 (zune-jpeg), within the
+/// memory check; a larger one is left out with a warning.
+fn decode_jpeg(bytes: &[u8], side: usize) -> Option<tbn::gpu::preview::Image> {
     use zune_jpeg::zune_core::colorspace::ColorSpace;
     use zune_jpeg::zune_core::options::DecoderOptions;
-    let side = 16384;
     let options = DecoderOptions::default()
         .jpeg_set_out_colorspace(ColorSpace::RGBA)
         .set_max_width(side)
@@ -186,17 +211,23 @@ pub(crate) fn preview(
             input.display()
         )));
     }
-    let normal_map = match scene.primitives.as_slice() {
-        [only] => {
-            tbn_formats::normal_texture_bytes(&scene, only).and_then(|b| decode_normal_map(&b))
-        }
-        _ => None,
-    };
     let context = tbn::gpu::Context::new(&ContextOptions {
         device: device.clone(),
         validation: validation_from_env(),
         graphics: true,
     })?;
+    let most_side = context.info().max_image_dimension_2d;
+    if width > most_side || height > most_side {
+        bail!(Error::Usage(format!(
+            "--size {width}x{height}: {} draws at most {most_side} pixels a side",
+            context.info().name
+        )));
+    }
+    let normal_map = match scene.primitives.as_slice() {
+        [only] => tbn_formats::normal_texture_bytes(&scene, only)
+            .and_then(|b| decode_normal_map(&b, most_side)),
+        _ => None,
+    };
     let image = tbn::gpu::preview::render(
         &context,
         &tbn::gpu::preview::PreviewRequest {

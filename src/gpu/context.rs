@@ -54,6 +54,8 @@ pub struct DeviceInfo {
     pub min_storage_buffer_offset_alignment: u64,
     /// Nanoseconds per timestamp tick.
     pub timestamp_period: f32,
+    /// Largest width or height of a 2D image, in pixels (`maxImageDimension2D`).
+    pub max_image_dimension_2d: u32,
 }
 
 /// A Vulkan instance, device and compute queue owned by tbn.
@@ -257,6 +259,7 @@ fn describe(instance: &ash::Instance, index: usize, device: vk::PhysicalDevice) 
         max_memory_allocation_size: maintenance3.max_memory_allocation_size,
         min_storage_buffer_offset_alignment: properties.limits.min_storage_buffer_offset_alignment,
         timestamp_period: properties.limits.timestamp_period,
+        max_image_dimension_2d: properties.limits.max_image_dimension2_d,
     }
 }
 

@@ -111,6 +111,16 @@ pub fn render(context: &Context, request: &PreviewRequest) -> Result<Image> {
     if request.vertices.is_empty() || request.indices.is_empty() {
         return Err(Error::Usage("preview: nothing to draw".into()));
     }
+    // Every image this makes, against the device's limit (the Vulkan usage would be invalid).
+    let most = context.info().max_image_dimension_2d;
+    let map = request.normal_map.map_or((1, 1), |m| (m.width, m.height));
+    for (what, (w, h)) in [("the preview", (width, height)), ("the normal map", map)] {
+        if w > most || h > most {
+            return Err(Error::InvalidArgument(format!(
+                "{what} is {w}x{h}, past this device's {most} pixels per side (maxImageDimension2D)"
+            )));
+        }
+    }
     let d = context.device();
     let mut o = Objects {
         device: d,
