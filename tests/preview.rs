@@ -299,7 +299,10 @@ fn images_are_checked_against_the_devices_limits() {
             pitch_degrees: 0.0,
         },
     );
-    let error = refused.err().expect("refused").to_string();
+    let Err(error) = refused else {
+        panic!("a normal map past the limit was drawn")
+    };
+    let error = error.to_string();
     assert!(error.contains("maxImageDimension2D"), "{error}");
     assert!(context.take_messages().is_empty());
 }
