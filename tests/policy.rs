@@ -70,10 +70,15 @@ fn run(dir: &Path, doc: &Value, args: &[&str]) -> (Vec<Written>, String) {
     let out = tbn_in(dir, &all);
     let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
     assert!(out.status.success(), "{stderr}");
-    // Not gltf::import: it would decode the (absent) images.
-    let gltf::Gltf { document, blob } =
-        gltf::Gltf::from_slice(&std::fs::read(dir.join("out.glb")).unwrap())
-            .expect("a valid output");
+    let bytes = std::fs::read(dir.join("out.glb")).unwrap();
+    // Not gltf::import: it would decode the (absent) images. The gltf crate knows no
+    // KHR_mesh_quantization; the Khronos validator checks those files instead.
+    let gltf::Gltf { document, blob } = if doc["extensionsRequired"].is_array() {
+        gltf::Gltf::from_slice_without_validation(&bytes)
+    } else {
+        gltf::Gltf::from_slice(&bytes)
+    }
+    .expect("a valid output");
     let buffers = gltf::import_buffers(&document, None, blob).unwrap();
     let primitives = document
         .meshes()
@@ -329,4 +334,147 @@ fn compare_takes_the_primitives_with_tangents_on_both_sides_and_info_lists_every
     assert_eq!(second["zero_uv_area_faces"], 1, "{second}");
     assert_eq!(second["zero_area_faces"], 0);
     assert_eq!(second["degenerate_faces"], 1);
+}
+
+/// An authored TANGENT glTF refuses (VEC3, unsigned or integer components, a zero vector,
+/// w = 0.5) is replaced by computed tangents, with a warning naming what was wrong, so the
+/// output never fails the validator because of it.
+#[test]
+fn an_invalid_authored_tangent_is_replaced_with_a_warning_naming_why() {
+    let dir = tempfile::tempdir().unwrap();
+    let valid = run(dir.path(), &triangle_gltf(), &["-q"]).0[0]
+        .1
+        .clone()
+        .unwrap();
+    let zero: [[f32; 4]; 3] = [
+        [0.0, 0.0, 0.0, 1.0],
+        [0.0, 1.0, 0.0, 1.0],
+        [0.0, 1.0, 0.0, 1.0],
+    ];
+    let half: [[f32; 4]; 3] = [[0.0, 1.0, 0.0, 0.5]; 3];
+    let vec3: [[f32; 3]; 3] = [[0.0, 1.0, 0.0]; 3];
+    let unsigned: [[u16; 4]; 3] = [[0, 65535, 0, 65535]; 3];
+    let cases: [(&[u8], u32, &str, bool, &str); 5] = [
+        (
+            bytemuck::cast_slice(&zero),
+            5126,
+            "VEC4",
+            false,
+            "vertex 0 has length 0.0000",
+        ),
+        (
+            bytemuck::cast_slice(&half),
+            5126,
+            "VEC4",
+            false,
+            "vertex 0 has w = 0.5",
+        ),
+        (
+            bytemuck::cast_slice(&vec3),
+            5126,
+            "VEC3",
+            false,
+            "it is VEC3, not VEC4",
+        ),
+        (
+            bytemuck::cast_slice(&unsigned),
+            5123,
+            "VEC4",
+            true,
+            "componentType 5123 normalized",
+        ),
+        (
+            bytemuck::cast_slice(&unsigned),
+            5123,
+            "VEC4",
+            false,
+            "componentType 5123 is not",
+        ),
+    ];
+    for (bytes, component_type, kind, normalized, why) in cases {
+        let mut doc = triangle_gltf();
+        let tangent = add_accessor(&mut doc, bytes, component_type, 3, kind);
+        doc["accessors"][tangent]["normalized"] = normalized.into();
+        doc["meshes"][0]["primitives"][0]["attributes"]["TANGENT"] = tangent.into();
+        doc["extensionsUsed"] = json!(["KHR_mesh_quantization"]);
+        doc["extensionsRequired"] = json!(["KHR_mesh_quantization"]);
+        let (written, stderr) = run(dir.path(), &doc, &[]);
+        assert!(stderr.contains(why), "{why}: {stderr}");
+        assert!(stderr.contains("its TANGENT is invalid"), "{stderr}");
+        assert_eq!(
+            written[0].1.as_ref(),
+            Some(&valid),
+            "{why}: replaced by tbn's"
+        );
+        let report = fixtures::validate(&[dir.path().join("out.glb")]);
+        if let Some(report) = report {
+            assert_eq!(report[0].1, 0, "{why}: {:?}", report[0].2);
+        }
+    }
+}
+
+/// KHR_mesh_quantization allows normals only as floats or normalized signed bytes and shorts:
+/// an unsigned normalized NORMAL is refused by name, one line, exit 2.
+#[test]
+fn an_unsigned_normalized_normal_is_refused_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut doc = triangle_gltf();
+    let normals: [[u8; 4]; 3] = [[0, 0, 255, 0]; 3];
+    let normal = add_accessor(&mut doc, bytemuck::cast_slice(&normals), 5121, 3, "VEC3");
+    doc["accessors"][normal]["normalized"] = true.into();
+    let view = doc["accessors"][normal]["bufferView"].as_u64().unwrap() as usize;
+    doc["bufferViews"][view]["byteStride"] = 4.into();
+    doc["meshes"][0]["primitives"][0]["attributes"]["NORMAL"] = normal.into();
+    doc["extensionsUsed"] = json!(["KHR_mesh_quantization"]);
+    doc["extensionsRequired"] = json!(["KHR_mesh_quantization"]);
+    std::fs::write(
+        dir.path().join("in.gltf"),
+        serde_json::to_vec(&doc).unwrap(),
+    )
+    .unwrap();
+    let out = tbn_in(dir.path(), &["in.gltf", "out.glb", "--backend", "cpu"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("NORMAL: componentType 5121 normalized is not allowed for normals"),
+        "{stderr}"
+    );
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    assert!(!dir.path().join("out.glb").exists());
+}
+
+/// Primitives on the same accessors with different materials: with --only-normal-mapped each
+/// gets what its own material asks for, and each one left out is named.
+#[test]
+fn only_normal_mapped_decides_per_primitive_even_on_shared_accessors() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut doc = triangle_gltf();
+    doc["images"] = json!([{ "uri": "data:image/png;base64,iVBORw0KGgo=" }]);
+    doc["textures"] = json!([{ "source": 0 }]);
+    doc["materials"] = json!([{ "normalTexture": { "index": 0 } }, {}]);
+    doc["meshes"][0]["primitives"] = json!([
+        primitive(&[], &[], Some(0)),
+        primitive(&[], &[], Some(1)),
+        primitive(&[], &[], Some(1)),
+        primitive(&[], &[], None),
+    ]);
+    let (written, stderr) = run(dir.path(), &doc, &["--only-normal-mapped"]);
+    assert!(
+        written[0].0.contains(&"TANGENT".to_string()),
+        "{:?}",
+        written[0].0
+    );
+    for (k, primitive) in written.iter().enumerate().skip(1) {
+        assert!(
+            !primitive.0.contains(&"TANGENT".to_string()),
+            "primitive {k}: {:?}",
+            primitive.0
+        );
+        assert!(
+            stderr.contains(&format!(
+                "primitive {k}: no normal texture: left without TANGENT"
+            )),
+            "primitive {k}: {stderr}"
+        );
+    }
 }

@@ -171,6 +171,9 @@ pub struct ScenePrimitive {
     pub tangents: Option<Vec<[f32; 4]>>,
     /// Whether the file stores a `TANGENT` (of any type) for it.
     pub has_tangents: bool,
+    /// What makes the file's `TANGENT` one glTF refuses (the wrong type, a zero or non-unit
+    /// vector, w not +-1), if it is: such a tangent is replaced, with a warning.
+    pub tangent_problem: Option<String>,
     /// The texture coordinates the tangents follow (`TEXCOORD_n`), or `None` when the primitive
     /// has none (its `mesh.uvs` are zeros, and [`Scene::apply_tangent_policy`] leaves it without
     /// tangents).
@@ -302,6 +305,8 @@ impl Scene {
         let mut lines = Vec::new();
         let mut kept = Vec::new();
         let mut renumbered = Vec::new();
+        // Why each primitive (by its index before this) was left out, for its copies' lines.
+        let mut left_out: Vec<Option<String>> = Vec::new();
         let quantized = gltf::uses_quantization(&self.json);
         for mut primitive in std::mem::take(&mut self.primitives) {
             if let Some(set) = policy.uv_set {
@@ -325,7 +330,19 @@ impl Scene {
                 [primitive.primitive_index]["attributes"]
                 .as_object()
                 .is_some_and(|attributes| !attributes.is_empty());
-            let reason = if primitive.has_tangents && !policy.overwrite {
+            let valid_tangents = primitive.has_tangents && primitive.tangent_problem.is_none();
+            if let Some(problem) = &primitive.tangent_problem {
+                lines.push(format!(
+                    "{}: its TANGENT is invalid ({problem}): {}",
+                    primitive.label,
+                    if primitive.uv_source.is_some() {
+                        "replaced"
+                    } else {
+                        "kept, with no texture coordinates to compute one from"
+                    }
+                ));
+            }
+            let reason = if valid_tangents && !policy.overwrite {
                 Some("kept its TANGENT (--overwrite replaces it)".to_string())
             } else if primitive.uv_source.is_none() {
                 Some(match policy.uv_set {
@@ -342,19 +359,31 @@ impl Scene {
             }
             if reason.is_some() && in_document {
                 renumbered.push(None);
+                left_out.push(reason);
                 continue;
             }
+            left_out.push(None);
             primitive.compute = reason.is_none();
             renumbered.push(Some(kept.len()));
             kept.push(primitive);
         }
         self.primitives = kept;
+        // A copy shares its primitive's fate; each one left out is named too.
+        let path = self.path.display().to_string();
         self.copies.retain_mut(|copy| match renumbered[copy.of] {
             Some(of) => {
                 copy.of = of;
                 true
             }
-            None => false,
+            None => {
+                if let Some(reason) = &left_out[copy.of] {
+                    lines.push(format!(
+                        "{path}: mesh {} primitive {}: {reason}",
+                        copy.mesh_index, copy.primitive_index
+                    ));
+                }
+                false
+            }
         });
         Ok(lines)
     }
@@ -473,6 +502,7 @@ pub fn scene_from_mesh(name: &str, mesh: Mesh) -> Scene {
             targets: Vec::new(),
             tangents: None,
             has_tangents: false,
+            tangent_problem: None,
             uv_source: Some("TEXCOORD_0".into()),
             normal_mapped: false,
             compute: true,

@@ -183,6 +183,7 @@ pub(super) fn load(path: &Path, bytes: &[u8], limits: &Limits) -> Result<Scene> 
             targets: Vec::new(),
             tangents: None,
             has_tangents: false,
+            tangent_problem: None,
             uv_source: with_uvs.then(|| "TEXCOORD_0".to_string()),
             normal_mapped: material.is_some_and(|m| materials[m].normal_texture.is_some()),
             compute: true,

@@ -127,13 +127,16 @@ pub(crate) fn load(path: &Path, bytes: Cow<'_, [u8]>, limits: &Limits) -> Result
             }
             // A primitive reading the same accessors as an earlier one (and the same UV set)
             // shares its results instead of being loaded, computed and written again.
-            let (uv_set, _) = tangent_uv_set(&json, primitive);
+            // Whether its material has a normal texture is part of the key: the policy may
+            // give one of two primitives on the same accessors tangents and the other none.
+            let (uv_set, normal_mapped) = tangent_uv_set(&json, primitive);
             let key = serde_json::to_string(&[
                 &primitive["attributes"],
                 &primitive["indices"],
                 &primitive["mode"],
                 &primitive["targets"],
                 &uv_set.into(),
+                &normal_mapped.into(),
             ])
             .unwrap_or_default();
             if let Some(&of) = shared_geometry.get(&key) {
@@ -160,6 +163,7 @@ pub(crate) fn load(path: &Path, bytes: Cow<'_, [u8]>, limits: &Limits) -> Result
                 attributes: loaded.attributes,
                 targets: loaded.targets,
                 tangents: loaded.tangents,
+                tangent_problem: loaded.tangent_problem,
             });
         }
     }
@@ -296,10 +300,50 @@ fn tangent_uv_set(json: &Value, primitive: &Value) -> (u64, bool) {
 struct LoadedPrimitive {
     mesh: Mesh,
     tangents: Option<Vec<[f32; 4]>>,
+    tangent_problem: Option<String>,
     normals_generated: bool,
     missing_uvs: bool,
     attributes: Vec<RawAttribute>,
     targets: Vec<Vec<RawAttribute>>,
+}
+
+/// A `TANGENT` as glTF accepts it (float `VEC4`, or normalized signed byte or short with
+/// KHR_mesh_quantization; xyz of unit length within the validator's 0.00674; w exactly +1 or
+/// -1), decoded; or what is wrong with it.
+fn authored_tangents(
+    attribute: &RawAttribute,
+    path: &Path,
+) -> std::result::Result<Vec<[f32; 4]>, String> {
+    if attribute.kind != "VEC4" {
+        return Err(format!("it is {}, not VEC4", attribute.kind));
+    }
+    if !(attribute.component_type == FLOAT
+        || attribute.normalized && matches!(attribute.component_type, 5120 | 5122))
+    {
+        return Err(format!(
+            "componentType {}{} is not float or normalized signed byte or short",
+            attribute.component_type,
+            if attribute.normalized {
+                " normalized"
+            } else {
+                ""
+            }
+        ));
+    }
+    let tangents = to_vectors::<4>(attribute, "TANGENT", path, true).map_err(|e| e.to_string())?;
+    for (v, t) in tangents.iter().enumerate() {
+        let length = (t[0] as f64).hypot(t[1] as f64).hypot(t[2] as f64);
+        if !t.iter().all(|x| x.is_finite()) {
+            return Err(format!("vertex {v} is not finite"));
+        }
+        if (length - 1.0).abs() > 0.00674 {
+            return Err(format!("vertex {v} has length {length:.4}"));
+        }
+        if t[3] != 1.0 && t[3] != -1.0 {
+            return Err(format!("vertex {v} has w = {}", t[3]));
+        }
+    }
+    Ok(tangents)
 }
 
 fn load_primitive(
@@ -324,17 +368,31 @@ fn load_primitive(
             .collect()
     };
     let mut attributes = read_all(attribute_map, "")?;
-    // The file's own tangents, float or (KHR_mesh_quantization) normalized integers.
-    let tangents = attributes
-        .iter()
-        .find(|a| {
-            a.semantic == "TANGENT"
-                && a.kind == "VEC4"
-                && (a.component_type == FLOAT
-                    || (a.normalized && matches!(a.component_type, 5120 | 5122)))
-        })
-        .and_then(|a| to_vectors::<4>(a, "TANGENT", source.path, true).ok());
+    // The file's own tangents, float or (KHR_mesh_quantization) normalized integers: kept only
+    // when glTF accepts them, otherwise what is wrong with them.
+    let (tangents, tangent_problem) = match attributes.iter().find(|a| a.semantic == "TANGENT") {
+        Some(a) => match authored_tangents(a, source.path) {
+            Ok(tangents) => (Some(tangents), None),
+            Err(problem) => (None, Some(problem)),
+        },
+        None => (None, None),
+    };
     attributes.retain(|a| a.semantic != "TANGENT");
+    if let Some(normal) = attributes.iter().find(|a| a.semantic == "NORMAL") {
+        if !(normal.component_type == FLOAT
+            || normal.normalized && matches!(normal.component_type, 5120 | 5122))
+        {
+            return Err(Error::format(
+                path,
+                format!(
+                    "{label} NORMAL: componentType {}{} is not allowed for normals (float, or with \
+                     KHR_mesh_quantization normalized signed byte or short)",
+                    normal.component_type,
+                    if normal.normalized { " normalized" } else { "" }
+                ),
+            ));
+        }
+    }
     let position = attributes
         .iter()
         .find(|a| a.semantic == "POSITION")
@@ -454,6 +512,7 @@ fn load_primitive(
     let loaded = LoadedPrimitive {
         normals_generated: mesh.normals.is_none(),
         tangents,
+        tangent_problem,
         mesh,
         missing_uvs,
         attributes,
