@@ -545,3 +545,69 @@ fn integer_tangents_are_quantization_clean_and_read_back_within_their_error() {
     // 16, 8 and 4 bytes of tangent per vertex.
     assert!(sizes[0] > sizes[1] && sizes[1] > sizes[2], "{sizes:?}");
 }
+
+/// What exporters write that tbn must carry through as it is: a texture whose image comes only
+/// from an extension (no core `source`), a KTX2 file named as a core image (embedding it would
+/// give it a type the core reference does not allow), and numbers that must come out as they
+/// went in (17 significant digits).
+#[test]
+fn extension_images_ktx2_core_images_and_exact_numbers_pass_through() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut doc = triangle_gltf();
+    let webp = b"RIFF\x1a\x00\x00\x00WEBPVP8L\x0d\x00\x00\x00\x2f\x00\x00\x00\x10\x07\x10\x11\x11\x88\x88\xfe\x07\x00";
+    std::fs::write(
+        dir.path().join("t.ktx2"),
+        b"\xABKTX 20\xBB\r\n\x1a\n rest of a KTX2 file",
+    )
+    .unwrap();
+    doc["images"] = json!([
+        { "uri": format!("data:image/webp;base64,{}", {
+            use base64::Engine as _;
+            base64::engine::general_purpose::STANDARD.encode(webp)
+        }) },
+        { "uri": "t.ktx2" }
+    ]);
+    doc["textures"] = json!([
+        { "extensions": { "EXT_texture_webp": { "source": 0 } } },
+        { "source": 1 }
+    ]);
+    doc["extensionsUsed"] = json!(["EXT_texture_webp"]);
+    doc["materials"] = json!([{
+        "normalTexture": { "index": 0 }, "occlusionTexture": { "index": 1 }
+    }]);
+    doc["meshes"][0]["primitives"][0]["material"] = 0.into();
+    doc["nodes"][0]["translation"] = json!([0.029493184760212898, -1.2345678901234567e-7, 3.0]);
+    std::fs::write(
+        dir.path().join("in.gltf"),
+        serde_json::to_string(&doc).unwrap(),
+    )
+    .unwrap();
+    let out = tbn_in(dir.path(), &["in.gltf", "out.gltf", "--backend", "cpu"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    let written = std::fs::read_to_string(dir.path().join("out.gltf")).unwrap();
+    let json: Value = serde_json::from_str(&written).unwrap();
+    assert_eq!(
+        json["textures"][0]["extensions"]["EXT_texture_webp"]["source"],
+        0
+    );
+    assert!(
+        json["textures"][0].get("source").is_none(),
+        "{}",
+        json["textures"]
+    );
+    assert_eq!(json["images"][1]["uri"], "t.ktx2", "{}", json["images"]);
+    assert!(
+        stderr.contains("image/ktx2 is not a type its textures' references allow"),
+        "{stderr}"
+    );
+    assert!(
+        written.contains("0.029493184760212898"),
+        "numbers rewritten: {}",
+        json["nodes"]
+    );
+    assert_eq!(
+        json["nodes"][0]["translation"][1].as_f64(),
+        Some(-1.2345678901234567e-7)
+    );
+}

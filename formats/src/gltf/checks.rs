@@ -174,9 +174,9 @@ pub(super) fn check_animation_references(path: &Path, json: &Value) -> Result<()
     Ok(())
 }
 
-/// The `gltf` crate's reference and enum checks; unknown required extensions are left to tbn's
-/// own check (it passes them through).
-pub(super) fn validate(path: &Path, root: &gltf::json::Root) -> Result<()> {
+/// The `gltf` crate's reference and enum checks on `root` (read from `json`); unknown required
+/// extensions are left to tbn's own check (it passes them through).
+pub(super) fn validate(path: &Path, root: &gltf::json::Root, json: &Value) -> Result<()> {
     use gltf::json::validation::{Error as ValidationError, Validate};
     let mut first: Option<String> = None;
     // gltf-json's validation itself panics on some dangling references (a POSITION naming a
@@ -192,7 +192,18 @@ pub(super) fn validate(path: &Path, root: &gltf::json::Root) -> Result<()> {
             let zero_filled = error == ValidationError::Missing
                 && place.starts_with("accessors[")
                 && place.ends_with("].bufferView");
-            if !zero_filled {
+            // A texture whose image comes only from an extension (EXT_texture_webp,
+            // KHR_texture_basisu, MSFT_texture_dds) has no core source: valid glTF, and tbn
+            // carries it through unchanged.
+            let extension_image = error == ValidationError::Missing
+                && place.starts_with("textures[")
+                && place.ends_with("].source")
+                && texture_index(&place).is_some_and(|t| {
+                    json["textures"][t]["extensions"]
+                        .as_object()
+                        .is_some_and(|e| e.values().any(|ext| ext.get("source").is_some()))
+                });
+            if !zero_filled && !extension_image {
                 first = Some(format!("{place}: {error}"));
             }
         })
@@ -207,4 +218,14 @@ pub(super) fn validate(path: &Path, root: &gltf::json::Root) -> Result<()> {
         Some(message) => Err(Error::format(path, format!("invalid glTF: {message}"))),
         None => Ok(()),
     }
+}
+
+/// `N` of a `textures[N]...` path.
+fn texture_index(place: &str) -> Option<usize> {
+    place
+        .strip_prefix("textures[")?
+        .split(']')
+        .next()?
+        .parse()
+        .ok()
 }

@@ -33,6 +33,7 @@ pub(super) fn embed_images(
     warnings: &mut Vec<String>,
 ) -> Result<()> {
     let folder = folder_of(&scene.path);
+    let allowed = allowed_image_types(json);
     let Some(images) = json.get_mut("images").and_then(Value::as_array_mut) else {
         return Ok(());
     };
@@ -55,6 +56,10 @@ pub(super) fn embed_images(
                 warnings.push(format!("{what}: unknown image type; uri kept"));
                 continue;
             };
+            if let Some(why) = refused_type(&allowed, index, mime) {
+                warnings.push(format!("{what}: {why}; uri kept as the input had it"));
+                continue;
+            }
             tbn::memory::ensure_memory(
                 assembly.blob.len() + bytes.len(),
                 &format!("{}: embedding {what}", scene.path.display()),
@@ -82,6 +87,9 @@ pub(super) fn embed_images(
                     let Some(mime) = image_mime_type(&bytes) else {
                         return Ok(None);
                     };
+                    if let Some(why) = refused_type(&allowed, index, mime) {
+                        return Err(Error::format(&scene.path, format!("{what}: {why}")));
+                    }
                     // The output buffer grows by the image (and may move while it does).
                     tbn::memory::ensure_memory(
                         assembly.blob.len() + bytes.len(),
@@ -105,6 +113,48 @@ pub(super) fn embed_images(
         }
     }
     Ok(())
+}
+
+/// For each image, the image types every texture that uses it allows, or `None` when no
+/// texture names it: a core `source` takes PNG or JPEG, EXT_texture_webp's WebP,
+/// KHR_texture_basisu's KTX2, MSFT_texture_dds's DDS.
+fn allowed_image_types(json: &Value) -> Vec<Option<Vec<&'static str>>> {
+    let count = json["images"].as_array().map_or(0, Vec::len);
+    let mut allowed: Vec<Option<Vec<&'static str>>> = vec![None; count];
+    let mut allow = |image: Option<u64>, types: &[&'static str]| {
+        let Some(slot) = image.and_then(|i| allowed.get_mut(i as usize)) else {
+            return;
+        };
+        let list = slot.get_or_insert_with(|| types.to_vec());
+        list.retain(|t| types.contains(t));
+    };
+    for texture in json["textures"].as_array().into_iter().flatten() {
+        allow(texture["source"].as_u64(), &["image/png", "image/jpeg"]);
+        for (extension, types) in [
+            ("EXT_texture_webp", &["image/webp"][..]),
+            ("KHR_texture_basisu", &["image/ktx2"][..]),
+            ("MSFT_texture_dds", &["image/vnd-ms.dds"][..]),
+        ] {
+            allow(texture["extensions"][extension]["source"].as_u64(), types);
+        }
+    }
+    allowed
+}
+
+/// Why image `index`, of type `mime`, cannot be embedded as that type (a texture's reference
+/// does not allow it), if it cannot.
+fn refused_type(allowed: &[Option<Vec<&str>>], index: usize, mime: &str) -> Option<String> {
+    match allowed.get(index) {
+        Some(Some(types)) if !types.contains(&mime) => Some(format!(
+            "{mime} is not a type its textures' references allow ({})",
+            if types.is_empty() {
+                "none in common".to_string()
+            } else {
+                types.join(", ")
+            }
+        )),
+        _ => None,
+    }
 }
 
 fn image_mime_type(bytes: &[u8]) -> Option<&'static str> {

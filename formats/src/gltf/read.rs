@@ -67,7 +67,7 @@ pub(crate) fn load(path: &Path, bytes: Cow<'_, [u8]>, limits: &Limits) -> Result
     let root = <gltf::json::Root as serde::Deserialize>::deserialize(&Value::Object(strict))
         .map_err(|e| Error::format(path, format!("invalid glTF: {e}")))?;
     check_primitive_references(path, &json)?;
-    validate(path, &root)?;
+    validate(path, &root, &json)?;
     drop(root);
     let version = json["asset"]["version"].as_str().unwrap_or("");
     if !version.starts_with("2.") {
