@@ -29,6 +29,12 @@ pub(super) fn load(path: &Path, bytes: &[u8], limits: &Limits) -> Result<Scene> 
     let mtl_error: std::cell::RefCell<Option<Error>> = Default::default();
     let reads = std::cell::RefCell::new(Vec::new());
     let scanned = scan(path, bytes)?;
+    if scanned.latin1 {
+        warnings.push(
+            "the OBJ file is not UTF-8: read as Latin-1 (ISO 8859-1), names converted to UTF-8"
+                .to_string(),
+        );
+    }
     let text = &scanned.text;
     let parsed = super::guarded(|| {
         tobj::load_obj_buf(&mut text.as_bytes(), &options, |mtl: &Path| {
@@ -60,7 +66,13 @@ pub(super) fn load(path: &Path, bytes: &[u8], limits: &Limits) -> Result<Scene> 
                     return Err(tobj::LoadError::OpenFileFailed);
                 }
             };
-            match super::guarded(|| tobj::load_mtl_buf(&mut &text[..])) {
+            let (text, latin1) = utf8_or_latin1(&text);
+            if latin1 {
+                mtl_warnings.borrow_mut().push(format!(
+                    "mtllib '{reference}' is not UTF-8: read as Latin-1 (ISO 8859-1), names converted to UTF-8"
+                ));
+            }
+            match super::guarded(|| tobj::load_mtl_buf(&mut text.as_bytes())) {
                 Ok(Ok(materials)) => Ok(materials),
                 Ok(Err(e)) => {
                     mtl_error.borrow_mut().get_or_insert(Error::format(
@@ -122,10 +134,18 @@ pub(super) fn load(path: &Path, bytes: &[u8], limits: &Limits) -> Result<Scene> 
             context: label.clone(),
             problem,
         })?;
-        let Some((mesh, normals_generated, colors)) = built else {
+        let Some((mut mesh, normals_generated, colors)) = built else {
             warnings.push(format!("object '{name}' has no faces; skipped"));
             continue;
         };
+        // glTF requires unit normals: `vn` lines of another length are written normalised (as
+        // the math uses them); zero ones are repaired by the math and written as it used them.
+        let rescaled = normalize_normals(mesh.normals.as_mut().into_iter().flatten());
+        if rescaled > 0 {
+            warnings.push(format!(
+                "object '{name}': {rescaled} normals were not unit length: written normalised"
+            ));
+        }
         // Checked here, not only by the math: an object that gets no tangents is still written.
         mesh.validate().map_err(|problem| Error::InvalidMesh {
             context: label.clone(),
@@ -391,6 +411,8 @@ fn fetch<const N: usize>(
 /// (position indices, 0-based), which pass through as glTF line and point primitives.
 struct Scanned {
     text: String,
+    /// Whether the file was not UTF-8 and was read as Latin-1.
+    latin1: bool,
     lines: Vec<[u32; 2]>,
     points: Vec<u32>,
     /// Every `v` line's position (zeros where it does not parse: tobj reports that).
@@ -399,9 +421,38 @@ struct Scanned {
 
 /// Checks every face, line and point index as written (tobj keeps them in 32 bits and wraps
 /// larger ones silently) and separates the lines and points.
+/// Normalises every normal whose length is off 1 by more than 1e-6 (others keep their bits);
+/// returns how many changed. Zero and non-finite normals are left for the math to repair.
+fn normalize_normals<'a>(normals: impl Iterator<Item = &'a mut [f32; 3]>) -> usize {
+    let mut changed = 0;
+    for n in normals {
+        let v = glam::Vec3::from(*n);
+        if (v.length() - 1.0).abs() > 1e-6 {
+            if let Some(unit) = tbn::math::normalized(v) {
+                *n = unit.to_array();
+                changed += 1;
+            }
+        }
+    }
+    changed
+}
+
+/// `bytes` as text: UTF-8 when they are, otherwise Latin-1 (ISO 8859-1, byte `b` is U+00bb),
+/// and whether they were read as Latin-1.
+fn utf8_or_latin1(bytes: &[u8]) -> (std::borrow::Cow<'_, str>, bool) {
+    match std::str::from_utf8(bytes) {
+        Ok(text) => (std::borrow::Cow::Borrowed(text), false),
+        Err(_) => (
+            std::borrow::Cow::Owned(bytes.iter().map(|&b| b as char).collect()),
+            true,
+        ),
+    }
+}
+
 fn scan(path: &Path, bytes: &[u8]) -> Result<Scanned> {
-    // tobj reads UTF-8 lines; names in other encodings become U+FFFD rather than a read error.
-    let lossy = String::from_utf8_lossy(bytes);
+    // tobj reads UTF-8 lines: a file in another encoding is read as Latin-1 (every byte is a
+    // character there), so its names reach the glTF converted rather than as U+FFFD.
+    let (lossy, latin1) = utf8_or_latin1(bytes);
     // Old Mac files end lines with CR alone.
     let normalized = if lossy.contains('\r') {
         lossy.replace("\r\n", "\n").replace('\r', "\n")
@@ -486,6 +537,7 @@ fn scan(path: &Path, bytes: &[u8]) -> Result<Scanned> {
             .collect()
     };
     Ok(Scanned {
+        latin1,
         text,
         lines,
         points,
