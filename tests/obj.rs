@@ -86,3 +86,86 @@ fn non_unit_obj_normals_are_written_normalised() {
     let normals = scene.primitives[0].mesh.normals.as_ref().unwrap();
     assert!(normals.iter().all(|n| *n == [0.0, 0.0, 1.0]), "{normals:?}");
 }
+
+/// A PNG of `w` x `h` pixels, RGB or grayscale.
+fn png(rgb: bool) -> Vec<u8> {
+    let mut bytes = Vec::new();
+    let mut encoder = png::Encoder::new(&mut bytes, 4, 4);
+    encoder.set_color(if rgb {
+        png::ColorType::Rgb
+    } else {
+        png::ColorType::Grayscale
+    });
+    encoder.set_depth(png::BitDepth::Eight);
+    let pixels = vec![128u8; if rgb { 48 } else { 16 }];
+    encoder
+        .write_header()
+        .unwrap()
+        .write_image_data(&pixels)
+        .unwrap();
+    bytes
+}
+
+/// The maps of an MTL reach the glTF material: map_Kd the base colour texture, a colour
+/// bump map (with -bm) the normal texture with that scale, images embedded; a grayscale bump
+/// map is a height map and left out with a warning, as are maps glTF has no place for. The
+/// normal-mapped material's primitive gets tangents under --only-normal-mapped.
+#[test]
+fn mtl_texture_maps_become_the_materials_textures() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("albedo.png"), png(true)).unwrap();
+    std::fs::write(dir.path().join("normal map.png"), png(true)).unwrap();
+    std::fs::write(dir.path().join("height.png"), png(false)).unwrap();
+    std::fs::write(
+        dir.path().join("in.mtl"),
+        "newmtl mapped\nKd 1 1 1\nmap_Kd albedo.png\nmap_Bump -bm 0.5 normal map.png\nmap_Ks spec.png\n\
+         newmtl height\nbump height.png\n",
+    )
+    .unwrap();
+    let mut obj = quad_obj(Some("in.mtl"), Some("mapped"), [0.0, 0.0, 1.0]);
+    obj.push_str("o second\nusemtl height\nf 1/1/1 3/3/1 4/4/1\n");
+    std::fs::write(dir.path().join("in.obj"), obj).unwrap();
+    let (json, stderr) = convert(dir.path());
+    let mapped = &json["materials"][0];
+    assert_eq!(mapped["normalTexture"]["scale"], 0.5, "{mapped}");
+    let base = mapped["pbrMetallicRoughness"]["baseColorTexture"]["index"]
+        .as_u64()
+        .unwrap();
+    let normal = mapped["normalTexture"]["index"].as_u64().unwrap();
+    assert_ne!(base, normal);
+    for texture in [base, normal] {
+        let image = &json["images"][json["textures"][texture as usize]["source"]
+            .as_u64()
+            .unwrap() as usize];
+        assert_eq!(image["mimeType"], "image/png", "embedded: {image}");
+    }
+    assert!(
+        json["materials"][1].get("normalTexture").is_none(),
+        "{}",
+        json["materials"][1]
+    );
+    assert!(
+        stderr.contains("bump map 'height.png' is a grayscale height map"),
+        "{stderr}"
+    );
+    assert!(
+        stderr.contains("material 'mapped': map_Ks not carried over"),
+        "{stderr}"
+    );
+    let out = tbn_in(
+        dir.path(),
+        &[
+            "in.obj",
+            "only.glb",
+            "--backend",
+            "cpu",
+            "--only-normal-mapped",
+        ],
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("object 'second': no normal texture: left without TANGENT"),
+        "{stderr}"
+    );
+}

@@ -5,6 +5,7 @@ mod files;
 mod gltf;
 mod meshopt;
 mod obj;
+mod obj_materials;
 
 use serde_json::Value;
 use std::io::Write;

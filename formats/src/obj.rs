@@ -103,28 +103,8 @@ pub(super) fn load(path: &Path, bytes: &[u8], limits: &Limits) -> Result<Scene> 
         return Err(Error::format(path, "the OBJ file has no faces"));
     }
 
-    let mut material_json: Vec<serde_json::Value> = Vec::with_capacity(materials.len());
-    for m in &materials {
-        let name = super::name_for_message(&m.name);
-        let diffuse = m.diffuse.unwrap_or([1.0, 1.0, 1.0]);
-        if let Some(bad) = diffuse.iter().find(|v| !v.is_finite()) {
-            return Err(Error::format(
-                path,
-                format!("material '{name}': Kd {bad} is not a finite colour"),
-            ));
-        }
-        // glTF's baseColorFactor is in [0, 1]; MTL files carry HDR-ish values now and then.
-        let [r, g, b] = diffuse.map(|v| v.clamp(0.0, 1.0));
-        if [r, g, b] != diffuse {
-            warnings.push(format!(
-                "material '{name}': Kd {diffuse:?} clamped to [0, 1]"
-            ));
-        }
-        material_json.push(serde_json::json!({
-            "name": m.name,
-            "pbrMetallicRoughness": { "baseColorFactor": [r, g, b, 1.0], "metallicFactor": 0.0 }
-        }));
-    }
+    let gltf_materials =
+        crate::obj_materials::gltf_materials(path, &folder, &materials, &mut warnings)?;
     let mut entries = Vec::new();
     let mut primitives = Vec::new();
     for model in &models {
@@ -205,14 +185,18 @@ pub(super) fn load(path: &Path, bytes: &[u8], limits: &Limits) -> Result<Scene> 
             has_tangents: false,
             tangent_problem: None,
             uv_source: with_uvs.then(|| "TEXCOORD_0".to_string()),
-            normal_mapped: material.is_some_and(|m| materials[m].normal_texture.is_some()),
+            normal_mapped: material.is_some_and(|m| gltf_materials.normal_mapped[m]),
             compute: true,
         });
     }
     if primitives.is_empty() {
         return Err(Error::format(path, "the OBJ file has no faces"));
     }
-    let mut json = new_gltf_json(&entries, &material_json);
+    let mut json = new_gltf_json(&entries, &gltf_materials.materials);
+    if !gltf_materials.images.is_empty() {
+        json["images"] = serde_json::Value::Array(gltf_materials.images);
+        json["textures"] = serde_json::Value::Array(gltf_materials.textures);
+    }
     let buffers = match lines_and_points(path, &scanned, &mut json)? {
         Some(buffer) => vec![buffer],
         None => Vec::new(),

@@ -171,7 +171,7 @@ fn image_mime_type(bytes: &[u8]) -> Option<&'static str> {
     }
 }
 
-pub(super) fn percent_encode(name: &str) -> String {
+pub(crate) fn percent_encode(name: &str) -> String {
     name.bytes()
         .map(|b| match b {
             b'A'..=b'Z' | b'a'..=b'z' | b'0'..=b'9' | b'-' | b'_' | b'.' | b'~' => {
