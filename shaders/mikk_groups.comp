@@ -7,7 +7,8 @@
 // faces around the vertex (edge neighbours of equal orientation), a linked list of each group's
 // members in row order, then each group's angle-weighted sum of projected face tangents, with
 // MikkTSpace's sub-groups when two members point exactly opposite, written to every member
-// corner. Degenerate faces' corners copy the first ordinary corner. Fixed order throughout, no
+// corner. Degenerate faces' corners copy the first ordinary corner's tangent and take their
+// face's w. Fixed order throughout, no
 // atomics. CPU twin: mikktspace::vertex_groups.
 
 uint row_start;
@@ -21,6 +22,23 @@ bool slot_ordinary(uint s) { return (face_flags(slot_corner(s) / 3u) & GROUP_WIT
 // The group's first member, kept in the root corner's first frame word until it is written.
 uint head(uint r) { return face_scratch_read(FRAMES() + 4u * slot_corner(r)); }
 void set_head(uint r, uint s) { face_scratch_write(FRAMES() + 4u * slot_corner(r), s); }
+
+// The w bit of every corner of degenerate face f: the orientation of the first ordinary face
+// (in row order) at the welded vertex of its first corner that has one, then its second, then
+// its third; 0 (w = +1) when none has. CPU twin: mikktspace::groups::degenerate_face_w.
+uint degenerate_face_w(uint f) {
+    for (uint k = 0u; k < 3u; k++) {
+        uint u = welded_corner(3u * f + k);
+        uint end = welded_offset(u + 1u);
+        for (uint slot = welded_offset(u); slot < end; slot++) {
+            uint g = welded_adjacent(slot) / 3u;
+            if ((face_flags(g) & DEGENERATE) == 0u) {
+                return face_preserving(g) ? 0u : W_NEGATIVE;
+            }
+        }
+    }
+    return 0u;
+}
 
 // Path halving, as the CPU's `find`.
 uint find(uint s) {
@@ -252,21 +270,22 @@ void main() {
             write_frame(c, tangent, id | bits);
         }
     }
-    // Degenerate faces' corners: the first ordinary corner's frame, else the fallback, in a
-    // group of their own (GROUP_ID).
+    // Degenerate faces' corners: the first ordinary corner's tangent, else the fallback, in a
+    // group of their own (GROUP_ID), with their face's w (degenerate_face_w).
     vec3 donor_tangent = fallback_tangent(n);
     uint donor_group = GROUP_ID | FALLBACK;
     for (uint s = 0u; s < n_slots; s++) {
         if (!slot_degenerate(s)) {
             vec4 frame = corner_frame(slot_corner(s));
             donor_tangent = frame.xyz;
-            donor_group = GROUP_ID | (corner_group(slot_corner(s)) & (W_NEGATIVE | FALLBACK));
+            donor_group = GROUP_ID | (corner_group(slot_corner(s)) & FALLBACK);
             break;
         }
     }
     for (uint s = 0u; s < n_slots; s++) {
         if (slot_degenerate(s)) {
-            write_frame(slot_corner(s), donor_tangent, donor_group);
+            uint c = slot_corner(s);
+            write_frame(c, donor_tangent, donor_group | degenerate_face_w(c / 3u));
         }
     }
 }

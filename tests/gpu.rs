@@ -62,6 +62,10 @@ fn fixtures() -> Vec<(String, Mesh)> {
         ("torus".into(), generate::mirrored_torus(64, 32)),
         ("fan of 40".into(), fan),
         ("sphere".into(), generate::uv_sphere(48, 24)),
+        (
+            "pole-row sphere (degenerate pole triangles)".into(),
+            common::pole_row_sphere(16, 32),
+        ),
         ("grid".into(), generate::grid(40, 0.0, false)),
         ("noisy grid".into(), generate::grid(40, 8.0, false)),
         ("mirrored grid".into(), generate::grid(41, 3.0, true)),

@@ -473,3 +473,38 @@ fn overflowing_coordinates_never_give_nan() {
     let out = lengyel::compute(&mesh, "huge").unwrap();
     assert_invariants(&mesh, &out);
 }
+
+/// The three corners of every triangle share w, degenerate ones included (a pole's triangles
+/// of a UV sphere, whose apex vertex no other face uses): a degenerate face takes the w of the
+/// first ordinary face found at its corners, as meshoptimizer's output has it there.
+#[test]
+fn the_corners_of_every_triangle_share_w_degenerate_ones_included() {
+    for (segments, rings) in [(16, 32), (32, 16), (7, 5)] {
+        let mesh = common::pole_row_sphere(segments, rings);
+        let adjacency = tbn::mesh::Adjacency::build(&mesh.indices, mesh.vertex_count());
+        let normals = tbn::normals::unit_normals(&mesh, &adjacency);
+        let meshopt = common::meshopt_tangents(&mesh, &normals, true);
+        for algorithm in tbn::Algorithm::ALL {
+            let out = algorithm.compute_cpu(&mesh, "sphere").unwrap();
+            for (f, face) in out.indices.chunks_exact(3).enumerate() {
+                let w = [0, 1, 2].map(|k| out.tangents[face[k] as usize][3]);
+                assert!(
+                    w[0] == w[1] && w[1] == w[2],
+                    "{} {segments}x{rings} face {f}: {w:?}",
+                    algorithm.name()
+                );
+                let view = tbn::MeshView::from(&mesh);
+                let info = tbn::mikktspace::face_info(view.positions, view.uvs, view.indices, f);
+                if algorithm == tbn::Algorithm::Mikktspace
+                    && info.flags & tbn::mikktspace::DEGENERATE != 0
+                {
+                    assert_eq!(
+                        w[0],
+                        meshopt[3 * f][3],
+                        "{segments}x{rings} degenerate face {f}"
+                    );
+                }
+            }
+        }
+    }
+}

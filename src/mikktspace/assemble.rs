@@ -130,13 +130,12 @@ pub(super) fn assemble(
                 }
                 distinct.clear();
                 // A group word names the slot of its first corner in the welded row (degenerate
-                // corners: GROUP_ID, one vertex for all of them); when the vertex is its welded
+                // corners: GROUP_ID, one vertex per w); when the vertex is its welded
                 // vertex's only member that corner is found at once, as `mikk_assemble.comp` does,
                 // else by a search of the vertex's earlier groups.
                 let welded_list = welded_adjacency.corners_of(welded[v] as usize);
                 let alone = welded[v] as usize == v && welded_list.len() == list.len();
                 let welded_row = welded_adjacency.offsets[welded[v] as usize] as usize;
-                let mut degenerate_out = None;
                 for (k, &c) in list.iter().enumerate() {
                     // The corner's slot in its welded row: the same position when the rows are one.
                     let slot = if alone {
@@ -149,8 +148,12 @@ pub(super) fn assemble(
                     };
                     let frame = &slot_frames[slot - first_slot];
                     let id = frame.group & GROUP_ID;
+                    // Degenerate corners share an output by their whole group word (w too).
                     let earlier = if id == GROUP_ID {
-                        degenerate_out
+                        distinct
+                            .iter()
+                            .find(|(group, _)| *group == frame.group)
+                            .map(|&(_, out)| out)
                     } else if alone {
                         let leader = welded_adjacency.corners[id as usize];
                         (leader != c).then(|| corner_outputs[leader as usize].load(Relaxed))
@@ -173,9 +176,6 @@ pub(super) fn assemble(
                         distinct.push((frame.group, out));
                         out
                     });
-                    if id == GROUP_ID {
-                        degenerate_out = Some(out);
-                    }
                     corner_outputs[c as usize].store(out, Relaxed);
                 }
             }

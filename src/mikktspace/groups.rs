@@ -551,22 +551,46 @@ pub(super) fn groups_of(
             group: first | w | fallback,
         };
     }
-    // Degenerate corners copy the first ordinary corner's frame but form their own group
-    // (GROUP_ID), so that a group word's first slot is always its first corner.
+    // Degenerate corners copy the first ordinary corner's tangent but form their own group
+    // (GROUP_ID), so that a group word's first slot is always its first corner; their w is their
+    // face's ([`degenerate_face_w`]), so that the three corners of the face share it.
     let donor = (0..list.len()).find(|&s| !degenerate(s));
-    let donor = donor
-        .map(|s| CornerFrame {
-            t: frames[s].t,
-            group: GROUP_ID | (frames[s].group & (W_NEGATIVE | FALLBACK)),
-        })
-        .unwrap_or(CornerFrame {
-            t: fallback_tangent(n).to_array(),
-            group: GROUP_ID | FALLBACK,
-        });
+    let (t, fallback) = match donor {
+        Some(s) => (frames[s].t, frames[s].group & FALLBACK),
+        None => (fallback_tangent(n).to_array(), FALLBACK),
+    };
     for (s, frame) in frames.iter_mut().enumerate() {
         if degenerate(s) {
-            *frame = donor;
+            let face = list[s] as usize / 3;
+            *frame = CornerFrame {
+                t,
+                group: GROUP_ID | fallback | degenerate_face_w(topology, face),
+            };
         }
     }
     None
+}
+
+/// The w bit ([`W_NEGATIVE`] or 0) of every corner of degenerate face `face`: the orientation
+/// of the first ordinary face (in corner order) at the welded vertex of its first corner that
+/// has one, then its second, then its third; +1 when none has. GPU twin: `degenerate_face_w` in
+/// `shaders/mikk_groups.comp`.
+pub(super) fn degenerate_face_w(topology: &Topology, face: usize) -> u32 {
+    for k in 0..3 {
+        let vertex = topology.corners[3 * face + k] as usize;
+        let ordinary = topology
+            .adjacency
+            .corners_of(vertex)
+            .iter()
+            .map(|&c| c as usize / 3)
+            .find(|&f| topology.infos[f].flags & DEGENERATE == 0);
+        if let Some(f) = ordinary {
+            return if topology.preserving[f] {
+                0
+            } else {
+                W_NEGATIVE
+            };
+        }
+    }
+    0
 }

@@ -36,7 +36,9 @@
 //!    left out of this corner's sum (tested only in groups of at most `EXACT_LIMIT` (64) members
 //!    whose directions do not all lie on one side of their sum). A sum below `CANCELLED` (1e-4) of
 //!    its summed angles is noise and takes the fallback. A degenerate face's corner copies the
-//!    frame of the first ordinary corner of its welded vertex, in a group of its own.
+//!    tangent of the first ordinary corner of its welded vertex, in a group of its own, and all
+//!    three corners of the face take one w: the orientation of the first ordinary face found at
+//!    its first, second or third corner (+1 with none), so the corners of every triangle share w.
 //! 6. `assemble.rs`, `assemble` (GPU: `mikk_assemble_count`, `mikk_assemble`): corners of one input
 //!    vertex that belong to one group share an output vertex; each further group of the vertex adds
 //!    a vertex after the `V` originals (vertex order, then order of first corner).

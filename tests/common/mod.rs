@@ -210,3 +210,39 @@ impl Agreement {
         self.within_001 as f64 / self.corners as f64
     }
 }
+
+/// A UV sphere as a grid of `(segments + 1) x (rings + 1)` vertices whose first and last rows
+/// all sit at the poles (as exporters write one), each quad split along a fixed diagonal: the
+/// triangles with two corners at a pole are degenerate, and some pole vertices belong to them
+/// alone.
+pub fn pole_row_sphere(segments: u32, rings: u32) -> tbn::Mesh {
+    let mut mesh = tbn::Mesh::default();
+    for y in 0..=rings {
+        let theta = std::f32::consts::PI * y as f32 / rings as f32;
+        for x in 0..=segments {
+            let phi = 2.0 * std::f32::consts::PI * x as f32 / segments as f32;
+            let p = if y == 0 || y == rings {
+                [0.0, theta.cos(), 0.0]
+            } else {
+                [
+                    theta.sin() * phi.cos(),
+                    theta.cos(),
+                    theta.sin() * phi.sin(),
+                ]
+            };
+            mesh.positions.push(p);
+            // u runs against x: mirrored (w = -1 on every ordinary face) with this winding.
+            let u = 1.0 - x as f32 / segments as f32;
+            mesh.uvs.push([u, 1.0 - y as f32 / rings as f32]);
+        }
+    }
+    let row = segments + 1;
+    for y in 0..rings {
+        for x in 0..segments {
+            let (a, b) = (y * row + x, y * row + x + 1);
+            let (d, e) = (a + row, b + row);
+            mesh.indices.extend([a, d, e, a, e, b]);
+        }
+    }
+    mesh.with_smooth_normals()
+}
