@@ -1,7 +1,7 @@
 //! The GPU core for C and C++ engines: created from the engine's `VkInstance`,
 //! `VkPhysicalDevice`, `VkDevice` and `vkGetInstanceProcAddr`, recording into the engine's
 //! command buffers with a scratch object the engine keeps. The contract is the Rust core's
-//! (`tbn::gpu::core`, README "Embedding"): barriers before and after, `STORAGE_BUFFER` usage,
+//! (`tbn::gpu::core`, docs/architecture.md): barriers before and after, `STORAGE_BUFFER` usage,
 //! the scratch retired only after its command buffer completed.
 
 use crate::{algorithm, check_flags, guard, problem_status, tbn_status, Failure};
