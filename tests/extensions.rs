@@ -611,3 +611,102 @@ fn extension_images_ktx2_core_images_and_exact_numbers_pass_through() {
         Some(-1.2345678901234567e-7)
     );
 }
+
+/// Primitives that index one shared vertex buffer, each using a subset (UniGLTF writes one per
+/// mesh): each primitive's output holds the vertices it draws, not a copy of all of them, and
+/// every attribute follows.
+#[test]
+fn primitives_sharing_one_vertex_buffer_write_only_the_vertices_they_draw() {
+    use base64::Engine as _;
+    let dir = tempfile::tempdir().unwrap();
+    let n = 200usize; // triangles per primitive
+    let mut positions = Vec::new();
+    let mut uvs = Vec::new();
+    let mut colours = Vec::new();
+    let mut normals = Vec::new();
+    for k in 0..2 * n {
+        let (x, y) = ((k % 20) as f32, (k / 20) as f32);
+        for p in [[x, y, 0.0], [x + 1.0, y, 0.0], [x, y + 1.0, 0.0]] {
+            positions.push(p);
+            uvs.push([p[0] / 20.0, p[1] / 20.0]);
+            colours.push([k as f32 / 400.0, 0.5, 0.25, 1.0]);
+            normals.push([0.0f32, 0.0, 1.0]);
+        }
+    }
+    let v = positions.len();
+    let first: Vec<u32> = (0..3 * n as u32).collect();
+    let second: Vec<u32> = (3 * n as u32..6 * n as u32).collect();
+    let mut blob = Vec::new();
+    let mut views = Vec::new();
+    for bytes in [
+        bytemuck::cast_slice::<_, u8>(&positions),
+        bytemuck::cast_slice(&uvs),
+        bytemuck::cast_slice(&colours),
+        bytemuck::cast_slice(&first),
+        bytemuck::cast_slice(&second),
+        bytemuck::cast_slice(&normals),
+    ] {
+        let at = append(&mut blob, bytes);
+        views.push(json!({ "buffer": 0, "byteOffset": at, "byteLength": bytes.len() }));
+    }
+    let doc = json!({
+        "asset": { "version": "2.0" },
+        "scenes": [{ "nodes": [0] }], "nodes": [{ "mesh": 0 }],
+        "meshes": [{ "primitives": [
+            { "attributes": { "POSITION": 0, "NORMAL": 5, "TEXCOORD_0": 1, "COLOR_0": 2 }, "indices": 3 },
+            { "attributes": { "POSITION": 0, "NORMAL": 5, "TEXCOORD_0": 1, "COLOR_0": 2 }, "indices": 4 }
+        ] }],
+        "buffers": [{ "byteLength": blob.len(), "uri": format!("data:application/octet-stream;base64,{}",
+            base64::engine::general_purpose::STANDARD.encode(&blob)) }],
+        "bufferViews": views,
+        "accessors": [
+            { "bufferView": 0, "componentType": 5126, "count": v, "type": "VEC3", "min": [0, 0, 0], "max": [20, 21, 0] },
+            { "bufferView": 1, "componentType": 5126, "count": v, "type": "VEC2" },
+            { "bufferView": 2, "componentType": 5126, "count": v, "type": "VEC4" },
+            { "bufferView": 3, "componentType": 5125, "count": 3 * n, "type": "SCALAR" },
+            { "bufferView": 4, "componentType": 5125, "count": 3 * n, "type": "SCALAR" },
+            { "bufferView": 5, "componentType": 5126, "count": v, "type": "VEC3" }
+        ]
+    });
+    std::fs::write(
+        dir.path().join("shared.gltf"),
+        serde_json::to_vec(&doc).unwrap(),
+    )
+    .unwrap();
+    let out = tbn_in(
+        dir.path(),
+        &["shared.gltf", "out.glb", "--backend", "cpu", "-q"],
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let input_bytes = blob.len();
+    let output = tbn_formats::load(&dir.path().join("out.glb"), &Default::default()).unwrap();
+    for (k, primitive) in output.primitives.iter().enumerate() {
+        assert_eq!(
+            primitive.mesh.vertex_count(),
+            3 * n,
+            "primitive {k}: its own vertices only"
+        );
+        let colour = primitive
+            .attributes
+            .iter()
+            .find(|a| a.semantic == "COLOR_0")
+            .unwrap();
+        assert_eq!(colour.count(), 3 * n);
+        let expected: &[f32] = bytemuck::cast_slice(&colours[k * 3 * n..(k + 1) * 3 * n]);
+        assert_eq!(
+            bytemuck::cast_slice::<u8, f32>(&colour.data),
+            expected,
+            "primitive {k}"
+        );
+    }
+    let written = std::fs::metadata(dir.path().join("out.glb")).unwrap().len() as usize;
+    // The input's data, plus a tangent and a normal per vertex, plus the GLB framing and JSON.
+    assert!(
+        written < input_bytes + v * 28 + 4096,
+        "{written} bytes from {input_bytes}"
+    );
+}

@@ -346,6 +346,60 @@ fn authored_tangents(
     Ok(tangents)
 }
 
+/// The vertices `indices` name, ascending, when some of the `count` are not named (`None`
+/// when every one is).
+fn drawn_vertices(indices: &[u32], count: usize) -> Option<Vec<u32>> {
+    let mut drawn = vec![false; count];
+    for &i in indices {
+        drawn[i as usize] = true;
+    }
+    if drawn.iter().all(|&d| d) {
+        return None;
+    }
+    Some((0..count as u32).filter(|&v| drawn[v as usize]).collect())
+}
+
+/// A primitive's geometry as loaded: its mesh, authored tangents, attributes and morph targets.
+type Geometry = (
+    Mesh,
+    Option<Vec<[f32; 4]>>,
+    Vec<RawAttribute>,
+    Vec<Vec<RawAttribute>>,
+);
+
+/// A primitive's mesh, authored tangents, attributes and morph targets on the vertices `kept`
+/// alone (every index renumbered; sparse attributes stay sparse).
+fn compact(
+    mut mesh: Mesh,
+    tangents: Option<Vec<[f32; 4]>>,
+    attributes: Vec<RawAttribute>,
+    targets: Vec<Vec<RawAttribute>>,
+    kept: &[u32],
+) -> Geometry {
+    let mut renumbered = vec![u32::MAX; mesh.vertex_count()];
+    for (new, &old) in kept.iter().enumerate() {
+        renumbered[old as usize] = new as u32;
+    }
+    for index in &mut mesh.indices {
+        *index = renumbered[*index as usize];
+    }
+    fn pick<T: Copy>(items: &[T], kept: &[u32]) -> Vec<T> {
+        kept.iter().map(|&v| items[v as usize]).collect()
+    }
+    mesh.positions = pick(&mesh.positions, kept);
+    mesh.uvs = pick(&mesh.uvs, kept);
+    mesh.normals = mesh.normals.as_deref().map(|n| pick(n, kept));
+    let gather = |list: Vec<RawAttribute>| -> Vec<RawAttribute> {
+        list.iter().map(|a| a.gathered(kept)).collect()
+    };
+    (
+        mesh,
+        tangents.as_deref().map(|t| pick(t, kept)),
+        gather(attributes),
+        targets.into_iter().map(gather).collect(),
+    )
+}
+
 fn load_primitive(
     source: &Source,
     primitive: &Value,
@@ -509,6 +563,14 @@ fn load_primitive(
             },
         });
     }
+    // A primitive that draws only some of its accessors' vertices (one vertex buffer shared by
+    // a mesh's primitives, as UniGLTF writes) keeps only those: its output holds the vertices
+    // it draws (plus splits), not a copy of all of them.
+    let (mesh, tangents, attributes, targets) =
+        match drawn_vertices(&mesh.indices, mesh.vertex_count()) {
+            Some(kept) => compact(mesh, tangents, attributes, targets, &kept),
+            None => (mesh, tangents, attributes, targets),
+        };
     let loaded = LoadedPrimitive {
         normals_generated: mesh.normals.is_none(),
         tangents,
