@@ -366,11 +366,11 @@ fn main() {
 
     // End to end on a 1M-triangle .glb, next to gltf-transform.
     let dir = tempfile::tempdir().unwrap();
-    let tbn = fixtures::tbn_exe().to_str().expect("a UTF-8 target path");
     let mut end_to_end = serde_json::Value::Null;
-    // TBN_BENCH_NO_END_TO_END=1 (scripts/device-check) skips it.
+    // TBN_BENCH_NO_END_TO_END=1 (the device pack) skips it.
     let end_to_end_wanted = std::env::var("TBN_BENCH_NO_END_TO_END").map_or(true, |v| v != "1");
     if max >= 1_000_000 && end_to_end_wanted {
+        let tbn = fixtures::tbn_exe().to_str().expect("a UTF-8 target path");
         let status = Command::new(tbn)
             .args(["generate", "torus", "in.glb", "--triangles", "1000000"])
             .current_dir(dir.path())
@@ -430,7 +430,10 @@ fn main() {
         end_to_end = serde_json::json!({ "runs": E2E_RUNS, "tbn_default": ours_default, "tbn_cpu": ours_cpu, "tbn_gpu": ours_gpu, "tbn_cpu_lengyel": ours_lengyel, "gltf_transform": theirs });
     }
     let report = serde_json::json!({ "device": device, "threads": rayon::current_num_threads(), "rows": json_rows, "end_to_end_1m": end_to_end });
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/bench.json");
+    // TBN_BENCH_OUT: where the device pack wants it.
+    let path = std::env::var_os("TBN_BENCH_OUT")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("target/bench.json"));
     std::fs::write(&path, serde_json::to_vec_pretty(&report).unwrap()).unwrap();
     println!("\nwritten {}", path.display());
 }

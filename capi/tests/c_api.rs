@@ -15,7 +15,12 @@ fn profile_dir() -> PathBuf {
     exe.parent().unwrap().parent().unwrap().to_path_buf()
 }
 
+/// engine.c built against libtbn.a, or the program `TBN_C_ENGINE` names (the device pack's,
+/// built where the pack was made).
 fn compile(out: &Path) -> PathBuf {
+    if let Some(engine) = std::env::var_os("TBN_C_ENGINE") {
+        return PathBuf::from(engine);
+    }
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let library = profile_dir().join("libtbn.a");
     assert!(

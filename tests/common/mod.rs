@@ -44,9 +44,12 @@ pub fn assert_no_validation_messages(gpu: &Gpu) {
     );
 }
 
-/// The test corpus, `tests/data` (real meshes, each folder with its licence and source).
+/// The test corpus, `tests/data` (real meshes, each folder with its licence and source), or
+/// `TBN_CORPUS` (the device pack carries a copy).
 pub fn corpus() -> PathBuf {
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+    let root = std::env::var_os("TBN_CORPUS")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data"));
     assert!(
         root.is_dir(),
         "the corpus folder {} is missing",
