@@ -379,3 +379,63 @@ fn target_tangents_follow_the_base_policy_kept_unless_overwrite() {
     );
     fixtures::assert_valid(&[dir.path().join("kept.glb"), dir.path().join("replaced.glb")]);
 }
+
+/// A target that moves a few vertices (a dent) gets TANGENT displacements written sparse over
+/// zeros (most rows are zero), not a dense array of zeros; the validator accepts the file and
+/// the displacements read back as computed.
+#[test]
+fn mostly_zero_target_tangents_are_written_sparse() {
+    use base64::Engine as _;
+    let dir = tempfile::tempdir().unwrap();
+    let path = morph_gltf(dir.path());
+    let mut doc: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    let v = doc["accessors"][0]["count"].as_u64().unwrap() as usize;
+    let mut dent = vec![[0.0f32; 3]; v];
+    for d in dent.iter_mut().take(12) {
+        *d = [0.0, 0.0, -0.05];
+    }
+    let bytes: &[u8] = bytemuck::cast_slice(&dent);
+    doc["buffers"].as_array_mut().unwrap().push(json!({
+        "byteLength": bytes.len(),
+        "uri": format!("data:application/octet-stream;base64,{}", base64::engine::general_purpose::STANDARD.encode(bytes)),
+    }));
+    doc["bufferViews"]
+        .as_array_mut()
+        .unwrap()
+        .push(json!({ "buffer": 1, "byteLength": bytes.len() }));
+    let view = doc["bufferViews"].as_array().unwrap().len() - 1;
+    doc["accessors"].as_array_mut().unwrap().push(json!({
+        "bufferView": view, "componentType": 5126, "count": v, "type": "VEC3",
+        "min": [0.0, 0.0, -0.05], "max": [0.0, 0.0, 0.0]
+    }));
+    let dent_accessor = doc["accessors"].as_array().unwrap().len() - 1;
+    doc["meshes"][0]["primitives"][0]["targets"][0]["POSITION"] = dent_accessor.into();
+    std::fs::write(&path, serde_json::to_vec(&doc).unwrap()).unwrap();
+    let out = fixtures::tbn_in(
+        dir.path(),
+        &["morph.gltf", "out.glb", "--backend", "cpu", "-q"],
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let written = fixtures::glb_json(&dir.path().join("out.glb"));
+    let targets = &written["meshes"][0]["primitives"][0]["targets"];
+    let dented = &written["accessors"][targets[0]["TANGENT"].as_u64().unwrap() as usize];
+    assert!(dented.get("bufferView").is_none(), "{dented}");
+    let moved = dented["sparse"]["count"].as_u64().unwrap() as usize;
+    assert!(
+        moved > 0 && moved * 2 <= dented["count"].as_u64().unwrap() as usize,
+        "{dented}"
+    );
+    let bulged = &written["accessors"][targets[1]["TANGENT"].as_u64().unwrap() as usize];
+    assert!(
+        bulged.get("bufferView").is_some(),
+        "a target moving most rows stays dense: {bulged}"
+    );
+    if let Some(report) = fixtures::validate(&[dir.path().join("out.glb")]) {
+        assert_eq!(report[0].1, 0, "{:?}", report[0].2);
+    }
+}

@@ -225,18 +225,10 @@ fn write_primitive(
                 .filter(moved)
                 .filter(|_| computed)
             {
-                let view = assembly.push_view(
-                    bytemuck::cast_slice(displacements),
-                    Some(ARRAY_BUFFER),
-                    None,
+                map.insert(
+                    "TANGENT".into(),
+                    push_displacements(assembly, displacements).into(),
                 );
-                assembly.accessors.push(Entry::New(NewAccessor::new(
-                    view,
-                    FLOAT,
-                    displacements.len(),
-                    "VEC3",
-                )));
-                map.insert("TANGENT".into(), (assembly.accessors.len() - 1).into());
             }
             Value::Object(map)
         })
@@ -335,4 +327,34 @@ fn write_document(
         }
     }
     Ok(())
+}
+
+/// A target's TANGENT displacements as an accessor: sparse over zeros (no bufferView) when at
+/// least half of the rows are zero, as exporters write morph targets that move part of a mesh;
+/// dense otherwise. Returns the accessor's index.
+fn push_displacements(assembly: &mut Assembly, displacements: &[[f32; 3]]) -> usize {
+    let moved: Vec<u32> = (0..displacements.len() as u32)
+        .filter(|&v| displacements[v as usize] != [0.0; 3])
+        .collect();
+    if moved.len() * 2 <= displacements.len() {
+        let mut attribute = crate::RawAttribute::from_floats("TANGENT", displacements);
+        attribute.sparse = Some(crate::Sparse {
+            indices: moved,
+            base: None,
+        });
+        let identity: Vec<u32> = (0..displacements.len() as u32).collect();
+        return assembly.push_attribute(&attribute, &identity);
+    }
+    let view = assembly.push_view(
+        bytemuck::cast_slice(displacements),
+        Some(ARRAY_BUFFER),
+        None,
+    );
+    assembly.accessors.push(Entry::New(NewAccessor::new(
+        view,
+        FLOAT,
+        displacements.len(),
+        "VEC3",
+    )));
+    assembly.accessors.len() - 1
 }
