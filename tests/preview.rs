@@ -306,3 +306,49 @@ fn images_are_checked_against_the_devices_limits() {
     assert!(error.contains("maxImageDimension2D"), "{error}");
     assert!(context.take_messages().is_empty());
 }
+
+/// `preview` draws the scene as it is: each node that draws a mesh at its transform (here one
+/// torus twice, side by side, and a third node outside the default scene that is not drawn).
+#[test]
+fn the_preview_places_each_instance_at_its_node() {
+    if context().is_none() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    preview_with_normal_map(dir.path(), "one", None);
+    let mut doc: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("one.gltf")).unwrap()).unwrap();
+    doc["nodes"] = serde_json::json!([
+        { "mesh": 0, "translation": [-1.5, 0, 0] },
+        { "children": [2], "translation": [1.5, 0, 0] },
+        { "mesh": 0, "rotation": [0, std::f32::consts::FRAC_1_SQRT_2, 0, std::f32::consts::FRAC_1_SQRT_2] },
+        { "mesh": 0, "translation": [100, 0, 0] }
+    ]);
+    doc["scenes"] = serde_json::json!([{ "nodes": [0, 1] }]);
+    doc["scene"] = 0.into();
+    std::fs::write(
+        dir.path().join("two.gltf"),
+        serde_json::to_vec(&doc).unwrap(),
+    )
+    .unwrap();
+    let out = std::process::Command::new(fixtures::tbn_exe())
+        .args(["preview", "two.gltf", "-o", "two.png", "--size", "256x256"])
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(stdout.contains("in 2 placed primitive(s)"), "{stdout}");
+    let (one, two) = (
+        decode(dir.path().join("one.png").to_str().unwrap()),
+        decode(dir.path().join("two.png").to_str().unwrap()),
+    );
+    assert!(
+        difference(&one, &two, None).0 > 1.0,
+        "the two instances change the picture"
+    );
+}

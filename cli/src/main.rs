@@ -38,6 +38,7 @@ mod info;
 mod preview;
 mod report;
 mod run;
+mod scene_graph;
 mod threads;
 
 fn main() -> ExitCode {

@@ -174,8 +174,9 @@ pub(crate) fn preview(
     let mut vertices = Vec::new();
     let mut indices = Vec::new();
     let mut morphed_primitives = 0;
-    for (primitive, result) in scene.primitives.iter().zip(&results) {
-        let base = vertices.len() as u32;
+    let instances = crate::scene_graph::mesh_instances(&scene.json);
+    let mut drawn = 0usize;
+    for (p, (primitive, result)) in scene.primitives.iter().zip(&results).enumerate() {
         let blended = match target {
             Some((k, weight)) if k < primitive.targets.len() => {
                 let (positions, normals) = scene.target_displacements(primitive, k)?;
@@ -202,8 +203,28 @@ pub(crate) fn preview(
             Some((mesh, tangents)) => (mesh, tangents),
             None => (&primitive.mesh, result),
         };
-        vertices.extend(tbn::gpu::preview::vertices(mesh, result));
-        indices.extend(result.indices.iter().map(|&i| base + i));
+        // Every place the scene draws it (the primitive's own mesh and the meshes whose
+        // primitives share its accessors), at its node's transform.
+        let own = tbn::gpu::preview::vertices(mesh, result);
+        let meshes = std::iter::once(primitive.mesh_index).chain(
+            scene
+                .copies
+                .iter()
+                .filter(|c| c.of == p)
+                .map(|c| c.mesh_index),
+        );
+        for world in meshes.flat_map(|m| instances.get(m).cloned().unwrap_or_default()) {
+            let base = vertices.len() as u32;
+            vertices.extend(own.iter().map(|v| crate::scene_graph::placed(v, &world)));
+            indices.extend(result.indices.iter().map(|&i| base + i));
+            drawn += 1;
+        }
+    }
+    if drawn == 0 {
+        bail!(Error::Usage(format!(
+            "{}: the default scene draws no triangle primitive",
+            input.display()
+        )));
     }
     if let Some((k, _)) = target.filter(|_| morphed_primitives == 0) {
         bail!(Error::Usage(format!(
@@ -243,7 +264,7 @@ pub(crate) fn preview(
     fail_on_validation(context.take_messages())?;
     tbn_formats::write_file(output, &encode_png(&image)?, &scene.reads)?;
     println!(
-        "{} -> {}: {}x{} preview of {} triangles ({} tangents, rendered on {}), normal map: {}",
+        "{} -> {}: {}x{} preview of {} triangles in {drawn} placed primitive(s) ({} tangents, rendered on {}), normal map: {}",
         input.display(),
         output.display(),
         image.width,
