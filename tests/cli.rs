@@ -1090,7 +1090,9 @@ fn auto_uses_the_cpu_rather_than_a_software_driver_unless_asked() {
     let software = gpu.info().kind == tbn::gpu::DeviceKind::Cpu;
     drop(gpu);
     let dir = tempfile::tempdir().unwrap();
-    let out = tbn_in(dir.path(), &["--json"]);
+    // A file, not the demo: the demo shows the Vulkan path wherever a driver is installed.
+    generate_torus(dir.path(), "in.glb", 2000);
+    let out = tbn_in(dir.path(), &["in.glb", "out.glb", "--json"]);
     assert!(out.status.success());
     let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let only_software = tbn::gpu::list_devices()

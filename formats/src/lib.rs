@@ -168,7 +168,8 @@ pub struct ScenePrimitive {
     pub attributes: Vec<RawAttribute>,
     /// Morph targets, each a list of attributes like `attributes`.
     pub targets: Vec<Vec<RawAttribute>>,
-    /// The file's own `TANGENT` (float `VEC4`), one per mesh vertex, if it has one.
+    /// The file's own `TANGENT` decoded (a `VEC4`), one per mesh vertex, if it has one; it may
+    /// be one glTF refuses ([`ScenePrimitive::tangent_problem`] says why).
     pub tangents: Option<Vec<[f32; 4]>>,
     /// Whether the file stores a `TANGENT` (of any type) for it.
     pub has_tangents: bool,

@@ -307,20 +307,22 @@ struct LoadedPrimitive {
     targets: Vec<Vec<RawAttribute>>,
 }
 
-/// A `TANGENT` as glTF accepts it (float `VEC4`, or normalized signed byte or short with
-/// KHR_mesh_quantization; xyz of unit length within the validator's 0.00674; w exactly +1 or
-/// -1), decoded; or what is wrong with it.
+/// A `TANGENT` decoded (when it is a `VEC4` tbn can read), and what makes it one glTF refuses,
+/// if anything: not float `VEC4` or (KHR_mesh_quantization) normalized signed byte or short;
+/// xyz not of unit length within the validator's 0.00674; w not exactly +1 or -1; not finite.
+/// `compare` reads the values of an invalid one too.
 fn authored_tangents(
     attribute: &RawAttribute,
     path: &Path,
-) -> std::result::Result<Vec<[f32; 4]>, String> {
+) -> (Option<Vec<[f32; 4]>>, Option<String>) {
     if attribute.kind != "VEC4" {
-        return Err(format!("it is {}, not VEC4", attribute.kind));
+        return (None, Some(format!("it is {}, not VEC4", attribute.kind)));
     }
-    if !(attribute.component_type == FLOAT
-        || attribute.normalized && matches!(attribute.component_type, 5120 | 5122))
-    {
-        return Err(format!(
+    let decoded = to_vectors::<4>(attribute, "TANGENT", path, true).ok();
+    let type_problem = (!(attribute.component_type == FLOAT
+        || attribute.normalized && matches!(attribute.component_type, 5120 | 5122)))
+    .then(|| {
+        format!(
             "componentType {}{} is not float or normalized signed byte or short",
             attribute.component_type,
             if attribute.normalized {
@@ -328,22 +330,27 @@ fn authored_tangents(
             } else {
                 ""
             }
-        ));
+        )
+    });
+    let value_problem = decoded.as_ref().and_then(|tangents| {
+        tangents.iter().enumerate().find_map(|(v, t)| {
+            let length = (t[0] as f64).hypot(t[1] as f64).hypot(t[2] as f64);
+            if !t.iter().all(|x| x.is_finite()) {
+                Some(format!("vertex {v} is not finite"))
+            } else if (length - 1.0).abs() > 0.00674 {
+                Some(format!("vertex {v} has length {length:.4}"))
+            } else if t[3] != 1.0 && t[3] != -1.0 {
+                Some(format!("vertex {v} has w = {}", t[3]))
+            } else {
+                None
+            }
+        })
+    });
+    let problem = type_problem.or(value_problem);
+    if decoded.is_none() && problem.is_none() {
+        return (None, Some("it cannot be read".into()));
     }
-    let tangents = to_vectors::<4>(attribute, "TANGENT", path, true).map_err(|e| e.to_string())?;
-    for (v, t) in tangents.iter().enumerate() {
-        let length = (t[0] as f64).hypot(t[1] as f64).hypot(t[2] as f64);
-        if !t.iter().all(|x| x.is_finite()) {
-            return Err(format!("vertex {v} is not finite"));
-        }
-        if (length - 1.0).abs() > 0.00674 {
-            return Err(format!("vertex {v} has length {length:.4}"));
-        }
-        if t[3] != 1.0 && t[3] != -1.0 {
-            return Err(format!("vertex {v} has w = {}", t[3]));
-        }
-    }
-    Ok(tangents)
+    (decoded, problem)
 }
 
 /// The vertices `indices` name, ascending, when some of the `count` are not named (`None`
@@ -425,10 +432,7 @@ fn load_primitive(
     // The file's own tangents, float or (KHR_mesh_quantization) normalized integers: kept only
     // when glTF accepts them, otherwise what is wrong with them.
     let (tangents, tangent_problem) = match attributes.iter().find(|a| a.semantic == "TANGENT") {
-        Some(a) => match authored_tangents(a, source.path) {
-            Ok(tangents) => (Some(tangents), None),
-            Err(problem) => (None, Some(problem)),
-        },
+        Some(a) => authored_tangents(a, source.path),
         None => (None, None),
     };
     attributes.retain(|a| a.semantic != "TANGENT");
