@@ -7,9 +7,10 @@
 // source(i) (itself for i < V, info[INFO_WORDS + i - V] for the split copies); vertices past
 // V + splits do nothing. Mode 0 copies `words` words of one engine stream; mode 1 writes the
 // tangents and the VkDrawIndexedIndirectCommand; mode 2 the normals tbn replaced (zero or
-// non-finite ones in the input), over what mode 0 copied. Rust twin: `gpu::final_vertices`. Its own descriptor set, each
-// binding one window (no window arithmetic): the engine's buffers here must fit
-// maxStorageBufferRange.
+// non-finite ones in the input), over what mode 0 copied. Rust twin: `gpu::final_vertices`. Its
+// own descriptor set; each binding is three windows of `window` words (the descriptors past a
+// binding's reach repeat its last window), as the other passes bind theirs, so the engine's
+// buffers may be larger than maxStorageBufferRange.
 
 layout(local_size_x = 64) in;
 
@@ -30,15 +31,34 @@ layout(push_constant) uniform FinalParams {
     uint input_normal_offset; // words, binding 3
     uint input_normal_stride;
     uint tangent_format;    // mode 1: 0 float, 1 snorm16, 2 snorm8, 3 octahedral16, 4 qtangent16
+    uint window;            // words per descriptor window
 } params;
 
-layout(std430, set = 0, binding = 0) readonly buffer F0 { uint v[]; } info_in;
-layout(std430, set = 0, binding = 1) readonly buffer F1 { uint v[]; } tangents_in;
-layout(std430, set = 0, binding = 2) readonly buffer F2 { uint v[]; } vertex_scratch;
-layout(std430, set = 0, binding = 3) readonly buffer F3 { uint v[]; } normals_in;
-layout(std430, set = 0, binding = 4) readonly buffer F4 { uint v[]; } source_in;
-layout(std430, set = 0, binding = 5) writeonly buffer F5 { uint v[]; } destination_out;
-layout(std430, set = 0, binding = 6) writeonly buffer F6 { uint v[]; } draw_out;
+layout(std430, set = 0, binding = 0) readonly buffer F0 { uint v[]; } info_in[3];
+layout(std430, set = 0, binding = 1) readonly buffer F1 { uint v[]; } tangents_in[3];
+layout(std430, set = 0, binding = 2) readonly buffer F2 { uint v[]; } vertex_scratch[3];
+layout(std430, set = 0, binding = 3) readonly buffer F3 { uint v[]; } normals_in[3];
+layout(std430, set = 0, binding = 4) readonly buffer F4 { uint v[]; } source_in[3];
+layout(std430, set = 0, binding = 5) writeonly buffer F5 { uint v[]; } destination_out[3];
+layout(std430, set = 0, binding = 6) writeonly buffer F6 { uint v[]; } draw_out[3];
+
+// Word w of a binding: in the window that holds it.
+#define WINDOW_READ(BUFFER) \
+    if (w < params.window) { return BUFFER[0].v[w]; } \
+    if (w < 2u * params.window) { return BUFFER[1].v[w - params.window]; } \
+    return BUFFER[2].v[w - 2u * params.window];
+#define WINDOW_WRITE(BUFFER) \
+    if (w < params.window) { BUFFER[0].v[w] = value; return; } \
+    if (w < 2u * params.window) { BUFFER[1].v[w - params.window] = value; return; } \
+    BUFFER[2].v[w - 2u * params.window] = value;
+
+uint info(uint w) { WINDOW_READ(info_in) }
+uint tangent_word(uint w) { WINDOW_READ(tangents_in) }
+uint scratch_word(uint w) { WINDOW_READ(vertex_scratch) }
+uint input_normal_word(uint w) { WINDOW_READ(normals_in) }
+uint source_word(uint w) { WINDOW_READ(source_in) }
+void destination(uint w, uint value) { WINDOW_WRITE(destination_out) }
+void draw(uint w, uint value) { WINDOW_WRITE(draw_out) }
 
 #define INFO_WORDS 12u
 #define NONE 0xffffffffu
@@ -130,19 +150,19 @@ void main() {
         return;
     }
     uint i = params.base + item;
-    uint splits = info_in.v[params.info_offset];
+    uint splits = info(params.info_offset);
     if (params.mode == 1u && i == 0u && params.draw_offset != NONE) {
         uint d = params.draw_offset;
-        draw_out.v[d] = 3u * params.faces; // indexCount
-        draw_out.v[d + 1u] = 1u;           // instanceCount
-        draw_out.v[d + 2u] = 0u;           // firstIndex
-        draw_out.v[d + 3u] = 0u;           // vertexOffset
-        draw_out.v[d + 4u] = 0u;           // firstInstance
+        draw(d, 3u * params.faces); // indexCount
+        draw(d + 1u, 1u);           // instanceCount
+        draw(d + 2u, 0u);           // firstIndex
+        draw(d + 3u, 0u);           // vertexOffset
+        draw(d + 4u, 0u);           // firstInstance
     }
     if (params.vertices == 0u || i >= params.vertices + splits) {
         return; // the draw alone, or past the output vertices
     }
-    uint source = i < params.vertices ? i : info_in.v[params.info_offset + INFO_WORDS + i - params.vertices];
+    uint source = i < params.vertices ? i : info(params.info_offset + INFO_WORDS + i - params.vertices);
     // The passes never name a source past the input; the clamp keeps a corrupted info buffer in
     // bounds too.
     source = min(source, params.vertices - 1u);
@@ -150,34 +170,34 @@ void main() {
         uint from = params.source_offset + source * params.source_stride;
         uint to = params.destination_offset + i * params.destination_stride;
         for (uint k = 0u; k < params.words; k++) {
-            destination_out.v[to + k] = source_in.v[from + k];
+            destination(to + k, source_word(from + k));
         }
         return;
     }
     uint to = params.destination_offset + i * params.destination_stride;
     if (params.mode == 1u) {
         uint t = params.tangents_offset + 4u * i;
-        vec4 tangent = uintBitsToFloat(uvec4(tangents_in.v[t], tangents_in.v[t + 1u],
-                                             tangents_in.v[t + 2u], tangents_in.v[t + 3u]));
+        vec4 tangent = uintBitsToFloat(uvec4(tangent_word(t), tangent_word(t + 1u),
+                                             tangent_word(t + 2u), tangent_word(t + 3u)));
         // The unit normal the passes used for the source vertex (vertex scratch NORMALS).
-        vec3 n = uintBitsToFloat(uvec3(vertex_scratch.v[3u * source], vertex_scratch.v[3u * source + 1u],
-                                       vertex_scratch.v[3u * source + 2u]));
+        vec3 n = uintBitsToFloat(uvec3(scratch_word(3u * source), scratch_word(3u * source + 1u),
+                                       scratch_word(3u * source + 2u)));
         uint count;
         uvec4 words = encode_tangent(params.tangent_format, tangent, n, count);
         for (uint k = 0u; k < count; k++) {
-            destination_out.v[to + k] = words[k];
+            destination(to + k, words[k]);
         }
         return;
     }
     uint w = params.input_normal_offset + source * params.input_normal_stride;
-    vec3 n = vec3(uintBitsToFloat(normals_in.v[w]), uintBitsToFloat(normals_in.v[w + 1u]),
-                  uintBitsToFloat(normals_in.v[w + 2u]));
+    vec3 n = vec3(uintBitsToFloat(input_normal_word(w)), uintBitsToFloat(input_normal_word(w + 1u)),
+                  uintBitsToFloat(input_normal_word(w + 2u)));
     vec3 unit;
     if (!normalized(n, unit)) {
         // Replaced by the passes (sort_normals): the unit normal they used, from the vertex
         // scratch's NORMALS region (words 3 source to 3 source + 2).
         for (uint k = 0u; k < 3u; k++) {
-            destination_out.v[to + k] = vertex_scratch.v[3u * source + k];
+            destination(to + k, scratch_word(3u * source + k));
         }
     }
 }

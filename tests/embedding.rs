@@ -696,6 +696,33 @@ fn engine_vertices(mesh: &tbn::Mesh) -> Vec<[u32; WORDS]> {
 
 #[test]
 fn the_final_vertex_buffer_and_draw_written_on_the_gpu_equal_a_cpu_copy() {
+    final_vertices_equal_a_cpu_copy(
+        tbn::generate::mirrored_torus(20, 10),
+        &[Algorithm::Mikktspace, Algorithm::Lengyel],
+        &[true, false],
+    );
+}
+
+/// 1M triangles with 60-byte final vertices: the destination (room for V + 3F vertices, about
+/// 210 MB) is past lavapipe's maxStorageBufferRange (128 MiB), so the final pass binds it as
+/// two windows, as every other pass binds its buffers. (Release build: scripts/test.)
+#[test]
+#[ignore]
+fn million_triangles_final_vertices_past_one_storage_buffer_range() {
+    final_vertices_equal_a_cpu_copy(
+        tbn::generate::torus_with_triangles(1_000_000),
+        &[Algorithm::Mikktspace],
+        &[true],
+    );
+}
+
+/// The final pass on `mesh` (vertex 7's normal zeroed, so tbn replaces it), for each algorithm
+/// and layout (interleaved or separate streams), against what an engine would build on the CPU.
+fn final_vertices_equal_a_cpu_copy(
+    mut mesh: tbn::Mesh,
+    algorithms: &[Algorithm],
+    layouts: &[bool],
+) {
     use tbn::gpu::{BufferRange, FinalVertices, VertexCopy};
     let Some(standalone) = common::gpu() else {
         return;
@@ -703,7 +730,6 @@ fn the_final_vertex_buffer_and_draw_written_on_the_gpu_equal_a_cpu_copy() {
     let Some(engine) = engine() else { return };
     {
         let core = pipelines(&engine);
-        let mut mesh = tbn::generate::mirrored_torus(20, 10);
         let mut normals = tbn::normals::input_normals(&mesh).into_owned();
         normals[7] = [0.0; 3]; // replaced by tbn: the final vertices get the replacement
         mesh.normals = Some(normals);
@@ -715,7 +741,7 @@ fn the_final_vertex_buffer_and_draw_written_on_the_gpu_equal_a_cpu_copy() {
             offset: 0,
             size: b.size,
         };
-        for algorithm in [Algorithm::Mikktspace, Algorithm::Lengyel] {
+        for &algorithm in algorithms {
             let (expected, _) = standalone
                 .compute(&mesh, algorithm, "torus", &Default::default())
                 .unwrap();
@@ -746,7 +772,7 @@ fn the_final_vertex_buffer_and_draw_written_on_the_gpu_equal_a_cpu_copy() {
                     out
                 })
                 .collect();
-            for interleaved in [true, false] {
+            for &interleaved in layouts {
                 let indices = engine.device_buffer(
                     bytemuck::cast_slice(&mesh.indices),
                     usage | vk::BufferUsageFlags::INDEX_BUFFER,

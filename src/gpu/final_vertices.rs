@@ -4,15 +4,18 @@
 //! included), takes its tangent, and, where tbn replaced a zero or non-finite input normal,
 //! that replacement; a `VkDrawIndexedIndirectCommand` draws the new index buffer.
 //!
-//! The layout arithmetic (`FinalPlan::new`) is safe code; only `FinalPass`'s Vulkan calls
+//! Every binding is up to three `maxStorageBufferRange` windows, laid out by the passes' own
+//! `bindings::windows`. The layout arithmetic (`FinalPlan::new`) is safe code; only `FinalPass`'s Vulkan calls
 //! are `unsafe`.
 
+use super::bindings::{windows, WindowLimits};
 use super::buffers::BufferRange;
 use super::buffers::VertexStream;
 use super::buffers::{MeshInput, MeshOutput};
 use super::pipelines::compute_layouts;
 use super::pipelines::compute_pipeline;
 use super::pipelines::dispatch_in_chunks;
+use super::pipelines::PARTS;
 use crate::error::{Error, Result};
 use crate::packing::TangentFormat;
 use ash::vk;
@@ -44,9 +47,14 @@ pub struct VertexCopy {
     pub words: u32,
 }
 
-/// What the final pass writes ([`MeshOutput::vertices`]). Output vertex `i` (of `V + s`) is
-/// written at `i` times the strides. Every destination must hold the most output vertices the
-/// algorithm can make (`2 V` lengyel, `V + 3 F` mikktspace).
+/// What the final pass writes ([`MeshOutput::vertices`]). Output vertex `i` (of `V + s`, `s`
+/// the split count in info word 0) is written at `i` times the strides. Every destination must
+/// hold the most output vertices the algorithm can make for the mesh's sizes, the bound
+/// [`crate::Algorithm::max_output_vertices`] states (`V + 3 F` mikktspace, `2 V` lengyel; for a
+/// mesh whose indices name `R` of its vertices the split count is at most `3 F - R`
+/// (mikktspace) or `R` (lengyel), so an engine that knows `R`, or `s` from an earlier run of the
+/// same mesh, knows how many the pass will write). Each binding may be larger than
+/// `maxStorageBufferRange`: it is bound as up to three windows, as the passes bind theirs.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct FinalVertices {
     /// The engine's streams, copied first.
@@ -85,6 +93,8 @@ pub(super) struct FinalParams {
     input_normal_offset: u32,
     input_normal_stride: u32,
     tangent_format: u32,
+    /// Words per descriptor window: every binding is [`PARTS`] windows of this many words.
+    window: u32,
 }
 
 const NONE: u32 = u32::MAX;
@@ -108,22 +118,22 @@ const SOURCE: usize = 4;
 const DESTINATION: usize = 5;
 const DRAW: usize = 6;
 
-/// One binding: the range bound (from an aligned offset) and the words before the data.
+/// One binding: the buffer, its [`PARTS`] windows (the descriptors' offsets and ranges, past
+/// the data's reach repeating the last) and the words before the data in the first.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(super) struct Bound {
     pub(super) buffer: vk::Buffer,
-    pub(super) offset: u64,
-    pub(super) range: u64,
+    pub(super) windows: [(u64, u64); PARTS],
     lead_words: u32,
 }
 
-/// Binds `needed` bytes at `offset` of `range` (past its start) in one window.
+/// Binds `needed` bytes at `offset` of `range` (past its start) as up to [`PARTS`] windows of
+/// `limits.window_bytes`, as the other passes bind theirs.
 fn bind(
     range: &BufferRange,
     offset: u64,
     needed: u64,
-    alignment: u64,
-    max_range: u64,
+    limits: WindowLimits,
     name: &str,
 ) -> Result<Bound> {
     let start = range.offset + offset;
@@ -135,19 +145,23 @@ fn bind(
             offset + needed
         )));
     }
-    let bound = start / alignment * alignment;
-    let lead = start - bound;
-    if lead + needed > max_range {
-        return Err(Error::Unsupported(format!(
-            "the final {name} range needs {} bytes, past maxStorageBufferRange ({max_range})",
-            lead + needed
-        )));
-    }
+    let data = BufferRange {
+        buffer: range.buffer,
+        offset: start,
+        size: needed,
+    };
+    // tbn cannot know the size of a VkBuffer it did not make: the caller's range says it.
+    let windows = windows(
+        &data,
+        needed.max(4),
+        u64::MAX,
+        limits,
+        &format!("final {name}"),
+    )?;
     Ok(Bound {
         buffer: range.buffer,
-        offset: bound,
-        range: (lead + needed).max(4),
-        lead_words: (lead / 4) as u32,
+        windows: windows.descriptors,
+        lead_words: windows.lead_words,
     })
 }
 
@@ -173,19 +187,18 @@ pub(super) struct FinalPlan {
 impl FinalPlan {
     /// Lays out `vertices` for a mesh of `input` whose passes write `output` and whose unit
     /// normals are in `scratch` (the vertex scratch region), with room for `most` output
-    /// vertices. `alignment` and `max_range` are the device's storage-buffer limits.
+    /// vertices, each binding in windows as `limits` allows.
     pub(super) fn new(
         input: &MeshInput,
         output: &MeshOutput,
         vertices: &FinalVertices,
         scratch: &BufferRange,
         most: u64,
-        alignment: u64,
-        max_range: u64,
+        limits: WindowLimits,
     ) -> Result<FinalPlan> {
         let v = input.vertex_count as u64;
         let bind = |range: &BufferRange, offset: u64, needed: u64, name: &str| {
-            bind(range, offset, needed, alignment, max_range, name)
+            bind(range, offset, needed, limits, name)
         };
         let info = bind(&output.info, 0, output.info.size, "info")?;
         let tangents = bind(&output.tangents, 0, 16 * most, "tangents")?;
@@ -220,6 +233,7 @@ impl FinalPlan {
             input_normal_stride: stride(normals_in.stride, "input normal")?,
             tangent_format: format_code(vertices.tangent_format),
             draw_offset: NONE,
+            window: (limits.window_bytes / 4) as u32,
             ..FinalParams::default()
         };
         let bindings = |source: Bound, destination: Bound| {
@@ -347,7 +361,7 @@ impl FinalPass {
         (self.set_layout, self.pipeline_layout) = compute_layouts(
             device,
             FINAL_BINDINGS as u32,
-            1,
+            PARTS as u32,
             std::mem::size_of::<FinalParams>() as u32,
         )?;
         // SAFETY: the pass's own SPIR-V on its own layout; the cache, if any, is valid during
@@ -384,15 +398,17 @@ impl FinalPass {
         plan: &FinalPlan,
         sets: &[vk::DescriptorSet],
     ) {
-        let infos: Vec<[vk::DescriptorBufferInfo; FINAL_BINDINGS]> = plan
+        let infos: Vec<[[vk::DescriptorBufferInfo; PARTS]; FINAL_BINDINGS]> = plan
             .dispatches
             .iter()
             .map(|d| {
                 d.bindings.map(|b| {
-                    vk::DescriptorBufferInfo::default()
-                        .buffer(b.buffer)
-                        .offset(b.offset)
-                        .range(b.range)
+                    b.windows.map(|(offset, range)| {
+                        vk::DescriptorBufferInfo::default()
+                            .buffer(b.buffer)
+                            .offset(offset)
+                            .range(range)
+                    })
                 })
             })
             .collect();
@@ -405,7 +421,7 @@ impl FinalPass {
                         .dst_set(set)
                         .dst_binding(b as u32)
                         .descriptor_type(vk::DescriptorType::STORAGE_BUFFER)
-                        .buffer_info(std::slice::from_ref(buffer))
+                        .buffer_info(buffer)
                 })
             })
             .collect();
@@ -504,6 +520,14 @@ mod tests {
     use crate::gpu::IndexType;
     use ash::vk::Handle;
 
+    /// Windows of `window_bytes`, offsets aligned to 16.
+    fn limits(window_bytes: u64) -> WindowLimits {
+        WindowLimits {
+            alignment: 16,
+            window_bytes,
+        }
+    }
+
     fn range(buffer: u64, offset: u64, size: u64) -> BufferRange {
         BufferRange {
             buffer: vk::Buffer::from_raw(buffer),
@@ -572,7 +596,8 @@ mod tests {
             tangent_format: TangentFormat::Float,
         };
         let scratch = range(7, 0, 4096);
-        let plan = FinalPlan::new(&input, &output, &vertices, &scratch, 20, 16, 1 << 27).unwrap();
+        let plan =
+            FinalPlan::new(&input, &output, &vertices, &scratch, 20, limits(1 << 27)).unwrap();
         assert_eq!((plan.dispatches.len(), plan.copies, plan.items), (3, 1, 20));
         // A packed tangent needs only its own words after the last vertex's start: 8 bytes of
         // QTangent fit where 16 bytes of float do not.
@@ -591,8 +616,7 @@ mod tests {
             &packed(TangentFormat::QTangent16),
             &scratch,
             20,
-            16,
-            1 << 27,
+            limits(1 << 27),
         )
         .unwrap();
         assert_eq!(qtangent.dispatches[0].params.tangent_format, 4);
@@ -602,8 +626,7 @@ mod tests {
             &packed(TangentFormat::Float),
             &scratch,
             20,
-            16,
-            1 << 27
+            limits(1 << 27)
         )
         .is_err());
         let [copy, tangents, normals] = [0, 1, 2].map(|k| plan.dispatches[k]);
@@ -612,18 +635,18 @@ mod tests {
             (copy.params.source_stride, copy.params.destination_stride),
             (9, 13)
         );
-        assert_eq!(copy.bindings[DESTINATION].offset, 256);
+        assert_eq!(copy.bindings[DESTINATION].windows[0].0, 256);
         // The tangent stream starts 36 bytes into the range: bound from 288 (aligned to 16).
-        assert_eq!(tangents.bindings[DESTINATION].offset, 288);
+        assert_eq!(tangents.bindings[DESTINATION].windows[0].0, 288);
         assert_eq!(tangents.params.destination_offset, 1);
         assert_eq!(
             tangents.params.draw_offset, 1,
             "20 bytes in: bound at 16, one word lead"
         );
-        assert_eq!(tangents.bindings[DRAW].offset, 16);
+        assert_eq!(tangents.bindings[DRAW].windows[0].0, 16);
         assert_eq!((normals.params.mode, normals.params.draw_offset), (2, NONE));
         // 12 bytes into a range at 256: bound from 256, three words of lead.
-        assert_eq!(normals.bindings[DESTINATION].offset, 256);
+        assert_eq!(normals.bindings[DESTINATION].windows[0].0, 256);
         assert_eq!(normals.params.destination_offset, 3);
         assert_eq!(normals.params.input_normal_offset, 3);
         assert_eq!(normals.params.input_normal_stride, 9);
@@ -649,7 +672,7 @@ mod tests {
             }
         };
         let plan = |v: &FinalVertices, max_range| {
-            FinalPlan::new(&input, &output, v, &scratch, 20, 16, max_range).map(|_| ())
+            FinalPlan::new(&input, &output, v, &scratch, 20, limits(max_range)).map(|_| ())
         };
         assert!(plan(&with(copy), 1 << 20).is_ok());
         let short = VertexCopy {
@@ -674,12 +697,16 @@ mod tests {
             plan(&with(odd), 1 << 20),
             Err(Error::InvalidArgument(_))
         ));
-        assert!(matches!(plan(&with(copy), 256), Err(Error::Unsupported(_))));
+        // A binding past one window takes more: 720 bytes of destination in windows of 256
+        // are three; in windows of 128, six, more than a binding has.
+        assert!(plan(&with(copy), 256).is_ok());
+        assert!(matches!(plan(&with(copy), 128), Err(Error::Unsupported(_))));
         let draw_only = FinalVertices {
             draw: Some(range(6, 0, 20)),
             ..FinalVertices::default()
         };
-        let only = FinalPlan::new(&input, &output, &draw_only, &scratch, 20, 16, 1 << 20).unwrap();
+        let only =
+            FinalPlan::new(&input, &output, &draw_only, &scratch, 20, limits(1 << 20)).unwrap();
         assert_eq!(only.dispatches.len(), 1);
         assert_eq!(
             (

@@ -108,8 +108,7 @@ impl Shared {
                 &vertex_scratch,
                 // The most output vertices the algorithm can make.
                 sizes.tangents / 16,
-                alignment,
-                window_bytes,
+                limits,
             )?),
             None => None,
         };

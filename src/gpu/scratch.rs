@@ -84,7 +84,7 @@ impl Scratch {
             capacity,
         };
         // On error `scratch` is dropped (not pending) and frees what was made.
-        let final_descriptors = (FINAL_SETS * FINAL_BINDINGS) as u32;
+        let final_descriptors = (FINAL_SETS * FINAL_BINDINGS * super::pipelines::PARTS) as u32;
         let pool_sizes = [vk::DescriptorPoolSize::default()
             .ty(vk::DescriptorType::STORAGE_BUFFER)
             .descriptor_count(super::pipelines::DESCRIPTORS + final_descriptors)];
