@@ -8,18 +8,7 @@ mod fixtures;
 use fixtures::*;
 use serde_json::{json, Value};
 use std::path::Path;
-use std::process::{Command, Output, Stdio};
-
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
-}
-
-fn assert_refused(out: &Output, words: &str) {
-    let text = stderr(out);
-    assert_eq!(out.status.code(), Some(2), "{text}");
-    assert!(text.contains(words), "expected '{words}' in: {text}");
-    assert_eq!(text.lines().count(), 1, "one line: {text}");
-}
+use std::process::{Command, Stdio};
 
 /// The triangle glTF with its buffer in the file `name` beside it instead of a data uri.
 fn triangle_gltf_with_buffer(dir: &Path, name: &str) -> Value {

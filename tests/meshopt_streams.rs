@@ -11,17 +11,6 @@ use serde_json::{json, Value};
 use std::path::Path;
 use std::process::Output;
 
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
-}
-
-fn assert_refused(out: &Output, words: &str) {
-    let text = stderr(out);
-    assert_eq!(out.status.code(), Some(2), "{text}");
-    assert!(text.contains(words), "expected '{words}' in: {text}");
-    assert_eq!(text.lines().count(), 1, "one line: {text}");
-}
-
 /// One compressed view: the encoded bytes, then the extension's count, byteStride and mode.
 struct Stream {
     encoded: Vec<u8>,

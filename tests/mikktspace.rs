@@ -228,6 +228,24 @@ fn only_position_normal_and_uv_bits_decide_the_weld() {
         ),
         ("uv sphere".to_string(), tbn::generate::uv_sphere(24, 12)),
     ];
+    meshes.extend(corpus_meshes());
+    for (name, mesh) in &meshes {
+        for nudge in [false, true] {
+            let variant = unwelded(mesh, nudge);
+            let name = format!(
+                "{name}, unwelded{}",
+                if nudge { ", normals nudged" } else { "" }
+            );
+            let oracle = mikktspace_oracle(&variant);
+            let a = agreement_with(&name, &variant, &oracle, UNREACHED, !nudge);
+            assert_agrees(&name, &a);
+        }
+    }
+}
+
+/// Every primitive of every corpus file, named by the file's path in the corpus.
+fn corpus_meshes() -> Vec<(String, Mesh)> {
+    let mut meshes = Vec::new();
     for file in common::corpus_mesh_files() {
         let scene = io::load(&file, &Limits::default()).unwrap();
         let short = file
@@ -242,18 +260,7 @@ fn only_position_normal_and_uv_bits_decide_the_weld() {
                 .map(|p| (short.clone(), p.mesh)),
         );
     }
-    for (name, mesh) in &meshes {
-        for nudge in [false, true] {
-            let variant = unwelded(mesh, nudge);
-            let name = format!(
-                "{name}, unwelded{}",
-                if nudge { ", normals nudged" } else { "" }
-            );
-            let oracle = mikktspace_oracle(&variant);
-            let a = agreement_with(&name, &variant, &oracle, UNREACHED, !nudge);
-            assert_agrees(&name, &a);
-        }
-    }
+    meshes
 }
 
 /// `[x, y, z, w]` per corner from a JSON array of numbers.
@@ -420,20 +427,7 @@ fn generated_and_corpus_meshes_agree_with_meshopt_compatible() {
             generate::grid(40, 1.0, true).with_smooth_normals(),
         ),
     ];
-    for file in common::corpus_mesh_files() {
-        let scene = io::load(&file, &Limits::default()).unwrap();
-        let short = file
-            .strip_prefix(common::corpus())
-            .unwrap()
-            .display()
-            .to_string();
-        meshes.extend(
-            scene
-                .primitives
-                .into_iter()
-                .map(|p| (short.clone(), p.mesh)),
-        );
-    }
+    meshes.extend(corpus_meshes());
     eprintln!("| mesh | corners | meshopt within 0.01 deg of bevy | tbn within 0.01 deg of meshopt there | w agree |");
     for (name, mesh) in &meshes {
         let adjacency = tbn::mesh::Adjacency::build(&mesh.indices, mesh.vertex_count());
