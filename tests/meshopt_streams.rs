@@ -72,6 +72,16 @@ fn with_streams(streams: &[Stream], shared: usize, indices: bool) -> Value {
     gltf
 }
 
+/// `count` 4-byte zeros as meshoptimizer's vertex codec encodes them (its best ratio).
+fn zeros(count: usize) -> Stream {
+    Stream {
+        encoded: meshopt::encode_vertex_buffer(&vec![[0u8; 4]; count]).unwrap(),
+        count,
+        stride: 4,
+        mode: "ATTRIBUTES",
+    }
+}
+
 fn run_on(dir: &Path, gltf: &Value) -> Output {
     std::fs::write(dir.join("in.gltf"), serde_json::to_vec(gltf).unwrap()).unwrap();
     tbn_in(dir, &["in.gltf", "out.glb", "--backend", "cpu"])
@@ -142,18 +152,7 @@ fn strides_and_filters_the_decoders_assert_on_are_refused_by_name() {
 #[test]
 fn views_sharing_one_stream_cannot_decode_past_what_the_file_can_hold() {
     let dir = tempfile::tempdir().unwrap();
-    let count = 16 << 20; // 64 MiB of 4-byte zeros
-    let encoded = meshopt::encode_vertex_buffer(&vec![[0u8; 4]; count]).unwrap();
-    let gltf = with_streams(
-        &[Stream {
-            encoded,
-            count,
-            stride: 4,
-            mode: "ATTRIBUTES",
-        }],
-        299,
-        false,
-    );
+    let gltf = with_streams(&[zeros(16 << 20)], 299, false); // 64 MiB each
     let out = run_on(dir.path(), &gltf);
     assert_refused(&out, "would take the decoded views past");
 }
@@ -163,19 +162,13 @@ fn views_sharing_one_stream_cannot_decode_past_what_the_file_can_hold() {
 #[test]
 fn a_valid_stream_at_the_codecs_best_ratio_decodes() {
     let dir = tempfile::tempdir().unwrap();
-    let count = 32 << 20;
-    let encoded = meshopt::encode_vertex_buffer(&vec![[0u8; 4]; count]).unwrap();
-    assert!(encoded.len() * 1000 < 4 * count, "{} bytes", encoded.len());
-    let gltf = with_streams(
-        &[Stream {
-            encoded,
-            count,
-            stride: 4,
-            mode: "ATTRIBUTES",
-        }],
-        0,
-        false,
+    let stream = zeros(32 << 20);
+    assert!(
+        stream.encoded.len() * 1000 < 4 * stream.count,
+        "{} bytes",
+        stream.encoded.len()
     );
+    let gltf = with_streams(&[stream], 0, false);
     let out = run_on(dir.path(), &gltf);
     assert!(out.status.success(), "{}", stderr(&out));
 }

@@ -46,15 +46,6 @@ fn corner_tangents(scene: &Scene) -> Vec<Corners> {
     listed.into_iter().map(|(_, _, corners)| corners).collect()
 }
 
-/// Whether `t` is a tangent glTF accepts: finite, xyz of unit length (within the validator's
-/// 0.00674) and w exactly +1 or -1. An invalid tangent agrees with nothing.
-fn valid_tangent(t: &[f32; 4]) -> bool {
-    let length = (t[0] as f64).hypot(t[1] as f64).hypot(t[2] as f64);
-    t.iter().all(|x| x.is_finite())
-        && (length - 1.0).abs() <= 0.00674
-        && (t[3] == 1.0 || t[3] == -1.0)
-}
-
 /// What `tbn compare` holds two files to.
 #[derive(Clone, Copy)]
 pub(crate) struct CompareLimits {
@@ -131,7 +122,9 @@ pub(crate) fn compare(
             }
         }
         for (c, (ta, tb)) in tangents_a.iter().zip(tangents_b).enumerate() {
-            let (valid_a, valid_b) = (valid_tangent(ta), valid_tangent(tb));
+            // A tangent glTF refuses agrees with nothing.
+            let valid = |t| tbn_formats::tangent_problem(t).is_none();
+            let (valid_a, valid_b) = (valid(ta), valid(tb));
             invalid[0] += usize::from(!valid_a);
             invalid[1] += usize::from(!valid_b);
             let angle = match tbn::tangents::angle_degrees(*ta, *tb) {

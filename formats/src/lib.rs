@@ -21,6 +21,22 @@ pub use self::gltf::{
     normal_texture_bytes, write_gltf, write_gltf_consuming, write_gltf_without_tangents,
 };
 
+/// What makes `t` a tangent glTF refuses, if anything: not finite, xyz not of unit length
+/// (within the Khronos validator's 0.00674), or w not exactly +1 or -1. The loader replaces such
+/// an authored tangent; `tbn compare` counts it as agreeing with nothing.
+pub fn tangent_problem(t: &[f32; 4]) -> Option<String> {
+    let length = (t[0] as f64).hypot(t[1] as f64).hypot(t[2] as f64);
+    if !t.iter().all(|x| x.is_finite()) {
+        Some("is not finite".into())
+    } else if (length - 1.0).abs() > 0.00674 {
+        Some(format!("has length {length:.4}"))
+    } else if t[3] != 1.0 && t[3] != -1.0 {
+        Some(format!("has w = {}", t[3]))
+    } else {
+        None
+    }
+}
+
 /// Caps on what a loader accepts, so a hostile file cannot exhaust memory.
 #[derive(Debug, Clone, Copy)]
 pub struct Limits {

@@ -333,18 +333,10 @@ fn authored_tangents(
         )
     });
     let value_problem = decoded.as_ref().and_then(|tangents| {
-        tangents.iter().enumerate().find_map(|(v, t)| {
-            let length = (t[0] as f64).hypot(t[1] as f64).hypot(t[2] as f64);
-            if !t.iter().all(|x| x.is_finite()) {
-                Some(format!("vertex {v} is not finite"))
-            } else if (length - 1.0).abs() > 0.00674 {
-                Some(format!("vertex {v} has length {length:.4}"))
-            } else if t[3] != 1.0 && t[3] != -1.0 {
-                Some(format!("vertex {v} has w = {}", t[3]))
-            } else {
-                None
-            }
-        })
+        tangents
+            .iter()
+            .enumerate()
+            .find_map(|(v, t)| crate::tangent_problem(t).map(|why| format!("vertex {v} {why}")))
     });
     let problem = type_problem.or(value_problem);
     if decoded.is_none() && problem.is_none() {
