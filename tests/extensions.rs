@@ -315,24 +315,40 @@ fn meshopt_compressed_files_decode_with_each_filter_and_match_the_same_file_unco
     )
     .unwrap();
 
-    for name in ["packed", "unpacked"] {
-        let out = tbn_in(
-            dir.path(),
-            &[
-                &format!("{name}.gltf"),
-                &format!("{name}.glb"),
-                "--backend",
-                "cpu",
-            ],
-        );
+    for (input, output, options) in [
+        ("packed", "packed", &[][..]),
+        ("packed", "packed-plain", &["--uncompressed"][..]),
+        ("unpacked", "unpacked", &[][..]),
+    ] {
+        let (input, output) = (format!("{input}.gltf"), format!("{output}.glb"));
+        let mut args = vec![input.as_str(), output.as_str(), "--backend", "cpu"];
+        args.extend_from_slice(options);
+        let out = tbn_in(dir.path(), &args);
         let stderr = String::from_utf8_lossy(&out.stderr);
-        assert!(out.status.success(), "{name}: {stderr}");
-        assert_eq!(
-            stderr.contains("EXT_meshopt_compression decoded"),
-            name == "packed",
-            "{stderr}"
-        );
+        assert!(out.status.success(), "{output}: {stderr}");
     }
+    // Written compressed as it came, each stream with its filter; TANGENT and the indices too.
+    let json = fixtures::glb_json(&dir.path().join("packed.glb"));
+    let attributes = &json["meshes"][0]["primitives"][0]["attributes"];
+    for (semantic, filter) in [
+        ("POSITION", None),
+        ("NORMAL", Some("OCTAHEDRAL")),
+        ("TEXCOORD_0", Some("EXPONENTIAL")),
+        ("_ROTATION", Some("QUATERNION")),
+        ("TANGENT", None),
+    ] {
+        let view = json["accessors"][attributes[semantic].as_u64().unwrap() as usize]["bufferView"]
+            .as_u64()
+            .unwrap();
+        let stream = &json["bufferViews"][view as usize]["extensions"]["EXT_meshopt_compression"];
+        assert_eq!(stream["mode"], "ATTRIBUTES", "{semantic}: {stream}");
+        assert_eq!(stream["filter"].as_str(), filter, "{semantic}: {stream}");
+    }
+    assert_eq!(
+        fixtures::corner_elements(&dir.path().join("packed.glb")),
+        fixtures::corner_elements(&dir.path().join("unpacked.glb")),
+        "compressed output decodes to the uncompressed one"
+    );
     let read = |name: &str| {
         let gltf::Gltf { document, blob } = gltf::Gltf::from_slice_without_validation(
             &std::fs::read(dir.path().join(name)).unwrap(),
@@ -361,7 +377,7 @@ fn meshopt_compressed_files_decode_with_each_filter_and_match_the_same_file_unco
             buffers[view.buffer().index()][start..start + 8 * rotation.count()].to_vec();
         (tangents, rotation_bytes)
     };
-    let (packed, packed_rotations) = read("packed.glb");
+    let (packed, packed_rotations) = read("packed-plain.glb");
     let (unpacked, unpacked_rotations) = read("unpacked.glb");
     assert_eq!(
         packed, unpacked,
@@ -371,7 +387,10 @@ fn meshopt_compressed_files_decode_with_each_filter_and_match_the_same_file_unco
         packed_rotations, unpacked_rotations,
         "a carried attribute decoded as meshopt does"
     );
-    fixtures::assert_valid(&[dir.path().join("packed.glb")]);
+    fixtures::assert_valid(&[
+        dir.path().join("packed.glb"),
+        dir.path().join("packed-plain.glb"),
+    ]);
 }
 
 #[test]

@@ -13,16 +13,14 @@ use std::process::Command;
 
 /// Runs tbn (CPU, computing every primitive) on `input`, writing `output`.
 fn run_tbn(dir: &Path, input: &Path, output: &str) -> PathBuf {
-    let out = tbn_in(
-        dir,
-        &[
-            input.to_str().unwrap(),
-            output,
-            "--backend",
-            "cpu",
-            "--overwrite",
-        ],
-    );
+    run_tbn_with(dir, input, output, &["--overwrite"])
+}
+
+/// Runs tbn (CPU) on `input` with `options`, writing `output`.
+fn run_tbn_with(dir: &Path, input: &Path, output: &str, options: &[&str]) -> PathBuf {
+    let mut args = vec![input.to_str().unwrap(), output, "--backend", "cpu"];
+    args.extend_from_slice(options);
+    let out = tbn_in(dir, &args);
     assert!(
         out.status.success(),
         "{}: {}",
@@ -113,8 +111,139 @@ fn quantized_and_meshopt_compressed_files_keep_their_attributes_and_match_float(
                     );
                 }
             }
+            if variant == "meshopt" {
+                compressed_as_the_input(dir.path(), &file, &out, &here);
+            }
             checked += 1;
         }
     }
     assert_eq!(checked, 6);
+}
+
+/// The meshopt stream of every bufferView of `json` (`None` for a plain view).
+fn streams(json: &serde_json::Value) -> Vec<Option<serde_json::Value>> {
+    json["bufferViews"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| {
+            v["extensions"]["EXT_meshopt_compression"]
+                .as_object()
+                .cloned()
+                .map(Into::into)
+        })
+        .collect()
+}
+
+/// The encoded bytes of a meshopt stream in a `.glb`'s BIN chunk.
+fn stream_bytes(glb: &[u8], stream: &serde_json::Value) -> Vec<u8> {
+    let json_length = u32::from_le_bytes(glb[12..16].try_into().unwrap()) as usize;
+    let bin = &glb[20 + json_length + 8..];
+    let start = stream["byteOffset"].as_u64().unwrap_or(0) as usize;
+    bin[start..start + stream["byteLength"].as_u64().unwrap() as usize].to_vec()
+}
+
+/// `out` (tbn on the meshopt-compressed `input`) is compressed as the input was: every stream of
+/// its primitives (TANGENT too) is an EXT_meshopt_compression view, in the input's mode and,
+/// for attributes kept as they were, its filter; it decodes to what `--uncompressed` writes
+/// and is smaller. Without `--overwrite` the primitives keep their TANGENT and are written
+/// untouched: every compressed stream is then the input's, byte for byte (checked on the
+/// files that have a TANGENT).
+fn compressed_as_the_input(dir: &Path, input: &Path, out: &Path, here: &str) {
+    let plain = run_tbn_with(
+        dir,
+        input,
+        &format!("plain-{}", out.file_name().unwrap().to_str().unwrap()),
+        &["--overwrite", "--uncompressed"],
+    );
+    let (json_in, json_out) = (fixtures::glb_json(input), fixtures::glb_json(out));
+    for list in ["extensionsUsed", "extensionsRequired"] {
+        let names = json_out[list].as_array().unwrap();
+        assert!(
+            names.iter().any(|n| n == "EXT_meshopt_compression"),
+            "{here}: {list} {names:?}"
+        );
+    }
+    assert!(fixtures::glb_json(&plain)["extensionsUsed"]
+        .as_array()
+        .is_none_or(|names| !names.iter().any(|n| n == "EXT_meshopt_compression")));
+    let (streams_in, streams_out) = (streams(&json_in), streams(&json_out));
+    let filter_of =
+        |json: &serde_json::Value, streams: &[Option<serde_json::Value>], semantic: &str| {
+            let accessor = json["meshes"][0]["primitives"][0]["attributes"][semantic]
+                .as_u64()
+                .unwrap();
+            let view = json["accessors"][accessor as usize]["bufferView"]
+                .as_u64()
+                .unwrap();
+            let stream = streams[view as usize]
+                .clone()
+                .unwrap_or_else(|| panic!("{here}: {semantic} is not compressed"));
+            (stream["mode"].clone(), stream["filter"].clone())
+        };
+    for semantic in ["POSITION", "NORMAL", "TEXCOORD_0", "TANGENT"] {
+        let ours = filter_of(&json_out, &streams_out, semantic);
+        assert_eq!(ours.0, "ATTRIBUTES", "{here}: {semantic}");
+        if semantic != "TANGENT" {
+            assert_eq!(
+                ours,
+                filter_of(&json_in, &streams_in, semantic),
+                "{here}: {semantic}"
+            );
+        }
+    }
+    let indices = json_out["meshes"][0]["primitives"][0]["indices"]
+        .as_u64()
+        .unwrap();
+    let view = json_out["accessors"][indices as usize]["bufferView"]
+        .as_u64()
+        .unwrap();
+    // TRIANGLES where meshoptimizer's triangle codec keeps the corner order, INDICES otherwise.
+    let mode = &streams_out[view as usize].as_ref().unwrap()["mode"];
+    assert!(mode == "TRIANGLES" || mode == "INDICES", "{here}: {mode}");
+    assert_eq!(corner_elements(out), corner_elements(&plain), "{here}");
+    assert_eq!(corner_tangents(out), corner_tangents(&plain), "{here}");
+    // Smaller, where there is enough geometry for the codecs' headers not to matter.
+    let size = |p: &Path| std::fs::metadata(p).unwrap().len();
+    let vertices = json_out["accessors"][0]["count"].as_u64().unwrap();
+    assert!(
+        vertices < 1000 || size(out) < size(&plain),
+        "{here}: {} bytes compressed, {} plain",
+        size(out),
+        size(&plain)
+    );
+
+    if json_in["meshes"][0]["primitives"][0]["attributes"]
+        .get("TANGENT")
+        .is_none()
+    {
+        return;
+    }
+    let kept = run_tbn_with(
+        dir,
+        input,
+        &format!("kept-{}", out.file_name().unwrap().to_str().unwrap()),
+        &[],
+    );
+    let (glb_in, glb_kept) = (std::fs::read(input).unwrap(), std::fs::read(&kept).unwrap());
+    let encoded = |glb: &[u8], streams: &[Option<serde_json::Value>]| -> Vec<Vec<u8>> {
+        let mut all: Vec<Vec<u8>> = streams
+            .iter()
+            .flatten()
+            .map(|s| stream_bytes(glb, s))
+            .collect();
+        all.sort();
+        all
+    };
+    let kept_streams = streams(&fixtures::glb_json(&kept));
+    let (ours, theirs) = (
+        encoded(&glb_kept, &kept_streams),
+        encoded(&glb_in, &streams_in),
+    );
+    assert!(!theirs.is_empty(), "{here}: nothing compressed");
+    assert!(
+        ours == theirs,
+        "{here}: the kept streams are not the input's"
+    );
+    assert_eq!(corner_elements(&kept), corner_elements(input), "{here}");
 }

@@ -167,6 +167,11 @@ pub(crate) struct RunArgs {
     /// float tangent, snorm8 within 0.4 degrees; w is always exact.
     #[arg(long, value_enum, default_value_t = TangentFormat::Float)]
     pub(crate) tangent_format: TangentFormat,
+    /// Write a meshopt-compressed input (EXT_meshopt_compression, KHR_meshopt_compression)
+    /// uncompressed. Without it the output is compressed as the input was: the same streams,
+    /// modes and filters, TANGENT included.
+    #[arg(long)]
+    pub(crate) uncompressed: bool,
     #[command(flatten)]
     pub(crate) limits: LimitArgs,
 }
@@ -183,6 +188,9 @@ impl RunArgs {
             uv_set: self.uv_set,
         })?;
         scene.warnings.extend(left_out);
+        if self.uncompressed {
+            scene.compression = None;
+        }
         Ok(scene)
     }
 }

@@ -4,6 +4,7 @@
 mod files;
 mod gltf;
 mod meshopt;
+pub use meshopt::Compression;
 mod obj;
 mod obj_materials;
 
@@ -248,6 +249,9 @@ pub struct Scene {
     /// Every file the scene was read from (the input, its buffers, images and MTL files), which
     /// no output may replace.
     pub reads: Vec<FileId>,
+    /// How the input was meshopt-compressed, if it was: the output is written compressed the
+    /// same way. `None` writes it uncompressed.
+    pub compression: Option<Compression>,
 }
 
 impl Scene {
@@ -528,6 +532,7 @@ pub fn scene_from_mesh(name: &str, mesh: Mesh) -> Scene {
         copies: Vec::new(),
         warnings: Vec::new(),
         reads: Vec::new(),
+        compression: None,
     }
 }
 

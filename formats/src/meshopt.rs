@@ -1,7 +1,10 @@
 //! EXT_meshopt_compression and KHR_meshopt_compression, decoded with meshoptimizer's own decoder
 //! (the `meshopt` crate): every compressed bufferView becomes a plain one over a buffer of its
-//! own, filters undone, and the extension leaves the document. The output is written
-//! uncompressed (tbn re-splits vertices, so the encoded streams could not be kept).
+//! own, filters undone, and the extension leaves the document. What each compressed view was
+//! is kept ([`Compression`]), so that the output is written compressed the same way: the
+//! streams tbn does not change are copied as they were, and the ones it rewrites (the split
+//! vertices, the new indices and TANGENT) are encoded with meshoptimizer's encoder, in the
+//! input stream's mode, codec version and filter.
 
 use serde_json::Value;
 use std::path::Path;
@@ -16,6 +19,109 @@ pub(super) fn is_fallback(buffer: &Value) -> bool {
     NAMES
         .iter()
         .any(|name| buffer["extensions"][name]["fallback"].as_bool() == Some(true))
+}
+
+/// How the input compressed its bufferViews, for writing the output the same way.
+#[derive(Debug, Clone, Default)]
+pub struct Compression {
+    /// How many of the scene's buffers came from the file (the ones after them hold the
+    /// decoded views, which a compressed output does not need).
+    pub(crate) file_buffers: usize,
+    /// Per input bufferView, the stream it was decoded from, if it was compressed.
+    pub(crate) views: Vec<Option<Stream>>,
+}
+
+/// One compressed bufferView of the input.
+#[derive(Debug, Clone)]
+pub(crate) struct Stream {
+    /// The extension that declared it.
+    pub(crate) extension: &'static str,
+    /// Where the encoded bytes lie in the scene's buffers.
+    pub(crate) buffer: usize,
+    pub(crate) offset: usize,
+    pub(crate) length: usize,
+    /// Its elements once decoded.
+    pub(crate) count: usize,
+    pub(crate) stride: usize,
+    /// `ATTRIBUTES`, `TRIANGLES` or `INDICES`.
+    pub(crate) mode: String,
+    /// The vertex filter (`NONE` for index streams).
+    pub(crate) filter: String,
+    /// The codec version its header names.
+    pub(crate) version: i32,
+    /// With a filter: the decoded rows before the filter was undone. Rows copied from these
+    /// and encoded with the same filter decode to exactly the input's rows (every filter works
+    /// row by row), which encoding the unfiltered values again would not promise.
+    pub(crate) filtered: Option<Vec<u8>>,
+}
+
+impl Stream {
+    /// The stream's own JSON, for a view whose encoded bytes start at `offset` of buffer 0.
+    pub(crate) fn extension_json(&self, offset: usize) -> Value {
+        stream_json(
+            offset,
+            self.length,
+            self.stride,
+            self.count,
+            &self.mode,
+            &self.filter,
+        )
+    }
+}
+
+/// The `EXT_meshopt_compression` object of a view over bytes `offset..+length` of buffer 0.
+pub(crate) fn stream_json(
+    offset: usize,
+    length: usize,
+    stride: usize,
+    count: usize,
+    mode: &str,
+    filter: &str,
+) -> Value {
+    let mut stream = serde_json::json!({
+        "buffer": 0,
+        "byteOffset": offset,
+        "byteLength": length,
+        "byteStride": stride,
+        "count": count,
+        "mode": mode,
+    });
+    if filter != "NONE" {
+        stream["filter"] = filter.into();
+    }
+    stream
+}
+
+/// Encodes `rows` (elements of `stride` bytes, a multiple of 4 up to 256) with meshoptimizer's
+/// vertex codec at `version`.
+pub(crate) fn encode_rows(rows: &[u8], stride: usize, version: i32) -> Vec<u8> {
+    fn at<const N: usize>(rows: &[u8], version: i32) -> Vec<u8> {
+        let typed: Vec<[u8; N]> = bytemuck::pod_collect_to_vec(rows);
+        meshopt::encode_vertex_buffer_level(&typed, 2, Some(version))
+            .expect("the vertex encoder does not fail on whole rows")
+    }
+    macro_rules! strides {
+        ($($n:literal)*) => {
+            match stride {
+                $($n => at::<$n>(rows, version),)*
+                _ => unreachable!("vertex rows are 4 to 256 bytes, a multiple of 4: {stride}"),
+            }
+        };
+    }
+    strides!(4 8 12 16 20 24 28 32 36 40 44 48 52 56 60 64 68 72 76 80 84 88 92 96 100 104 108
+        112 116 120 124 128 132 136 140 144 148 152 156 160 164 168 172 176 180 184 188 192 196
+        200 204 208 212 216 220 224 228 232 236 240 244 248 252 256)
+}
+
+/// Encodes a triangle list with meshoptimizer's index codec (`TRIANGLES`), or any index list
+/// with its sequence codec (`INDICES`).
+pub(crate) fn encode_indices(indices: &[u32], vertex_count: usize, mode: &str) -> Vec<u8> {
+    let encoded = if mode == "TRIANGLES" {
+        meshopt::encode_index_buffer(indices, vertex_count)
+    } else {
+        meshopt::encode_index_sequence(indices, vertex_count)
+    };
+    encoded.expect("the index encoder does not fail on whole triangles")
 }
 
 /// A byte array of `N` bytes, for the decoder's typed interface at a stride known at run time.
@@ -164,14 +270,17 @@ fn decoded_budget(real: u64, most_bytes: u64) -> u64 {
 /// Decodes every compressed bufferView of `json` into a new entry of `buffers` (and of the
 /// document's `buffers`), points the view at it and removes the extension from the view and the
 /// document. All views together decode to at most [`decoded_budget`] of `most_bytes`, checked
-/// before each view allocates. Returns the extension names that were used.
+/// before each view allocates. Returns what was compressed, if anything was.
 pub(super) fn decompress(
     path: &Path,
     json: &mut Value,
     buffers: &mut Vec<Vec<u8>>,
     most_bytes: u64,
-) -> Result<Vec<&'static str>> {
-    let mut used = Vec::new();
+) -> Result<Option<Compression>> {
+    let mut compression = Compression {
+        file_buffers: buffers.len(),
+        views: Vec::new(),
+    };
     let real: u64 = buffers.iter().map(|b| b.len() as u64).sum();
     let budget = decoded_budget(real, most_bytes);
     let mut decoded_total = 0u64;
@@ -223,12 +332,18 @@ pub(super) fn decompress(
                     "bytes {offset}..+{length} lie outside buffer {buffer}"
                 ))
             })?;
+        let version = if mode == "ATTRIBUTES" {
+            meshopt::decode_vertex_version(encoded)
+        } else {
+            meshopt::decode_index_version(encoded)
+        };
         let mut decoded =
             decode(encoded, &mode, count as usize, stride as usize).ok_or_else(|| {
                 bad(&format!(
                     "the {mode} stream (stride {stride}) does not decode"
                 ))
             })?;
+        let filtered = (filter != "NONE").then(|| decoded.clone());
         if mode == "ATTRIBUTES" {
             unfilter(&mut decoded, &filter, stride as usize).ok_or_else(|| {
                 bad(&format!(
@@ -254,9 +369,19 @@ pub(super) fn decompress(
         if let Some(list) = json.get_mut("buffers").and_then(Value::as_array_mut) {
             list.push(serde_json::json!({ "byteLength": buffers[index].len() }));
         }
-        if !used.contains(&name) {
-            used.push(name);
-        }
+        compression.views.resize(view_count, None);
+        compression.views[v] = Some(Stream {
+            extension: name,
+            buffer: buffer as usize,
+            offset: offset as usize,
+            length: length as usize,
+            count: count as usize,
+            stride: stride as usize,
+            mode,
+            filter,
+            version: version.unwrap_or(0),
+            filtered,
+        });
     }
     // (`get_mut`, not indexing: serde_json's `IndexMut` would add the key as null.)
     for key in ["extensionsUsed", "extensionsRequired"] {
@@ -267,7 +392,7 @@ pub(super) fn decompress(
             }
         }
     }
-    Ok(used)
+    Ok((!compression.views.is_empty()).then_some(compression))
 }
 
 fn get(value: &Value, key: &str) -> Option<u64> {

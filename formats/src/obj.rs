@@ -209,6 +209,7 @@ pub(super) fn load(path: &Path, bytes: &[u8], limits: &Limits) -> Result<Scene> 
         copies: Vec::new(),
         warnings,
         reads: reads.into_inner(),
+        compression: None,
     })
 }
 

@@ -1,6 +1,7 @@
 //! The output's new buffer views and accessors, assembled next to the kept ones.
 
 use super::accessors::{component_size, component_value};
+use super::compressed::Coding;
 use super::{ARRAY_BUFFER, FLOAT};
 use crate::{RawAttribute, Sparse};
 use serde_json::{json, Map, Value};
@@ -10,6 +11,10 @@ pub(super) struct Assembly {
     pub(super) blob: Vec<u8>,
     pub(super) views: Vec<Entry<NewView>>,
     pub(super) accessors: Vec<Entry<NewAccessor>>,
+    /// Bytes of the meshopt fallback buffer (buffer 1) the compressed views decode into.
+    pub(super) fallback: usize,
+    /// The meshopt extensions the compressed views use.
+    pub(super) compression: Vec<&'static str>,
 }
 
 /// An accessor or bufferView of the output: one kept from the input as it was, or a new one,
@@ -31,6 +36,8 @@ pub(super) struct NewView {
     byte_stride: Option<usize>,
     #[serde(skip_serializing_if = "Option::is_none")]
     target: Option<u32>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    extensions: Option<Value>,
 }
 
 #[derive(serde::Serialize)]
@@ -86,6 +93,55 @@ pub(super) struct Document<'a> {
 }
 
 impl Assembly {
+    /// An empty assembly over `blob`, with room for `views` bufferViews.
+    pub(super) fn new(blob: Vec<u8>, views: usize, accessors: Vec<Value>) -> Self {
+        Assembly {
+            blob,
+            views: Vec::with_capacity(views),
+            accessors: accessors.into_iter().map(Entry::Kept).collect(),
+            fallback: 0,
+            compression: Vec::new(),
+        }
+    }
+
+    /// Room for `length` decoded bytes in the fallback buffer: their offset there.
+    pub(super) fn reserve_fallback(&mut self, length: usize, extension: &'static str) -> usize {
+        let offset = self.fallback.next_multiple_of(16);
+        self.fallback = offset + length;
+        if !self.compression.contains(&extension) {
+            self.compression.push(extension);
+        }
+        offset
+    }
+
+    /// Appends a compressed bufferView: `encoded` (the stream `stream` describes, its
+    /// `byteOffset` set here) into the blob, decoding to `decoded_length` bytes of the fallback
+    /// buffer.
+    pub(super) fn push_stream(
+        &mut self,
+        encoded: &[u8],
+        mut stream: Value,
+        extension: &'static str,
+        decoded_length: usize,
+        target: Option<u32>,
+        stride: Option<usize>,
+    ) -> usize {
+        let start = self.blob.len().next_multiple_of(4);
+        self.blob.resize(start, 0);
+        self.blob.extend_from_slice(encoded);
+        stream["byteOffset"] = start.into();
+        let byte_offset = self.reserve_fallback(decoded_length, extension);
+        self.views.push(Entry::New(NewView {
+            buffer: 1,
+            byte_offset,
+            byte_length: decoded_length,
+            byte_stride: stride,
+            target,
+            extensions: Some(json!({ extension: stream })),
+        }));
+        self.views.len() - 1
+    }
+
     pub(super) fn push_view(
         &mut self,
         bytes: &[u8],
@@ -114,6 +170,7 @@ impl Assembly {
             byte_length: length,
             byte_stride: stride,
             target,
+            extensions: None,
         }));
         self.views.len() - 1
     }
@@ -121,8 +178,14 @@ impl Assembly {
     /// A vertex attribute accessor: `attribute`'s elements for `source`, each element padded to
     /// 4 bytes as glTF requires of vertex data. POSITION gets its min and max. A sparse
     /// attribute stays sparse: its base (zeros, or the base's elements for `source`) and a
-    /// sparse section setting every element copied from a set one.
-    pub(super) fn push_attribute(&mut self, attribute: &RawAttribute, source: &[u32]) -> usize {
+    /// sparse section setting every element copied from a set one. A dense attribute with a
+    /// `coding` is written compressed.
+    pub(super) fn push_attribute(
+        &mut self,
+        attribute: &RawAttribute,
+        source: &[u32],
+        coding: Option<Coding>,
+    ) -> usize {
         let size = attribute.element_size;
         let element = |v: usize| {
             let start = source[v] as usize * size;
@@ -135,16 +198,20 @@ impl Assembly {
             .sparse
             .as_ref()
             .map(|s| s.gathered(source, size, attribute.count()));
-        let view = match &sparse {
-            None => Some(self.push_view_with(
+        let view = match (&sparse, coding) {
+            (None, Some(coding)) => Some(self.push_compressed_attribute(attribute, source, coding)),
+            (None, None) => Some(self.push_view_with(
                 source.len() * stride,
                 Some(ARRAY_BUFFER),
                 stated_stride,
                 |out| attribute.gather_into(source, stride, out),
             )),
-            Some(Sparse {
-                base: Some(base), ..
-            }) => Some(self.push_view_with(
+            (
+                Some(Sparse {
+                    base: Some(base), ..
+                }),
+                _,
+            ) => Some(self.push_view_with(
                 source.len() * stride,
                 Some(ARRAY_BUFFER),
                 stated_stride,
@@ -154,7 +221,7 @@ impl Assembly {
                     }
                 },
             )),
-            Some(Sparse { base: None, .. }) => None,
+            (Some(Sparse { base: None, .. }), _) => None,
         };
         let mut accessor =
             NewAccessor::new(0, attribute.component_type, source.len(), &attribute.kind);

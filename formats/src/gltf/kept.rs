@@ -5,6 +5,7 @@ use super::accessors::get_usize;
 use super::assembly::{Assembly, Entry};
 use super::read::percent_decode;
 use super::write::output_buffer;
+use crate::meshopt::Stream;
 use crate::{folder_of, read_capped, FileId, Scene};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
@@ -232,6 +233,25 @@ fn renumber(reference: &mut Value, map: &[Option<usize>]) {
 /// the replaced primitives' and by images), each at its old offset modulo 16 so every accessor
 /// keeps its alignment; the replaced attributes are dropped. Otherwise every input buffer is
 /// copied whole, as it is. `extra` is the room to reserve for the new data.
+/// A kept bufferView: its JSON, its bytes in the input (the encoded stream for a compressed
+/// one), their offset there, and its stream when it is written compressed.
+type KeptView<'a> = (Value, &'a [u8], usize, Option<&'a Stream>);
+
+/// The stream input bufferView `index` was decoded from, when the output is compressed.
+fn compressed_stream(scene: &Scene, index: usize) -> Option<&Stream> {
+    scene.compression.as_ref()?.views.get(index)?.as_ref()
+}
+
+/// Makes `view` the compressed view it was in the input: its encoded bytes at `encoded_at` of
+/// the blob, its decoded bytes in the fallback buffer.
+fn keep_compressed(assembly: &mut Assembly, view: &mut Value, stream: &Stream, encoded_at: usize) {
+    let length = stream.count * stream.stride;
+    view["buffer"] = 1.into();
+    view["byteOffset"] = assembly.reserve_fallback(length, stream.extension).into();
+    view["byteLength"] = length.into();
+    view["extensions"][stream.extension] = stream.extension_json(encoded_at);
+}
+
 pub(super) fn keep_input_data(scene: &Scene, json: &mut Value, extra: usize) -> Result<Assembly> {
     let mut accessors = json
         .get_mut("accessors")
@@ -249,27 +269,42 @@ pub(super) fn keep_input_data(scene: &Scene, json: &mut Value, extra: usize) -> 
         .flatten()
         .all(|e| e.as_str().is_some_and(names_no_binary_data));
     if !prunable {
-        let mut assembly = Assembly {
-            blob: output_buffer(
+        // A compressed output keeps the input's compressed streams, so the buffers holding
+        // their decoded bytes are not copied.
+        let copied = scene
+            .compression
+            .as_ref()
+            .map_or(scene.buffers.len(), |c| c.file_buffers);
+        let mut assembly = Assembly::new(
+            output_buffer(
                 scene,
-                scene.buffers.iter().map(|b| b.len() + 16).sum::<usize>() + extra,
+                scene.buffers[..copied]
+                    .iter()
+                    .map(|b| b.len() + 16)
+                    .sum::<usize>()
+                    + extra,
             )?,
-            views: Vec::with_capacity(views.len()),
-            accessors: accessors.into_iter().map(Entry::Kept).collect(),
-        };
-        let mut bases = Vec::with_capacity(scene.buffers.len());
-        for data in &scene.buffers {
+            views.len(),
+            accessors,
+        );
+        let mut bases = Vec::with_capacity(copied);
+        for data in &scene.buffers[..copied] {
             while assembly.blob.len() % 16 != 0 {
                 assembly.blob.push(0);
             }
             bases.push(assembly.blob.len());
             assembly.blob.extend_from_slice(data);
         }
-        for mut view in views {
-            let buffer = get_usize(&view, "buffer").unwrap_or(0);
-            let offset = get_usize(&view, "byteOffset").unwrap_or(0);
-            view["buffer"] = 0.into();
-            view["byteOffset"] = (bases.get(buffer).copied().unwrap_or(0) + offset).into();
+        for (index, mut view) in views.into_iter().enumerate() {
+            if let Some(stream) = compressed_stream(scene, index) {
+                let encoded_at = bases[stream.buffer] + stream.offset;
+                keep_compressed(&mut assembly, &mut view, stream, encoded_at);
+            } else {
+                let buffer = get_usize(&view, "buffer").unwrap_or(0);
+                let offset = get_usize(&view, "byteOffset").unwrap_or(0);
+                view["buffer"] = 0.into();
+                view["byteOffset"] = (bases.get(buffer).copied().unwrap_or(0) + offset).into();
+            }
             assembly.views.push(Entry::Kept(view));
         }
         return Ok(assembly);
@@ -287,15 +322,20 @@ pub(super) fn keep_input_data(scene: &Scene, json: &mut Value, extra: usize) -> 
         visit_view_references(&mut accessors, json, &mut |r| visit(r))
     }));
     visit_view_references(&mut accessors, json, &mut |r| renumber(r, &view_map));
-    let kept: Vec<(Value, &[u8], usize)> = views
+    let kept: Vec<KeptView> = views
         .into_iter()
         .zip(&view_map)
         .enumerate()
         .filter(|(_, (_, new))| new.is_some())
         .map(|(index, (view, _))| {
-            let buffer = get_usize(&view, "buffer").unwrap_or(0);
-            let offset = get_usize(&view, "byteOffset").unwrap_or(0);
-            let length = get_usize(&view, "byteLength").unwrap_or(0);
+            let (buffer, offset, length) = match compressed_stream(scene, index) {
+                Some(stream) => (stream.buffer, stream.offset, stream.length),
+                None => (
+                    get_usize(&view, "buffer").unwrap_or(0),
+                    get_usize(&view, "byteOffset").unwrap_or(0),
+                    get_usize(&view, "byteLength").unwrap_or(0),
+                ),
+            };
             let bytes = scene
                 .buffers
                 .get(buffer)
@@ -306,24 +346,30 @@ pub(super) fn keep_input_data(scene: &Scene, json: &mut Value, extra: usize) -> 
                         format!("bufferViews[{index}]: bytes {offset}..+{length} lie outside buffer {buffer}"),
                     )
                 })?;
-            Ok((view, bytes, offset))
+            Ok((view, bytes, offset, compressed_stream(scene, index)))
         })
         .collect::<Result<_>>()?;
-    let mut assembly = Assembly {
-        blob: output_buffer(
+    let mut assembly = Assembly::new(
+        output_buffer(
             scene,
-            kept.iter().map(|(_, b, _)| b.len() + 16).sum::<usize>() + extra,
+            kept.iter().map(|(_, b, _, _)| b.len() + 16).sum::<usize>() + extra,
         )?,
-        views: Vec::with_capacity(kept.len()),
-        accessors: accessors.into_iter().map(Entry::Kept).collect(),
-    };
-    for (mut view, bytes, offset) in kept {
+        kept.len(),
+        accessors,
+    );
+    for (mut view, bytes, offset, stream) in kept {
         while assembly.blob.len() % 16 != offset % 16 {
             assembly.blob.push(0);
         }
-        view["buffer"] = 0.into();
-        view["byteOffset"] = assembly.blob.len().into();
+        let at = assembly.blob.len();
         assembly.blob.extend_from_slice(bytes);
+        match stream {
+            Some(stream) => keep_compressed(&mut assembly, &mut view, stream, at),
+            None => {
+                view["buffer"] = 0.into();
+                view["byteOffset"] = at.into();
+            }
+        }
         assembly.views.push(Entry::Kept(view));
     }
     Ok(assembly)

@@ -11,6 +11,7 @@
 mod accessors;
 mod assembly;
 mod checks;
+mod compressed;
 mod glb;
 mod images;
 mod kept;

@@ -87,7 +87,8 @@ pub(crate) fn load(path: &Path, bytes: Cow<'_, [u8]>, limits: &Limits) -> Result
     let mut reads = image_files(path, &json);
     let mut buffers = load_buffers(path, &json, bin, limits, &mut reads)?;
     let mut json = json;
-    let decoded = crate::meshopt::decompress(path, &mut json, &mut buffers, limits.max_file_bytes)?;
+    let compression =
+        crate::meshopt::decompress(path, &mut json, &mut buffers, limits.max_file_bytes)?;
     let source = Source {
         path,
         json: &json,
@@ -98,14 +99,7 @@ pub(crate) fn load(path: &Path, bytes: Cow<'_, [u8]>, limits: &Limits) -> Result
     let mut primitives = Vec::new();
     let mut copies = Vec::new();
     let mut shared_geometry = std::collections::HashMap::new();
-    let mut warnings = Vec::new();
-    if !decoded.is_empty() {
-        warnings.push(format!(
-            "{}: {} decoded; the output is written uncompressed",
-            path.display(),
-            decoded.join(" and ")
-        ));
-    }
+    let warnings = Vec::new();
     for (mesh_index, mesh) in json["meshes"].as_array().into_iter().flatten().enumerate() {
         for (primitive_index, primitive) in mesh["primitives"]
             .as_array()
@@ -178,6 +172,7 @@ pub(crate) fn load(path: &Path, bytes: Cow<'_, [u8]>, limits: &Limits) -> Result
         copies,
         warnings,
         reads,
+        compression,
     })
 }
 

@@ -2,6 +2,7 @@
 //! merged buffer, as `.glb` or `.gltf` + `.bin`.
 
 use super::assembly::{Assembly, Document, Entry, NewAccessor};
+use super::compressed::{primitive_codings, Coding, PrimitiveCodings};
 use super::glb::glb_header;
 use super::images::{embed_images, percent_encode};
 use super::kept::{keep_input_data, plan_bin};
@@ -78,6 +79,7 @@ pub(super) fn write(
         .map(|e| e.eq_ignore_ascii_case("glb"))
         .unwrap_or(false);
     crate::check_output(output, &scene.reads)?;
+    let codings = primitive_codings(scene, &json);
     // The processed primitives get new data; their old accessors are referenced no more.
     let slots = scene
         .primitives
@@ -102,8 +104,14 @@ pub(super) fn write(
     let mut warnings = Vec::new();
     let mut quantized_tangents = false;
     embed_images(scene, &mut json, &mut assembly, &mut warnings)?;
-    for (primitive, result) in scene.primitives.iter().zip(results) {
-        write_primitive(&mut json, &mut assembly, primitive, result, tangent_format);
+    for ((primitive, result), codings) in scene.primitives.iter().zip(results).zip(&codings) {
+        write_primitive(
+            &mut json,
+            &mut assembly,
+            (primitive, codings),
+            result,
+            tangent_format,
+        );
         quantized_tangents |= primitive.compute
             && tangent_format.is_some_and(|format| format != TangentFormat::Float);
     }
@@ -161,36 +169,50 @@ fn new_bytes(scene: &Scene, results: &[Tangents]) -> usize {
 /// Writes one processed primitive: its attributes remapped to the split vertices, its TANGENT
 /// in `tangent_format` (when it was computed), the new indices and its morph targets (with
 /// their TANGENT displacements when computed), into `json`'s slot for it.
+/// Streams whose input was meshopt-compressed are written compressed the same way (`codings`).
 fn write_primitive(
     json: &mut Value,
     assembly: &mut Assembly,
-    primitive: &ScenePrimitive,
+    (primitive, codings): (&ScenePrimitive, &PrimitiveCodings),
     result: &Tangents,
     tangent_format: Option<TangentFormat>,
 ) {
     let mut attributes = Map::new();
-    for attribute in &primitive.attributes {
-        let accessor = assembly.push_attribute(attribute, &result.source);
+    for (k, attribute) in primitive.attributes.iter().enumerate() {
+        let accessor = assembly.push_attribute(attribute, &result.source, codings.attribute(k));
         attributes.insert(attribute.semantic.clone(), accessor.into());
     }
     if let Some(format) = tangent_format.filter(|_| primitive.compute) {
         let Some(component_type) = format.gltf_component_type() else {
             unreachable!("write checked the format first");
         };
-        let length = result.tangents.len() * format.words() * 4;
-        let view = assembly.push_view_with(length, Some(ARRAY_BUFFER), None, |out| {
-            format.encode_for_gltf_into(&result.tangents, out)
-        });
+        let stride = format.words() * 4;
+        let length = result.tangents.len() * stride;
+        let view = match codings.tangent {
+            Some(coding) => {
+                let mut rows = vec![0; length];
+                format.encode_for_gltf_into(&result.tangents, &mut rows);
+                assembly.push_compressed_rows(&rows, stride, coding)
+            }
+            None => assembly.push_view_with(length, Some(ARRAY_BUFFER), None, |out| {
+                format.encode_for_gltf_into(&result.tangents, out)
+            }),
+        };
         let mut accessor = NewAccessor::new(view, component_type, result.tangents.len(), "VEC4");
         accessor.normalized = format != TangentFormat::Float;
         assembly.accessors.push(Entry::New(accessor));
         attributes.insert("TANGENT".into(), (assembly.accessors.len() - 1).into());
     }
-    let index_view = assembly.push_view(
-        bytemuck::cast_slice(&result.indices),
-        Some(ELEMENT_ARRAY_BUFFER),
-        None,
-    );
+    let index_view = match codings.indices {
+        Some(coding) => {
+            assembly.push_compressed_indices(&result.indices, result.source.len(), coding)
+        }
+        None => assembly.push_view(
+            bytemuck::cast_slice(&result.indices),
+            Some(ELEMENT_ARRAY_BUFFER),
+            None,
+        ),
+    };
     assembly.accessors.push(Entry::New(NewAccessor::new(
         index_view,
         5125,
@@ -208,14 +230,17 @@ fn write_primitive(
         .map(|(k, target)| {
             let mut map: Map<String, Value> = target
                 .iter()
-                .filter(|a| !(computed && a.semantic == "TANGENT"))
-                .map(|a| {
+                .enumerate()
+                .filter(|(_, a)| !(computed && a.semantic == "TANGENT"))
+                .map(|(j, a)| {
+                    let coding = codings.target_attribute(k, j);
                     (
                         a.semantic.clone(),
-                        assembly.push_attribute(a, &result.source).into(),
+                        assembly.push_attribute(a, &result.source, coding).into(),
                     )
                 })
                 .collect();
+            let first_coding = (0..target.len()).find_map(|j| codings.target_attribute(k, j));
             // All zeros (a target that moves the tangents nowhere): nothing to write.
             let moved = |d: &&Vec<[f32; 3]>| d.iter().any(|v| *v != [0.0; 3]);
             if let Some(displacements) = result
@@ -227,7 +252,7 @@ fn write_primitive(
             {
                 map.insert(
                     "TANGENT".into(),
-                    push_displacements(assembly, displacements).into(),
+                    push_displacements(assembly, displacements, first_coding).into(),
                 );
             }
             Value::Object(map)
@@ -246,13 +271,19 @@ fn write_primitive(
 /// rather than misread it: the extension is used and required.
 fn require_quantization(json: &mut Value) {
     for list in ["extensionsUsed", "extensionsRequired"] {
-        let names = json[list].as_array().cloned().unwrap_or_default();
-        if !names.iter().any(|n| n == "KHR_mesh_quantization") {
-            let mut names = names;
-            names.push("KHR_mesh_quantization".into());
-            json[list] = Value::Array(names);
+        add_extensions(json, list, &["KHR_mesh_quantization"]);
+    }
+}
+
+/// Adds each of `names` that `json`'s extension `list` lacks.
+fn add_extensions(json: &mut Value, list: &str, names: &[&str]) {
+    let mut present = json[list].as_array().cloned().unwrap_or_default();
+    for name in names {
+        if !present.iter().any(|n| n == name) {
+            present.push((*name).into());
         }
     }
+    json[list] = Value::Array(present);
 }
 
 /// Serialises `json` with `assembly`'s views and accessors and writes the output: one `.glb`,
@@ -275,7 +306,21 @@ fn write_document(
         warnings.extend(plan.warning.clone());
         Some(plan)
     };
-    json["buffers"] = json!([buffer]);
+    let buffers = if assembly.fallback > 0 {
+        // meshopt's fallback buffer: no data of its own, the compressed views decode into it.
+        let fallback: Map<String, Value> = assembly
+            .compression
+            .iter()
+            .map(|name| (name.to_string(), json!({ "fallback": true })))
+            .collect();
+        for list in ["extensionsUsed", "extensionsRequired"] {
+            add_extensions(&mut json, list, &assembly.compression);
+        }
+        json!([buffer, { "byteLength": assembly.fallback, "extensions": fallback }])
+    } else {
+        json!([buffer])
+    };
+    json["buffers"] = buffers;
     let rest = json.as_object_mut().expect("a glTF document is an object");
     rest.shift_remove("accessors");
     rest.shift_remove("bufferViews");
@@ -331,8 +376,12 @@ fn write_document(
 
 /// A target's TANGENT displacements as an accessor: sparse over zeros (no bufferView) when at
 /// least half of the rows are zero, as exporters write morph targets that move part of a mesh;
-/// dense otherwise. Returns the accessor's index.
-fn push_displacements(assembly: &mut Assembly, displacements: &[[f32; 3]]) -> usize {
+/// dense otherwise (compressed with a `coding`). Returns the accessor's index.
+fn push_displacements(
+    assembly: &mut Assembly,
+    displacements: &[[f32; 3]],
+    coding: Option<Coding>,
+) -> usize {
     let moved: Vec<u32> = (0..displacements.len() as u32)
         .filter(|&v| displacements[v as usize] != [0.0; 3])
         .collect();
@@ -343,13 +392,13 @@ fn push_displacements(assembly: &mut Assembly, displacements: &[[f32; 3]]) -> us
             base: None,
         });
         let identity: Vec<u32> = (0..displacements.len() as u32).collect();
-        return assembly.push_attribute(&attribute, &identity);
+        return assembly.push_attribute(&attribute, &identity, None);
     }
-    let view = assembly.push_view(
-        bytemuck::cast_slice(displacements),
-        Some(ARRAY_BUFFER),
-        None,
-    );
+    let rows: &[u8] = bytemuck::cast_slice(displacements);
+    let view = match coding {
+        Some(coding) => assembly.push_compressed_rows(rows, 12, coding),
+        None => assembly.push_view(rows, Some(ARRAY_BUFFER), None),
+    };
     assembly.accessors.push(Entry::New(NewAccessor::new(
         view,
         FLOAT,
