@@ -1,6 +1,7 @@
 #version 460
-// The preview's fragment stage, one view per mode: 0 lit with the normal map (the file's, or a
-// procedural bump pattern in tangent space, so wrong tangents show as wrong lighting),
+// The preview's fragment stage, one view per mode: 0 lit with the normal map (each primitive's
+// own, from its rectangle of the shared map image, or a procedural bump pattern in tangent
+// space, so wrong tangents show as wrong lighting),
 // 1 tangent xyz as colour, 2 w as colour (blue +1, orange -1), 3 split vertices (yellow) and
 // fallback tangents (magenta) over grey.
 
@@ -8,6 +9,9 @@ layout(location = 0) in vec3 normal;
 layout(location = 1) in vec4 tangent;
 layout(location = 2) in vec2 uv;
 layout(location = 3) in vec2 marker;
+layout(location = 4) in vec2 map_uv;
+layout(location = 5) flat in vec4 map_region;
+layout(location = 6) flat in float map_scale;
 
 layout(push_constant) uniform Push {
     mat4 view_projection;
@@ -39,10 +43,18 @@ void main() {
     vec3 b = cross(n, t) * w;
     uint mode = push.mode.x;
     if (mode == 0u) {
-        // glTF texture coordinates are v-down; tbn's are v-up.
-        vec3 local = push.mode.y == 1u
-            ? texture(normal_map, vec2(uv.x, 1.0 - uv.y)).xyz * 2.0 - 1.0
-            : procedural_normal(uv);
+        vec3 local;
+        if (map_region.z > 0.0) {
+            // The map repeats over its rectangle, kept half a texel inside it.
+            vec2 half_texel = 0.5 / vec2(textureSize(normal_map, 0));
+            vec2 inside = clamp(fract(map_uv), half_texel / map_region.zw,
+                                1.0 - half_texel / map_region.zw);
+            local = texture(normal_map, map_region.xy + inside * map_region.zw).xyz * 2.0 - 1.0;
+            local.xy *= map_scale;
+            local = dot(local, local) > 0.0 ? normalize(local) : vec3(0.0, 0.0, 1.0);
+        } else {
+            local = procedural_normal(uv);
+        }
         vec3 shaded = normalize(t * local.x + b * local.y + n * local.z);
         colour = vec4(vec3(0.9, 0.85, 0.75) * lambert(shaded), 1.0);
     } else if (mode == 1u) {

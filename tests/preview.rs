@@ -352,3 +352,151 @@ fn the_preview_places_each_instance_at_its_node() {
         "the two instances change the picture"
     );
 }
+
+/// Stripes of normals tilted left and right (`side` x `side`, 8-pixel stripes), as a PNG.
+fn stripes_png(side: u32) -> Vec<u8> {
+    let rgb: Vec<u8> = (0..side * side)
+        .flat_map(|i| {
+            if (i % side) / 8 % 2 == 0 {
+                [200, 128, 200]
+            } else {
+                [56, 128, 200]
+            }
+        })
+        .collect();
+    let mut png_bytes = Vec::new();
+    let mut encoder = png::Encoder::new(&mut png_bytes, side, side);
+    encoder.set_color(png::ColorType::Rgb);
+    encoder.set_depth(png::BitDepth::Eight);
+    encoder
+        .write_header()
+        .unwrap()
+        .write_image_data(&rgb)
+        .unwrap();
+    png_bytes
+}
+
+/// Each primitive is lit with its own material's normal texture, with its scale and
+/// KHR_texture_transform; a texture whose image only an extension gives falls back to the
+/// procedural bump with a warning; EXT_mesh_gpu_instancing draws each instance.
+#[test]
+fn each_primitive_is_drawn_with_its_own_normal_texture() {
+    if context().is_none() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let stripes = stripes_png(64);
+    preview_with_normal_map(dir.path(), "one", Some(("image/png", &stripes)));
+    let base: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("one.gltf")).unwrap()).unwrap();
+    let preview = |name: &str, material: serde_json::Value| {
+        let mut doc = base.clone();
+        doc["materials"] = serde_json::json!([material]);
+        std::fs::write(
+            dir.path().join(format!("{name}.gltf")),
+            serde_json::to_vec(&doc).unwrap(),
+        )
+        .unwrap();
+        let out = std::process::Command::new(fixtures::tbn_exe())
+            .args([
+                "preview",
+                &format!("{name}.gltf"),
+                "-o",
+                &format!("{name}.png"),
+                "--size",
+                "256x256",
+            ])
+            .current_dir(dir.path())
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", fixtures::stderr(&out));
+        decode(dir.path().join(format!("{name}.png")).to_str().unwrap())
+    };
+    let plain = preview(
+        "plain",
+        serde_json::json!({ "normalTexture": { "index": 0 } }),
+    );
+    let flat = preview(
+        "flat",
+        serde_json::json!({ "normalTexture": { "index": 0, "scale": 0.0 } }),
+    );
+    let moved = preview(
+        "moved",
+        serde_json::json!({ "normalTexture": { "index": 0, "extensions": {
+            "KHR_texture_transform": { "offset": [0.0625, 0.0], "scale": [1.0, 1.0] } } } }),
+    );
+    let elsewhere = tempfile::tempdir().unwrap();
+    let procedural = preview_with_normal_map(elsewhere.path(), "none", None);
+    let (scaled, _) = difference(&plain, &flat, Some(0));
+    let (shifted, _) = difference(&plain, &moved, Some(0));
+    let (flat_vs_bump, _) = difference(&flat, &procedural, Some(0));
+    assert!(
+        scaled > 1.0 && shifted > 1.0 && flat_vs_bump > 1.0,
+        "scale 0 {scaled}, offset {shifted}, flat against the bump {flat_vs_bump}"
+    );
+
+    // Two meshes on the same accessors: one with the stripes, one whose texture is WebP only;
+    // the first drawn by a node with three GPU instances.
+    let mut doc = base.clone();
+    let primitive = doc["meshes"][0]["primitives"][0].clone();
+    let mut other = primitive.clone();
+    other["material"] = 1.into();
+    doc["meshes"] = serde_json::json!([{ "primitives": [primitive] }, { "primitives": [other] }]);
+    doc["materials"] = serde_json::json!([
+        { "normalTexture": { "index": 0 } },
+        { "normalTexture": { "index": 1 } }
+    ]);
+    doc["textures"] = serde_json::json!([
+        { "source": 0 },
+        { "extensions": { "EXT_texture_webp": { "source": 0 } } }
+    ]);
+    doc["extensionsUsed"] = serde_json::json!(["EXT_mesh_gpu_instancing", "EXT_texture_webp"]);
+    let translations: Vec<f32> = vec![-3.0, 0.0, 0.0, 0.0, 0.0, 0.0, 3.0, 0.0, 0.0];
+    use base64::Engine as _;
+    let uri = format!(
+        "data:application/octet-stream;base64,{}",
+        base64::engine::general_purpose::STANDARD.encode(bytemuck::cast_slice(&translations))
+    );
+    let buffer = doc["buffers"].as_array().unwrap().len();
+    doc["buffers"]
+        .as_array_mut()
+        .unwrap()
+        .push(serde_json::json!({ "byteLength": 36, "uri": uri }));
+    let view = doc["bufferViews"].as_array().unwrap().len();
+    doc["bufferViews"]
+        .as_array_mut()
+        .unwrap()
+        .push(serde_json::json!({ "buffer": buffer, "byteLength": 36 }));
+    let accessor = doc["accessors"].as_array().unwrap().len();
+    doc["accessors"].as_array_mut().unwrap().push(
+        serde_json::json!({ "bufferView": view, "componentType": 5126, "count": 3, "type": "VEC3" }),
+    );
+    doc["nodes"] = serde_json::json!([
+        { "mesh": 0, "extensions": { "EXT_mesh_gpu_instancing": { "attributes": { "TRANSLATION": accessor } } } },
+        { "mesh": 1, "translation": [0, 3, 0] }
+    ]);
+    doc["scenes"] = serde_json::json!([{ "nodes": [0, 1] }]);
+    doc["scene"] = 0.into();
+    std::fs::write(
+        dir.path().join("two.gltf"),
+        serde_json::to_vec(&doc).unwrap(),
+    )
+    .unwrap();
+    let out = std::process::Command::new(fixtures::tbn_exe())
+        .args(["preview", "two.gltf", "-o", "two.png", "--size", "256x256"])
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    let (stdout, stderr) = (String::from_utf8_lossy(&out.stdout), fixtures::stderr(&out));
+    assert!(out.status.success(), "{stderr}");
+    assert!(stdout.contains("in 4 placed primitive(s)"), "{stdout}");
+    assert!(
+        stdout.contains("the file's on 1 primitive(s), procedural on 1"),
+        "{stdout}"
+    );
+    assert!(
+        stderr.contains("only in an extension (EXT_texture_webp)")
+            && stderr.contains("procedural bump"),
+        "{stderr}"
+    );
+}

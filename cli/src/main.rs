@@ -35,6 +35,7 @@ mod batch;
 mod compare;
 mod generate;
 mod info;
+mod normal_maps;
 mod preview;
 mod report;
 mod run;

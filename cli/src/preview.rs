@@ -20,107 +20,6 @@ pub(crate) fn parse_size(text: &str) -> Result<(u32, u32), String> {
     Ok((parse(w)?, parse(h)?))
 }
 
-/// The longest side of the normal map the preview samples: larger PNG maps are decoded at an
-/// integer fraction of their size (every k-th pixel of every k-th row, row by row, so a huge
-/// map never takes its full size in memory), larger JPEG maps are left out with a warning.
-const PREVIEW_MAP_SIDE: u64 = 4096;
-
-/// Decodes a PNG or JPEG normal map to RGBA8 for a device whose images reach `most_side`
-/// pixels per side (other formats, or a map that cannot be had: `None`, and the procedural
-/// pattern, with a warning saying why).
-fn decode_normal_map(bytes: &[u8], most_side: u32) -> Option<tbn::gpu::preview::Image> {
-    let side = PREVIEW_MAP_SIDE.min(most_side as u64);
-    if bytes.starts_with(&[0xFF, 0xD8]) {
-        return decode_jpeg(bytes, side as usize);
-    }
-    let mut decoder = png::Decoder::new(std::io::Cursor::new(bytes));
-    decoder.set_transformations(png::Transformations::normalize_to_color8());
-    let mut reader = decoder.read_info().ok()?;
-    // The header's size is the file's word: a 200-byte PNG may declare 100000 x 100000 pixels,
-    // so nothing is allocated for it beyond one row and the decimated map.
-    let (width, height) = (reader.info().width as u64, reader.info().height as u64);
-    let step = width.max(height).div_ceil(side).max(1);
-    if step > 1 && reader.info().interlaced {
-        eprintln!(
-            "tbn: warning: the normal map is an interlaced {width}x{height} PNG, over {side} pixels a side; not used"
-        );
-        return None;
-    }
-    let (out_width, out_height) = (width.div_ceil(step), height.div_ceil(step));
-    let (color, _) = reader.output_color_type();
-    let channels = match color {
-        png::ColorType::Rgba => 4,
-        png::ColorType::Rgb => 3,
-        _ => return None,
-    };
-    let size = (out_width * out_height * 4) as usize;
-    if let Err(error) = tbn::memory::ensure_memory(size.saturating_mul(2), "the normal map") {
-        eprintln!("tbn: warning: {error}; not used");
-        return None;
-    }
-    let mut rgba = Vec::with_capacity(size);
-    let mut y = 0u64;
-    while let Ok(Some(row)) = reader.next_row() {
-        if y % step == 0 {
-            for pixel in row.data().chunks_exact(channels).step_by(step as usize) {
-                rgba.extend_from_slice(&pixel[..3]);
-                rgba.push(if channels == 4 { pixel[3] } else { 255 });
-            }
-        }
-        y += 1;
-    }
-    if rgba.len() != size {
-        eprintln!(
-            "tbn: warning: the {width}x{height} PNG normal map is truncated or corrupt; not used"
-        );
-        return None;
-    }
-    if step > 1 {
-        eprintln!(
-            "tbn: warning: the {width}x{height} normal map is sampled at {out_width}x{out_height} for the preview"
-        );
-    }
-    Some(tbn::gpu::preview::Image {
-        width: out_width as u32,
-        height: out_height as u32,
-        rgba,
-    })
-}
-
-/// Decodes a JPEG normal map of at most `side` pixels a side to RGBA8 (zune-jpeg), within the
-/// memory check; a larger one is left out with a warning.
-fn decode_jpeg(bytes: &[u8], side: usize) -> Option<tbn::gpu::preview::Image> {
-    use zune_jpeg::zune_core::colorspace::ColorSpace;
-    use zune_jpeg::zune_core::options::DecoderOptions;
-    let options = DecoderOptions::default()
-        .jpeg_set_out_colorspace(ColorSpace::RGBA)
-        .set_max_width(side)
-        .set_max_height(side);
-    let mut decoder =
-        zune_jpeg::JpegDecoder::new_with_options(std::io::Cursor::new(bytes), options);
-    if let Err(error) = decoder.decode_headers() {
-        eprintln!("tbn: warning: the JPEG normal map cannot be read ({error}); not used");
-        return None;
-    }
-    let info = decoder.info()?;
-    let size = decoder.output_buffer_size()?;
-    if let Err(error) = tbn::memory::ensure_memory(size.saturating_mul(2), "the normal map") {
-        eprintln!("tbn: warning: {error}; not used");
-        return None;
-    }
-    let rgba = decoder
-        .decode()
-        .map_err(|error| {
-            eprintln!("tbn: warning: the JPEG normal map cannot be decoded ({error}); not used")
-        })
-        .ok()?;
-    Some(tbn::gpu::preview::Image {
-        width: info.width as u32,
-        height: info.height as u32,
-        rgba,
-    })
-}
-
 /// Encodes RGBA8 pixels as PNG.
 fn encode_png(image: &tbn::gpu::preview::Image) -> anyhow::Result<Vec<u8>> {
     let mut bytes = Vec::new();
@@ -171,10 +70,53 @@ pub(crate) fn preview(
     let scene = tbn_formats::load(input, limits)?;
     tbn_formats::check_output(output, &scene.reads)?;
     let (results, _) = cpu_results(&scene, algorithm)?;
+    let context = tbn::gpu::Context::new(&ContextOptions {
+        device: device.clone(),
+        validation: validation_from_env(),
+        graphics: true,
+    })?;
+    let most_side = context.info().max_image_dimension_2d;
+    if width > most_side || height > most_side {
+        bail!(Error::Usage(format!(
+            "--size {width}x{height}: {} draws at most {most_side} pixels a side",
+            context.info().name
+        )));
+    }
+    // Each primitive is drawn with its own material's map, and so is each copy of it.
+    let slots: Vec<_> = scene
+        .primitives
+        .iter()
+        .enumerate()
+        .flat_map(|(p, primitive)| {
+            let copies = scene.copies.iter().filter(move |c| c.of == p);
+            std::iter::once((primitive, (primitive.mesh_index, primitive.primitive_index)))
+                .chain(copies.map(move |c| (primitive, (c.mesh_index, c.primitive_index))))
+        })
+        .collect();
+    let slot_primitive: Vec<usize> = scene
+        .primitives
+        .iter()
+        .enumerate()
+        .flat_map(|(p, _)| {
+            let copies = scene.copies.iter().filter(move |c| c.of == p).count();
+            std::iter::repeat_n(p, 1 + copies)
+        })
+        .collect();
+    let maps = crate::normal_maps::NormalMaps::read(&scene, &slots, most_side);
     let mut vertices = Vec::new();
     let mut indices = Vec::new();
     let mut morphed_primitives = 0;
-    let instances = crate::scene_graph::mesh_instances(&scene.json);
+    let instances = crate::scene_graph::mesh_instances(&scene.json, |node| {
+        crate::scene_graph::gpu_instances(node, |accessor, n| {
+            let vectors = match n {
+                3 => tbn_formats::accessor_vectors::<3>(&scene, accessor)
+                    .map(|v| v.into_iter().map(|e| e.to_vec()).collect()),
+                _ => tbn_formats::accessor_vectors::<4>(&scene, accessor)
+                    .map(|v| v.into_iter().map(|e| e.to_vec()).collect()),
+            };
+            vectors.ok()
+        })
+    });
     let mut drawn = 0usize;
     for (p, (primitive, result)) in scene.primitives.iter().zip(&results).enumerate() {
         let blended = match target {
@@ -204,20 +146,25 @@ pub(crate) fn preview(
             None => (&primitive.mesh, result),
         };
         // Every place the scene draws it (the primitive's own mesh and the meshes whose
-        // primitives share its accessors), at its node's transform.
+        // primitives share its accessors), at its node's transform, with that slot's map.
         let own = tbn::gpu::preview::vertices(mesh, result);
-        let meshes = std::iter::once(primitive.mesh_index).chain(
-            scene
-                .copies
-                .iter()
-                .filter(|c| c.of == p)
-                .map(|c| c.mesh_index),
-        );
-        for world in meshes.flat_map(|m| instances.get(m).cloned().unwrap_or_default()) {
-            let base = vertices.len() as u32;
-            vertices.extend(own.iter().map(|v| crate::scene_graph::placed(v, &world)));
-            indices.extend(result.indices.iter().map(|&i| base + i));
-            drawn += 1;
+        for (k, &(_, (mesh_index, _))) in slots
+            .iter()
+            .enumerate()
+            .filter(|&(k, _)| slot_primitive[k] == p)
+        {
+            let mut slot_vertices = own.clone();
+            crate::normal_maps::apply(&maps, k, &mut slot_vertices, &result.source);
+            for world in instances.get(mesh_index).into_iter().flatten() {
+                let base = vertices.len() as u32;
+                vertices.extend(
+                    slot_vertices
+                        .iter()
+                        .map(|v| crate::scene_graph::placed(v, world)),
+                );
+                indices.extend(result.indices.iter().map(|&i| base + i));
+                drawn += 1;
+            }
         }
     }
     if drawn == 0 {
@@ -232,29 +179,13 @@ pub(crate) fn preview(
             input.display()
         )));
     }
-    let context = tbn::gpu::Context::new(&ContextOptions {
-        device: device.clone(),
-        validation: validation_from_env(),
-        graphics: true,
-    })?;
-    let most_side = context.info().max_image_dimension_2d;
-    if width > most_side || height > most_side {
-        bail!(Error::Usage(format!(
-            "--size {width}x{height}: {} draws at most {most_side} pixels a side",
-            context.info().name
-        )));
-    }
-    let normal_map = match scene.primitives.as_slice() {
-        [only] => tbn_formats::normal_texture_bytes(&scene, only)
-            .and_then(|b| decode_normal_map(&b, most_side)),
-        _ => None,
-    };
+    let normal_map = maps.image.as_ref();
     let image = tbn::gpu::preview::render(
         &context,
         &tbn::gpu::preview::PreviewRequest {
             vertices: &vertices,
             indices: &indices,
-            normal_map: normal_map.as_ref(),
+            normal_map,
             width,
             height,
             yaw_degrees: yaw,
@@ -262,9 +193,10 @@ pub(crate) fn preview(
         },
     )?;
     fail_on_validation(context.take_messages())?;
+    let (own, procedural) = maps.counts();
     tbn_formats::write_file(output, &encode_png(&image)?, &scene.reads)?;
     println!(
-        "{} -> {}: {}x{} preview of {} triangles in {drawn} placed primitive(s) ({} tangents, rendered on {}), normal map: {}",
+        "{} -> {}: {}x{} preview of {} triangles in {drawn} placed primitive(s) ({} tangents, rendered on {}), normal maps: the file's on {own} primitive(s), procedural on {procedural}",
         input.display(),
         output.display(),
         image.width,
@@ -272,11 +204,6 @@ pub(crate) fn preview(
         indices.len() / 3,
         algorithm.name(),
         context.info().name,
-        if normal_map.is_some() {
-            "the file's"
-        } else {
-            "procedural"
-        }
     );
     Ok(ExitCode::SUCCESS)
 }

@@ -19,7 +19,8 @@ use tbn::view::Strided;
 pub(crate) use self::files::read_capped;
 pub use self::files::{file_size_limit_as_error, remove_temporary_files_on_signals, FileId};
 pub use self::gltf::{
-    normal_texture_bytes, write_gltf, write_gltf_consuming, write_gltf_without_tangents,
+    accessor_vectors, normal_texture, write_gltf, write_gltf_consuming,
+    write_gltf_without_tangents, NormalTexture,
 };
 
 /// What makes `t` a tangent glTF refuses, if anything: not finite, xyz not of unit length

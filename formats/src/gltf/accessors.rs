@@ -314,6 +314,26 @@ impl Source<'_> {
     }
 }
 
+/// Accessor `index` of `scene`'s document as float vectors of `N` components (normalised
+/// integers scaled, as glTF reads them), e.g. EXT_mesh_gpu_instancing's per-instance
+/// transforms. Read within the default [`Limits`].
+pub fn accessor_vectors<const N: usize>(
+    scene: &crate::Scene,
+    index: usize,
+) -> Result<Vec<[f32; N]>> {
+    let limits = Limits::default();
+    let source = Source {
+        path: &scene.path,
+        json: &scene.json,
+        buffers: &scene.buffers,
+        limits: &limits,
+        zero_filled: Default::default(),
+    };
+    let what = format!("accessors[{index}]");
+    let attribute = source.raw_attribute("", index, &what)?;
+    to_vectors(&attribute, &what, &scene.path, true)
+}
+
 /// Whether the document uses KHR_mesh_quantization (which allows more attribute types).
 pub(crate) fn uses_quantization(json: &Value) -> bool {
     json["extensionsUsed"]

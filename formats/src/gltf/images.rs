@@ -182,16 +182,105 @@ pub(crate) fn percent_encode(name: &str) -> String {
         .collect()
 }
 
-/// The encoded bytes (PNG, JPEG, ...) of the normal texture of `primitive`'s material, if it
-/// has one that can be read: a bufferView, a base64 `data:` uri, or a file beside the input.
-pub fn normal_texture_bytes(scene: &Scene, primitive: &ScenePrimitive) -> Option<Vec<u8>> {
+/// How a primitive's material samples its normal texture: what a renderer needs besides the
+/// image.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NormalTexture {
+    /// The image's encoded bytes (PNG, JPEG, ...), or why they cannot be had (an image that
+    /// comes only from an extension, a missing file).
+    pub bytes: std::result::Result<Vec<u8>, String>,
+    /// The texture coordinates it samples, per vertex (glTF's v-down), with
+    /// KHR_texture_transform applied; `None` when the primitive lacks that set.
+    pub texcoords: Option<Vec<[f32; 2]>>,
+    /// Which set that is (`TEXCOORD_n`).
+    pub tex_coord: u32,
+    /// `normalTexture.scale`: the factor on the sampled normal's x and y.
+    pub scale: f32,
+}
+
+/// The normal texture (core `normalTexture`) of the material of the primitive at `slot`
+/// (mesh index, primitive index: `primitive`'s own, or one of [`Scene::copies`] of it), if it
+/// has one: its image, its texture coordinates from `primitive`'s attributes (its `texCoord`,
+/// or KHR_texture_transform's, transformed by the extension's offset, rotation and scale) and
+/// its scale.
+pub fn normal_texture(
+    scene: &Scene,
+    primitive: &ScenePrimitive,
+    slot: (usize, usize),
+) -> Option<NormalTexture> {
     let json = &scene.json;
-    let material = json["meshes"][primitive.mesh_index]["primitives"][primitive.primitive_index]
-        ["material"]
-        .as_u64()?;
-    let texture = json["materials"][material as usize]["normalTexture"]["index"].as_u64()?;
-    let image = json["textures"][texture as usize]["source"].as_u64()?;
-    let image = &json["images"][image as usize];
+    let material = json["meshes"][slot.0]["primitives"][slot.1]["material"].as_u64()?;
+    let info = &json["materials"][material as usize]["normalTexture"];
+    let texture = info["index"].as_u64()?;
+    let transform = &info["extensions"]["KHR_texture_transform"];
+    let tex_coord = transform["texCoord"]
+        .as_u64()
+        .or(info["texCoord"].as_u64())
+        .unwrap_or(0) as u32;
+    let numbers = |value: &Value, default: [f32; 2]| -> [f32; 2] {
+        match value
+            .as_array()
+            .map(|a| a.iter().filter_map(Value::as_f64).collect::<Vec<_>>())
+        {
+            Some(v) if v.len() == 2 => [v[0] as f32, v[1] as f32],
+            _ => default,
+        }
+    };
+    let offset = numbers(&transform["offset"], [0.0, 0.0]);
+    let scale = numbers(&transform["scale"], [1.0, 1.0]);
+    let rotation = transform["rotation"].as_f64().unwrap_or(0.0) as f32;
+    let (sin, cos) = rotation.sin_cos();
+    let texcoords = texcoords(primitive, tex_coord).map(|uvs| {
+        uvs.into_iter()
+            .map(|[u, v]| {
+                // KHR_texture_transform: translation * rotation * scale.
+                let (u, v) = (u * scale[0], v * scale[1]);
+                [
+                    cos * u + sin * v + offset[0],
+                    -sin * u + cos * v + offset[1],
+                ]
+            })
+            .collect()
+    });
+    let bytes = texture_image_bytes(scene, json, texture as usize);
+    Some(NormalTexture {
+        bytes,
+        texcoords,
+        tex_coord,
+        scale: info["scale"].as_f64().unwrap_or(1.0) as f32,
+    })
+}
+
+/// `primitive`'s `TEXCOORD_<set>` (glTF's v-down), decoded to floats, if it has that set.
+fn texcoords(primitive: &ScenePrimitive, set: u32) -> Option<Vec<[f32; 2]>> {
+    let name = format!("TEXCOORD_{set}");
+    let attribute = primitive.attributes.iter().find(|a| a.semantic == name)?;
+    super::accessors::to_vectors::<2>(attribute, &name, Path::new(""), true).ok()
+}
+
+/// The encoded bytes of texture `texture`'s core image, or why they cannot be had.
+fn texture_image_bytes(
+    scene: &Scene,
+    json: &Value,
+    texture: usize,
+) -> std::result::Result<Vec<u8>, String> {
+    let Some(image) = json["textures"][texture]["source"].as_u64() else {
+        return Err(format!(
+            "textures[{texture}] has its image only in an extension ({})",
+            json["textures"][texture]["extensions"]
+                .as_object()
+                .map(|e| e.keys().cloned().collect::<Vec<_>>().join(", "))
+                .unwrap_or_default()
+        ));
+    };
+    image_bytes(scene, json, image as usize)
+        .ok_or_else(|| format!("images[{image}] cannot be read"))
+}
+
+/// The encoded bytes of image `image`: a bufferView, a base64 `data:` uri, or a file beside
+/// the input.
+fn image_bytes(scene: &Scene, json: &Value, image: usize) -> Option<Vec<u8>> {
+    let image = &json["images"][image];
     if let Some(view) = image["bufferView"].as_u64() {
         let view = &json["bufferViews"][view as usize];
         let buffer = scene.buffers.get(view["buffer"].as_u64()? as usize)?;

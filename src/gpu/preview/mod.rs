@@ -27,6 +27,14 @@ pub struct Vertex {
     pub uv: [f32; 2],
     /// 1 where the vertex is split at a seam (x) or has the fallback tangent (y), else 0.
     pub marker: [f32; 2],
+    /// Where the normal map is sampled: the texture coordinates of its set with its transform
+    /// applied (glTF's v-down), repeating over `map_region`.
+    pub map_uv: [f32; 2],
+    /// The vertex's normal map as a rectangle of [`PreviewRequest::normal_map`] (x, y, width,
+    /// height, in [0, 1]); a zero width draws the procedural bump instead.
+    pub map_region: [f32; 4],
+    /// The normal texture's scale (x), the factor on the sampled normal's x and y; y unused.
+    pub map_scale: [f32; 2],
 }
 
 /// Push constants of both preview stages.
@@ -56,7 +64,8 @@ pub struct PreviewRequest<'a> {
     pub vertices: &'a [Vertex],
     /// Three per triangle.
     pub indices: &'a [u32],
-    /// The file's normal map (tangent space, glTF convention), if it has one.
+    /// The normal maps (tangent space, glTF convention), side by side in one image that each
+    /// vertex samples in its [`Vertex::map_region`].
     pub normal_map: Option<&'a Image>,
     /// Size of the whole grid; each view is a quarter.
     pub width: u32,
@@ -227,7 +236,8 @@ pub fn render(context: &Context, request: &PreviewRequest) -> Result<Image> {
 
 /// The preview vertices of one computed mesh: every output vertex with its source's position,
 /// unit normal and UV, its tangent, and markers for split vertices (their source has more than
-/// one output vertex) and fallback tangents ([`crate::Tangents::fallback`]).
+/// one output vertex) and fallback tangents ([`crate::Tangents::fallback`]), drawn with the
+/// procedural bump (no `map_region`).
 pub fn vertices(mesh: &crate::Mesh, tangents: &crate::Tangents) -> Vec<Vertex> {
     let adjacency = crate::mesh::Adjacency::build(&mesh.indices, mesh.vertex_count());
     let normals = crate::normals::unit_normals(mesh, &adjacency);
@@ -252,6 +262,7 @@ pub fn vertices(mesh: &crate::Mesh, tangents: &crate::Tangents) -> Vec<Vertex> {
                     f32::from(u8::from(copies[s] > 1)),
                     f32::from(u8::from(fallback)),
                 ],
+                ..Vertex::default()
             }
         })
         .collect()

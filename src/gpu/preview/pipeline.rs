@@ -174,6 +174,9 @@ impl Objects<'_> {
             attribute(2, vk::Format::R32G32B32A32_SFLOAT, 24),
             attribute(3, vk::Format::R32G32_SFLOAT, 40),
             attribute(4, vk::Format::R32G32_SFLOAT, 48),
+            attribute(5, vk::Format::R32G32_SFLOAT, 56),
+            attribute(6, vk::Format::R32G32B32A32_SFLOAT, 64),
+            attribute(7, vk::Format::R32G32_SFLOAT, 80),
         ];
         let vertex_input = vk::PipelineVertexInputStateCreateInfo::default()
             .vertex_binding_descriptions(&vertex_bindings)
@@ -486,7 +489,7 @@ impl Objects<'_> {
                 let push = Push {
                     view_projection: view_projection.to_cols_array(),
                     light: light.extend(0.0).to_array(),
-                    mode: [mode, u32::from(request.normal_map.is_some()), 0, 0],
+                    mode: [mode, 0, 0, 0],
                 };
                 d.cmd_push_constants(
                     command_buffer,
