@@ -2,6 +2,7 @@
 //! original C code) and the expected answers in tests/data.
 
 mod common;
+mod fixtures;
 
 use common::{mikktspace_oracle, Agreement};
 use tbn::mikktspace::{self, DEGENERATE, GROUP_WITH_ANY};
@@ -462,4 +463,151 @@ fn generated_and_corpus_meshes_agree_with_meshopt_compatible() {
             "{name}: meshopt strays from MikkTSpace"
         );
     }
+}
+
+/// A glTF (`.glb`) of `mesh` (v-up UVs, written v-down) with a TEXCOORD_1 and a COLOR_0 per
+/// vertex from `extra(v)`.
+fn glb_of(mesh: &Mesh, extra: impl Fn(usize) -> ([f32; 2], [f32; 4])) -> Vec<u8> {
+    let v = mesh.vertex_count();
+    let normals = mesh.normals.as_ref().expect("normals");
+    let uvs = tbn_formats::flip_v(&mesh.uvs);
+    let (uv1, colours): (Vec<[f32; 2]>, Vec<[f32; 4]>) = (0..v).map(extra).unzip();
+    let streams: [&[u8]; 6] = [
+        bytemuck::cast_slice(&mesh.positions),
+        bytemuck::cast_slice(normals),
+        bytemuck::cast_slice(&uvs),
+        bytemuck::cast_slice(&uv1),
+        bytemuck::cast_slice(&colours),
+        bytemuck::cast_slice(&mesh.indices),
+    ];
+    let mut bin = Vec::new();
+    let mut views = Vec::new();
+    for bytes in streams {
+        views.push(
+            serde_json::json!({ "buffer": 0, "byteOffset": bin.len(), "byteLength": bytes.len() }),
+        );
+        bin.extend_from_slice(bytes);
+    }
+    let (low, high) = mesh
+        .positions
+        .iter()
+        .fold(([f32::MAX; 3], [f32::MIN; 3]), |(lo, hi), p| {
+            (
+                [lo[0].min(p[0]), lo[1].min(p[1]), lo[2].min(p[2])],
+                [hi[0].max(p[0]), hi[1].max(p[1]), hi[2].max(p[2])],
+            )
+        });
+    let doc = serde_json::json!({
+        "asset": { "version": "2.0" },
+        "scenes": [{ "nodes": [0] }], "nodes": [{ "mesh": 0 }],
+        "meshes": [{ "primitives": [{ "attributes": {
+            "POSITION": 0, "NORMAL": 1, "TEXCOORD_0": 2, "TEXCOORD_1": 3, "COLOR_0": 4 }, "indices": 5 }] }],
+        "buffers": [{ "byteLength": bin.len() }],
+        "bufferViews": views,
+        "accessors": [
+            { "bufferView": 0, "componentType": 5126, "count": v, "type": "VEC3", "min": low, "max": high },
+            { "bufferView": 1, "componentType": 5126, "count": v, "type": "VEC3" },
+            { "bufferView": 2, "componentType": 5126, "count": v, "type": "VEC2" },
+            { "bufferView": 3, "componentType": 5126, "count": v, "type": "VEC2" },
+            { "bufferView": 4, "componentType": 5126, "count": v, "type": "VEC4" },
+            { "bufferView": 5, "componentType": 5125, "count": mesh.indices.len(), "type": "SCALAR" }
+        ]
+    });
+    fixtures::glb(&doc, &bin)
+}
+
+/// The classes exporters write, as files through the binary: vertices equal in position,
+/// normal and TEXCOORD_0 that differ only in TEXCOORD_1 and COLOR_0 (THREE.GLTFExporter), and
+/// many faces with zero UV area beside ones with area (Blender I/O 1.0). Neither the other
+/// attributes nor the zero-area faces change a tangent: the output is the welded file's,
+/// corner for corner, and agrees with bevy_mikktspace within 0.01 degrees on 99.9 % of the
+/// corners of faces with UV and position area (w on all of them); every other attribute comes
+/// out as it went in, corner by corner.
+#[test]
+fn other_attributes_and_zero_uv_faces_change_no_tangent_in_a_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut mesh = tbn::generate::mirrored_torus(32, 16).with_smooth_normals();
+    // A third of the faces squashed to zero UV area (their three corners' UVs made equal on
+    // copies of the vertices, as Blender I/O 1.0 writes unmapped faces).
+    let mut indices = mesh.indices.clone();
+    for f in (0..mesh.triangle_count()).filter(|f| f % 3 == 1) {
+        let anchor = mesh.uvs[indices[3 * f] as usize];
+        for k in 0..3 {
+            let v = indices[3 * f + k] as usize;
+            mesh.positions.push(mesh.positions[v]);
+            let normal = mesh.normals.as_ref().unwrap()[v];
+            mesh.normals.as_mut().unwrap().push(normal);
+            mesh.uvs.push(anchor);
+            indices[3 * f + k] = (mesh.positions.len() - 1) as u32;
+        }
+    }
+    mesh.indices = indices;
+    // Every vertex twice, the copies differing only in TEXCOORD_1 and COLOR_0; faces take
+    // the first or the second copy in turn.
+    let v = mesh.vertex_count();
+    let mut doubled = mesh.clone();
+    doubled.positions.extend_from_within(..);
+    doubled.uvs.extend_from_within(..);
+    doubled.normals.as_mut().unwrap().extend_from_within(..);
+    for (c, index) in doubled.indices.iter_mut().enumerate() {
+        if (c / 3) % 2 == 1 {
+            *index += v as u32;
+        }
+    }
+    let extra = |k: usize| ([(k / v) as f32, 0.5], [1.0, (k / v) as f32, 0.0, 1.0]);
+    std::fs::write(
+        dir.path().join("welded.glb"),
+        glb_of(&mesh, |_| ([0.0, 0.5], [1.0, 0.0, 0.0, 1.0])),
+    )
+    .unwrap();
+    std::fs::write(dir.path().join("doubled.glb"), glb_of(&doubled, extra)).unwrap();
+    for name in ["welded", "doubled"] {
+        let out = fixtures::tbn_in(
+            dir.path(),
+            &[
+                &format!("{name}.glb"),
+                &format!("out-{name}.glb"),
+                "--backend",
+                "cpu",
+            ],
+        );
+        assert!(out.status.success(), "{}", fixtures::stderr(&out));
+    }
+    let corners = |name: &str| {
+        let scene = io::load(&dir.path().join(name), &Limits::default()).unwrap();
+        let p = &scene.primitives[0];
+        let tangents = p.tangents.as_ref().expect("a TANGENT");
+        p.mesh
+            .indices
+            .iter()
+            .map(|&v| tangents[v as usize])
+            .collect::<Vec<_>>()
+    };
+    let (welded, doubled_out) = (corners("out-welded.glb"), corners("out-doubled.glb"));
+    assert!(
+        welded == doubled_out,
+        "TEXCOORD_1 and COLOR_0 changed a tangent"
+    );
+    let loaded = io::load(&dir.path().join("welded.glb"), &Limits::default()).unwrap();
+    let input = &loaded.primitives[0].mesh;
+    let oracle = mikktspace_oracle(input);
+    let view = tbn::MeshView::from(input);
+    let with_area = |c: usize| {
+        let info = mikktspace::face_info(view.positions, view.uvs, view.indices, c / 3);
+        info.flags & (DEGENERATE | GROUP_WITH_ANY) == 0
+    };
+    let kept: Vec<usize> = (0..welded.len()).filter(|&c| with_area(c)).collect();
+    assert!(
+        kept.len() * 2 > welded.len(),
+        "{} corners with area",
+        kept.len()
+    );
+    let pick = |all: &[[f32; 4]]| kept.iter().map(|&c| all[c]).collect::<Vec<_>>();
+    let a = Agreement::measure(&pick(&doubled_out), &pick(&oracle), |_| true);
+    assert_agrees("doubled file", &a);
+    assert_eq!(
+        fixtures::corner_elements(&dir.path().join("out-doubled.glb")),
+        fixtures::corner_elements(&dir.path().join("doubled.glb")),
+        "every other attribute, corner by corner"
+    );
 }
