@@ -131,7 +131,7 @@ pub(crate) fn write_files(targets: &[Target<'_>]) -> Result<()> {
     for target in targets {
         // Makes the new names themselves survive a power loss; a folder that cannot be
         // opened for this (no read permission) still has the files.
-        if let Ok(folder) = File::open(super::folder_of(&target.path)) {
+        if let Ok(folder) = File::open(folder_of(&target.path)) {
             let _ = folder.sync_all();
         }
     }
@@ -147,7 +147,7 @@ enum Staged {
 
 impl Staged {
     fn create(target: &Path, placement: Placement) -> Result<Staged> {
-        let folder = super::folder_of(target);
+        let folder = folder_of(target);
         // A replaced file keeps its permissions; a new one gets 0666 less the umask.
         let kept = match placement {
             Placement::Replace => std::fs::metadata(target)
@@ -261,7 +261,7 @@ impl TemporaryName {
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_default();
         let short: String = name.chars().take(64).collect();
-        let path = super::folder_of(target).join(format!(
+        let path = folder_of(target).join(format!(
             ".{short}.tbn-{}-{}.tmp",
             std::process::id(),
             COUNTER.fetch_add(1, Ordering::Relaxed)
@@ -339,4 +339,12 @@ pub fn remove_temporary_files_on_signals() -> Result<()> {
             _ => Error::io("signal handlers", e),
         })?;
     Ok(())
+}
+
+/// The folder a path lives in (`.` for a bare file name).
+pub(crate) fn folder_of(path: &Path) -> PathBuf {
+    match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    }
 }

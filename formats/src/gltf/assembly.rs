@@ -1,10 +1,38 @@
 //! The output's new buffer views and accessors, assembled next to the kept ones.
 
 use super::accessors::{component_size, component_value};
-use super::compressed::Coding;
 use super::{ARRAY_BUFFER, FLOAT};
+use crate::meshopt::{encode_indices, encode_rows, stream_json, Stream};
 use crate::{RawAttribute, Sparse};
 use serde_json::{json, Map, Value};
+
+/// How one rewritten stream is encoded.
+#[derive(Clone, Copy)]
+pub(super) struct Coding<'a> {
+    /// The input stream it replaces (or follows).
+    stream: &'a Stream,
+    /// Whether the attribute's elements are the stream's rows as decoded, so that its filtered
+    /// rows can be copied.
+    keeps_filter: bool,
+}
+
+impl<'a> Coding<'a> {
+    /// Coded as `stream`; `keeps_filter` when the attribute's elements are its decoded rows.
+    pub(super) fn new(stream: &'a Stream, keeps_filter: bool) -> Self {
+        Coding {
+            stream,
+            keeps_filter,
+        }
+    }
+
+    /// The same stream's extension, mode and version, with no filter (for data of its own).
+    pub(super) fn without_filter(self) -> Self {
+        Coding {
+            keeps_filter: false,
+            ..self
+        }
+    }
+}
 
 /// The output buffer being assembled: one binary blob, with its bufferViews and accessors.
 pub(super) struct Assembly {
@@ -273,5 +301,100 @@ impl Assembly {
         }
         self.accessors.push(Entry::New(accessor));
         self.accessors.len() - 1
+    }
+}
+
+impl Assembly {
+    /// Appends `rows` (`count` rows of `stride` bytes) as a compressed vertex bufferView coded
+    /// as `coding` says, with `filter` (the filter the rows are already in).
+    fn push_rows(&mut self, rows: &[u8], stride: usize, coding: Coding, filter: &str) -> usize {
+        let version = if coding.stream.mode == "ATTRIBUTES" {
+            coding.stream.version
+        } else {
+            0
+        };
+        let encoded = encode_rows(rows, stride, version);
+        let count = rows.len() / stride;
+        let json = stream_json(0, encoded.len(), stride, count, "ATTRIBUTES", filter);
+        self.push_stream(
+            &encoded,
+            json,
+            coding.stream.extension,
+            rows.len(),
+            Some(super::ARRAY_BUFFER),
+            Some(stride),
+        )
+    }
+
+    /// Appends the elements `source[0], source[1], ...` of `attribute` (dense), each padded to
+    /// 4 bytes, as a compressed bufferView coded as `coding` says.
+    pub(super) fn push_compressed_attribute(
+        &mut self,
+        attribute: &RawAttribute,
+        source: &[u32],
+        coding: Coding,
+    ) -> usize {
+        let stride = attribute.element_size.next_multiple_of(4);
+        let mut rows = vec![0u8; source.len() * stride];
+        let filtered = coding
+            .stream
+            .filtered
+            .as_deref()
+            .filter(|_| coding.keeps_filter);
+        match filtered {
+            Some(filtered) => {
+                for (row, &s) in rows.chunks_exact_mut(stride).zip(source) {
+                    let start = s as usize * stride;
+                    row.copy_from_slice(&filtered[start..start + stride]);
+                }
+                self.push_rows(&rows, stride, coding, &coding.stream.filter)
+            }
+            None => {
+                attribute.gather_into(source, stride, &mut rows);
+                self.push_rows(&rows, stride, coding, "NONE")
+            }
+        }
+    }
+
+    /// Appends vertex data (`rows` of `stride` bytes, already in the output's layout) as a
+    /// compressed bufferView with no filter.
+    pub(super) fn push_compressed_rows(
+        &mut self,
+        rows: &[u8],
+        stride: usize,
+        coding: Coding,
+    ) -> usize {
+        self.push_rows(rows, stride, coding, "NONE")
+    }
+
+    /// Appends a triangle list (32-bit indices) as a compressed bufferView. meshoptimizer's
+    /// triangle codec (`TRIANGLES`, what the input used unless it was an `INDICES` stream) may
+    /// rotate a triangle's corners; the corners are written in tbn's order, so it is used only
+    /// when it gives them back as they are, and the sequence codec (`INDICES`, exact) otherwise.
+    pub(super) fn push_compressed_indices(
+        &mut self,
+        indices: &[u32],
+        vertex_count: usize,
+        coding: Coding,
+    ) -> usize {
+        let triangles = (coding.stream.mode != "INDICES")
+            .then(|| encode_indices(indices, vertex_count, "TRIANGLES"))
+            .filter(|encoded| {
+                meshopt::decode_index_buffer::<u32>(encoded, indices.len())
+                    .is_ok_and(|decoded| decoded == indices)
+            });
+        let (mode, encoded) = match triangles {
+            Some(encoded) => ("TRIANGLES", encoded),
+            None => ("INDICES", encode_indices(indices, vertex_count, "INDICES")),
+        };
+        let json = stream_json(0, encoded.len(), 4, indices.len(), mode, "NONE");
+        self.push_stream(
+            &encoded,
+            json,
+            coding.stream.extension,
+            indices.len() * 4,
+            Some(super::ELEMENT_ARRAY_BUFFER),
+            None,
+        )
     }
 }

@@ -8,22 +8,12 @@
 //! split vertices and decode to exactly the attribute's rows. Otherwise (the attribute was
 //! repaired, or shares its rows with others) it is written with no filter, which is lossless.
 //! TANGENT and the indices follow the POSITION stream when they had none of their own; the
-//! indices keep their corner order (see [`Assembly::push_compressed_indices`]).
+//! indices keep their corner order (see `Assembly::push_compressed_indices`).
 
-use super::assembly::Assembly;
-use crate::meshopt::{encode_indices, encode_rows, stream_json, Compression, Stream};
+use super::assembly::Coding;
+use crate::meshopt::Compression;
 use crate::{RawAttribute, Scene, ScenePrimitive};
 use serde_json::Value;
-
-/// How one rewritten stream is encoded.
-#[derive(Clone, Copy)]
-pub(super) struct Coding<'a> {
-    /// The input stream it replaces (or follows).
-    stream: &'a Stream,
-    /// Whether the attribute's elements are the stream's rows as decoded, so that its filtered
-    /// rows can be copied.
-    keeps_filter: bool,
-}
 
 /// The codings of one processed primitive's streams (`None`: written plain).
 #[derive(Default)]
@@ -95,10 +85,7 @@ fn codings_of<'a>(
         .iter()
         .position(|a| a.semantic == "POSITION")
         .and_then(|p| attributes[p]);
-    let follows = |c: Coding<'a>| Coding {
-        keeps_filter: false,
-        ..c
-    };
+    let follows = |c: Coding<'a>| c.without_filter();
     let indices = coding(scene, compression, json, &slot["indices"], None)
         .or(position)
         .map(follows);
@@ -143,103 +130,5 @@ fn coding<'a>(
                     .all(|(row, element)| &row[..size] == element)
             })
     });
-    Some(Coding {
-        stream,
-        keeps_filter,
-    })
-}
-
-impl Assembly {
-    /// Appends `rows` (`count` rows of `stride` bytes) as a compressed vertex bufferView coded
-    /// as `coding` says, with `filter` (the filter the rows are already in).
-    fn push_rows(&mut self, rows: &[u8], stride: usize, coding: Coding, filter: &str) -> usize {
-        let version = if coding.stream.mode == "ATTRIBUTES" {
-            coding.stream.version
-        } else {
-            0
-        };
-        let encoded = encode_rows(rows, stride, version);
-        let count = rows.len() / stride;
-        let json = stream_json(0, encoded.len(), stride, count, "ATTRIBUTES", filter);
-        self.push_stream(
-            &encoded,
-            json,
-            coding.stream.extension,
-            rows.len(),
-            Some(super::ARRAY_BUFFER),
-            Some(stride),
-        )
-    }
-
-    /// Appends the elements `source[0], source[1], ...` of `attribute` (dense), each padded to
-    /// 4 bytes, as a compressed bufferView coded as `coding` says.
-    pub(super) fn push_compressed_attribute(
-        &mut self,
-        attribute: &RawAttribute,
-        source: &[u32],
-        coding: Coding,
-    ) -> usize {
-        let stride = attribute.element_size.next_multiple_of(4);
-        let mut rows = vec![0u8; source.len() * stride];
-        let filtered = coding
-            .stream
-            .filtered
-            .as_deref()
-            .filter(|_| coding.keeps_filter);
-        match filtered {
-            Some(filtered) => {
-                for (row, &s) in rows.chunks_exact_mut(stride).zip(source) {
-                    let start = s as usize * stride;
-                    row.copy_from_slice(&filtered[start..start + stride]);
-                }
-                self.push_rows(&rows, stride, coding, &coding.stream.filter)
-            }
-            None => {
-                attribute.gather_into(source, stride, &mut rows);
-                self.push_rows(&rows, stride, coding, "NONE")
-            }
-        }
-    }
-
-    /// Appends vertex data (`rows` of `stride` bytes, already in the output's layout) as a
-    /// compressed bufferView with no filter.
-    pub(super) fn push_compressed_rows(
-        &mut self,
-        rows: &[u8],
-        stride: usize,
-        coding: Coding,
-    ) -> usize {
-        self.push_rows(rows, stride, coding, "NONE")
-    }
-
-    /// Appends a triangle list (32-bit indices) as a compressed bufferView. meshoptimizer's
-    /// triangle codec (`TRIANGLES`, what the input used unless it was an `INDICES` stream) may
-    /// rotate a triangle's corners; the corners are written in tbn's order, so it is used only
-    /// when it gives them back as they are, and the sequence codec (`INDICES`, exact) otherwise.
-    pub(super) fn push_compressed_indices(
-        &mut self,
-        indices: &[u32],
-        vertex_count: usize,
-        coding: Coding,
-    ) -> usize {
-        let triangles = (coding.stream.mode != "INDICES")
-            .then(|| encode_indices(indices, vertex_count, "TRIANGLES"))
-            .filter(|encoded| {
-                meshopt::decode_index_buffer::<u32>(encoded, indices.len())
-                    .is_ok_and(|decoded| decoded == indices)
-            });
-        let (mode, encoded) = match triangles {
-            Some(encoded) => ("TRIANGLES", encoded),
-            None => ("INDICES", encode_indices(indices, vertex_count, "INDICES")),
-        };
-        let json = stream_json(0, encoded.len(), 4, indices.len(), mode, "NONE");
-        self.push_stream(
-            &encoded,
-            json,
-            coding.stream.extension,
-            indices.len() * 4,
-            Some(super::ELEMENT_ARRAY_BUFFER),
-            None,
-        )
-    }
+    Some(Coding::new(stream, keeps_filter))
 }

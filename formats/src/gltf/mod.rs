@@ -19,10 +19,10 @@ mod read;
 mod write;
 
 pub use accessors::accessor_vectors;
-pub(super) use accessors::{texture_coordinates, to_vectors, uses_quantization};
+pub(crate) use accessors::{texture_coordinates, to_vectors, uses_quantization};
 pub(super) use images::percent_encode;
 pub use images::{normal_texture, NormalTexture};
-pub(super) use read::load;
+pub(crate) use read::load;
 pub use write::{write_gltf, write_gltf_consuming, write_gltf_without_tangents};
 
 const FLOAT: u32 = 5126;

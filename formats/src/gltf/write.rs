@@ -1,8 +1,9 @@
 //! Writing the output: the input's JSON with each processed primitive's new accessors, one
 //! merged buffer, as `.glb` or `.gltf` + `.bin`.
 
+use super::assembly::Coding;
 use super::assembly::{Assembly, Document, Entry, NewAccessor};
-use super::compressed::{primitive_codings, Coding, PrimitiveCodings};
+use super::compressed::{primitive_codings, PrimitiveCodings};
 use super::glb::glb_header;
 use super::images::{embed_images, percent_encode};
 use super::kept::{keep_input_data, plan_bin};
