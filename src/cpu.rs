@@ -67,10 +67,7 @@ pub fn compute<'a>(
         algorithm.cpu_working_memory(mesh.triangle_count(), mesh.vertex_count()),
         &format!("{context}: {} on the CPU", algorithm.name()),
     )?;
-    let run = || match algorithm {
-        Algorithm::Mikktspace => crate::mikktspace::compute(mesh, context),
-        Algorithm::Lengyel => crate::lengyel::compute(mesh, context),
-    };
+    let run = || (algorithm.descriptor().compute)(mesh, context);
     match options.threads {
         Threads::CurrentPool => run(),
         Threads::Calling => parallel::on_calling_thread(run),
@@ -78,5 +75,12 @@ pub fn compute<'a>(
         Threads::Pool(pool) => pool.install(run),
         #[cfg(not(feature = "parallel"))]
         Threads::_Borrowed(_) => run(),
+    }
+}
+
+impl Algorithm {
+    /// [`compute`] with this algorithm on the current pool.
+    pub fn compute_cpu<'a>(self, mesh: impl Into<MeshView<'a>>, context: &str) -> Result<Tangents> {
+        compute(mesh, &CpuOptions::new(self), context)
     }
 }

@@ -478,6 +478,47 @@ pub(crate) fn assemble(indices: &[u32], orientations: &[f32], slots: &[VertexSlo
     }
 }
 
+/// Lengyel's method as the library runs it: the CPU twin, its memory and output bounds, and
+/// its GPU passes (`shaders/face_frames.comp` to `assemble_indices.comp`).
+pub(crate) static DESCRIPTOR: crate::algorithm::Descriptor = crate::algorithm::Descriptor {
+    name: "lengyel",
+    summary: "Lengyel's method: summed face tangents, split at mirror seams",
+    // Face records, output indices, the adjacency when some normal is zero; normals, the -1
+    // sums, output vertices, their sources and flags, split lookup, offsets.
+    working_bytes: (48, 72),
+    // A seam splits a vertex in two.
+    extra_vertices: (1, 0),
+    compute: |mesh, context| compute(mesh, context),
+    #[cfg(feature = "gpu")]
+    gpu: gpu_recipe::RECIPE,
+};
+
+#[cfg(feature = "gpu")]
+mod gpu_recipe {
+    use crate::gpu::{Items, Pass, Recipe, Step};
+
+    /// Face frames, the orientation of each face's corners, the vertex sums per side, and the
+    /// assembly of split vertices and indices.
+    pub(super) const RECIPE: Recipe = Recipe {
+        first_stage: "adjacency",
+        steps: &[
+            Step::Stage("face_frames"),
+            Step::Pass(Pass::FaceFrames, Items::Faces, 0),
+            Step::Stage("resolve_orientation"),
+            Step::Pass(Pass::ResolveOrientation, Items::Faces, 0),
+            Step::Stage("vertex_frames"),
+            Step::Pass(Pass::VertexFrames, Items::Vertices, 0),
+            Step::Stage("assemble"),
+            Step::Scan(1),
+            Step::Pass(Pass::AssembleVertices, Items::Vertices, 0),
+        ],
+        last: (Pass::AssembleIndices, Items::Corners),
+        face_words: 8,
+        corner_limit: u64::MAX,
+        piece_key: None,
+    };
+}
+
 /// Runs steps 1-4 on the CPU (rayon across faces and vertices; the result does not depend on the
 /// thread count). `context` names the mesh in errors.
 pub fn compute<'a>(mesh: impl Into<MeshView<'a>>, context: &str) -> Result<Tangents> {

@@ -192,6 +192,7 @@ fn references(
             continue;
         }
         let mut names = Vec::new();
+        let mut grouped = false;
         loop {
             let (name, after) = identifier(rest);
             if name.is_empty() {
@@ -208,12 +209,15 @@ fn references(
                         path.push(name);
                         resolve(&base, &path);
                     }
+                    grouped = true;
                     break;
                 }
                 None => break,
             }
         }
-        resolve(&base, &names);
+        if !grouped {
+            resolve(&base, &names);
+        }
     }
     out
 }

@@ -705,11 +705,7 @@ fn gpu_backend_and_verify() {
         })
         .collect();
     let algorithm = report["algorithm"].as_str().unwrap();
-    let algorithm = if algorithm == "lengyel" {
-        tbn::Algorithm::Lengyel
-    } else {
-        tbn::Algorithm::Mikktspace
-    };
+    let algorithm = tbn::Algorithm::from_name(algorithm).unwrap();
     assert_eq!(stages, tbn::gpu::stage_names(algorithm));
     let devices = tbn(&["devices".as_ref()]);
     assert!(devices.status.success());

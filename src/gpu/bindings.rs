@@ -330,7 +330,7 @@ mod tests {
             offset,
             stride: 32,
         };
-        let sizes = crate::gpu::output_sizes(crate::Algorithm::Lengyel, v, f);
+        let sizes = crate::gpu::output_sizes(crate::Algorithm::default(), v, f);
         let input = MeshInput {
             vertex_count: v,
             triangle_count: f,

@@ -90,13 +90,11 @@ pub struct OutputSizes {
     pub info: u64,
 }
 
-/// The output sizes a mesh of `vertices` and `triangles` needs: room for `2 V` output vertices
-/// with lengyel, `V + 3 F` with mikktspace (each corner can start a group of its own).
+/// The output sizes a mesh of `vertices` and `triangles` needs: room for the most output
+/// vertices the algorithm makes ([`Algorithm::max_output_vertices`]: `2 V` with lengyel,
+/// `V + 3 F` with mikktspace, where each corner can start a group of its own).
 pub fn output_sizes(algorithm: Algorithm, vertices: u32, triangles: u32) -> OutputSizes {
-    let extra = match algorithm {
-        Algorithm::Lengyel => vertices as u64,
-        Algorithm::Mikktspace => 3 * triangles as u64,
-    };
+    let extra = algorithm.extra_output_vertices(vertices as u64, 3 * triangles as u64);
     OutputSizes {
         tangents: (vertices as u64 + extra) * 16,
         indices: 3 * triangles as u64 * 4,

@@ -21,25 +21,10 @@ fn find(parent: &mut [u32], mut x: u32) -> u32 {
 
 /// The faces of each independent piece, in face order, pieces ordered by their first face.
 fn pieces(mesh: &Mesh, algorithm: Algorithm) -> Vec<Vec<u32>> {
-    // For mikktspace, vertices with one weld key interact: they are one vertex.
-    let identity: Vec<u32> = (0..mesh.vertex_count() as u32).collect();
-    let key = match algorithm {
-        Algorithm::Lengyel => identity,
-        Algorithm::Mikktspace => {
-            // The input normals the GPU is given (smooth ones when the mesh has none).
-            let input = crate::normals::input_normals(mesh);
-            let view = crate::MeshView {
-                normals: Some(crate::Strided::from_slice(&input)),
-                ..crate::MeshView::from(mesh)
-            };
-            let adjacency = crate::mesh::Adjacency::build(&mesh.indices, mesh.vertex_count());
-            let normals = crate::normals::unit_normals(view, &adjacency);
-            let weld_normals = crate::mikktspace::WeldNormals {
-                input: view.normals,
-                unit: &normals,
-            };
-            crate::mikktspace::weld(view.positions, weld_normals, view.uvs)
-        }
+    // Vertices with one key (a weld) interact: they are one vertex.
+    let key = match algorithm.descriptor().gpu.piece_key {
+        Some(key) => key(mesh),
+        None => (0..mesh.vertex_count() as u32).collect(),
     };
     let mut parent: Vec<u32> = (0..mesh.vertex_count() as u32).collect();
     for tri in mesh.indices.chunks_exact(3) {

@@ -174,7 +174,7 @@ pub struct PipelineOptions<'a> {
 impl Default for PipelineOptions<'_> {
     fn default() -> Self {
         PipelineOptions {
-            algorithms: &[Algorithm::Mikktspace, Algorithm::Lengyel],
+            algorithms: &Algorithm::ALL,
             pipeline_cache: vk::PipelineCache::null(),
         }
     }

@@ -18,6 +18,7 @@ pub mod core;
 pub mod final_vertices;
 pub mod info;
 mod memory;
+mod passes;
 mod pipelines;
 pub mod preview;
 mod record;
@@ -36,6 +37,7 @@ pub use context::{list_devices, Context, ContextOptions, DeviceInfo, DeviceKind,
 pub use final_vertices::{FinalVertices, VertexCopy};
 pub use info::{InfoHeader, INFO_WORDS};
 pub use memory::find_memory_type;
+pub(crate) use passes::{Items, Pass, Recipe, Step};
 pub use scratch::{Scratch, ScratchCapacity};
 pub use testing::LimitOverrides;
 #[doc(hidden)]
@@ -57,7 +59,7 @@ pub struct Gpu {
 impl Gpu {
     /// Creates a context and the pipelines of both algorithms.
     pub fn new(options: &ContextOptions) -> Result<Self> {
-        Self::for_algorithms(options, &[Algorithm::Mikktspace, Algorithm::Lengyel])
+        Self::for_algorithms(options, &Algorithm::ALL)
     }
 
     /// Creates a context and the pipelines of `algorithms` only (faster to start).

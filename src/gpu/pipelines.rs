@@ -2,8 +2,8 @@
 //! and the chunked dispatch every pass uses.
 
 use super::core::{vulkan_error, Shared};
+use super::passes::PASSES;
 use crate::error::{Error, Result};
-use crate::Algorithm;
 use ash::vk;
 
 /// Windows per binding; `PARTS` in `shaders/common.glsl`.
@@ -19,124 +19,6 @@ pub(super) const CHUNK: u64 = 256;
 
 /// Storage-buffer descriptors of one set.
 pub(super) const DESCRIPTORS: u32 = (PARTS * BINDINGS) as u32;
-
-/// The passes, in recording order of first use; one SPIR-V module each.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(super) enum Pass {
-    CountCorners,
-    ScanChunks,
-    ScanTotals,
-    ScanAdd,
-    ScatterCorners,
-    SortNormals,
-    FaceFrames,
-    ResolveOrientation,
-    VertexFrames,
-    AssembleVertices,
-    AssembleIndices,
-    WeldInsert,
-    WeldResolve,
-    MikkFaces,
-    MikkNeighbors,
-    MikkOrientation,
-    MikkGroups,
-    MikkAssembleCount,
-    MikkAssemble,
-}
-
-impl Pass {
-    /// Whether `algorithm` records this pass.
-    pub(super) fn used_by(self, algorithm: Algorithm) -> bool {
-        use Pass::*;
-        match self {
-            CountCorners | ScanChunks | ScanTotals | ScanAdd | ScatterCorners | SortNormals => true,
-            FaceFrames | ResolveOrientation | VertexFrames | AssembleVertices | AssembleIndices => {
-                algorithm == Algorithm::Lengyel
-            }
-            WeldInsert | WeldResolve | MikkFaces | MikkNeighbors | MikkOrientation | MikkGroups
-            | MikkAssembleCount | MikkAssemble => algorithm == Algorithm::Mikktspace,
-        }
-    }
-}
-
-pub(super) const PASSES: [(Pass, &[u8]); 19] = [
-    (
-        Pass::CountCorners,
-        include_bytes!("../../shaders/spv/count_corners.spv"),
-    ),
-    (
-        Pass::ScanChunks,
-        include_bytes!("../../shaders/spv/scan_chunks.spv"),
-    ),
-    (
-        Pass::ScanTotals,
-        include_bytes!("../../shaders/spv/scan_totals.spv"),
-    ),
-    (
-        Pass::ScanAdd,
-        include_bytes!("../../shaders/spv/scan_add.spv"),
-    ),
-    (
-        Pass::ScatterCorners,
-        include_bytes!("../../shaders/spv/scatter_corners.spv"),
-    ),
-    (
-        Pass::SortNormals,
-        include_bytes!("../../shaders/spv/sort_normals.spv"),
-    ),
-    (
-        Pass::FaceFrames,
-        include_bytes!("../../shaders/spv/face_frames.spv"),
-    ),
-    (
-        Pass::ResolveOrientation,
-        include_bytes!("../../shaders/spv/resolve_orientation.spv"),
-    ),
-    (
-        Pass::VertexFrames,
-        include_bytes!("../../shaders/spv/vertex_frames.spv"),
-    ),
-    (
-        Pass::AssembleVertices,
-        include_bytes!("../../shaders/spv/assemble_vertices.spv"),
-    ),
-    (
-        Pass::AssembleIndices,
-        include_bytes!("../../shaders/spv/assemble_indices.spv"),
-    ),
-    (
-        Pass::WeldInsert,
-        include_bytes!("../../shaders/spv/weld_insert.spv"),
-    ),
-    (
-        Pass::WeldResolve,
-        include_bytes!("../../shaders/spv/weld_resolve.spv"),
-    ),
-    (
-        Pass::MikkFaces,
-        include_bytes!("../../shaders/spv/mikk_faces.spv"),
-    ),
-    (
-        Pass::MikkNeighbors,
-        include_bytes!("../../shaders/spv/mikk_neighbors.spv"),
-    ),
-    (
-        Pass::MikkOrientation,
-        include_bytes!("../../shaders/spv/mikk_orientation.spv"),
-    ),
-    (
-        Pass::MikkGroups,
-        include_bytes!("../../shaders/spv/mikk_groups.spv"),
-    ),
-    (
-        Pass::MikkAssembleCount,
-        include_bytes!("../../shaders/spv/mikk_assemble_count.spv"),
-    ),
-    (
-        Pass::MikkAssemble,
-        include_bytes!("../../shaders/spv/mikk_assemble.spv"),
-    ),
-];
 
 /// The layouts every tbn compute pass uses: `bindings` storage-buffer bindings of
 /// `descriptors` descriptors each, and `push_bytes` of push constants. The caller destroys them.
@@ -302,7 +184,11 @@ impl Shared {
             .map_entries(&entries)
             .data(data);
         for (pass, spv) in PASSES {
-            if !self.algorithms.iter().any(|&a| pass.used_by(a)) {
+            if !self
+                .algorithms
+                .iter()
+                .any(|a| a.descriptor().gpu.uses(pass))
+            {
                 pipelines.push(vk::Pipeline::null());
                 continue;
             }

@@ -5,7 +5,8 @@ use super::bindings::{lay_out, BindingLayout, Params, ScratchRanges, WindowLimit
 use super::buffers::{output_sizes, BufferRange, MeshInput, MeshOutput};
 use super::core::{Recorded, Shared};
 use super::final_vertices::FinalPlan;
-use super::pipelines::{dispatch_in_chunks, Pass, CHUNK, PARTS, PASSES};
+use super::passes::{Items, Pass, Step, PASSES};
+use super::pipelines::{dispatch_in_chunks, CHUNK, PARTS};
 use super::scratch::Scratch;
 use super::scratch::ScratchLayout;
 use super::testing::LimitOverrides;
@@ -19,7 +20,8 @@ impl Shared {
     ///
     /// # Safety
     /// As for [`TangentPipelines::record`]; `timestamps`, if given, is a pool of at least
-    /// `first + 6` timestamp queries, reset before this command buffer runs.
+    /// `first + 1 +` the algorithm's stage count timestamp queries, reset before this command
+    /// buffer runs.
     #[allow(clippy::too_many_arguments)]
     pub(super) unsafe fn record_with(
         &self,
@@ -151,20 +153,21 @@ impl Shared {
         faces: u64,
         layout: &ScratchLayout,
     ) -> Result<()> {
+        let recipe = &algorithm.descriptor().gpu;
         if PASSES.iter().any(|(pass, _)| {
-            pass.used_by(algorithm) && self.pipelines[*pass as usize] == vk::Pipeline::null()
+            recipe.uses(*pass) && self.pipelines[*pass as usize] == vk::Pipeline::null()
         }) {
             return Err(Error::Usage(format!(
                 "these pipelines were built without {}",
                 algorithm.name()
             )));
         }
-        if algorithm == Algorithm::Mikktspace && 3 * faces > crate::mikktspace::GROUP_ID as u64 {
+        if 3 * faces > recipe.corner_limit {
             return Err(Error::InvalidMesh {
                 context: "the GPU mesh".into(),
                 problem: MeshProblem::TooLarge {
                     count: 3 * faces as usize,
-                    limit: crate::mikktspace::GROUP_ID as usize,
+                    limit: recipe.corner_limit as usize,
                 },
             });
         }
@@ -327,39 +330,24 @@ impl Shared {
             scan(&mut pass, 0);
             pass(Pass::ScatterCorners, 3 * faces, 0);
             pass(Pass::SortNormals, vertices, 0);
-            let last = match algorithm {
-                Algorithm::Lengyel => {
-                    timestamp(1);
-                    pass(Pass::FaceFrames, faces, 0);
-                    timestamp(2);
-                    pass(Pass::ResolveOrientation, faces, 0);
-                    timestamp(3);
-                    pass(Pass::VertexFrames, vertices, 0);
-                    timestamp(4);
-                    scan(&mut pass, 1);
-                    pass(Pass::AssembleVertices, vertices, 0);
-                    (Pass::AssembleIndices, 3 * faces)
-                }
-                Algorithm::Mikktspace => {
-                    pass(Pass::WeldInsert, vertices, 0);
-                    pass(Pass::WeldResolve, vertices, 0);
-                    pass(Pass::CountCorners, 3 * faces, 2);
-                    scan(&mut pass, 2);
-                    pass(Pass::ScatterCorners, 3 * faces, 2);
-                    pass(Pass::SortNormals, vertices, 2);
-                    timestamp(1);
-                    pass(Pass::MikkFaces, faces, 0);
-                    pass(Pass::MikkNeighbors, faces, 0);
-                    timestamp(2);
-                    pass(Pass::MikkOrientation, faces, 0);
-                    timestamp(3);
-                    pass(Pass::MikkGroups, vertices, 0);
-                    timestamp(4);
-                    pass(Pass::MikkAssembleCount, vertices, 0);
-                    scan(&mut pass, 1);
-                    (Pass::MikkAssemble, vertices)
-                }
+            let recipe = &algorithm.descriptor().gpu;
+            let count = |items: Items| match items {
+                Items::Vertices => vertices,
+                Items::Faces => faces,
+                Items::Corners => 3 * faces,
             };
+            let mut stage = 0;
+            for step in recipe.steps {
+                match *step {
+                    Step::Pass(p, items, which) => pass(p, count(items), which),
+                    Step::Scan(which) => scan(&mut pass, which),
+                    Step::Stage(_) => {
+                        stage += 1;
+                        timestamp(stage);
+                    }
+                }
+            }
+            let last = (recipe.last.0, count(recipe.last.1));
             // No barrier after the last pass (or the final vertices): the caller's barrier follows
             // (see the contract).
             dispatches += self.dispatch(
@@ -374,7 +362,7 @@ impl Shared {
                     self.final_pass
                         .record(device, command_buffer, plan, final_sets, max_groups);
             }
-            timestamp(5);
+            timestamp(stage + 1);
         }
         dispatches
     }

@@ -170,10 +170,7 @@ impl ScratchLayout {
         ScratchLayout {
             // The last 4 words: the input check's reports (`PROBLEMS` in the shaders).
             vertex_words: 14 * vertices + 2 + chunks + 4,
-            face_words: match algorithm {
-                Algorithm::Lengyel => 8 * faces,
-                Algorithm::Mikktspace => 29 * faces,
-            },
+            face_words: algorithm.descriptor().gpu.face_words * faces,
         }
     }
 }

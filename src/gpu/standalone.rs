@@ -12,6 +12,10 @@ use super::scratch::{Scratch, ScratchCapacity};
 use super::testing::FaultPoint;
 use super::testing::{Faults, LimitOverrides};
 use super::timings::stage_names;
+
+/// Timestamps of a run: before the upload, one per stage start, after the passes, after the
+/// download.
+const TIMESTAMPS: u32 = super::passes::STAGES as u32 + 3;
 use super::timings::GpuTimings;
 use super::timings::StageTime;
 use crate::error::{Error, Result};
@@ -126,7 +130,7 @@ impl Standalone<'_> {
         let pool_info = vk::CommandPoolCreateInfo::default().queue_family_index(queue_family);
         let query_info = vk::QueryPoolCreateInfo::default()
             .query_type(vk::QueryType::TIMESTAMP)
-            .query_count(8);
+            .query_count(TIMESTAMPS);
         // SAFETY: valid create infos; the objects are destroyed with `run`.
         unsafe {
             self.pool = device

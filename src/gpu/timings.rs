@@ -55,23 +55,9 @@ impl GpuTimings {
     }
 }
 
-/// The stages [`GpuTimings`] times for `algorithm`, in the order they run: five for each (the
-/// shared adjacency first, the assembly last), named after what their passes do.
-pub fn stage_names(algorithm: Algorithm) -> [&'static str; 5] {
-    match algorithm {
-        Algorithm::Lengyel => [
-            "adjacency",
-            "face_frames",
-            "resolve_orientation",
-            "vertex_frames",
-            "assemble",
-        ],
-        Algorithm::Mikktspace => [
-            "adjacency_and_weld",
-            "faces_and_neighbors",
-            "orientation",
-            "groups",
-            "assemble",
-        ],
-    }
+/// The stages [`GpuTimings`] times for `algorithm`, in the order they run (the shared
+/// adjacency first, the assembly last), named after what their passes do: the algorithm's
+/// recipe names them where its timestamps are written.
+pub fn stage_names(algorithm: Algorithm) -> Vec<&'static str> {
+    algorithm.descriptor().gpu.stage_names()
 }

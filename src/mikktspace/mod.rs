@@ -95,6 +95,73 @@ pub(crate) const W_NEGATIVE: u32 = 1 << 30;
 /// [`CornerFrame::group`] bit: the tangent is the fallback.
 pub(crate) const FALLBACK: u32 = 1 << 31;
 
+/// MikkTSpace as the library runs it: the CPU twin, its memory and output bounds, and its
+/// GPU passes (`shaders/mikk_*.comp`, `weld_*.comp`).
+pub(crate) static DESCRIPTOR: crate::algorithm::Descriptor = crate::algorithm::Descriptor {
+    name: "mikktspace",
+    summary: "MikkTSpace's rules: what Blender, Substance, xNormal, Marmoset and Unity bake with",
+    // Adjacency (twice when vertices weld), face infos, neighbours, orientation, corner frames
+    // (only when vertices weld, so an upper bound), the assembly's corner outputs, output
+    // indices; offsets, normals, weld order (sorted into a copy), output vertices.
+    working_bytes: (152, 64),
+    // Each corner can start a group of its own.
+    extra_vertices: (0, 1),
+    compute: |mesh, context| compute(mesh, context),
+    #[cfg(feature = "gpu")]
+    gpu: gpu_recipe::RECIPE,
+};
+
+#[cfg(feature = "gpu")]
+mod gpu_recipe {
+    use crate::gpu::{Items, Pass, Recipe, Step};
+
+    /// The weld (keys by input position, normal and UV bits) and a second adjacency over welded
+    /// vertices, then the faces, their neighbours, the orientation, the groups and the assembly.
+    pub(super) const RECIPE: Recipe = Recipe {
+        first_stage: "adjacency_and_weld",
+        steps: &[
+            Step::Pass(Pass::WeldInsert, Items::Vertices, 0),
+            Step::Pass(Pass::WeldResolve, Items::Vertices, 0),
+            Step::Pass(Pass::CountCorners, Items::Corners, 2),
+            Step::Scan(2),
+            Step::Pass(Pass::ScatterCorners, Items::Corners, 2),
+            Step::Pass(Pass::SortNormals, Items::Vertices, 2),
+            Step::Stage("faces_and_neighbors"),
+            Step::Pass(Pass::MikkFaces, Items::Faces, 0),
+            Step::Pass(Pass::MikkNeighbors, Items::Faces, 0),
+            Step::Stage("orientation"),
+            Step::Pass(Pass::MikkOrientation, Items::Faces, 0),
+            Step::Stage("groups"),
+            Step::Pass(Pass::MikkGroups, Items::Vertices, 0),
+            Step::Stage("assemble"),
+            Step::Pass(Pass::MikkAssembleCount, Items::Vertices, 0),
+            Step::Scan(1),
+        ],
+        last: (Pass::MikkAssemble, Items::Vertices),
+        face_words: 29,
+        corner_limit: super::GROUP_ID as u64,
+        piece_key: Some(super::piece_keys),
+    };
+}
+
+/// The weld key of each vertex as the GPU passes weld (the input normals the GPU is given,
+/// smooth ones when the mesh has none): vertices with one key are one vertex.
+#[cfg(feature = "gpu")]
+fn piece_keys(mesh: &crate::Mesh) -> Vec<u32> {
+    let input = crate::normals::input_normals(mesh);
+    let view = MeshView {
+        normals: Some(Strided::from_slice(&input)),
+        ..MeshView::from(mesh)
+    };
+    let adjacency = Adjacency::build(&mesh.indices, mesh.vertex_count());
+    let normals = unit_normals(view, &adjacency);
+    let weld_normals = WeldNormals {
+        input: view.normals,
+        unit: &normals,
+    };
+    weld(view.positions, weld_normals, view.uvs)
+}
+
 /// Validates the mesh and runs steps 1-6 on the CPU (rayon across faces and vertices; the
 /// result does not depend on the thread count). `context` names the mesh in errors.
 pub fn compute<'a>(mesh: impl Into<MeshView<'a>>, context: &str) -> Result<Tangents> {
