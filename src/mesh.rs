@@ -3,7 +3,7 @@
 
 use crate::error::MeshProblem;
 use crate::parallel::{for_each_part, part_bounds, parts, write_zeros};
-use crate::view::MeshView;
+use crate::view::{MeshView, Strided, Uvs};
 
 /// An indexed triangle mesh, as plain buffers.
 ///
@@ -37,16 +37,16 @@ impl Mesh {
     pub fn validate(&self) -> Result<(), MeshProblem> {
         MeshView::from(self).validate()
     }
+}
 
-    /// Fills in missing normals with angle-weighted smooth normals (see [`crate::normals::smooth_normals`]).
-    pub fn with_smooth_normals(mut self) -> Self {
-        if self.normals.is_none() {
-            self.normals = Some(crate::normals::smooth_normals(
-                &self.positions[..],
-                &self.indices,
-            ));
+impl<'a> From<&'a Mesh> for MeshView<'a> {
+    fn from(mesh: &'a Mesh) -> Self {
+        MeshView {
+            positions: Strided::from_slice(&mesh.positions),
+            uvs: Uvs::v_up(Strided::from_slice(&mesh.uvs)),
+            normals: mesh.normals.as_deref().map(Strided::from_slice),
+            indices: &mesh.indices,
         }
-        self
     }
 }
 

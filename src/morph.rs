@@ -11,9 +11,7 @@
 use crate::tangents::Tangents;
 use crate::Mesh;
 
-/// Per morph target of a primitive, the TANGENT displacement of each output vertex; `None` for
-/// a target that moves no position or normal (its tangents are the base's).
-pub type MorphTangents = Vec<Option<Vec<[f32; 3]>>>;
+pub use crate::tangents::MorphTangents;
 
 /// A target's tangents on the base's split.
 #[derive(Debug, Clone, PartialEq)]

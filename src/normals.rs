@@ -6,7 +6,7 @@ use crate::error::Result;
 use crate::math::{cross, normalized};
 use crate::mesh::{Adjacency, Mesh};
 use crate::parallel::map_indices;
-use crate::tangents::validate;
+use crate::view::validate;
 use crate::view::{Attribute, MeshView};
 use glam::Vec3;
 use std::sync::atomic::{AtomicBool, Ordering::Relaxed};
@@ -134,4 +134,14 @@ pub fn prepare<'a>(mesh: impl Into<MeshView<'a>>, context: &str) -> Result<Prepa
     Ok(Prepared {
         normals: unit_normals(mesh, &adjacency),
     })
+}
+
+impl Mesh {
+    /// Fills in missing normals with angle-weighted smooth normals (see [`smooth_normals`]).
+    pub fn with_smooth_normals(mut self) -> Self {
+        if self.normals.is_none() {
+            self.normals = Some(smooth_normals(&self.positions[..], &self.indices));
+        }
+        self
+    }
 }

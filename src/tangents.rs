@@ -1,9 +1,7 @@
 //! What every backend returns: per-vertex tangents after the mirror-seam split, with counts of
 //! what happened, and the mesh validation both algorithms start with.
 
-use crate::error::{Error, MeshProblem, Result};
 use crate::mesh::Mesh;
-use crate::view::MeshView;
 
 /// Counts of what happened to a mesh.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -55,7 +53,7 @@ pub struct Tangents {
     /// Per morph target, the TANGENT displacement of each output vertex on this split
     /// ([`crate::morph`]); `None` for a target that moves no position or normal. Empty until
     /// the targets are computed (`tbn::io::target_tangents`).
-    pub morph_targets: crate::morph::MorphTangents,
+    pub morph_targets: MorphTangents,
 }
 
 impl Tangents {
@@ -78,20 +76,11 @@ impl Tangents {
     }
 }
 
-/// [`MeshView::validate`] plus "at least one triangle", as the error both backends report.
-pub fn validate(mesh: &MeshView, context: &str) -> Result<()> {
-    mesh.validate().map_err(|problem| Error::InvalidMesh {
-        context: context.to_string(),
-        problem,
-    })?;
-    if mesh.indices.is_empty() {
-        return Err(Error::InvalidMesh {
-            context: context.to_string(),
-            problem: MeshProblem::NoTriangles,
-        });
-    }
-    Ok(())
-}
+/// Per morph target of a primitive, the TANGENT displacement of each output vertex; `None` for
+/// a target that moves no position or normal (its tangents are the base's).
+pub type MorphTangents = Vec<Option<Vec<[f32; 3]>>>;
+
+pub use crate::view::validate;
 
 /// Angle in degrees between the xyz parts of two tangents (in f64, for comparisons).
 pub fn angle_degrees(a: [f32; 4], b: [f32; 4]) -> f64 {

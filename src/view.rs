@@ -1,9 +1,8 @@
 //! A borrowed mesh: the engine's own vertex buffers read where they lie (any stride, interleaved
 //! or not, v-up or v-down texture coordinates), so the CPU algorithms run without copying them
-//! into a [`Mesh`]. [`Mesh`] is one case of it (tightly packed, v-up).
+//! into a [`Mesh`](crate::Mesh). [`Mesh`](crate::Mesh) is one case of it (tightly packed, v-up).
 
-use crate::error::MeshProblem;
-use crate::mesh::Mesh;
+use crate::error::{Error, MeshProblem, Result};
 use crate::parallel::{all_of, count_indices};
 
 /// `len` items of `N` floats, the first at byte 0 of a borrowed byte slice and each next one
@@ -83,7 +82,7 @@ impl<'a, const N: usize> Strided<'a, N> {
         bytemuck::pod_read_unaligned(&self.bytes[start..start + 4 * N])
     }
 
-    /// The items as a slice when they are packed and aligned (a [`Mesh`]'s are).
+    /// The items as a slice when they are packed and aligned (a [`Mesh`](crate::Mesh)'s are).
     pub fn as_slice(&self) -> Option<&'a [[f32; N]]> {
         if self.stride != 4 * N {
             return None;
@@ -108,7 +107,7 @@ impl<'a, const N: usize> Strided<'a, N> {
     }
 }
 
-/// What the algorithms read vertex attributes through: a packed slice (a [`Mesh`]'s, read as
+/// What the algorithms read vertex attributes through: a packed slice (a [`Mesh`](crate::Mesh)'s, read as
 /// fast as plain indexing) or a [`Strided`] view. Each algorithm is compiled once for each, so
 /// a `Mesh` pays nothing for the engine case.
 pub trait Attribute<const N: usize>: Copy + Send + Sync {
@@ -190,7 +189,7 @@ impl<'a> Uvs<'a> {
 }
 
 /// A triangle mesh whose buffers are borrowed: what the CPU algorithms read. Build one over an
-/// engine's vertex buffers with [`Strided::new`], or take a [`Mesh`]'s with `MeshView::from`.
+/// engine's vertex buffers with [`Strided::new`], or take a [`Mesh`](crate::Mesh)'s with `MeshView::from`.
 #[derive(Debug, Clone, Copy)]
 pub struct MeshView<'a> {
     /// Vertex positions.
@@ -203,22 +202,11 @@ pub struct MeshView<'a> {
     pub indices: &'a [u32],
 }
 
-impl<'a> From<&'a Mesh> for MeshView<'a> {
-    fn from(mesh: &'a Mesh) -> Self {
-        MeshView {
-            positions: Strided::from_slice(&mesh.positions),
-            uvs: Uvs::v_up(Strided::from_slice(&mesh.uvs)),
-            normals: mesh.normals.as_deref().map(Strided::from_slice),
-            indices: &mesh.indices,
-        }
-    }
-}
-
 /// Positions and v-up uvs as packed slices ([`MeshView::packed`]).
 pub(crate) type PackedGeometry<'a> = (&'a [[f32; 3]], &'a [[f32; 2]]);
 
 impl<'a> MeshView<'a> {
-    /// The positions and uvs as packed slices, v-up, when they are (a [`Mesh`]'s are): the
+    /// The positions and uvs as packed slices, v-up, when they are (a [`Mesh`](crate::Mesh)'s are): the
     /// algorithms then read them by plain indexing.
     pub(crate) fn packed(&self) -> Option<PackedGeometry<'a>> {
         if self.uvs.v_down {
@@ -290,9 +278,25 @@ impl<'a> MeshView<'a> {
     }
 }
 
+/// [`MeshView::validate`] plus "at least one triangle", as the error both backends report.
+pub fn validate(mesh: &MeshView, context: &str) -> Result<()> {
+    mesh.validate().map_err(|problem| Error::InvalidMesh {
+        context: context.to_string(),
+        problem,
+    })?;
+    if mesh.indices.is_empty() {
+        return Err(Error::InvalidMesh {
+            context: context.to_string(),
+            problem: MeshProblem::NoTriangles,
+        });
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::mesh::Mesh;
 
     #[test]
     fn strided_reads_interleaved_items_at_any_offset() {

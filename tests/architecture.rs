@@ -2,27 +2,14 @@
 //! file-level module graph of any crate (an edge from file A to file B when A names B through
 //! `crate::`, `super::` or `self::`). The cycles that exist are listed in `KNOWN_CYCLES`; a
 //! cycle that is not inside one of them fails, and so does a listed one that is gone (the list
-//! is kept exact, so it only shrinks).
+//! is kept exact, so it only shrinks). `TBN_ARCH_EDGES=src cargo test --test architecture --
+//! --nocapture` prints a folder's edges.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 /// Strongly connected groups of files that exist today, per crate source folder.
 const KNOWN_CYCLES: &[(&str, &[&str])] = &[
-    ("src", &["mesh", "morph", "normals", "tangents", "view"]),
-    (
-        "src",
-        &[
-            "gpu/bindings",
-            "gpu/buffers",
-            "gpu/core",
-            "gpu/final_vertices",
-            "gpu/memory",
-            "gpu/pipelines",
-            "gpu/scratch",
-            "gpu/testing",
-        ],
-    ),
     (
         "formats/src",
         &[
@@ -307,6 +294,13 @@ fn no_new_module_cycle_and_no_library_file_over_700_lines() {
                 )
             })
             .collect();
+        // `TBN_ARCH_EDGES=src` prints that folder's graph, to see what a cycle is made of.
+        if std::env::var("TBN_ARCH_EDGES").is_ok_and(|r| r == root) {
+            for (module, targets) in &edges {
+                let targets: Vec<String> = targets.iter().map(name).collect();
+                eprintln!("{} -> {}", name(module), targets.join(", "));
+            }
+        }
         for group in cycles(&edges) {
             let names: BTreeSet<String> = group.iter().map(name).collect();
             let known = KNOWN_CYCLES.iter().position(|(r, members)| {

@@ -3,7 +3,7 @@
 //! decides every descriptor range and offset before anything is recorded.
 
 use super::buffers::{BufferRange, IndexType, MeshInput, MeshOutput, OutputSizes, VertexStream};
-use super::pipelines::{WindowCounts, BINDINGS, PARTS, USUAL};
+use super::vulkan::{WindowCounts, BINDINGS, PARTS, USUAL};
 use crate::error::{Error, Result};
 use ash::vk;
 

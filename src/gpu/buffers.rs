@@ -1,8 +1,8 @@
 //! The engine's buffers as [`super::TangentPipelines::record`] reads and writes them, and the
 //! output sizes.
 
-use super::final_vertices::FinalVertices;
 use super::info::INFO_WORDS;
+use crate::packing::TangentFormat;
 use crate::Algorithm;
 use ash::vk;
 
@@ -100,4 +100,51 @@ pub fn output_sizes(algorithm: Algorithm, vertices: u32, triangles: u32) -> Outp
         indices: 3 * triangles as u64 * 4,
         info: (INFO_WORDS as u64 + extra) * 4,
     }
+}
+
+/// Engine streams [`FinalVertices::copies`] can hold.
+pub const MAX_VERTEX_COPIES: usize = 8;
+
+/// One stream of the engine's vertex data, copied for every output vertex: `words` 32-bit
+/// words per vertex, from the source vertex at `source_stride` bytes apart in `source` to the
+/// output vertex at `destination_stride` bytes apart in `destination` (interleaved vertices:
+/// one copy of the whole vertex; separate streams: one copy each).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct VertexCopy {
+    /// The engine's input stream, from the range's start.
+    pub source: BufferRange,
+    /// Bytes from one input vertex to the next (a multiple of 4).
+    pub source_stride: u64,
+    /// Where the output vertices go, from the range's start; room for the output vertex count.
+    pub destination: BufferRange,
+    /// Bytes from one output vertex to the next (a multiple of 4).
+    pub destination_stride: u64,
+    /// Words per vertex to copy.
+    pub words: u32,
+}
+
+/// What the final pass writes ([`MeshOutput::vertices`]). Output vertex `i` (of `V + s`, `s`
+/// the split count in info word 0) is written at `i` times the strides. Every destination must
+/// hold the most output vertices the algorithm can make for the mesh's sizes, the bound
+/// [`crate::Algorithm::max_output_vertices`] states (`V + 3 F` mikktspace, `2 V` lengyel; for a
+/// mesh whose indices name `R` of its vertices the split count is at most `3 F - R`
+/// (mikktspace) or `R` (lengyel), so an engine that knows `R`, or `s` from an earlier run of the
+/// same mesh, knows how many the pass will write). Each binding may be larger than
+/// `maxStorageBufferRange`: it is bound as up to three windows, as the passes bind theirs.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct FinalVertices {
+    /// The engine's streams, copied first.
+    pub copies: [Option<VertexCopy>; MAX_VERTEX_COPIES],
+    /// Where each output vertex's tangent goes (in a copy's destination, after the copy),
+    /// stored as `tangent_format` says.
+    pub tangents: Option<VertexStream>,
+    /// How the tangents are stored: float4 by default, or packed ([`TangentFormat`]:
+    /// snorm16x4, snorm8x4, octahedral, or a QTangent quaternion of the whole frame, made with
+    /// the unit normal the passes used).
+    pub tangent_format: TangentFormat,
+    /// Where each output vertex's normal goes when tbn replaced its source's (the others keep
+    /// what the copy wrote): usually the normal attribute of a copy's destination.
+    pub normals: Option<VertexStream>,
+    /// A `VkDrawIndexedIndirectCommand` (20 bytes): `3 F` indices, one instance.
+    pub draw: Option<BufferRange>,
 }

@@ -64,11 +64,12 @@
 use super::bindings::Params;
 use super::buffers::{MeshInput, MeshOutput};
 use super::final_vertices::FinalPass;
-use super::pipelines::{compute_layouts, WindowCounts, BINDINGS, PARTS, USUAL, WORKGROUP_SIZE};
 use super::scratch::Scratch;
 use super::scratch::ScratchCapacity;
 use super::scratch::ScratchLayout;
+use super::shared::{Recorded, Shared};
 use super::testing::{Faults, LimitOverrides};
+use super::vulkan::{compute_layouts, BINDINGS, PARTS, USUAL, WORKGROUP_SIZE};
 use crate::error::{Error, Result};
 use crate::Algorithm;
 use ash::vk;
@@ -152,14 +153,6 @@ pub fn check_support(properties: &vk::PhysicalDeviceProperties) -> Result<()> {
     }
 }
 
-/// The library error for a failed Vulkan call.
-pub(super) fn vulkan_error(call: &str, result: vk::Result) -> Error {
-    Error::Vulkan {
-        call: call.to_string(),
-        result,
-    }
-}
-
 /// What [`TangentPipelines::new`] builds.
 #[derive(Debug, Clone, Copy)]
 pub struct PipelineOptions<'a> {
@@ -184,30 +177,6 @@ impl Default for PipelineOptions<'_> {
 /// [`Scratch`]. `Send` and `Sync`: one value can serve every loader thread.
 pub struct TangentPipelines {
     pub(super) shared: Arc<Shared>,
-}
-
-/// What the pipelines and every [`Scratch`] made from them share. It is destroyed when the last
-/// of them goes, so a scratch that is still pending (and therefore never freed) also keeps the
-/// pipelines its commands use.
-pub(super) struct Shared {
-    pub(super) device: ash::Device,
-    pub(super) memory_properties: vk::PhysicalDeviceMemoryProperties,
-    pub(super) limits: vk::PhysicalDeviceLimits,
-    pub(super) set_layout: vk::DescriptorSetLayout,
-    pub(super) pipeline_layout: vk::PipelineLayout,
-    /// The algorithms the pipelines were built for.
-    pub(super) algorithms: Vec<Algorithm>,
-    /// One pipeline per pass (null for passes of other algorithms), specialised for bindings of
-    /// one window each: every mesh whose buffers fit `maxStorageBufferRange`.
-    pub(super) pipelines: Vec<vk::Pipeline>,
-    /// The same for other window counts per binding, each set built the first time a mesh needs
-    /// it (the window arithmetic on every word costs lavapipe most of its time, so each binding
-    /// is compiled with only the windows it has).
-    pub(super) windowed_pipelines: Mutex<HashMap<WindowCounts, Vec<vk::Pipeline>>>,
-    /// Device memory allocations and descriptor pools tbn holds now, on this device.
-    pub(super) live_objects: AtomicU64,
-    /// The optional pass that writes the engine's final vertices.
-    pub(super) final_pass: FinalPass,
 }
 
 impl TangentPipelines {
@@ -376,38 +345,6 @@ impl TangentPipelines {
             capacity.triangles as u64,
         );
         4 * (layout.vertex_words + layout.face_words)
-    }
-}
-
-/// What one [`TangentPipelines::record`](super::TangentPipelines::record) recorded.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Recorded {
-    /// Dispatches recorded (more than one per pass when a pass exceeds
-    /// `maxComputeWorkGroupCount`).
-    pub dispatches: u32,
-    /// The largest number of `maxStorageBufferRange` windows a binding needed.
-    pub windows: u32,
-}
-
-impl Drop for Shared {
-    fn drop(&mut self) {
-        // SAFETY: these objects were created by `TangentPipelines::new` (or `pipelines_for`)
-        // on this device. `Shared` goes only when the pipelines and every scratch are gone; a
-        // scratch dropped while pending leaks its reference, so no pending command uses them.
-        unsafe {
-            let windowed = self
-                .windowed_pipelines
-                .get_mut()
-                .unwrap_or_else(|poisoned| poisoned.into_inner());
-            for &pipeline in self.pipelines.iter().chain(windowed.values().flatten()) {
-                self.device.destroy_pipeline(pipeline, None);
-            }
-            self.device
-                .destroy_pipeline_layout(self.pipeline_layout, None);
-            self.device
-                .destroy_descriptor_set_layout(self.set_layout, None);
-        }
-        self.final_pass.destroy(&self.device);
     }
 }
 

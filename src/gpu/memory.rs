@@ -1,7 +1,8 @@
 //! Device memory: the memory-type search and tbn's own allocations (scratch, staging).
 
-use super::core::{vulkan_error, Shared};
+use super::shared::Shared;
 use super::testing::{FaultPoint, Faults};
+use super::vulkan::vulkan_error;
 use crate::error::{Error, Result};
 use ash::vk;
 use std::sync::atomic::Ordering;

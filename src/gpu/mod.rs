@@ -23,22 +23,25 @@ mod pipelines;
 pub mod preview;
 mod record;
 pub mod scratch;
+mod shared;
 mod standalone;
 mod testing;
 mod timings;
+mod vulkan;
 
 pub use self::core::{
-    check_support, PipelineOptions, Recorded, Requirements, TangentPipelines, REQUIREMENTS,
+    check_support, PipelineOptions, Requirements, TangentPipelines, REQUIREMENTS,
 };
 pub use buffers::{
     output_sizes, BufferRange, IndexType, MeshInput, MeshOutput, OutputSizes, VertexStream,
 };
+pub use buffers::{FinalVertices, VertexCopy};
 pub use context::{list_devices, Context, ContextOptions, DeviceInfo, DeviceKind, Validation};
-pub use final_vertices::{FinalVertices, VertexCopy};
 pub use info::{InfoHeader, INFO_WORDS};
 pub use memory::find_memory_type;
 pub(crate) use passes::{Items, Pass, Recipe, Step};
 pub use scratch::{Scratch, ScratchCapacity};
+pub use shared::Recorded;
 pub use testing::LimitOverrides;
 #[doc(hidden)]
 pub use testing::{FaultPoint, InjectedFault};

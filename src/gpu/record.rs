@@ -3,13 +3,13 @@
 
 use super::bindings::{lay_out, BindingLayout, Params, ScratchRanges, WindowLimits};
 use super::buffers::{output_sizes, BufferRange, MeshInput, MeshOutput};
-use super::core::{Recorded, Shared};
 use super::final_vertices::FinalPlan;
 use super::passes::{Items, Pass, Step, PASSES};
-use super::pipelines::{dispatch_in_chunks, CHUNK, PARTS};
 use super::scratch::Scratch;
 use super::scratch::ScratchLayout;
+use super::shared::{Recorded, Shared};
 use super::testing::LimitOverrides;
+use super::vulkan::{dispatch_in_chunks, CHUNK, PARTS};
 use crate::error::{Error, MeshProblem, Result};
 use crate::Algorithm;
 use ash::vk;

@@ -2,10 +2,11 @@
 //! one buffer (vertex words, then face words) and one descriptor set, so recording a mesh
 //! allocates nothing.
 
-use super::core::{vulkan_error, Shared};
 use super::final_vertices::{FINAL_BINDINGS, FINAL_SETS};
-use super::pipelines::CHUNK;
+use super::shared::Shared;
 use super::testing::Faults;
+use super::vulkan::vulkan_error;
+use super::vulkan::{CHUNK, DESCRIPTORS, PARTS};
 use crate::error::Result;
 use crate::Algorithm;
 use ash::vk;
@@ -84,10 +85,10 @@ impl Scratch {
             capacity,
         };
         // On error `scratch` is dropped (not pending) and frees what was made.
-        let final_descriptors = (FINAL_SETS * FINAL_BINDINGS * super::pipelines::PARTS) as u32;
+        let final_descriptors = (FINAL_SETS * FINAL_BINDINGS * PARTS) as u32;
         let pool_sizes = [vk::DescriptorPoolSize::default()
             .ty(vk::DescriptorType::STORAGE_BUFFER)
-            .descriptor_count(super::pipelines::DESCRIPTORS + final_descriptors)];
+            .descriptor_count(DESCRIPTORS + final_descriptors)];
         let pool_info = vk::DescriptorPoolCreateInfo::default()
             .max_sets(1 + FINAL_SETS as u32)
             .pool_sizes(&pool_sizes);

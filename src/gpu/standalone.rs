@@ -5,13 +5,15 @@ use super::buffers::output_sizes;
 use super::buffers::BufferRange;
 use super::buffers::VertexStream;
 use super::buffers::{MeshInput, MeshOutput, OutputSizes};
-use super::core::{vulkan_error, Recorded, Shared, TangentPipelines, REQUIREMENTS};
+use super::core::{TangentPipelines, REQUIREMENTS};
 use super::info::{InfoHeader, INFO_WORDS};
 use super::memory::Allocation;
 use super::scratch::{Scratch, ScratchCapacity};
+use super::shared::{Recorded, Shared};
 use super::testing::FaultPoint;
 use super::testing::{Faults, LimitOverrides};
 use super::timings::stage_names;
+use super::vulkan::vulkan_error;
 
 /// Timestamps of a run: before the upload, one per stage start, after the passes, after the
 /// download.

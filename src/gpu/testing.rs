@@ -1,7 +1,7 @@
 //! Test hooks: lower limits and injected Vulkan failures, so that the tests can reach the paths
 //! a real device rarely takes. Hidden from the documentation.
 
-use super::core::vulkan_error;
+use super::vulkan::vulkan_error;
 use crate::error::Result;
 use ash::vk;
 use std::cell::Cell;

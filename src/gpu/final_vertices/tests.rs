@@ -1,4 +1,5 @@
 use super::*;
+use crate::gpu::buffers::{VertexCopy, VertexStream};
 use crate::gpu::IndexType;
 use ash::vk::Handle;
 
