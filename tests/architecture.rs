@@ -1,33 +1,11 @@
-//! The layout keeps its shape: no library file over 700 lines, and no new cycle in the
-//! file-level module graph of any crate (an edge from file A to file B when A names B through
-//! `crate::`, `super::` or `self::`). The cycles that exist are listed in `KNOWN_CYCLES`; a
-//! cycle that is not inside one of them fails, and so does a listed one that is gone (the list
-//! is kept exact, so it only shrinks). `TBN_ARCH_EDGES=src cargo test --test architecture --
+//! The layout keeps its shape: no library file over 700 lines, and no cycle in the file-level
+//! module graph of any crate (an edge from file A to file B when A names B through `crate::`,
+//! `super::` or `self::`, an item a module re-exports from a child counting as the child): the
+//! files of each crate form layers, each using only the ones below it. `TBN_ARCH_EDGES=src cargo test --test architecture --
 //! --nocapture` prints a folder's edges.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
-
-/// Strongly connected groups of files that exist today, per crate source folder.
-const KNOWN_CYCLES: &[(&str, &[&str])] = &[
-    (
-        "formats/src",
-        &[
-            "gltf/checks",
-            "gltf/images",
-            "gltf/kept",
-            "gltf/read",
-            "gltf/write",
-        ],
-    ),
-    (
-        "cli/src",
-        &[
-            "<root>", "args", "backend", "batch", "compare", "generate", "info", "preview",
-            "report", "run",
-        ],
-    ),
-];
 
 type Module = Vec<String>;
 
@@ -270,10 +248,9 @@ fn name(module: &Module) -> String {
 }
 
 #[test]
-fn no_new_module_cycle_and_no_library_file_over_700_lines() {
+fn no_module_cycle_and_no_library_file_over_700_lines() {
     let workspace = Path::new(env!("CARGO_MANIFEST_DIR"));
     let mut problems = Vec::new();
-    let mut seen_known = BTreeSet::new();
     for root in ["src", "formats/src", "cli/src", "capi/src"] {
         let files = modules(&workspace.join(root));
         if root == "src" || root == "formats/src" {
@@ -303,22 +280,7 @@ fn no_new_module_cycle_and_no_library_file_over_700_lines() {
         }
         for group in cycles(&edges) {
             let names: BTreeSet<String> = group.iter().map(name).collect();
-            let known = KNOWN_CYCLES.iter().position(|(r, members)| {
-                *r == root && names.iter().all(|n| members.contains(&n.as_str()))
-            });
-            match known {
-                Some(k) => {
-                    seen_known.insert(k);
-                }
-                None => problems.push(format!("{root}: a new module cycle {names:?}")),
-            }
-        }
-    }
-    for (k, (root, members)) in KNOWN_CYCLES.iter().enumerate() {
-        if !seen_known.contains(&k) {
-            problems.push(format!(
-                "{root}: the cycle {members:?} is gone; take it off KNOWN_CYCLES"
-            ));
+            problems.push(format!("{root}: a module cycle {names:?}"));
         }
     }
     assert!(problems.is_empty(), "{}", problems.join("\n"));

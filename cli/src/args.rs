@@ -1,9 +1,9 @@
 //! The command line's arguments (clap).
 
-use crate::preview::parse_size;
+use anyhow::bail;
 use clap::{Parser, Subcommand, ValueEnum};
 use std::path::{Path, PathBuf};
-use tbn::Algorithm;
+use tbn::{Algorithm, Error};
 use tbn_formats::{Limits, Scene};
 
 #[derive(Parser)]
@@ -254,4 +254,34 @@ fn algorithm_parser() -> impl clap::builder::TypedValueParser<Value = Algorithm>
     let names = Algorithm::ALL.map(|a| PossibleValue::new(a.name()).help(a.summary()));
     PossibleValuesParser::new(names)
         .map(|name| Algorithm::from_name(&name).expect("clap accepts only the names it was given"))
+}
+
+pub(crate) fn parse_size(text: &str) -> Result<(u32, u32), String> {
+    let (w, h) = text
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("'{text}' is not WIDTHxHEIGHT"))?;
+    let parse = |s: &str| match s.trim().parse::<u32>() {
+        Ok(v) if (16..=8192).contains(&v) => Ok(v),
+        _ => Err(format!("'{s}' is not a size from 16 to 8192")),
+    };
+    Ok((parse(w)?, parse(h)?))
+}
+
+/// Refuses an output that is not `.glb` or `.gltf`, or that is the input file itself (the
+/// files the input names are checked once it is loaded, and again as it is written).
+pub(crate) fn check_output_name(input: &Path, output: &Path) -> anyhow::Result<()> {
+    let extension = output
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
+    if extension != "glb" && extension != "gltf" {
+        bail!(Error::Usage(format!(
+            "{}: the output must end in .glb or .gltf",
+            output.display()
+        )));
+    }
+    let input_file: Vec<_> = tbn_formats::FileId::of(input).into_iter().collect();
+    tbn_formats::check_output(output, &input_file)?;
+    Ok(())
 }

@@ -2,7 +2,7 @@
 //! where `--backend auto` allows, with the notes the report carries.
 
 use crate::args::{Backend, RunArgs};
-use crate::one_line;
+use crate::output::one_line;
 use anyhow::bail;
 use tbn::gpu::{ContextOptions, Gpu, GpuTimings, LimitOverrides, Validation};
 use tbn::{Error, Tangents};

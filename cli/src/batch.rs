@@ -3,10 +3,11 @@
 //! share one Vulkan device, whose queue takes one mesh at a time. A bad file is reported and
 //! the others go on; a summary table ends the run. Progress bars go to stderr, only on a terminal.
 
+use crate::args::check_output_name;
 use crate::args::{Backend, RunArgs};
 use crate::backend::{compute_scene_on, effective_backend, open_gpu, Ran};
-use crate::one_line;
-use crate::run::{check_output_name, verify};
+use crate::output::one_line;
+use crate::verify::verify;
 use anyhow::bail;
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
@@ -16,25 +17,10 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Mutex;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 use tbn::gpu::Gpu;
 use tbn::Error;
 use tbn_formats::FileId;
-
-/// Meshes at least this large get a spinner of their own while they compute.
-const SPINNER_TRIANGLES: usize = 2_000_000;
-
-/// A spinner on stderr for a large mesh (hidden for small ones and when stderr is not a
-/// terminal).
-pub fn spinner_for(triangles: usize, path: &Path) -> ProgressBar {
-    if triangles < SPINNER_TRIANGLES {
-        return ProgressBar::hidden();
-    }
-    let spinner = ProgressBar::new_spinner();
-    spinner.set_message(format!("{}: {triangles} triangles", path.display()));
-    spinner.enable_steady_tick(Duration::from_millis(120));
-    spinner
-}
 
 /// One input and the file it becomes.
 struct Job {
@@ -342,7 +328,7 @@ fn report(
     failed: usize,
     total_ms: f64,
 ) -> std::io::Result<()> {
-    let mut stdout = crate::stdout();
+    let mut stdout = crate::output::stdout();
     if args.json {
         let files: Vec<_> = rows
             .iter()

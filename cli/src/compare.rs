@@ -1,6 +1,5 @@
 //! `tbn compare`: the TANGENTs of two files with the same triangles, corner by corner.
 
-use crate::stdout;
 use anyhow::bail;
 use serde_json::json;
 use std::io::Write;
@@ -168,7 +167,7 @@ pub(crate) fn compare(
         "invalid_tangents": { "a": invalid[0], "b": invalid[1] },
         "not_compared": not_compared,
     });
-    let mut stdout = stdout();
+    let mut stdout = crate::output::stdout();
     if as_json {
         writeln!(stdout, "{}", serde_json::to_string_pretty(&report)?)?;
     } else {

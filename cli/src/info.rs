@@ -1,6 +1,5 @@
 //! `tbn info` and `tbn devices`: statistics and diagnostics, and the Vulkan devices.
 
-use crate::stdout;
 use serde_json::json;
 use std::io::Write;
 use std::path::Path;
@@ -9,7 +8,7 @@ use tbn_formats::Limits;
 
 pub(crate) fn devices() -> anyhow::Result<ExitCode> {
     let devices = tbn::gpu::list_devices()?;
-    let mut stdout = stdout();
+    let mut stdout = crate::output::stdout();
     if devices.is_empty() {
         writeln!(stdout, "no Vulkan devices")?;
     }
@@ -62,7 +61,7 @@ pub(crate) fn info(input: &Path, as_json: bool, limits: &Limits) -> anyhow::Resu
             "morph_targets": primitive.targets.len(),
         }));
     }
-    let mut stdout = stdout();
+    let mut stdout = crate::output::stdout();
     if as_json {
         let report = json!({ "input": input.display().to_string(), "primitives": rows, "warnings": scene.warnings });
         writeln!(stdout, "{}", serde_json::to_string_pretty(&report)?)?;

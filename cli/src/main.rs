@@ -8,7 +8,6 @@ use crate::info::{devices, info};
 use crate::preview::{preview, Camera};
 use crate::run::run;
 use clap::Parser;
-use std::io::Write;
 use std::process::ExitCode;
 use tbn::Error;
 
@@ -25,7 +24,7 @@ macro_rules! eprintln {
 macro_rules! println {
     ($($arg:tt)*) => {{
         use std::io::Write as _;
-        writeln!(crate::stdout(), $($arg)*)?
+        writeln!(crate::output::stdout(), $($arg)*)?
     }};
 }
 
@@ -36,11 +35,14 @@ mod compare;
 mod generate;
 mod info;
 mod normal_maps;
+mod output;
 mod preview;
+mod progress;
 mod report;
 mod run;
 mod scene_graph;
 mod threads;
+mod verify;
 
 fn main() -> ExitCode {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
@@ -116,7 +118,10 @@ fn main() -> ExitCode {
                 output,
                 triangles,
             }) => generate(*kind, output, *triangles),
-            None => run(&cli.run),
+            None => match &cli.run.out_dir {
+                Some(out_dir) => crate::batch::run(&cli.run, out_dir),
+                None => run(&cli.run),
+            },
         });
     match result {
         Ok(code) => code,
@@ -128,7 +133,10 @@ fn main() -> ExitCode {
                 Some(Error::Mismatch(_)) => 1,
                 _ => 2,
             };
-            eprintln!("tbn: {}", tbn_formats::printable(&one_line(&error), 2000));
+            eprintln!(
+                "tbn: {}",
+                tbn_formats::printable(&crate::output::one_line(&error), 2000)
+            );
             ExitCode::from(code)
         }
     }
@@ -195,54 +203,6 @@ fn start_worker_threads() -> anyhow::Result<()> {
         })?;
     crate::threads::touch_worker_heaps();
     Ok(())
-}
-
-/// The error and its causes on one line.
-fn one_line(error: &anyhow::Error) -> String {
-    let mut text = error.to_string();
-    for cause in error.chain().skip(1) {
-        let cause = cause.to_string();
-        if !text.contains(&cause) {
-            text.push_str(": ");
-            text.push_str(&cause);
-        }
-    }
-    text.push_str(advice(error));
-    text.replace(['\n', '\r'], " ")
-}
-
-/// What the command line can do about a library error (the library's messages give none).
-fn advice(error: &anyhow::Error) -> &'static str {
-    let library = error
-        .chain()
-        .find_map(|cause| cause.downcast_ref::<Error>());
-    match library {
-        Some(Error::InvalidMesh {
-            problem: tbn::error::MeshProblem::TooLarge { .. },
-            ..
-        }) => " (raise it with --max-elements)",
-        Some(Error::Unsupported(message)) if message.contains("maxStorageBufferRange") => {
-            "; use --backend cpu"
-        }
-        _ => "",
-    }
-}
-
-/// Standard output, whose write errors name it ("standard output: No space left on device").
-fn stdout() -> impl Write {
-    struct Named(std::io::StdoutLock<'static>);
-    impl Write for Named {
-        fn write(&mut self, bytes: &[u8]) -> std::io::Result<usize> {
-            self.0.write(bytes).map_err(name_stdout)
-        }
-        fn flush(&mut self) -> std::io::Result<()> {
-            self.0.flush().map_err(name_stdout)
-        }
-    }
-    fn name_stdout(error: std::io::Error) -> std::io::Error {
-        std::io::Error::new(error.kind(), format!("standard output: {error}"))
-    }
-    Named(std::io::stdout().lock())
 }
 
 fn is_broken_pipe(error: &anyhow::Error) -> bool {

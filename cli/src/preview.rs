@@ -9,17 +9,6 @@ use tbn::gpu::ContextOptions;
 use tbn::Error;
 use tbn_formats::Limits;
 
-pub(crate) fn parse_size(text: &str) -> Result<(u32, u32), String> {
-    let (w, h) = text
-        .split_once(['x', 'X'])
-        .ok_or_else(|| format!("'{text}' is not WIDTHxHEIGHT"))?;
-    let parse = |s: &str| match s.trim().parse::<u32>() {
-        Ok(v) if (16..=8192).contains(&v) => Ok(v),
-        _ => Err(format!("'{s}' is not a size from 16 to 8192")),
-    };
-    Ok((parse(w)?, parse(h)?))
-}
-
 /// Encodes RGBA8 pixels as PNG.
 fn encode_png(image: &tbn::gpu::preview::Image) -> anyhow::Result<Vec<u8>> {
     let mut bytes = Vec::new();

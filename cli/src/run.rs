@@ -1,40 +1,18 @@
 //! `tbn INPUT OUTPUT`: load, compute on the chosen backend, optionally verify, write, report.
 
-use crate::args::{Backend, RunArgs};
-use crate::backend::{compute_scene, cpu_results, effective_backend, Ran};
-use crate::report::{RunReport, Timings, Verification};
-use crate::stdout;
+use crate::args::{check_output_name, Backend, RunArgs};
+use crate::backend::{compute_scene, effective_backend, Ran};
+use crate::report::{RunReport, Timings};
+use crate::verify::verify;
 use anyhow::bail;
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
-use tbn::{Error, Tangents};
+use tbn::Error;
 use tbn_formats::Scene;
 
-/// Refuses an output that is not `.glb` or `.gltf`, or that is the input file itself (the
-/// files the input names are checked once it is loaded, and again as it is written).
-pub(crate) fn check_output_name(input: &Path, output: &Path) -> anyhow::Result<()> {
-    let extension = output
-        .extension()
-        .and_then(|e| e.to_str())
-        .unwrap_or("")
-        .to_ascii_lowercase();
-    if extension != "glb" && extension != "gltf" {
-        bail!(Error::Usage(format!(
-            "{}: the output must end in .glb or .gltf",
-            output.display()
-        )));
-    }
-    let input_file: Vec<_> = tbn_formats::FileId::of(input).into_iter().collect();
-    tbn_formats::check_output(output, &input_file)?;
-    Ok(())
-}
-
 pub(crate) fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
-    if let Some(out_dir) = &args.out_dir {
-        return crate::batch::run(args, out_dir);
-    }
     let started = Instant::now();
     // Which backend auto means (it asks the Vulkan loader) is found while the file loads.
     let (scene, backend) = std::thread::scope(|scope| {
@@ -58,7 +36,7 @@ pub(crate) fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         .iter()
         .map(|p| p.mesh.triangle_count())
         .sum();
-    let spinner = crate::batch::spinner_for(triangles, &scene.path);
+    let spinner = crate::progress::spinner_for(triangles, &scene.path);
     let computed_scene = compute_scene(&scene, algorithm, backend, &args.device)?;
     spinner.set_message(format!("{}: writing", scene.path.display()));
     let computed = Instant::now();
@@ -115,7 +93,7 @@ pub(crate) fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         verify: verification,
         warnings,
     };
-    let mut stdout = stdout();
+    let mut stdout = crate::output::stdout();
     if args.json {
         writeln!(stdout, "{}", serde_json::to_string_pretty(&report)?)?;
     } else {
@@ -175,58 +153,4 @@ fn load_input(args: &RunArgs) -> anyhow::Result<(Scene, PathBuf)> {
             "several inputs need --out-dir: tbn A.obj B.gltf DIR --out-dir OUT".into()
         )),
     })
-}
-
-/// The documented `--verify` tolerance: largest tangent angle between the backends.
-const VERIFY_MAX_DEGREES: f64 = 0.001;
-
-/// Compares GPU results with the CPU reference; `Err(Mismatch)` beyond the tolerance.
-pub(crate) fn verify(
-    scene: &Scene,
-    algorithm: tbn::Algorithm,
-    gpu: &[Tangents],
-) -> anyhow::Result<Verification> {
-    let (cpu, _) = cpu_results(scene, algorithm)?;
-    let (mut max_angle, mut max_length_error, mut w_mismatches, mut split_mismatches) =
-        (0f64, 0f64, 0usize, 0usize);
-    let target_bits = |t: &Tangents| -> Vec<Option<Vec<[u32; 3]>>> {
-        t.morph_targets
-            .iter()
-            .map(|d| {
-                d.as_ref()
-                    .map(|d| d.iter().map(|v| v.map(f32::to_bits)).collect())
-            })
-            .collect()
-    };
-    let mut identical = 0usize;
-    let mut total = 0usize;
-    for (c, g) in cpu.iter().zip(gpu) {
-        if c.indices != g.indices || c.source != g.source || target_bits(c) != target_bits(g) {
-            split_mismatches += 1;
-        }
-        for (a, b) in c.tangents.iter().zip(&g.tangents) {
-            total += 1;
-            identical += usize::from(a.map(f32::to_bits) == b.map(f32::to_bits));
-            max_angle = max_angle.max(tbn::tangents::angle_degrees(*a, *b));
-            let length = (b[0] as f64).hypot(b[1] as f64).hypot(b[2] as f64);
-            max_length_error = max_length_error.max((length - 1.0).abs());
-            w_mismatches += usize::from(a[3] != b[3]);
-        }
-    }
-    let report = Verification {
-        max_angle_degrees: max_angle,
-        max_length_error,
-        w_mismatches,
-        primitives_with_different_splits: split_mismatches,
-        bit_identical_vertices: identical,
-        vertices: total,
-        tolerance_degrees: VERIFY_MAX_DEGREES,
-    };
-    if max_angle > VERIFY_MAX_DEGREES || w_mismatches > 0 || split_mismatches > 0 {
-        eprintln!("tbn: verify: {}", serde_json::to_string(&report)?);
-        bail!(Error::Mismatch(format!(
-            "GPU and CPU differ: max angle {max_angle:.6} degrees, {w_mismatches} w mismatches, {split_mismatches} primitives split differently"
-        )));
-    }
-    Ok(report)
 }

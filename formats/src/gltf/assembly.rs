@@ -3,8 +3,9 @@
 use super::accessors::{component_size, component_value};
 use super::{ARRAY_BUFFER, FLOAT};
 use crate::meshopt::{encode_indices, encode_rows, stream_json, Stream};
-use crate::{RawAttribute, Sparse};
+use crate::{RawAttribute, Scene, Sparse};
 use serde_json::{json, Map, Value};
+use tbn::error::{Error, Result};
 
 /// How one rewritten stream is encoded.
 #[derive(Clone, Copy)]
@@ -118,6 +119,19 @@ pub(super) struct Document<'a> {
     pub(super) accessors: &'a [Entry<NewAccessor>],
     #[serde(rename = "bufferViews")]
     pub(super) views: &'a [Entry<NewView>],
+}
+
+/// An empty output buffer with room for `bytes`, or [`Error::OutOfMemory`].
+pub(super) fn output_buffer(scene: &Scene, bytes: usize) -> Result<Vec<u8>> {
+    let mut blob = Vec::new();
+    blob.try_reserve_exact(bytes).map_err(|_| {
+        Error::OutOfMemory(format!(
+            "{}: the output buffer needs {} MiB",
+            scene.path.display(),
+            bytes.div_ceil(1 << 20)
+        ))
+    })?;
+    Ok(blob)
 }
 
 impl Assembly {

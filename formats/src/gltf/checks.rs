@@ -1,7 +1,6 @@
 //! What is checked before anything is read: extensions tbn cannot read, and references the
 //! `gltf` crate's validation does not cover.
 
-use super::kept::names_no_binary_data;
 use serde_json::Value;
 use std::path::Path;
 use tbn::error::{Error, Result};
@@ -228,4 +227,21 @@ fn texture_index(place: &str) -> Option<usize> {
         .next()?
         .parse()
         .ok()
+}
+
+/// Extensions that name no accessor, bufferView or buffer: a file using only these has all its
+/// references to binary data in the places [`visit_accessor_references`] and
+/// [`visit_view_references`] know.
+pub(super) fn names_no_binary_data(extension: &str) -> bool {
+    extension.starts_with("KHR_materials_")
+        || [
+            "KHR_texture_transform",
+            "KHR_lights_punctual",
+            "KHR_mesh_quantization",
+            "KHR_texture_basisu",
+            "KHR_xmp_json_ld",
+            "EXT_texture_webp",
+            "EXT_texture_avif",
+        ]
+        .contains(&extension)
 }

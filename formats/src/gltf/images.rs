@@ -2,7 +2,7 @@
 //! for the preview.
 
 use super::assembly::Assembly;
-use super::read::{decode_data_uri, percent_decode};
+use super::uri::{decode_data_uri, percent_decode};
 use crate::{folder_of, read_capped, resolve_inside, FileId, Scene, ScenePrimitive};
 use serde_json::Value;
 use std::path::Path;
@@ -169,17 +169,6 @@ fn image_mime_type(bytes: &[u8]) -> Option<&'static str> {
     } else {
         None
     }
-}
-
-pub(crate) fn percent_encode(name: &str) -> String {
-    name.bytes()
-        .map(|b| match b {
-            b'A'..=b'Z' | b'a'..=b'z' | b'0'..=b'9' | b'-' | b'_' | b'.' | b'~' => {
-                (b as char).to_string()
-            }
-            _ => format!("%{b:02X}"),
-        })
-        .collect()
 }
 
 /// How a primitive's material samples its normal texture: what a renderer needs besides the

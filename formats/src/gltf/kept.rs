@@ -2,9 +2,10 @@
 //! and where the binary data goes.
 
 use super::accessors::get_usize;
+use super::assembly::output_buffer;
 use super::assembly::{Assembly, Entry};
-use super::read::percent_decode;
-use super::write::output_buffer;
+use super::checks::names_no_binary_data;
+use super::uri::percent_decode;
 use crate::meshopt::Stream;
 use crate::{folder_of, read_capped, FileId, Scene};
 use serde_json::Value;
@@ -102,23 +103,6 @@ fn buffers_of_previous_output(output: &Path, reads: &[FileId]) -> Vec<PathBuf> {
                 && FileId::of(path).is_some_and(|id| !reads.contains(&id))
         })
         .collect()
-}
-
-/// Extensions that name no accessor, bufferView or buffer: a file using only these has all its
-/// references to binary data in the places [`visit_accessor_references`] and
-/// [`visit_view_references`] know.
-pub(super) fn names_no_binary_data(extension: &str) -> bool {
-    extension.starts_with("KHR_materials_")
-        || [
-            "KHR_texture_transform",
-            "KHR_lights_punctual",
-            "KHR_mesh_quantization",
-            "KHR_texture_basisu",
-            "KHR_xmp_json_ld",
-            "EXT_texture_webp",
-            "EXT_texture_avif",
-        ]
-        .contains(&extension)
 }
 
 /// Calls `visit` on every accessor reference of the core glTF schema: primitive attributes,

@@ -16,13 +16,14 @@ mod glb;
 mod images;
 mod kept;
 mod read;
+mod uri;
 mod write;
 
 pub use accessors::accessor_vectors;
 pub(crate) use accessors::{texture_coordinates, to_vectors, uses_quantization};
-pub(super) use images::percent_encode;
 pub use images::{normal_texture, NormalTexture};
 pub(crate) use read::load;
+pub(super) use uri::percent_encode;
 pub use write::{write_gltf, write_gltf_consuming, write_gltf_without_tangents};
 
 const FLOAT: u32 = 5126;

@@ -10,12 +10,12 @@ use super::checks::{
 };
 use super::glb::{parse_glb, GLB_MAGIC};
 use super::images::image_files;
+use super::uri::{decode_data_uri, percent_decode};
 use super::FLOAT;
 use crate::{
     folder_of, read_capped, resolve_inside, FileId, Limits, PrimitiveCopy, RawAttribute, Scene,
     ScenePrimitive,
 };
-use base64::Engine as _;
 use serde_json::{Map, Value};
 use std::borrow::Cow;
 use std::path::Path;
@@ -238,33 +238,6 @@ fn load_buffers(
         buffers.push(data);
     }
     Ok(buffers)
-}
-
-pub(super) fn decode_data_uri(uri: &str) -> Option<Vec<u8>> {
-    let (header, payload) = uri.split_once(',')?;
-    if !header.ends_with(";base64") {
-        return None;
-    }
-    base64::engine::general_purpose::STANDARD
-        .decode(payload)
-        .ok()
-}
-
-pub(super) fn percent_decode(uri: &str) -> Option<String> {
-    let bytes = uri.as_bytes();
-    let mut out = Vec::with_capacity(bytes.len());
-    let mut i = 0;
-    while i < bytes.len() {
-        if bytes[i] == b'%' {
-            let hex = std::str::from_utf8(bytes.get(i + 1..i + 3)?).ok()?;
-            out.push(u8::from_str_radix(hex, 16).ok()?);
-            i += 3;
-        } else {
-            out.push(bytes[i]);
-            i += 1;
-        }
-    }
-    String::from_utf8(out).ok()
 }
 
 /// The UV set a primitive's tangents follow, and whether its material has a normal texture:

@@ -5,8 +5,9 @@ use super::assembly::Coding;
 use super::assembly::{Assembly, Document, Entry, NewAccessor};
 use super::compressed::{primitive_codings, PrimitiveCodings};
 use super::glb::glb_header;
-use super::images::{embed_images, percent_encode};
+use super::images::embed_images;
 use super::kept::{keep_input_data, plan_bin};
+use super::uri::percent_encode;
 use super::{ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, FLOAT};
 use crate::files::{write_files, Placement, Target};
 use crate::{FileId, Scene, ScenePrimitive};
@@ -132,19 +133,6 @@ pub(super) fn write(
 
     write_document(json, assembly, output, binary, &scene.reads, &mut warnings)?;
     Ok(warnings)
-}
-
-/// An empty output buffer with room for `bytes`, or [`Error::OutOfMemory`].
-pub(super) fn output_buffer(scene: &Scene, bytes: usize) -> Result<Vec<u8>> {
-    let mut blob = Vec::new();
-    blob.try_reserve_exact(bytes).map_err(|_| {
-        Error::OutOfMemory(format!(
-            "{}: the output buffer needs {} MiB",
-            scene.path.display(),
-            bytes.div_ceil(1 << 20)
-        ))
-    })?;
-    Ok(blob)
 }
 
 /// About how many bytes the processed primitives' new data takes, to size the buffer once.
