@@ -9,7 +9,7 @@
 // streams are read word by word at (offset + vertex * stride), so interleaved layouts work.
 // Windows are chosen by a switch over constant indices: no descriptor-indexing feature needed.
 
-#define PARTS 3
+#include "generated/constants.glsl"
 // Windows of each binding (1, 2 or PARTS) this pipeline was built for: specialization constants,
 // so a binding of one window (the usual case) is read with no window arithmetic at all and the
 // windows a binding does not use are compiled out. On lavapipe every buffer access is a loop over
@@ -23,50 +23,18 @@ layout(constant_id = 5) const uint WINDOWS_5 = PARTS;
 layout(constant_id = 6) const uint WINDOWS_6 = PARTS;
 layout(constant_id = 7) const uint WINDOWS_7 = PARTS;
 layout(constant_id = 8) const uint WINDOWS_8 = PARTS;
-#define CHUNK 256u
 
 #include "math.glsl"
 
 layout(local_size_x = 64) in;
 
-layout(push_constant) uniform Params {
-    uint base;            // first item of this dispatch
-    uint count;           // items in this dispatch
-    uint vertices;        // V
-    uint faces;           // F
-    uint window[9];       // words per window, per binding
-    uint index_offset;    // words, binding 0
-    uint position_offset; // words, binding 1
-    uint position_stride;
-    uint uv_offset;       // words, binding 2
-    uint uv_stride;
-    uint normal_offset;   // words, binding 3
-    uint normal_stride;
-    uint tangent_offset;  // words, binding 6
-    uint index_out_offset;// words, binding 7
-    uint info_offset;     // words, binding 8
-    uint which;           // 0 = adjacency of the input vertices, 1 = split prefix,
-                          // 2 = adjacency of the welded vertices (mikktspace)
-    uint reverse_rows;    // test hook: scatter_corners files each row back to front
-} params;
+#include "generated/params.glsl"
 
 // The input's form, a specialisation constant so the usual form (u32 indices, v-up uvs) is
 // compiled with neither branch: FLAG_* bits.
 layout(constant_id = 9) const uint INPUT_FLAGS = 0u;
-#define FLAG_UV_V_DOWN 1u    // uvs as glTF stores them: tbn reads 1 - v
-#define FLAG_INDICES_U16 2u  // two 16-bit indices per word, the first in the low half
 
-// The bindings, as numbered in `gpu::bindings::Binding`. The caller's inputs are readonly.
-#define INDEX_IN 0u
-#define POSITION_IN 1u
-#define UV_IN 2u
-#define NORMAL_IN 3u
-#define VERTEX_SCRATCH 4u
-#define FACE_SCRATCH 5u
-#define TANGENT_OUT 6u
-#define INDEX_OUT 7u
-#define INFO_OUT 8u
-
+// The bindings (numbered in the generated contract). The caller's inputs are readonly.
 layout(std430, set = 0, binding = 0) restrict readonly buffer B0 { uint v[]; } index_in[PARTS];
 layout(std430, set = 0, binding = 1) restrict readonly buffer B1 { uint v[]; } position_in[PARTS];
 layout(std430, set = 0, binding = 2) restrict readonly buffer B2 { uint v[]; } uv_in[PARTS];
@@ -163,12 +131,6 @@ uint NEXT() { return 26u * params.faces; }
 // problem reports (1 + the first offender, 0 for none, then its value: the bad index, or the
 // bits of the non-finite coordinate) for indices, positions, uvs and normals, then for each
 // split vertex the input vertex it copies. Rust twin: `gpu::info`.
-#define INFO_SPLITS 0u
-#define INFO_FALLBACKS 1u
-#define INFO_DEGENERATE 2u
-#define INFO_MIRRORED 3u
-#define INFO_PROBLEMS 4u
-#define INFO_REMAP 12u
 
 float read_float(uint b, uint w) {
     switch (b) {

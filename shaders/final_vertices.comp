@@ -1,13 +1,14 @@
 #version 460
 #extension GL_GOOGLE_include_directive : require
+#include "generated/constants.glsl"
 #include "math.glsl"
 
 // The engine's final vertex buffer, on the GPU (optional, after the last pass of either
 // algorithm): one invocation per possible output vertex. Output vertex i copies input vertex
 // source(i) (itself for i < V, info[INFO_WORDS + i - V] for the split copies); vertices past
-// V + splits do nothing. Mode 0 copies `words` words of one engine stream; mode 1 writes the
-// tangents and the VkDrawIndexedIndirectCommand; mode 2 the normals tbn replaced (zero or
-// non-finite ones in the input), over what mode 0 copied. Rust twin: `gpu::final_vertices`. Its
+// V + splits do nothing. FINAL_COPY copies `words` words of one engine stream; FINAL_TANGENTS
+// writes the tangents and the VkDrawIndexedIndirectCommand; FINAL_NORMALS the normals tbn
+// replaced (zero or non-finite ones in the input), over what FINAL_COPY wrote. Rust twin: `gpu::final_vertices`. Its
 // own descriptor set; each binding is three windows of `window` words (the descriptors past a
 // binding's reach repeat its last window), as the other passes bind theirs, so the engine's
 // buffers may be larger than maxStorageBufferRange.
@@ -19,8 +20,8 @@ layout(push_constant) uniform FinalParams {
     uint count;             // items in this dispatch
     uint vertices;          // V
     uint faces;             // F
-    uint mode;              // 0: copy a stream, 1: tangents and draw, 2: replaced normals
-    uint words;             // mode 0: words per vertex to copy
+    uint mode;              // FINAL_COPY, FINAL_TANGENTS or FINAL_NORMALS
+    uint words;             // FINAL_COPY: words per vertex to copy
     uint source_offset;     // words, binding 4
     uint source_stride;
     uint destination_offset;// words, binding 5
@@ -30,7 +31,7 @@ layout(push_constant) uniform FinalParams {
     uint tangents_offset;   // words, binding 1
     uint input_normal_offset; // words, binding 3
     uint input_normal_stride;
-    uint tangent_format;    // mode 1: 0 float, 1 snorm16, 2 snorm8, 3 octahedral16, 4 qtangent16
+    uint tangent_format;    // FINAL_TANGENTS: a TANGENT_FORMAT_* code
     uint window;            // words per descriptor window
 } params;
 
@@ -60,7 +61,6 @@ uint source_word(uint w) { WINDOW_READ(source_in) }
 void destination(uint w, uint value) { WINDOW_WRITE(destination_out) }
 void draw(uint w, uint value) { WINDOW_WRITE(draw_out) }
 
-#define INFO_WORDS 12u
 #define NONE 0xffffffffu
 
 // The stored tangent formats, operation for operation as src/packing.rs (its module docs are
@@ -118,24 +118,24 @@ vec4 qtangent(vec4 tangent, vec3 n) {
 
 // The words of `tangent` (at unit normal `n`) in `format`; `count` of them are used.
 uvec4 encode_tangent(uint format, vec4 tangent, vec3 n, out uint count) {
-    if (format == 1u) {
+    if (format == TANGENT_FORMAT_SNORM16) {
         count = 2u;
         return uvec4(halves(snorm16(tangent.x), snorm16(tangent.y)),
                      halves(snorm16(tangent.z), snorm16(tangent.w)), 0u, 0u);
     }
-    if (format == 2u) {
+    if (format == TANGENT_FORMAT_SNORM8) {
         count = 1u;
         uint word = (uint(snorm8(tangent.x)) & 0xffu) | ((uint(snorm8(tangent.y)) & 0xffu) << 8)
             | ((uint(snorm8(tangent.z)) & 0xffu) << 16) | (uint(snorm8(tangent.w)) << 24);
         return uvec4(word, 0u, 0u, 0u);
     }
-    if (format == 3u) {
+    if (format == TANGENT_FORMAT_OCTAHEDRAL16) {
         count = 1u;
         vec2 p = octahedral(tangent.xyz);
         int sign_bit = tangent.w < 0.0 ? 1 : 0;
         return uvec4(halves(snorm16(p.x), (snorm16(p.y) & ~1) | sign_bit), 0u, 0u, 0u);
     }
-    if (format == 4u) {
+    if (format == TANGENT_FORMAT_QTANGENT16) {
         count = 2u;
         vec4 q = qtangent(tangent, n);
         return uvec4(halves(snorm16(q.x), snorm16(q.y)), halves(snorm16(q.z), snorm16(q.w)), 0u, 0u);
@@ -151,7 +151,7 @@ void main() {
     }
     uint i = params.base + item;
     uint splits = info(params.info_offset);
-    if (params.mode == 1u && i == 0u && params.draw_offset != NONE) {
+    if (params.mode == FINAL_TANGENTS && i == 0u && params.draw_offset != NONE) {
         uint d = params.draw_offset;
         draw(d, 3u * params.faces); // indexCount
         draw(d + 1u, 1u);           // instanceCount
@@ -166,7 +166,7 @@ void main() {
     // The passes never name a source past the input; the clamp keeps a corrupted info buffer in
     // bounds too.
     source = min(source, params.vertices - 1u);
-    if (params.mode == 0u) {
+    if (params.mode == FINAL_COPY) {
         uint from = params.source_offset + source * params.source_stride;
         uint to = params.destination_offset + i * params.destination_stride;
         for (uint k = 0u; k < params.words; k++) {
@@ -175,7 +175,7 @@ void main() {
         return;
     }
     uint to = params.destination_offset + i * params.destination_stride;
-    if (params.mode == 1u) {
+    if (params.mode == FINAL_TANGENTS) {
         uint t = params.tangents_offset + 4u * i;
         vec4 tangent = uintBitsToFloat(uvec4(tangent_word(t), tangent_word(t + 1u),
                                              tangent_word(t + 2u), tangent_word(t + 3u)));

@@ -1,13 +1,6 @@
 // Shared by the mikktspace passes (after common.glsl): face flags, the weld key, the face
 // vectors and the corner contribution. Rust twins in src/mikktspace.rs, operation for operation.
 
-#define PRESERVING 1u
-#define GROUP_WITH_ANY 2u
-#define DEGENERATE 4u
-#define NO_NEIGHBOR 0xFFFFFFFFu
-#define GROUP_ID 0x3FFFFFFFu
-#define W_NEGATIVE 0x40000000u
-#define FALLBACK 0x80000000u
 // mikktspace::EXACT_LIMIT.
 #define EXACT_LIMIT 64u
 // mikktspace::SIMPLE_MARGIN.

@@ -1,5 +1,7 @@
 //! The committed SPIR-V in shaders/spv/ is exactly what glslang makes of the GLSL in shaders/:
-//! recompiles every shader with glslangValidator and fails on any difference.
+//! recompiles every shader with glslangValidator and fails on any difference. The numbers the
+//! shaders share with Rust come from `shaders/generated/`, which `gpu::contract`'s test keeps
+//! equal to the Rust definitions.
 
 use std::path::Path;
 use std::process::Command;
@@ -47,6 +49,10 @@ fn committed_spirv_matches_the_glsl() {
         );
         compared += 1;
     }
-    // 19 passes, the final-vertices pass and the preview's two stages.
-    assert_eq!(compared, 22, "one module per pass, two for the preview");
+    // Every committed module has its source (none is left over from a removed shader).
+    let committed = std::fs::read_dir(shaders.join("spv")).unwrap().count();
+    assert_eq!(
+        compared, committed,
+        "shaders/spv holds modules with no GLSL source"
+    );
 }

@@ -21,27 +21,60 @@ pub(super) enum Binding {
     InfoOut,
 }
 
-/// Push constants; `Params` in `shaders/common.glsl`. Offsets and strides are in 32-bit words.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
-pub(super) struct Params {
-    pub(super) base: u32,
-    pub(super) count: u32,
-    pub(super) vertices: u32,
-    pub(super) faces: u32,
-    pub(super) window: [u32; 9],
-    pub(super) index_offset: u32,
-    pub(super) position_offset: u32,
-    pub(super) position_stride: u32,
-    pub(super) uv_offset: u32,
-    pub(super) uv_stride: u32,
-    pub(super) normal_offset: u32,
-    pub(super) normal_stride: u32,
-    pub(super) tangent_offset: u32,
-    pub(super) index_out_offset: u32,
-    pub(super) info_offset: u32,
-    pub(super) which: u32,
-    pub(super) reverse_rows: u32,
+/// Declares [`Params`] and [`PARAMS_FIELDS`] from one list, so that the GLSL block
+/// `gpu::contract` generates from the table is the struct, field for field.
+macro_rules! params {
+    ($( #[doc = $doc:literal] $name:ident : $ty:ty = $words:literal ),* $(,)?) => {
+        /// Push constants of every pass (`params` in the shaders, generated into
+        /// `shaders/generated/contract.glsl`). Offsets and strides are in 32-bit words.
+        #[repr(C)]
+        #[derive(Debug, Clone, Copy, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+        pub(super) struct Params {
+            $( #[doc = $doc] pub(super) $name: $ty, )*
+        }
+
+        /// [`Params`]' fields: name, words, what it is (for the generated GLSL).
+        #[cfg(test)]
+        pub(super) const PARAMS_FIELDS: &[(&str, usize, &str)] =
+            &[$( (stringify!($name), $words, $doc.trim_ascii()) ),*];
+    };
+}
+
+params! {
+    /// first item of this dispatch
+    base: u32 = 1,
+    /// items in this dispatch
+    count: u32 = 1,
+    /// V
+    vertices: u32 = 1,
+    /// F
+    faces: u32 = 1,
+    /// words per window, per binding
+    window: [u32; 9] = 9,
+    /// words, binding 0
+    index_offset: u32 = 1,
+    /// words, binding 1
+    position_offset: u32 = 1,
+    /// words
+    position_stride: u32 = 1,
+    /// words, binding 2
+    uv_offset: u32 = 1,
+    /// words
+    uv_stride: u32 = 1,
+    /// words, binding 3
+    normal_offset: u32 = 1,
+    /// words
+    normal_stride: u32 = 1,
+    /// words, binding 6
+    tangent_offset: u32 = 1,
+    /// words, binding 7
+    index_out_offset: u32 = 1,
+    /// words, binding 8
+    info_offset: u32 = 1,
+    /// 0 = adjacency of the input vertices, 1 = split prefix, 2 = welded adjacency (mikktspace)
+    which: u32 = 1,
+    /// test hook: scatter_corners files each row back to front
+    reverse_rows: u32 = 1,
 }
 
 /// Input flags, the shaders' `INPUT_FLAGS` specialisation constant (`FLAG_*` in

@@ -49,8 +49,19 @@ pub(super) struct FinalParams {
 
 const NONE: u32 = u32::MAX;
 
-/// `FinalParams::tangent_format`: the shader's number for each format.
-fn format_code(format: TangentFormat) -> u32 {
+/// What one final dispatch writes (`FinalParams::mode`; `FINAL_*` in the generated contract).
+pub(super) mod mode {
+    /// Copy the engine's stream words of each vertex.
+    pub(crate) const COPY: u32 = 0;
+    /// Write each output vertex's tangent (and the draw).
+    pub(crate) const TANGENTS: u32 = 1;
+    /// Write the normals tbn replaced.
+    pub(crate) const NORMALS: u32 = 2;
+}
+
+/// `FinalParams::tangent_format`: the shader's number for each format (`TANGENT_FORMAT_*` in
+/// the generated contract).
+pub(super) fn format_code(format: TangentFormat) -> u32 {
     match format {
         TangentFormat::Float => 0,
         TangentFormat::Snorm16 => 1,
@@ -221,7 +232,7 @@ impl FinalPlan {
             dispatches.push(FinalDispatch {
                 bindings: bindings(source, destination),
                 params: FinalParams {
-                    mode: 0,
+                    mode: mode::COPY,
                     words: copy.words,
                     source_offset: source.lead_words,
                     source_stride: stride(copy.source_stride, "source")?,
@@ -235,20 +246,20 @@ impl FinalPlan {
         let streams = [
             (
                 vertices.tangents,
-                1,
+                mode::TANGENTS,
                 4 * vertices.tangent_format.words() as u64,
                 "tangent",
             ),
-            (vertices.normals, 2, 12, "normal"),
+            (vertices.normals, mode::NORMALS, 12, "normal"),
         ];
         for (stream, mode, bytes, name) in streams {
             let Some(stream) = stream else {
-                if mode == 1 && draw.is_some() {
-                    // The draw alone: mode 1 with no vertex written (vertex count 0 of room).
+                if mode == mode::TANGENTS && draw.is_some() {
+                    // The draw alone: the tangent mode with no vertex written (no room).
                     dispatches.push(FinalDispatch {
                         bindings: bindings(info, info),
                         params: FinalParams {
-                            mode: 1,
+                            mode: mode::TANGENTS,
                             vertices: 0,
                             draw_offset: draw.map_or(NONE, |d| d.lead_words),
                             ..base
@@ -269,8 +280,8 @@ impl FinalPlan {
                     mode,
                     destination_offset: destination.lead_words,
                     destination_stride: stride(stream.stride, name)?,
-                    draw_offset: match (mode, draw) {
-                        (1, Some(d)) => d.lead_words,
+                    draw_offset: match draw {
+                        Some(d) if mode == mode::TANGENTS => d.lead_words,
                         _ => NONE,
                     },
                     ..base

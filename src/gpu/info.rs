@@ -10,7 +10,7 @@ pub const INFO_WORDS: usize = 12;
 /// Header words, in order: split vertices, fallback vertices, degenerate faces, mirrored faces,
 /// then four problem reports of two words each: `1 +` the position of the first offender (0:
 /// none) and its value (an index, or a coordinate's bits).
-mod word {
+pub(super) mod word {
     pub const SPLITS: usize = 0;
     pub const FALLBACKS: usize = 1;
     pub const DEGENERATE: usize = 2;

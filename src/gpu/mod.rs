@@ -14,6 +14,8 @@ mod bindings;
 mod buffers;
 pub mod chunks;
 pub mod context;
+#[cfg(test)]
+mod contract;
 pub mod core;
 pub mod final_vertices;
 pub mod info;
