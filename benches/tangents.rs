@@ -141,7 +141,7 @@ fn measure(
             // triangles: 29 scratch words per face in three 128 MiB windows) has no GPU figure.
             if let Some(gpu) = gpu.filter(|_| !gpu_failed[k]) {
                 let started = Instant::now();
-                match gpu.compute(mesh, algorithm, name, &Default::default()) {
+                match gpu.compute(mesh, algorithm, name) {
                     Ok((_, t)) => {
                         let seconds = started.elapsed().as_secs_f64();
                         if seconds < best[6 + 3 * k] {

@@ -170,7 +170,7 @@ fn engine_buffers_several_meshes_two_instances_one_command_buffer() {
             assert_eq!(engine::read_header(&engine, output).problem, None);
             let (tangents, indices, source) = engine::read_back(&engine, output);
             let (expected, _) = standalone
-                .compute(mesh, Algorithm::Mikktspace, "mesh", &Default::default())
+                .compute(mesh, Algorithm::Mikktspace, "mesh")
                 .unwrap();
             assert_eq!(
                 bits(&tangents),
@@ -433,9 +433,7 @@ fn an_api_version_1_0_instance_gets_the_same_results_and_no_validation_message()
                 &outputs.output,
             );
             let (tangents, indices, _) = engine::read_back(&engine, &outputs);
-            let (expected, _) = standalone
-                .compute(&mesh, algorithm, "torus", &Default::default())
-                .unwrap();
+            let (expected, _) = standalone.compute(&mesh, algorithm, "torus").unwrap();
             assert_eq!(bits(&tangents), bits(&expected.tangents), "{algorithm:?}");
             assert_eq!(indices, expected.indices);
             for buffer in upload.buffers {
@@ -742,9 +740,7 @@ fn final_vertices_equal_a_cpu_copy(
             size: b.size,
         };
         for &algorithm in algorithms {
-            let (expected, _) = standalone
-                .compute(&mesh, algorithm, "torus", &Default::default())
-                .unwrap();
+            let (expected, _) = standalone.compute(&mesh, algorithm, "torus").unwrap();
             let (v, f) = (mesh.vertex_count() as u32, mesh.triangle_count() as u32);
             let most = tbn::gpu::output_sizes(algorithm, v, f).tangents / 16;
             // What the engine would build on the CPU: each output vertex its source's words,

@@ -17,7 +17,7 @@ fn every_injected_fault_is_one_clean_error() {
     let messages = gpu.messages();
     let mesh = tbn::generate::mirrored_torus(24, 12);
     let (reference, _) = gpu
-        .compute(
+        .compute_with(
             &mesh,
             Algorithm::Mikktspace,
             "torus",
@@ -39,7 +39,7 @@ fn every_injected_fault_is_one_clean_error() {
                     fault: Some(InjectedFault { point, nth, result }),
                     ..Default::default()
                 };
-                match gpu.compute(&mesh, Algorithm::Mikktspace, "torus", &overrides) {
+                match gpu.compute_with(&mesh, Algorithm::Mikktspace, "torus", &overrides) {
                     // Past the last allocation of a run the fault never fires.
                     Ok(_) => assert!(
                         point == FaultPoint::Allocation && nth >= 8,
@@ -59,7 +59,7 @@ fn every_injected_fault_is_one_clean_error() {
                 common::assert_no_validation_messages(&gpu);
                 // The device is still usable and gives the same bits.
                 let (again, _) = gpu
-                    .compute(
+                    .compute_with(
                         &mesh,
                         Algorithm::Mikktspace,
                         "torus",
@@ -206,13 +206,13 @@ fn a_mesh_the_device_has_no_memory_for_runs_in_smaller_chunks() {
             device_memory: Some(device_bytes(&mesh, algorithm) * 6 / 10),
             ..Default::default()
         };
-        let whole = gpu.compute(&mesh, algorithm, "tori", &overrides);
+        let whole = gpu.compute_with(&mesh, algorithm, "tori", &overrides);
         assert!(
             whole.as_ref().is_err_and(tbn::Error::is_gpu_out_of_memory),
             "{algorithm:?}: the whole mesh should not fit: {whole:?}"
         );
         let (chunked, _, chunks) = gpu
-            .compute_in_chunks(&mesh, algorithm, "tori", &overrides)
+            .compute_in_chunks_with(&mesh, algorithm, "tori", &overrides)
             .unwrap();
         common::assert_no_validation_messages(&gpu);
         assert!(chunks >= 2, "{chunks} chunks");
@@ -234,7 +234,7 @@ fn a_mesh_the_device_has_no_memory_for_runs_in_smaller_chunks() {
             ..Default::default()
         };
         let error = gpu
-            .compute_in_chunks(&torus, algorithm, "torus", &tight)
+            .compute_in_chunks_with(&torus, algorithm, "torus", &tight)
             .unwrap_err();
         assert!(error.to_string().contains("one connected piece"), "{error}");
     }

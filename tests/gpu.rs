@@ -124,7 +124,7 @@ fn run(
     mesh: &Mesh,
     overrides: &LimitOverrides,
 ) -> Tangents {
-    let (tangents, _) = gpu.compute(mesh, algorithm, name, overrides).unwrap();
+    let (tangents, _) = gpu.compute_with(mesh, algorithm, name, overrides).unwrap();
     common::assert_no_validation_messages(gpu);
     tangents
 }
@@ -179,7 +179,7 @@ fn chunked_bindings_and_dispatches_give_identical_bits() {
 
 fn chunked_runs(gpu: &Gpu, algorithm: Algorithm, mesh: &Mesh) {
     let (whole, whole_timings) = gpu
-        .compute(mesh, algorithm, "torus", &LimitOverrides::default())
+        .compute_with(mesh, algorithm, "torus", &LimitOverrides::default())
         .unwrap();
     assert_eq!(
         (whole_timings.windows, whole_timings.dispatches),
@@ -202,7 +202,9 @@ fn chunked_runs(gpu: &Gpu, algorithm: Algorithm, mesh: &Mesh) {
             ..Default::default()
         },
     ] {
-        let (chunked, timings) = gpu.compute(mesh, algorithm, "torus", &overrides).unwrap();
+        let (chunked, timings) = gpu
+            .compute_with(mesh, algorithm, "torus", &overrides)
+            .unwrap();
         common::assert_no_validation_messages(gpu);
         assert_eq!(whole, chunked, "{algorithm:?} {overrides:?}");
         if overrides.max_storage_buffer_range.is_some() {
@@ -241,7 +243,9 @@ fn exact_window_boundaries() {
                 max_work_group_count: Some(64),
                 ..Default::default()
             };
-            let (out, timings) = gpu.compute(&mesh, algorithm, "torus", &overrides).unwrap();
+            let (out, timings) = gpu
+                .compute_with(&mesh, algorithm, "torus", &overrides)
+                .unwrap();
             common::assert_no_validation_messages(&gpu);
             assert!(timings.windows >= 2, "{range}: {timings:?}");
             assert_eq!(reference, out, "{algorithm:?}: window of {range} bytes");
@@ -291,7 +295,7 @@ fn bad_meshes_are_refused_before_any_gpu_work() {
     let mut mesh = generate::grid(4, 0.0, false);
     mesh.indices[5] = 1_000;
     let error = gpu
-        .compute(
+        .compute_with(
             &mesh,
             Algorithm::Mikktspace,
             "bad.obj",
@@ -315,7 +319,7 @@ fn large_torus(algorithm: Algorithm, triangles: u64) -> Option<tbn::gpu::GpuTimi
     let name = format!("{}M torus ({})", triangles / 1_000_000, algorithm.name());
     let started = std::time::Instant::now();
     let (out, timings) = gpu
-        .compute(&mesh, algorithm, &name, &LimitOverrides::default())
+        .compute_with(&mesh, algorithm, &name, &LimitOverrides::default())
         .unwrap();
     let gpu_seconds = started.elapsed().as_secs_f64();
     common::assert_no_validation_messages(&gpu);

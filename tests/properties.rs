@@ -93,9 +93,7 @@ fn gpu_agrees_with_cpu_on_random_meshes() {
         .run(&meshes(), |mesh| {
             for algorithm in [Algorithm::Mikktspace, Algorithm::Lengyel] {
                 let cpu = algorithm.compute_cpu(&mesh, "random").unwrap();
-                let (out, _) = gpu
-                    .compute(&mesh, algorithm, "random", &Default::default())
-                    .unwrap();
+                let (out, _) = gpu.compute(&mesh, algorithm, "random").unwrap();
                 prop_assert_eq!(&cpu.indices, &out.indices);
                 prop_assert_eq!(&cpu.source, &out.source);
                 for (a, b) in cpu.tangents.iter().zip(&out.tangents) {

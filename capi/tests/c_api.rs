@@ -165,9 +165,7 @@ fn a_c_engine_gets_the_rust_results_bit_for_bit_and_every_bad_input_its_status()
     })
     .expect("the C engine ran on a device, so the Rust one can too");
     for algorithm in [Algorithm::Mikktspace, Algorithm::Lengyel] {
-        let (expected, _) = gpu
-            .compute(&mesh, algorithm, "torus", &Default::default())
-            .unwrap();
+        let (expected, _) = gpu.compute(&mesh, algorithm, "torus").unwrap();
         assert_eq!(
             results.split(n),
             (

@@ -4,7 +4,7 @@
 use crate::args::{Backend, RunArgs};
 use crate::output::one_line;
 use anyhow::bail;
-use tbn::gpu::{ContextOptions, Gpu, GpuTimings, LimitOverrides, Validation};
+use tbn::gpu::{ContextOptions, Gpu, GpuTimings, Validation};
 use tbn::{Error, Tangents};
 use tbn_formats::Scene;
 
@@ -61,8 +61,62 @@ pub(crate) fn cpu_results(
     Ok((results, notes))
 }
 
-/// `TBN_INJECT_FAULT=allocation|submit|wait:N:oom|lost`, a test hook that makes one Vulkan
-/// call fail (see `tests/faults.rs`).
+/// The GPU entry points, with the environment's test hooks when the binary was built with the
+/// `testing` feature: `TBN_INJECT_FAULT=allocation|submit|wait:N:oom|lost` makes one Vulkan call
+/// fail, `TBN_DEVICE_MEMORY=bytes` behaves like a device with that much memory (see
+/// `tests/faults.rs`). The binary users build reads neither.
+struct Device<'a> {
+    gpu: &'a Gpu,
+    #[cfg(feature = "testing")]
+    overrides: tbn::gpu::LimitOverrides,
+}
+
+impl<'a> Device<'a> {
+    fn new(gpu: &'a Gpu) -> Self {
+        Device {
+            gpu,
+            #[cfg(feature = "testing")]
+            overrides: tbn::gpu::LimitOverrides {
+                fault: injected_fault(),
+                device_memory: std::env::var("TBN_DEVICE_MEMORY")
+                    .ok()
+                    .and_then(|v| v.parse().ok()),
+                ..Default::default()
+            },
+        }
+    }
+
+    fn compute(
+        &self,
+        mesh: &tbn::Mesh,
+        algorithm: tbn::Algorithm,
+        label: &str,
+    ) -> tbn::Result<(Tangents, GpuTimings)> {
+        #[cfg(feature = "testing")]
+        return self
+            .gpu
+            .compute_with(mesh, algorithm, label, &self.overrides);
+        #[cfg(not(feature = "testing"))]
+        self.gpu.compute(mesh, algorithm, label)
+    }
+
+    fn compute_in_chunks(
+        &self,
+        mesh: &tbn::Mesh,
+        algorithm: tbn::Algorithm,
+        label: &str,
+    ) -> tbn::Result<(Tangents, GpuTimings, usize)> {
+        #[cfg(feature = "testing")]
+        return self
+            .gpu
+            .compute_in_chunks_with(mesh, algorithm, label, &self.overrides);
+        #[cfg(not(feature = "testing"))]
+        self.gpu.compute_in_chunks(mesh, algorithm, label)
+    }
+}
+
+#[cfg(feature = "testing")]
+/// `TBN_INJECT_FAULT`, parsed.
 fn injected_fault() -> Option<tbn::gpu::InjectedFault> {
     use tbn::gpu::{FaultPoint, InjectedFault};
     let spec = std::env::var("TBN_INJECT_FAULT").ok()?;
@@ -90,14 +144,7 @@ fn gpu_results(
     algorithm: tbn::Algorithm,
     chunks: bool,
 ) -> anyhow::Result<(Vec<Tangents>, GpuTimings, Vec<String>)> {
-    let overrides = LimitOverrides {
-        fault: injected_fault(),
-        // Test hook: `TBN_DEVICE_MEMORY=bytes` behaves like a device with that much memory.
-        device_memory: std::env::var("TBN_DEVICE_MEMORY")
-            .ok()
-            .and_then(|v| v.parse().ok()),
-        ..Default::default()
-    };
+    let device = Device::new(gpu);
     let mut notes = Vec::new();
     let mut total = GpuTimings::default();
     let mut results = Vec::new();
@@ -107,11 +154,11 @@ fn gpu_results(
             results.push(Tangents::unchanged(mesh));
             continue;
         }
-        let (tangents, t) = match gpu.compute(mesh, algorithm, label, &overrides) {
+        let (tangents, t) = match device.compute(mesh, algorithm, label) {
             Err(e) if chunks && e.is_gpu_out_of_memory() => {
                 let message = e.to_string();
-                let (tangents, t, count) = gpu
-                    .compute_in_chunks(mesh, algorithm, label, &overrides)
+                let (tangents, t, count) = device
+                    .compute_in_chunks(mesh, algorithm, label)
                     .map_err(|e| {
                         if e.is_gpu_out_of_memory() {
                             Error::GpuOutOfMemory(format!("{message}; {e}"))
@@ -129,7 +176,8 @@ fn gpu_results(
         let mut tangents = tangents;
         if !primitive.targets.is_empty() {
             let (targets, lines) = scene.target_tangents(primitive, &tangents, |mesh, label| {
-                gpu.compute(mesh, algorithm, label, &overrides)
+                device
+                    .compute(mesh, algorithm, label)
                     .map(|(tangents, _)| tangents)
             })?;
             tangents.morph_targets = targets;

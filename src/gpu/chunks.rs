@@ -4,7 +4,8 @@
 //! whole mesh gives (per-vertex work never crosses a piece). A mesh of one piece cannot be
 //! split; the caller falls back to the CPU.
 
-use super::{Gpu, GpuTimings, LimitOverrides};
+use super::testing::LimitOverrides;
+use super::{Gpu, GpuTimings};
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
 use crate::tangents::{Stats, Tangents};
@@ -180,6 +181,27 @@ impl Gpu {
         mesh: &Mesh,
         algorithm: Algorithm,
         context: &str,
+    ) -> Result<(Tangents, GpuTimings, usize)> {
+        self.chunks_overridden(mesh, algorithm, context, &LimitOverrides::default())
+    }
+
+    /// [`Gpu::compute_in_chunks`] with the test hooks `overrides`.
+    #[cfg(feature = "testing")]
+    pub fn compute_in_chunks_with(
+        &self,
+        mesh: &Mesh,
+        algorithm: Algorithm,
+        context: &str,
+        overrides: &LimitOverrides,
+    ) -> Result<(Tangents, GpuTimings, usize)> {
+        self.chunks_overridden(mesh, algorithm, context, overrides)
+    }
+
+    fn chunks_overridden(
+        &self,
+        mesh: &Mesh,
+        algorithm: Algorithm,
+        context: &str,
         overrides: &LimitOverrides,
     ) -> Result<(Tangents, GpuTimings, usize)> {
         crate::tangents::validate(&mesh.into(), context)?;
@@ -196,7 +218,12 @@ impl Gpu {
             let mut timings = GpuTimings::default();
             let mut failure = None;
             for chunk in &chunks {
-                match self.compute(&chunk_mesh(mesh, chunk), algorithm, context, overrides) {
+                match self.compute_overridden(
+                    &chunk_mesh(mesh, chunk),
+                    algorithm,
+                    context,
+                    overrides,
+                ) {
                     Ok((result, t)) => {
                         timings.add(&t);
                         results.push(result);

@@ -44,9 +44,10 @@ pub use memory::find_memory_type;
 pub(crate) use passes::{Items, Pass, Recipe, Step};
 pub use scratch::{Scratch, ScratchCapacity};
 pub use shared::Recorded;
-pub use testing::LimitOverrides;
+use testing::LimitOverrides as Overrides;
 #[doc(hidden)]
-pub use testing::{FaultPoint, InjectedFault};
+#[cfg(feature = "testing")]
+pub use testing::{FaultPoint, InjectedFault, LimitOverrides};
 pub use timings::{stage_names, GpuTimings, StageTime};
 
 use crate::error::Result;
@@ -107,7 +108,28 @@ impl Gpu {
         mesh: &Mesh,
         algorithm: Algorithm,
         context: &str,
+    ) -> Result<(Tangents, GpuTimings)> {
+        self.compute_overridden(mesh, algorithm, context, &Overrides::default())
+    }
+
+    /// [`Gpu::compute`] with the test hooks `overrides` (lower limits, an injected fault).
+    #[cfg(feature = "testing")]
+    pub fn compute_with(
+        &self,
+        mesh: &Mesh,
+        algorithm: Algorithm,
+        context: &str,
         overrides: &LimitOverrides,
+    ) -> Result<(Tangents, GpuTimings)> {
+        self.compute_overridden(mesh, algorithm, context, overrides)
+    }
+
+    pub(super) fn compute_overridden(
+        &self,
+        mesh: &Mesh,
+        algorithm: Algorithm,
+        context: &str,
+        overrides: &Overrides,
     ) -> Result<(Tangents, GpuTimings)> {
         validate(&mesh.into(), context)?;
         self.pipelines.run(
