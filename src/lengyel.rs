@@ -1,7 +1,9 @@
 //! The CPU reference of the `lengyel` algorithm: the specification every GPU result is checked
 //! against. The shaders in `shaders/` perform the same operations in the same order.
 //!
-//! The algorithm, in four steps that the GPU backend mirrors one dispatch each:
+//! The algorithm, in four steps that the GPU backend mirrors one dispatch each. The CPU runs
+//! steps 2 to 4 fused per vertex range (`compute`); the one-item functions named below state
+//! each step and are compiled for the unit tests, which hold the fused code to them:
 //!
 //! 1. `face_record` (GPU: `face_frames.comp`): Lengyel's per-face frame. With
 //!    `p = v2 - v1`, `q = v3 - v1`, `n = p × q`, `s1 = u2 - u1`, `t1 = v2 - v1`, `s2 = u3 - u1`,
@@ -31,12 +33,13 @@
 //! finite, unit and orthogonal to `N`, with the group's `w`.
 
 use crate::error::Result;
-use crate::math::{cross, dot, fallback_tangent, max_abs};
-use crate::mesh::Adjacency;
+use crate::math::{cross, dot, fallback_tangent};
 use crate::normals::{prepare, Prepared};
 use crate::parallel::{count_both, count_where, map_indices};
 use crate::tangents::{Stats, Tangents};
 use crate::view::{Attribute, MeshView};
+#[cfg(test)]
+use crate::{math::max_abs, mesh::Adjacency};
 use glam::{Mat3, Vec2, Vec3};
 use std::sync::atomic::{AtomicBool, Ordering::Relaxed};
 
@@ -152,13 +155,8 @@ pub(crate) fn face_record(
 
 /// Step 2: every face's `w`: ±1 from its own frame, ±2 for a degenerate face that took a
 /// neighbour's (or +2 when none has one). GPU twin: `shaders/resolve_orientation.comp`.
-#[cfg_attr(
-    not(test),
-    expect(
-        dead_code,
-        reason = "the one-item statement of the step; compute runs its fused twin, held to it by the unit tests"
-    )
-)]
+/// A statement of the step for the unit tests, which hold the code that runs to it.
+#[cfg(test)]
 pub(crate) fn resolve_orientation(
     records: &[FaceRecord],
     indices: &[u32],
@@ -184,6 +182,7 @@ pub(crate) fn resolve_orientation(
 /// Gram-Schmidt of the summed tangent against the unit normal, with the fallback. The sum is
 /// scaled to a largest component of 1 first (tiny faces give sums near 1e-22).
 /// Returns `[x, y, z, w]` with `|w| = 2` when the fallback was used.
+#[cfg(test)]
 fn orthonormal_tangent(n: Vec3, sum: Vec3, w: f32) -> [f32; 4] {
     let scale = max_abs(sum);
     if sum.is_finite() && scale > 0.0 {
@@ -242,13 +241,8 @@ fn orthonormal_lanes(
 }
 
 /// Step 3 for vertex `vertex`.
-#[cfg_attr(
-    not(test),
-    expect(
-        dead_code,
-        reason = "the one-item statement of the step; compute runs its fused twin, held to it by the unit tests"
-    )
-)]
+/// A statement of the step for the unit tests, which hold the code that runs to it.
+#[cfg(test)]
 pub(crate) fn vertex_slots(
     normals: &[[f32; 3]],
     records: &[FaceRecord],
@@ -264,6 +258,7 @@ pub(crate) fn vertex_slots(
 }
 
 /// The sums of step 3 for one vertex: its faces' tangents by orientation, in corner order.
+#[cfg(test)]
 #[derive(Debug, Clone, Copy, Default)]
 struct OrientedSums {
     plus: Vec3,
@@ -272,6 +267,7 @@ struct OrientedSums {
     has_minus: bool,
 }
 
+#[cfg(test)]
 impl OrientedSums {
     fn add(&mut self, records: &[FaceRecord], orientations: &[f32], face: usize) {
         let t = Vec3::from(records[face].t);
@@ -425,13 +421,8 @@ fn vertex_tangents(
 
 /// Step 4: splits mirror-seam vertices and builds the output buffers from the per-face
 /// orientations and per-vertex slots (from either backend; shared so both split alike).
-#[cfg_attr(
-    not(test),
-    expect(
-        dead_code,
-        reason = "the one-item statement of the step; compute runs its fused twin, held to it by the unit tests"
-    )
-)]
+/// A statement of the step for the unit tests, which hold the code that runs to it.
+#[cfg(test)]
 pub(crate) fn assemble(indices: &[u32], orientations: &[f32], slots: &[VertexSlots]) -> Tangents {
     let vertex_count = slots.len();
     let mut tangents = Vec::with_capacity(vertex_count);

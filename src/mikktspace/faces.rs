@@ -186,13 +186,8 @@ pub(super) fn welded_corners(indices: &[u32], welded: &[u32]) -> Vec<u32> {
 /// Step 3 for face `face`: its neighbour across edges 0→1, 1→2 and 2→0 (or [`NO_NEIGHBOR`]).
 /// `corners` are the welded corners, `adjacency` their vertex-to-corner adjacency, `infos` step
 /// 2's output per face (its [`DEGENERATE`] flag).
-#[cfg_attr(
-    not(test),
-    expect(
-        dead_code,
-        reason = "the one-item statement of the step; compute runs its per-row twin, held to it by the unit tests"
-    )
-)]
+/// A statement of the step for the unit tests, which hold the code that runs to it.
+#[cfg(test)]
 pub(crate) fn face_neighbors(
     corners: &[u32],
     infos: &[FaceInfo],

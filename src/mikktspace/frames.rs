@@ -1,8 +1,10 @@
 //! The per-corner vector math of step 5: projection onto the tangent plane, a face's weighted
 //! contribution, the final normalisation and the arc cosine the GPU computes bit for bit.
 
+#[cfg(test)]
 use super::faces::FaceInfo;
 use crate::math::{dot, max_abs, normalized};
+#[cfg(test)]
 use crate::view::Attribute;
 use glam::{Vec3, Vec4};
 
@@ -19,6 +21,7 @@ pub(crate) struct CornerFrame {
 
 /// `v` projected onto the plane of unit `n` and normalised (left as it is when zero).
 /// GPU twin: `project` in `shaders/mikk_common.glsl`.
+#[cfg(test)]
 pub(crate) fn project(n: Vec3, v: Vec3) -> Vec3 {
     let projected = v - n * dot(n, v);
     normalized(projected).unwrap_or(projected)
@@ -26,6 +29,7 @@ pub(crate) fn project(n: Vec3, v: Vec3) -> Vec3 {
 
 /// The angle-weighted, projected tangent of face `face`'s corner `k` at normal `n` (xyz) and
 /// the angle (w). GPU twin: `corner_contribution` in `shaders/mikk_common.glsl`.
+#[cfg(test)]
 pub(crate) fn corner_contribution(
     positions: impl Attribute<3>,
     indices: &[u32],
@@ -88,6 +92,7 @@ pub(super) const ARC_COSINE_COEFFICIENTS: [f32; 8] = [
 /// rounding): `sqrt(1 - |x|)` times a degree-7 polynomial, reflected for negative `x`. Plain
 /// `f32` operations only, so the GPU (`arc_cosine` in `shaders/mikk_common.glsl`) computes the
 /// same bits where its `sqrt` is correctly rounded (lavapipe), instead of its own `acos`.
+#[cfg(test)]
 pub(crate) fn arc_cosine(x: f32) -> f32 {
     const A: [f32; 8] = ARC_COSINE_COEFFICIENTS;
     let a = x.abs();

@@ -1,9 +1,9 @@
 //! Step 5: the groups of faces around each welded vertex and their tangents.
 
 use super::faces::{row_links, FaceInfo, SlotFace};
-use super::frames::{
-    corner_contribution, final_tangent, project, CornerFrame, ARC_COSINE_COEFFICIENTS, CANCELLED,
-};
+#[cfg(test)]
+use super::frames::{corner_contribution, project};
+use super::frames::{final_tangent, CornerFrame, ARC_COSINE_COEFFICIENTS, CANCELLED};
 use super::{DEGENERATE, FALLBACK, GROUP_ID, GROUP_WITH_ANY, NO_NEIGHBOR, W_NEGATIVE};
 use crate::math::{dot, fallback_tangent, max_abs};
 use crate::mesh::Adjacency;
@@ -38,13 +38,8 @@ pub(crate) struct SlotVectors {
 }
 
 /// The [`SlotVectors`] of welded vertex `vertex`'s slots, in row order, appended to `out`.
-#[cfg_attr(
-    not(test),
-    expect(
-        dead_code,
-        reason = "the one-item statement of the step; compute runs its batched twin, held to it by the unit tests"
-    )
-)]
+/// A statement of the step for the unit tests, which hold the code that runs to it.
+#[cfg(test)]
 pub(crate) fn slot_vectors(
     positions: impl Attribute<3>,
     indices: &[u32],
@@ -220,13 +215,8 @@ pub(crate) struct GroupScratch {
 
 /// Step 5 for welded vertex `vertex`: writes the frames of its corners, in adjacency order, to
 /// `frames` (one per corner of its row), from its slots' `vectors` ([`slot_vectors`]).
-#[cfg_attr(
-    not(test),
-    expect(
-        dead_code,
-        reason = "the one-item statement of the step; compute runs its batched twin, held to it by the unit tests"
-    )
-)]
+/// A statement of the step for the unit tests, which hold the code that runs to it.
+#[cfg(test)]
 pub(crate) fn vertex_groups(
     topology: &Topology,
     vertex: usize,

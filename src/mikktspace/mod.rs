@@ -4,7 +4,9 @@
 //! step gives the same result on both. Tangents match what normal-map bakers (Blender,
 //! Substance, xNormal, Marmoset, Unity) use.
 //!
-//! The steps, each in its own file (GPU pass in parentheses):
+//! The steps, each in its own file (GPU pass in parentheses). Where the CPU runs a step batched
+//! or per row, the one-item function that states it is compiled for the unit tests, which hold
+//! the code that runs to it:
 //!
 //! 1. `weld.rs`, `weld` (GPU: `weld_insert`, `weld_resolve`): vertices with identical position,
 //!    input normal and UV bits (`-0.0` taken as `0.0`; the unit normal where the input had to be
