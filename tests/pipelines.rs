@@ -247,3 +247,145 @@ fn compressed_as_the_input(dir: &Path, input: &Path, out: &Path, here: &str) {
     );
     assert_eq!(corner_elements(&kept), corner_elements(input), "{here}");
 }
+
+/// A torus with a morph target and an animation of its weight, as a `.glb`.
+fn morphing_torus(dir: &Path) -> PathBuf {
+    fixtures::generate_torus(dir, "torus.glb", 2000);
+    let glb = std::fs::read(dir.join("torus.glb")).unwrap();
+    let mut json = fixtures::glb_json(&dir.join("torus.glb"));
+    let json_length = u32::from_le_bytes(glb[12..16].try_into().unwrap()) as usize;
+    let mut bin = glb[20 + json_length + 8..].to_vec();
+    let scene = tbn_formats::load(&dir.join("torus.glb"), &Default::default()).unwrap();
+    let mesh = &scene.primitives[0].mesh;
+    let normals = mesh.normals.as_ref().unwrap();
+    let displacements: Vec<[f32; 3]> = mesh
+        .positions
+        .iter()
+        .zip(normals)
+        .map(|(p, n)| {
+            let s = 0.1 * (3.0 * p[0]).sin();
+            [n[0] * s, n[1] * s, n[2] * s]
+        })
+        .collect();
+    let mut push = |bytes: &[u8], json: &mut serde_json::Value| -> usize {
+        while bin.len() % 4 != 0 {
+            bin.push(0);
+        }
+        let views = json["bufferViews"].as_array_mut().unwrap();
+        views.push(
+            serde_json::json!({ "buffer": 0, "byteOffset": bin.len(), "byteLength": bytes.len() }),
+        );
+        bin.extend_from_slice(bytes);
+        views.len() - 1
+    };
+    let (low, high) = displacements
+        .iter()
+        .fold(([f32::MAX; 3], [f32::MIN; 3]), |(l, h), d| {
+            (
+                [l[0].min(d[0]), l[1].min(d[1]), l[2].min(d[2])],
+                [h[0].max(d[0]), h[1].max(d[1]), h[2].max(d[2])],
+            )
+        });
+    let target_view = push(bytemuck::cast_slice(&displacements), &mut json);
+    let times_view = push(bytemuck::cast_slice(&[0f32, 1.0]), &mut json);
+    let weights_view = push(bytemuck::cast_slice(&[0f32, 1.0]), &mut json);
+    let accessors = json["accessors"].as_array_mut().unwrap();
+    let first = accessors.len();
+    accessors.extend([
+        serde_json::json!({ "bufferView": target_view, "componentType": 5126, "count": displacements.len(), "type": "VEC3", "min": low, "max": high }),
+        serde_json::json!({ "bufferView": times_view, "componentType": 5126, "count": 2, "type": "SCALAR", "min": [0.0], "max": [1.0] }),
+        serde_json::json!({ "bufferView": weights_view, "componentType": 5126, "count": 2, "type": "SCALAR" }),
+    ]);
+    json["meshes"][0]["primitives"][0]["targets"] = serde_json::json!([{ "POSITION": first }]);
+    json["meshes"][0]["weights"] = serde_json::json!([0.5]);
+    json["animations"] = serde_json::json!([{
+        "samplers": [{ "input": first + 1, "output": first + 2 }],
+        "channels": [{ "sampler": 0, "target": { "node": 0, "path": "weights" } }]
+    }]);
+    json["buffers"][0]["byteLength"] = bin.len().into();
+    let path = dir.join("morphing.glb");
+    std::fs::write(&path, fixtures::glb(&json, &bin)).unwrap();
+    path
+}
+
+/// A meshopt-compressed file with a morph target and an animation: compressed out as it came,
+/// the target's TANGENT displacements too, every attribute, target and animation stream
+/// decoding to what `--uncompressed` writes, with no validator error the input lacks.
+#[test]
+fn compressed_morph_targets_and_animations_stay_compressed() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = morphing_torus(dir.path());
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/pipelines.mjs");
+    let made = Command::new("node")
+        .arg(&script)
+        .arg(dir.path())
+        .arg(&input)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output();
+    match made {
+        Ok(out) if out.status.success() => {}
+        other if std::env::var("TBN_REQUIRE_VALIDATOR").is_ok_and(|v| v == "1") => {
+            panic!("glTF-Transform is required (TBN_REQUIRE_VALIDATOR=1): {other:?}")
+        }
+        other => {
+            eprintln!("SKIPPED: glTF-Transform unavailable (run npm ci): {other:?}");
+            return;
+        }
+    }
+    let file = dir.path().join("morphing-meshopt.glb");
+    let out = run_tbn(dir.path(), &file, "out.glb");
+    let plain = run_tbn_with(
+        dir.path(),
+        &file,
+        "plain.glb",
+        &["--overwrite", "--uncompressed"],
+    );
+    let json = fixtures::glb_json(&out);
+    let primitive = &json["meshes"][0]["primitives"][0];
+    let compressed = |accessor: &serde_json::Value| {
+        let view = json["accessors"][accessor.as_u64().unwrap() as usize]["bufferView"]
+            .as_u64()
+            .unwrap();
+        json["bufferViews"][view as usize]["extensions"]
+            .get("EXT_meshopt_compression")
+            .is_some()
+    };
+    assert!(compressed(&primitive["targets"][0]["POSITION"]));
+    assert!(compressed(&primitive["targets"][0]["TANGENT"]));
+    let input_json = fixtures::glb_json(&file);
+    let sampler = &json["animations"][0]["samplers"][0];
+    let input_sampler = &input_json["animations"][0]["samplers"][0];
+    let input_compressed = |accessor: &serde_json::Value| {
+        let view = input_json["accessors"][accessor.as_u64().unwrap() as usize]["bufferView"]
+            .as_u64()
+            .unwrap();
+        input_json["bufferViews"][view as usize]["extensions"]
+            .get("EXT_meshopt_compression")
+            .is_some()
+    };
+    assert_eq!(
+        compressed(&sampler["output"]),
+        input_compressed(&input_sampler["output"]),
+        "the animation stream is kept as it came"
+    );
+    assert_eq!(corner_elements(&out), corner_elements(&plain));
+    let targets = |path: &Path| {
+        let scene = tbn_formats::load(path, &Default::default()).unwrap();
+        scene.primitives[0]
+            .targets
+            .iter()
+            .map(|t| {
+                t.iter()
+                    .map(|a| (a.semantic.clone(), a.data.clone()))
+                    .collect::<Vec<_>>()
+            })
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(targets(&out), targets(&plain));
+    if let (Some(before), Some(after)) = (errors(&file), errors(&out)) {
+        assert!(
+            after <= before,
+            "{after} validator errors, {before} in the input"
+        );
+    }
+}
