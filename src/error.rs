@@ -123,9 +123,6 @@ pub enum Error {
     /// The system refused the memory a step needs (an address-space limit, or no memory left).
     #[error("out of memory: {0}")]
     OutOfMemory(String),
-    /// Two results that should agree do not (CPU versus GPU verification).
-    #[error("verification failed: {0}")]
-    Mismatch(String),
     /// An argument is out of its range: a buffer range too small for what it must hold, a
     /// stride that is not a non-zero multiple of 4, a scratch too small for the mesh.
     #[error("{0}")]

@@ -195,7 +195,7 @@ fn process(
     let mismatch = if args.verify && computed.backend == Ran::Gpu {
         match verify(&scene, algorithm, &computed.results) {
             Ok(_) => false,
-            Err(e) if matches!(e.downcast_ref::<Error>(), Some(Error::Mismatch(_))) => true,
+            Err(e) if e.downcast_ref::<crate::verify::Mismatch>().is_some() => true,
             Err(e) => return Err(e),
         }
     } else {

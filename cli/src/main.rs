@@ -129,9 +129,11 @@ fn main() -> ExitCode {
             if is_broken_pipe(&error) {
                 return ExitCode::SUCCESS;
             }
-            let code = match error.downcast_ref::<Error>() {
-                Some(Error::Mismatch(_)) => 1,
-                _ => 2,
+            // A verification mismatch is 1; bad input, I/O and everything else 2.
+            let code = if error.downcast_ref::<crate::verify::Mismatch>().is_some() {
+                1
+            } else {
+                2
             };
             eprintln!(
                 "tbn: {}",

@@ -3,11 +3,23 @@
 use crate::backend::cpu_results;
 use crate::report::Verification;
 use anyhow::bail;
-use tbn::{Error, Tangents};
+use tbn::Tangents;
 use tbn_formats::Scene;
 
 /// The documented `--verify` tolerance: largest tangent angle between the backends.
 const VERIFY_MAX_DEGREES: f64 = 0.001;
+
+/// GPU results that differ from the CPU reference beyond the tolerance: exit code 1.
+#[derive(Debug)]
+pub(crate) struct Mismatch(String);
+
+impl std::fmt::Display for Mismatch {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "verification failed: {}", self.0)
+    }
+}
+
+impl std::error::Error for Mismatch {}
 
 /// Compares GPU results with the CPU reference; `Err(Mismatch)` beyond the tolerance.
 pub(crate) fn verify(
@@ -53,7 +65,7 @@ pub(crate) fn verify(
     };
     if max_angle > VERIFY_MAX_DEGREES || w_mismatches > 0 || split_mismatches > 0 {
         eprintln!("tbn: verify: {}", serde_json::to_string(&report)?);
-        bail!(Error::Mismatch(format!(
+        bail!(Mismatch(format!(
             "GPU and CPU differ: max angle {max_angle:.6} degrees, {w_mismatches} w mismatches, {split_mismatches} primitives split differently"
         )));
     }
