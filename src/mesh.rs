@@ -112,7 +112,7 @@ impl Adjacency {
     }
 
     /// The corners (index-buffer positions) around vertex `v`.
-    pub fn corners_of(&self, v: usize) -> &[u32] {
+    pub(crate) fn corners_of(&self, v: usize) -> &[u32] {
         &self.corners[self.offsets[v] as usize..self.offsets[v + 1] as usize]
     }
 }

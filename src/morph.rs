@@ -96,7 +96,7 @@ pub fn displacements(base: &Tangents, morphed: &Tangents) -> TargetTangents {
 /// [`displacements`] from plain buffers, the (indices, tangents) of the base and of the morphed
 /// mesh: what an engine reads back from two GPU recordings (the base's buffers and the
 /// displaced ones) gives the CPU's bits.
-pub fn displacements_of(
+pub(crate) fn displacements_of(
     (base_indices, base_tangents): (&[u32], &[[f32; 4]]),
     (morphed_indices, morphed_tangents): (&[u32], &[[f32; 4]]),
 ) -> TargetTangents {

@@ -280,12 +280,12 @@ pub fn snorm8(x: f32) -> i8 {
 }
 
 /// glTF's decoding of a normalized signed 16-bit integer.
-pub fn unsnorm16(c: i16) -> f32 {
+pub(crate) fn unsnorm16(c: i16) -> f32 {
     (c as f32 / 32767.0).max(-1.0)
 }
 
 /// glTF's decoding of a normalized signed 8-bit integer.
-pub fn unsnorm8(c: i8) -> f32 {
+pub(crate) fn unsnorm8(c: i8) -> f32 {
     (c as f32 / 127.0).max(-1.0)
 }
 

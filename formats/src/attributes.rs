@@ -117,7 +117,7 @@ impl RawAttribute {
     }
 
     /// [`RawAttribute::gather`] into `out` (`source.len() * stride` zeroed bytes).
-    pub fn gather_into(&self, source: &[u32], stride: usize, out: &mut [u8]) {
+    pub(crate) fn gather_into(&self, source: &[u32], stride: usize, out: &mut [u8]) {
         for (slot, &s) in out.chunks_exact_mut(stride).zip(source) {
             let start = s as usize * self.element_size;
             slot[..self.element_size].copy_from_slice(&self.data[start..start + self.element_size]);

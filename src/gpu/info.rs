@@ -11,14 +11,14 @@ pub const INFO_WORDS: usize = 12;
 /// then four problem reports of two words each: `1 +` the position of the first offender (0:
 /// none) and its value (an index, or a coordinate's bits).
 pub(super) mod word {
-    pub const SPLITS: usize = 0;
-    pub const FALLBACKS: usize = 1;
-    pub const DEGENERATE: usize = 2;
-    pub const MIRRORED: usize = 3;
+    pub(crate) const SPLITS: usize = 0;
+    pub(crate) const FALLBACKS: usize = 1;
+    pub(crate) const DEGENERATE: usize = 2;
+    pub(crate) const MIRRORED: usize = 3;
     /// The first corner whose index is not below the vertex count.
-    pub const BAD_INDEX: usize = 4;
+    pub(crate) const BAD_INDEX: usize = 4;
     /// The first vertex with a non-finite position, uv and normal coordinate.
-    pub const NON_FINITE: [(usize, &str); 3] = [(6, "POSITION"), (8, "TEXCOORD"), (10, "NORMAL")];
+    pub(crate) const NON_FINITE: [(usize, &str); 3] = [(6, "POSITION"), (8, "TEXCOORD"), (10, "NORMAL")];
 }
 
 /// What the info buffer's header says about one recorded mesh.

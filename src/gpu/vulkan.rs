@@ -14,10 +14,10 @@ pub(super) fn vulkan_error(call: &str, result: vk::Result) -> Error {
 }
 
 /// Windows per binding; `PARTS` in `shaders/common.glsl`.
-pub const PARTS: usize = 3;
+pub(crate) const PARTS: usize = 3;
 
 /// Bindings in the descriptor set layout; `shaders/common.glsl` declares them.
-pub const BINDINGS: usize = 9;
+pub(crate) const BINDINGS: usize = 9;
 
 pub(super) const WORKGROUP_SIZE: u64 = 64;
 
