@@ -326,16 +326,7 @@ fn the_preview_places_each_instance_at_its_node() {
     ]);
     doc["scenes"] = serde_json::json!([{ "nodes": [0, 1] }]);
     doc["scene"] = 0.into();
-    std::fs::write(
-        dir.path().join("two.gltf"),
-        serde_json::to_vec(&doc).unwrap(),
-    )
-    .unwrap();
-    let out = std::process::Command::new(fixtures::tbn_exe())
-        .args(["preview", "two.gltf", "-o", "two.png", "--size", "256x256"])
-        .current_dir(dir.path())
-        .output()
-        .unwrap();
+    let out = preview_document(dir.path(), &doc, "two");
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(
         out.status.success(),
@@ -351,6 +342,31 @@ fn the_preview_places_each_instance_at_its_node() {
         difference(&one, &two, None).0 > 1.0,
         "the two instances change the picture"
     );
+}
+
+/// `tbn preview NAME.gltf -o NAME.png --size 256x256` in `dir` on `doc`, written there first.
+fn preview_document(
+    dir: &std::path::Path,
+    doc: &serde_json::Value,
+    name: &str,
+) -> std::process::Output {
+    std::fs::write(
+        dir.join(format!("{name}.gltf")),
+        serde_json::to_vec(doc).unwrap(),
+    )
+    .unwrap();
+    std::process::Command::new(fixtures::tbn_exe())
+        .args([
+            "preview",
+            &format!("{name}.gltf"),
+            "-o",
+            &format!("{name}.png"),
+            "--size",
+            "256x256",
+        ])
+        .current_dir(dir)
+        .output()
+        .unwrap()
 }
 
 /// Stripes of normals tilted left and right (`side` x `side`, 8-pixel stripes), as a PNG.
@@ -392,23 +408,7 @@ fn each_primitive_is_drawn_with_its_own_normal_texture() {
     let preview = |name: &str, material: serde_json::Value| {
         let mut doc = base.clone();
         doc["materials"] = serde_json::json!([material]);
-        std::fs::write(
-            dir.path().join(format!("{name}.gltf")),
-            serde_json::to_vec(&doc).unwrap(),
-        )
-        .unwrap();
-        let out = std::process::Command::new(fixtures::tbn_exe())
-            .args([
-                "preview",
-                &format!("{name}.gltf"),
-                "-o",
-                &format!("{name}.png"),
-                "--size",
-                "256x256",
-            ])
-            .current_dir(dir.path())
-            .output()
-            .unwrap();
+        let out = preview_document(dir.path(), &doc, name);
         assert!(out.status.success(), "{}", fixtures::stderr(&out));
         decode(dir.path().join(format!("{name}.png")).to_str().unwrap())
     };
@@ -477,16 +477,7 @@ fn each_primitive_is_drawn_with_its_own_normal_texture() {
     ]);
     doc["scenes"] = serde_json::json!([{ "nodes": [0, 1] }]);
     doc["scene"] = 0.into();
-    std::fs::write(
-        dir.path().join("two.gltf"),
-        serde_json::to_vec(&doc).unwrap(),
-    )
-    .unwrap();
-    let out = std::process::Command::new(fixtures::tbn_exe())
-        .args(["preview", "two.gltf", "-o", "two.png", "--size", "256x256"])
-        .current_dir(dir.path())
-        .output()
-        .unwrap();
+    let out = preview_document(dir.path(), &doc, "two");
     let (stdout, stderr) = (String::from_utf8_lossy(&out.stdout), fixtures::stderr(&out));
     assert!(out.status.success(), "{stderr}");
     assert!(stdout.contains("in 4 placed primitive(s)"), "{stdout}");

@@ -18,7 +18,8 @@ pub(super) mod word {
     /// The first corner whose index is not below the vertex count.
     pub(crate) const BAD_INDEX: usize = 4;
     /// The first vertex with a non-finite position, uv and normal coordinate.
-    pub(crate) const NON_FINITE: [(usize, &str); 3] = [(6, "POSITION"), (8, "TEXCOORD"), (10, "NORMAL")];
+    pub(crate) const NON_FINITE: [(usize, &str); 3] =
+        [(6, "POSITION"), (8, "TEXCOORD"), (10, "NORMAL")];
 }
 
 /// What the info buffer's header says about one recorded mesh.
