@@ -248,6 +248,16 @@ fn compressed_as_the_input(dir: &Path, input: &Path, out: &Path, here: &str) {
     assert_eq!(corner_elements(&kept), corner_elements(input), "{here}");
 }
 
+/// Whether accessor `accessor` of `json` reads an EXT_meshopt_compression bufferView.
+fn compressed(json: &serde_json::Value, accessor: &serde_json::Value) -> bool {
+    let view = json["accessors"][accessor.as_u64().unwrap() as usize]["bufferView"]
+        .as_u64()
+        .unwrap();
+    json["bufferViews"][view as usize]["extensions"]
+        .get("EXT_meshopt_compression")
+        .is_some()
+}
+
 /// A torus with a morph target and an animation of its weight, as a `.glb`.
 fn morphing_torus(dir: &Path) -> PathBuf {
     fixtures::generate_torus(dir, "torus.glb", 2000);
@@ -342,30 +352,14 @@ fn compressed_morph_targets_and_animations_stay_compressed() {
     );
     let json = fixtures::glb_json(&out);
     let primitive = &json["meshes"][0]["primitives"][0];
-    let compressed = |accessor: &serde_json::Value| {
-        let view = json["accessors"][accessor.as_u64().unwrap() as usize]["bufferView"]
-            .as_u64()
-            .unwrap();
-        json["bufferViews"][view as usize]["extensions"]
-            .get("EXT_meshopt_compression")
-            .is_some()
-    };
-    assert!(compressed(&primitive["targets"][0]["POSITION"]));
-    assert!(compressed(&primitive["targets"][0]["TANGENT"]));
+    assert!(compressed(&json, &primitive["targets"][0]["POSITION"]));
+    assert!(compressed(&json, &primitive["targets"][0]["TANGENT"]));
     let input_json = fixtures::glb_json(&file);
-    let sampler = &json["animations"][0]["samplers"][0];
-    let input_sampler = &input_json["animations"][0]["samplers"][0];
-    let input_compressed = |accessor: &serde_json::Value| {
-        let view = input_json["accessors"][accessor.as_u64().unwrap() as usize]["bufferView"]
-            .as_u64()
-            .unwrap();
-        input_json["bufferViews"][view as usize]["extensions"]
-            .get("EXT_meshopt_compression")
-            .is_some()
-    };
+    let output = &json["animations"][0]["samplers"][0]["output"];
+    let input_output = &input_json["animations"][0]["samplers"][0]["output"];
     assert_eq!(
-        compressed(&sampler["output"]),
-        input_compressed(&input_sampler["output"]),
+        compressed(&json, output),
+        compressed(&input_json, input_output),
         "the animation stream is kept as it came"
     );
     assert_eq!(corner_elements(&out), corner_elements(&plain));

@@ -174,23 +174,7 @@ fn preview_with_normal_map(
         doc["materials"] = serde_json::json!([{ "normalTexture": { "index": 0 } }]);
         doc["meshes"][0]["primitives"][0]["material"] = 0.into();
     }
-    std::fs::write(
-        dir.join(format!("{name}.gltf")),
-        serde_json::to_vec(&doc).unwrap(),
-    )
-    .unwrap();
-    let out = std::process::Command::new(fixtures::tbn_exe())
-        .args([
-            "preview",
-            &format!("{name}.gltf"),
-            "-o",
-            &format!("{name}.png"),
-            "--size",
-            "256x256",
-        ])
-        .current_dir(dir)
-        .output()
-        .unwrap();
+    let out = preview_document(dir, &doc, name);
     assert!(
         out.status.success(),
         "{}",
@@ -205,32 +189,13 @@ fn a_jpeg_normal_map_lights_the_preview_as_the_same_png_does() {
         return;
     }
     let dir = tempfile::tempdir().unwrap();
-    // Stripes of normals tilted left and right, 64 x 64.
     let side = 64u32;
-    let rgb: Vec<u8> = (0..side * side)
-        .flat_map(|i| {
-            if (i % side) / 8 % 2 == 0 {
-                [200, 128, 200]
-            } else {
-                [56, 128, 200]
-            }
-        })
-        .collect();
+    let rgb = stripes_rgb(side);
     let mut jpeg = Vec::new();
     jpeg_encoder::Encoder::new(&mut jpeg, 100)
         .encode(&rgb, side as u16, side as u16, jpeg_encoder::ColorType::Rgb)
         .unwrap();
-    let mut png_bytes = Vec::new();
-    {
-        let mut encoder = png::Encoder::new(&mut png_bytes, side, side);
-        encoder.set_color(png::ColorType::Rgb);
-        encoder.set_depth(png::BitDepth::Eight);
-        encoder
-            .write_header()
-            .unwrap()
-            .write_image_data(&rgb)
-            .unwrap();
-    }
+    let png_bytes = stripes_png(side);
     let from_jpeg = preview_with_normal_map(dir.path(), "jpeg", Some(("image/jpeg", &jpeg)));
     let from_png = preview_with_normal_map(dir.path(), "png", Some(("image/png", &png_bytes)));
     let procedural = preview_with_normal_map(dir.path(), "none", None);
@@ -369,9 +334,9 @@ fn preview_document(
         .unwrap()
 }
 
-/// Stripes of normals tilted left and right (`side` x `side`, 8-pixel stripes), as a PNG.
-fn stripes_png(side: u32) -> Vec<u8> {
-    let rgb: Vec<u8> = (0..side * side)
+/// Stripes of normals tilted left and right (`side` x `side`, 8-pixel stripes), RGB8.
+fn stripes_rgb(side: u32) -> Vec<u8> {
+    (0..side * side)
         .flat_map(|i| {
             if (i % side) / 8 % 2 == 0 {
                 [200, 128, 200]
@@ -379,7 +344,11 @@ fn stripes_png(side: u32) -> Vec<u8> {
                 [56, 128, 200]
             }
         })
-        .collect();
+        .collect()
+}
+
+/// [`stripes_rgb`] as a PNG.
+fn stripes_png(side: u32) -> Vec<u8> {
     let mut png_bytes = Vec::new();
     let mut encoder = png::Encoder::new(&mut png_bytes, side, side);
     encoder.set_color(png::ColorType::Rgb);
@@ -387,7 +356,7 @@ fn stripes_png(side: u32) -> Vec<u8> {
     encoder
         .write_header()
         .unwrap()
-        .write_image_data(&rgb)
+        .write_image_data(&stripes_rgb(side))
         .unwrap();
     png_bytes
 }
