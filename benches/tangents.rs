@@ -100,8 +100,7 @@ fn measure(
         _ => 5,
     };
     let normals = tbn::normals::input_normals(mesh);
-    let adjacency = tbn::mesh::Adjacency::build(&mesh.indices, mesh.vertex_count());
-    let unit = tbn::normals::unit_normals(mesh, &adjacency);
+    let unit = tbn::normals::unit_normals(mesh);
     let algorithms = [tbn::Algorithm::Mikktspace, tbn::Algorithm::Lengyel];
     // Seconds per method: bevy, meshopt compatible, meshopt default, floor, then per algorithm
     // cpu x1, cpu, gpu.

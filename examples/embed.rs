@@ -67,7 +67,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .zip(&tangents)
         .map(|(&s, &t)| (mesh.positions[s as usize], mesh.uvs[s as usize], t))
         .collect();
-    let reference = tbn::mikktspace::compute(&mesh, "torus")?;
+    let reference = tbn::Algorithm::Mikktspace.compute_cpu(&mesh, "torus")?;
     let identical = tangents
         .iter()
         .zip(&reference.tangents)

@@ -52,7 +52,7 @@ impl<'a> CpuOptions<'a> {
 
 /// Validates `mesh` and computes its tangents on the CPU as `options` say. `context` names it in
 /// errors; [`crate::Error::OutOfMemory`] when the system refuses
-/// [`Algorithm::cpu_working_memory`] (checked before anything is allocated).
+/// its working memory (checked before anything is allocated).
 ///
 /// `mesh` is a [`&Mesh`](crate::Mesh) or a [`MeshView`] of buffers that live elsewhere (an
 /// engine's interleaved vertices, read where they lie).

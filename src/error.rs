@@ -1,6 +1,5 @@
-//! The library's one error type: every failure names the file or primitive, the element and the problem.
-
-use std::path::PathBuf;
+//! The library's error type: every failure names the mesh, the element and the problem, or the
+//! Vulkan call and its result. Files are the `tbn-formats` crate's, with its own error.
 
 /// What is wrong with a mesh, found by [`crate::Mesh::validate`] before any math runs.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -83,24 +82,6 @@ pub enum Error {
         /// What is wrong.
         problem: MeshProblem,
     },
-    /// A file could not be parsed or breaks its format's rules.
-    #[error("{}: {message}", path.display())]
-    /// The file, and what is wrong with it.
-    Format {
-        /// The file.
-        path: PathBuf,
-        /// What is wrong.
-        message: String,
-    },
-    /// Reading or writing a file failed.
-    #[error("{}: {source}", path.display())]
-    Io {
-        /// The file.
-        path: PathBuf,
-        #[source]
-        /// The operating system's error.
-        source: std::io::Error,
-    },
     /// A Vulkan call failed; `result` is what it returned (`ERROR_DEVICE_LOST`,
     /// `ERROR_OUT_OF_DEVICE_MEMORY`, ...).
     #[cfg(feature = "gpu")]
@@ -138,14 +119,6 @@ pub enum Error {
 }
 
 impl Error {
-    /// A [`Error::Format`] for `path`.
-    pub fn format(path: impl Into<PathBuf>, message: impl Into<String>) -> Self {
-        Error::Format {
-            path: path.into(),
-            message: message.into(),
-        }
-    }
-
     /// Whether the device or the driver's host side ran out of memory (an
     /// [`Error::GpuOutOfMemory`], or a Vulkan call that returned an out-of-memory result).
     pub fn is_gpu_out_of_memory(&self) -> bool {
@@ -158,14 +131,6 @@ impl Error {
                     | ash::vk::Result::ERROR_OUT_OF_HOST_MEMORY
             ),
             _ => false,
-        }
-    }
-
-    /// An [`Error::Io`] for `path`.
-    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
-        Error::Io {
-            path: path.into(),
-            source,
         }
     }
 }

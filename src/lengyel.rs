@@ -24,7 +24,7 @@
 //!    `+1` group keeps the vertex, the `-1` group gets a new vertex appended after the originals.
 //!    Every triangle's three corners therefore share `w`.
 //!
-//! Before step 1 every vertex normal is normalised ([`crate::normals::unit_normal`]); a zero-length one is
+//! Before step 1 every vertex normal is normalised ([`crate::normals::unit_normals`]); a zero-length one is
 //! replaced by the normalised sum of its faces' `p × q`.
 //!
 //! **Fallback.** When a group has no usable tangent (only degenerate faces, an isolated vertex,
@@ -45,21 +45,22 @@ use std::sync::atomic::{AtomicBool, Ordering::Relaxed};
 
 /// Lengyel's per-face frame: tangent, bitangent, (unnormalised) normal and the UV determinant.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct FaceFrame {
+pub(crate) struct FaceFrame {
     /// Lengyel's tangent `(p t2 - q t1) / det`.
-    pub t: Vec3,
+    pub(crate) t: Vec3,
     /// Lengyel's bitangent `(q s1 - p s2) / det`.
-    pub b: Vec3,
+    pub(crate) b: Vec3,
     /// The unnormalised face normal `p × q`.
-    pub n: Vec3,
+    pub(crate) n: Vec3,
     /// The UV determinant `s1 t2 - s2 t1`.
-    pub det: f32,
+    pub(crate) det: f32,
 }
 
 impl FaceFrame {
     /// Lengyel's tangent-space matrix, rows `t`, `n`, `b` (in that order): multiplying a world
     /// vector by it (`matrix * v`) gives the vector in tangent space.
-    pub fn tangent_space_matrix(&self) -> Mat3 {
+    #[cfg(test)]
+    pub(crate) fn tangent_space_matrix(&self) -> Mat3 {
         rows_to_matrix(self.t, self.n, self.b)
     }
 }
@@ -78,7 +79,7 @@ pub fn vertex_tangent_space_matrix(normal: [f32; 3], tangent: [f32; 4]) -> Mat3 
 }
 
 /// Lengyel's formula for one triangle (corners in counter-clockwise order).
-pub fn face_frame(v: [Vec3; 3], uv: [Vec2; 3]) -> FaceFrame {
+pub(crate) fn face_frame(v: [Vec3; 3], uv: [Vec2; 3]) -> FaceFrame {
     let p = v[1] - v[0];
     let q = v[2] - v[0];
     let n = cross(p, q);
@@ -512,7 +513,7 @@ mod gpu_recipe {
 
 /// Runs steps 1-4 on the CPU (rayon across faces and vertices; the result does not depend on the
 /// thread count). `context` names the mesh in errors.
-pub fn compute<'a>(mesh: impl Into<MeshView<'a>>, context: &str) -> Result<Tangents> {
+pub(crate) fn compute<'a>(mesh: impl Into<MeshView<'a>>, context: &str) -> Result<Tangents> {
     let mesh = mesh.into();
     let prepared = prepare(mesh, context)?;
     Ok(compute_prepared(mesh, &prepared))

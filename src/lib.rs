@@ -11,31 +11,30 @@
 #![warn(missing_docs)]
 
 mod algorithm;
-pub mod cpu;
-pub mod error;
+mod cpu;
+mod error;
 pub mod generate;
 #[cfg(feature = "gpu")]
 pub mod gpu;
 pub mod lengyel;
 pub mod math;
-pub mod memory;
-pub mod mesh;
+mod memory;
+mod mesh;
 pub mod mikktspace;
 pub mod morph;
 pub mod normals;
 pub mod packing;
-pub(crate) mod parallel;
-pub mod tangents;
-pub mod view;
+mod parallel;
+mod tangents;
+mod view;
 
 pub use algorithm::Algorithm;
-pub use cpu::{CpuOptions, Threads};
+pub use cpu::{compute, CpuOptions, Threads};
 pub use error::{Error, MeshProblem, Result};
-pub use memory::ensure_memory;
-
+pub use memory::{address_space_limit, ensure_memory};
 pub use mesh::Mesh;
-pub use tangents::{Stats, Tangents};
-pub use view::{MeshView, Strided, Uvs};
+pub use tangents::{angle_degrees, MorphTangents, Stats, Tangents};
+pub use view::{Attribute, MeshView, Strided, Uvs};
 
 /// The README's code blocks, compiled and run as doctests.
 #[cfg(all(doctest, feature = "gpu"))]

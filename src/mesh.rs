@@ -56,7 +56,7 @@ impl<'a> From<&'a Mesh> for MeshView<'a> {
 ///
 /// GPU twin: the `adjacency_offsets` / `adjacency_corners` buffers of `shaders/vertex_frames.comp`.
 #[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Adjacency {
+pub(crate) struct Adjacency {
     /// Start of each vertex's corners in `corners`; `vertex_count + 1` entries.
     pub offsets: Vec<u32>,
     /// Corner indices (face * 3 + k), grouped by vertex, ascending.
@@ -65,7 +65,7 @@ pub struct Adjacency {
 
 impl Adjacency {
     /// Builds the adjacency for `vertex_count` vertices. Indices must be validated.
-    pub fn build(indices: &[u32], vertex_count: usize) -> Self {
+    pub(crate) fn build(indices: &[u32], vertex_count: usize) -> Self {
         Self::build_in_parts(indices, vertex_count, parts(indices.len()))
     }
 

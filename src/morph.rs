@@ -11,8 +11,6 @@
 use crate::tangents::Tangents;
 use crate::Mesh;
 
-pub use crate::tangents::MorphTangents;
-
 /// A target's tangents on the base's split.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TargetTangents {

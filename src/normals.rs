@@ -1,5 +1,5 @@
 //! Vertex normals as the math uses them: the mesh's own or angle-weighted smooth ones
-//! ([`input_normals`]), normalised and repaired where they cannot be ([`unit_normal`]). Both
+//! ([`input_normals`]), normalised and repaired where they cannot be ([`unit_normals`]). Both
 //! algorithms and the GPU's `sort_normals` pass start from these.
 
 use crate::error::Result;
@@ -63,20 +63,9 @@ fn map_input_normals<T: Send>(
     }
 }
 
-/// Step 0 for vertex `vertex` (GPU: `sort_normals.comp`): its input normal normalised; a zero
-/// or non-finite one is replaced by the normalised sum of the unnormalised normals `p × q` of
-/// its faces, in adjacency order, and by +Z when that is zero too.
-pub fn unit_normal(
-    positions: impl Attribute<3>,
-    indices: &[u32],
-    normals: impl Attribute<3>,
-    adjacency: &Adjacency,
-    vertex: usize,
-) -> [f32; 3] {
-    repaired_normal(positions, indices, normals.at(vertex), adjacency, vertex)
-}
-
-/// [`unit_normal`] of vertex `vertex` whose input normal is `input`.
+/// Step 0 for vertex `vertex` whose input normal is `input` (GPU: `sort_normals.comp`): the
+/// input normalised; a zero or non-finite one is replaced by the normalised sum of the
+/// unnormalised normals `p × q` of its faces, in adjacency order, and by +Z when that is zero too.
 fn repaired_normal(
     positions: impl Attribute<3>,
     indices: &[u32],
@@ -96,8 +85,11 @@ fn repaired_normal(
     normalized(sum).unwrap_or(Vec3::Z).to_array()
 }
 
-/// [`unit_normal`] for every vertex.
-pub fn unit_normals<'a>(mesh: impl Into<MeshView<'a>>, adjacency: &Adjacency) -> Vec<[f32; 3]> {
+/// [`unit_normals`] over a given vertex adjacency.
+pub(crate) fn unit_normals_over<'a>(
+    mesh: impl Into<MeshView<'a>>,
+    adjacency: &Adjacency,
+) -> Vec<[f32; 3]> {
     let mesh = mesh.into();
     map_input_normals(&mesh, |v, input| {
         repaired_normal(mesh.positions, mesh.indices, input, adjacency, v)
@@ -106,16 +98,27 @@ pub fn unit_normals<'a>(mesh: impl Into<MeshView<'a>>, adjacency: &Adjacency) ->
 
 /// Everything a backend needs besides the mesh itself: its unit normals.
 #[derive(Debug, Clone)]
-pub struct Prepared {
-    /// Unit vertex normals ([`unit_normal`]).
-    pub normals: Vec<[f32; 3]>,
+pub(crate) struct Prepared {
+    /// Unit vertex normals ([`unit_normals`]).
+    pub(crate) normals: Vec<[f32; 3]>,
 }
 
-/// Validates the mesh and computes its unit normals ([`unit_normals`]; an adjacency is built for
-/// them only when some input normal cannot be normalised).
-pub fn prepare<'a>(mesh: impl Into<MeshView<'a>>, context: &str) -> Result<Prepared> {
+/// Validates the mesh and computes its unit normals ([`unit_normals`]).
+pub(crate) fn prepare<'a>(mesh: impl Into<MeshView<'a>>, context: &str) -> Result<Prepared> {
     let mesh = mesh.into();
     validate(&mesh, context)?;
+    Ok(Prepared {
+        normals: unit_normals(mesh),
+    })
+}
+
+/// The unit normal the math uses at every vertex (step 0, GPU: `sort_normals.comp`): the
+/// [`input_normals`] normalised ([`crate::math::normalized`]); a zero or non-finite one is
+/// replaced by the normalised sum of the unnormalised normals `p × q` of its faces, in
+/// adjacency order, and by +Z when that is zero too. The mesh is not validated: indices must be
+/// in range. An adjacency is built only when some input normal cannot be normalised.
+pub fn unit_normals<'a>(mesh: impl Into<MeshView<'a>>) -> Vec<[f32; 3]> {
+    let mesh = mesh.into();
     // One pass, which notes whether some normal cannot be normalised.
     let unusable = AtomicBool::new(false);
     let direct: Vec<[f32; 3]> = map_input_normals(&mesh, |_, input| {
@@ -128,12 +131,10 @@ pub fn prepare<'a>(mesh: impl Into<MeshView<'a>>, context: &str) -> Result<Prepa
         )
     });
     if !unusable.into_inner() {
-        return Ok(Prepared { normals: direct });
+        return direct;
     }
     let adjacency = Adjacency::build(mesh.indices, mesh.vertex_count());
-    Ok(Prepared {
-        normals: unit_normals(mesh, &adjacency),
-    })
+    unit_normals_over(mesh, &adjacency)
 }
 
 impl Mesh {

@@ -147,16 +147,9 @@ impl TangentFormat {
         }
     }
 
-    /// The tangents stored for a glTF `TANGENT`, little-endian, `4 words()` bytes each; `None`
-    /// for a format glTF has no type for.
-    pub fn encode_for_gltf(self, tangents: &[[f32; 4]]) -> Option<Vec<u8>> {
-        self.gltf_component_type()?;
-        let mut bytes = vec![0; tangents.len() * self.words() * 4];
-        self.encode_for_gltf_into(tangents, &mut bytes);
-        Some(bytes)
-    }
-
-    /// [`TangentFormat::encode_for_gltf`] written into `out`, `4 words()` bytes per tangent.
+    /// The tangents stored for a glTF `TANGENT` (a format with a
+    /// [`TangentFormat::gltf_component_type`]), little-endian, written into `out`, `4 words()`
+    /// bytes per tangent.
     pub fn encode_for_gltf_into(self, tangents: &[[f32; 4]], out: &mut [u8]) {
         let words = self.words();
         for (&t, bytes) in tangents.iter().zip(out.chunks_exact_mut(words * 4)) {
@@ -400,7 +393,13 @@ mod tests {
     #[test]
     fn gltf_bytes_exist_only_for_gltf_types() {
         let t = [[0.0, 1.0, 0.0, 1.0]];
-        let sizes = TangentFormat::ALL.map(|f| f.encode_for_gltf(&t).map(|b| b.len()));
+        let sizes = TangentFormat::ALL.map(|f| {
+            f.gltf_component_type().map(|_| {
+                let mut bytes = vec![0; 4 * f.words()];
+                f.encode_for_gltf_into(&t, &mut bytes);
+                bytes.len()
+            })
+        });
         assert_eq!(sizes, [Some(16), Some(8), Some(4), None, None]);
     }
 }

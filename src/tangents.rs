@@ -80,7 +80,7 @@ impl Tangents {
 /// a target that moves no position or normal (its tangents are the base's).
 pub type MorphTangents = Vec<Option<Vec<[f32; 3]>>>;
 
-pub use crate::view::validate;
+pub(crate) use crate::view::validate;
 
 /// Angle in degrees between the xyz parts of two tangents (in f64, for comparisons).
 pub fn angle_degrees(a: [f32; 4], b: [f32; 4]) -> f64 {

@@ -168,7 +168,7 @@ impl<'a> Uvs<'a> {
 
     /// The v-up coordinate of vertex `i`.
     #[inline(always)]
-    pub fn get(&self, i: usize) -> [f32; 2] {
+    pub(crate) fn get(&self, i: usize) -> [f32; 2] {
         let [u, v] = self.values.get(i);
         if self.v_down {
             [u, 1.0 - v]
@@ -178,13 +178,8 @@ impl<'a> Uvs<'a> {
     }
 
     /// Number of vertices.
-    pub fn len(&self) -> usize {
+    pub(crate) fn len(&self) -> usize {
         self.values.len()
-    }
-
-    /// Whether there are none.
-    pub fn is_empty(&self) -> bool {
-        self.values.is_empty()
     }
 }
 
@@ -279,7 +274,7 @@ impl<'a> MeshView<'a> {
 }
 
 /// [`MeshView::validate`] plus "at least one triangle", as the error both backends report.
-pub fn validate(mesh: &MeshView, context: &str) -> Result<()> {
+pub(crate) fn validate(mesh: &MeshView, context: &str) -> Result<()> {
     mesh.validate().map_err(|problem| Error::InvalidMesh {
         context: context.to_string(),
         problem,

@@ -285,3 +285,73 @@ fn no_module_cycle_and_no_library_file_over_700_lines() {
     }
     assert!(problems.is_empty(), "{}", problems.join("\n"));
 }
+
+/// The `pub` item declarations (functions and methods, types, traits, constants, modules; not
+/// fields or variants, and not `pub use`, which declares nothing: it names an item counted where
+/// it is declared) that a build with the default features compiles in the crate under `root`:
+/// unit-test files, the test-hook file `testing.rs` and items under `#[cfg(test)]` or
+/// `#[cfg(feature = "testing")]` do not count. Every public item of the crate is counted once.
+fn public_declarations(root: &Path) -> Vec<String> {
+    let kinds = [
+        "fn ",
+        "unsafe fn ",
+        "struct ",
+        "enum ",
+        "union ",
+        "const ",
+        "static ",
+        "type ",
+        "trait ",
+        "mod ",
+        "macro ",
+    ];
+    let mut found = Vec::new();
+    for (module, path) in modules(root) {
+        let file = path.file_name().unwrap().to_string_lossy();
+        if file == "tests.rs" || file == "testing.rs" {
+            continue;
+        }
+        let code = code_of(&path);
+        let lines: Vec<&str> = code.lines().collect();
+        for (i, line) in lines.iter().enumerate() {
+            let Some(rest) = line.trim_start().strip_prefix("pub ") else {
+                continue;
+            };
+            if !kinds.iter().any(|k| rest.starts_with(k)) {
+                continue;
+            }
+            let attributes = lines[..i]
+                .iter()
+                .rev()
+                .map(|l| l.trim())
+                .take_while(|l| l.starts_with("#[") || l.is_empty());
+            let test_only = attributes
+                .into_iter()
+                .any(|a| a == "#[cfg(test)]" || a == "#[cfg(feature = \"testing\")]");
+            if !test_only {
+                found.push(format!("{}: {}", name(&module), rest.trim()));
+            }
+        }
+    }
+    found
+}
+
+#[test]
+fn the_library_declares_at_most_140_public_items() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    for (crate_dir, most) in [("src", 140), ("formats/src", 40)] {
+        let found = public_declarations(&root.join(crate_dir));
+        if std::env::var_os("TBN_ARCH_PUBLIC").is_some() {
+            println!("{crate_dir}: {} public declarations", found.len());
+            for item in &found {
+                println!("  {item}");
+            }
+        }
+        assert!(
+            found.len() <= most,
+            "{crate_dir} declares {} public items, more than {most}: make what no user calls \
+             pub(crate) (TBN_ARCH_PUBLIC=1 cargo test --test architecture -- --nocapture lists them)",
+            found.len()
+        );
+    }
+}

@@ -173,7 +173,9 @@ fn nothing_is_lost_and_split_vertices_carry_every_attribute() {
     let scene = io::load(&input, &Limits::default()).unwrap();
     let primitive = &scene.primitives[0];
     // The normal texture names TEXCOORD_1, whose right quad is mirrored.
-    let result = tbn::mikktspace::compute(&primitive.mesh, &primitive.label).unwrap();
+    let result = tbn::Algorithm::Mikktspace
+        .compute_cpu(&primitive.mesh, &primitive.label)
+        .unwrap();
     assert_eq!(
         result.stats.split_vertices, 2,
         "the two vertices on the mirror seam"
@@ -331,7 +333,9 @@ fn replaced_attributes_are_dropped_and_every_other_reference_is_renumbered() {
 
     let scene = io::load(&input, &Limits::default()).unwrap();
     let primitive = &scene.primitives[0];
-    let result = tbn::mikktspace::compute(&primitive.mesh, &primitive.label).unwrap();
+    let result = tbn::Algorithm::Mikktspace
+        .compute_cpu(&primitive.mesh, &primitive.label)
+        .unwrap();
     let output = dir.path().join("pruned.glb");
     io::write_gltf(
         &scene,
@@ -402,7 +406,11 @@ fn strips_and_fans_become_triangles_and_points_pass_through() {
     let results: Vec<_> = scene
         .primitives
         .iter()
-        .map(|p| tbn::mikktspace::compute(&p.mesh, &p.label).unwrap())
+        .map(|p| {
+            tbn::Algorithm::Mikktspace
+                .compute_cpu(&p.mesh, &p.label)
+                .unwrap()
+        })
         .collect();
     let output = dir.path().join("modes.glb");
     io::write_gltf(&scene, &results, &output, Default::default()).unwrap();
@@ -462,7 +470,11 @@ fn obj_objects_become_meshes_with_material_names() {
     let results: Vec<_> = scene
         .primitives
         .iter()
-        .map(|p| tbn::mikktspace::compute(&p.mesh, &p.label).unwrap())
+        .map(|p| {
+            tbn::Algorithm::Mikktspace
+                .compute_cpu(&p.mesh, &p.label)
+                .unwrap()
+        })
         .collect();
     let output = dir.path().join("two.glb");
     io::write_gltf(&scene, &results, &output, Default::default()).unwrap();

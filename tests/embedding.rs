@@ -11,11 +11,11 @@ mod engine;
 
 use ash::vk;
 use engine::{Engine, Layout};
-use tbn::error::MeshProblem;
 use tbn::gpu::{
     IndexType, PipelineOptions, Scratch, ScratchCapacity, TangentPipelines, VertexStream,
 };
 use tbn::Algorithm;
+use tbn::MeshProblem;
 
 fn engine_with(api_version: u32) -> Option<Engine> {
     let sync = common::validation() == tbn::gpu::Validation::Synchronization;
@@ -538,7 +538,7 @@ fn dropping_a_pending_scratch_or_the_pipelines_early_leaks_instead_of_crashing()
         });
         assert_eq!(before, 2, "one allocation and one pool per scratch");
         let (tangents, indices, _) = engine::read_back(&engine, &outputs);
-        let expected = tbn::lengyel::compute(&mesh, "torus").unwrap();
+        let expected = tbn::Algorithm::Lengyel.compute_cpu(&mesh, "torus").unwrap();
         assert_eq!(bits(&tangents), bits(&expected.tangents));
         assert_eq!(indices, expected.indices);
         for buffer in upload.buffers {
@@ -591,7 +591,9 @@ fn a_mesh_recorded_on_a_worker_thread_is_retired_on_another() {
         // SAFETY: submit() waited on the fence.
         unsafe { scratch.retire() };
         let (tangents, indices, _) = engine::read_back(&engine, &outputs);
-        let expected = tbn::mikktspace::compute(&mesh, "sphere").unwrap();
+        let expected = tbn::Algorithm::Mikktspace
+            .compute_cpu(&mesh, "sphere")
+            .unwrap();
         assert_eq!(bits(&tangents), bits(&expected.tangents));
         assert_eq!(indices, expected.indices);
         drop(scratch);
@@ -647,7 +649,9 @@ fn ten_thousand_meshes_with_one_scratch_allocate_nothing_per_mesh() {
         }
         assert_eq!(most, live, "tbn allocated during a recording");
         let (tangents, _, _) = engine::read_back(&engine, &outputs);
-        let expected = tbn::mikktspace::compute(&mesh, "torus").unwrap();
+        let expected = tbn::Algorithm::Mikktspace
+            .compute_cpu(&mesh, "torus")
+            .unwrap();
         assert_eq!(bits(&tangents), bits(&expected.tangents));
         drop(scratch);
         assert_eq!(core.live_objects(), 0);
@@ -745,7 +749,7 @@ fn final_vertices_equal_a_cpu_copy(
             let most = tbn::gpu::output_sizes(algorithm, v, f).tangents / 16;
             // What the engine would build on the CPU: each output vertex its source's words,
             // its tangent, and the normal tbn used where it replaced the input's.
-            let adjacency = tbn::mesh::Adjacency::build(&mesh.indices, mesh.vertex_count());
+            let unit_normals = tbn::normals::unit_normals(&mesh);
             let cpu: Vec<[u32; WORDS + 4]> = expected
                 .source
                 .iter()
@@ -755,13 +759,7 @@ fn final_vertices_equal_a_cpu_copy(
                     out[..WORDS].copy_from_slice(&words[s as usize]);
                     let normals = mesh.normals.as_ref().unwrap();
                     if tbn::math::normalized(normals[s as usize].into()).is_none() {
-                        let n = tbn::normals::unit_normal(
-                            tbn::Strided::from_slice(&mesh.positions),
-                            &mesh.indices,
-                            tbn::Strided::from_slice(normals),
-                            &adjacency,
-                            s as usize,
-                        );
+                        let n = unit_normals[s as usize];
                         out[3..6].copy_from_slice(&n.map(f32::to_bits));
                     }
                     out[WORDS..].copy_from_slice(&t.map(f32::to_bits));
@@ -921,8 +919,7 @@ fn packed_tangents_written_on_the_gpu_have_the_cpu_encoders_bits() {
         let mut normals = tbn::normals::input_normals(&mesh).into_owned();
         normals[7] = [0.0; 3]; // the QTangent frame is made with tbn's replacement
         mesh.normals = Some(normals);
-        let adjacency = tbn::mesh::Adjacency::build(&mesh.indices, mesh.vertex_count());
-        let unit_normals = tbn::normals::unit_normals(&mesh, &adjacency);
+        let unit_normals = tbn::normals::unit_normals(&mesh);
         let upload = engine::upload(&engine, &mesh, Layout::Interleaved);
         let usage = tbn::gpu::REQUIREMENTS.buffer_usage | vk::BufferUsageFlags::TRANSFER_SRC;
         for algorithm in [Algorithm::Mikktspace, Algorithm::Lengyel] {

@@ -543,10 +543,7 @@ fn integer_tangents_are_quantization_clean_and_read_back_within_their_error() {
         let (stored, stored_indices) = load(&format!("{format}.glb"));
         assert_eq!(stored_indices, indices, "{format}");
         for (a, b) in float.iter().zip(&stored) {
-            assert!(
-                tbn::tangents::angle_degrees(*a, *b) <= bound,
-                "{format}: {a:?} {b:?}"
-            );
+            assert!(tbn::angle_degrees(*a, *b) <= bound, "{format}: {a:?} {b:?}");
             assert_eq!(a[3], b[3], "{format}: w");
         }
         let doc = fixtures::glb_json(&dir.path().join(format!("{format}.glb")));

@@ -55,10 +55,13 @@ fn agreement_with(
     unreached_value: [f32; 4],
     well_conditioned: bool,
 ) -> Agreement {
-    let ours = per_corner(&mikktspace::compute(mesh, "test").unwrap());
+    let ours = per_corner(
+        &tbn::Algorithm::Mikktspace
+            .compute_cpu(mesh, "test")
+            .unwrap(),
+    );
     let ordinary = ordinary_corner(mesh);
-    let adjacency = tbn::mesh::Adjacency::build(&mesh.indices, mesh.vertex_count());
-    let normals = tbn::normals::unit_normals(mesh, &adjacency);
+    let normals = tbn::normals::unit_normals(mesh);
     // MikkTSpace's answer is no tangent at all: its default on corners no group reached, or a
     // zero vector where every face tangent is parallel to the normal (inconsistent normals).
     let unreached = |c: usize| {
@@ -385,8 +388,10 @@ fn opposite_members_and_cancelled_sums() {
             0, 2, 0, 0, 4, 1, 0, 0, 0, 3, 0, 2, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 3, 4,
         ],
     };
-    let out = mikktspace::compute(&mesh, "regression").unwrap();
-    let normals = tbn::normals::prepare(&mesh, "regression").unwrap().normals;
+    let out = tbn::Algorithm::Mikktspace
+        .compute_cpu(&mesh, "regression")
+        .unwrap();
+    let normals = tbn::normals::unit_normals(&mesh);
     for (v, t) in out.tangents.iter().enumerate() {
         let n = glam::Vec3::from(normals[out.source[v] as usize]);
         let xyz = glam::Vec3::new(t[0], t[1], t[2]);
@@ -431,11 +436,14 @@ fn generated_and_corpus_meshes_agree_with_meshopt_compatible() {
     meshes.extend(corpus_meshes());
     eprintln!("| mesh | corners | meshopt within 0.01 deg of bevy | tbn within 0.01 deg of meshopt there | w agree |");
     for (name, mesh) in &meshes {
-        let adjacency = tbn::mesh::Adjacency::build(&mesh.indices, mesh.vertex_count());
-        let normals = tbn::normals::unit_normals(mesh, &adjacency);
+        let normals = tbn::normals::unit_normals(mesh);
         let meshopt = common::meshopt_tangents(mesh, &normals, true);
         let bevy = common::bevy_tangents(mesh, &normals);
-        let ours = per_corner(&mikktspace::compute(mesh, "test").unwrap());
+        let ours = per_corner(
+            &tbn::Algorithm::Mikktspace
+                .compute_cpu(mesh, "test")
+                .unwrap(),
+        );
         let ordinary = ordinary_corner(mesh);
         let close = |a: [f32; 4], b: [f32; 4]| common::angle_degrees(a, b) <= 0.01 && a[3] == b[3];
         let ordinary_count = (0..ours.len()).filter(|&c| ordinary(c)).count();

@@ -89,7 +89,7 @@ fn target_tangents_are_the_morphed_meshs_on_the_base_split() {
         let ours = morphed_corners(&base, &target);
         // Against tbn on the morphed mesh, corner by corner.
         for (c, &v) in morphed.indices.iter().enumerate() {
-            let angle = tbn::tangents::angle_degrees(ours[c], morphed.tangents[v as usize]);
+            let angle = tbn::angle_degrees(ours[c], morphed.tangents[v as usize]);
             assert!(angle <= 0.01, "{algorithm:?} corner {c}: {angle} degrees");
         }
         if algorithm == Algorithm::Mikktspace {
@@ -123,7 +123,7 @@ fn a_folding_target_keeps_the_base_split_and_says_so() {
     let mut exact = 0;
     for (c, &v) in morphed.indices.iter().enumerate() {
         let theirs = morphed.tangents[v as usize];
-        if theirs[3] == ours[c][3] && tbn::tangents::angle_degrees(ours[c], theirs) <= 0.01 {
+        if theirs[3] == ours[c][3] && tbn::angle_degrees(ours[c], theirs) <= 0.01 {
             exact += 1;
         }
     }
@@ -249,7 +249,7 @@ fn the_command_line_writes_target_tangents_the_morphed_mesh_has() {
             let (t, d) = (base[v as usize], tangent_displacement[v as usize]);
             let ours = [t[0] + d[0], t[1] + d[1], t[2] + d[2], t[3]];
             let theirs = morphed.tangents[morphed.indices[c] as usize];
-            let angle = tbn::tangents::angle_degrees(ours, theirs);
+            let angle = tbn::angle_degrees(ours, theirs);
             assert!(
                 angle <= 0.01 && ours[3] == theirs[3],
                 "target {k} corner {c}: {angle} degrees"

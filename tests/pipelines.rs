@@ -104,7 +104,7 @@ fn quantized_and_meshopt_compressed_files_keep_their_attributes_and_match_float(
             for (primitive, (ours, theirs)) in tangents.iter().zip(&reference).enumerate() {
                 assert_eq!(ours.len(), theirs.len(), "{here}");
                 for (corner, (a, b)) in ours.iter().zip(theirs).enumerate() {
-                    let angle = tbn::tangents::angle_degrees(*a, *b);
+                    let angle = tbn::angle_degrees(*a, *b);
                     assert!(
                         angle <= 0.01 && a[3] == b[3],
                         "{here}: primitive {primitive} corner {corner}: {a:?} against {b:?} ({angle} degrees)"

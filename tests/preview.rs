@@ -100,7 +100,9 @@ fn difference(a: &Image, b: &Image, quadrant: Option<u32>) -> (f64, u8) {
 fn torus_matches_the_stored_image() {
     let Some(context) = context() else { return };
     let mesh = tbn::generate::mirrored_torus(48, 24);
-    let tangents = tbn::mikktspace::compute(&mesh, "torus").unwrap();
+    let tangents = tbn::Algorithm::Mikktspace
+        .compute_cpu(&mesh, "torus")
+        .unwrap();
     let image = render(&context, &mesh, &tangents);
     if std::env::var("TBN_UPDATE_GOLDEN").is_ok_and(|v| v == "1") {
         encode(GOLDEN, &image);
@@ -124,10 +126,12 @@ fn torus_matches_the_stored_image() {
 fn broken_tangents_change_the_lighting() {
     let Some(context) = context() else { return };
     let mesh = tbn::generate::mirrored_torus(48, 24);
-    let correct = tbn::mikktspace::compute(&mesh, "torus").unwrap();
+    let correct = tbn::Algorithm::Mikktspace
+        .compute_cpu(&mesh, "torus")
+        .unwrap();
     // Tangents turned 90 degrees about the normal: still unit and orthogonal, but wrong.
     let mut broken = correct.clone();
-    let normals = tbn::normals::prepare(&mesh, "torus").unwrap().normals;
+    let normals = tbn::normals::unit_normals(&mesh);
     for (t, &s) in broken.tangents.iter_mut().zip(&broken.source) {
         let n = glam::Vec3::from(normals[s as usize]);
         let turned = n.cross(glam::Vec3::new(t[0], t[1], t[2]));

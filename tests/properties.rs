@@ -60,7 +60,7 @@ proptest! {
 fn check_invariants(mesh: &Mesh, algorithm: Algorithm) -> Result<(), TestCaseError> {
     {
         let out = algorithm.compute_cpu(mesh, "random").unwrap();
-        let normals = tbn::normals::prepare(mesh, "t").unwrap().normals;
+        let normals = tbn::normals::unit_normals(mesh);
         for (v, t) in out.tangents.iter().enumerate() {
             prop_assert!(t.iter().all(|c| c.is_finite()), "{:?}", t);
             let xyz = Vec3::new(t[0], t[1], t[2]);

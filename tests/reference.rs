@@ -4,8 +4,8 @@
 
 mod common;
 
-use glam::{Vec2, Vec3};
-use tbn::lengyel::{self, face_frame, vertex_tangent_space_matrix};
+use glam::Vec3;
+use tbn::lengyel::vertex_tangent_space_matrix;
 use tbn::{generate, normals};
 use tbn::{Mesh, MeshProblem, Tangents};
 
@@ -25,7 +25,7 @@ fn quad(uvs: [[f32; 2]; 4]) -> Mesh {
 
 /// Checks the invariants every output must satisfy, with the normals the math used.
 fn assert_invariants(mesh: &Mesh, out: &Tangents) {
-    let normals = normals::prepare(mesh, "t").unwrap().normals;
+    let normals = normals::unit_normals(mesh);
     assert_eq!(out.tangents.len(), out.source.len());
     for (v, t) in out.tangents.iter().enumerate() {
         assert!(
@@ -63,40 +63,13 @@ fn assert_invariants(mesh: &Mesh, out: &Tangents) {
 }
 
 #[test]
-fn seed_formula_on_a_flat_quad_gives_known_t_and_b() {
-    // u runs 0 -> 1 over 2 units of x, v 0 -> 1 over 1 unit of y: t = dP/du = (2, 0, 0),
-    // b = dP/dv = (0, 1, 0), n = p x q = (0, 0, 2).
-    let f = face_frame(
-        [
-            Vec3::new(0.0, 0.0, 0.0),
-            Vec3::new(2.0, 0.0, 0.0),
-            Vec3::new(2.0, 1.0, 0.0),
-        ],
-        [
-            Vec2::new(0.0, 0.0),
-            Vec2::new(1.0, 0.0),
-            Vec2::new(1.0, 1.0),
-        ],
-    );
-    assert_eq!(f.t, Vec3::new(2.0, 0.0, 0.0));
-    assert_eq!(f.b, Vec3::new(0.0, 1.0, 0.0));
-    assert_eq!(f.n, Vec3::new(0.0, 0.0, 2.0));
-    assert_eq!(f.det, 1.0);
-    // The seed's matrix has rows t, n, b: it maps t's direction to x, n's to y, b's to z.
-    let m = f.tangent_space_matrix();
-    assert_eq!(m.row(0), f.t);
-    assert_eq!(m.row(1), f.n);
-    assert_eq!(m.row(2), f.b);
-    // A world vector along t lands on tangent-space x, one along n on y, one along b on z.
-    assert_eq!(m * Vec3::X, Vec3::new(2.0, 0.0, 0.0));
-    assert_eq!(m * Vec3::Z, Vec3::new(0.0, 2.0, 0.0));
-    assert_eq!(m * Vec3::Y, Vec3::new(0.0, 0.0, 1.0));
-
-    let out = lengyel::compute(
-        &quad([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]),
-        "quad",
-    )
-    .unwrap();
+fn a_flat_quad_gives_known_tangents_and_the_seed_matrix() {
+    let out = tbn::Algorithm::Lengyel
+        .compute_cpu(
+            &quad([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]),
+            "quad",
+        )
+        .unwrap();
     assert_eq!(out.tangents, vec![[1.0, 0.0, 0.0, 1.0]; 4]);
     assert_eq!(out.stats.split_vertices, 0);
     let vm = vertex_tangent_space_matrix([0.0, 0.0, 1.0], out.tangents[0]);
@@ -108,11 +81,12 @@ fn seed_formula_on_a_flat_quad_gives_known_t_and_b() {
 #[test]
 fn rotated_uvs_rotate_the_tangent() {
     // u runs along +y and v along -x: the tangent is +y and w = +1.
-    let out = lengyel::compute(
-        &quad([[0.0, 1.0], [0.0, 0.0], [1.0, 0.0], [1.0, 1.0]]),
-        "quad",
-    )
-    .unwrap();
+    let out = tbn::Algorithm::Lengyel
+        .compute_cpu(
+            &quad([[0.0, 1.0], [0.0, 0.0], [1.0, 0.0], [1.0, 1.0]]),
+            "quad",
+        )
+        .unwrap();
     for t in &out.tangents {
         assert!(
             common::angle_degrees(*t, [0.0, 1.0, 0.0, 1.0]) < 1e-5,
@@ -136,7 +110,7 @@ fn a_mirrored_pair_splits_the_shared_edge() {
         normals: Some(vec![[0.0, 0.0, 1.0]; 4]),
         indices: vec![0, 1, 2, 1, 3, 2],
     };
-    let out = lengyel::compute(&mesh, "pair").unwrap();
+    let out = tbn::Algorithm::Lengyel.compute_cpu(&mesh, "pair").unwrap();
     assert_eq!(out.stats.mirrored_faces, 1);
     assert_eq!(out.stats.split_vertices, 2, "both shared vertices split");
     assert_eq!(out.source, vec![0, 1, 2, 3, 1, 2]);
@@ -150,12 +124,9 @@ fn a_mirrored_pair_splits_the_shared_edge() {
 fn det_zero_triangle_gets_the_fallback() {
     let mut mesh = quad([[0.5, 0.5]; 4]);
     mesh.indices.truncate(3);
-    let f = face_frame(
-        [Vec3::ZERO, Vec3::X, Vec3::Y],
-        [Vec2::splat(0.5), Vec2::splat(0.5), Vec2::splat(0.5)],
-    );
-    assert_eq!(f.det, 0.0);
-    let out = lengyel::compute(&mesh, "degenerate").unwrap();
+    let out = tbn::Algorithm::Lengyel
+        .compute_cpu(&mesh, "degenerate")
+        .unwrap();
     assert_eq!(out.stats.degenerate_faces, 1);
     assert_eq!(
         out.stats.fallback_vertices, 4,
@@ -171,7 +142,9 @@ fn degenerate_faces_take_their_neighbours_orientation() {
     // A mirrored (w = -1) quad plus a zero-area sliver on its edge: the sliver joins w = -1.
     let mut mesh = quad([[1.0, 0.0], [0.0, 0.0], [0.0, 1.0], [1.0, 1.0]]);
     mesh.indices.extend_from_slice(&[0, 1, 1]);
-    let out = lengyel::compute(&mesh, "sliver").unwrap();
+    let out = tbn::Algorithm::Lengyel
+        .compute_cpu(&mesh, "sliver")
+        .unwrap();
     assert_eq!(out.stats.degenerate_faces, 1);
     assert_eq!(out.stats.split_vertices, 0);
     assert!(out.tangents.iter().all(|t| t[3] == -1.0));
@@ -204,7 +177,7 @@ fn generated_meshes_satisfy_the_invariants() {
         ("mirrored grid", generate::grid(31, 2.0, true)),
     ];
     for (name, mesh) in meshes {
-        let out = lengyel::compute(&mesh, name).unwrap();
+        let out = tbn::Algorithm::Lengyel.compute_cpu(&mesh, name).unwrap();
         assert_invariants(&mesh, &out);
         assert_eq!(out.stats.fallback_vertices, 0, "{name}");
     }
@@ -214,7 +187,7 @@ fn generated_meshes_satisfy_the_invariants() {
 fn torus_splits_exactly_its_mirror_seam() {
     let (major, minor) = (48, 24);
     let mesh = generate::mirrored_torus(major, minor);
-    let out = lengyel::compute(&mesh, "torus").unwrap();
+    let out = tbn::Algorithm::Lengyel.compute_cpu(&mesh, "torus").unwrap();
     // The u = 1 column is shared by a +1 and a -1 quad column; the u = 0 seam is already
     // duplicated in the mesh, so only the middle column splits.
     assert_eq!(out.stats.split_vertices, (minor + 1) as usize);
@@ -286,7 +259,10 @@ fn validation_names_the_problem() {
     ));
     let mut m = good;
     m.indices.clear();
-    let error = lengyel::compute(&m, "empty.obj").unwrap_err().to_string();
+    let error = tbn::Algorithm::Lengyel
+        .compute_cpu(&m, "empty.obj")
+        .unwrap_err()
+        .to_string();
     assert_eq!(error, "empty.obj: the mesh has no triangles");
 }
 
@@ -294,11 +270,8 @@ fn validation_names_the_problem() {
 fn zero_normals_are_replaced_by_smooth_ones() {
     let mut mesh = quad([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]);
     mesh.normals.as_mut().unwrap()[1] = [0.0, 0.0, 0.0];
-    assert_eq!(
-        normals::prepare(&mesh, "t").unwrap().normals[1],
-        [0.0, 0.0, 1.0]
-    );
-    let out = lengyel::compute(&mesh, "quad").unwrap();
+    assert_eq!(normals::unit_normals(&mesh)[1], [0.0, 0.0, 1.0]);
+    let out = tbn::Algorithm::Lengyel.compute_cpu(&mesh, "quad").unwrap();
     assert_invariants(&mesh, &out);
 }
 
@@ -309,7 +282,7 @@ fn huge_coordinates_with_small_triangles_stay_finite() {
         p[0] = 1.0e7 + p[0] * 0.01;
         p[1] = 1.0e7 + p[1] * 0.01;
     }
-    let out = lengyel::compute(&mesh, "far").unwrap();
+    let out = tbn::Algorithm::Lengyel.compute_cpu(&mesh, "far").unwrap();
     assert_invariants(&mesh, &out);
 }
 
@@ -328,7 +301,9 @@ fn corpus_cube_obj_matches_its_expected_tangents() {
     )
     .unwrap();
     let primitive = &scene.primitives[0];
-    let out = lengyel::compute(&primitive.mesh, &primitive.label).unwrap();
+    let out = tbn::Algorithm::Lengyel
+        .compute_cpu(&primitive.mesh, &primitive.label)
+        .unwrap();
     let mut checked = 0;
     for result in expected["results"].as_array().unwrap() {
         let face = result["face"].as_u64().unwrap() as usize;
@@ -383,7 +358,9 @@ fn corpus_cube_glb_matches_its_expected_tangents_with_the_gltf_w_flip() {
         .collect();
     let primitive = &scene.primitives[0];
     let mesh = &primitive.mesh;
-    let out = lengyel::compute(mesh, &primitive.label).unwrap();
+    let out = tbn::Algorithm::Lengyel
+        .compute_cpu(mesh, &primitive.label)
+        .unwrap();
     let mut checked = 0;
     for (corner, e) in values.chunks_exact(4).enumerate() {
         let face = corner / 3;
@@ -422,7 +399,9 @@ fn corpus_mirror_test_agrees_with_blender_on_w_at_every_corner() {
     let stored: Vec<[f32; 4]> = reader.read_tangents().unwrap().collect();
     let indices: Vec<u32> = reader.read_indices().unwrap().into_u32().collect();
     let primitive = &scene.primitives[0];
-    let out = lengyel::compute(&primitive.mesh, &primitive.label).unwrap();
+    let out = tbn::Algorithm::Lengyel
+        .compute_cpu(&primitive.mesh, &primitive.label)
+        .unwrap();
     assert_eq!(indices.len(), out.indices.len());
     let mismatches = indices
         .iter()
@@ -450,7 +429,7 @@ fn tiny_faces_and_tiny_normals_still_give_unit_vectors() {
     for n in mesh.normals.as_mut().unwrap() {
         *n = n.map(|c| c * 1e-30);
     }
-    let out = lengyel::compute(&mesh, "tiny").unwrap();
+    let out = tbn::Algorithm::Lengyel.compute_cpu(&mesh, "tiny").unwrap();
     assert_eq!(out.stats.fallback_vertices, 0);
     assert_invariants(&mesh, &out);
 }
@@ -470,7 +449,7 @@ fn overflowing_coordinates_never_give_nan() {
         normals: Some(vec![[0.0; 3]; 4]),
         indices: vec![0, 1, 2, 1, 3, 2, 0, 2, 3],
     };
-    let out = lengyel::compute(&mesh, "huge").unwrap();
+    let out = tbn::Algorithm::Lengyel.compute_cpu(&mesh, "huge").unwrap();
     assert_invariants(&mesh, &out);
 }
 
@@ -481,8 +460,7 @@ fn overflowing_coordinates_never_give_nan() {
 fn the_corners_of_every_triangle_share_w_degenerate_ones_included() {
     for (segments, rings) in [(16, 32), (32, 16), (7, 5)] {
         let mesh = common::pole_row_sphere(segments, rings);
-        let adjacency = tbn::mesh::Adjacency::build(&mesh.indices, mesh.vertex_count());
-        let normals = tbn::normals::unit_normals(&mesh, &adjacency);
+        let normals = tbn::normals::unit_normals(&mesh);
         let meshopt = common::meshopt_tangents(&mesh, &normals, true);
         for algorithm in tbn::Algorithm::ALL {
             let out = algorithm.compute_cpu(&mesh, "sphere").unwrap();

@@ -111,7 +111,7 @@ unsafe fn compute(
         tbn_core::Threads::CurrentPool
     };
     let options = tbn_core::CpuOptions::new(algorithm(flags)?).on(threads);
-    Ok(tbn_core::cpu::compute(mesh, &options, "mesh")?)
+    Ok(tbn_core::compute(mesh, &options, "mesh")?)
 }
 
 /// Tangents per corner: `result` receives `index_count * 4` floats, the tangent xyz and w

@@ -90,8 +90,7 @@ pub struct tbn_mesh_output {
 
 /// Most engine streams a `tbn_final_vertices` copies.
 pub const TBN_MAX_VERTEX_COPIES: u32 = 8;
-const _: () =
-    assert!(TBN_MAX_VERTEX_COPIES as usize == tbn_core::gpu::final_vertices::MAX_VERTEX_COPIES);
+const _: () = assert!(TBN_MAX_VERTEX_COPIES as usize == tbn_core::gpu::MAX_VERTEX_COPIES);
 
 /// `tbn_final_vertices.flags`: write the tangents.
 pub const TBN_FINAL_TANGENTS: u32 = 1;

@@ -130,8 +130,12 @@ fn a_c_engine_gets_the_rust_results_bit_for_bit_and_every_bad_input_its_status()
     assert!(run.status.success(), "engine.c failed:\n{stdout}\n{stderr}");
 
     let n = mesh.indices.len();
-    let mikktspace = tbn_core::mikktspace::compute(&mesh, "torus").unwrap();
-    let lengyel = tbn_core::lengyel::compute(&mesh, "torus").unwrap();
+    let mikktspace = tbn_core::Algorithm::Mikktspace
+        .compute_cpu(&mesh, "torus")
+        .unwrap();
+    let lengyel = tbn_core::Algorithm::Lengyel
+        .compute_cpu(&mesh, "torus")
+        .unwrap();
     let mut results = Reader(std::fs::read(dir.path().join("results.bin")).unwrap(), 0);
     assert_eq!(
         results.words(4 * n),

@@ -51,7 +51,7 @@ pub(crate) fn cpu_results(
         let mut tangents = algorithm.compute_cpu(&p.mesh, &p.label)?;
         if !p.targets.is_empty() {
             let (targets, lines) = scene.target_tangents(p, &tangents, |mesh, label| {
-                algorithm.compute_cpu(mesh, label)
+                Ok(algorithm.compute_cpu(mesh, label)?)
             })?;
             tangents.morph_targets = targets;
             notes.extend(lines);
@@ -176,9 +176,7 @@ fn gpu_results(
         let mut tangents = tangents;
         if !primitive.targets.is_empty() {
             let (targets, lines) = scene.target_tangents(primitive, &tangents, |mesh, label| {
-                device
-                    .compute(mesh, algorithm, label)
-                    .map(|(tangents, _)| tangents)
+                Ok(device.compute(mesh, algorithm, label)?.0)
             })?;
             tangents.morph_targets = targets;
             notes.extend(lines);

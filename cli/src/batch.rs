@@ -64,18 +64,22 @@ fn mesh_files(
     seen: &mut HashSet<FileId>,
     outside_links: &mut Vec<PathBuf>,
 ) -> anyhow::Result<Vec<PathBuf>> {
-    let canonical_root = root.canonicalize().map_err(|e| Error::io(root, e))?;
+    let canonical_root = root
+        .canonicalize()
+        .map_err(|e| tbn_formats::Error::io(root, e))?;
     let mut found = Vec::new();
     let mut stack = vec![root.to_path_buf()];
     if let Some(id) = FileId::of(root) {
         seen.insert(id);
     }
     while let Some(folder) = stack.pop() {
-        let entries = std::fs::read_dir(&folder).map_err(|e| Error::io(&folder, e))?;
+        let entries = std::fs::read_dir(&folder).map_err(|e| tbn_formats::Error::io(&folder, e))?;
         for entry in entries {
-            let entry = entry.map_err(|e| Error::io(&folder, e))?;
+            let entry = entry.map_err(|e| tbn_formats::Error::io(&folder, e))?;
             let path = entry.path();
-            let file_type = entry.file_type().map_err(|e| Error::io(&path, e))?;
+            let file_type = entry
+                .file_type()
+                .map_err(|e| tbn_formats::Error::io(&path, e))?;
             if file_type.is_symlink() {
                 match path.canonicalize() {
                     Ok(target) if target.starts_with(&canonical_root) => {}
@@ -202,7 +206,7 @@ fn process(
         false
     };
     if let Some(parent) = job.output.parent() {
-        std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, e))?;
+        std::fs::create_dir_all(parent).map_err(|e| tbn_formats::Error::io(parent, e))?;
     }
     tbn_formats::write_gltf_consuming(
         scene,
@@ -233,7 +237,7 @@ pub fn run(args: &RunArgs, out_dir: &Path) -> anyhow::Result<ExitCode> {
     let created = first_missing_folder(out_dir);
     // Each worker's first allocation happens here, not inside a file's job.
     crate::threads::touch_worker_heaps();
-    std::fs::create_dir_all(out_dir).map_err(|e| Error::io(out_dir, e))?;
+    std::fs::create_dir_all(out_dir).map_err(|e| tbn_formats::Error::io(out_dir, e))?;
     let algorithm = args.algorithm;
     let backend = effective_backend(args);
     let gpu = match backend {

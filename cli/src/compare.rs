@@ -126,7 +126,7 @@ pub(crate) fn compare(
             let (valid_a, valid_b) = (valid(ta), valid(tb));
             invalid[0] += usize::from(!valid_a);
             invalid[1] += usize::from(!valid_b);
-            let angle = match tbn::tangents::angle_degrees(*ta, *tb) {
+            let angle = match tbn::angle_degrees(*ta, *tb) {
                 angle if valid_a && valid_b && !angle.is_nan() => angle,
                 _ => 180.0,
             };

@@ -27,7 +27,7 @@ pub(crate) fn generate(kind: MeshKind, output: &Path, triangles: u64) -> anyhow:
     }
     tbn_formats::check_output(output, &[])?;
     // The mesh (about 40 bytes a triangle with its normals) and the file being assembled.
-    tbn::memory::ensure_memory(
+    tbn::ensure_memory(
         (triangles as usize).saturating_mul(100),
         &format!("generate: {triangles} triangles"),
     )?;

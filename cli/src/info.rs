@@ -36,7 +36,7 @@ pub(crate) fn info(input: &Path, as_json: bool, limits: &Limits) -> anyhow::Resu
     let scene = tbn_formats::load(input, limits)?;
     let mut rows = Vec::new();
     for primitive in &scene.primitives {
-        let tangents = tbn::mikktspace::compute(&primitive.mesh, &primitive.label)?;
+        let tangents = tbn::Algorithm::Mikktspace.compute_cpu(&primitive.mesh, &primitive.label)?;
         let stats = tangents.stats;
         let (zero_area, zero_uv_area) = degenerate_kinds(&primitive.mesh);
         rows.push(json!({

@@ -55,7 +55,7 @@ fn main() -> ExitCode {
     let result = start_worker_threads()
         .and_then(
             |()| match tbn_formats::remove_temporary_files_on_signals() {
-                Err(error @ Error::OutOfMemory(_)) => Err(error.into()),
+                Err(error @ tbn_formats::Error::OutOfMemory(_)) => Err(error.into()),
                 Err(error) => {
                     eprintln!("tbn: warning: {error}");
                     Ok(())
@@ -161,7 +161,7 @@ fn main() -> ExitCode {
 #[cfg(all(target_os = "linux", target_env = "gnu"))]
 fn malloc_settings_read_at_start() {
     use std::os::unix::process::CommandExt;
-    let limited = tbn::memory::address_space_limit().is_some();
+    let limited = tbn::address_space_limit().is_some();
     let tunables = std::env::var("GLIBC_TUNABLES").unwrap_or_default();
     let huge_pages = !limited && !tunables.contains("glibc.malloc.hugetlb");
     let one_heap = limited && std::env::var_os("MALLOC_ARENA_MAX").is_none();

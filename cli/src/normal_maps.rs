@@ -131,7 +131,7 @@ fn pack(images: &[Vec<u8>], side: u32) -> (Option<Image>, Vec<Option<[f32; 4]>>)
     let cell = side / columns;
     let (width, height) = (columns * cell, rows * cell);
     let bytes = (width * height * 4) as usize;
-    if let Err(error) = tbn::memory::ensure_memory(bytes, "the normal maps") {
+    if let Err(error) = tbn::ensure_memory(bytes, "the normal maps") {
         eprintln!("tbn: warning: {error}; the procedural bump is drawn instead");
         return (None, vec![None; images.len()]);
     }
@@ -207,7 +207,7 @@ fn decode_normal_map(bytes: &[u8], side: u32) -> Option<Image> {
         _ => return None,
     };
     let size = (out_width * out_height * 4) as usize;
-    if let Err(error) = tbn::memory::ensure_memory(size.saturating_mul(2), "the normal map") {
+    if let Err(error) = tbn::ensure_memory(size.saturating_mul(2), "the normal map") {
         eprintln!("tbn: warning: {error}; not used");
         return None;
     }
@@ -257,7 +257,7 @@ fn decode_jpeg(bytes: &[u8], side: usize) -> Option<Image> {
     }
     let info = decoder.info()?;
     let size = decoder.output_buffer_size()?;
-    if let Err(error) = tbn::memory::ensure_memory(size.saturating_mul(2), "the normal map") {
+    if let Err(error) = tbn::ensure_memory(size.saturating_mul(2), "the normal map") {
         eprintln!("tbn: warning: {error}; not used");
         return None;
     }

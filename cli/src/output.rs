@@ -37,17 +37,23 @@ pub(crate) fn one_line(error: &anyhow::Error) -> String {
 
 /// What the command line can do about a library error (the library's messages give none).
 fn advice(error: &anyhow::Error) -> &'static str {
-    let library = error
-        .chain()
-        .find_map(|cause| cause.downcast_ref::<Error>());
-    match library {
-        Some(Error::InvalidMesh {
-            problem: tbn::error::MeshProblem::TooLarge { .. },
-            ..
-        }) => " (raise it with --max-elements)",
-        Some(Error::Unsupported(message)) if message.contains("maxStorageBufferRange") => {
-            "; use --backend cpu"
+    for cause in error.chain() {
+        let problem = match (
+            cause.downcast_ref::<tbn_formats::Error>(),
+            cause.downcast_ref::<Error>(),
+        ) {
+            (Some(file), _) => file.mesh_problem(),
+            (None, Some(Error::InvalidMesh { problem, .. })) => Some(problem),
+            (None, Some(Error::Unsupported(message)))
+                if message.contains("maxStorageBufferRange") =>
+            {
+                return "; use --backend cpu";
+            }
+            _ => None,
+        };
+        if let Some(tbn::MeshProblem::TooLarge { .. }) = problem {
+            return " (raise it with --max-elements)";
         }
-        _ => "",
     }
+    ""
 }

@@ -32,7 +32,7 @@ pub(crate) fn worker_threads() -> usize {
         .and_then(|value| value.parse::<usize>().ok())
         .filter(|&threads| threads > 0)
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    match tbn::memory::address_space_limit() {
+    match tbn::address_space_limit() {
         Some(limit) => wanted.min((limit / ADDRESS_SPACE_PER_WORKER).max(1) as usize),
         None => wanted,
     }

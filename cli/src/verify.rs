@@ -48,7 +48,7 @@ pub(crate) fn verify(
         for (a, b) in c.tangents.iter().zip(&g.tangents) {
             total += 1;
             identical += usize::from(a.map(f32::to_bits) == b.map(f32::to_bits));
-            max_angle = max_angle.max(tbn::tangents::angle_degrees(*a, *b));
+            max_angle = max_angle.max(tbn::angle_degrees(*a, *b));
             let length = (b[0] as f64).hypot(b[1] as f64).hypot(b[2] as f64);
             max_length_error = max_length_error.max((length - 1.0).abs());
             w_mismatches += usize::from(a[3] != b[3]);

@@ -141,7 +141,15 @@ impl Engine {
     }
 
     fn memory_type(&self, bits: u32, flags: vk::MemoryPropertyFlags) -> u32 {
-        tbn::gpu::find_memory_type(&self.memory, bits, flags).expect("memory type")
+        // The first allowed type with every flag: types are ordered by preference.
+        (0..self.memory.memory_type_count)
+            .find(|&i| {
+                bits & (1 << i) != 0
+                    && self.memory.memory_types[i as usize]
+                        .property_flags
+                        .contains(flags)
+            })
+            .expect("memory type")
     }
 
     pub fn buffer(

@@ -8,13 +8,13 @@
 //! that name, and the named temporary files of filesystems without `O_TMPFILE`, are removed by
 //! [`remove_temporary_files_on_signals`] when SIGINT, SIGTERM or SIGHUP arrives.
 
+use crate::error::{Error, Result};
 use std::fs::File;
 use std::io::Write;
 use std::os::unix::fs::{MetadataExt, OpenOptionsExt, PermissionsExt};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::sync::Mutex;
-use tbn::error::{Error, Result};
 
 /// A file's identity: the same for every path, link or spelling that leads to it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]

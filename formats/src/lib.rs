@@ -1,10 +1,11 @@
-//! Mesh files: the scene model shared by the loaders and the writer, input limits, safe file
+//! Mesh files: their [`Error`], the scene model shared by the loaders and the writer, input limits, safe file
 //! access inside the input's folder, and the checks before a write. Each concern is a file:
 //! `scene` (the model), `attributes`, `limits`, `load` (the format table), `paths`,
 //! `messages`; the formats are `gltf` and `obj` (with `obj_materials`), meshopt streams
 //! `meshopt`, atomic writes `files`.
 
 mod attributes;
+mod error;
 mod files;
 mod gltf;
 mod limits;
@@ -17,6 +18,7 @@ mod paths;
 mod scene;
 
 pub use attributes::{tangent_problem, RawAttribute, Sparse};
+pub use error::{Error, Result};
 pub use files::{file_size_limit_as_error, remove_temporary_files_on_signals, FileId};
 pub(crate) use files::{folder_of, read_capped};
 pub use gltf::{

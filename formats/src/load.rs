@@ -1,8 +1,8 @@
 //! Loading a mesh file: the format table (by extension, then by content).
 
+use crate::error::{Error, Result};
 use crate::{gltf, obj, read_capped, Limits, Scene};
 use std::path::Path;
-use tbn::error::{Error, Result};
 
 /// Loads an OBJ, glTF or GLB file (by extension, then by content).
 pub fn load(path: &Path, limits: &Limits) -> Result<Scene> {

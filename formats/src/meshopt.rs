@@ -6,9 +6,9 @@
 //! vertices, the new indices and TANGENT) are encoded with meshoptimizer's encoder, in the
 //! input stream's mode, codec version and filter.
 
+use crate::error::{Error, Result};
 use serde_json::Value;
 use std::path::Path;
-use tbn::error::{Error, Result};
 
 /// The extension names, the older first.
 pub(super) const NAMES: [&str; 2] = ["EXT_meshopt_compression", "KHR_meshopt_compression"];
@@ -320,7 +320,7 @@ pub(super) fn decompress(
                 ))
             })?;
         decoded_total += decoded_bytes;
-        tbn::memory::ensure_memory(
+        tbn::ensure_memory(
             decoded_bytes as usize,
             &format!("{}: decoding {what}", path.display()),
         )?;

@@ -6,11 +6,12 @@ use super::{
     folder_of, new_gltf_json, read_capped, resolve_inside, Limits, RawAttribute, Scene,
     ScenePrimitive,
 };
+use crate::error::{Error, Result};
 use std::collections::HashMap;
 use std::path::Path;
-use tbn::error::{Error, MeshProblem, Result};
-use tbn::mesh::Mesh;
 use tbn::normals::smooth_normals;
+use tbn::Mesh;
+use tbn::MeshProblem;
 
 const MISSING: u32 = u32::MAX;
 

@@ -5,12 +5,12 @@
 //! warning, as is every map glTF's core material has no place for. Images are named by their
 //! uri; the writer embeds the ones it can read from the input's folder.
 
+use crate::error::{Error, Result};
 use crate::gltf::percent_encode as percent_encode_name;
 use crate::resolve_inside;
 use serde_json::{json, Value};
 use std::io::Read;
 use std::path::Path;
-use tbn::error::{Error, Result};
 
 /// An MTL map statement's value: its options (`-bm 0.5`, ...) and then the file name (which may
 /// hold spaces).

@@ -1,9 +1,9 @@
 //! File references inside the input's folder, and the checks before a write.
 
+use crate::error::{Error, Result};
 use crate::files::{self, FileId};
 use crate::name_for_message;
 use std::path::{Component, Path, PathBuf};
-use tbn::error::{Error, Result};
 
 /// Resolves a file reference from inside a mesh file (buffer uri, image uri, mtllib) to a
 /// regular file inside `folder`: no scheme, no absolute path, no `..`, no link leaving the

@@ -2,13 +2,12 @@
 //! document (OBJ is converted), its triangle primitives as tbn meshes, and the policy of which
 //! get tangents.
 
+use crate::error::Result;
 use crate::{gltf, Compression, FileId, RawAttribute};
 use serde_json::Value;
 use std::path::PathBuf;
-use tbn::error::Result;
-use tbn::mesh::Mesh;
-use tbn::tangents::Tangents;
-use tbn::view::Strided;
+use tbn::Mesh;
+use tbn::Tangents;
 
 /// One triangle primitive to process.
 #[derive(Debug, Clone)]
@@ -108,7 +107,7 @@ impl Scene {
         primitive: &ScenePrimitive,
         base: &Tangents,
         mut compute: impl FnMut(&Mesh, &str) -> Result<Tangents>,
-    ) -> Result<(tbn::morph::MorphTangents, Vec<String>)> {
+    ) -> Result<(tbn::MorphTangents, Vec<String>)> {
         let mut targets = Vec::with_capacity(primitive.targets.len());
         let mut lines = Vec::new();
         for k in 0..primitive.targets.len() {
@@ -255,7 +254,7 @@ impl Scene {
 }
 
 /// The normals the output's `NORMAL` holds: the file's own, with every zero or non-finite one
-/// (which the math replaced, [`tbn::normals::unit_normal`]) written as its replacement.
+/// (which the math replaced, [`tbn::normals::unit_normals`]) written as its replacement.
 /// Changes only the written float `NORMAL` attribute, not the mesh the math reads, so the
 /// tangents keep their bits. Returns how many normals were replaced.
 fn repair_written_normals(primitive: &mut ScenePrimitive) -> usize {
@@ -276,15 +275,9 @@ fn repair_written_normals(primitive: &mut ScenePrimitive) -> usize {
         return 0;
     }
     let mesh = &primitive.mesh;
-    let adjacency = tbn::mesh::Adjacency::build(&mesh.indices, mesh.vertex_count());
+    let unit_normals = tbn::normals::unit_normals(mesh);
     for &v in &broken {
-        let n = tbn::normals::unit_normal(
-            Strided::from_slice(&mesh.positions),
-            &mesh.indices,
-            Strided::from_slice(normals),
-            &adjacency,
-            v,
-        );
+        let n = unit_normals[v];
         let bytes: &[u8] = bytemuck::cast_slice(&n);
         attribute.data[12 * v..12 * v + 12].copy_from_slice(bytes);
     }

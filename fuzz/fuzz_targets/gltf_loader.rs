@@ -11,7 +11,7 @@ fuzz_target!(|data: &[u8]| {
     let path = Path::new("/nonexistent-tbn-fuzz").join(name);
     if let Ok(scene) = tbn_formats::load_bytes(&path, data, &limits) {
         for primitive in &scene.primitives {
-            let _ = tbn::lengyel::compute(&primitive.mesh, &primitive.label);
+            let _ = tbn::Algorithm::Lengyel.compute_cpu(&primitive.mesh, &primitive.label);
         }
     }
 });

@@ -10,7 +10,7 @@ fuzz_target!(|data: &[u8]| {
     // A path in an empty folder: mtllib lookups find nothing.
     if let Ok(scene) = tbn_formats::load_bytes(Path::new("/nonexistent-tbn-fuzz/fuzz.obj"), data, &limits) {
         for primitive in &scene.primitives {
-            let _ = tbn::lengyel::compute(&primitive.mesh, &primitive.label);
+            let _ = tbn::Algorithm::Lengyel.compute_cpu(&primitive.mesh, &primitive.label);
         }
     }
 });

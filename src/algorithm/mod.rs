@@ -48,7 +48,7 @@ impl Algorithm {
 
     /// An upper bound on the memory the CPU backend allocates for a mesh (the sum of its
     /// per-face and per-vertex arrays, inputs excluded).
-    pub fn cpu_working_memory(self, triangles: usize, vertices: usize) -> usize {
+    pub(crate) fn cpu_working_memory(self, triangles: usize, vertices: usize) -> usize {
         let (per_triangle, per_vertex) = self.descriptor().working_bytes;
         triangles
             .saturating_mul(per_triangle)

@@ -419,38 +419,38 @@ impl Context {
     }
 
     /// The logical device (owned by the context).
-    pub fn device(&self) -> &ash::Device {
+    pub(crate) fn device(&self) -> &ash::Device {
         &self.device
     }
 
     /// The instance (owned by the context).
-    pub fn instance(&self) -> &ash::Instance {
+    pub(crate) fn instance(&self) -> &ash::Instance {
         &self.instance
     }
 
     /// The physical device in use.
-    pub fn physical_device(&self) -> vk::PhysicalDevice {
+    pub(crate) fn physical_device(&self) -> vk::PhysicalDevice {
         self.physical_device
     }
 
     /// The compute queue.
-    pub fn queue(&self) -> vk::Queue {
+    pub(crate) fn queue(&self) -> vk::Queue {
         self.queue
     }
 
     /// The compute queue's family index.
-    pub fn queue_family(&self) -> u32 {
+    pub(crate) fn queue_family(&self) -> u32 {
         self.queue_family
     }
 
     /// Nanoseconds per timestamp tick, or `None` when the queue cannot write timestamps.
-    pub fn timestamp_period(&self) -> Option<f32> {
+    pub(crate) fn timestamp_period(&self) -> Option<f32> {
         self.timestamps.then_some(self.info.timestamp_period)
     }
 
     /// A handle on the validation messages that stays readable after the context is dropped,
     /// to check that teardown itself was clean (leaked objects are reported at vkDestroyDevice).
-    pub fn messages(&self) -> Arc<Mutex<Vec<String>>> {
+    pub(crate) fn messages(&self) -> Arc<Mutex<Vec<String>>> {
         Arc::clone(&self.messages)
     }
 

@@ -19,7 +19,7 @@
 //! ```
 //!
 //! Each pass mirrors a function of [`crate::lengyel`], [`crate::mikktspace`] or
-//! [`crate::mesh::Adjacency`] operation for operation. On lavapipe lengyel is bit-identical to the
+//! `Adjacency` operation for operation. On lavapipe lengyel is bit-identical to the
 //! CPU reference; mikktspace agrees in every split and `w`, and within 0.001 degrees (the GPU's
 //! `acos` is not Rust's).
 //!
@@ -107,7 +107,7 @@ pub const REQUIREMENTS: Requirements = Requirements {
 
 /// Fails with an [`Error::Unsupported`] naming what is missing when the device does not meet
 /// [`REQUIREMENTS`] or lacks a limit the passes rely on.
-pub fn check_support(properties: &vk::PhysicalDeviceProperties) -> Result<()> {
+pub(crate) fn check_support(properties: &vk::PhysicalDeviceProperties) -> Result<()> {
     let name = properties
         .device_name_as_c_str()
         .map_or("the device".into(), |n| n.to_string_lossy().into_owned());

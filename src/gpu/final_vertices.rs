@@ -9,7 +9,7 @@
 //! are `unsafe`.
 
 use super::bindings::{windows, WindowLimits};
-pub use super::buffers::MAX_VERTEX_COPIES;
+use super::buffers::MAX_VERTEX_COPIES;
 use super::buffers::{BufferRange, FinalVertices, MeshInput, MeshOutput};
 use super::vulkan::{compute_layouts, compute_pipeline, dispatch_in_chunks, PARTS};
 use crate::error::{Error, Result};
@@ -21,7 +21,7 @@ pub(super) const FINAL_SETS: usize = MAX_VERTEX_COPIES + 2;
 /// Bindings of the pass's set; `shaders/final_vertices.comp` declares them.
 pub(super) const FINAL_BINDINGS: usize = 7;
 /// Bytes of a `VkDrawIndexedIndirectCommand`.
-pub const DRAW_INDEXED_INDIRECT_BYTES: u64 = 20;
+pub(super) const DRAW_INDEXED_INDIRECT_BYTES: u64 = 20;
 
 /// Push constants; `FinalParams` in the shader. Offsets and strides in words.
 #[repr(C)]

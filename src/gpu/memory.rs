@@ -18,9 +18,8 @@ pub(super) struct Allocation {
 
 /// The first memory type of `properties` allowed by `type_bits` (a resource's
 /// `VkMemoryRequirements::memoryTypeBits`) that has all of `flags`: the search the Vulkan
-/// specification recommends (types are ordered by preference). tbn's allocations use it; an
-/// engine may too.
-pub fn find_memory_type(
+/// specification recommends (types are ordered by preference). tbn's allocations use it.
+pub(crate) fn find_memory_type(
     properties: &vk::PhysicalDeviceMemoryProperties,
     type_bits: u32,
     flags: vk::MemoryPropertyFlags,

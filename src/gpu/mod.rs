@@ -1,46 +1,44 @@
-//! The Vulkan backend: the only module with `unsafe`. [`context`] is the standalone instance and
+//! The Vulkan backend: the only module with `unsafe`. `context` is the standalone instance and
 //! device for the CLI and tests; [`core`] is the embeddable core (both algorithms) that borrows
-//! a device, with its [`scratch`] memory and the [`info`] header it writes; `standalone` runs
+//! a device, with its [`Scratch`] memory and the [`InfoHeader`] it writes; `standalone` runs
 //! the core on tbn's own buffers; [`preview`] renders a mesh's tangents headless.
 //!
 //! Inside the core: `buffers` are the engine's ranges as the core reads and writes them,
 //! `bindings` lays them out over the descriptor windows (safe arithmetic, unit-tested, before
 //! anything is recorded), `pipelines` builds the passes, `record` checks a recording and
-//! records the passes with their barriers, [`final_vertices`] is the optional last pass,
+//! records the passes with their barriers, `final_vertices` is the optional last pass,
 //! `memory` allocates tbn's own buffers, `timings` names each algorithm's stages and `testing`
 //! holds the fault and limit hooks the tests use.
 
 mod bindings;
 mod buffers;
-pub mod chunks;
-pub mod context;
+mod chunks;
+mod context;
 #[cfg(test)]
 mod contract;
 pub mod core;
-pub mod final_vertices;
-pub mod info;
+mod final_vertices;
+mod info;
 mod memory;
 mod passes;
 mod pipelines;
 pub mod preview;
 mod record;
-pub mod scratch;
+mod scratch;
 mod shared;
 mod standalone;
 mod testing;
 mod timings;
 mod vulkan;
 
-pub use self::core::{
-    check_support, PipelineOptions, Requirements, TangentPipelines, REQUIREMENTS,
-};
+pub use self::core::{PipelineOptions, Requirements, TangentPipelines, REQUIREMENTS};
 pub use buffers::{
-    output_sizes, BufferRange, IndexType, MeshInput, MeshOutput, OutputSizes, VertexStream,
+    output_sizes, BufferRange, FinalVertices, IndexType, MeshInput, MeshOutput, OutputSizes,
+    VertexCopy, VertexStream, MAX_VERTEX_COPIES,
 };
-pub use buffers::{FinalVertices, VertexCopy};
 pub use context::{list_devices, Context, ContextOptions, DeviceInfo, DeviceKind, Validation};
 pub use info::{InfoHeader, INFO_WORDS};
-pub use memory::find_memory_type;
+pub(crate) use memory::find_memory_type;
 pub(crate) use passes::{Items, Pass, Recipe, Step};
 pub use scratch::{Scratch, ScratchCapacity};
 pub use shared::Recorded;
@@ -92,7 +90,7 @@ impl Gpu {
         self.context.info()
     }
 
-    /// A handle on the validation messages that outlives the backend (see [`Context::messages`]).
+    /// A handle on the validation messages that outlives the backend (the messages of teardown included).
     pub fn messages(&self) -> std::sync::Arc<std::sync::Mutex<Vec<String>>> {
         self.context.messages()
     }

@@ -48,7 +48,6 @@ pub struct Scratch {
     pub(super) face_offset: u64,
     /// Recorded and not yet retired.
     pub(super) pending: bool,
-    capacity: ScratchCapacity,
 }
 
 impl Scratch {
@@ -82,7 +81,6 @@ impl Scratch {
             face_words: layout.face_words,
             face_offset,
             pending: false,
-            capacity,
         };
         // On error `scratch` is dropped (not pending) and frees what was made.
         let final_descriptors = (FINAL_SETS * FINAL_BINDINGS * PARTS) as u32;
@@ -112,11 +110,6 @@ impl Scratch {
         scratch.final_sets = unsafe { device.allocate_descriptor_sets(&final_info) }
             .map_err(|e| vulkan_error("vkAllocateDescriptorSets", e))?;
         Ok(scratch)
-    }
-
-    /// The largest mesh it serves.
-    pub fn capacity(&self) -> ScratchCapacity {
-        self.capacity
     }
 
     /// Whether a recording uses it and it has not been retired.

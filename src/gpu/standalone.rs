@@ -364,7 +364,7 @@ impl TangentPipelines {
     /// The standalone path: uploads a validated mesh into tbn's own buffers, records the passes
     /// with [`TangentPipelines::record`]'s machinery, submits on `queue`, waits, and downloads
     /// the result. `timestamp_period` is `None` when the queue has no timestamps.
-    pub fn run(
+    pub(crate) fn run(
         &self,
         algorithm: Algorithm,
         queue: vk::Queue,

@@ -30,14 +30,6 @@ pub struct StageTime {
 }
 
 impl GpuTimings {
-    /// The time of the stage named `name`, if it was measured.
-    pub fn stage(&self, name: &str) -> Option<f64> {
-        self.stages
-            .iter()
-            .find(|s| s.name == name)
-            .map(|s| s.milliseconds)
-    }
-
     /// Adds `other`'s times (of the same algorithm) to these, as for the primitives of one file.
     /// Stages add by name; one measured on only one side keeps that side's time.
     pub fn add(&mut self, other: &GpuTimings) {

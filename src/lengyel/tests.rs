@@ -61,3 +61,43 @@ fn lengyel_fused_path_gives_the_bits_of_the_steps_one_by_one() {
         assert!(fused.stats.split_vertices > 0, "{name}: {:?}", fused.stats);
     }
 }
+
+#[test]
+fn seed_formula_on_a_flat_quad_gives_known_t_b_n_and_matrix() {
+    // u runs 0 -> 1 over 2 units of x, v 0 -> 1 over 1 unit of y: t = dP/du = (2, 0, 0),
+    // b = dP/dv = (0, 1, 0), n = p x q = (0, 0, 2).
+    let f = face_frame(
+        [
+            Vec3::new(0.0, 0.0, 0.0),
+            Vec3::new(2.0, 0.0, 0.0),
+            Vec3::new(2.0, 1.0, 0.0),
+        ],
+        [
+            Vec2::new(0.0, 0.0),
+            Vec2::new(1.0, 0.0),
+            Vec2::new(1.0, 1.0),
+        ],
+    );
+    assert_eq!(f.t, Vec3::new(2.0, 0.0, 0.0));
+    assert_eq!(f.b, Vec3::new(0.0, 1.0, 0.0));
+    assert_eq!(f.n, Vec3::new(0.0, 0.0, 2.0));
+    assert_eq!(f.det, 1.0);
+    // The seed's matrix has rows t, n, b: it maps t's direction to x, n's to y, b's to z.
+    let m = f.tangent_space_matrix();
+    assert_eq!(m.row(0), f.t);
+    assert_eq!(m.row(1), f.n);
+    assert_eq!(m.row(2), f.b);
+    // A world vector along t lands on tangent-space x, one along n on y, one along b on z.
+    assert_eq!(m * Vec3::X, Vec3::new(2.0, 0.0, 0.0));
+    assert_eq!(m * Vec3::Z, Vec3::new(0.0, 2.0, 0.0));
+    assert_eq!(m * Vec3::Y, Vec3::new(0.0, 0.0, 1.0));
+}
+
+#[test]
+fn equal_uvs_give_a_zero_determinant() {
+    let f = face_frame(
+        [Vec3::ZERO, Vec3::X, Vec3::Y],
+        [Vec2::splat(0.5), Vec2::splat(0.5), Vec2::splat(0.5)],
+    );
+    assert_eq!(f.det, 0.0);
+}

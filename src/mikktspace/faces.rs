@@ -22,7 +22,7 @@ pub struct FaceInfo {
     pub os: [f32; 3],
     /// The normalised, orientation-signed face bitangent; zero when the face has none.
     pub ot: [f32; 3],
-    /// [`PRESERVING`], [`GROUP_WITH_ANY`], [`DEGENERATE`].
+    /// `PRESERVING`, [`GROUP_WITH_ANY`], [`DEGENERATE`].
     pub flags: u32,
 }
 

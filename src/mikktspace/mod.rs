@@ -12,7 +12,7 @@
 //!    input normal and UV bits (`-0.0` taken as `0.0`; the unit normal where the input had to be
 //!    repaired) are one *welded* vertex, named by its lowest index: MikkTSpace compares what its
 //!    callbacks return, so nothing else a file stores (a second UV set, colours, skin weights)
-//!    keeps copies apart, and normals one bit apart do. The topology below is that of welded vertices ([`Adjacency`] over the welded index
+//!    keeps copies apart, and normals one bit apart do. The topology below is that of welded vertices (`Adjacency` over the welded index
 //!    buffer).
 //! 2. `faces.rs`, [`face_info`] (GPU: `mikk_faces`): a face is *degenerate* when two of its corners
 //!    share a position; it takes no part in the math. Otherwise, with `d1 = p2 - p1`,
@@ -61,7 +61,7 @@
 
 use crate::error::{Error, MeshProblem, Result};
 use crate::mesh::Adjacency;
-use crate::normals::{smooth_normals, unit_normals};
+use crate::normals::{smooth_normals, unit_normals_over};
 use crate::parallel::{fill_blocks, map_indices};
 use crate::tangents::Tangents;
 use crate::view::{Attribute, MeshView, Strided};
@@ -83,7 +83,7 @@ use groups::{groups_of, one_group_frames, slot_vectors_batch, Topology};
 pub(crate) use weld::{weld, WeldNormals};
 
 /// Face flag: the UV area is positive (MikkTSpace's `ORIENT_PRESERVING`).
-pub const PRESERVING: u32 = 1;
+pub(crate) const PRESERVING: u32 = 1;
 /// Face flag: no usable tangent of its own; joins any group (`GROUP_WITH_ANY`).
 pub const GROUP_WITH_ANY: u32 = 2;
 /// Face flag: two corners share a position; excluded from everything.
@@ -156,7 +156,7 @@ fn piece_keys(mesh: &crate::Mesh) -> Vec<u32> {
         ..MeshView::from(mesh)
     };
     let adjacency = Adjacency::build(&mesh.indices, mesh.vertex_count());
-    let normals = unit_normals(view, &adjacency);
+    let normals = unit_normals_over(view, &adjacency);
     let weld_normals = WeldNormals {
         input: view.normals,
         unit: &normals,
@@ -166,7 +166,7 @@ fn piece_keys(mesh: &crate::Mesh) -> Vec<u32> {
 
 /// Validates the mesh and runs steps 1-6 on the CPU (rayon across faces and vertices; the
 /// result does not depend on the thread count). `context` names the mesh in errors.
-pub fn compute<'a>(mesh: impl Into<MeshView<'a>>, context: &str) -> Result<Tangents> {
+pub(crate) fn compute<'a>(mesh: impl Into<MeshView<'a>>, context: &str) -> Result<Tangents> {
     let mesh = mesh.into();
     crate::tangents::validate(&mesh, context)?;
     // A mesh without normals is given smooth ones, as the GPU backend uploads them: they are
@@ -206,7 +206,7 @@ fn compute_with(
         });
     }
     let vertex_adjacency = Adjacency::build(mesh.indices, mesh.vertex_count());
-    let normals = unit_normals(*mesh, &vertex_adjacency);
+    let normals = unit_normals_over(*mesh, &vertex_adjacency);
     let weld_normals = WeldNormals {
         input: mesh.normals,
         unit: &normals,

@@ -32,7 +32,7 @@ impl Steps {
     fn of(mesh: &Mesh) -> Self {
         let view = MeshView::from(mesh);
         let adjacency = Adjacency::build(&mesh.indices, mesh.vertex_count());
-        let normals = unit_normals(mesh, &adjacency);
+        let normals = unit_normals_over(mesh, &adjacency);
         let infos: Vec<FaceInfo> = (0..mesh.triangle_count())
             .map(|f| face_info(view.positions, view.uvs, view.indices, f))
             .collect();

@@ -59,7 +59,7 @@ pub fn corpus() -> PathBuf {
 }
 
 #[allow(unused_imports)]
-pub use tbn::tangents::angle_degrees;
+pub use tbn::angle_degrees;
 
 /// Every .obj, .gltf and .glb under `tests/data`, sorted.
 pub fn corpus_mesh_files() -> Vec<PathBuf> {
@@ -143,8 +143,7 @@ pub fn meshopt_tangents(mesh: &tbn::Mesh, normals: &[[f32; 3]], compatible: bool
 /// each further input is fed one ulp further off (a change of about 1e-5 degrees), so that the
 /// oracle keeps them apart as the C code given the input normals would.
 pub fn mikktspace_oracle(mesh: &tbn::Mesh) -> Vec<[f32; 4]> {
-    let adjacency = tbn::mesh::Adjacency::build(&mesh.indices, mesh.vertex_count());
-    let mut normals = tbn::normals::unit_normals(mesh, &adjacency);
+    let mut normals = tbn::normals::unit_normals(mesh);
     if let Some(input) = &mesh.normals {
         let bits = |v: &[f32]| v.iter().map(|x| (x + 0.0).to_bits()).collect::<Vec<u32>>();
         let mut seen: std::collections::HashMap<Vec<u32>, Vec<Vec<u32>>> = Default::default();

@@ -2,10 +2,10 @@
 //! substitution, as vectors of floats or indices.
 
 use super::FLOAT;
+use crate::error::{Error, Result};
 use crate::{Limits, RawAttribute, Sparse};
 use serde_json::Value;
 use std::path::Path;
-use tbn::error::{Error, Result};
 
 /// What accessor reads need: the document, its buffers and where errors point.
 pub(super) struct Source<'a> {
@@ -78,7 +78,7 @@ const ZERO_FILLED_SLACK: usize = 64 << 20;
 
 /// `bytes` zeroed bytes, or an out-of-memory error naming `what` if the system refuses them.
 fn zeroed(bytes: usize, path: &Path, what: &str) -> Result<Vec<u8>> {
-    tbn::memory::ensure_memory(bytes, &format!("{}: {what}", path.display()))?;
+    tbn::ensure_memory(bytes, &format!("{}: {what}", path.display()))?;
     let mut data = Vec::new();
     data.try_reserve_exact(bytes).map_err(|_| {
         Error::OutOfMemory(format!(

@@ -2,10 +2,10 @@
 
 use super::accessors::{component_size, component_value};
 use super::{ARRAY_BUFFER, FLOAT};
+use crate::error::{Error, Result};
 use crate::meshopt::{encode_indices, encode_rows, stream_json, Stream};
 use crate::{RawAttribute, Scene, Sparse};
 use serde_json::{json, Map, Value};
-use tbn::error::{Error, Result};
 
 /// How one rewritten stream is encoded.
 #[derive(Clone, Copy)]

@@ -1,9 +1,9 @@
 //! What is checked before anything is read: extensions tbn cannot read, and references the
 //! `gltf` crate's validation does not cover.
 
+use crate::error::{Error, Result};
 use serde_json::Value;
 use std::path::Path;
-use tbn::error::{Error, Result};
 
 /// Required extensions that change how geometry is stored, which tbn cannot read (meshopt's
 /// it decodes, `crate::meshopt`).

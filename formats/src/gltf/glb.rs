@@ -1,8 +1,8 @@
 //! The GLB container: its 12-byte header and the JSON and BIN chunks.
 
+use crate::error::{Error, Result};
 use std::ops::Range;
 use std::path::Path;
-use tbn::error::{Error, Result};
 
 pub(super) const GLB_MAGIC: &[u8; 4] = b"glTF";
 

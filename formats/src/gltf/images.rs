@@ -3,10 +3,10 @@
 
 use super::assembly::Assembly;
 use super::uri::{decode_data_uri, percent_decode};
+use crate::error::{Error, Result};
 use crate::{folder_of, read_capped, resolve_inside, FileId, Scene, ScenePrimitive};
 use serde_json::Value;
 use std::path::Path;
-use tbn::error::{Error, Result};
 
 /// The files the document's images name (those that resolve inside the input's folder), which
 /// the writer reads to embed them.
@@ -60,7 +60,7 @@ pub(super) fn embed_images(
                 warnings.push(format!("{what}: {why}; uri kept as the input had it"));
                 continue;
             }
-            tbn::memory::ensure_memory(
+            tbn::ensure_memory(
                 assembly.blob.len() + bytes.len(),
                 &format!("{}: embedding {what}", scene.path.display()),
             )?;
@@ -91,7 +91,7 @@ pub(super) fn embed_images(
                         return Err(Error::format(&scene.path, format!("{what}: {why}")));
                     }
                     // The output buffer grows by the image (and may move while it does).
-                    tbn::memory::ensure_memory(
+                    tbn::ensure_memory(
                         assembly.blob.len() + bytes.len(),
                         &format!("{}: embedding {what}", scene.path.display()),
                     )?;

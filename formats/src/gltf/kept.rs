@@ -6,11 +6,11 @@ use super::assembly::output_buffer;
 use super::assembly::{Assembly, Entry};
 use super::checks::names_no_binary_data;
 use super::uri::percent_decode;
+use crate::error::{Error, Result};
 use crate::meshopt::Stream;
 use crate::{folder_of, read_capped, FileId, Scene};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use tbn::error::{Error, Result};
 
 /// Where a `.gltf` output's buffer goes.
 pub(super) struct BinPlan {

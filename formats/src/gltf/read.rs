@@ -12,6 +12,7 @@ use super::glb::{parse_glb, GLB_MAGIC};
 use super::images::image_files;
 use super::uri::{decode_data_uri, percent_decode};
 use super::FLOAT;
+use crate::error::{Error, Result};
 use crate::{
     folder_of, read_capped, resolve_inside, FileId, Limits, PrimitiveCopy, RawAttribute, Scene,
     ScenePrimitive,
@@ -19,8 +20,7 @@ use crate::{
 use serde_json::{Map, Value};
 use std::borrow::Cow;
 use std::path::Path;
-use tbn::error::{Error, Result};
-use tbn::mesh::Mesh;
+use tbn::Mesh;
 
 /// Loads a glTF or GLB file's contents; owned contents give their BIN chunk to the scene
 /// without a copy.
@@ -485,7 +485,7 @@ fn load_primitive(
                 },
             });
         }
-        tbn::memory::ensure_memory(
+        tbn::ensure_memory(
             listed.saturating_mul(4),
             &format!("{}: {label}: the strip or fan as triangles", path.display()),
         )?;

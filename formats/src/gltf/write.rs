@@ -9,13 +9,13 @@ use super::images::embed_images;
 use super::kept::{keep_input_data, plan_bin};
 use super::uri::percent_encode;
 use super::{ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, FLOAT};
+use crate::error::{Error, Result};
 use crate::files::{write_files, Placement, Target};
 use crate::{FileId, Scene, ScenePrimitive};
 use serde_json::{json, Map, Value};
 use std::path::Path;
-use tbn::error::{Error, Result};
 use tbn::packing::TangentFormat;
-use tbn::tangents::Tangents;
+use tbn::Tangents;
 
 /// Writes `scene` with `results` (one per primitive) to `output` as `.glb` or `.gltf` (+ `.bin`
 /// beside it), atomically. Returns warnings (images that could not be embedded).

@@ -240,7 +240,7 @@ pub fn render(context: &Context, request: &PreviewRequest) -> Result<Image> {
 /// procedural bump (no `map_region`).
 pub fn vertices(mesh: &crate::Mesh, tangents: &crate::Tangents) -> Vec<Vertex> {
     let adjacency = crate::mesh::Adjacency::build(&mesh.indices, mesh.vertex_count());
-    let normals = crate::normals::unit_normals(mesh, &adjacency);
+    let normals = crate::normals::unit_normals_over(mesh, &adjacency);
     let mut copies = vec![0u32; mesh.vertex_count()];
     for &s in &tangents.source {
         copies[s as usize] += 1;
