@@ -339,7 +339,7 @@ fn public_declarations(root: &Path) -> Vec<String> {
 #[test]
 fn the_library_declares_at_most_140_public_items() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    for (crate_dir, most) in [("src", 140), ("formats/src", 40)] {
+    for (crate_dir, most) in [("src", 140), ("formats/src", 45)] {
         let found = public_declarations(&root.join(crate_dir));
         if std::env::var_os("TBN_ARCH_PUBLIC").is_some() {
             println!("{crate_dir}: {} public declarations", found.len());

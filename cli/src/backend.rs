@@ -51,7 +51,9 @@ pub(crate) fn cpu_results(
         let mut tangents = algorithm.compute_cpu(&p.mesh, &p.label)?;
         if !p.targets.is_empty() {
             let (targets, lines) = scene.target_tangents(p, &tangents, |mesh, label| {
-                Ok(algorithm.compute_cpu(mesh, label)?)
+                algorithm
+                    .compute_cpu(mesh, label)
+                    .map_err(anyhow::Error::from)
             })?;
             tangents.morph_targets = targets;
             notes.extend(lines);
@@ -176,7 +178,10 @@ fn gpu_results(
         let mut tangents = tangents;
         if !primitive.targets.is_empty() {
             let (targets, lines) = scene.target_tangents(primitive, &tangents, |mesh, label| {
-                Ok(device.compute(mesh, algorithm, label)?.0)
+                device
+                    .compute(mesh, algorithm, label)
+                    .map(|(tangents, _)| tangents)
+                    .map_err(anyhow::Error::from)
             })?;
             tangents.morph_targets = targets;
             notes.extend(lines);

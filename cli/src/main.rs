@@ -55,7 +55,7 @@ fn main() -> ExitCode {
     let result = start_worker_threads()
         .and_then(
             |()| match tbn_formats::remove_temporary_files_on_signals() {
-                Err(error @ tbn_formats::Error::OutOfMemory(_)) => Err(error.into()),
+                Err(error) if error.is_out_of_memory() => Err(error.into()),
                 Err(error) => {
                     eprintln!("tbn: warning: {error}");
                     Ok(())

@@ -63,6 +63,14 @@ impl Error {
         }
     }
 
+    /// Whether the system refused memory, in the file layer or in the library.
+    pub fn is_out_of_memory(&self) -> bool {
+        matches!(
+            self,
+            Error::OutOfMemory(_) | Error::Library(tbn::Error::OutOfMemory(_))
+        )
+    }
+
     /// The mesh problem, whether the file layer or the library found it.
     pub fn mesh_problem(&self) -> Option<&MeshProblem> {
         match self {

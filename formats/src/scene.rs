@@ -101,13 +101,14 @@ impl Scene {
     /// tangents; see [`tbn::morph`]), each morphed mesh computed by `compute` (the backend
     /// that computed `base`, so that both backends give the same bits): one entry per target,
     /// `None` for a target that moves no position or normal. Also one line per target whose
-    /// folds the base's split or handedness overrides.
-    pub fn target_tangents(
+    /// folds the base's split or handedness overrides. Errors are the backend's type `E` (so
+    /// that a library error reaches the caller as the library's), file errors converted to it.
+    pub fn target_tangents<E: From<crate::Error>>(
         &self,
         primitive: &ScenePrimitive,
         base: &Tangents,
-        mut compute: impl FnMut(&Mesh, &str) -> Result<Tangents>,
-    ) -> Result<(tbn::MorphTangents, Vec<String>)> {
+        mut compute: impl FnMut(&Mesh, &str) -> std::result::Result<Tangents, E>,
+    ) -> std::result::Result<(tbn::MorphTangents, Vec<String>), E> {
         let mut targets = Vec::with_capacity(primitive.targets.len());
         let mut lines = Vec::new();
         for k in 0..primitive.targets.len() {

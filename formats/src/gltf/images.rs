@@ -108,7 +108,7 @@ pub(super) fn embed_images(
                 object.insert("mimeType".into(), mime.into());
             }
             Ok(None) => warnings.push(format!("{what}: unknown image type; uri kept")),
-            Err(e @ Error::OutOfMemory(_)) => return Err(e),
+            Err(e) if e.is_out_of_memory() => return Err(e),
             Err(e) => warnings.push(format!("{e}; uri kept")),
         }
     }
