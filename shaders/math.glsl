@@ -20,14 +20,26 @@ bool finite3(vec3 v) { return finite_vector(v); }
 // math::max_abs.
 float max_abs3(vec3 v) { return max(max(abs(v.x), abs(v.y)), abs(v.z)); }
 
-// math::normalized: divide by the largest component, then by the length; false for a zero or
+// math::NORMALIZE_MIN and math::NORMALIZE_MAX: squared lengths normalised the short way.
+#define NORMALIZE_MIN 1e-30
+#define NORMALIZE_MAX 1e30
+
+// math::normalized: v * (1 / sqrt(v . v)) where v . v is in [NORMALIZE_MIN, NORMALIZE_MAX];
+// otherwise divide by the largest component, then by the length; false for a zero or
 // non-finite vector.
 bool normalized(vec3 v, out vec3 result) {
+    precise float length_squared = dot3(v, v);
+    if (length_squared >= NORMALIZE_MIN && length_squared <= NORMALIZE_MAX) {
+        precise float inverse = 1.0 / sqrt(length_squared);
+        precise vec3 r = v * inverse;
+        result = r;
+        return true;
+    }
     float scale = max_abs3(v);
     if (finite3(v) && scale > 0.0) {
         precise vec3 s = v / scale;
-        precise float length_squared = dot3(s, s);
-        precise vec3 r = s / sqrt(length_squared);
+        precise float s_squared = dot3(s, s);
+        precise vec3 r = s / sqrt(s_squared);
         result = r;
         return true;
     }

@@ -34,10 +34,25 @@ pub(crate) fn max_abs(v: Vec3) -> f32 {
     v.x.abs().max(v.y.abs()).max(v.z.abs())
 }
 
-/// `v` divided by its largest component first, so that tiny or huge vectors normalise without
-/// underflow or overflow: `s / sqrt(s · s)` with `s = v / max_abs(v)`; `None` for a zero or
-/// non-finite `v` (a sum of huge face normals can overflow to infinity or NaN). `normalized` in `shaders/common.glsl`.
+/// Squared lengths in `[NORMALIZE_MIN, NORMALIZE_MAX]` normalise as `v * (1 / sqrt(v · v))`:
+/// inside it no square underflows or overflows enough to matter (the length is at least 1e-15
+/// and at most 1e15). `NORMALIZE_MIN` and `NORMALIZE_MAX` in `shaders/math.glsl`.
+pub(crate) const NORMALIZE_MIN: f32 = 1e-30;
+/// The upper end of the squared lengths [`normalized`] takes the short way.
+pub(crate) const NORMALIZE_MAX: f32 = 1e30;
+
+/// `v` normalised; `None` for a zero or non-finite `v` (a sum of huge face normals can overflow
+/// to infinity or NaN). One square root, one division and three multiplications,
+/// `v * (1 / sqrt(v · v))`, where `v · v` is in `[NORMALIZE_MIN, NORMALIZE_MAX]`; outside it `v`
+/// is first divided by its largest component, `s / sqrt(s · s)` with `s = v / max_abs(v)`, so
+/// that tiny or huge vectors normalise without underflow or overflow. Every step is a correctly
+/// rounded IEEE operation. `normalized` in `shaders/math.glsl`; [`normalized_lanes`] eight at a
+/// time.
 pub fn normalized(v: Vec3) -> Option<Vec3> {
+    let length_squared = dot(v, v);
+    if (NORMALIZE_MIN..=NORMALIZE_MAX).contains(&length_squared) {
+        return Some(v * (1.0 / length_squared.sqrt()));
+    }
     let scale = max_abs(v);
     if v.is_finite() && scale > 0.0 {
         let s = v / scale;
@@ -45,4 +60,35 @@ pub fn normalized(v: Vec3) -> Option<Vec3> {
     } else {
         None
     }
+}
+
+/// Eight vectors, component-major.
+pub(crate) type Lanes3 = [wide::f32x8; 3];
+
+/// [`normalized`] of eight vectors at once, with the same bits lane by lane: the unit vectors,
+/// and the mask of the lanes that have one (the others hold rounding garbage). The scaled form
+/// is computed only when some lane needs it.
+#[inline(always)]
+pub(crate) fn normalized_lanes(v: &Lanes3) -> (Lanes3, wide::f32x8) {
+    use wide::f32x8;
+    let dot = |a: &Lanes3, b: &Lanes3| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+    let length_squared = dot(v, v);
+    let short = length_squared.simd_ge(f32x8::splat(NORMALIZE_MIN))
+        & length_squared.simd_le(f32x8::splat(NORMALIZE_MAX));
+    let inverse = f32x8::ONE / length_squared.sqrt();
+    let unit = v.map(|x| x * inverse);
+    if short.all() {
+        return (unit, short);
+    }
+    let a = v.map(|x| x.abs());
+    let scale = a[0].max(a[1]).max(a[2]);
+    let infinity = f32x8::splat(f32::INFINITY);
+    let scaled = a[0].simd_lt(infinity)
+        & a[1].simd_lt(infinity)
+        & a[2].simd_lt(infinity)
+        & scale.simd_gt(f32x8::ZERO);
+    let s = v.map(|x| x / scale);
+    let length = dot(&s, &s).sqrt();
+    let unit = [0, 1, 2].map(|i| short.bitselect(unit[i], s[i] / length));
+    (unit, short | scaled)
 }

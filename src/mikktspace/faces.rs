@@ -2,7 +2,7 @@
 //! across edges and the orientation of faces without a tangent of their own.
 
 use super::{DEGENERATE, GROUP_WITH_ANY, NO_NEIGHBOR, PRESERVING};
-use crate::math::{dot, normalized};
+use crate::math::{dot, normalized, normalized_lanes};
 use crate::mesh::Adjacency;
 use crate::view::Attribute;
 use glam::{Vec2, Vec3};
@@ -137,11 +137,7 @@ pub(crate) fn face_infos(
         let dot = |a: &V, b: &V| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
         // `normalized` (finite where used) and the magnitude test of its vector.
         let unit_and_magnitude = |v: &V| {
-            let scale = v[0].abs().max(v[1].abs()).max(v[2].abs());
-            let some = scale.simd_gt(f32x8::ZERO);
-            let s = v.map(|x| x / scale);
-            let length = dot(&s, &s).sqrt();
-            let unit = s.map(|x| x / length);
+            let (unit, some) = normalized_lanes(v);
             let magnitude = some & (dot(v, &unit) / area.abs()).abs().simd_gt(minimum);
             (
                 unit.map(|u| some.bitselect(u * sign, f32x8::ZERO)),

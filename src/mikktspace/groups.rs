@@ -5,7 +5,7 @@ use super::faces::{row_links, FaceInfo, SlotFace};
 use super::frames::{corner_contribution, project};
 use super::frames::{final_tangent, CornerFrame, ARC_COSINE_COEFFICIENTS, CANCELLED};
 use super::{DEGENERATE, FALLBACK, GROUP_ID, GROUP_WITH_ANY, NO_NEIGHBOR, W_NEGATIVE};
-use crate::math::{dot, fallback_tangent, max_abs};
+use crate::math::{dot, fallback_tangent, max_abs, normalized_lanes};
 use crate::mesh::Adjacency;
 use crate::view::Attribute;
 use glam::{Vec3, Vec4};
@@ -144,16 +144,8 @@ fn slot_vectors_of_lanes(lanes: &Lanes, out: &mut [SlotVectors]) {
     let project = |n: &V, v: &V| -> V {
         let d = dot(n, v);
         let p = [v[0] - n[0] * d, v[1] - n[1] * d, v[2] - n[2] * d];
-        let a = p.map(|x| x.abs());
-        let scale = a[0].max(a[1]).max(a[2]);
-        let infinity = f32x8::splat(f32::INFINITY);
-        let usable = a[0].simd_lt(infinity)
-            & a[1].simd_lt(infinity)
-            & a[2].simd_lt(infinity)
-            & scale.simd_gt(f32x8::ZERO);
-        let s = p.map(|x| x / scale);
-        let length = dot(&s, &s).sqrt();
-        [0, 1, 2].map(|i| usable.bitselect(s[i] / length, p[i]))
+        let (unit, usable) = normalized_lanes(&p);
+        [0, 1, 2].map(|i| usable.bitselect(unit[i], p[i]))
     };
     const A: [f32; 8] = ARC_COSINE_COEFFICIENTS;
     let lane = |i: usize| f32x8::new(lanes[i]);
@@ -329,11 +321,8 @@ pub(super) fn one_group_frames(
         let projected: V = [0, 1, 2].map(|i| s[i] - n[i] * d);
         let off_normal = dot(&projected, &projected).simd_gt(dot(&s, &s) * f32x8::splat(1e-12));
         // `normalized(projected)`.
-        let scale = max_abs(&projected);
-        let unit_scaled = finite(&projected) & scale.simd_gt(f32x8::ZERO);
-        let p = projected.map(|x| x / scale);
-        let length = dot(&p, &p).sqrt();
-        let unit = p.map(|x| (x / length).to_array());
+        let (unit, unit_scaled) = normalized_lanes(&projected);
+        let unit = unit.map(|x| x.to_array());
         let found = (summed & off_normal & unit_scaled).to_bitmask();
         for (l, &(vertex, group)) in block.iter().enumerate() {
             let frame = if found >> l & 1 != 0 {
