@@ -143,6 +143,21 @@ vec3 project(vec3 n, vec3 v) {
     return normalized(projected, unit) ? unit : projected;
 }
 
+// mikktspace::corner_cosine: the cosine between e1 and e2 projected onto the plane of n, from
+// the unnormalised projections where the product of their squared lengths is in
+// [NORMALIZE_MIN, NORMALIZE_MAX], else from the normalised ones.
+float corner_cosine(vec3 n, vec3 e1, vec3 e2) {
+    precise vec3 q1 = e1 - n * dot3(n, e1);
+    precise vec3 q2 = e2 - n * dot3(n, e2);
+    precise float product = dot3(q1, q1) * dot3(q2, q2);
+    if (product >= NORMALIZE_MIN && product <= NORMALIZE_MAX) {
+        precise float inverse = 1.0 / sqrt(product);
+        precise float c = dot3(q1, q2) * inverse;
+        return c;
+    }
+    return dot3(project(n, e1), project(n, e2));
+}
+
 // mikktspace::arc_cosine (Abramowitz and Stegun 4.4.46), in place of the device's acos.
 float arc_cosine(float x) {
     const float A[8] = float[8](1.5707963, -0.2145988, 0.08897899, -0.050174303, 0.03089188,
@@ -164,9 +179,7 @@ vec4 corner_contribution(vec3 os, vec3 n, Face face, uint k) {
     vec3 p2 = k == 0u ? face.p1 : k == 1u ? face.p2 : face.p0;
     precise vec3 e1 = p0 - p1;
     precise vec3 e2 = p2 - p1;
-    vec3 v1 = project(n, e1);
-    vec3 v2 = project(n, e2);
-    float c = dot3(v1, v2);
+    float c = corner_cosine(n, e1, e2);
     c = isnan(c) ? 0.0 : clamp(c, -1.0, 1.0);
     float angle = arc_cosine(c);
     precise vec3 r = project(n, os) * angle;

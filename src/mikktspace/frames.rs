@@ -5,6 +5,8 @@
 use super::faces::FaceInfo;
 use crate::math::{dot, max_abs, normalized};
 #[cfg(test)]
+use crate::math::{NORMALIZE_MAX, NORMALIZE_MIN};
+#[cfg(test)]
 use crate::view::Attribute;
 use glam::{Vec3, Vec4};
 
@@ -41,9 +43,7 @@ pub(crate) fn corner_contribution(
     let project = |v: Vec3| project(n, v);
     let position = |j: usize| Vec3::from(positions.at(indices[face * 3 + j] as usize));
     let p1 = position(k);
-    let v1 = project(position((k + 2) % 3) - p1);
-    let v2 = project(position((k + 1) % 3) - p1);
-    let cos = dot(v1, v2);
+    let cos = corner_cosine(n, position((k + 2) % 3) - p1, position((k + 1) % 3) - p1);
     let cos = if cos.is_nan() {
         0.0
     } else {
@@ -51,6 +51,23 @@ pub(crate) fn corner_contribution(
     };
     let angle = arc_cosine(cos);
     (project(Vec3::from(info.os)) * angle).extend(angle)
+}
+
+/// The cosine of the angle between edges `e1` and `e2` projected onto the plane of unit `n`:
+/// `p1 · p2 * (1 / sqrt((p1 · p1)(p2 · p2)))` from the unnormalised projections where that
+/// product lies in `[NORMALIZE_MIN, NORMALIZE_MAX]` (one square root and one division instead of
+/// two normalisations), else `project(e1) · project(e2)`. Unclamped; NaN stays NaN.
+/// GPU twin: `corner_cosine` in `shaders/mikk_common.glsl`.
+#[cfg(test)]
+pub(crate) fn corner_cosine(n: Vec3, e1: Vec3, e2: Vec3) -> f32 {
+    let p1 = e1 - n * dot(n, e1);
+    let p2 = e2 - n * dot(n, e2);
+    let product = dot(p1, p1) * dot(p2, p2);
+    if (NORMALIZE_MIN..=NORMALIZE_MAX).contains(&product) {
+        dot(p1, p2) * (1.0 / product.sqrt())
+    } else {
+        dot(project(n, e1), project(n, e2))
+    }
 }
 
 /// A group's sum is *cancelled* when its length is below this share of the summed angles: the

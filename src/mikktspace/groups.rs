@@ -5,7 +5,9 @@ use super::faces::{row_links, FaceInfo, SlotFace};
 use super::frames::{corner_contribution, project};
 use super::frames::{final_tangent, CornerFrame, ARC_COSINE_COEFFICIENTS, CANCELLED};
 use super::{DEGENERATE, FALLBACK, GROUP_ID, GROUP_WITH_ANY, NO_NEIGHBOR, W_NEGATIVE};
-use crate::math::{dot, fallback_tangent, max_abs, normalized_lanes};
+use crate::math::{
+    dot, fallback_tangent, max_abs, normalized_lanes, NORMALIZE_MAX, NORMALIZE_MIN,
+};
 use crate::mesh::Adjacency;
 use crate::view::Attribute;
 use glam::{Vec3, Vec4};
@@ -140,22 +142,32 @@ fn slot_vectors_of_lanes(lanes: &Lanes, out: &mut [SlotVectors]) {
     use wide::f32x8;
     type V = [f32x8; 3];
     let dot = |a: &V, b: &V| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-    // `project`: `v - n (n . v)`, normalised as `normalized` does, else left as it is.
-    let project = |n: &V, v: &V| -> V {
+    // `v - n (n . v)`, and `project`: that normalised as `normalized` does, else left as it is.
+    let in_plane = |n: &V, v: &V| -> V {
         let d = dot(n, v);
-        let p = [v[0] - n[0] * d, v[1] - n[1] * d, v[2] - n[2] * d];
+        [v[0] - n[0] * d, v[1] - n[1] * d, v[2] - n[2] * d]
+    };
+    let project = |p: V| -> V {
         let (unit, usable) = normalized_lanes(&p);
         [0, 1, 2].map(|i| usable.bitselect(unit[i], p[i]))
     };
     const A: [f32; 8] = ARC_COSINE_COEFFICIENTS;
     let lane = |i: usize| f32x8::new(lanes[i]);
     let n = [lane(0), lane(1), lane(2)];
-    let tangent = project(&n, &[lane(3), lane(4), lane(5)]);
-    let bitangent = project(&n, &[lane(6), lane(7), lane(8)]);
-    // corner_contribution and arc_cosine.
-    let v1 = project(&n, &[lane(9), lane(10), lane(11)]);
-    let v2 = project(&n, &[lane(12), lane(13), lane(14)]);
-    let cos = dot(&v1, &v2);
+    let tangent = project(in_plane(&n, &[lane(3), lane(4), lane(5)]));
+    let bitangent = project(in_plane(&n, &[lane(6), lane(7), lane(8)]));
+    // corner_contribution: `corner_cosine`, then arc_cosine.
+    let p1 = in_plane(&n, &[lane(9), lane(10), lane(11)]);
+    let p2 = in_plane(&n, &[lane(12), lane(13), lane(14)]);
+    let product = dot(&p1, &p1) * dot(&p2, &p2);
+    let short = product.simd_ge(f32x8::splat(NORMALIZE_MIN))
+        & product.simd_le(f32x8::splat(NORMALIZE_MAX));
+    let cos = dot(&p1, &p2) * (f32x8::ONE / product.sqrt());
+    let cos = if short.all() {
+        cos
+    } else {
+        short.bitselect(cos, dot(&project(p1), &project(p2)))
+    };
     let cos = cos
         .is_nan()
         .bitselect(f32x8::ZERO, cos.max(f32x8::splat(-1.0)).min(f32x8::ONE));
