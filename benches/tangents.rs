@@ -1,6 +1,7 @@
 //! `cargo bench`: tbn against the tools people use, in one run. Not part of the test suite.
 //!
-//! For generated meshes (a smooth sphere, a noisy grid, a mirrored grid) of 10k to 4M
+//! For generated meshes (a smooth sphere, a noisy grid, a mirrored grid, the noisy grid
+//! unindexed: every corner its own vertex) of 10k to 4M
 //! triangles (10M with `TBN_BENCH_MAX=10000000`) and the corpus files, it measures for both algorithms the CPU reference single- and
 //! multi-threaded, the GPU backend (upload, each pass, download from timestamp queries), the
 //! peers (meshoptimizer 1.3's `meshopt_generateTangents` through the `meshopt` crate, in its
@@ -43,6 +44,18 @@ fn floor(mesh: &Mesh) -> f32 {
     sum
 }
 
+/// `mesh` with every corner its own vertex (copies identical in position, normal and uv), as
+/// exporters that write unindexed triangles give it: everything welds.
+fn unindexed(mesh: &Mesh) -> Mesh {
+    let each = |values: &[[f32; 3]]| mesh.indices.iter().map(|&v| values[v as usize]).collect();
+    Mesh {
+        positions: each(&mesh.positions),
+        uvs: mesh.indices.iter().map(|&v| mesh.uvs[v as usize]).collect(),
+        normals: mesh.normals.as_deref().map(each),
+        indices: (0..mesh.indices.len() as u32).collect(),
+    }
+}
+
 struct Row {
     algorithm: tbn::Algorithm,
     mesh: String,
@@ -54,6 +67,9 @@ struct Row {
     meshopt: f64,
     meshopt_default: f64,
     floor: f64,
+    /// The lowest and highest per-round ratio of meshopt compatible's time to tbn's on one
+    /// thread and on all (each round runs both, one after the other).
+    spread: [(f64, f64); 2],
     /// Shares of corners of tbn's (and bevy's) tangents within 0.01 degrees of meshopt
     /// Compatible's, and with its w (mikktspace rows).
     agreement: Option<[f64; 4]>,
@@ -105,35 +121,39 @@ fn measure(
     // Seconds per method: bevy, meshopt compatible, meshopt default, floor, then per algorithm
     // cpu x1, cpu, gpu.
     let mut best = [f64::INFINITY; 10];
+    // This round's seconds per method, for the per-round ratios.
+    let mut round = [f64::INFINITY; 10];
+    let mut ratios: [Vec<f64>; 4] = Default::default();
     let mut timings = [None, None];
     let mut gpu_failed = [false; 2];
-    let time = |slot: usize, best: &mut [f64; 10], f: &mut dyn FnMut()| {
+    let time = |slot: usize, best: &mut [f64; 10], round: &mut [f64; 10], f: &mut dyn FnMut()| {
         let started = Instant::now();
         f();
-        best[slot] = best[slot].min(started.elapsed().as_secs_f64());
+        round[slot] = started.elapsed().as_secs_f64();
+        best[slot] = best[slot].min(round[slot]);
     };
     let (mut meshopt_result, mut bevy_result, mut tbn_result) = (Vec::new(), Vec::new(), None);
     for _ in 0..runs {
-        time(0, &mut best, &mut || {
+        time(0, &mut best, &mut round, &mut || {
             bevy_result = common::bevy_tangents(mesh, &normals)
         });
-        time(1, &mut best, &mut || {
+        time(1, &mut best, &mut round, &mut || {
             meshopt_result = common::meshopt_tangents(mesh, &unit, true)
         });
-        time(2, &mut best, &mut || {
+        time(2, &mut best, &mut round, &mut || {
             std::hint::black_box(common::meshopt_tangents(mesh, &unit, false));
         });
-        time(3, &mut best, &mut || {
+        time(3, &mut best, &mut round, &mut || {
             std::hint::black_box(floor(mesh));
         });
         for (k, algorithm) in algorithms.into_iter().enumerate() {
-            time(4 + 3 * k, &mut best, &mut || {
+            time(4 + 3 * k, &mut best, &mut round, &mut || {
                 let result = single.install(|| algorithm.compute_cpu(mesh, name).unwrap());
                 if k == 0 {
                     tbn_result = Some(result);
                 }
             });
-            time(5 + 3 * k, &mut best, &mut || {
+            time(5 + 3 * k, &mut best, &mut round, &mut || {
                 std::hint::black_box(algorithm.compute_cpu(mesh, name).unwrap());
             });
             // A mesh past the device's limits (mikktspace on lavapipe past about 3.4M
@@ -154,8 +174,14 @@ fn measure(
                     }
                 }
             }
+            ratios[2 * k].push(round[1] / round[4 + 3 * k]);
+            ratios[2 * k + 1].push(round[1] / round[5 + 3 * k]);
         }
     }
+    let spread = |r: &[f64]| {
+        let low = r.iter().copied().fold(f64::INFINITY, f64::min);
+        (low, r.iter().copied().fold(0.0, f64::max))
+    };
     let ours = per_corner(tbn_result.as_ref().expect("at least one run"));
     let [tbn_within, tbn_w] = agreement(&ours, &meshopt_result);
     let [bevy_within, bevy_w] = agreement(&bevy_result, &meshopt_result);
@@ -173,6 +199,7 @@ fn measure(
             meshopt: best[1],
             meshopt_default: best[2],
             floor: best[3],
+            spread: [spread(&ratios[2 * k]), spread(&ratios[2 * k + 1])],
             agreement: (k == 0).then_some([tbn_within, tbn_w, bevy_within, bevy_w]),
         })
         .collect()
@@ -256,6 +283,10 @@ fn main() {
                 "mirrored grid",
                 tbn::generate::grid(side(2.0), 1.0, true).with_smooth_normals(),
             ),
+            (
+                "unindexed grid",
+                unindexed(&tbn::generate::grid(side(2.0), 4.0, false).with_smooth_normals()),
+            ),
         ];
         for (shape, mesh) in shapes {
             let measured = measure(
@@ -298,7 +329,7 @@ fn main() {
             rayon::current_num_threads()
         );
         println!(
-            "{:<28} {:>10} | {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} | {:>6} {:>6} {:>6} {:>6} | {:>7} {:>7} | {:>7} {:>7}",
+            "{:<28} {:>10} | {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} | {:>6} {:>11} {:>6} {:>11} {:>6} {:>6} | {:>7} {:>7} | {:>7} {:>7}",
             "mesh",
             "triangles",
             "cpu x1",
@@ -309,7 +340,9 @@ fn main() {
             "bevy",
             "floor",
             "x1/moc",
+            "(rounds)",
             "cpu/mo",
+            "(rounds)",
             "cpu/bv",
             "cpu/fl",
             "<.01deg",
@@ -317,6 +350,7 @@ fn main() {
             "ns/tri",
             "gpu ns"
         );
+        let range = |(low, high): (f64, f64)| format!("{low:.2}-{high:.2}");
         for r in rows.iter().filter(|r| r.algorithm == algorithm) {
             let gpu_s = r.gpu.as_ref().map(|g| g.0);
             let share = |k: usize| {
@@ -324,7 +358,7 @@ fn main() {
                     .map_or("-".into(), |a| format!("{:.2}%", 100.0 * a[k]))
             };
             println!(
-            "{:<28} {:>10} | {:>7.2} {:>7.2} {:>7} {:>7.2} {:>7.2} {:>7.2} {:>7.1} | {:>6.2} {:>6.2} {:>6.2} {:>6.1} | {:>7} {:>7} | {:>7.1} {:>7}",
+            "{:<28} {:>10} | {:>7.2} {:>7.2} {:>7} {:>7.2} {:>7.2} {:>7.2} {:>7.1} | {:>6.2} {:>11} {:>6.2} {:>11} {:>6.2} {:>6.1} | {:>7} {:>7} | {:>7.1} {:>7}",
             r.mesh,
             r.triangles,
             mtps(r.triangles, r.cpu1),
@@ -335,7 +369,9 @@ fn main() {
             mtps(r.triangles, r.peer),
             mtps(r.triangles, r.floor),
             r.meshopt / r.cpu1,
+            range(r.spread[0]),
             r.meshopt / r.cpu,
+            range(r.spread[1]),
             r.peer / r.cpu,
             r.cpu / r.floor,
             share(0),
@@ -347,6 +383,8 @@ fn main() {
             "algorithm": r.algorithm.name(), "mesh": r.mesh, "triangles": r.triangles,
             "seconds": { "cpu_single": r.cpu1, "cpu": r.cpu, "gpu": gpu_s, "bevy_mikktspace": r.peer,
                          "meshopt_compatible": r.meshopt, "meshopt_default": r.meshopt_default, "floor": r.floor },
+            "meshopt_compatible_over_tbn_per_round": {
+                "single": [r.spread[0].0, r.spread[0].1], "all_threads": [r.spread[1].0, r.spread[1].1] },
             "agreement_with_meshopt_compatible": r.agreement.map(|a| serde_json::json!({
                 "tbn_within_0_01_deg": a[0], "tbn_w": a[1], "bevy_within_0_01_deg": a[2], "bevy_w": a[3] })),
             "gpu_passes_ms": r.gpu.as_ref().map(|(_, t)| {
@@ -361,7 +399,7 @@ fn main() {
         }));
         }
     }
-    println!("(cpu x1 .. floor: million triangles per second; mo-c, mo: meshoptimizer 1.3 compatible and default modes, one thread; x1/moc, cpu/mo: tbn on one thread and on all cores against meshopt compatible; cpu/bv: against bevy_mikktspace; cpu/fl: CPU time over the floor; <.01deg, w: corners of tbn's mikktspace within 0.01 degrees of meshopt compatible, and with its w; gpu: compute including transfers)");
+    println!("(cpu x1 .. floor: million triangles per second; mo-c, mo: meshoptimizer 1.3 compatible and default modes, one thread; x1/moc, cpu/mo: tbn on one thread and on all cores against meshopt compatible, best round against best round, and (rounds) the lowest and highest ratio within one round; cpu/bv: against bevy_mikktspace; cpu/fl: CPU time over the floor; <.01deg, w: corners of tbn's mikktspace within 0.01 degrees of meshopt compatible, and with its w; gpu: compute including transfers)");
 
     // End to end on a 1M-triangle .glb, next to gltf-transform.
     let dir = tempfile::tempdir().unwrap();
