@@ -5,9 +5,7 @@ use super::faces::{row_links, FaceInfo, SlotFace};
 use super::frames::{corner_contribution, project};
 use super::frames::{final_tangent, CornerFrame, ARC_COSINE_COEFFICIENTS, CANCELLED};
 use super::{DEGENERATE, FALLBACK, GROUP_ID, GROUP_WITH_ANY, NO_NEIGHBOR, W_NEGATIVE};
-use crate::math::{
-    dot, fallback_tangent, max_abs, normalized_lanes, NORMALIZE_MAX, NORMALIZE_MIN,
-};
+use crate::math::{dot, fallback_tangent, max_abs, normalized_lanes, NORMALIZE_MAX, NORMALIZE_MIN};
 use crate::mesh::Adjacency;
 use crate::view::Attribute;
 use glam::{Vec3, Vec4};
@@ -160,8 +158,8 @@ fn slot_vectors_of_lanes(lanes: &Lanes, out: &mut [SlotVectors]) {
     let p1 = in_plane(&n, &[lane(9), lane(10), lane(11)]);
     let p2 = in_plane(&n, &[lane(12), lane(13), lane(14)]);
     let product = dot(&p1, &p1) * dot(&p2, &p2);
-    let short = product.simd_ge(f32x8::splat(NORMALIZE_MIN))
-        & product.simd_le(f32x8::splat(NORMALIZE_MAX));
+    let short =
+        product.simd_ge(f32x8::splat(NORMALIZE_MIN)) & product.simd_le(f32x8::splat(NORMALIZE_MAX));
     let cos = dot(&p1, &p2) * (f32x8::ONE / product.sqrt());
     let cos = if short.all() {
         cos
