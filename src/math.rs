@@ -46,7 +46,7 @@ pub(crate) const NORMALIZE_MAX: f32 = 1e30;
 /// `v * (1 / sqrt(v · v))`, where `v · v` is in `[NORMALIZE_MIN, NORMALIZE_MAX]`; outside it `v`
 /// is first divided by its largest component, `s / sqrt(s · s)` with `s = v / max_abs(v)`, so
 /// that tiny or huge vectors normalise without underflow or overflow. Every step is a correctly
-/// rounded IEEE operation. `normalized` in `shaders/math.glsl`; [`normalized_lanes`] eight at a
+/// rounded IEEE operation. `normalized` in `shaders/math.glsl`; `normalized_lanes` eight at a
 /// time.
 pub fn normalized(v: Vec3) -> Option<Vec3> {
     let length_squared = dot(v, v);
