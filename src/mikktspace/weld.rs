@@ -47,8 +47,11 @@ pub(crate) fn weld_key(
 /// Step 1: for each vertex, the lowest-numbered vertex with the same [`weld_key`].
 ///
 /// The vertices are sorted by a 32-bit hash of their key (`sort_by_hash` of one word per vertex:
-/// the hash above the vertex number); within a run of equal hashes, by key, so equal keys are
-/// adjacent and the first of each is the lowest vertex.
+/// the hash above the vertex number), so each run of equal hashes lists its vertices in
+/// ascending order. Each vertex is first given the lowest vertex of its run; a pass in vertex
+/// order (the keys read where they lie, not in hash order) then checks that every vertex's key
+/// is that vertex's, and a run where some key differs (a hash collision) is settled by sorting
+/// its members by key, so equal keys are adjacent and the first of each is the lowest vertex.
 /// Sorting keeps the cost `n log n` whatever the keys (no hash-table worst case) and gives the
 /// same answer on any thread count.
 pub(crate) fn weld(
@@ -56,16 +59,48 @@ pub(crate) fn weld(
     normals: impl Attribute<3>,
     uvs: impl Attribute<2>,
 ) -> Vec<u32> {
+    weld_by(positions, normals, uvs, key_hash)
+}
+
+/// [`weld`] with the key hash `hash` (the tests give one that collides).
+fn weld_by(
+    positions: impl Attribute<3>,
+    normals: impl Attribute<3>,
+    uvs: impl Attribute<2>,
+    hash: impl Fn(&[u32; 8]) -> u64 + Sync,
+) -> Vec<u32> {
     let key = |v: u32| weld_key(positions, normals, uvs, v as usize);
     let order = sort_by_hash(map_indices(positions.count(), |v| {
-        key_hash(&key(v as u32)) & !u64::from(u32::MAX) | v as u64
+        hash(&key(v as u32)) & !u64::from(u32::MAX) | v as u64
     }));
     let vertex = |item: u64| item as u32;
     let mut welded = vec![0u32; positions.count()];
+    for same_hash in order.chunk_by(|a, b| a >> 32 == b >> 32) {
+        let first = vertex(same_hash[0]);
+        for &item in same_hash {
+            welded[vertex(item) as usize] = first;
+        }
+    }
+    // The lowest vertex of every run whose members do not all share its key.
+    let mismatched: Vec<u32> = {
+        let differs = map_indices(welded.len(), |v| {
+            let first = welded[v];
+            first as usize != v && key(first) != key(v as u32)
+        });
+        let mut runs: Vec<u32> = (0..welded.len())
+            .filter(|&v| differs[v])
+            .map(|v| welded[v])
+            .collect();
+        runs.sort_unstable();
+        runs.dedup();
+        runs
+    };
+    if mismatched.is_empty() {
+        return welded;
+    }
     let mut run: Vec<([u32; 8], u32)> = Vec::new();
     for same_hash in order.chunk_by(|a, b| a >> 32 == b >> 32) {
-        if let [item] = same_hash {
-            welded[vertex(*item) as usize] = vertex(*item);
+        if mismatched.binary_search(&vertex(same_hash[0])).is_err() {
             continue;
         }
         run.clear();
@@ -152,4 +187,36 @@ fn key_hash(key: &[u32; 8]) -> u64 {
     h ^= h >> 33;
     h = h.wrapping_mul(0xff51_afd7_ed55_8ccd);
     h ^ (h >> 33)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every vertex welds to the lowest vertex with its key, also when the hashes collide (all
+    /// equal, or equal for some keys): the vertex-order check finds the runs to settle by key.
+    #[test]
+    fn colliding_hashes_still_weld_by_key() {
+        // 40 vertices over 7 distinct keys, duplicates far apart and in no order.
+        let keys: Vec<usize> = (0..40).map(|v| (v * 5 + v / 3) % 7).collect();
+        let positions: Vec<[f32; 3]> = keys.iter().map(|&k| [k as f32, 0.0, 1.0]).collect();
+        let normals = vec![[0.0, 0.0, 1.0]; 40];
+        let uvs = vec![[0.5, 0.5]; 40];
+        let expected: Vec<u32> = (0..40)
+            .map(|v| (0..40).find(|&u| keys[u] == keys[v]).unwrap() as u32)
+            .collect();
+        let (p, n, t) = (
+            Strided::from_slice(&positions),
+            Strided::from_slice(&normals),
+            Strided::from_slice(&uvs),
+        );
+        assert_eq!(weld_by(p, n, t, key_hash), expected);
+        assert_eq!(weld_by(p, n, t, |_| 0), expected, "every hash equal");
+        let some = |key: &[u32; 8]| u64::from(key[0] % 2) << 40;
+        assert_eq!(
+            weld_by(p, n, t, some),
+            expected,
+            "hashes shared by several keys"
+        );
+    }
 }
