@@ -24,14 +24,13 @@ float max_abs3(vec3 v) { return max(max(abs(v.x), abs(v.y)), abs(v.z)); }
 #define NORMALIZE_MIN 1e-30
 #define NORMALIZE_MAX 1e30
 
-// math::normalized: v * (1 / sqrt(v . v)) where v . v is in [NORMALIZE_MIN, NORMALIZE_MAX];
+// math::normalized: v / sqrt(v . v) where v . v is in [NORMALIZE_MIN, NORMALIZE_MAX];
 // otherwise divide by the largest component, then by the length; false for a zero or
 // non-finite vector.
 bool normalized(vec3 v, out vec3 result) {
     precise float length_squared = dot3(v, v);
     if (length_squared >= NORMALIZE_MIN && length_squared <= NORMALIZE_MAX) {
-        precise float inverse = 1.0 / sqrt(length_squared);
-        precise vec3 r = v * inverse;
+        precise vec3 r = v / sqrt(length_squared);
         result = r;
         return true;
     }

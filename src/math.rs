@@ -34,7 +34,7 @@ pub(crate) fn max_abs(v: Vec3) -> f32 {
     v.x.abs().max(v.y.abs()).max(v.z.abs())
 }
 
-/// Squared lengths in `[NORMALIZE_MIN, NORMALIZE_MAX]` normalise as `v * (1 / sqrt(v · v))`:
+/// Squared lengths in `[NORMALIZE_MIN, NORMALIZE_MAX]` normalise as `v / sqrt(v · v)`:
 /// inside it no square underflows or overflows enough to matter (the length is at least 1e-15
 /// and at most 1e15). `NORMALIZE_MIN` and `NORMALIZE_MAX` in `shaders/math.glsl`.
 pub(crate) const NORMALIZE_MIN: f32 = 1e-30;
@@ -42,8 +42,10 @@ pub(crate) const NORMALIZE_MIN: f32 = 1e-30;
 pub(crate) const NORMALIZE_MAX: f32 = 1e30;
 
 /// `v` normalised; `None` for a zero or non-finite `v` (a sum of huge face normals can overflow
-/// to infinity or NaN). One square root, one division and three multiplications,
-/// `v * (1 / sqrt(v · v))`, where `v · v` is in `[NORMALIZE_MIN, NORMALIZE_MAX]`; outside it `v`
+/// to infinity or NaN). One square root and three divisions, `v / sqrt(v · v)`, where `v · v`
+/// is in `[NORMALIZE_MIN, NORMALIZE_MAX]` (a division, not a multiplication by the reciprocal,
+/// so that an axis-aligned vector gives exactly the unit axis: `sqrt(x · x)` is `|x|` in IEEE
+/// arithmetic); outside it `v`
 /// is first divided by its largest component, `s / sqrt(s · s)` with `s = v / max_abs(v)`, so
 /// that tiny or huge vectors normalise without underflow or overflow. Every step is a correctly
 /// rounded IEEE operation. `normalized` in `shaders/math.glsl`; `normalized_lanes` eight at a
@@ -51,7 +53,7 @@ pub(crate) const NORMALIZE_MAX: f32 = 1e30;
 pub fn normalized(v: Vec3) -> Option<Vec3> {
     let length_squared = dot(v, v);
     if (NORMALIZE_MIN..=NORMALIZE_MAX).contains(&length_squared) {
-        return Some(v * (1.0 / length_squared.sqrt()));
+        return Some(v / length_squared.sqrt());
     }
     let scale = max_abs(v);
     if v.is_finite() && scale > 0.0 {
@@ -75,8 +77,8 @@ pub(crate) fn normalized_lanes(v: &Lanes3) -> (Lanes3, wide::f32x8) {
     let length_squared = dot(v, v);
     let short = length_squared.simd_ge(f32x8::splat(NORMALIZE_MIN))
         & length_squared.simd_le(f32x8::splat(NORMALIZE_MAX));
-    let inverse = f32x8::ONE / length_squared.sqrt();
-    let unit = v.map(|x| x * inverse);
+    let length = length_squared.sqrt();
+    let unit = v.map(|x| x / length);
     if short.all() {
         return (unit, short);
     }
