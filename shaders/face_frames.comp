@@ -2,6 +2,9 @@
 #extension GL_GOOGLE_include_directive : require
 #include "common.glsl"
 
+// lengyel::CANCELLED_NORMALS, 2^-12.
+#define CANCELLED_NORMALS 0.000244140625
+
 // Pass 1, one invocation per face: the seed's frame and the face's orientation.
 // CPU twin: lengyel::face_record.
 void main() {
@@ -28,12 +31,21 @@ void main() {
     precise float s2 = w2.x - w0.x;
     precise float t2 = w2.y - w0.y;
     precise float det = s1 * t2 - s2 * t1;
-    precise vec3 t = (p * t2 - q * t1) / det;
-    precise vec3 b = (q * s1 - p * s2) / det;
+    precise vec3 t_scaled = p * t2 - q * t1;
+    precise vec3 b_scaled = q * s1 - p * s2;
+    precise vec3 t = divide3(t_scaled, det);
+    precise vec3 b = divide3(b_scaled, det);
     precise vec3 normal_sum = unit_normal(i0) + unit_normal(i1) + unit_normal(i2);
-    precise float handedness = dot3(cross3(normal_sum, t), b);
+    // lengyel::face_record: the sign from the undivided numerators, a vanishing one a tie.
+    vec3 t_exact = power_of_two_scaled(t_scaled);
+    vec3 b_exact = power_of_two_scaled(b_scaled);
+    precise float handedness = dot3(cross3(normal_sum, t_exact), b_exact);
+    precise float lengths = dot3(normal_sum, normal_sum) * (dot3(t_exact, t_exact) * dot3(b_exact, b_exact));
+    precise float square = handedness * handedness;
+    precise float limit = VANISHING * lengths;
 
     bool usable = det != 0.0 && n != vec3(0.0) && finite3(t) && finite3(b)
-        && handedness != 0.0 && !isinf(handedness) && !isnan(handedness);
+        && !isinf(handedness) && !isnan(handedness) && square > limit
+        && dot3(normal_sum, normal_sum) > CANCELLED_NORMALS;
     write_vec(FACE_SCRATCH, RECORDS() + 4u * face, usable ? vec4(t, handedness > 0.0 ? 1.0 : -1.0) : vec4(0.0), 4u);
 }

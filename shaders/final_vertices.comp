@@ -72,8 +72,8 @@ float sign_not_zero(float x) { return x >= 0.0 ? 1.0 : -1.0; }
 
 vec2 octahedral(vec3 v) {
     precise float l1 = abs(v.x) + abs(v.y) + abs(v.z);
-    precise float x = v.x / l1;
-    precise float y = v.y / l1;
+    precise float x = divide(v.x, l1);
+    precise float y = divide(v.y, l1);
     if (v.z < 0.0) {
         precise float fx = (1.0 - abs(y)) * sign_not_zero(x);
         precise float fy = (1.0 - abs(x)) * sign_not_zero(y);
@@ -92,20 +92,25 @@ vec4 qtangent(vec4 tangent, vec3 n) {
     precise float trace = m00 + m11 + m22;
     precise vec4 q;
     if (trace > 0.0) {
-        precise float s = sqrt(trace + 1.0) * 2.0;
-        q = vec4((m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s, 0.25 * s);
+        precise float radicand = trace + 1.0;
+        precise float s = square_root(radicand) * 2.0;
+        q = vec4(divide(m21 - m12, s), divide(m02 - m20, s), divide(m10 - m01, s), 0.25 * s);
     } else if (m00 > m11 && m00 > m22) {
-        precise float s = sqrt(1.0 + m00 - m11 - m22) * 2.0;
-        q = vec4(0.25 * s, (m01 + m10) / s, (m02 + m20) / s, (m21 - m12) / s);
+        precise float radicand = 1.0 + m00 - m11 - m22;
+        precise float s = square_root(radicand) * 2.0;
+        q = vec4(0.25 * s, divide(m01 + m10, s), divide(m02 + m20, s), divide(m21 - m12, s));
     } else if (m11 > m22) {
-        precise float s = sqrt(1.0 + m11 - m00 - m22) * 2.0;
-        q = vec4((m01 + m10) / s, 0.25 * s, (m12 + m21) / s, (m02 - m20) / s);
+        precise float radicand = 1.0 + m11 - m00 - m22;
+        precise float s = square_root(radicand) * 2.0;
+        q = vec4(divide(m01 + m10, s), 0.25 * s, divide(m12 + m21, s), divide(m02 - m20, s));
     } else {
-        precise float s = sqrt(1.0 + m22 - m00 - m11) * 2.0;
-        q = vec4((m02 + m20) / s, (m12 + m21) / s, 0.25 * s, (m10 - m01) / s);
+        precise float radicand = 1.0 + m22 - m00 - m11;
+        precise float s = square_root(radicand) * 2.0;
+        q = vec4(divide(m02 + m20, s), divide(m12 + m21, s), 0.25 * s, divide(m10 - m01, s));
     }
-    precise float length = sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w);
-    precise vec4 unit = q / length;
+    precise float length_squared = q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w;
+    precise float length = square_root(length_squared);
+    precise vec4 unit = divide4(q, length);
     if (unit.w < 0.0) {
         unit = -unit;
     }

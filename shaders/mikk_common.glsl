@@ -5,6 +5,10 @@
 #define EXACT_LIMIT 64u
 // mikktspace::SIMPLE_MARGIN.
 #define SIMPLE_MARGIN 1e-3
+// mikktspace::STEADY, 2^-12.
+#define STEADY 0.000244140625
+// mikktspace::OPPOSITE_COSINE_SQUARED, 1 - 2^-22.
+#define OPPOSITE_COSINE_SQUARED 0.999999761581420898
 // f32::MIN_POSITIVE: mikktspace::not_zero.
 #define FLT_MIN_NORMAL 1.17549435e-38
 
@@ -16,8 +20,8 @@ uint canonical(float x) {
     return bits == 0x80000000u ? 0u : bits;
 }
 
-// mikktspace::WeldNormals: the input normal's bits where it can be normalised (finite and not
-// zero), the unit normal's where sort_normals repaired it.
+// mikktspace::WeldNormals::direction: the input normal where it can be normalised (not zero),
+// the unit normal where sort_normals repaired it.
 vec3 weld_normal(uint v) {
     vec3 n = input_normal(v);
     return n != vec3(0.0) ? n : unit_normal(v);
@@ -28,7 +32,8 @@ uint weld_key(uint v, uint k) {
         return canonical(vertex_position(v)[k]);
     }
     if (k < 6u) {
-        return canonical(weld_normal(v)[k - 3u]);
+        // mikktspace::WeldNormals: the input normal's bits, zero where it is repaired.
+        return canonical(input_normal(v)[k - 3u]);
     }
     return canonical(vertex_uv(v)[k - 6u]);
 }
@@ -124,8 +129,8 @@ uint face_vectors_of(Face face, out vec3 os_out, out vec3 ot_out) {
     if (has_ot) {
         ot_out = ot_unit * sign;
     }
-    precise float magnitude_s = dot3(os, os_unit) / abs(area);
-    precise float magnitude_t = dot3(ot, ot_unit) / abs(area);
+    precise float magnitude_s = divide(dot3(os, os_unit), abs(area));
+    precise float magnitude_t = divide(dot3(ot, ot_unit), abs(area));
     if (!(has_os && not_zero(magnitude_s) && has_ot && not_zero(magnitude_t))) {
         flags |= GROUP_WITH_ANY;
     }
@@ -136,26 +141,84 @@ uint face_vectors(uint f, out vec3 os_out, out vec3 ot_out) {
     return face_vectors_of(load_face(f), os_out, ot_out);
 }
 
-// mikktspace::project.
+// mikktspace::signed_face_vectors: os and ot before normalisation, times the sign of the area.
+void signed_face_vectors(Face face, out vec3 os_out, out vec3 ot_out) {
+    precise float s1 = face.t1.x - face.t0.x;
+    precise float t1 = face.t1.y - face.t0.y;
+    precise float s2 = face.t2.x - face.t0.x;
+    precise float t2 = face.t2.y - face.t0.y;
+    precise vec3 d1 = face.p1 - face.p0;
+    precise vec3 d2 = face.p2 - face.p0;
+    precise float area = s1 * t2 - t1 * s2;
+    precise vec3 os = d1 * t2 - d2 * t1;
+    precise vec3 ot = d2 * s1 - d1 * s2;
+    os_out = area > 0.0 ? os : -os;
+    ot_out = area > 0.0 ? ot : -ot;
+}
+
+// mikktspace::exact_projection: o on the plane of n (any length) up to a positive factor, from
+// additions, subtractions and multiplications only.
+vec3 exact_projection(vec3 n, vec3 o) {
+    vec3 ns = power_of_two_scaled(n);
+    vec3 os = power_of_two_scaled(o);
+    precise vec3 q = os * dot3(ns, ns) - ns * dot3(ns, os);
+    return power_of_two_scaled(q);
+}
+
+// mikktspace::opposite: MikkTSpace's "exactly opposite" from exact operations.
+bool opposite(vec3 a, vec3 b) {
+    precise float d = dot3(a, b);
+    precise float square = d * d;
+    precise float lengths = dot3(a, a) * dot3(b, b);
+    precise float limit = OPPOSITE_COSINE_SQUARED * lengths;
+    return d < 0.0 && square >= limit;
+}
+
+// mikktspace::project: normalised, zero where the projection vanishes (math::VANISHING).
 vec3 project(vec3 n, vec3 v) {
     precise vec3 projected = v - n * dot3(n, v);
+    precise float limit = dot3(v, v) * VANISHING;
     vec3 unit;
-    return normalized(projected, unit) ? unit : projected;
+    return dot3(projected, projected) > limit && normalized(projected, unit) ? unit : vec3(0.0);
+}
+
+// mikktspace::steady_direction: normalised where the projection is steady (longer than 1/64 of
+// the vector), else zero: what the simple-group test reads.
+vec3 steady_direction(vec3 n, vec3 v) {
+    precise vec3 projected = v - n * dot3(n, v);
+    precise float limit = dot3(v, v) * STEADY;
+    vec3 unit;
+    return dot3(projected, projected) > limit && normalized(projected, unit) ? unit : vec3(0.0);
 }
 
 // mikktspace::corner_cosine: the cosine between e1 and e2 projected onto the plane of n, from
 // the unnormalised projections where the product of their squared lengths is in
-// [NORMALIZE_MIN, NORMALIZE_MAX], else from the normalised ones.
+// [NORMALIZE_MIN, NORMALIZE_MAX], else from the normalised ones; 0 where either vanishes.
 float corner_cosine(vec3 n, vec3 e1, vec3 e2) {
     precise vec3 q1 = e1 - n * dot3(n, e1);
     precise vec3 q2 = e2 - n * dot3(n, e2);
-    precise float product = dot3(q1, q1) * dot3(q2, q2);
+    precise float q1q1 = dot3(q1, q1);
+    precise float q2q2 = dot3(q2, q2);
+    precise float limit1 = dot3(e1, e1) * VANISHING;
+    precise float limit2 = dot3(e2, e2) * VANISHING;
+    if (q1q1 <= limit1 || q2q2 <= limit2) {
+        return 0.0;
+    }
+    precise float product = q1q1 * q2q2;
     if (product >= NORMALIZE_MIN && product <= NORMALIZE_MAX) {
-        precise float inverse = 1.0 / sqrt(product);
+        precise float inverse = divide(1.0, square_root(product));
         precise float c = dot3(q1, q2) * inverse;
         return c;
     }
-    return dot3(project(n, e1), project(n, e2));
+    vec3 u1;
+    vec3 u2;
+    if (!normalized(q1, u1)) {
+        u1 = q1;
+    }
+    if (!normalized(q2, u2)) {
+        u2 = q2;
+    }
+    return dot3(u1, u2);
 }
 
 // mikktspace::arc_cosine (Abramowitz and Stegun 4.4.46), in place of the device's acos.
@@ -167,7 +230,8 @@ float arc_cosine(float x) {
     for (int k = 6; k >= 0; k--) {
         p = p * a + A[k];
     }
-    precise float r = sqrt(1.0 - a) * p;
+    precise float rest = 1.0 - a;
+    precise float r = square_root(rest) * p;
     return x < 0.0 ? 3.14159265 - r : r;
 }
 
@@ -198,9 +262,9 @@ bool final_tangent(vec3 n, vec4 sum, out vec3 result) {
     if (!(finite3(t) && scale > 0.0 && scale > limit)) {
         return false;
     }
-    precise vec3 s = t / scale;
+    precise vec3 s = divide3(t, scale);
     precise vec3 projected = s - n * dot3(n, s);
-    precise float threshold = dot3(s, s) * 1e-12;
+    precise float threshold = dot3(s, s) * VANISHING;
     if (dot3(projected, projected) > threshold) {
         return normalized(projected, result);
     }

@@ -6,7 +6,7 @@
 // Groups, one invocation per welded vertex (empty rows return at once): union-find over the
 // faces around the vertex (edge neighbours of equal orientation), a linked list of each group's
 // members in row order, then each group's angle-weighted sum of projected face tangents, with
-// MikkTSpace's sub-groups when two members point exactly opposite, written to every member
+// MikkTSpace's sub-groups when two members point opposite (mikk_common's `opposite`), written to every member
 // corner. Degenerate faces' corners copy the first ordinary corner's tangent and take their
 // face's w. Fixed order throughout, no
 // atomics. CPU twin: mikktspace::vertex_groups.
@@ -19,6 +19,10 @@ void set_parent(uint s, uint p) { face_scratch_write(ROOT() + row_start + s, p);
 uint next_member(uint s) { return face_scratch_read(NEXT() + row_start + s); }
 bool slot_degenerate(uint s) { return (face_flags(slot_corner(s) / 3u) & DEGENERATE) != 0u; }
 bool slot_ordinary(uint s) { return (face_flags(slot_corner(s) / 3u) & GROUP_WITH_ANY) == 0u; }
+// A corner's sub-group while its group is summed: words 1 and 2 of its frame.
+uvec2 sub_group_of(uint c) {
+    return uvec2(face_scratch_read(FRAMES() + 4u * c + 1u), face_scratch_read(FRAMES() + 4u * c + 2u));
+}
 // The group's first member, kept in the root corner's first frame word until it is written.
 uint head(uint r) { return face_scratch_read(FRAMES() + 4u * slot_corner(r)); }
 void set_head(uint r, uint s) { face_scratch_write(FRAMES() + 4u * slot_corner(r), s); }
@@ -65,14 +69,24 @@ uint slot_of(uint c, uint n) {
     return low;
 }
 
-// The projected unit tangent and bitangent of slot s's face.
+// The steady directions of slot s's face's tangent and bitangent (the simple-group test's).
 void slot_directions(uint s, vec3 n, out vec3 tangent, out vec3 bitangent) {
     uint c = slot_corner(s);
     vec3 os;
     vec3 ot;
     face_vectors(c / 3u, os, ot);
-    tangent = project(n, os);
-    bitangent = project(n, ot);
+    tangent = steady_direction(n, os);
+    bitangent = steady_direction(n, ot);
+}
+
+// mikktspace::Topology::exact_directions: the exact projections of slot s's face's signed
+// tangent and bitangent on the plane of the weld normal.
+void exact_directions(uint s, vec3 weld_n, out vec3 tangent, out vec3 bitangent) {
+    vec3 os;
+    vec3 ot;
+    signed_face_vectors(load_face(slot_corner(s) / 3u), os, ot);
+    tangent = exact_projection(weld_n, os);
+    bitangent = exact_projection(weld_n, ot);
 }
 
 // slot_directions and the slot's angle-weighted contribution.
@@ -82,8 +96,8 @@ void slot_vectors(uint s, vec3 n, out vec3 tangent, out vec3 bitangent, out vec4
     vec3 os;
     vec3 ot;
     face_vectors_of(face, os, ot);
-    tangent = project(n, os);
-    bitangent = project(n, ot);
+    tangent = steady_direction(n, os);
+    bitangent = steady_direction(n, ot);
     contribution = corner_contribution(os, n, face, c % 3u);
 }
 
@@ -231,25 +245,69 @@ void main() {
             }
             continue;
         }
+        // Not simple: each corner's sub-group (MikkTSpace's), the ordinary members its sum takes,
+        // one bit per member in group order (at most EXACT_LIMIT = 64: two words), kept in words
+        // 1 and 2 of the corner's frame until its tangent is written; then the group word of
+        // each corner (the first member with the same sub-group) in word 3; then the sums.
+        vec3 weld_n = weld_normal(w);
+        for (uint m = first; m != NO_NEIGHBOR; m = next_member(m)) {
+            bool any = !slot_ordinary(m);
+            vec3 tm = vec3(0.0);
+            vec3 bm = vec3(0.0);
+            if (!any) {
+                exact_directions(m, weld_n, tm, bm);
+            }
+            uvec2 sub_group = uvec2(0u);
+            uint bit = 0u;
+            for (uint e = first; e != NO_NEIGHBOR; e = next_member(e), bit++) {
+                if (!slot_ordinary(e)) {
+                    continue;
+                }
+                bool member = any || e == m;
+                if (!member) {
+                    vec3 te;
+                    vec3 be;
+                    exact_directions(e, weld_n, te, be);
+                    member = !(opposite(tm, te) || opposite(bm, be));
+                }
+                if (member) {
+                    if (bit < 32u) {
+                        sub_group.x |= 1u << bit;
+                    } else {
+                        sub_group.y |= 1u << (bit - 32u);
+                    }
+                }
+            }
+            uint c = slot_corner(m);
+            face_scratch_write(FRAMES() + 4u * c + 1u, sub_group.x);
+            face_scratch_write(FRAMES() + 4u * c + 2u, sub_group.y);
+        }
         for (uint m = first; m != NO_NEIGHBOR; m = next_member(m)) {
             uint c = slot_corner(m);
-            precise vec4 member_sum = sum;
-            if (!simple && slot_ordinary(m)) {
-                vec3 tm;
-                vec3 bm;
-                slot_directions(m, n, tm, bm);
-                member_sum = vec4(0.0);
-                for (uint e = first; e != NO_NEIGHBOR; e = next_member(e)) {
-                    if (!slot_ordinary(e)) {
-                        continue;
-                    }
+            uvec2 sub_group = sub_group_of(c);
+            uint id = row_start + m;
+            for (uint e = first; e != m; e = next_member(e)) {
+                if (sub_group_of(slot_corner(e)) == sub_group) {
+                    id = row_start + e;
+                    break;
+                }
+            }
+            face_scratch_write(FRAMES() + 4u * c + 3u, id);
+        }
+        for (uint m = first; m != NO_NEIGHBOR; m = next_member(m)) {
+            uint c = slot_corner(m);
+            uvec2 sub_group = sub_group_of(c);
+            uint id = corner_group(c);
+            precise vec4 member_sum = vec4(0.0);
+            uint bit = 0u;
+            for (uint e = first; e != NO_NEIGHBOR; e = next_member(e), bit++) {
+                uint word = bit < 32u ? sub_group.x : sub_group.y;
+                if (((word >> (bit & 31u)) & 1u) != 0u) {
                     vec3 te;
                     vec3 be;
                     vec4 ce;
                     slot_vectors(e, n, te, be, ce);
-                    if (e == m || (dot3(tm, te) > -1.0 && dot3(bm, be) > -1.0)) {
-                        member_sum += ce;
-                    }
+                    member_sum += ce;
                 }
             }
             uint bits = face_preserving(c / 3u) ? 0u : W_NEGATIVE;
@@ -257,15 +315,6 @@ void main() {
             if (!final_tangent(n, member_sum, tangent)) {
                 tangent = fallback_tangent(n);
                 bits |= FALLBACK;
-            }
-            // The group word names the first member with the same tangent.
-            uint id = row_start + m;
-            for (uint e = first; e != m; e = next_member(e)) {
-                vec4 earlier = corner_frame(slot_corner(e));
-                if (earlier.xyz == tangent && (corner_group(slot_corner(e)) & FALLBACK) == (bits & FALLBACK)) {
-                    id = corner_group(slot_corner(e)) & GROUP_ID;
-                    break;
-                }
             }
             write_frame(c, tangent, id | bits);
         }

@@ -10,12 +10,12 @@
 vec4 orthonormal_tangent(vec3 n, vec3 sum, float w) {
     float scale = max_abs3(sum);
     if (finite3(sum) && scale > 0.0) {
-        precise vec3 s = sum / scale;
+        precise vec3 s = divide3(sum, scale);
         precise vec3 projected = s - n * dot3(n, s);
         precise float length_squared = dot3(projected, projected);
-        precise float threshold = dot3(s, s) * 1e-12;
+        precise float threshold = dot3(s, s) * VANISHING;
         if (length_squared > threshold) {
-            precise vec3 t = projected / sqrt(length_squared);
+            precise vec3 t = divide3(projected, square_root(length_squared));
             return vec4(t, w);
         }
     }

@@ -10,8 +10,12 @@
 //!    `t2 = v3 - v1` and `det = s1 t2 - s2 t1`:
 //!    `t = (p t2 - q t1) / det` and `b = (q s1 - p s2) / det`. The face's *orientation* is
 //!    `sign(dot(cross(n̄, t), b))`, where `n̄` is the sum of its three vertex normals: the glTF
-//!    handedness `w` this face alone would give. A face is *degenerate* (orientation 0) when
-//!    `det = 0`, its area is exactly zero, or `t`/`b` are not finite.
+//!    handedness `w` this face alone would give, taken from the numerators of `t` and `b` (the
+//!    same sign; exact operations, so that no device's division decides it). A face is
+//!    *degenerate* (orientation 0) when `det = 0`, its area is exactly zero, `t`/`b` are not
+//!    finite, that triple product vanishes (its square at most `math::VANISHING` of the
+//!    product of the three squared lengths: the frame is flat within 0.0009 degrees), or `n̄`
+//!    has cancelled (shorter than 1/64).
 //! 2. `resolve_orientation` (GPU: `resolve_orientation.comp`): a degenerate face takes the
 //!    orientation of the first non-degenerate face around its first, then second, then third
 //!    corner (adjacency order), else +1. Every face now has a `w`.
@@ -28,83 +32,24 @@
 //! replaced by the normalised sum of its faces' `p × q`.
 //!
 //! **Fallback.** When a group has no usable tangent (only degenerate faces, an isolated vertex,
-//! or `T` parallel to `N` within 1e-6 of its length), the tangent is Duff et al.'s branchless
+//! or `T - N (N · T)` vanishing, `math::VANISHING`), the tangent is Duff et al.'s branchless
 //! orthonormal basis vector for `N` ("Building an Orthonormal Basis, Revisited", 2017):
 //! finite, unit and orthogonal to `N`, with the group's `w`.
 
 use crate::error::Result;
-use crate::math::{cross, dot, fallback_tangent};
+#[cfg(test)]
+use crate::math::dot;
+use crate::math::{fallback_tangent, VANISHING};
 use crate::normals::{prepare, Prepared};
 use crate::parallel::{count_both, count_where, map_indices};
 use crate::tangents::{Stats, Tangents};
 use crate::view::{Attribute, MeshView};
 #[cfg(test)]
 use crate::{math::max_abs, mesh::Adjacency};
-use glam::{Mat3, Vec2, Vec3};
+#[cfg(test)]
+use glam::Vec2;
+use glam::Vec3;
 use std::sync::atomic::{AtomicBool, Ordering::Relaxed};
-
-/// Lengyel's per-face frame: tangent, bitangent, (unnormalised) normal and the UV determinant.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub(crate) struct FaceFrame {
-    /// Lengyel's tangent `(p t2 - q t1) / det`.
-    pub(crate) t: Vec3,
-    /// Lengyel's bitangent `(q s1 - p s2) / det`.
-    pub(crate) b: Vec3,
-    /// The unnormalised face normal `p × q`.
-    pub(crate) n: Vec3,
-    /// The UV determinant `s1 t2 - s2 t1`.
-    pub(crate) det: f32,
-}
-
-impl FaceFrame {
-    /// Lengyel's tangent-space matrix, rows `t`, `n`, `b` (in that order): multiplying a world
-    /// vector by it (`matrix * v`) gives the vector in tangent space.
-    #[cfg(test)]
-    pub(crate) fn tangent_space_matrix(&self) -> Mat3 {
-        rows_to_matrix(self.t, self.n, self.b)
-    }
-}
-
-/// A matrix whose rows are `r0`, `r1`, `r2` (glam stores columns, hence the transpose).
-fn rows_to_matrix(r0: Vec3, r1: Vec3, r2: Vec3) -> Mat3 {
-    Mat3::from_cols(r0, r1, r2).transpose()
-}
-
-/// The per-vertex tangent-space matrix with rows `t`, `n`, `b`, where `b = cross(n, t) * w`
-/// (the glTF bitangent) from a unit normal and a `TANGENT` value `[x, y, z, w]`.
-pub fn vertex_tangent_space_matrix(normal: [f32; 3], tangent: [f32; 4]) -> Mat3 {
-    let n = Vec3::from(normal);
-    let t = Vec3::new(tangent[0], tangent[1], tangent[2]);
-    rows_to_matrix(t, n, cross(n, t) * tangent[3])
-}
-
-/// Lengyel's formula for one triangle (corners in counter-clockwise order).
-pub(crate) fn face_frame(v: [Vec3; 3], uv: [Vec2; 3]) -> FaceFrame {
-    let p = v[1] - v[0];
-    let q = v[2] - v[0];
-    let n = cross(p, q);
-    let s1 = uv[1].x - uv[0].x;
-    let t1 = uv[1].y - uv[0].y;
-    let s2 = uv[2].x - uv[0].x;
-    let t2 = uv[2].y - uv[0].y;
-    let det = s1 * t2 - s2 * t1;
-    FaceFrame {
-        t: (p * t2 - q * t1) / det,
-        b: (q * s1 - p * s2) / det,
-        n,
-        det,
-    }
-}
-
-/// Pass 1's output for one face. GPU twin: `FaceRecord` in `shaders/face_frames.comp`.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
-pub(crate) struct FaceRecord {
-    /// Lengyel's `t`, or zero for a degenerate face.
-    pub t: [f32; 3],
-    /// +1 or -1 (the face's `w`), 0 for a degenerate face.
-    pub orientation: f32,
-}
 
 /// Pass 3's output for one vertex: the frame of each orientation group. GPU twin: `VertexSlots`
 /// in `shaders/vertex_frames.comp`. In each slot `w` is 0 when the group is absent, ±1 for a
@@ -116,42 +61,6 @@ pub(crate) struct VertexSlots {
     pub plus: [f32; 4],
     /// The frame of the faces with orientation -1.
     pub minus: [f32; 4],
-}
-
-/// Step 1 for face `face` of a validated mesh with unit `normals`.
-pub(crate) fn face_record(
-    positions: impl Attribute<3>,
-    uvs: impl Attribute<2>,
-    normals: &[[f32; 3]],
-    indices: &[u32],
-    face: usize,
-) -> FaceRecord {
-    let corner = [0, 1, 2].map(|k| indices[face * 3 + k] as usize);
-    let frame = face_frame(
-        corner.map(|i| Vec3::from(positions.at(i))),
-        corner.map(|i| Vec2::from(uvs.at(i))),
-    );
-    let normal_sum = Vec3::from(normals[corner[0]])
-        + Vec3::from(normals[corner[1]])
-        + Vec3::from(normals[corner[2]]);
-    let handedness = dot(cross(normal_sum, frame.t), frame.b);
-    let usable = frame.det != 0.0
-        && frame.n != Vec3::ZERO
-        && frame.t.is_finite()
-        && frame.b.is_finite()
-        && handedness != 0.0
-        && handedness.is_finite();
-    if usable {
-        FaceRecord {
-            t: frame.t.to_array(),
-            orientation: if handedness > 0.0 { 1.0 } else { -1.0 },
-        }
-    } else {
-        FaceRecord {
-            t: [0.0; 3],
-            orientation: 0.0,
-        }
-    }
 }
 
 /// Step 2: every face's `w`: ±1 from its own frame, ±2 for a degenerate face that took a
@@ -190,7 +99,7 @@ fn orthonormal_tangent(n: Vec3, sum: Vec3, w: f32) -> [f32; 4] {
         let s = sum / scale;
         let projected = s - n * dot(n, s);
         let length_squared = dot(projected, projected);
-        if length_squared > dot(s, s) * 1e-12 {
+        if length_squared > dot(s, s) * VANISHING {
             let t = projected / length_squared.sqrt();
             return [t.x, t.y, t.z, w];
         }
@@ -227,7 +136,7 @@ fn orthonormal_lanes(
     let length_squared = dot(&projected, &projected);
     let usable = finite
         & scale.simd_gt(f32x8::ZERO)
-        & length_squared.simd_gt(dot(&s, &s) * f32x8::splat(1e-12));
+        & length_squared.simd_gt(dot(&s, &s) * f32x8::splat(VANISHING));
     let length = length_squared.sqrt();
     let t = projected.map(|x| (x / length).to_array());
     let usable = usable.to_bitmask();
@@ -684,5 +593,11 @@ fn compute_with(
     }
 }
 
+mod faces;
 #[cfg(test)]
 mod tests;
+
+#[cfg(test)]
+use faces::face_frame;
+pub use faces::vertex_tangent_space_matrix;
+pub(crate) use faces::{face_record, FaceRecord};

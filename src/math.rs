@@ -34,6 +34,30 @@ pub(crate) fn max_abs(v: Vec3) -> f32 {
     v.x.abs().max(v.y.abs()).max(v.z.abs())
 }
 
+/// `v` times the power of two that brings its largest component below 1 and (unless it is
+/// subnormal) to at least 0.5: exact, so it changes no direction and no bit of a comparison
+/// between such vectors; zero and non-finite vectors are returned as they are.
+/// GPU twin: `power_of_two_scaled` in `shaders/math.glsl`.
+pub(crate) fn power_of_two_scaled(v: Vec3) -> Vec3 {
+    let largest = max_abs(v);
+    if !(largest > 0.0 && largest.is_finite()) {
+        return v;
+    }
+    let exponent = ((largest.to_bits() >> 23) & 0xFF) as i32;
+    let shift = 126 - exponent;
+    let half = shift >> 1;
+    // 2^k for k in [-64, 63] (shift is in [-128, 126]): two normal powers of two.
+    let power = |k: i32| f32::from_bits(((k + 127) as u32) << 23);
+    v * power(half) * power(shift - half)
+}
+
+/// A projection onto a tangent plane *vanishes* when its squared length is at most this share of
+/// its vector's: shorter than `2^-16` of it, within 0.0009 degrees of the normal. What is left
+/// of such a vector is rounding, whose direction a device's division or square root (a few ULP
+/// from IEEE's, as Vulkan allows) decides, so both algorithms treat it as zero. `VANISHING` in
+/// `shaders/math.glsl`.
+pub(crate) const VANISHING: f32 = 1.0 / 4_294_967_296.0;
+
 /// Squared lengths in `[NORMALIZE_MIN, NORMALIZE_MAX]` normalise as `v / sqrt(v · v)`:
 /// inside it no square underflows or overflows enough to matter (the length is at least 1e-15
 /// and at most 1e15). `NORMALIZE_MIN` and `NORMALIZE_MAX` in `shaders/math.glsl`.

@@ -286,6 +286,27 @@ fn the_command_line_writes_target_tangents_the_morphed_mesh_has() {
             "{}",
             String::from_utf8_lossy(&out.stderr)
         );
+        // And with a hardware GPU's rounding simulated: the targets' displacements within the
+        // hardware tolerance.
+        let out = std::process::Command::new(fixtures::tbn_exe())
+            .args([
+                "morph.gltf",
+                "gpu.glb",
+                "--overwrite",
+                "--backend",
+                "gpu",
+                "--verify",
+                "-q",
+            ])
+            .current_dir(dir.path())
+            .env("TBN_SIMULATE_GPU_ULPS", "3")
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
     }
 }
 

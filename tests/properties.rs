@@ -106,3 +106,64 @@ fn gpu_agrees_with_cpu_on_random_meshes() {
         .unwrap();
     common::assert_no_validation_messages(&gpu);
 }
+
+/// [`meshes`] with any zero normal replaced by `(0, 0, 1)`: a repaired normal is made by a
+/// division and a square root on the device, so the decisions that read it are the device's.
+fn meshes_with_usable_normals() -> impl Strategy<Value = Mesh> {
+    meshes().prop_map(|mut mesh| {
+        for n in mesh.normals.iter_mut().flatten() {
+            if *n == [0.0; 3] {
+                *n = [0.0, 0.0, 1.0];
+            }
+        }
+        mesh
+    })
+}
+
+/// A GPU whose divisions and square roots are moved by up to `ulps` ULP, as hardware may round
+/// them (`PipelineOptions::simulated_gpu_ulps`).
+fn simulated_gpu(ulps: u32) -> Option<tbn::gpu::Gpu> {
+    common::gpu()?;
+    Some(
+        tbn::gpu::Gpu::with_pipeline_options(
+            &tbn::gpu::ContextOptions {
+                validation: common::validation(),
+                ..Default::default()
+            },
+            &tbn::gpu::PipelineOptions {
+                simulated_gpu_ulps: ulps,
+                ..Default::default()
+            },
+        )
+        .unwrap(),
+    )
+}
+
+/// Random meshes are full of exact ties (shared coordinates, UV edges parallel to the normal,
+/// zero areas): every decision (splits, sources, w) must still come out as the CPU's under a
+/// hardware GPU's rounding.
+#[test]
+fn decisions_hold_on_random_meshes_under_simulated_gpu_rounding() {
+    let Some(gpu) = simulated_gpu(3) else { return };
+    let mut runner = proptest::test_runner::TestRunner::new(ProptestConfig {
+        cases: 256,
+        ..ProptestConfig::default()
+    });
+    runner
+        .run(&meshes_with_usable_normals(), |mesh| {
+            for algorithm in [Algorithm::Mikktspace, Algorithm::Lengyel] {
+                let cpu = algorithm.compute_cpu(&mesh, "random").unwrap();
+                let (out, _) = gpu.compute(&mesh, algorithm, "random").unwrap();
+                prop_assert_eq!(&cpu.indices, &out.indices, "{}", algorithm.name());
+                prop_assert_eq!(&cpu.source, &out.source);
+                // Only the decisions: on meshes this degenerate, MikkTSpace's sums can turn a
+                // few ULP into degrees (docs/architecture.md, "Decisions on any conformant GPU").
+                for (a, b) in cpu.tangents.iter().zip(&out.tangents) {
+                    prop_assert_eq!(a[3], b[3], "{}", algorithm.name());
+                }
+            }
+            Ok(())
+        })
+        .unwrap();
+    common::assert_no_validation_messages(&gpu);
+}

@@ -4,7 +4,7 @@
 use crate::args::{Backend, RunArgs};
 use crate::output::one_line;
 use anyhow::bail;
-use tbn::gpu::{ContextOptions, Gpu, GpuTimings, Validation};
+use tbn::gpu::{ContextOptions, DeviceKind, Gpu, GpuTimings, PipelineOptions, Validation};
 use tbn::{Error, Tangents};
 use tbn_formats::Scene;
 
@@ -13,6 +13,9 @@ pub(crate) struct Computed {
     pub(crate) results: Vec<Tangents>,
     pub(crate) backend: Ran,
     pub(crate) device: String,
+    /// The device is Vulkan on the CPU (lavapipe, SwiftShader), whose divisions and square
+    /// roots are IEEE's, as the CPU reference's are.
+    pub(crate) software_device: bool,
     pub(crate) gpu_timings: Option<GpuTimings>,
     pub(crate) notes: Vec<String>,
 }
@@ -238,15 +241,43 @@ fn no_gpu_device_node() -> bool {
             .any(|n| n.starts_with("nvidia") || n == "dxg"))
 }
 
-pub(crate) fn open_gpu(device: &Option<String>, algorithm: tbn::Algorithm) -> tbn::Result<Gpu> {
-    Gpu::for_algorithms(
+/// Opens the device for `algorithm`, its shaders' divisions and square roots moved by
+/// `simulated_gpu_ulps` ULP ([`simulated_gpu_ulps`]).
+pub(crate) fn open_gpu(
+    device: &Option<String>,
+    algorithm: tbn::Algorithm,
+    simulated_gpu_ulps: u32,
+) -> tbn::Result<Gpu> {
+    Gpu::with_pipeline_options(
         &ContextOptions {
             device: device.clone(),
             validation: validation_from_env(),
             graphics: false,
         },
-        &[algorithm],
+        &PipelineOptions {
+            algorithms: &[algorithm],
+            simulated_gpu_ulps,
+            ..Default::default()
+        },
     )
+}
+
+/// The most ULP `TBN_SIMULATE_GPU_ULPS` may ask for.
+const MAX_SIMULATED_ULPS: u32 = 1 << 20;
+
+/// `TBN_SIMULATE_GPU_ULPS=N` (0 when unset): every division and square root of the shaders
+/// moved by a deterministic pseudo-random amount of up to N ULP, as a conformant device may
+/// round them (`docs/architecture.md`, "Verifying on hardware").
+pub(crate) fn simulated_gpu_ulps() -> anyhow::Result<u32> {
+    let Some(value) = std::env::var_os("TBN_SIMULATE_GPU_ULPS") else {
+        return Ok(0);
+    };
+    match value.to_str().and_then(|v| v.trim().parse::<u32>().ok()) {
+        Some(n) if n <= MAX_SIMULATED_ULPS => Ok(n),
+        _ => anyhow::bail!(
+            "TBN_SIMULATE_GPU_ULPS must be a whole number of ULP from 0 to {MAX_SIMULATED_ULPS}, not {value:?}"
+        ),
+    }
 }
 
 pub(crate) fn compute_scene(
@@ -258,7 +289,7 @@ pub(crate) fn compute_scene(
     if backend == Backend::Cpu {
         return cpu_computed(scene, algorithm, Vec::new());
     }
-    let note = match open_gpu(device, algorithm) {
+    let note = match open_gpu(device, algorithm, simulated_gpu_ulps()?) {
         Ok(gpu) => match try_gpu(scene, algorithm, backend, &gpu)? {
             Ok(computed) => return Ok(computed),
             // The device is closed here, so its memory is free again before the CPU starts.
@@ -303,6 +334,7 @@ fn cpu_computed(
         results,
         backend: Ran::Cpu,
         device: format!("cpu ({} threads)", rayon::current_num_threads()),
+        software_device: false,
         gpu_timings: None,
         notes,
     })
@@ -321,6 +353,7 @@ fn try_gpu(
             results,
             backend: Ran::Gpu,
             device: gpu.info().name.clone(),
+            software_device: gpu.info().kind == DeviceKind::Cpu,
             gpu_timings: Some(timings),
             notes,
         })),

@@ -5,7 +5,7 @@
 
 use crate::args::check_output_name;
 use crate::args::{Backend, RunArgs};
-use crate::backend::{compute_scene_on, effective_backend, open_gpu, Ran};
+use crate::backend::{compute_scene_on, effective_backend, open_gpu, simulated_gpu_ulps, Ran};
 use crate::output::one_line;
 use crate::verify::verify;
 use anyhow::bail;
@@ -197,7 +197,7 @@ fn process(
         Err(reason) => compute_scene_on(&scene, algorithm, backend, Err(reason))?,
     };
     let mismatch = if args.verify && computed.backend == Ran::Gpu {
-        match verify(&scene, algorithm, &computed.results) {
+        match verify(&scene, algorithm, &computed) {
             Ok(_) => false,
             Err(e) if e.downcast_ref::<crate::verify::Mismatch>().is_some() => true,
             Err(e) => return Err(e),
@@ -234,6 +234,7 @@ pub fn run(args: &RunArgs, out_dir: &Path) -> anyhow::Result<ExitCode> {
         outside_links,
     } = jobs(&args.paths, out_dir)?;
     let inputs: HashSet<FileId> = jobs.iter().filter_map(|j| FileId::of(&j.input)).collect();
+    let simulated_ulps = simulated_gpu_ulps()?;
     let created = first_missing_folder(out_dir);
     // Each worker's first allocation happens here, not inside a file's job.
     crate::threads::touch_worker_heaps();
@@ -242,7 +243,7 @@ pub fn run(args: &RunArgs, out_dir: &Path) -> anyhow::Result<ExitCode> {
     let backend = effective_backend(args);
     let gpu = match backend {
         Backend::Cpu => Err(String::new()),
-        backend => match open_gpu(&args.device, algorithm) {
+        backend => match open_gpu(&args.device, algorithm, simulated_ulps) {
             Ok(gpu) => Ok(Mutex::new(gpu)),
             Err(e) if backend == Backend::Auto => Err(e.to_string()),
             Err(e) => return Err(e.into()),

@@ -45,7 +45,13 @@ pub(crate) struct Verification {
     pub(crate) primitives_with_different_splits: usize,
     pub(crate) bit_identical_vertices: usize,
     pub(crate) vertices: usize,
+    /// Vertices whose tangents differ by more than the software devices' 0.001 degrees.
+    pub(crate) vertices_beyond_software_tolerance: usize,
+    /// The largest angle allowed on this device.
     pub(crate) tolerance_degrees: f64,
+    /// `TBN_SIMULATE_GPU_ULPS`: the GPU's divisions and square roots were moved by up to this
+    /// many ULP (0: the device's own arithmetic).
+    pub(crate) simulated_gpu_ulps: u32,
 }
 
 /// The GPU timings as one object: upload, then each stage by its name, in the order it ran, then

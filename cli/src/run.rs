@@ -42,7 +42,7 @@ pub(crate) fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
     let computed = Instant::now();
     let verification = match (verify_gpu, computed_scene.backend) {
         (false, _) => None,
-        (true, Ran::Gpu) => Some(verify(&scene, algorithm, &computed_scene.results)?),
+        (true, Ran::Gpu) => Some(verify(&scene, algorithm, &computed_scene)?),
         (true, _) => bail!(Error::Usage(format!(
             "--verify needs the GPU backend ({})",
             computed_scene.notes.join("; ")

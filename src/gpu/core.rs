@@ -162,6 +162,12 @@ pub struct PipelineOptions<'a> {
     /// The engine's pipeline cache, used while `new` compiles (null: none). tbn neither keeps
     /// nor destroys it.
     pub pipeline_cache: vk::PipelineCache,
+    /// 0 (the default): the device's own division and square root. `N`: a test hook that moves
+    /// every division and square-root result of the shaders by a deterministic pseudo-random
+    /// amount of up to `N` ULP, as a conformant device may round them (Vulkan allows 2.5 ULP
+    /// for a division; a square root is `1 / inversesqrt`), so that a software device shows
+    /// which results and decisions such rounding moves (`TBN_SIMULATE_GPU_ULPS` of the CLI).
+    pub simulated_gpu_ulps: u32,
 }
 
 impl Default for PipelineOptions<'_> {
@@ -169,6 +175,7 @@ impl Default for PipelineOptions<'_> {
         PipelineOptions {
             algorithms: &Algorithm::ALL,
             pipeline_cache: vk::PipelineCache::null(),
+            simulated_gpu_ulps: 0,
         }
     }
 }
@@ -210,6 +217,7 @@ impl TangentPipelines {
             set_layout: vk::DescriptorSetLayout::null(),
             pipeline_layout: vk::PipelineLayout::null(),
             algorithms: options.algorithms.to_vec(),
+            simulated_gpu_ulps: options.simulated_gpu_ulps,
             pipelines: Vec::new(),
             windowed_pipelines: Mutex::new(HashMap::new()),
             live_objects: AtomicU64::new(0),
@@ -227,7 +235,8 @@ impl TangentPipelines {
             std::mem::size_of::<Params>() as u32,
         )?;
         shared.pipelines = shared.build_pipelines(&USUAL, options.pipeline_cache)?;
-        shared.final_pass = FinalPass::new(device, options.pipeline_cache)?;
+        shared.final_pass =
+            FinalPass::new(device, options.pipeline_cache, options.simulated_gpu_ulps)?;
         Ok(TangentPipelines {
             shared: Arc::new(shared),
         })

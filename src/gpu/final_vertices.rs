@@ -304,27 +304,47 @@ pub(super) struct FinalPass {
 }
 
 impl FinalPass {
-    /// Builds the pass on `device`. On error, what was made is destroyed.
-    pub(super) fn new(device: &ash::Device, cache: vk::PipelineCache) -> Result<FinalPass> {
+    /// Builds the pass on `device`, its divisions and square roots moved by up to
+    /// `simulated_gpu_ulps` ULP (`PipelineOptions::simulated_gpu_ulps`). On error, what was made
+    /// is destroyed.
+    pub(super) fn new(
+        device: &ash::Device,
+        cache: vk::PipelineCache,
+        simulated_gpu_ulps: u32,
+    ) -> Result<FinalPass> {
         let mut pass = FinalPass {
             set_layout: vk::DescriptorSetLayout::null(),
             pipeline_layout: vk::PipelineLayout::null(),
             pipeline: vk::Pipeline::null(),
         };
-        let built = pass.build(device, cache);
+        let built = pass.build(device, cache, simulated_gpu_ulps);
         if built.is_err() {
             pass.destroy(device);
         }
         built.map(|()| pass)
     }
 
-    fn build(&mut self, device: &ash::Device, cache: vk::PipelineCache) -> Result<()> {
+    fn build(
+        &mut self,
+        device: &ash::Device,
+        cache: vk::PipelineCache,
+        simulated_gpu_ulps: u32,
+    ) -> Result<()> {
         (self.set_layout, self.pipeline_layout) = compute_layouts(
             device,
             FINAL_BINDINGS as u32,
             PARTS as u32,
             std::mem::size_of::<FinalParams>() as u32,
         )?;
+        // SIMULATED_GPU_ULPS (math.glsl) is specialisation constant 10.
+        let entries = [vk::SpecializationMapEntry::default()
+            .constant_id(10)
+            .offset(0)
+            .size(std::mem::size_of::<u32>())];
+        let words = [simulated_gpu_ulps];
+        let specialization = vk::SpecializationInfo::default()
+            .map_entries(&entries)
+            .data(bytemuck::cast_slice(&words));
         // SAFETY: the pass's own SPIR-V on its own layout; the cache, if any, is valid during
         // `new` (its caller's contract).
         self.pipeline = unsafe {
@@ -333,7 +353,7 @@ impl FinalPass {
                 include_bytes!("../../shaders/spv/final_vertices.spv"),
                 self.pipeline_layout,
                 cache,
-                None,
+                Some(&specialization),
             )
         }?;
         Ok(())

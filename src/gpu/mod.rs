@@ -68,18 +68,35 @@ impl Gpu {
 
     /// Creates a context and the pipelines of `algorithms` only (faster to start).
     pub fn for_algorithms(options: &ContextOptions, algorithms: &[Algorithm]) -> Result<Self> {
+        Self::with_pipeline_options(
+            options,
+            &PipelineOptions {
+                algorithms,
+                ..Default::default()
+            },
+        )
+    }
+
+    /// Creates a context and the pipelines `pipelines` asks for. Its `pipeline_cache` is not
+    /// used: a cache belongs to a device, and this one creates its own.
+    pub fn with_pipeline_options(
+        options: &ContextOptions,
+        pipelines: &PipelineOptions,
+    ) -> Result<Self> {
+        let pipelines = &PipelineOptions {
+            pipeline_cache: ash::vk::PipelineCache::null(),
+            ..*pipelines
+        };
         let context = Context::new(options)?;
         // SAFETY: the context's handles are related, and its device outlives the pipelines
-        // (declared before it, so dropped first; every standalone run retires its scratch).
+        // (declared before it, so dropped first; every standalone run retires its scratch); no
+        // pipeline cache.
         let pipelines = unsafe {
             TangentPipelines::new(
                 context.instance(),
                 context.physical_device(),
                 context.device(),
-                &PipelineOptions {
-                    algorithms,
-                    ..Default::default()
-                },
+                pipelines,
             )
         }?;
         Ok(Gpu { pipelines, context })

@@ -3,7 +3,7 @@
 
 use super::passes::PASSES;
 use super::shared::Shared;
-use super::vulkan::{compute_pipeline, WindowCounts, BINDINGS, USUAL};
+use super::vulkan::{compute_pipeline, WindowCounts, USUAL};
 use crate::error::{Error, Result};
 use ash::vk;
 
@@ -35,7 +35,11 @@ impl Shared {
     ) -> Result<()> {
         let device = &self.device;
         let word = std::mem::size_of::<u32>();
-        let entries: Vec<vk::SpecializationMapEntry> = (0..BINDINGS + 1)
+        // Constants 0..=BINDINGS: the window counts and input flags; the next one:
+        // SIMULATED_GPU_ULPS (math.glsl).
+        let mut words = windows.to_vec();
+        words.push(self.simulated_gpu_ulps);
+        let entries: Vec<vk::SpecializationMapEntry> = (0..words.len())
             .map(|b| {
                 vk::SpecializationMapEntry::default()
                     .constant_id(b as u32)
@@ -43,7 +47,7 @@ impl Shared {
                     .size(word)
             })
             .collect();
-        let data: &[u8] = bytemuck::cast_slice(windows);
+        let data: &[u8] = bytemuck::cast_slice(&words);
         let specialization = vk::SpecializationInfo::default()
             .map_entries(&entries)
             .data(data);

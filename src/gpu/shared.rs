@@ -21,6 +21,8 @@ pub(super) struct Shared {
     pub(super) pipeline_layout: vk::PipelineLayout,
     /// The algorithms the pipelines were built for.
     pub(super) algorithms: Vec<Algorithm>,
+    /// `PipelineOptions::simulated_gpu_ulps`: specialisation constant 10 of every pass.
+    pub(super) simulated_gpu_ulps: u32,
     /// One pipeline per pass (null for passes of other algorithms), specialised for bindings of
     /// one window each: every mesh whose buffers fit `maxStorageBufferRange`.
     pub(super) pipelines: Vec<vk::Pipeline>,

@@ -26,6 +26,39 @@ pub struct FaceInfo {
     pub flags: u32,
 }
 
+/// Step 2's unnormalised face tangent `os`, bitangent `ot` and UV `area` from the corners'
+/// positions `p` and uvs `t`.
+#[inline]
+fn unnormalised_vectors(p: [Vec3; 3], t: [Vec2; 3]) -> (Vec3, Vec3, f32) {
+    let (s1, t1) = (t[1].x - t[0].x, t[1].y - t[0].y);
+    let (s2, t2) = (t[2].x - t[0].x, t[2].y - t[0].y);
+    let d1 = p[1] - p[0];
+    let d2 = p[2] - p[0];
+    let area = s1 * t2 - t1 * s2;
+    (d1 * t2 - d2 * t1, d2 * s1 - d1 * s2, area)
+}
+
+/// Face `face`'s `os` and `ot` before normalisation, times the sign of its UV area (`-1` unless
+/// it is positive): the directions of [`FaceInfo::os`] and [`FaceInfo::ot`] from exact
+/// operations only, which step 5's "opposite" test reads ([`super::frames::opposite`]).
+/// GPU twin: `signed_face_vectors` in `shaders/mikk_common.glsl`.
+pub(crate) fn signed_face_vectors(
+    positions: impl Attribute<3>,
+    uvs: impl Attribute<2>,
+    indices: &[u32],
+    face: usize,
+) -> [Vec3; 2] {
+    let corner = [0, 1, 2].map(|k| indices[face * 3 + k] as usize);
+    let p = corner.map(|i| Vec3::from(positions.at(i)));
+    let t = corner.map(|i| Vec2::from(uvs.at(i)));
+    let (os, ot, area) = unnormalised_vectors(p, t);
+    if area > 0.0 {
+        [os, ot]
+    } else {
+        [-os, -ot]
+    }
+}
+
 /// Step 2 for face `face` (see the module docs).
 pub fn face_info(
     positions: impl Attribute<3>,
@@ -43,13 +76,7 @@ pub fn face_info(
         };
     }
     let t = corner.map(|i| Vec2::from(uvs.at(i)));
-    let (s1, t1) = (t[1].x - t[0].x, t[1].y - t[0].y);
-    let (s2, t2) = (t[2].x - t[0].x, t[2].y - t[0].y);
-    let d1 = p[1] - p[0];
-    let d2 = p[2] - p[0];
-    let area = s1 * t2 - t1 * s2;
-    let os = d1 * t2 - d2 * t1;
-    let ot = d2 * s1 - d1 * s2;
+    let (os, ot, area) = unnormalised_vectors(p, t);
     let mut flags = if area > 0.0 { PRESERVING } else { 0 };
     let (mut tangent, mut bitangent) = (Vec3::ZERO, Vec3::ZERO);
     let usable = not_zero(area) && os.is_finite() && ot.is_finite();

@@ -3,7 +3,7 @@
 
 #[cfg(test)]
 use super::faces::FaceInfo;
-use crate::math::{dot, max_abs, normalized};
+use crate::math::{dot, max_abs, normalized, power_of_two_scaled, VANISHING};
 #[cfg(test)]
 use crate::math::{NORMALIZE_MAX, NORMALIZE_MIN};
 #[cfg(test)]
@@ -21,12 +21,60 @@ pub(crate) struct CornerFrame {
     pub group: u32,
 }
 
-/// `v` projected onto the plane of unit `n` and normalised (left as it is when zero).
-/// GPU twin: `project` in `shaders/mikk_common.glsl`.
+/// `o` projected onto the plane of normal `n` (of any length), up to a positive factor:
+/// `o (n · n) - n (n · o)` after scaling both by powers of two, then scaled again. Only
+/// additions, subtractions and multiplications, each correctly rounded on every conformant
+/// Vulkan device, so a decision read from it is the same on all of them.
+/// GPU twin: `exact_projection` in `shaders/mikk_common.glsl`.
+pub(crate) fn exact_projection(n: Vec3, o: Vec3) -> Vec3 {
+    let (n, o) = (power_of_two_scaled(n), power_of_two_scaled(o));
+    power_of_two_scaled(o * dot(n, n) - n * dot(n, o))
+}
+
+/// `1 - 2^-22`: the squared cosine from which [`opposite`] calls two directions opposite.
+pub(crate) const OPPOSITE_COSINE_SQUARED: f32 = 1.0 - 1.0 / 4_194_304.0;
+
+/// MikkTSpace's "exactly opposite" (its 180-degree threshold, `dot > -1` between unit vectors,
+/// whose answer moves with the last bit of a division or square root) as a rule over two
+/// [`exact_projection`]s: `a · b < 0` and `(a · b)^2 >= (1 - 2^-22) (a · a)(b · b)`, within
+/// about 0.03 degrees of opposite, where MikkTSpace's unit vectors reach `-1` by rounding.
+/// GPU twin: `opposite` in `shaders/mikk_common.glsl`.
+pub(crate) fn opposite(a: Vec3, b: Vec3) -> bool {
+    let d = dot(a, b);
+    d < 0.0 && d * d >= OPPOSITE_COSINE_SQUARED * (dot(a, a) * dot(b, b))
+}
+
+/// `v` projected onto the plane of unit `n` and normalised; zero where the projection vanishes
+/// ([`VANISHING`]). GPU twin: `project` in `shaders/mikk_common.glsl`.
 #[cfg(test)]
 pub(crate) fn project(n: Vec3, v: Vec3) -> Vec3 {
     let projected = v - n * dot(n, v);
-    normalized(projected).unwrap_or(projected)
+    if dot(projected, projected) > dot(v, v) * VANISHING {
+        normalized(projected).unwrap_or(Vec3::ZERO)
+    } else {
+        Vec3::ZERO
+    }
+}
+
+/// A projection onto the tangent plane is *steady* when its squared length is more than this
+/// share of its vector's (longer than 1/64 of it): the last bits of a device's division and
+/// square root, in the unit normal and the unit face vector, then turn its direction by at most
+/// about 1e-5 radians, far inside the simple-group margin ([`super::groups::SIMPLE_MARGIN`]).
+/// `STEADY` in `shaders/mikk_common.glsl`.
+pub(crate) const STEADY: f32 = 1.0 / 4096.0;
+
+/// `v` projected onto the plane of unit `n` and normalised where the projection is steady
+/// ([`STEADY`]), else zero: the direction the simple-group test reads, which a short projection
+/// (a face tangent near the normal) would let the device's rounding turn. GPU twin:
+/// `steady_direction` in `shaders/mikk_common.glsl`.
+#[cfg(test)]
+pub(crate) fn steady_direction(n: Vec3, v: Vec3) -> Vec3 {
+    let projected = v - n * dot(n, v);
+    if dot(projected, projected) > dot(v, v) * STEADY {
+        normalized(projected).unwrap_or(Vec3::ZERO)
+    } else {
+        Vec3::ZERO
+    }
 }
 
 /// The angle-weighted, projected tangent of face `face`'s corner `k` at normal `n` (xyz) and
@@ -56,17 +104,22 @@ pub(crate) fn corner_contribution(
 /// The cosine of the angle between edges `e1` and `e2` projected onto the plane of unit `n`:
 /// `p1 · p2 * (1 / sqrt((p1 · p1)(p2 · p2)))` from the unnormalised projections where that
 /// product lies in `[NORMALIZE_MIN, NORMALIZE_MAX]` (one square root and one division instead of
-/// two normalisations), else `project(e1) · project(e2)`. Unclamped; NaN stays NaN.
-/// GPU twin: `corner_cosine` in `shaders/mikk_common.glsl`.
+/// two normalisations), else the dot product of the normalised projections; 0 (a right angle,
+/// as MikkTSpace's zero vectors give) where either projection vanishes ([`VANISHING`]).
+/// Unclamped; NaN stays NaN. GPU twin: `corner_cosine` in `shaders/mikk_common.glsl`.
 #[cfg(test)]
 pub(crate) fn corner_cosine(n: Vec3, e1: Vec3, e2: Vec3) -> f32 {
     let p1 = e1 - n * dot(n, e1);
     let p2 = e2 - n * dot(n, e2);
+    if dot(p1, p1) <= dot(e1, e1) * VANISHING || dot(p2, p2) <= dot(e2, e2) * VANISHING {
+        return 0.0;
+    }
     let product = dot(p1, p1) * dot(p2, p2);
     if (NORMALIZE_MIN..=NORMALIZE_MAX).contains(&product) {
         dot(p1, p2) * (1.0 / product.sqrt())
     } else {
-        dot(project(n, e1), project(n, e2))
+        let unit = |p: Vec3| normalized(p).unwrap_or(p);
+        dot(unit(p1), unit(p2))
     }
 }
 
@@ -85,7 +138,7 @@ pub(crate) fn final_tangent(n: Vec3, sum: Vec4) -> Option<Vec3> {
     }
     let s = t / scale;
     let projected = s - n * dot(n, s);
-    if dot(projected, projected) > dot(s, s) * 1e-12 {
+    if dot(projected, projected) > dot(s, s) * VANISHING {
         normalized(projected)
     } else {
         None

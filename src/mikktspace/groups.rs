@@ -1,13 +1,19 @@
 //! Step 5: the groups of faces around each welded vertex and their tangents.
 
-use super::faces::{row_links, FaceInfo, SlotFace};
+use super::faces::{row_links, signed_face_vectors, FaceInfo, SlotFace};
 #[cfg(test)]
-use super::frames::{corner_contribution, project};
-use super::frames::{final_tangent, CornerFrame, ARC_COSINE_COEFFICIENTS, CANCELLED};
+use super::frames::{corner_contribution, steady_direction};
+use super::frames::{
+    exact_projection, final_tangent, opposite, CornerFrame, ARC_COSINE_COEFFICIENTS, CANCELLED,
+    STEADY,
+};
+use super::weld::WeldNormals;
 use super::{DEGENERATE, FALLBACK, GROUP_ID, GROUP_WITH_ANY, NO_NEIGHBOR, W_NEGATIVE};
-use crate::math::{dot, fallback_tangent, max_abs, normalized_lanes, NORMALIZE_MAX, NORMALIZE_MIN};
+use crate::math::{
+    dot, fallback_tangent, max_abs, normalized_lanes, NORMALIZE_MAX, NORMALIZE_MIN, VANISHING,
+};
 use crate::mesh::Adjacency;
-use crate::view::Attribute;
+use crate::view::{Attribute, MeshView};
 use glam::{Vec3, Vec4};
 
 /// Everything steps 3-5 read.
@@ -22,16 +28,34 @@ pub(crate) struct Topology<'a> {
     pub infos: &'a [FaceInfo],
     /// Step 4 per face.
     pub preserving: &'a [bool],
+    /// The mesh (its normals given), for the exact vectors of the "opposite" test.
+    pub mesh: MeshView<'a>,
+}
+
+impl Topology<'_> {
+    /// The [`exact_projection`]s of face `face`'s signed tangent and bitangent
+    /// ([`signed_face_vectors`]) at welded vertex `vertex`, on the plane of its weld normal
+    /// ([`WeldNormals::direction`]: the input normal unless it had to be repaired).
+    fn exact_directions(&self, vertex: usize, face: usize) -> [Vec3; 2] {
+        let mesh = &self.mesh;
+        let weld_normals = WeldNormals {
+            input: mesh.normals,
+            unit: self.normals,
+        };
+        let n = Vec3::from(weld_normals.direction(vertex));
+        signed_face_vectors(mesh.positions, mesh.uvs, mesh.indices, face)
+            .map(|o| exact_projection(n, o))
+    }
 }
 
 /// What [`vertex_groups`] needs of each slot (corner) of a welded vertex with normal `n`: the
-/// face's tangent and bitangent projected on the tangent plane ([`project`]), and for an
-/// ordinary face the [`corner_contribution`] (zero otherwise). See [`slot_vectors`].
+/// face's tangent and bitangent directions on the tangent plane ([`steady_direction`]), and for
+/// an ordinary face the [`corner_contribution`] (zero otherwise). See [`slot_vectors`].
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub(crate) struct SlotVectors {
-    /// `project(n, os)`.
+    /// `steady_direction(n, os)`: what the simple-group test reads.
     pub tangent: Vec3,
-    /// `project(n, ot)`.
+    /// `steady_direction(n, ot)`.
     pub bitangent: Vec3,
     /// The angle-weighted projected tangent (xyz) and the angle (w).
     pub contribution: Vec4,
@@ -51,8 +75,8 @@ pub(crate) fn slot_vectors(
     for &c in topology.adjacency.corners_of(vertex) {
         let info = &topology.infos[c as usize / 3];
         out.push(SlotVectors {
-            tangent: project(n, Vec3::from(info.os)),
-            bitangent: project(n, Vec3::from(info.ot)),
+            tangent: steady_direction(n, Vec3::from(info.os)),
+            bitangent: steady_direction(n, Vec3::from(info.ot)),
             contribution: if info.flags & GROUP_WITH_ANY == 0 {
                 corner_contribution(positions, indices, info, n, c as usize / 3, c as usize % 3)
             } else {
@@ -140,32 +164,52 @@ fn slot_vectors_of_lanes(lanes: &Lanes, out: &mut [SlotVectors]) {
     use wide::f32x8;
     type V = [f32x8; 3];
     let dot = |a: &V, b: &V| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-    // `v - n (n . v)`, and `project`: that normalised as `normalized` does, else left as it is.
+    // `v - n (n . v)`; `project`: that normalised as `normalized` does, zero where it vanishes,
+    // and `steady_direction`: zero where it is not steady; `unit`: normalised, else left as it is.
     let in_plane = |n: &V, v: &V| -> V {
         let d = dot(n, v);
         [v[0] - n[0] * d, v[1] - n[1] * d, v[2] - n[2] * d]
     };
-    let project = |p: V| -> V {
+    let vanishing = f32x8::splat(VANISHING);
+    let project = |n: &V, v: &V| -> (V, V) {
+        let p = in_plane(n, v);
+        let (unit, usable) = normalized_lanes(&p);
+        let (pp, vv) = (dot(&p, &p), dot(v, v));
+        let kept = usable & pp.simd_gt(vv * vanishing);
+        let steady = usable & pp.simd_gt(vv * f32x8::splat(STEADY));
+        (
+            [0, 1, 2].map(|i| kept.bitselect(unit[i], f32x8::ZERO)),
+            [0, 1, 2].map(|i| steady.bitselect(unit[i], f32x8::ZERO)),
+        )
+    };
+    let unit = |p: V| -> V {
         let (unit, usable) = normalized_lanes(&p);
         [0, 1, 2].map(|i| usable.bitselect(unit[i], p[i]))
     };
     const A: [f32; 8] = ARC_COSINE_COEFFICIENTS;
     let lane = |i: usize| f32x8::new(lanes[i]);
     let n = [lane(0), lane(1), lane(2)];
-    let tangent = project(in_plane(&n, &[lane(3), lane(4), lane(5)]));
-    let bitangent = project(in_plane(&n, &[lane(6), lane(7), lane(8)]));
+    let (projected, tangent) = project(&n, &[lane(3), lane(4), lane(5)]);
+    let (_, bitangent) = project(&n, &[lane(6), lane(7), lane(8)]);
     // corner_contribution: `corner_cosine`, then arc_cosine.
-    let p1 = in_plane(&n, &[lane(9), lane(10), lane(11)]);
-    let p2 = in_plane(&n, &[lane(12), lane(13), lane(14)]);
-    let product = dot(&p1, &p1) * dot(&p2, &p2);
+    let (e1, e2) = (
+        [lane(9), lane(10), lane(11)],
+        [lane(12), lane(13), lane(14)],
+    );
+    let (p1, p2) = (in_plane(&n, &e1), in_plane(&n, &e2));
+    let (p1p1, p2p2) = (dot(&p1, &p1), dot(&p2, &p2));
+    let vanished =
+        p1p1.simd_le(dot(&e1, &e1) * vanishing) | p2p2.simd_le(dot(&e2, &e2) * vanishing);
+    let product = p1p1 * p2p2;
     let short =
         product.simd_ge(f32x8::splat(NORMALIZE_MIN)) & product.simd_le(f32x8::splat(NORMALIZE_MAX));
     let cos = dot(&p1, &p2) * (f32x8::ONE / product.sqrt());
     let cos = if short.all() {
         cos
     } else {
-        short.bitselect(cos, dot(&project(p1), &project(p2)))
+        short.bitselect(cos, dot(&unit(p1), &unit(p2)))
     };
+    let cos = vanished.bitselect(f32x8::ZERO, cos);
     let cos = cos
         .is_nan()
         .bitselect(f32x8::ZERO, cos.max(f32x8::splat(-1.0)).min(f32x8::ONE));
@@ -179,7 +223,7 @@ fn slot_vectors_of_lanes(lanes: &Lanes, out: &mut [SlotVectors]) {
         .simd_lt(f32x8::ZERO)
         .bitselect(f32x8::splat(std::f32::consts::PI) - r, r);
     let ordinary = lane(15).simd_gt(f32x8::ZERO);
-    let weighted = tangent.map(|t| ordinary.bitselect(t * angle, f32x8::ZERO));
+    let weighted = projected.map(|t| ordinary.bitselect(t * angle, f32x8::ZERO));
     let angle = ordinary.bitselect(angle, f32x8::ZERO);
     let columns = |v: &V| v.map(|x| x.to_array());
     let (t, b, w) = (columns(&tangent), columns(&bitangent), columns(&weighted));
@@ -194,7 +238,14 @@ fn slot_vectors_of_lanes(lanes: &Lanes, out: &mut [SlotVectors]) {
 }
 
 /// How far inside the half-space of their sum every member of a *simple* group must lie,
-/// relative to the sum's largest component; `SIMPLE_MARGIN` in `shaders/mikk_common.glsl`.
+/// relative to the sum's largest component (each member's
+/// [`steady_direction`](super::frames::steady_direction), so a member whose projection is short
+/// is never inside); `SIMPLE_MARGIN` in `shaders/mikk_common.glsl`. Two members that are
+/// [`opposite`](super::frames::opposite) have steady directions within about 0.03 degrees
+/// (5e-4 radians) of opposite, so `|a + b|` is at most 5e-4 and so is `(a · s + b · s) / |s|`,
+/// while each member of a simple group has more than `SIMPLE_MARGIN * max_abs(s)`, at least
+/// 5.8e-4 `|s|`: no two members of a simple group are opposite, and its sub-groups are the
+/// whole group.
 pub(crate) const SIMPLE_MARGIN: f32 = 1e-3;
 
 /// Groups with more members than this skip the sub-group test (it is quadratic) and sum all
@@ -213,6 +264,7 @@ pub(crate) struct GroupScratch {
     head: Vec<u32>,
     next: Vec<u32>,
     simple: Vec<bool>,
+    sub_groups: Vec<u64>,
 }
 
 /// Step 5 for welded vertex `vertex`: writes the frames of its corners, in adjacency order, to
@@ -329,7 +381,7 @@ pub(super) fn one_group_frames(
         let s = t.map(|x| x / scale);
         let d = dot(&n, &s);
         let projected: V = [0, 1, 2].map(|i| s[i] - n[i] * d);
-        let off_normal = dot(&projected, &projected).simd_gt(dot(&s, &s) * f32x8::splat(1e-12));
+        let off_normal = dot(&projected, &projected).simd_gt(dot(&s, &s) * f32x8::splat(VANISHING));
         // `normalized(projected)`.
         let (unit, unit_scaled) = normalized_lanes(&projected);
         let unit = unit.map(|x| x.to_array());
@@ -380,6 +432,7 @@ pub(super) fn groups_of(
         head,
         next,
         simple,
+        sub_groups,
     } = work;
     let Topology {
         normals,
@@ -489,6 +542,8 @@ pub(super) fn groups_of(
     };
     simple.clear();
     simple.resize(list.len(), true);
+    sub_groups.clear();
+    sub_groups.resize(list.len(), 0);
     for s in 0..list.len() {
         if ordinary(s) && !degenerate(s) && members[roots[s] as usize] <= EXACT_LIMIT {
             let r = roots[s] as usize;
@@ -511,30 +566,47 @@ pub(super) fn groups_of(
             frames[s] = frames[r];
             continue;
         }
-        let sum = if simple[r] || !ordinary(s) {
-            group_sums[r].2
+        // The corner's sub-group: the ordinary members its sum takes, one bit per member in
+        // group order (a group that is not simple has at most EXACT_LIMIT = 64). A simple
+        // group's root takes them all.
+        let (sum, sub_group) = if simple[r] {
+            (group_sums[r].2, u64::MAX)
         } else {
-            let mut sum = Vec4::ZERO;
-            for t in group(r) {
-                let member = t == s
-                    || (dot(scratch[s].tangent, scratch[t].tangent) > -1.0
-                        && dot(scratch[s].bitangent, scratch[t].bitangent) > -1.0);
-                if ordinary(t) && member {
+            let exact = |slot: usize| topology.exact_directions(vertex, list[slot] as usize / 3);
+            let own = ordinary(s).then(|| exact(s));
+            let (mut sum, mut sub_group) = (Vec4::ZERO, 0u64);
+            for (bit, t) in group(r).enumerate() {
+                if !ordinary(t) {
+                    continue;
+                }
+                let member = match own {
+                    // A group-with-any corner takes every ordinary member.
+                    None => true,
+                    Some(_) if t == s => true,
+                    Some([tangent, bitangent]) => {
+                        let [other_tangent, other_bitangent] = exact(t);
+                        !(opposite(tangent, other_tangent) || opposite(bitangent, other_bitangent))
+                    }
+                };
+                if member {
                     sum += scratch[t].contribution;
+                    sub_group |= 1 << bit;
                 }
             }
-            sum
+            (sum, sub_group)
         };
+        sub_groups[s] = sub_group;
         let w = if faces[s].preserving { 0 } else { W_NEGATIVE };
         let (t, fallback) = match final_tangent(n, sum) {
             Some(t) => (t, 0),
             None => (fallback_tangent(n), FALLBACK),
         };
-        // The group word names the first member of the group with the same tangent bits.
+        // The group word names the first member with the same sub-group (MikkTSpace's
+        // CompareSubGroups): the same members, so the same sum, on any device.
         let first = group(r)
             .take_while(|&e| e != s)
-            .find(|&e| frames[e].t == t.to_array() && frames[e].group & FALLBACK == fallback)
-            .map_or(first_slot + s as u32, |e| frames[e].group & GROUP_ID);
+            .find(|&e| sub_groups[e] == sub_group)
+            .map_or(first_slot + s as u32, |e| first_slot + e as u32);
         frames[s] = CornerFrame {
             t: t.to_array(),
             group: first | w | fallback,

@@ -9,8 +9,8 @@
 //! the code that runs to it:
 //!
 //! 1. `weld.rs`, `weld` (GPU: `weld_insert`, `weld_resolve`): vertices with identical position,
-//!    input normal and UV bits (`-0.0` taken as `0.0`; the unit normal where the input had to be
-//!    repaired) are one *welded* vertex, named by its lowest index: MikkTSpace compares what its
+//!    input normal and UV bits (`-0.0` taken as `0.0`; a zero normal, which the math repairs,
+//!    welds as zero, since the repaired unit normal's last bits are the device's) are one *welded* vertex, named by its lowest index: MikkTSpace compares what its
 //!    callbacks return, so nothing else a file stores (a second UV set, colours, skin weights)
 //!    keeps copies apart, and normals one bit apart do. The topology below is that of welded vertices (`Adjacency` over the welded index
 //!    buffer).
@@ -34,8 +34,13 @@
 //!    group's tangent is `normalize(Σ angle · normalize(os - n (n · os)))` over its ordinary faces,
 //!    where `angle` is the corner angle measured in the tangent plane of the vertex normal `n`; `w`
 //!    is +1 for orientation-preserving groups, -1 otherwise. As in MikkTSpace's *sub-groups*, a
-//!    face whose projected tangent or bitangent points exactly opposite to this corner's face's is
-//!    left out of this corner's sum (tested only in groups of at most `EXACT_LIMIT` (64) members
+//!    face whose projected tangent or bitangent points opposite to this corner's face's is left
+//!    out of this corner's sum. MikkTSpace's test (`dot > -1` between unit vectors) turns on the
+//!    last bit of a division or square root, which Vulkan lets a device round its own way; tbn
+//!    reads it from exact operations instead (`frames::opposite`: squared cosine of at least
+//!    `1 - 2^-22` between projections made of additions, subtractions, multiplications and
+//!    powers of two from the unnormalised face vectors and the input normal), so that every
+//!    conformant device decides alike. It is tested only in groups of at most `EXACT_LIMIT` (64) members
 //!    whose directions do not all lie on one side of their sum). A sum below `CANCELLED` (1e-4) of
 //!    its summed angles is noise and takes the fallback. A degenerate face's corner copies the
 //!    tangent of the first ordinary corner of its welded vertex, in a group of its own, and all
@@ -212,15 +217,31 @@ fn compute_with(
         unit: &normals,
     };
     let welded = weld(positions, weld_normals, uvs);
+    Ok(steps_2_to_6(
+        mesh,
+        positions,
+        uvs,
+        &normals,
+        &vertex_adjacency,
+        &welded,
+    ))
+}
+
+/// Steps 2-6 of a mesh whose step 1 gave `welded`, with unit `normals` over `vertex_adjacency`.
+fn steps_2_to_6(
+    mesh: &MeshView,
+    positions: impl Attribute<3>,
+    uvs: impl Attribute<2>,
+    normals: &[[f32; 3]],
+    vertex_adjacency: &Adjacency,
+    welded: &[u32],
+) -> Tangents {
     // Most files are already welded: then the welded topology is the input's.
     let nothing_welded = welded.iter().enumerate().all(|(v, &w)| w as usize == v);
     let (corners, adjacency) = if nothing_welded {
-        (
-            Cow::Borrowed(mesh.indices),
-            Cow::Borrowed(&vertex_adjacency),
-        )
+        (Cow::Borrowed(mesh.indices), Cow::Borrowed(vertex_adjacency))
     } else {
-        let corners = welded_corners(mesh.indices, &welded);
+        let corners = welded_corners(mesh.indices, welded);
         let adjacency = Adjacency::build(&corners, mesh.vertex_count());
         (Cow::Owned(corners), Cow::Owned(adjacency))
     };
@@ -231,11 +252,12 @@ fn compute_with(
         face_orientation(&corners, &infos, &adjacency, f)
     });
     let topology = Topology {
-        normals: &normals,
+        normals,
         corners: &corners,
         adjacency: &adjacency,
         infos: &infos,
         preserving: &preserving,
+        mesh: *mesh,
     };
     let offsets = &adjacency.offsets;
     // Step 5 for a range of welded vertices: the frames of their rows' slots, but for the
@@ -274,7 +296,7 @@ fn compute_with(
                 one_group.push((vertex, group));
             }
         }
-        one_group_frames(&normals, one_group, one_frame);
+        one_group_frames(normals, one_group, one_frame);
     };
     let slot_frames;
     let frames_of = if nothing_welded {
@@ -290,16 +312,16 @@ fn compute_with(
         });
         FramesOf::Computed(&slot_frames)
     };
-    Ok(assemble(
+    assemble(
         mesh,
-        &normals,
-        &vertex_adjacency,
-        &welded,
+        normals,
+        vertex_adjacency,
+        welded,
         &adjacency,
         frames_of,
         &infos,
         &preserving,
-    ))
+    )
 }
 
 /// One item per adjacency slot: runs `fill(vertices, items, scratch)` over blocks of vertices

@@ -54,6 +54,7 @@ impl Steps {
             adjacency: &self.adjacency,
             infos: &self.infos,
             preserving: &self.preserving,
+            mesh: MeshView::from(mesh),
         }
     }
 }
@@ -396,7 +397,7 @@ fn weld_names_the_lowest_identical_vertex() {
 #[test]
 fn weld_compares_input_normal_bits_and_repaired_unit_normals() {
     let positions = [[0.0, 0.0, 0.0]; 4];
-    // One bit apart (they normalise to one vector), identical, and two zero normals repaired.
+    // One bit apart (they normalise to one vector), identical, and a zero normal repaired.
     let input = [
         [0.0, 0.0, 1.0],
         [0.0, 0.0, 0.99999994],
@@ -410,5 +411,6 @@ fn weld_compares_input_normal_bits_and_repaired_unit_normals() {
         unit: &unit,
     };
     let (positions, uvs) = (Strided::from_slice(&positions), Strided::from_slice(&uvs));
-    assert_eq!(weld(positions, normals, Uvs::v_up(uvs)), vec![0, 1, 0, 0]);
+    // The repaired normal is (0, 0, 1) too, but the zero input keeps the last vertex apart.
+    assert_eq!(weld(positions, normals, Uvs::v_up(uvs)), vec![0, 1, 0, 3]);
 }

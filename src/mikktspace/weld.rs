@@ -5,10 +5,13 @@ use crate::parallel::map_indices;
 use crate::view::{Attribute, Strided};
 use glam::Vec3;
 
-/// The normal each vertex welds on: its input normal, bit for bit, where that can be normalised
-/// (MikkTSpace compares what its callback returns, so copies whose normals differ in the last bit
-/// stay apart even where they normalise to one vector); its unit normal where the input was
-/// repaired or the mesh has none. GPU twin: `weld_normal` in `shaders/mikk_common.glsl`.
+/// The normal each vertex welds on ([`Attribute::at`]): its input normal, bit for bit (MikkTSpace
+/// compares what its callback returns, so copies whose normals differ in the last bit stay apart
+/// even where they normalise to one vector). A zero input normal, which the math repairs, welds
+/// as zero, with other zero-normal copies only: the repaired unit normal is made by division
+/// and square root, whose last bits a device may round its own way, so welding on it would let
+/// the device decide the topology. The unit normal is the key only where the mesh has no
+/// normals at all. GPU twin: `weld_key` in `shaders/mikk_common.glsl`.
 #[derive(Clone, Copy)]
 pub(crate) struct WeldNormals<'a> {
     /// The mesh's own normals, when it has them.
@@ -23,6 +26,18 @@ impl Attribute<3> for WeldNormals<'_> {
     }
     #[inline(always)]
     fn at(&self, v: usize) -> [f32; 3] {
+        match self.input {
+            Some(input) => input.get(v),
+            None => self.unit[v],
+        }
+    }
+}
+
+impl WeldNormals<'_> {
+    /// The normal of vertex `v` as a direction of any length: the input normal where it can be
+    /// normalised, else the unit normal (repaired). What the exact "opposite" test projects on.
+    /// GPU twin: `weld_normal` in `shaders/mikk_common.glsl`.
+    pub(crate) fn direction(&self, v: usize) -> [f32; 3] {
         match self.input.map(|input| input.get(v)) {
             Some(n) if normalized(Vec3::from(n)).is_some() => n,
             _ => self.unit[v],
