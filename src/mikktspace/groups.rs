@@ -248,6 +248,19 @@ fn slot_vectors_of_lanes(lanes: &Lanes, out: &mut [SlotVectors]) {
 /// whole group.
 pub(crate) const SIMPLE_MARGIN: f32 = 1e-3;
 
+/// Steady directions with a dot product above this (more than 2.6 degrees from opposite) are
+/// not [`opposite`](super::frames::opposite) on any device: opposite exact projections have
+/// steady directions within 0.03 degrees (and the rounding's 1e-5 radians) of opposite.
+/// `NEAR_OPPOSITE` in `shaders/mikk_common.glsl`.
+pub(crate) const NEAR_OPPOSITE: f32 = -0.999;
+
+/// Whether two members' steady directions leave their opposition to the exact test: a
+/// direction that is not steady (zero), or a pair at most [`NEAR_OPPOSITE`].
+fn undecided(a: &SlotVectors, b: &SlotVectors) -> bool {
+    let open = |x: Vec3, y: Vec3| x == Vec3::ZERO || y == Vec3::ZERO || dot(x, y) <= NEAR_OPPOSITE;
+    open(a.tangent, b.tangent) || open(a.bitangent, b.bitangent)
+}
+
 /// Groups with more members than this skip the sub-group test (it is quadratic) and sum all
 /// their members, as a simple group does; `EXACT_LIMIT` in `shaders/mikk_common.glsl`.
 pub(crate) const EXACT_LIMIT: usize = 64;
@@ -573,21 +586,21 @@ pub(super) fn groups_of(
             (group_sums[r].2, u64::MAX)
         } else {
             let exact = |slot: usize| topology.exact_directions(vertex, list[slot] as usize / 3);
-            let own = ordinary(s).then(|| exact(s));
             let (mut sum, mut sub_group) = (Vec4::ZERO, 0u64);
             for (bit, t) in group(r).enumerate() {
                 if !ordinary(t) {
                     continue;
                 }
-                let member = match own {
-                    // A group-with-any corner takes every ordinary member.
-                    None => true,
-                    Some(_) if t == s => true,
-                    Some([tangent, bitangent]) => {
-                        let [other_tangent, other_bitangent] = exact(t);
-                        !(opposite(tangent, other_tangent) || opposite(bitangent, other_bitangent))
-                    }
-                };
+                // A group-with-any corner takes every ordinary member; an ordinary one those
+                // not opposite to it, read exactly only where the steady directions leave it
+                // open ([`NEAR_OPPOSITE`]).
+                let member = !ordinary(s)
+                    || t == s
+                    || !(undecided(&scratch[s], &scratch[t]) && {
+                        let ([tangent, bitangent], [other_tangent, other_bitangent]) =
+                            (exact(s), exact(t));
+                        opposite(tangent, other_tangent) || opposite(bitangent, other_bitangent)
+                    });
                 if member {
                     sum += scratch[t].contribution;
                     sub_group |= 1 << bit;

@@ -73,6 +73,7 @@ use crate::view::{Attribute, MeshView, Strided};
 use std::borrow::Cow;
 
 mod assemble;
+mod compact;
 mod faces;
 mod frames;
 mod groups;
@@ -81,6 +82,7 @@ mod tests;
 mod weld;
 
 use assemble::{assemble, BlockScratch, FramesOf};
+use compact::Compact;
 pub use faces::{face_info, FaceInfo};
 use faces::{face_infos, face_orientation, welded_corners};
 use frames::CornerFrame;
@@ -217,6 +219,25 @@ fn compute_with(
         unit: &normals,
     };
     let welded = weld(positions, weld_normals, uvs);
+    let nothing_welded = welded.iter().enumerate().all(|(v, &w)| w as usize == v);
+    if !nothing_welded {
+        // Welded vertices whose members all have their representative's bits: steps 2-6 on
+        // the compact mesh, whose topology is the welded one, with nothing left to weld.
+        if let Some(compact) = Compact::of(mesh, positions, uvs, &normals, &welded) {
+            let view = compact.view();
+            let adjacency = Adjacency::build(&compact.indices, compact.positions.len());
+            let identity: Vec<u32> = (0..compact.positions.len() as u32).collect();
+            let out = steps_2_to_6(
+                &view,
+                &compact.positions[..],
+                &compact.uvs[..],
+                &compact.unit,
+                &adjacency,
+                &identity,
+            );
+            return Ok(compact.expand(out, &vertex_adjacency, &normals));
+        }
+    }
     Ok(steps_2_to_6(
         mesh,
         positions,

@@ -414,3 +414,97 @@ fn weld_compares_input_normal_bits_and_repaired_unit_normals() {
     // The repaired normal is (0, 0, 1) too, but the zero input keeps the last vertex apart.
     assert_eq!(weld(positions, normals, Uvs::v_up(uvs)), vec![0, 1, 0, 3]);
 }
+
+/// Every corner its own vertex (what an unindexed file gives): the copies weld back together.
+fn unindexed(mesh: &Mesh) -> Mesh {
+    let pick = |c: &u32| *c as usize;
+    Mesh {
+        positions: mesh
+            .indices
+            .iter()
+            .map(|c| mesh.positions[pick(c)])
+            .collect(),
+        uvs: mesh.indices.iter().map(|c| mesh.uvs[pick(c)]).collect(),
+        normals: mesh
+            .normals
+            .as_ref()
+            .map(|n| mesh.indices.iter().map(|c| n[pick(c)]).collect()),
+        indices: (0..mesh.indices.len() as u32).collect(),
+    }
+}
+
+/// Steps 2-6 on the welded rows (no compact mesh), as the GPU passes run them.
+fn on_welded_rows(mesh: &Mesh) -> Tangents {
+    let normals = crate::normals::input_normals(mesh).into_owned();
+    let mesh = Mesh {
+        normals: Some(normals),
+        ..mesh.clone()
+    };
+    let view = MeshView::from(&mesh);
+    let vertex_adjacency = Adjacency::build(view.indices, view.vertex_count());
+    let unit = unit_normals_over(view, &vertex_adjacency);
+    let weld_normals = WeldNormals {
+        input: view.normals,
+        unit: &unit,
+    };
+    let welded = weld(view.positions, weld_normals, view.uvs);
+    steps_2_to_6(
+        &view,
+        view.positions,
+        view.uvs,
+        &unit,
+        &vertex_adjacency,
+        &welded,
+    )
+}
+
+#[test]
+fn the_compact_mesh_gives_the_bits_of_the_welded_rows() {
+    let mut meshes: Vec<Mesh> = every_branch().iter().map(unindexed).collect();
+    // Partly welded: half the vertices copied, the copies' corners moved onto them.
+    let mut partly = crate::generate::grid(12, 3.0, true).with_smooth_normals();
+    let count = partly.positions.len() as u32;
+    for c in (0..partly.indices.len()).step_by(2) {
+        let v = partly.indices[c] as usize;
+        partly.positions.push(partly.positions[v]);
+        partly.uvs.push(partly.uvs[v]);
+        let normals = partly.normals.as_mut().unwrap();
+        normals.push(normals[v]);
+        partly.indices[c] = count + c as u32 / 2;
+    }
+    meshes.push(partly);
+    // A copy whose position differs from its representative's in the sign of a zero: the weld
+    // takes them as one, the compact mesh cannot, and the welded rows are kept.
+    let mut signed_zero = unindexed(&crate::generate::grid(4, 0.0, false));
+    let zero = signed_zero
+        .positions
+        .iter()
+        .position(|p| p[0] == 0.0)
+        .unwrap();
+    let mut copy = signed_zero.positions[zero];
+    copy[0] = -0.0;
+    let twin = (0..signed_zero.positions.len())
+        .find(|&v| {
+            v != zero
+                && signed_zero.positions[v] == signed_zero.positions[zero]
+                && signed_zero.uvs[v] == signed_zero.uvs[zero]
+        })
+        .unwrap();
+    signed_zero.positions[twin] = copy;
+    meshes.push(signed_zero);
+    for (m, mesh) in meshes.iter().enumerate() {
+        let compact = compute(mesh, "compact").unwrap();
+        let rows = on_welded_rows(mesh);
+        let bits = |t: &Tangents| {
+            t.tangents
+                .iter()
+                .map(|v| v.map(f32::to_bits))
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(compact.indices, rows.indices, "mesh {m}");
+        assert_eq!(compact.source, rows.source, "mesh {m}");
+        assert_eq!(bits(&compact), bits(&rows), "mesh {m}");
+        assert_eq!(compact.fallback, rows.fallback, "mesh {m}");
+        assert_eq!(compact.stats, rows.stats, "mesh {m}");
+    }
+}

@@ -1,0 +1,159 @@
+//! The welded path run as the indexed one. When step 1 welds vertices (an unindexed mesh, or
+//! copies a file keeps apart for other attributes), each welded vertex becomes one vertex of a
+//! compact mesh, steps 2-6 run on that mesh (its topology is the welded one and nothing is left
+//! to weld, so steps 5 and 6 run fused per block), and the output is expanded back to the input
+//! vertices. Every member of a welded vertex has its representative's position, UV and normal
+//! bits (checked; a `-0.0` the weld took as `0.0` keeps the welded rows instead), so every step
+//! reads the bits it reads on the welded rows, and the result is theirs: what the GPU passes,
+//! which run the welded rows, compute.
+
+use crate::math::fallback_tangent;
+use crate::mesh::Adjacency;
+use crate::parallel::{count_where, map_indices};
+use crate::tangents::{Stats, Tangents};
+use crate::view::{Attribute, MeshView, Strided, Uvs};
+use glam::Vec3;
+
+/// One vertex per welded vertex, in the order of their representatives (the lowest member).
+pub(super) struct Compact {
+    pub(super) positions: Vec<[f32; 3]>,
+    /// v-up.
+    pub(super) uvs: Vec<[f32; 2]>,
+    /// The representatives' input normals (what the weld and the exact tests read).
+    input_normals: Vec<[f32; 3]>,
+    /// The representatives' unit normals (over the input adjacency, as on the welded rows).
+    pub(super) unit: Vec<[f32; 3]>,
+    /// Each corner's compact vertex.
+    pub(super) indices: Vec<u32>,
+}
+
+impl Compact {
+    /// The compact mesh of `mesh` (its normals given) welded as `welded`, with unit `normals`;
+    /// `None` when a member's position, UV or input normal bits differ from its
+    /// representative's.
+    pub(super) fn of(
+        mesh: &MeshView,
+        positions: impl Attribute<3>,
+        uvs: impl Attribute<2>,
+        normals: &[[f32; 3]],
+        welded: &[u32],
+    ) -> Option<Compact> {
+        let input = mesh.normals?;
+        let bits3 = |v: [f32; 3]| v.map(f32::to_bits);
+        let bits2 = |v: [f32; 2]| v.map(f32::to_bits);
+        let same_bits = map_indices(welded.len(), |v| {
+            let w = welded[v] as usize;
+            w == v
+                || (bits3(positions.at(v)) == bits3(positions.at(w))
+                    && bits2(uvs.at(v)) == bits2(uvs.at(w))
+                    && bits3(input.get(v)) == bits3(input.get(w)))
+        });
+        if !same_bits.iter().all(|&same| same) {
+            return None;
+        }
+        let mut compact_of = vec![u32::MAX; welded.len()];
+        let mut representatives = Vec::new();
+        for (v, &w) in welded.iter().enumerate() {
+            if w as usize == v {
+                compact_of[v] = representatives.len() as u32;
+                representatives.push(v);
+            }
+        }
+        let indices = map_indices(mesh.indices.len(), |c| {
+            compact_of[welded[mesh.indices[c] as usize] as usize]
+        });
+        let of = |f: &(dyn Fn(usize) -> [f32; 3] + Sync)| -> Vec<[f32; 3]> {
+            map_indices(representatives.len(), |k| f(representatives[k]))
+        };
+        Some(Compact {
+            positions: of(&|v| positions.at(v)),
+            uvs: map_indices(representatives.len(), |k| uvs.at(representatives[k])),
+            input_normals: of(&|v| input.get(v)),
+            unit: of(&|v| normals[v]),
+            indices,
+        })
+    }
+
+    /// The compact mesh as a view (v-up uvs, the representatives' input normals).
+    pub(super) fn view(&self) -> MeshView<'_> {
+        MeshView {
+            positions: Strided::from_slice(&self.positions),
+            uvs: Uvs::v_up(Strided::from_slice(&self.uvs)),
+            normals: Some(Strided::from_slice(&self.input_normals)),
+            indices: &self.indices,
+        }
+    }
+
+    /// The compact mesh's output `out` as the input mesh's, whose vertices have `adjacency` and
+    /// unit `normals`: step 6's rule on the input vertices, a compact output vertex standing for
+    /// its group (corners of one input vertex in one group share an output vertex, the vertex
+    /// itself for the group of its first corner; each further group adds a vertex after the
+    /// originals, in vertex order, then order of first corner).
+    pub(super) fn expand(
+        &self,
+        out: Tangents,
+        adjacency: &Adjacency,
+        normals: &[[f32; 3]],
+    ) -> Tangents {
+        let vertex_count = normals.len();
+        let mut tangents = vec![[0.0f32; 4]; vertex_count];
+        let mut fallback = vec![false; vertex_count];
+        let mut indices = vec![0u32; self.indices.len()];
+        // (compact output vertex, input vertex) of each further group.
+        let mut extras: Vec<(u32, u32)> = Vec::new();
+        let mut distinct: Vec<(u32, u32)> = Vec::new();
+        for v in 0..vertex_count {
+            let list = adjacency.corners_of(v);
+            if list.is_empty() {
+                let t = fallback_tangent(Vec3::from(normals[v]));
+                tangents[v] = [t.x, t.y, t.z, 1.0];
+                fallback[v] = true;
+                continue;
+            }
+            distinct.clear();
+            for &c in list {
+                let group = out.indices[c as usize];
+                let output = match distinct.iter().find(|&&(g, _)| g == group) {
+                    Some(&(_, output)) => output,
+                    None => {
+                        let output = if distinct.is_empty() {
+                            tangents[v] = out.tangents[group as usize];
+                            fallback[v] = out.fallback[group as usize];
+                            v as u32
+                        } else {
+                            extras.push((group, v as u32));
+                            (vertex_count + extras.len() - 1) as u32
+                        };
+                        distinct.push((group, output));
+                        output
+                    }
+                };
+                indices[c as usize] = output;
+            }
+        }
+        tangents.reserve_exact(extras.len());
+        fallback.reserve_exact(extras.len());
+        let mut source: Vec<u32> = Vec::with_capacity(vertex_count + extras.len());
+        source.extend(0..vertex_count as u32);
+        for &(group, v) in &extras {
+            tangents.push(out.tangents[group as usize]);
+            fallback.push(out.fallback[group as usize]);
+            source.push(v);
+        }
+        let fallback_vertices = count_where(&fallback, |&f| f);
+        Tangents {
+            morph_targets: Vec::new(),
+            stats: Stats {
+                vertices_in: vertex_count,
+                vertices_out: tangents.len(),
+                split_vertices: tangents.len() - vertex_count,
+                fallback_vertices,
+                ..out.stats
+            },
+            tangents,
+            indices,
+            source,
+            fallback,
+        }
+    }
+}
