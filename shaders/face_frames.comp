@@ -4,6 +4,9 @@
 
 // lengyel::CANCELLED_NORMALS, 2^-12.
 #define CANCELLED_NORMALS 0.000244140625
+// lengyel::LENGTHS_MIN and LENGTHS_MAX, 2^-30 and 2^30.
+#define LENGTHS_MIN 9.313225746154785e-10
+#define LENGTHS_MAX 1073741824.0
 
 // Pass 1, one invocation per face: the seed's frame and the face's orientation.
 // CPU twin: lengyel::face_record.
@@ -36,9 +39,13 @@ void main() {
     precise vec3 t = divide3(t_scaled, det);
     precise vec3 b = divide3(b_scaled, det);
     precise vec3 normal_sum = unit_normal(i0) + unit_normal(i1) + unit_normal(i2);
-    // lengyel::face_record: the sign from the undivided numerators, a vanishing one a tie.
-    vec3 t_exact = power_of_two_scaled(t_scaled);
-    vec3 b_exact = power_of_two_scaled(b_scaled);
+    // lengyel::face_record: the sign of the triple product, a vanishing one a tie; the
+    // numerators scaled by powers of two where t . t or b . b is out of range.
+    precise float tt = dot3(t, t);
+    precise float bb = dot3(b, b);
+    bool in_range = tt >= LENGTHS_MIN && tt <= LENGTHS_MAX && bb >= LENGTHS_MIN && bb <= LENGTHS_MAX;
+    vec3 t_exact = in_range ? t : power_of_two_scaled(t_scaled);
+    vec3 b_exact = in_range ? b : power_of_two_scaled(b_scaled);
     precise float handedness = dot3(cross3(normal_sum, t_exact), b_exact);
     precise float lengths = dot3(normal_sum, normal_sum) * (dot3(t_exact, t_exact) * dot3(b_exact, b_exact));
     precise float square = handedness * handedness;

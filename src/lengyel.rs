@@ -10,8 +10,8 @@
 //!    `t2 = v3 - v1` and `det = s1 t2 - s2 t1`:
 //!    `t = (p t2 - q t1) / det` and `b = (q s1 - p s2) / det`. The face's *orientation* is
 //!    `sign(dot(cross(n̄, t), b))`, where `n̄` is the sum of its three vertex normals: the glTF
-//!    handedness `w` this face alone would give, taken from the numerators of `t` and `b` (the
-//!    same sign; exact operations, so that no device's division decides it). A face is
+//!    handedness `w` this face alone would give (from the numerators of `t` and `b`, scaled by
+//!    powers of two, where `t · t` or `b · b` is outside `[2^-30, 2^30]`). A face is
 //!    *degenerate* (orientation 0) when `det = 0`, its area is exactly zero, `t`/`b` are not
 //!    finite, that triple product vanishes (its square at most `math::VANISHING` of the
 //!    product of the three squared lengths: the frame is flat within 0.0009 degrees), or `n̄`

@@ -9,6 +9,12 @@ use glam::{Mat3, Vec2, Vec3};
 /// of its own. `CANCELLED_NORMALS` in `shaders/face_frames.comp`.
 const CANCELLED_NORMALS: f32 = 1.0 / 4096.0;
 
+/// The squared lengths of `t` and `b` for which [`face_record`]'s tie test reads them as they
+/// are, `[2^-30, 2^30]`: `LENGTHS_MIN` and `LENGTHS_MAX` in `shaders/face_frames.comp`.
+const LENGTHS_MIN: f32 = 1.0 / 1_073_741_824.0;
+/// See [`LENGTHS_MIN`].
+const LENGTHS_MAX: f32 = 1_073_741_824.0;
+
 /// Lengyel's per-face frame: tangent, bitangent, (unnormalised) normal and the UV determinant.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct FaceFrame {
@@ -95,14 +101,20 @@ pub(crate) fn face_record(
     let normal_sum = Vec3::from(normals[corner[0]])
         + Vec3::from(normals[corner[1]])
         + Vec3::from(normals[corner[2]]);
-    // The sign of `(n̄ × t) · b` is that of the undivided numerators' (`det²` is positive),
-    // which exact operations give; a triple product within VANISHING of zero is a tie, and so
-    // is a normal sum shorter than 1/64 (three unit normals that cancel), whose direction the
-    // normals' last bits decide.
-    let (t, b) = (
-        power_of_two_scaled(frame.t_numerator),
-        power_of_two_scaled(frame.b_numerator),
-    );
+    // The sign of `(n̄ × t) · b`; a triple product within VANISHING of zero is a tie, which a
+    // few ULP in `t` and `b` (a device's division) cannot leave, and so is a normal sum shorter
+    // than 1/64 (three unit normals that cancel), whose direction the normals' last bits decide.
+    // Where `t · t` or `b · b` is outside [2^-30, 2^30] the products could under- or overflow:
+    // the numerators scaled by powers of two (the same signs, `det²` being positive) stand in.
+    let in_range = |x: f32| (LENGTHS_MIN..=LENGTHS_MAX).contains(&x);
+    let (t, b) = if in_range(dot(frame.t, frame.t)) && in_range(dot(frame.b, frame.b)) {
+        (frame.t, frame.b)
+    } else {
+        (
+            power_of_two_scaled(frame.t_numerator),
+            power_of_two_scaled(frame.b_numerator),
+        )
+    };
     let handedness = dot(cross(normal_sum, t), b);
     let lengths = dot(normal_sum, normal_sum) * (dot(t, t) * dot(b, b));
     let usable = frame.det != 0.0
