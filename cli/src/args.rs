@@ -140,7 +140,8 @@ pub(crate) struct RunArgs {
     #[arg(long)]
     pub(crate) device: Option<String>,
     /// Run both backends and compare: exit 1 if they differ beyond the tolerance
-    /// (0.001 degrees, no w mismatch, identical splits).
+    /// (identical splits and w; tangents within 0.001 degrees on a software device, 0.1 on
+    /// hardware).
     #[arg(long)]
     pub(crate) verify: bool,
     /// Print a machine-readable report on stdout.
