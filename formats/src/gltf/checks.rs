@@ -245,3 +245,29 @@ pub(super) fn names_no_binary_data(extension: &str) -> bool {
         ]
         .contains(&extension)
 }
+
+/// Every image names its data once: a `uri`, or a `bufferView` with the `mimeType` the
+/// specification requires beside it. tbn copies images as they are, and readers (the `gltf`
+/// crate among them) fail on one with neither, so such a file is refused, as the Khronos
+/// validator refuses it.
+pub(super) fn check_images(path: &Path, json: &Value) -> Result<()> {
+    let Some(images) = json.get("images") else {
+        return Ok(());
+    };
+    let bad = |what: String| Err(Error::format(path, format!("invalid glTF: {what}")));
+    let Some(images) = images.as_array() else {
+        return bad("images is not an array".into());
+    };
+    for (i, image) in images.iter().enumerate() {
+        match (image.get("uri"), image.get("bufferView")) {
+            (Some(_), None) => {}
+            (None, Some(_)) if image.get("mimeType").is_some() => {}
+            (None, Some(_)) => return bad(format!("images[{i}] has a bufferView but no mimeType")),
+            (None, None) => return bad(format!("images[{i}] has neither a uri nor a bufferView")),
+            (Some(_), Some(_)) => {
+                return bad(format!("images[{i}] has both a uri and a bufferView"))
+            }
+        }
+    }
+    Ok(())
+}

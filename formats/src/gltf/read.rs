@@ -5,8 +5,8 @@ use super::accessors::{
     get_usize, texture_coordinates, to_vectors, triangle_indices, uses_quantization, Source,
 };
 use super::checks::{
-    check_animation_references, check_extensions, check_primitive_references, validate,
-    RELAXED_PROPERTIES,
+    check_animation_references, check_extensions, check_images, check_primitive_references,
+    validate, RELAXED_PROPERTIES,
 };
 use super::glb::{parse_glb, GLB_MAGIC};
 use super::images::image_files;
@@ -64,6 +64,7 @@ pub(crate) fn load(path: &Path, bytes: Cow<'_, [u8]>, limits: &Limits) -> Result
         .map(|(key, value)| (key.clone(), value.clone()))
         .collect();
     check_animation_references(path, &json)?;
+    check_images(path, &json)?;
     let root = <gltf::json::Root as serde::Deserialize>::deserialize(&Value::Object(strict))
         .map_err(|e| Error::format(path, format!("invalid glTF: {e}")))?;
     check_primitive_references(path, &json)?;
