@@ -48,8 +48,15 @@ pub(crate) fn opposite(a: Vec3, b: Vec3) -> bool {
 /// ([`VANISHING`]). GPU twin: `project` in `shaders/mikk_common.glsl`.
 #[cfg(test)]
 pub(crate) fn project(n: Vec3, v: Vec3) -> Vec3 {
+    direction_longer_than(n, v, VANISHING)
+}
+
+/// `v` projected onto the plane of unit `n` and normalised where the projection's squared
+/// length is more than `share` of `v`'s, else zero.
+#[cfg(test)]
+fn direction_longer_than(n: Vec3, v: Vec3, share: f32) -> Vec3 {
     let projected = v - n * dot(n, v);
-    if dot(projected, projected) > dot(v, v) * VANISHING {
+    if dot(projected, projected) > dot(v, v) * share {
         normalized(projected).unwrap_or(Vec3::ZERO)
     } else {
         Vec3::ZERO
@@ -69,12 +76,7 @@ pub(crate) const STEADY: f32 = 1.0 / 4096.0;
 /// `steady_direction` in `shaders/mikk_common.glsl`.
 #[cfg(test)]
 pub(crate) fn steady_direction(n: Vec3, v: Vec3) -> Vec3 {
-    let projected = v - n * dot(n, v);
-    if dot(projected, projected) > dot(v, v) * STEADY {
-        normalized(projected).unwrap_or(Vec3::ZERO)
-    } else {
-        Vec3::ZERO
-    }
+    direction_longer_than(n, v, STEADY)
 }
 
 /// The angle-weighted, projected tangent of face `face`'s corner `k` at normal `n` (xyz) and
