@@ -84,3 +84,11 @@ impl Algorithm {
         compute(mesh, &CpuOptions::new(self), context)
     }
 }
+
+/// The vector instructions the CPU reference's batched kernels use on this machine: `"avx2"`
+/// (256-bit registers, where the CPU has AVX2) or `"baseline"` (SSE2 on x86_64, NEON on
+/// aarch64, scalar code elsewhere). The results are the same bits with either;
+/// `TBN_SIMD=baseline` in the environment selects the baseline.
+pub fn cpu_lanes() -> &'static str {
+    crate::lanes::in_use()
+}

@@ -37,6 +37,7 @@
 //! finite, unit and orthogonal to `N`, with the group's `w`.
 
 use crate::error::Result;
+use crate::lanes::{self, Kernel, Lanes, Lanes3};
 #[cfg(test)]
 use crate::math::dot;
 use crate::math::{fallback_tangent, VANISHING};
@@ -114,31 +115,23 @@ const LANES: usize = 8;
 /// [`orthonormal_tangent`] for `LANES` vertices at once (the xyz of each `sums` item, `w` for
 /// all): the same IEEE operations in the same order, lane by lane, so the same bits; a lane
 /// whose scalar code would take the fallback takes it after.
-#[inline]
-fn orthonormal_lanes(
+#[inline(always)]
+fn orthonormal_lanes<L: Lanes>(
     normals: &[[f32; 3]; LANES],
     sums: &[[f32; 4]; LANES],
     w: f32,
 ) -> [[f32; 4]; LANES] {
-    use wide::f32x8;
-    type V = [f32x8; 3];
-    let n: V = [0, 1, 2].map(|k| f32x8::new(std::array::from_fn(|l| normals[l][k])));
-    let sum: V = [0, 1, 2].map(|k| f32x8::new(std::array::from_fn(|l| sums[l][k])));
-    let dot = |a: &V, b: &V| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-    let a = sum.map(|x| x.abs());
+    let n = Lanes3::<L>::gather(normals);
+    let sum = Lanes3::<L>::gather(&sums.map(|s| [s[0], s[1], s[2]]));
     // Only lanes with a finite sum are kept, so `max`'s treatment of NaN does not matter.
-    let scale = a[0].max(a[1]).max(a[2]);
-    let infinity = f32x8::splat(f32::INFINITY);
-    let finite = a[0].simd_lt(infinity) & a[1].simd_lt(infinity) & a[2].simd_lt(infinity);
-    let s = sum.map(|x| x / scale);
-    let along = dot(&n, &s);
-    let projected = [0, 1, 2].map(|k| s[k] - n[k] * along);
-    let length_squared = dot(&projected, &projected);
-    let usable = finite
-        & scale.simd_gt(f32x8::ZERO)
-        & length_squared.simd_gt(dot(&s, &s) * f32x8::splat(VANISHING));
-    let length = length_squared.sqrt();
-    let t = projected.map(|x| (x / length).to_array());
+    let scale = sum.max_abs();
+    let s = sum / scale;
+    let projected = s.in_plane(n);
+    let length_squared = projected.dot(projected);
+    let usable = sum.finite()
+        & scale.simd_gt(L::splat(0.0))
+        & length_squared.simd_gt(s.dot(s) * L::splat(VANISHING));
+    let t = (projected / length_squared.sqrt()).to_arrays();
     let usable = usable.to_bitmask();
     std::array::from_fn(|l| {
         if usable & (1 << l) != 0 {
@@ -286,47 +279,88 @@ fn vertex_tangents(
             let total = Vec3::new(sum[0], sum[1], sum[2]) + Vec3::from(record.t);
             *sum = [total.x, total.y, total.z, 1.0];
         }
-        let mut result = RangeResult {
-            fallback: Vec::with_capacity(tangents.len()),
-            splits: Vec::new(),
-        };
-        // `OrientedSums::slots` of each vertex, LANES vertices at a time: both frames are
-        // computed in lanes for every vertex (the -1 frame once the range has -1 faces) and
-        // each vertex keeps those its sums call for.
-        for (lane_block, tangents) in tangents.chunks_mut(LANES).enumerate() {
-            let start = lane_block * LANES;
-            // The block's items of a per-vertex array (zeros past a short last block).
-            let lanes = |items: &[[f32; 4]]| -> [[f32; 4]; LANES] {
-                std::array::from_fn(|l| items.get(l).copied().unwrap_or_default())
-            };
-            let normal_lanes: [[f32; 3]; LANES] = std::array::from_fn(|l| {
-                normals.get(first + start + l).copied().unwrap_or_default()
-            });
-            let plus = orthonormal_lanes(&normal_lanes, &lanes(tangents), 1.0);
-            let (minus_sums, minus_frames) = if minus.is_empty() {
-                ([[0.0; 4]; LANES], [[0.0; 4]; LANES])
-            } else {
-                let sums = lanes(&minus[start..]);
-                (sums, orthonormal_lanes(&normal_lanes, &sums, -1.0))
-            };
-            for (l, tangent) in tangents.iter_mut().enumerate() {
-                let slots = kept_slots(
-                    tangent[3] != 0.0,
-                    minus_sums[l][3] != 0.0,
-                    || plus[l],
-                    || minus_frames[l],
-                );
-                let (own, split) = placed(slots);
-                *tangent = own;
-                result.fallback.push(settle(tangent));
-                if let Some(split) = split {
-                    result.splits.push(((first + start + l) as u32, split));
-                }
-            }
-        }
-        result
+        range_frames(tangents, &minus, normals, first)
     });
     (tangents, ranges)
+}
+
+/// Each vertex's frame of a range ([`vertex_tangents`]) from its sums: the `+1` sums in
+/// `tangents` (replaced by the vertex's own frame), the `-1` sums in `minus` (empty when the
+/// range has no `-1` face); `normals` of the whole mesh, the range starting at vertex `first`.
+fn range_frames(
+    tangents: &mut [[f32; 4]],
+    minus: &[[f32; 4]],
+    normals: &[[f32; 3]],
+    first: usize,
+) -> RangeResult {
+    /// The arguments of [`range_frames_in`].
+    struct Frames<'a> {
+        tangents: &'a mut [[f32; 4]],
+        minus: &'a [[f32; 4]],
+        normals: &'a [[f32; 3]],
+        first: usize,
+    }
+    impl Kernel for Frames<'_> {
+        type Output = RangeResult;
+        #[inline(always)]
+        fn run<L: Lanes>(self) -> RangeResult {
+            range_frames_in::<L>(self.tangents, self.minus, self.normals, self.first)
+        }
+    }
+    lanes::run(Frames {
+        tangents,
+        minus,
+        normals,
+        first,
+    })
+}
+
+/// [`range_frames`] with lanes `L`.
+#[inline(always)]
+fn range_frames_in<L: Lanes>(
+    tangents: &mut [[f32; 4]],
+    minus: &[[f32; 4]],
+    normals: &[[f32; 3]],
+    first: usize,
+) -> RangeResult {
+    let mut result = RangeResult {
+        fallback: Vec::with_capacity(tangents.len()),
+        splits: Vec::new(),
+    };
+    // `OrientedSums::slots` of each vertex, LANES vertices at a time: both frames are
+    // computed in lanes for every vertex (the -1 frame once the range has -1 faces) and
+    // each vertex keeps those its sums call for.
+    for (lane_block, tangents) in tangents.chunks_mut(LANES).enumerate() {
+        let start = lane_block * LANES;
+        // The block's items of a per-vertex array (zeros past a short last block).
+        let lanes = |items: &[[f32; 4]]| -> [[f32; 4]; LANES] {
+            std::array::from_fn(|l| items.get(l).copied().unwrap_or_default())
+        };
+        let normal_lanes: [[f32; 3]; LANES] =
+            std::array::from_fn(|l| normals.get(first + start + l).copied().unwrap_or_default());
+        let plus = orthonormal_lanes::<L>(&normal_lanes, &lanes(tangents), 1.0);
+        let (minus_sums, minus_frames) = if minus.is_empty() {
+            ([[0.0; 4]; LANES], [[0.0; 4]; LANES])
+        } else {
+            let sums = lanes(&minus[start..]);
+            (sums, orthonormal_lanes::<L>(&normal_lanes, &sums, -1.0))
+        };
+        for (l, tangent) in tangents.iter_mut().enumerate() {
+            let slots = kept_slots(
+                tangent[3] != 0.0,
+                minus_sums[l][3] != 0.0,
+                || plus[l],
+                || minus_frames[l],
+            );
+            let (own, split) = placed(slots);
+            *tangent = own;
+            result.fallback.push(settle(tangent));
+            if let Some(split) = split {
+                result.splits.push(((first + start + l) as u32, split));
+            }
+        }
+    }
+    result
 }
 
 /// Step 4: splits mirror-seam vertices and builds the output buffers from the per-face

@@ -16,6 +16,7 @@ mod error;
 pub mod generate;
 #[cfg(feature = "gpu")]
 pub mod gpu;
+mod lanes;
 pub mod lengyel;
 pub mod math;
 mod memory;
@@ -29,7 +30,7 @@ mod tangents;
 mod view;
 
 pub use algorithm::Algorithm;
-pub use cpu::{compute, CpuOptions, Threads};
+pub use cpu::{compute, cpu_lanes, CpuOptions, Threads};
 pub use error::{Error, MeshProblem, Result};
 pub use memory::{address_space_limit, ensure_memory};
 pub use mesh::Mesh;

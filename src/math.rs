@@ -1,6 +1,7 @@
 //! The scalar and vector helpers both CPU algorithms use, written so that the shaders can do
 //! the same IEEE operations in the same order (each names its GLSL twin).
 
+use crate::lanes::{Lanes, Lanes3};
 use glam::Vec3;
 
 /// `a · b`, summed left to right; `face_frames.comp` has the same `dot3`.
@@ -88,33 +89,21 @@ pub fn normalized(v: Vec3) -> Option<Vec3> {
     }
 }
 
-/// Eight vectors, component-major.
-pub(crate) type Lanes3 = [wide::f32x8; 3];
-
 /// [`normalized`] of eight vectors at once, with the same bits lane by lane: the unit vectors,
 /// and the mask of the lanes that have one (the others hold rounding garbage). The scaled form
 /// is computed only when some lane needs it.
 #[inline(always)]
-pub(crate) fn normalized_lanes(v: &Lanes3) -> (Lanes3, wide::f32x8) {
-    use wide::f32x8;
-    let dot = |a: &Lanes3, b: &Lanes3| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-    let length_squared = dot(v, v);
-    let short = length_squared.simd_ge(f32x8::splat(NORMALIZE_MIN))
-        & length_squared.simd_le(f32x8::splat(NORMALIZE_MAX));
-    let length = length_squared.sqrt();
-    let unit = v.map(|x| x / length);
+pub(crate) fn normalized_lanes<L: Lanes>(v: Lanes3<L>) -> (Lanes3<L>, L) {
+    let length_squared = v.dot(v);
+    let short = length_squared.simd_ge(L::splat(NORMALIZE_MIN))
+        & length_squared.simd_le(L::splat(NORMALIZE_MAX));
+    let unit = v / length_squared.sqrt();
     if short.all() {
         return (unit, short);
     }
-    let a = v.map(|x| x.abs());
-    let scale = a[0].max(a[1]).max(a[2]);
-    let infinity = f32x8::splat(f32::INFINITY);
-    let scaled = a[0].simd_lt(infinity)
-        & a[1].simd_lt(infinity)
-        & a[2].simd_lt(infinity)
-        & scale.simd_gt(f32x8::ZERO);
-    let s = v.map(|x| x / scale);
-    let length = dot(&s, &s).sqrt();
-    let unit = [0, 1, 2].map(|i| short.bitselect(unit[i], s[i] / length));
+    let scale = v.max_abs();
+    let scaled = v.finite() & scale.simd_gt(L::splat(0.0));
+    let s = v / scale;
+    let unit = Lanes3::select(short, unit, s / s.dot(s).sqrt());
     (unit, short | scaled)
 }

@@ -14,6 +14,8 @@ pub(crate) struct RunReport {
     pub(crate) algorithm: &'static str,
     pub(crate) backend: Ran,
     pub(crate) device: String,
+    /// The CPU's vector lanes for the reference ([`tbn::cpu_lanes`]): `avx2` or `baseline`.
+    pub(crate) cpu_lanes: &'static str,
     pub(crate) primitives: usize,
     /// Totals over the primitives (`triangles`, `vertices_in`, ... as fields of the report).
     #[serde(flatten, serialize_with = "stats_fields")]

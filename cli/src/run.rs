@@ -79,6 +79,7 @@ pub(crate) fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         algorithm: algorithm.name(),
         backend: computed_scene.backend,
         device: computed_scene.device,
+        cpu_lanes: tbn::cpu_lanes(),
         primitives: results.len(),
         totals: total,
         generated_normals,

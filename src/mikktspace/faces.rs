@@ -2,6 +2,7 @@
 //! across edges and the orientation of faces without a tangent of their own.
 
 use super::{DEGENERATE, GROUP_WITH_ANY, NO_NEIGHBOR, PRESERVING};
+use crate::lanes::{self, Kernel, Lanes, Lanes3};
 use crate::math::{dot, normalized, normalized_lanes};
 use crate::mesh::Adjacency;
 use crate::view::Attribute;
@@ -121,8 +122,39 @@ pub(crate) fn face_infos(
     first: usize,
     out: &mut [FaceInfo],
 ) {
-    use wide::f32x8;
-    type V = [f32x8; 3];
+    /// The arguments of [`face_infos_in`].
+    struct Infos<'a, P, U> {
+        positions: P,
+        uvs: U,
+        indices: &'a [u32],
+        first: usize,
+        out: &'a mut [FaceInfo],
+    }
+    impl<P: Attribute<3>, U: Attribute<2>> Kernel for Infos<'_, P, U> {
+        type Output = ();
+        #[inline(always)]
+        fn run<L: Lanes>(self) {
+            face_infos_in::<L>(self.positions, self.uvs, self.indices, self.first, self.out);
+        }
+    }
+    lanes::run(Infos {
+        positions,
+        uvs,
+        indices,
+        first,
+        out,
+    });
+}
+
+/// [`face_infos`] with lanes `L`.
+#[inline(always)]
+fn face_infos_in<L: Lanes>(
+    positions: impl Attribute<3>,
+    uvs: impl Attribute<2>,
+    indices: &[u32],
+    first: usize,
+    out: &mut [FaceInfo],
+) {
     let mut blocks = out.chunks_exact_mut(LANES);
     let mut face = first;
     for block in &mut blocks {
@@ -140,45 +172,35 @@ pub(crate) fn face_infos(
                 lanes[10 + j * 2][l] = v;
             }
         }
-        let lane = |i: usize| f32x8::new(lanes[i]);
-        let p = [0, 1, 2].map(|j| [lane(j * 3), lane(j * 3 + 1), lane(j * 3 + 2)]);
-        let same = |a: &V, b: &V| a[0].simd_eq(b[0]) & a[1].simd_eq(b[1]) & a[2].simd_eq(b[2]);
-        let degenerate = same(&p[0], &p[1]) | same(&p[0], &p[2]) | same(&p[1], &p[2]);
-        let (s1, t1) = (lane(11) - lane(9), lane(12) - lane(10));
-        let (s2, t2) = (lane(13) - lane(9), lane(14) - lane(10));
-        let d1 = [0, 1, 2].map(|i| p[1][i] - p[0][i]);
-        let d2 = [0, 1, 2].map(|i| p[2][i] - p[0][i]);
+        let p: [Lanes3<L>; 3] = [
+            Lanes3::load(&lanes, 0),
+            Lanes3::load(&lanes, 3),
+            Lanes3::load(&lanes, 6),
+        ];
+        let degenerate = same(p[0], p[1]) | same(p[0], p[2]) | same(p[1], p[2]);
+        let uv = |row: usize| L::new(lanes[row]);
+        let (s1, t1) = (uv(11) - uv(9), uv(12) - uv(10));
+        let (s2, t2) = (uv(13) - uv(9), uv(14) - uv(10));
+        let (d1, d2) = (p[1] - p[0], p[2] - p[0]);
         let area = s1 * t2 - t1 * s2;
-        let os: V = [0, 1, 2].map(|i| d1[i] * t2 - d2[i] * t1);
-        let ot: V = [0, 1, 2].map(|i| d2[i] * s1 - d1[i] * s2);
-        let infinity = f32x8::splat(f32::INFINITY);
-        let minimum = f32x8::splat(f32::MIN_POSITIVE);
-        let finite = |v: &V| {
-            v[0].abs().simd_lt(infinity)
-                & v[1].abs().simd_lt(infinity)
-                & v[2].abs().simd_lt(infinity)
-        };
-        let preserving = area.simd_gt(f32x8::ZERO);
-        let usable = area.abs().simd_gt(minimum) & finite(&os) & finite(&ot);
-        let sign = preserving.bitselect(f32x8::ONE, f32x8::splat(-1.0));
-        let dot = |a: &V, b: &V| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-        // `normalized` (finite where used) and the magnitude test of its vector.
-        let unit_and_magnitude = |v: &V| {
-            let (unit, some) = normalized_lanes(v);
-            let magnitude = some & (dot(v, &unit) / area.abs()).abs().simd_gt(minimum);
-            (
-                unit.map(|u| some.bitselect(u * sign, f32x8::ZERO)),
-                magnitude,
-            )
-        };
-        let (tangent, os_magnitude) = unit_and_magnitude(&os);
-        let (bitangent, ot_magnitude) = unit_and_magnitude(&ot);
+        let os = d1 * t2 - d2 * t1;
+        let ot = d2 * s1 - d1 * s2;
+        let preserving = area.simd_gt(L::splat(0.0));
+        let usable = area.abs().simd_gt(L::splat(f32::MIN_POSITIVE)) & os.finite() & ot.finite();
+        let sign = preserving.bitselect(L::splat(1.0), L::splat(-1.0));
+        let (tangent, os_magnitude) = unit_and_magnitude(os, area, sign);
+        let (bitangent, ot_magnitude) = unit_and_magnitude(ot, area, sign);
         let kept = usable & !degenerate;
-        let columns = |v: &V| v.map(|x| kept.bitselect(x, f32x8::ZERO).to_array());
-        let (tangent, bitangent) = (columns(&tangent), columns(&bitangent));
-        let [degenerate, preserving, usable, magnitudes] =
-            [degenerate, preserving, usable, os_magnitude & ot_magnitude]
-                .map(|mask| mask.to_bitmask());
+        let (tangent, bitangent) = (
+            tangent.kept(kept).to_arrays(),
+            bitangent.kept(kept).to_arrays(),
+        );
+        let [degenerate, preserving, usable, magnitudes] = [
+            degenerate.to_bitmask(),
+            preserving.to_bitmask(),
+            usable.to_bitmask(),
+            (os_magnitude & ot_magnitude).to_bitmask(),
+        ];
         for (l, info) in block.iter_mut().enumerate() {
             let bit = |mask: u32| mask >> l & 1 != 0;
             let flags = if bit(degenerate) {
@@ -199,6 +221,24 @@ pub(crate) fn face_infos(
     for (l, info) in blocks.into_remainder().iter_mut().enumerate() {
         *info = face_info(positions, uvs, indices, face + l);
     }
+}
+
+/// The lanes where `a` and `b` are the same point.
+#[inline(always)]
+fn same<L: Lanes>(a: Lanes3<L>, b: Lanes3<L>) -> L {
+    a.x.simd_eq(b.x) & a.y.simd_eq(b.y) & a.z.simd_eq(b.z)
+}
+
+/// `normalized(v)` times `sign` (zero where it has none), and the lanes where it has one and
+/// `|v · unit / area|` is a normal float: the magnitude test of [`face_info`].
+#[inline(always)]
+fn unit_and_magnitude<L: Lanes>(v: Lanes3<L>, area: L, sign: L) -> (Lanes3<L>, L) {
+    let (unit, some) = normalized_lanes(v);
+    let magnitude = some
+        & (v.dot(unit) / area.abs())
+            .abs()
+            .simd_gt(L::splat(f32::MIN_POSITIVE));
+    ((unit * sign).kept(some), magnitude)
 }
 
 /// The welded vertex of each corner.

@@ -3,17 +3,14 @@
 use super::faces::{row_links, signed_face_vectors, FaceInfo, SlotFace};
 #[cfg(test)]
 use super::frames::{corner_contribution, steady_direction};
-use super::frames::{
-    exact_projection, final_tangent, opposite, CornerFrame, ARC_COSINE_COEFFICIENTS, CANCELLED,
-    STEADY,
-};
+use super::frames::{exact_projection, final_tangent, opposite, CornerFrame};
 use super::weld::WeldNormals;
 use super::{DEGENERATE, FALLBACK, GROUP_ID, GROUP_WITH_ANY, NO_NEIGHBOR, W_NEGATIVE};
-use crate::math::{
-    dot, fallback_tangent, max_abs, normalized_lanes, NORMALIZE_MAX, NORMALIZE_MIN, VANISHING,
-};
+use crate::math::{dot, fallback_tangent, max_abs};
 use crate::mesh::Adjacency;
-use crate::view::{Attribute, MeshView};
+#[cfg(test)]
+use crate::view::Attribute;
+use crate::view::MeshView;
 use glam::{Vec3, Vec4};
 
 /// Everything steps 3-5 read.
@@ -83,157 +80,6 @@ pub(crate) fn slot_vectors(
                 Vec4::ZERO
             },
         });
-    }
-}
-
-/// Lanes of [`slot_vectors_batch`].
-const LANES: usize = 8;
-
-/// One block of [`LANES`] slots' inputs, component-major (so that each lane vector is one
-/// load): the normal, os, ot, the edges to the previous and next corner, and whether the face
-/// is ordinary (1) or groups with any (0).
-type Lanes = [[f32; LANES]; 16];
-
-/// [`slot_vectors`] for every welded vertex in `vertices`, appended to `out` in row order,
-/// computed eight slots at a time: the same IEEE operations in the same order as the scalar
-/// functions, lane by lane, so the same bits (lanes whose scalar code would take another branch
-/// are computed anyway and replaced by that branch's value). Each slot's [`SlotFace`] is
-/// appended to `faces` on the way.
-pub(crate) fn slot_vectors_batch(
-    positions: impl Attribute<3>,
-    indices: &[u32],
-    topology: &Topology,
-    vertices: std::ops::Range<usize>,
-    out: &mut Vec<SlotVectors>,
-    faces: &mut Vec<SlotFace>,
-) {
-    let adjacency = topology.adjacency;
-    let first = adjacency.offsets[vertices.start] as usize;
-    let count = adjacency.offsets[vertices.end] as usize - first;
-    let base = out.len();
-    out.resize(base + count, SlotVectors::default());
-    faces.reserve(count);
-    let mut blocks = out[base..].chunks_mut(LANES);
-    // Lanes past the last slot keep what the block before left there: computed and dropped.
-    let mut lanes: Lanes = [[0.0; LANES]; 16];
-    let mut filled = 0;
-    for vertex in vertices {
-        let n = topology.normals[vertex];
-        for &c in adjacency.corners_of(vertex) {
-            let (face, k) = (c as usize / 3, c as usize % 3);
-            let info = &topology.infos[face];
-            faces.push(SlotFace::of(
-                topology.corners,
-                topology.infos,
-                topology.preserving,
-                c,
-            ));
-            let corner = &indices[face * 3..face * 3 + 3];
-            let position = |j: usize| Vec3::from(positions.at(corner[j] as usize));
-            let p1 = position(k);
-            let e1 = position((k + 2) % 3) - p1;
-            let e2 = position((k + 1) % 3) - p1;
-            let ordinary = if info.flags & GROUP_WITH_ANY == 0 {
-                1.0
-            } else {
-                0.0
-            };
-            let record = [
-                n[0], n[1], n[2], info.os[0], info.os[1], info.os[2], info.ot[0], info.ot[1],
-                info.ot[2], e1.x, e1.y, e1.z, e2.x, e2.y, e2.z, ordinary,
-            ];
-            for (component, value) in record.into_iter().enumerate() {
-                lanes[component][filled] = value;
-            }
-            filled += 1;
-            if filled == LANES {
-                let block = blocks.next().expect("a block per eight slots");
-                slot_vectors_of_lanes(&lanes, block);
-                filled = 0;
-            }
-        }
-    }
-    if let Some(block) = blocks.next() {
-        slot_vectors_of_lanes(&lanes, block);
-    }
-}
-
-/// The [`SlotVectors`] of one block of lanes, for as many slots as `out` holds.
-#[inline(always)]
-fn slot_vectors_of_lanes(lanes: &Lanes, out: &mut [SlotVectors]) {
-    use wide::f32x8;
-    type V = [f32x8; 3];
-    let dot = |a: &V, b: &V| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-    // `v - n (n . v)`; `project`: that normalised as `normalized` does, zero where it vanishes,
-    // and `steady_direction`: zero where it is not steady; `unit`: normalised, else left as it is.
-    let in_plane = |n: &V, v: &V| -> V {
-        let d = dot(n, v);
-        [v[0] - n[0] * d, v[1] - n[1] * d, v[2] - n[2] * d]
-    };
-    let vanishing = f32x8::splat(VANISHING);
-    let project = |n: &V, v: &V| -> (V, V) {
-        let p = in_plane(n, v);
-        let (unit, usable) = normalized_lanes(&p);
-        let (pp, vv) = (dot(&p, &p), dot(v, v));
-        let kept = usable & pp.simd_gt(vv * vanishing);
-        let steady = usable & pp.simd_gt(vv * f32x8::splat(STEADY));
-        (
-            [0, 1, 2].map(|i| kept.bitselect(unit[i], f32x8::ZERO)),
-            [0, 1, 2].map(|i| steady.bitselect(unit[i], f32x8::ZERO)),
-        )
-    };
-    let unit = |p: V| -> V {
-        let (unit, usable) = normalized_lanes(&p);
-        [0, 1, 2].map(|i| usable.bitselect(unit[i], p[i]))
-    };
-    const A: [f32; 8] = ARC_COSINE_COEFFICIENTS;
-    let lane = |i: usize| f32x8::new(lanes[i]);
-    let n = [lane(0), lane(1), lane(2)];
-    let (projected, tangent) = project(&n, &[lane(3), lane(4), lane(5)]);
-    let (_, bitangent) = project(&n, &[lane(6), lane(7), lane(8)]);
-    // corner_contribution: `corner_cosine`, then arc_cosine.
-    let (e1, e2) = (
-        [lane(9), lane(10), lane(11)],
-        [lane(12), lane(13), lane(14)],
-    );
-    let (p1, p2) = (in_plane(&n, &e1), in_plane(&n, &e2));
-    let (p1p1, p2p2) = (dot(&p1, &p1), dot(&p2, &p2));
-    let vanished =
-        p1p1.simd_le(dot(&e1, &e1) * vanishing) | p2p2.simd_le(dot(&e2, &e2) * vanishing);
-    let product = p1p1 * p2p2;
-    let short =
-        product.simd_ge(f32x8::splat(NORMALIZE_MIN)) & product.simd_le(f32x8::splat(NORMALIZE_MAX));
-    let cos = dot(&p1, &p2) * (f32x8::ONE / product.sqrt());
-    let cos = if short.all() {
-        cos
-    } else {
-        short.bitselect(cos, dot(&unit(p1), &unit(p2)))
-    };
-    let cos = vanished.bitselect(f32x8::ZERO, cos);
-    let cos = cos
-        .is_nan()
-        .bitselect(f32x8::ZERO, cos.max(f32x8::splat(-1.0)).min(f32x8::ONE));
-    let a = cos.abs();
-    let mut p = f32x8::splat(A[7]);
-    for k in (0..7).rev() {
-        p = p * a + f32x8::splat(A[k]);
-    }
-    let r = (f32x8::ONE - a).sqrt() * p;
-    let angle = cos
-        .simd_lt(f32x8::ZERO)
-        .bitselect(f32x8::splat(std::f32::consts::PI) - r, r);
-    let ordinary = lane(15).simd_gt(f32x8::ZERO);
-    let weighted = projected.map(|t| ordinary.bitselect(t * angle, f32x8::ZERO));
-    let angle = ordinary.bitselect(angle, f32x8::ZERO);
-    let columns = |v: &V| v.map(|x| x.to_array());
-    let (t, b, w) = (columns(&tangent), columns(&bitangent), columns(&weighted));
-    let angle = angle.to_array();
-    for (l, slot) in out.iter_mut().enumerate() {
-        *slot = SlotVectors {
-            tangent: Vec3::new(t[0][l], t[1][l], t[2][l]),
-            bitangent: Vec3::new(b[0][l], b[1][l], b[2][l]),
-            contribution: Vec4::new(w[0][l], w[1][l], w[2][l], angle[l]),
-        };
     }
 }
 
@@ -357,69 +203,6 @@ fn one_chain(links: &[u32]) -> bool {
         }
     }
     reached == slots
-}
-
-/// [`OneGroup::frame`] of each `(vertex, group)` in `groups` (vertex normal `normals[vertex]`),
-/// eight at a time: the same IEEE operations as [`final_tangent`] lane by lane, the fallback
-/// taken where it gives none. Written over the groups' entries as `(vertex, frame)`.
-pub(super) fn one_group_frames(
-    normals: &[[f32; 3]],
-    groups: &[(usize, OneGroup)],
-    out: &mut Vec<(usize, CornerFrame)>,
-) {
-    use wide::f32x8;
-    type V = [f32x8; 3];
-    const LANES: usize = 8;
-    out.clear();
-    let mut blocks = groups.chunks_exact(LANES);
-    for block in &mut blocks {
-        let column = |f: &dyn Fn(&(usize, OneGroup)) -> f32| {
-            f32x8::new(std::array::from_fn(|l| f(&block[l])))
-        };
-        let n: V = [0, 1, 2].map(|i| column(&|g| normals[g.0][i]));
-        let t: V = [0, 1, 2].map(|i| column(&|g| g.1.sum[i]));
-        let angles = column(&|g| g.1.sum.w);
-        let dot = |a: &V, b: &V| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-        let infinity = f32x8::splat(f32::INFINITY);
-        let finite = |v: &V| {
-            v[0].abs().simd_lt(infinity)
-                & v[1].abs().simd_lt(infinity)
-                & v[2].abs().simd_lt(infinity)
-        };
-        let max_abs = |v: &V| v[0].abs().max(v[1].abs()).max(v[2].abs());
-        let scale = max_abs(&t);
-        let summed = finite(&t)
-            & scale.simd_gt(f32x8::ZERO)
-            & scale.simd_gt(f32x8::splat(CANCELLED) * angles);
-        let s = t.map(|x| x / scale);
-        let d = dot(&n, &s);
-        let projected: V = [0, 1, 2].map(|i| s[i] - n[i] * d);
-        let off_normal = dot(&projected, &projected).simd_gt(dot(&s, &s) * f32x8::splat(VANISHING));
-        // `normalized(projected)`.
-        let (unit, unit_scaled) = normalized_lanes(&projected);
-        let unit = unit.map(|x| x.to_array());
-        let found = (summed & off_normal & unit_scaled).to_bitmask();
-        for (l, &(vertex, group)) in block.iter().enumerate() {
-            let frame = if found >> l & 1 != 0 {
-                CornerFrame {
-                    t: [unit[0][l], unit[1][l], unit[2][l]],
-                    group: group.word,
-                }
-            } else {
-                CornerFrame {
-                    t: fallback_tangent(Vec3::from(normals[vertex])).to_array(),
-                    group: group.word | FALLBACK,
-                }
-            };
-            out.push((vertex, frame));
-        }
-    }
-    out.extend(
-        blocks
-            .remainder()
-            .iter()
-            .map(|&(vertex, group)| (vertex, group.frame(normals[vertex]))),
-    );
 }
 
 /// [`vertex_groups`]; `shortcut` allows the path for a vertex with one simple group (the tests

@@ -76,6 +76,7 @@ mod assemble;
 mod compact;
 mod faces;
 mod frames;
+mod group_lanes;
 mod groups;
 #[cfg(test)]
 mod tests;
@@ -86,7 +87,8 @@ use compact::Compact;
 pub use faces::{face_info, FaceInfo};
 use faces::{face_infos, face_orientation, welded_corners};
 use frames::CornerFrame;
-use groups::{groups_of, one_group_frames, slot_vectors_batch, Topology};
+use group_lanes::{one_group_frames, slot_vectors_batch};
+use groups::{groups_of, Topology};
 pub(crate) use weld::{weld, WeldNormals};
 
 /// Face flag: the UV area is positive (MikkTSpace's `ORIENT_PRESERVING`).

@@ -100,129 +100,143 @@ fn every_branch() -> Vec<Mesh> {
 
 #[test]
 fn batched_face_infos_have_the_scalar_bits() {
-    let mut seen = [false; 4];
-    for mesh in every_branch() {
-        let view = MeshView::from(&mesh);
-        let faces = mesh.triangle_count();
-        let scalar: Vec<FaceInfo> = (0..faces)
-            .map(|f| face_info(view.positions, view.uvs, view.indices, f))
-            .collect();
-        // Ranges starting anywhere, with and without a partial block at the end.
-        for first in [0, 3, 8] {
-            let mut batched = vec![<FaceInfo as bytemuck::Zeroable>::zeroed(); faces - first];
-            face_infos(view.positions, view.uvs, view.indices, first, &mut batched);
-            for (k, (a, b)) in scalar[first..].iter().zip(&batched).enumerate() {
-                let bits = |i: &FaceInfo| -> [u32; 7] { bytemuck::cast(*i) };
-                assert_eq!(bits(a), bits(b), "face {}: {a:?} vs {b:?}", first + k);
+    // Each kind of lanes this CPU has: `lanes` names it in a failure.
+    crate::lanes::with_each_kind(|lanes| {
+        let mut seen = [false; 4];
+        for mesh in every_branch() {
+            let view = MeshView::from(&mesh);
+            let faces = mesh.triangle_count();
+            let scalar: Vec<FaceInfo> = (0..faces)
+                .map(|f| face_info(view.positions, view.uvs, view.indices, f))
+                .collect();
+            // Ranges starting anywhere, with and without a partial block at the end.
+            for first in [0, 3, 8] {
+                let mut batched = vec![<FaceInfo as bytemuck::Zeroable>::zeroed(); faces - first];
+                face_infos(view.positions, view.uvs, view.indices, first, &mut batched);
+                for (k, (a, b)) in scalar[first..].iter().zip(&batched).enumerate() {
+                    let bits = |i: &FaceInfo| -> [u32; 7] { bytemuck::cast(*i) };
+                    assert_eq!(
+                        bits(a),
+                        bits(b),
+                        "{lanes}: face {}: {a:?} vs {b:?}",
+                        first + k
+                    );
+                }
+            }
+            for info in &scalar {
+                let flat = info.flags & GROUP_WITH_ANY != 0 && info.flags & DEGENERATE == 0;
+                let own = info.flags & GROUP_WITH_ANY == 0;
+                let kinds = [
+                    info.flags & DEGENERATE != 0,
+                    flat,
+                    own,
+                    own && info.flags & PRESERVING == 0,
+                ];
+                for (seen, kind) in seen.iter_mut().zip(kinds) {
+                    *seen |= kind;
+                }
             }
         }
-        for info in &scalar {
-            let flat = info.flags & GROUP_WITH_ANY != 0 && info.flags & DEGENERATE == 0;
-            let own = info.flags & GROUP_WITH_ANY == 0;
-            let kinds = [
-                info.flags & DEGENERATE != 0,
-                flat,
-                own,
-                own && info.flags & PRESERVING == 0,
-            ];
-            for (seen, kind) in seen.iter_mut().zip(kinds) {
-                *seen |= kind;
-            }
-        }
-    }
-    // Degenerate, group-with-any, ordinary and mirrored faces all took part.
-    assert_eq!(seen, [true; 4]);
+        // Degenerate, group-with-any, ordinary and mirrored faces all took part.
+        assert_eq!(seen, [true; 4]);
+    });
 }
 
 #[test]
 fn batched_slot_vectors_have_the_scalar_bits() {
-    for mesh in every_branch() {
-        let view = MeshView::from(&mesh);
-        let steps = Steps::of(&mesh);
-        let topology = steps.topology(&mesh);
-        let (mut scalar, mut batched, mut faces) = (Vec::new(), Vec::new(), Vec::new());
-        for vertex in 0..mesh.vertex_count() {
-            slot_vectors(view.positions, view.indices, &topology, vertex, &mut scalar);
+    // Each kind of lanes this CPU has: `lanes` names it in a failure.
+    crate::lanes::with_each_kind(|lanes| {
+        for mesh in every_branch() {
+            let view = MeshView::from(&mesh);
+            let steps = Steps::of(&mesh);
+            let topology = steps.topology(&mesh);
+            let (mut scalar, mut batched, mut faces) = (Vec::new(), Vec::new(), Vec::new());
+            for vertex in 0..mesh.vertex_count() {
+                slot_vectors(view.positions, view.indices, &topology, vertex, &mut scalar);
+            }
+            // Ranges that start and end inside a lane group, of changing lengths (so a range's
+            // last block keeps lanes of the block before).
+            let (mut start, mut lengths) = (0, [40, 13, 5].into_iter().cycle());
+            while start < mesh.vertex_count() {
+                let end = (start + lengths.next().unwrap()).min(mesh.vertex_count());
+                slot_vectors_batch(
+                    view.positions,
+                    view.indices,
+                    &topology,
+                    start..end,
+                    &mut batched,
+                    &mut faces,
+                );
+                start = end;
+            }
+            let one_by_one: Vec<SlotFace> = (0..mesh.vertex_count())
+                .flat_map(|v| topology.adjacency.corners_of(v))
+                .map(|&c| SlotFace::of(&mesh.indices, topology.infos, topology.preserving, c))
+                .collect();
+            assert_eq!(faces, one_by_one);
+            let bits = |v: &SlotVectors| {
+                let [t, b] = [v.tangent, v.bitangent].map(|x| x.to_array().map(f32::to_bits));
+                (t, b, v.contribution.to_array().map(f32::to_bits))
+            };
+            assert_eq!(scalar.len(), batched.len());
+            for (slot, (a, b)) in scalar.iter().zip(&batched).enumerate() {
+                assert_eq!(bits(a), bits(b), "{lanes}: slot {slot}: {a:?} vs {b:?}");
+            }
         }
-        // Ranges that start and end inside a lane group, of changing lengths (so a range's
-        // last block keeps lanes of the block before).
-        let (mut start, mut lengths) = (0, [40, 13, 5].into_iter().cycle());
-        while start < mesh.vertex_count() {
-            let end = (start + lengths.next().unwrap()).min(mesh.vertex_count());
-            slot_vectors_batch(
-                view.positions,
-                view.indices,
-                &topology,
-                start..end,
-                &mut batched,
-                &mut faces,
-            );
-            start = end;
-        }
-        let one_by_one: Vec<SlotFace> = (0..mesh.vertex_count())
-            .flat_map(|v| topology.adjacency.corners_of(v))
-            .map(|&c| SlotFace::of(&mesh.indices, topology.infos, topology.preserving, c))
-            .collect();
-        assert_eq!(faces, one_by_one);
-        let bits = |v: &SlotVectors| {
-            let [t, b] = [v.tangent, v.bitangent].map(|x| x.to_array().map(f32::to_bits));
-            (t, b, v.contribution.to_array().map(f32::to_bits))
-        };
-        assert_eq!(scalar.len(), batched.len());
-        for (slot, (a, b)) in scalar.iter().zip(&batched).enumerate() {
-            assert_eq!(bits(a), bits(b), "slot {slot}: {a:?} vs {b:?}");
-        }
-    }
+    });
 }
 
 #[test]
 fn batched_one_group_frames_have_the_scalar_bits() {
-    let mut bits = xorshift(0x9e37_79b9_7f4a_7c15);
-    let mut random = move || (bits() >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0;
-    let normals: Vec<[f32; 3]> = (0..203)
-        .map(|k| {
-            let n = Vec3::new(random(), random(), random()).normalize_or(Vec3::Z);
-            if k % 17 == 0 {
-                [0.0, 0.0, 1.0]
-            } else {
-                n.to_array()
-            }
-        })
-        .collect();
-    let groups: Vec<(usize, OneGroup)> = (0..normals.len())
-        .map(|v| {
-            let n = Vec3::from(normals[v]);
-            let t = Vec3::new(random(), random(), random());
-            // Ordinary sums, cancelled ones, ones along the normal, zero, huge and non-finite.
-            let (t, w) = match v % 7 {
-                0 => (t * 1e-9, 1.0),
-                1 => (n * 3.0, 2.0),
-                2 => (Vec3::ZERO, 0.0),
-                3 => (t * 3e38, 5.0),
-                4 => (Vec3::new(f32::NAN, 1.0, 0.0), 1.0),
-                _ => (t, random().abs() * 6.0),
-            };
-            let word = v as u32 | if v % 2 == 0 { W_NEGATIVE } else { 0 };
-            (
-                v,
-                OneGroup {
-                    sum: t.extend(w),
-                    word,
-                },
-            )
-        })
-        .collect();
-    let mut batched = Vec::new();
-    one_group_frames(&normals, &groups, &mut batched);
-    assert_eq!(batched.len(), groups.len());
-    let mut fallbacks = 0;
-    for (&(v, group), &(u, frame)) in groups.iter().zip(&batched) {
-        let scalar = group.frame(normals[v]);
-        let bits = |f: CornerFrame| -> [u32; 4] { bytemuck::cast(f) };
-        assert_eq!((v, bits(scalar)), (u, bits(frame)), "{group:?}");
-        fallbacks += usize::from(frame.group & FALLBACK != 0);
-    }
-    assert!(fallbacks > 0 && fallbacks < groups.len());
+    // Each kind of lanes this CPU has: `lanes` names it in a failure.
+    crate::lanes::with_each_kind(|lanes| {
+        let mut bits = xorshift(0x9e37_79b9_7f4a_7c15);
+        let mut random = move || (bits() >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0;
+        let normals: Vec<[f32; 3]> = (0..203)
+            .map(|k| {
+                let n = Vec3::new(random(), random(), random()).normalize_or(Vec3::Z);
+                if k % 17 == 0 {
+                    [0.0, 0.0, 1.0]
+                } else {
+                    n.to_array()
+                }
+            })
+            .collect();
+        let groups: Vec<(usize, OneGroup)> = (0..normals.len())
+            .map(|v| {
+                let n = Vec3::from(normals[v]);
+                let t = Vec3::new(random(), random(), random());
+                // Ordinary sums, cancelled ones, ones along the normal, zero, huge and non-finite.
+                let (t, w) = match v % 7 {
+                    0 => (t * 1e-9, 1.0),
+                    1 => (n * 3.0, 2.0),
+                    2 => (Vec3::ZERO, 0.0),
+                    3 => (t * 3e38, 5.0),
+                    4 => (Vec3::new(f32::NAN, 1.0, 0.0), 1.0),
+                    _ => (t, random().abs() * 6.0),
+                };
+                let word = v as u32 | if v % 2 == 0 { W_NEGATIVE } else { 0 };
+                (
+                    v,
+                    OneGroup {
+                        sum: t.extend(w),
+                        word,
+                    },
+                )
+            })
+            .collect();
+        let mut batched = Vec::new();
+        one_group_frames(&normals, &groups, &mut batched);
+        assert_eq!(batched.len(), groups.len());
+        let mut fallbacks = 0;
+        for (&(v, group), &(u, frame)) in groups.iter().zip(&batched) {
+            let scalar = group.frame(normals[v]);
+            let bits = |f: CornerFrame| -> [u32; 4] { bytemuck::cast(f) };
+            assert_eq!((v, bits(scalar)), (u, bits(frame)), "{lanes}: {group:?}");
+            fallbacks += usize::from(frame.group & FALLBACK != 0);
+        }
+        assert!(fallbacks > 0 && fallbacks < groups.len());
+    });
 }
 
 /// A mirrored torus with every seventh face collapsed (two corners at one position).
