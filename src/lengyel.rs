@@ -293,7 +293,7 @@ fn range_frames(
     normals: &[[f32; 3]],
     first: usize,
 ) -> RangeResult {
-    /// The arguments of [`range_frames_in`].
+    /// The arguments, and the computation with lanes `L`.
     struct Frames<'a> {
         tangents: &'a mut [[f32; 4]],
         minus: &'a [[f32; 4]],
@@ -304,7 +304,51 @@ fn range_frames(
         type Output = RangeResult;
         #[inline(always)]
         fn run<L: Lanes>(self) -> RangeResult {
-            range_frames_in::<L>(self.tangents, self.minus, self.normals, self.first)
+            let Frames {
+                tangents,
+                minus,
+                normals,
+                first,
+            } = self;
+            let mut result = RangeResult {
+                fallback: Vec::with_capacity(tangents.len()),
+                splits: Vec::new(),
+            };
+            // `OrientedSums::slots` of each vertex, LANES vertices at a time: both frames are
+            // computed in lanes for every vertex (the -1 frame once the range has -1 faces) and
+            // each vertex keeps those its sums call for.
+            for (lane_block, tangents) in tangents.chunks_mut(LANES).enumerate() {
+                let start = lane_block * LANES;
+                // The block's items of a per-vertex array (zeros past a short last block).
+                let lanes = |items: &[[f32; 4]]| -> [[f32; 4]; LANES] {
+                    std::array::from_fn(|l| items.get(l).copied().unwrap_or_default())
+                };
+                let normal_lanes: [[f32; 3]; LANES] = std::array::from_fn(|l| {
+                    normals.get(first + start + l).copied().unwrap_or_default()
+                });
+                let plus = orthonormal_lanes::<L>(&normal_lanes, &lanes(tangents), 1.0);
+                let (minus_sums, minus_frames) = if minus.is_empty() {
+                    ([[0.0; 4]; LANES], [[0.0; 4]; LANES])
+                } else {
+                    let sums = lanes(&minus[start..]);
+                    (sums, orthonormal_lanes::<L>(&normal_lanes, &sums, -1.0))
+                };
+                for (l, tangent) in tangents.iter_mut().enumerate() {
+                    let slots = kept_slots(
+                        tangent[3] != 0.0,
+                        minus_sums[l][3] != 0.0,
+                        || plus[l],
+                        || minus_frames[l],
+                    );
+                    let (own, split) = placed(slots);
+                    *tangent = own;
+                    result.fallback.push(settle(tangent));
+                    if let Some(split) = split {
+                        result.splits.push(((first + start + l) as u32, split));
+                    }
+                }
+            }
+            result
         }
     }
     lanes::run(Frames {
@@ -313,54 +357,6 @@ fn range_frames(
         normals,
         first,
     })
-}
-
-/// [`range_frames`] with lanes `L`.
-#[inline(always)]
-fn range_frames_in<L: Lanes>(
-    tangents: &mut [[f32; 4]],
-    minus: &[[f32; 4]],
-    normals: &[[f32; 3]],
-    first: usize,
-) -> RangeResult {
-    let mut result = RangeResult {
-        fallback: Vec::with_capacity(tangents.len()),
-        splits: Vec::new(),
-    };
-    // `OrientedSums::slots` of each vertex, LANES vertices at a time: both frames are
-    // computed in lanes for every vertex (the -1 frame once the range has -1 faces) and
-    // each vertex keeps those its sums call for.
-    for (lane_block, tangents) in tangents.chunks_mut(LANES).enumerate() {
-        let start = lane_block * LANES;
-        // The block's items of a per-vertex array (zeros past a short last block).
-        let lanes = |items: &[[f32; 4]]| -> [[f32; 4]; LANES] {
-            std::array::from_fn(|l| items.get(l).copied().unwrap_or_default())
-        };
-        let normal_lanes: [[f32; 3]; LANES] =
-            std::array::from_fn(|l| normals.get(first + start + l).copied().unwrap_or_default());
-        let plus = orthonormal_lanes::<L>(&normal_lanes, &lanes(tangents), 1.0);
-        let (minus_sums, minus_frames) = if minus.is_empty() {
-            ([[0.0; 4]; LANES], [[0.0; 4]; LANES])
-        } else {
-            let sums = lanes(&minus[start..]);
-            (sums, orthonormal_lanes::<L>(&normal_lanes, &sums, -1.0))
-        };
-        for (l, tangent) in tangents.iter_mut().enumerate() {
-            let slots = kept_slots(
-                tangent[3] != 0.0,
-                minus_sums[l][3] != 0.0,
-                || plus[l],
-                || minus_frames[l],
-            );
-            let (own, split) = placed(slots);
-            *tangent = own;
-            result.fallback.push(settle(tangent));
-            if let Some(split) = split {
-                result.splits.push(((first + start + l) as u32, split));
-            }
-        }
-    }
-    result
 }
 
 /// Step 4: splits mirror-seam vertices and builds the output buffers from the per-face

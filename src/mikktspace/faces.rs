@@ -122,7 +122,7 @@ pub(crate) fn face_infos(
     first: usize,
     out: &mut [FaceInfo],
 ) {
-    /// The arguments of [`face_infos_in`].
+    /// The arguments, and the computation with lanes `L`.
     struct Infos<'a, P, U> {
         positions: P,
         uvs: U,
@@ -134,7 +134,80 @@ pub(crate) fn face_infos(
         type Output = ();
         #[inline(always)]
         fn run<L: Lanes>(self) {
-            face_infos_in::<L>(self.positions, self.uvs, self.indices, self.first, self.out);
+            let Infos {
+                positions,
+                uvs,
+                indices,
+                first,
+                out,
+            } = self;
+            let mut blocks = out.chunks_exact_mut(LANES);
+            let mut face = first;
+            for block in &mut blocks {
+                // Per lane: the three positions and the three uvs, component-major.
+                let mut lanes = [[0.0f32; LANES]; 15];
+                for l in 0..LANES {
+                    let corner = &indices[(face + l) * 3..(face + l) * 3 + 3];
+                    for (j, &i) in corner.iter().enumerate() {
+                        let [x, y, z] = positions.at(i as usize);
+                        let [u, v] = uvs.at(i as usize);
+                        lanes[j * 3][l] = x;
+                        lanes[j * 3 + 1][l] = y;
+                        lanes[j * 3 + 2][l] = z;
+                        lanes[9 + j * 2][l] = u;
+                        lanes[10 + j * 2][l] = v;
+                    }
+                }
+                let p: [Lanes3<L>; 3] = [
+                    Lanes3::load(&lanes, 0),
+                    Lanes3::load(&lanes, 3),
+                    Lanes3::load(&lanes, 6),
+                ];
+                let degenerate = same(p[0], p[1]) | same(p[0], p[2]) | same(p[1], p[2]);
+                let uv = |row: usize| L::new(lanes[row]);
+                let (s1, t1) = (uv(11) - uv(9), uv(12) - uv(10));
+                let (s2, t2) = (uv(13) - uv(9), uv(14) - uv(10));
+                let (d1, d2) = (p[1] - p[0], p[2] - p[0]);
+                let area = s1 * t2 - t1 * s2;
+                let os = d1 * t2 - d2 * t1;
+                let ot = d2 * s1 - d1 * s2;
+                let preserving = area.simd_gt(L::splat(0.0));
+                let usable =
+                    area.abs().simd_gt(L::splat(f32::MIN_POSITIVE)) & os.finite() & ot.finite();
+                let sign = preserving.bitselect(L::splat(1.0), L::splat(-1.0));
+                let (tangent, os_magnitude) = unit_and_magnitude(os, area, sign);
+                let (bitangent, ot_magnitude) = unit_and_magnitude(ot, area, sign);
+                let kept = usable & !degenerate;
+                let (tangent, bitangent) = (
+                    tangent.kept(kept).to_arrays(),
+                    bitangent.kept(kept).to_arrays(),
+                );
+                let [degenerate, preserving, usable, magnitudes] = [
+                    degenerate.to_bitmask(),
+                    preserving.to_bitmask(),
+                    usable.to_bitmask(),
+                    (os_magnitude & ot_magnitude).to_bitmask(),
+                ];
+                for (l, info) in block.iter_mut().enumerate() {
+                    let bit = |mask: u32| mask >> l & 1 != 0;
+                    let flags = if bit(degenerate) {
+                        DEGENERATE | GROUP_WITH_ANY
+                    } else {
+                        let preserving = if bit(preserving) { PRESERVING } else { 0 };
+                        let own = bit(usable) && bit(magnitudes);
+                        preserving | if own { 0 } else { GROUP_WITH_ANY }
+                    };
+                    *info = FaceInfo {
+                        os: [tangent[0][l], tangent[1][l], tangent[2][l]],
+                        ot: [bitangent[0][l], bitangent[1][l], bitangent[2][l]],
+                        flags,
+                    };
+                }
+                face += LANES;
+            }
+            for (l, info) in blocks.into_remainder().iter_mut().enumerate() {
+                *info = face_info(positions, uvs, indices, face + l);
+            }
         }
     }
     lanes::run(Infos {
@@ -144,83 +217,6 @@ pub(crate) fn face_infos(
         first,
         out,
     });
-}
-
-/// [`face_infos`] with lanes `L`.
-#[inline(always)]
-fn face_infos_in<L: Lanes>(
-    positions: impl Attribute<3>,
-    uvs: impl Attribute<2>,
-    indices: &[u32],
-    first: usize,
-    out: &mut [FaceInfo],
-) {
-    let mut blocks = out.chunks_exact_mut(LANES);
-    let mut face = first;
-    for block in &mut blocks {
-        // Per lane: the three positions and the three uvs, component-major.
-        let mut lanes = [[0.0f32; LANES]; 15];
-        for l in 0..LANES {
-            let corner = &indices[(face + l) * 3..(face + l) * 3 + 3];
-            for (j, &i) in corner.iter().enumerate() {
-                let [x, y, z] = positions.at(i as usize);
-                let [u, v] = uvs.at(i as usize);
-                lanes[j * 3][l] = x;
-                lanes[j * 3 + 1][l] = y;
-                lanes[j * 3 + 2][l] = z;
-                lanes[9 + j * 2][l] = u;
-                lanes[10 + j * 2][l] = v;
-            }
-        }
-        let p: [Lanes3<L>; 3] = [
-            Lanes3::load(&lanes, 0),
-            Lanes3::load(&lanes, 3),
-            Lanes3::load(&lanes, 6),
-        ];
-        let degenerate = same(p[0], p[1]) | same(p[0], p[2]) | same(p[1], p[2]);
-        let uv = |row: usize| L::new(lanes[row]);
-        let (s1, t1) = (uv(11) - uv(9), uv(12) - uv(10));
-        let (s2, t2) = (uv(13) - uv(9), uv(14) - uv(10));
-        let (d1, d2) = (p[1] - p[0], p[2] - p[0]);
-        let area = s1 * t2 - t1 * s2;
-        let os = d1 * t2 - d2 * t1;
-        let ot = d2 * s1 - d1 * s2;
-        let preserving = area.simd_gt(L::splat(0.0));
-        let usable = area.abs().simd_gt(L::splat(f32::MIN_POSITIVE)) & os.finite() & ot.finite();
-        let sign = preserving.bitselect(L::splat(1.0), L::splat(-1.0));
-        let (tangent, os_magnitude) = unit_and_magnitude(os, area, sign);
-        let (bitangent, ot_magnitude) = unit_and_magnitude(ot, area, sign);
-        let kept = usable & !degenerate;
-        let (tangent, bitangent) = (
-            tangent.kept(kept).to_arrays(),
-            bitangent.kept(kept).to_arrays(),
-        );
-        let [degenerate, preserving, usable, magnitudes] = [
-            degenerate.to_bitmask(),
-            preserving.to_bitmask(),
-            usable.to_bitmask(),
-            (os_magnitude & ot_magnitude).to_bitmask(),
-        ];
-        for (l, info) in block.iter_mut().enumerate() {
-            let bit = |mask: u32| mask >> l & 1 != 0;
-            let flags = if bit(degenerate) {
-                DEGENERATE | GROUP_WITH_ANY
-            } else {
-                let preserving = if bit(preserving) { PRESERVING } else { 0 };
-                let own = bit(usable) && bit(magnitudes);
-                preserving | if own { 0 } else { GROUP_WITH_ANY }
-            };
-            *info = FaceInfo {
-                os: [tangent[0][l], tangent[1][l], tangent[2][l]],
-                ot: [bitangent[0][l], bitangent[1][l], bitangent[2][l]],
-                flags,
-            };
-        }
-        face += LANES;
-    }
-    for (l, info) in blocks.into_remainder().iter_mut().enumerate() {
-        *info = face_info(positions, uvs, indices, face + l);
-    }
 }
 
 /// The lanes where `a` and `b` are the same point.

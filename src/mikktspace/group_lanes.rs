@@ -31,7 +31,7 @@ pub(crate) fn slot_vectors_batch(
     out: &mut Vec<SlotVectors>,
     faces: &mut Vec<SlotFace>,
 ) {
-    /// The arguments of [`slot_vectors_in`].
+    /// The arguments, and the computation with lanes `L`.
     struct Batch<'a, P> {
         positions: P,
         indices: &'a [u32],
@@ -52,7 +52,55 @@ pub(crate) fn slot_vectors_batch(
                 out,
                 faces,
             } = self;
-            slot_vectors_in::<L>(positions, indices, topology, vertices, out, faces);
+            let adjacency = topology.adjacency;
+            let first = adjacency.offsets[vertices.start] as usize;
+            let count = adjacency.offsets[vertices.end] as usize - first;
+            let base = out.len();
+            out.resize(base + count, SlotVectors::default());
+            faces.reserve(count);
+            let mut blocks = out[base..].chunks_mut(LANES);
+            // Lanes past the last slot keep what the block before left there: computed and dropped.
+            let mut lanes: SlotLanes = [[0.0; LANES]; 16];
+            let mut filled = 0;
+            for vertex in vertices {
+                let n = topology.normals[vertex];
+                for &c in adjacency.corners_of(vertex) {
+                    let (face, k) = (c as usize / 3, c as usize % 3);
+                    let info = &topology.infos[face];
+                    faces.push(SlotFace::of(
+                        topology.corners,
+                        topology.infos,
+                        topology.preserving,
+                        c,
+                    ));
+                    let corner = &indices[face * 3..face * 3 + 3];
+                    let position = |j: usize| Vec3::from(positions.at(corner[j] as usize));
+                    let p1 = position(k);
+                    let e1 = position((k + 2) % 3) - p1;
+                    let e2 = position((k + 1) % 3) - p1;
+                    let ordinary = if info.flags & GROUP_WITH_ANY == 0 {
+                        1.0
+                    } else {
+                        0.0
+                    };
+                    let record = [
+                        n[0], n[1], n[2], info.os[0], info.os[1], info.os[2], info.ot[0],
+                        info.ot[1], info.ot[2], e1.x, e1.y, e1.z, e2.x, e2.y, e2.z, ordinary,
+                    ];
+                    for (component, value) in record.into_iter().enumerate() {
+                        lanes[component][filled] = value;
+                    }
+                    filled += 1;
+                    if filled == LANES {
+                        let block = blocks.next().expect("a block per eight slots");
+                        slot_vectors_of_lanes::<L>(&lanes, block);
+                        filled = 0;
+                    }
+                }
+            }
+            if let Some(block) = blocks.next() {
+                slot_vectors_of_lanes::<L>(&lanes, block);
+            }
         }
     }
     lanes::run(Batch {
@@ -63,67 +111,6 @@ pub(crate) fn slot_vectors_batch(
         out,
         faces,
     });
-}
-
-/// [`slot_vectors_batch`] with lanes `L`.
-#[inline(always)]
-fn slot_vectors_in<L: Lanes>(
-    positions: impl Attribute<3>,
-    indices: &[u32],
-    topology: &Topology,
-    vertices: std::ops::Range<usize>,
-    out: &mut Vec<SlotVectors>,
-    faces: &mut Vec<SlotFace>,
-) {
-    let adjacency = topology.adjacency;
-    let first = adjacency.offsets[vertices.start] as usize;
-    let count = adjacency.offsets[vertices.end] as usize - first;
-    let base = out.len();
-    out.resize(base + count, SlotVectors::default());
-    faces.reserve(count);
-    let mut blocks = out[base..].chunks_mut(LANES);
-    // Lanes past the last slot keep what the block before left there: computed and dropped.
-    let mut lanes: SlotLanes = [[0.0; LANES]; 16];
-    let mut filled = 0;
-    for vertex in vertices {
-        let n = topology.normals[vertex];
-        for &c in adjacency.corners_of(vertex) {
-            let (face, k) = (c as usize / 3, c as usize % 3);
-            let info = &topology.infos[face];
-            faces.push(SlotFace::of(
-                topology.corners,
-                topology.infos,
-                topology.preserving,
-                c,
-            ));
-            let corner = &indices[face * 3..face * 3 + 3];
-            let position = |j: usize| Vec3::from(positions.at(corner[j] as usize));
-            let p1 = position(k);
-            let e1 = position((k + 2) % 3) - p1;
-            let e2 = position((k + 1) % 3) - p1;
-            let ordinary = if info.flags & GROUP_WITH_ANY == 0 {
-                1.0
-            } else {
-                0.0
-            };
-            let record = [
-                n[0], n[1], n[2], info.os[0], info.os[1], info.os[2], info.ot[0], info.ot[1],
-                info.ot[2], e1.x, e1.y, e1.z, e2.x, e2.y, e2.z, ordinary,
-            ];
-            for (component, value) in record.into_iter().enumerate() {
-                lanes[component][filled] = value;
-            }
-            filled += 1;
-            if filled == LANES {
-                let block = blocks.next().expect("a block per eight slots");
-                slot_vectors_of_lanes::<L>(&lanes, block);
-                filled = 0;
-            }
-        }
-    }
-    if let Some(block) = blocks.next() {
-        slot_vectors_of_lanes::<L>(&lanes, block);
-    }
 }
 
 /// The [`SlotVectors`] of one block of lanes, for as many slots as `out` holds.
@@ -205,7 +192,7 @@ pub(super) fn one_group_frames(
     groups: &[(usize, OneGroup)],
     out: &mut Vec<(usize, CornerFrame)>,
 ) {
-    /// The arguments of [`one_group_frames_in`].
+    /// The arguments, and the computation with lanes `L`.
     struct Frames<'a> {
         normals: &'a [[f32; 3]],
         groups: &'a [(usize, OneGroup)],
@@ -215,7 +202,52 @@ pub(super) fn one_group_frames(
         type Output = ();
         #[inline(always)]
         fn run<L: Lanes>(self) {
-            one_group_frames_in::<L>(self.normals, self.groups, self.out);
+            let Frames {
+                normals,
+                groups,
+                out,
+            } = self;
+            out.clear();
+            let mut blocks = groups.chunks_exact(LANES);
+            for block in &mut blocks {
+                let n = Lanes3::<L>::gather(&std::array::from_fn(|l| normals[block[l].0]));
+                let t =
+                    Lanes3::<L>::gather(&std::array::from_fn(|l| block[l].1.sum.truncate().into()));
+                let angles = L::new(std::array::from_fn(|l| block[l].1.sum.w));
+                let scale = t.max_abs();
+                let summed = t.finite()
+                    & scale.simd_gt(L::splat(0.0))
+                    & scale.simd_gt(L::splat(CANCELLED) * angles);
+                let s = t / scale;
+                let projected = s.in_plane(n);
+                let off_normal = projected
+                    .dot(projected)
+                    .simd_gt(s.dot(s) * L::splat(VANISHING));
+                // `normalized(projected)`.
+                let (unit, unit_scaled) = normalized_lanes(projected);
+                let unit = unit.to_arrays();
+                let found = (summed & off_normal & unit_scaled).to_bitmask();
+                for (l, &(vertex, group)) in block.iter().enumerate() {
+                    let frame = if found >> l & 1 != 0 {
+                        CornerFrame {
+                            t: [unit[0][l], unit[1][l], unit[2][l]],
+                            group: group.word,
+                        }
+                    } else {
+                        CornerFrame {
+                            t: fallback_tangent(Vec3::from(normals[vertex])).to_array(),
+                            group: group.word | FALLBACK,
+                        }
+                    };
+                    out.push((vertex, frame));
+                }
+            }
+            out.extend(
+                blocks
+                    .remainder()
+                    .iter()
+                    .map(|&(vertex, group)| (vertex, group.frame(normals[vertex]))),
+            );
         }
     }
     lanes::run(Frames {
@@ -223,52 +255,4 @@ pub(super) fn one_group_frames(
         groups,
         out,
     });
-}
-
-/// [`one_group_frames`] with lanes `L`.
-#[inline(always)]
-fn one_group_frames_in<L: Lanes>(
-    normals: &[[f32; 3]],
-    groups: &[(usize, OneGroup)],
-    out: &mut Vec<(usize, CornerFrame)>,
-) {
-    out.clear();
-    let mut blocks = groups.chunks_exact(LANES);
-    for block in &mut blocks {
-        let n = Lanes3::<L>::gather(&std::array::from_fn(|l| normals[block[l].0]));
-        let t = Lanes3::<L>::gather(&std::array::from_fn(|l| block[l].1.sum.truncate().into()));
-        let angles = L::new(std::array::from_fn(|l| block[l].1.sum.w));
-        let scale = t.max_abs();
-        let summed =
-            t.finite() & scale.simd_gt(L::splat(0.0)) & scale.simd_gt(L::splat(CANCELLED) * angles);
-        let s = t / scale;
-        let projected = s.in_plane(n);
-        let off_normal = projected
-            .dot(projected)
-            .simd_gt(s.dot(s) * L::splat(VANISHING));
-        // `normalized(projected)`.
-        let (unit, unit_scaled) = normalized_lanes(projected);
-        let unit = unit.to_arrays();
-        let found = (summed & off_normal & unit_scaled).to_bitmask();
-        for (l, &(vertex, group)) in block.iter().enumerate() {
-            let frame = if found >> l & 1 != 0 {
-                CornerFrame {
-                    t: [unit[0][l], unit[1][l], unit[2][l]],
-                    group: group.word,
-                }
-            } else {
-                CornerFrame {
-                    t: fallback_tangent(Vec3::from(normals[vertex])).to_array(),
-                    group: group.word | FALLBACK,
-                }
-            };
-            out.push((vertex, frame));
-        }
-    }
-    out.extend(
-        blocks
-            .remainder()
-            .iter()
-            .map(|&(vertex, group)| (vertex, group.frame(normals[vertex]))),
-    );
 }
