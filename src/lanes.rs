@@ -154,7 +154,7 @@ impl<L: Lanes> Lanes3<L> {
             & self.y.abs().simd_lt(infinity)
             & self.z.abs().simd_lt(infinity)
     }
-    /// `self` where `mask` is set, else `other`.
+    /// `if_one` where `mask` is set, else `if_zero`.
     #[inline(always)]
     pub(crate) fn select(mask: L, if_one: Self, if_zero: Self) -> Self {
         Lanes3 {
