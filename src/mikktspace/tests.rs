@@ -376,25 +376,34 @@ fn neighbours_from_the_vertex_rows_are_those_of_each_face() {
 }
 
 #[test]
-fn sorting_by_hash_buckets_is_a_full_sort() {
+fn each_vertex_gets_the_lowest_vertex_of_its_hash() {
     let mut random = xorshift(0x2545_f491_4f6c_dd1d);
     for n in [0, 1, 2, 7, 100, 5000, 70_000] {
         // Spread hashes, hashes sharing their top bits, and repeated hashes.
         for shape in 0..3 {
-            let items: Vec<u64> = (0..n as u64)
-                .map(|v| {
+            let hashes: Vec<u64> = (0..n)
+                .map(|_| {
                     let h = random();
-                    let h = match shape {
+                    match shape {
                         0 => h,
                         1 => h >> 20,
-                        _ => h % 5,
-                    };
-                    h & !u64::from(u32::MAX) | (v ^ 0x55)
+                        _ => (h % 5) << 40 | (h % 3) << 60,
+                    }
                 })
                 .collect();
-            let mut expected = items.clone();
-            expected.sort_unstable();
-            assert_eq!(sort_by_hash(items), expected, "{n} items, shape {shape}");
+            let items: Vec<u64> = (0..n as u64)
+                .map(|v| hashes[v as usize] & !u64::from(u32::MAX) | v)
+                .collect();
+            let mut first_of = std::collections::HashMap::new();
+            let expected: Vec<u32> = items
+                .iter()
+                .map(|&item| *first_of.entry(item >> 32).or_insert(item as u32))
+                .collect();
+            assert_eq!(
+                lowest_of_each_hash(items),
+                expected,
+                "{n} items, shape {shape}"
+            );
         }
     }
 }

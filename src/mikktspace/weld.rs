@@ -61,14 +61,11 @@ pub(crate) fn weld_key(
 
 /// Step 1: for each vertex, the lowest-numbered vertex with the same [`weld_key`].
 ///
-/// The vertices are sorted by a 32-bit hash of their key (`sort_by_hash` of one word per vertex:
-/// the hash above the vertex number), so each run of equal hashes lists its vertices in
-/// ascending order. Each vertex is first given the lowest vertex of its run; a pass in vertex
-/// order (the keys read where they lie, not in hash order) then checks that every vertex's key
-/// is that vertex's, and a run where some key differs (a hash collision) is settled by sorting
-/// its members by key, so equal keys are adjacent and the first of each is the lowest vertex.
-/// Sorting keeps the cost `n log n` whatever the keys (no hash-table worst case) and gives the
-/// same answer on any thread count.
+/// Each vertex is first given the lowest vertex whose key has the same 32-bit hash
+/// ([`lowest_of_each_hash`]); a pass in vertex order (the keys read where they lie) then checks
+/// that every vertex's key is that vertex's, and the vertices of a hash where some key differs
+/// (a collision) are settled by sorting them by key, so equal keys are adjacent and the first
+/// of each is the lowest vertex. The answer does not depend on the thread count.
 pub(crate) fn weld(
     positions: impl Attribute<3>,
     normals: impl Attribute<3>,
@@ -85,75 +82,56 @@ fn weld_by(
     hash: impl Fn(&[u32; 8]) -> u64 + Sync,
 ) -> Vec<u32> {
     let key = |v: u32| weld_key(positions, normals, uvs, v as usize);
-    let order = sort_by_hash(map_indices(positions.count(), |v| {
+    let mut welded = lowest_of_each_hash(map_indices(positions.count(), |v| {
         hash(&key(v as u32)) & !u64::from(u32::MAX) | v as u64
     }));
-    let vertex = |item: u64| item as u32;
-    let mut welded = vec![0u32; positions.count()];
-    for same_hash in order.chunk_by(|a, b| a >> 32 == b >> 32) {
-        let first = vertex(same_hash[0]);
-        for &item in same_hash {
-            welded[vertex(item) as usize] = first;
-        }
-    }
-    // The lowest vertex of every run whose members do not all share its key.
+    // The first vertex of every hash whose vertices do not all share its key.
     let mismatched: Vec<u32> = {
         let differs = map_indices(welded.len(), |v| {
             let first = welded[v];
             first as usize != v && key(first) != key(v as u32)
         });
-        let mut runs: Vec<u32> = (0..welded.len())
+        let mut firsts: Vec<u32> = (0..welded.len())
             .filter(|&v| differs[v])
             .map(|v| welded[v])
             .collect();
-        runs.sort_unstable();
-        runs.dedup();
-        runs
+        firsts.sort_unstable();
+        firsts.dedup();
+        firsts
     };
     if mismatched.is_empty() {
         return welded;
     }
-    let mut run: Vec<([u32; 8], u32)> = Vec::new();
-    for same_hash in order.chunk_by(|a, b| a >> 32 == b >> 32) {
-        if mismatched.binary_search(&vertex(same_hash[0])).is_err() {
-            continue;
-        }
-        run.clear();
-        run.extend(
-            same_hash
-                .iter()
-                .map(|&item| (key(vertex(item)), vertex(item))),
-        );
-        run.sort_unstable();
-        for same_key in run.chunk_by(|a, b| a.0 == b.0) {
-            for &(_, v) in same_key {
-                welded[v as usize] = same_key[0].1;
-            }
+    // Their vertices, by first vertex, key and number: each run of one key starts at its
+    // lowest vertex.
+    let mut colliding: Vec<(u32, [u32; 8], u32)> = (0..welded.len() as u32)
+        .filter(|&v| mismatched.binary_search(&welded[v as usize]).is_ok())
+        .map(|v| (welded[v as usize], key(v), v))
+        .collect();
+    colliding.sort_unstable();
+    for same_key in colliding.chunk_by(|a, b| (a.0, a.1) == (b.0, b.1)) {
+        for &(_, _, v) in same_key {
+            welded[v as usize] = same_key[0].2;
         }
     }
     welded
 }
 
-/// `items` in ascending order, the result a full sort would give: each worker splits its share
-/// of the items by their top 6 bits; then each of those 64 partitions (in parallel) is
-/// gathered from the shares in their order, counting-sorted by the next 10 bits inside its
-/// own part of the output (a few hundred kilobytes, so the scattered writes stay in cache),
-/// and each of those small buckets sorted.
-pub(super) fn sort_by_hash(mut items: Vec<u64>) -> Vec<u64> {
-    const PARTITION_BITS: u32 = 6;
+/// For `items` (a 32-bit hash above each vertex's number, in vertex order), each vertex's
+/// lowest vertex with its hash. The items are split by the hash's top bits into partitions
+/// of a few thousand, each keeping vertex order (each worker splits its own share, and the
+/// shares are read in order); each partition (in parallel) then runs its vertices in order
+/// through a hash table small enough to stay in cache, where the first vertex of each hash
+/// stays and every later one is given it.
+pub(super) fn lowest_of_each_hash(items: Vec<u64>) -> Vec<u32> {
+    use std::sync::atomic::{AtomicU32, Ordering::Relaxed};
+    const PARTITION_BITS: u32 = 8;
     const PARTITIONS: usize = 1 << PARTITION_BITS;
-    const BUCKET_BITS: u32 = 10;
     let n = items.len();
-    if n < 1 << 14 {
-        items.sort_unstable();
-        return items;
-    }
-    let partition = |hash: u64| (hash >> (64 - PARTITION_BITS)) as usize;
-    let bucket = |hash: u64| {
-        ((hash >> (64 - PARTITION_BITS - BUCKET_BITS)) & ((1 << BUCKET_BITS) - 1)) as usize
-    };
+    let hash = |item: u64| (item >> 32) as u32;
+    let partition = |item: u64| (hash(item) >> (32 - PARTITION_BITS)) as usize;
     let shares = crate::parallel::parts(n);
-    let share = n.div_ceil(shares);
+    let share = n.div_ceil(shares.max(1)).max(1);
     let split: Vec<Vec<Vec<u64>>> = map_indices(shares, |k| {
         // Grown as they fill (measured: faster than reserving each partition's share).
         let mut out: Vec<Vec<u64>> = (0..PARTITIONS).map(|_| Vec::new()).collect();
@@ -163,44 +141,67 @@ pub(super) fn sort_by_hash(mut items: Vec<u64>) -> Vec<u64> {
         out
     });
     drop(items);
-    let mut bounds = vec![0usize; PARTITIONS + 1];
-    for p in 0..PARTITIONS {
-        bounds[p + 1] = bounds[p] + split.iter().map(|parts| parts[p].len()).sum::<usize>();
-    }
-    let mut sorted = vec![0u64; n];
-    crate::parallel::for_each_part(&mut sorted, &bounds, |p, out| {
+    // Each vertex is in one partition, so the partitions write disjoint entries.
+    let lowest: Vec<AtomicU32> = map_indices(n, |_| AtomicU32::new(0));
+    let run_partition = |p: usize, table: &mut Vec<u32>| {
         let members = || split.iter().flat_map(|parts| &parts[p]);
-        let mut starts = vec![0usize; (1 << BUCKET_BITS) + 1];
+        let count: usize = split.iter().map(|parts| parts[p].len()).sum();
+        // A power of two of at least twice the members: short probe runs.
+        let slots = (2 * count).next_power_of_two().max(2);
+        table.clear();
+        table.resize(slots, u32::MAX);
+        let mask = slots - 1;
+        let mut firsts: Vec<u64> = Vec::new();
         for &item in members() {
-            starts[bucket(item) + 1] += 1;
+            let h = hash(item);
+            let mut slot = h as usize & mask;
+            let first = loop {
+                match table[slot] {
+                    u32::MAX => {
+                        table[slot] = firsts.len() as u32;
+                        firsts.push(item);
+                        break item;
+                    }
+                    e if hash(firsts[e as usize]) == h => break firsts[e as usize],
+                    _ => slot = (slot + 1) & mask,
+                }
+            };
+            lowest[item as u32 as usize].store(first as u32, Relaxed);
         }
-        for b in 0..1 << BUCKET_BITS {
-            starts[b + 1] += starts[b];
-        }
-        let mut cursor = starts.clone();
-        for &item in members() {
-            let slot = &mut cursor[bucket(item)];
-            out[*slot] = item;
-            *slot += 1;
-        }
-        for b in 0..1 << BUCKET_BITS {
-            out[starts[b]..starts[b + 1]].sort_unstable();
-        }
-    });
-    sorted
+    };
+    #[cfg(feature = "parallel")]
+    if shares > 1 && crate::parallel::workers_allowed() {
+        use rayon::prelude::*;
+        (0..PARTITIONS)
+            .into_par_iter()
+            .for_each_init(Vec::new, |table, p| run_partition(p, table));
+        return lowest.into_iter().map(AtomicU32::into_inner).collect();
+    }
+    let mut table = Vec::new();
+    (0..PARTITIONS).for_each(|p| run_partition(p, &mut table));
+    lowest.into_iter().map(AtomicU32::into_inner).collect()
 }
 
-/// A 64-bit hash of a weld key (multiply-rotate per word, then a final avalanche). Collisions
-/// cost time, never correctness: [`weld`] compares whole keys within a run of equal hashes.
+/// A 64-bit hash of a weld key: its four pairs of words multiplied by odd constants
+/// independently (so the multiplications overlap), rotated apart and combined, then a final
+/// avalanche (MurmurHash3's). Collisions cost time, never correctness: [`weld`] compares whole
+/// keys within a hash.
 fn key_hash(key: &[u32; 8]) -> u64 {
-    let mut h = 0x9E37_79B9_7F4A_7C15u64;
-    for &word in key {
-        h = (h ^ word as u64)
-            .wrapping_mul(0x51_7c_c1_b7_27_22_0a_95)
-            .rotate_left(29);
-    }
+    const FACTORS: [u64; 4] = [
+        0x9E37_79B9_7F4A_7C15,
+        0xC2B2_AE3D_27D4_EB4F,
+        0x1656_67B1_9E37_79F9,
+        0x27D4_EB2F_1656_67C5,
+    ];
+    let pair = |i: usize| u64::from(key[2 * i]) | u64::from(key[2 * i + 1]) << 32;
+    let mut h = pair(0).wrapping_mul(FACTORS[0])
+        ^ pair(1).wrapping_mul(FACTORS[1]).rotate_left(17)
+        ^ pair(2).wrapping_mul(FACTORS[2]).rotate_left(34)
+        ^ pair(3).wrapping_mul(FACTORS[3]).rotate_left(51);
     h ^= h >> 33;
     h = h.wrapping_mul(0xff51_afd7_ed55_8ccd);
+    h ^= h >> 33;
+    h = h.wrapping_mul(0xc4ce_b9fe_1a85_ec53);
     h ^ (h >> 33)
 }
 
