@@ -29,26 +29,18 @@ pub(super) struct Compact {
 
 impl Compact {
     /// The compact mesh of `mesh` (its normals given) welded as `welded`, with unit `normals`;
-    /// `None` when a member's position, UV or input normal bits differ from its
-    /// representative's.
+    /// `None` unless every member has its representative's position, UV and input normal bits
+    /// (`same_bits`, from the weld, which read them).
     pub(super) fn of(
         mesh: &MeshView,
         positions: impl Attribute<3>,
         uvs: impl Attribute<2>,
         normals: &[[f32; 3]],
         welded: &[u32],
+        same_bits: bool,
     ) -> Option<Compact> {
         let input = mesh.normals?;
-        let bits3 = |v: [f32; 3]| v.map(f32::to_bits);
-        let bits2 = |v: [f32; 2]| v.map(f32::to_bits);
-        let same_bits = map_indices(welded.len(), |v| {
-            let w = welded[v] as usize;
-            w == v
-                || (bits3(positions.at(v)) == bits3(positions.at(w))
-                    && bits2(uvs.at(v)) == bits2(uvs.at(w))
-                    && bits3(input.get(v)) == bits3(input.get(w)))
-        });
-        if !same_bits.iter().all(|&same| same) {
+        if !same_bits {
             return None;
         }
         let mut compact_of = vec![u32::MAX; welded.len()];

@@ -89,7 +89,7 @@ use faces::{face_infos, face_orientation, welded_corners};
 use frames::CornerFrame;
 use group_lanes::{one_group_frames, slot_vectors_batch};
 use groups::{groups_of, Topology};
-pub(crate) use weld::{weld, WeldNormals};
+pub(crate) use weld::{weld, Weld, WeldNormals};
 
 /// Face flag: the UV area is positive (MikkTSpace's `ORIENT_PRESERVING`).
 pub(crate) const PRESERVING: u32 = 1;
@@ -170,7 +170,7 @@ fn piece_keys(mesh: &crate::Mesh) -> Vec<u32> {
         input: view.normals,
         unit: &normals,
     };
-    weld(view.positions, weld_normals, view.uvs)
+    weld(view.positions, weld_normals, view.uvs).welded
 }
 
 /// Validates the mesh and runs steps 1-6 on the CPU (rayon across faces and vertices; the
@@ -220,12 +220,12 @@ fn compute_with(
         input: mesh.normals,
         unit: &normals,
     };
-    let welded = weld(positions, weld_normals, uvs);
+    let Weld { welded, same_bits } = weld(positions, weld_normals, uvs);
     let nothing_welded = welded.iter().enumerate().all(|(v, &w)| w as usize == v);
     if !nothing_welded {
         // Welded vertices whose members all have their representative's bits: steps 2-6 on
         // the compact mesh, whose topology is the welded one, with nothing left to weld.
-        if let Some(compact) = Compact::of(mesh, positions, uvs, &normals, &welded) {
+        if let Some(compact) = Compact::of(mesh, positions, uvs, &normals, &welded, same_bits) {
             let view = compact.view();
             let adjacency = Adjacency::build(&compact.indices, compact.positions.len());
             let identity: Vec<u32> = (0..compact.positions.len() as u32).collect();

@@ -414,7 +414,9 @@ fn weld_names_the_lowest_identical_vertex() {
     let normals = [[0.0, 0.0, 1.0]; 3];
     let uvs = [[0.0, 0.0], [1.0, 0.0], [0.0, -0.0]];
     let (positions, uvs) = (Strided::from_slice(&positions), Strided::from_slice(&uvs));
-    assert_eq!(weld(positions, &normals[..], Uvs::v_up(uvs)), vec![0, 1, 0]);
+    let weld = weld(positions, &normals[..], Uvs::v_up(uvs));
+    assert_eq!(weld.welded, vec![0, 1, 0]);
+    assert!(!weld.same_bits, "vertex 2's -0.0 bits are not vertex 0's");
 }
 
 #[test]
@@ -435,7 +437,9 @@ fn weld_compares_input_normal_bits_and_repaired_unit_normals() {
     };
     let (positions, uvs) = (Strided::from_slice(&positions), Strided::from_slice(&uvs));
     // The repaired normal is (0, 0, 1) too, but the zero input keeps the last vertex apart.
-    assert_eq!(weld(positions, normals, Uvs::v_up(uvs)), vec![0, 1, 0, 3]);
+    let weld = weld(positions, normals, Uvs::v_up(uvs));
+    assert_eq!(weld.welded, vec![0, 1, 0, 3]);
+    assert!(weld.same_bits);
 }
 
 /// Every corner its own vertex (what an unindexed file gives): the copies weld back together.
@@ -470,7 +474,7 @@ fn on_welded_rows(mesh: &Mesh) -> Tangents {
         input: view.normals,
         unit: &unit,
     };
-    let welded = weld(view.positions, weld_normals, view.uvs);
+    let welded = weld(view.positions, weld_normals, view.uvs).welded;
     steps_2_to_6(
         &view,
         view.positions,

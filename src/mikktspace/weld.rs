@@ -59,6 +59,15 @@ pub(crate) fn weld_key(
     [px, py, pz, nx, ny, nz, u, w].map(|x| (x + 0.0).to_bits())
 }
 
+/// What [`weld`] gives.
+pub(crate) struct Weld {
+    /// Each vertex's welded vertex: the lowest-numbered vertex with the same [`weld_key`].
+    pub welded: Vec<u32>,
+    /// Whether every vertex has its welded vertex's position, normal and UV bits (no `-0.0`
+    /// was taken as `0.0`).
+    pub same_bits: bool,
+}
+
 /// Step 1: for each vertex, the lowest-numbered vertex with the same [`weld_key`].
 ///
 /// Each vertex is first given the lowest vertex whose key has the same 32-bit hash
@@ -70,7 +79,7 @@ pub(crate) fn weld(
     positions: impl Attribute<3>,
     normals: impl Attribute<3>,
     uvs: impl Attribute<2>,
-) -> Vec<u32> {
+) -> Weld {
     weld_by(positions, normals, uvs, key_hash)
 }
 
@@ -80,41 +89,64 @@ fn weld_by(
     normals: impl Attribute<3>,
     uvs: impl Attribute<2>,
     hash: impl Fn(&[u32; 8]) -> u64 + Sync,
-) -> Vec<u32> {
+) -> Weld {
     let key = |v: u32| weld_key(positions, normals, uvs, v as usize);
+    // The key's bits as they are (`-0.0` kept).
+    let bits = |v: u32| {
+        let ([px, py, pz], [nx, ny, nz], [u, w]) = (
+            positions.at(v as usize),
+            normals.at(v as usize),
+            uvs.at(v as usize),
+        );
+        [px, py, pz, nx, ny, nz, u, w].map(f32::to_bits)
+    };
     let mut welded = lowest_of_each_hash(map_indices(positions.count(), |v| {
         hash(&key(v as u32)) & !u64::from(u32::MAX) | v as u64
     }));
+    // Each vertex against its first vertex: the same bits, the same key only, or another key.
+    const SAME_BITS: u8 = 0;
+    const SAME_KEY: u8 = 1;
+    const OTHER_KEY: u8 = 2;
+    let against_first = map_indices(welded.len(), |v| {
+        let first = welded[v];
+        if first as usize == v || bits(first) == bits(v as u32) {
+            SAME_BITS
+        } else if key(first) == key(v as u32) {
+            SAME_KEY
+        } else {
+            OTHER_KEY
+        }
+    });
     // The first vertex of every hash whose vertices do not all share its key.
     let mismatched: Vec<u32> = {
-        let differs = map_indices(welded.len(), |v| {
-            let first = welded[v];
-            first as usize != v && key(first) != key(v as u32)
-        });
         let mut firsts: Vec<u32> = (0..welded.len())
-            .filter(|&v| differs[v])
+            .filter(|&v| against_first[v] == OTHER_KEY)
             .map(|v| welded[v])
             .collect();
         firsts.sort_unstable();
         firsts.dedup();
         firsts
     };
+    let settled = |v: usize| mismatched.binary_search(&welded[v]).is_ok();
+    let mut same_bits = (0..welded.len()).all(|v| against_first[v] == SAME_BITS || settled(v));
     if mismatched.is_empty() {
-        return welded;
+        return Weld { welded, same_bits };
     }
     // Their vertices, by first vertex, key and number: each run of one key starts at its
     // lowest vertex.
     let mut colliding: Vec<(u32, [u32; 8], u32)> = (0..welded.len() as u32)
-        .filter(|&v| mismatched.binary_search(&welded[v as usize]).is_ok())
+        .filter(|&v| settled(v as usize))
         .map(|v| (welded[v as usize], key(v), v))
         .collect();
     colliding.sort_unstable();
     for same_key in colliding.chunk_by(|a, b| (a.0, a.1) == (b.0, b.1)) {
+        let lowest = same_key[0].2;
         for &(_, _, v) in same_key {
-            welded[v as usize] = same_key[0].2;
+            welded[v as usize] = lowest;
+            same_bits &= bits(v) == bits(lowest);
         }
     }
-    welded
+    Weld { welded, same_bits }
 }
 
 /// For `items` (a 32-bit hash above each vertex's number, in vertex order), each vertex's
@@ -221,18 +253,28 @@ mod tests {
         let expected: Vec<u32> = (0..40)
             .map(|v| (0..40).find(|&u| keys[u] == keys[v]).unwrap() as u32)
             .collect();
-        let (p, n, t) = (
-            Strided::from_slice(&positions),
-            Strided::from_slice(&normals),
-            Strided::from_slice(&uvs),
-        );
-        assert_eq!(weld_by(p, n, t, key_hash), expected);
-        assert_eq!(weld_by(p, n, t, |_| 0), expected, "every hash equal");
         let some = |key: &[u32; 8]| u64::from(key[0] % 2) << 40;
-        assert_eq!(
-            weld_by(p, n, t, some),
-            expected,
-            "hashes shared by several keys"
-        );
+        // The last vertex once as the others, once with a -0.0 its key takes as 0.0.
+        let mut signed = positions.clone();
+        signed[39][1] = -0.0;
+        for (positions, same_bits) in [(&positions, true), (&signed, false)] {
+            let (p, n, t) = (
+                Strided::from_slice(positions),
+                Strided::from_slice(&normals),
+                Strided::from_slice(&uvs),
+            );
+            for (hash, name) in [
+                (
+                    &key_hash as &(dyn Fn(&[u32; 8]) -> u64 + Sync),
+                    "the key hash",
+                ),
+                (&|_: &[u32; 8]| 0, "every hash equal"),
+                (&some, "hashes shared by several keys"),
+            ] {
+                let weld = weld_by(p, n, t, hash);
+                assert_eq!(weld.welded, expected, "{name}");
+                assert_eq!(weld.same_bits, same_bits, "{name}, -0.0: {}", !same_bits);
+            }
+        }
     }
 }
