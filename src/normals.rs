@@ -7,7 +7,7 @@ use crate::math::{cross, normalized};
 use crate::mesh::{Adjacency, Mesh};
 use crate::parallel::map_indices;
 use crate::view::validate;
-use crate::view::{Attribute, MeshView};
+use crate::view::{Attribute, MeshView, Strided};
 use glam::Vec3;
 use std::sync::atomic::{AtomicBool, Ordering::Relaxed};
 
@@ -83,6 +83,17 @@ fn repaired_normal(
         sum += cross(p[1] - p[0], p[2] - p[0]);
     }
     normalized(sum).unwrap_or(Vec3::Z).to_array()
+}
+
+/// The unit normal of vertex `v` of `mesh` whose input normals are `input`, over `adjacency`:
+/// [`unit_normals_over`]'s for that vertex.
+pub(crate) fn unit_normal(
+    mesh: &MeshView,
+    input: Strided<3>,
+    adjacency: &Adjacency,
+    v: usize,
+) -> [f32; 3] {
+    repaired_normal(mesh.positions, mesh.indices, input.get(v), adjacency, v)
 }
 
 /// [`unit_normals`] over a given vertex adjacency.

@@ -9,6 +9,7 @@
 
 use crate::math::fallback_tangent;
 use crate::mesh::Adjacency;
+use crate::normals::unit_normal;
 use crate::parallel::{count_where, map_indices};
 use crate::tangents::{Stats, Tangents};
 use crate::view::{Attribute, MeshView, Strided, Uvs};
@@ -28,14 +29,14 @@ pub(super) struct Compact {
 }
 
 impl Compact {
-    /// The compact mesh of `mesh` (its normals given) welded as `welded`, with unit `normals`;
+    /// The compact mesh of `mesh` (its normals given, over `adjacency`) welded as `welded`;
     /// `None` unless every member has its representative's position, UV and input normal bits
     /// (`same_bits`, from the weld, which read them).
     pub(super) fn of(
         mesh: &MeshView,
         positions: impl Attribute<3>,
         uvs: impl Attribute<2>,
-        normals: &[[f32; 3]],
+        adjacency: &Adjacency,
         welded: &[u32],
         same_bits: bool,
     ) -> Option<Compact> {
@@ -61,7 +62,7 @@ impl Compact {
             positions: of(&|v| positions.at(v)),
             uvs: map_indices(representatives.len(), |k| uvs.at(representatives[k])),
             input_normals: of(&|v| input.get(v)),
-            unit: of(&|v| normals[v]),
+            unit: of(&|v| unit_normal(mesh, input, adjacency, v)),
             indices,
         })
     }
@@ -76,18 +77,13 @@ impl Compact {
         }
     }
 
-    /// The compact mesh's output `out` as the input mesh's, whose vertices have `adjacency` and
-    /// unit `normals`: step 6's rule on the input vertices, a compact output vertex standing for
-    /// its group (corners of one input vertex in one group share an output vertex, the vertex
-    /// itself for the group of its first corner; each further group adds a vertex after the
-    /// originals, in vertex order, then order of first corner).
-    pub(super) fn expand(
-        &self,
-        out: Tangents,
-        adjacency: &Adjacency,
-        normals: &[[f32; 3]],
-    ) -> Tangents {
-        let vertex_count = normals.len();
+    /// The compact mesh's output `out` as that of `mesh` (its normals given), whose vertices
+    /// have `adjacency`: step 6's rule on the input vertices, a compact output vertex standing
+    /// for its group (corners of one input vertex in one group share an output vertex, the
+    /// vertex itself for the group of its first corner; each further group adds a vertex after
+    /// the originals, in vertex order, then order of first corner).
+    pub(super) fn expand(&self, out: Tangents, mesh: &MeshView, adjacency: &Adjacency) -> Tangents {
+        let vertex_count = mesh.vertex_count();
         let mut tangents = vec![[0.0f32; 4]; vertex_count];
         let mut fallback = vec![false; vertex_count];
         let mut indices = vec![0u32; self.indices.len()];
@@ -97,7 +93,11 @@ impl Compact {
         for v in 0..vertex_count {
             let list = adjacency.corners_of(v);
             if list.is_empty() {
-                let t = fallback_tangent(Vec3::from(normals[v]));
+                // An isolated vertex: its unit normal is its input normal's (or +Z).
+                let n = mesh.normals.map_or(Vec3::Z, |input| {
+                    Vec3::from(unit_normal(mesh, input, adjacency, v))
+                });
+                let t = fallback_tangent(n);
                 tangents[v] = [t.x, t.y, t.z, 1.0];
                 fallback[v] = true;
                 continue;

@@ -181,25 +181,28 @@ pub(crate) fn compute<'a>(mesh: impl Into<MeshView<'a>>, context: &str) -> Resul
     // A mesh without normals is given smooth ones, as the GPU backend uploads them: they are
     // its input normals, welded on bit for bit.
     let smooth;
-    let mesh = &match mesh.normals {
-        Some(_) => mesh,
+    let input = match mesh.normals {
+        Some(input) => input,
         None => {
             smooth = smooth_normals(mesh.positions, mesh.indices);
-            MeshView {
-                normals: Some(Strided::from_slice(&smooth)),
-                ..mesh
-            }
+            Strided::from_slice(&smooth)
         }
     };
+    let mesh = &MeshView {
+        normals: Some(input),
+        ..mesh
+    };
     match mesh.packed() {
-        Some((positions, uvs)) => compute_with(mesh, positions, uvs, context),
-        None => compute_with(mesh, mesh.positions, mesh.uvs, context),
+        Some((positions, uvs)) => compute_with(mesh, input, positions, uvs, context),
+        None => compute_with(mesh, input, mesh.positions, mesh.uvs, context),
     }
 }
 
-/// [`compute`], reading positions and uvs through `positions` and `uvs` (the mesh's own).
+/// [`compute`], reading positions, uvs and input normals through `positions`, `uvs` and
+/// `input` (the mesh's own).
 fn compute_with(
     mesh: &MeshView,
+    input: Strided<3>,
     positions: impl Attribute<3>,
     uvs: impl Attribute<2>,
     context: &str,
@@ -215,17 +218,16 @@ fn compute_with(
         });
     }
     let vertex_adjacency = Adjacency::build(mesh.indices, mesh.vertex_count());
-    let normals = unit_normals_over(*mesh, &vertex_adjacency);
-    let weld_normals = WeldNormals {
-        input: mesh.normals,
-        unit: &normals,
-    };
-    let Weld { welded, same_bits } = weld(positions, weld_normals, uvs);
+    // The mesh has input normals, so they are what the weld compares (`WeldNormals::at`).
+    let Weld { welded, same_bits } = weld(positions, input, uvs);
     let nothing_welded = welded.iter().enumerate().all(|(v, &w)| w as usize == v);
     if !nothing_welded {
         // Welded vertices whose members all have their representative's bits: steps 2-6 on
-        // the compact mesh, whose topology is the welded one, with nothing left to weld.
-        if let Some(compact) = Compact::of(mesh, positions, uvs, &normals, &welded, same_bits) {
+        // the compact mesh, whose topology is the welded one, with nothing left to weld. Unit
+        // normals are made for its vertices only.
+        if let Some(compact) =
+            Compact::of(mesh, positions, uvs, &vertex_adjacency, &welded, same_bits)
+        {
             let view = compact.view();
             let adjacency = Adjacency::build(&compact.indices, compact.positions.len());
             let identity: Vec<u32> = (0..compact.positions.len() as u32).collect();
@@ -237,9 +239,10 @@ fn compute_with(
                 &adjacency,
                 &identity,
             );
-            return Ok(compact.expand(out, &vertex_adjacency, &normals));
+            return Ok(compact.expand(out, mesh, &vertex_adjacency));
         }
     }
+    let normals = unit_normals_over(*mesh, &vertex_adjacency);
     Ok(steps_2_to_6(
         mesh,
         positions,

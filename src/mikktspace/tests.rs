@@ -381,26 +381,22 @@ fn each_vertex_gets_the_lowest_vertex_of_its_hash() {
     for n in [0, 1, 2, 7, 100, 5000, 70_000] {
         // Spread hashes, hashes sharing their top bits, and repeated hashes.
         for shape in 0..3 {
-            let hashes: Vec<u64> = (0..n)
+            let hashes: Vec<u32> = (0..n)
                 .map(|_| {
-                    let h = random();
+                    let h = (random() >> 32) as u32;
                     match shape {
                         0 => h,
                         1 => h >> 20,
-                        _ => (h % 5) << 40 | (h % 3) << 60,
+                        _ => (h % 5) << 8 | (h % 3) << 28,
                     }
                 })
                 .collect();
-            let items: Vec<u64> = (0..n as u64)
-                .map(|v| hashes[v as usize] & !u64::from(u32::MAX) | v)
-                .collect();
             let mut first_of = std::collections::HashMap::new();
-            let expected: Vec<u32> = items
-                .iter()
-                .map(|&item| *first_of.entry(item >> 32).or_insert(item as u32))
+            let expected: Vec<u32> = (0..n as u32)
+                .map(|v| *first_of.entry(hashes[v as usize]).or_insert(v))
                 .collect();
             assert_eq!(
-                lowest_of_each_hash(items),
+                lowest_of_each_hash(n, |v| hashes[v]),
                 expected,
                 "{n} items, shape {shape}"
             );

@@ -100,9 +100,8 @@ fn weld_by(
         );
         [px, py, pz, nx, ny, nz, u, w].map(f32::to_bits)
     };
-    let mut welded = lowest_of_each_hash(map_indices(positions.count(), |v| {
-        hash(&key(v as u32)) & !u64::from(u32::MAX) | v as u64
-    }));
+    let mut welded =
+        lowest_of_each_hash(positions.count(), |v| (hash(&key(v as u32)) >> 32) as u32);
     // Each vertex against its first vertex: the same bits, the same key only, or another key.
     const SAME_BITS: u8 = 0;
     const SAME_KEY: u8 = 1;
@@ -149,17 +148,16 @@ fn weld_by(
     Weld { welded, same_bits }
 }
 
-/// For `items` (a 32-bit hash above each vertex's number, in vertex order), each vertex's
-/// lowest vertex with its hash. The items are split by the hash's top bits into partitions
-/// of a few thousand, each keeping vertex order (each worker splits its own share, and the
-/// shares are read in order); each partition (in parallel) then runs its vertices in order
+/// For vertices `0..n` with 32-bit hashes `hash_of(v)`, each vertex's lowest vertex with its
+/// hash. Each worker hashes its share of the vertices and splits them by the hash's top bits
+/// into partitions of a few thousand (the hash above the vertex number, vertex order kept,
+/// the shares read in order); each partition (in parallel) then runs its vertices in order
 /// through a hash table small enough to stay in cache, where the first vertex of each hash
 /// stays and every later one is given it.
-pub(super) fn lowest_of_each_hash(items: Vec<u64>) -> Vec<u32> {
+pub(super) fn lowest_of_each_hash(n: usize, hash_of: impl Fn(usize) -> u32 + Sync) -> Vec<u32> {
     use std::sync::atomic::{AtomicU32, Ordering::Relaxed};
     const PARTITION_BITS: u32 = 8;
     const PARTITIONS: usize = 1 << PARTITION_BITS;
-    let n = items.len();
     let hash = |item: u64| (item >> 32) as u32;
     let partition = |item: u64| (hash(item) >> (32 - PARTITION_BITS)) as usize;
     let shares = crate::parallel::parts(n);
@@ -167,12 +165,12 @@ pub(super) fn lowest_of_each_hash(items: Vec<u64>) -> Vec<u32> {
     let split: Vec<Vec<Vec<u64>>> = map_indices(shares, |k| {
         // Grown as they fill (measured: faster than reserving each partition's share).
         let mut out: Vec<Vec<u64>> = (0..PARTITIONS).map(|_| Vec::new()).collect();
-        for &item in &items[(k * share).min(n)..((k + 1) * share).min(n)] {
+        for v in (k * share).min(n)..((k + 1) * share).min(n) {
+            let item = u64::from(hash_of(v)) << 32 | v as u64;
             out[partition(item)].push(item);
         }
         out
     });
-    drop(items);
     // Each vertex is in one partition, so the partitions write disjoint entries.
     let lowest: Vec<AtomicU32> = map_indices(n, |_| AtomicU32::new(0));
     let run_partition = |p: usize, table: &mut Vec<u32>| {
