@@ -64,6 +64,8 @@ pub(crate) fn slot_vectors_batch(
             let mut filled = 0;
             for vertex in vertices {
                 let n = topology.normals[vertex];
+                // The row's own position: most corners' (all, when nothing welded), read once.
+                let own = Vec3::from(positions.at(vertex));
                 for &c in adjacency.corners_of(vertex) {
                     let (face, k) = (c as usize / 3, c as usize % 3);
                     let info = &topology.infos[face];
@@ -75,7 +77,11 @@ pub(crate) fn slot_vectors_batch(
                     ));
                     let corner = &indices[face * 3..face * 3 + 3];
                     let position = |j: usize| Vec3::from(positions.at(corner[j] as usize));
-                    let p1 = position(k);
+                    let p1 = if corner[k] as usize == vertex {
+                        own
+                    } else {
+                        position(k)
+                    };
                     let e1 = position((k + 2) % 3) - p1;
                     let e2 = position((k + 1) % 3) - p1;
                     let ordinary = if info.flags & GROUP_WITH_ANY == 0 {
