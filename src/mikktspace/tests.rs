@@ -379,15 +379,17 @@ fn neighbours_from_the_vertex_rows_are_those_of_each_face() {
 fn each_vertex_gets_the_lowest_vertex_of_its_hash() {
     let mut random = xorshift(0x2545_f491_4f6c_dd1d);
     for n in [0, 1, 2, 7, 100, 5000, 70_000] {
-        // Spread hashes, hashes sharing their top bits, and repeated hashes.
-        for shape in 0..3 {
+        // Spread hashes, hashes sharing their top bits, repeated hashes, and hashes of one
+        // partition that differ only in bits above a table's slot bits.
+        for shape in 0..4 {
             let hashes: Vec<u32> = (0..n)
                 .map(|_| {
                     let h = (random() >> 32) as u32;
                     match shape {
                         0 => h,
                         1 => h >> 20,
-                        _ => (h % 5) << 8 | (h % 3) << 28,
+                        2 => (h % 5) << 8 | (h % 3) << 28,
+                        _ => 0xAB00_0000 | (h & 0xFF) << 16,
                     }
                 })
                 .collect();

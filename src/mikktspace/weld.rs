@@ -153,13 +153,19 @@ fn weld_by(
 /// into partitions of a few thousand (the hash above the vertex number, vertex order kept,
 /// the shares read in order); each partition (in parallel) then runs its vertices in order
 /// through a hash table small enough to stay in cache, where the first vertex of each hash
-/// stays and every later one is given it.
+/// stays and every later one is given it. A hash's slot is a multiply-shift by a multiplier
+/// drawn for each call, so no file can choose hashes that pile into one slot (the cost stays
+/// linear whatever the keys); the answer does not depend on the slots.
 pub(super) fn lowest_of_each_hash(n: usize, hash_of: impl Fn(usize) -> u32 + Sync) -> Vec<u32> {
     use std::sync::atomic::{AtomicU32, Ordering::Relaxed};
     const PARTITION_BITS: u32 = 8;
     const PARTITIONS: usize = 1 << PARTITION_BITS;
     let hash = |item: u64| (item >> 32) as u32;
     let partition = |item: u64| (hash(item) >> (32 - PARTITION_BITS)) as usize;
+    let multiplier = {
+        use std::hash::BuildHasher;
+        std::collections::hash_map::RandomState::new().hash_one(n) | 1
+    };
     let shares = crate::parallel::parts(n);
     let share = n.div_ceil(shares.max(1)).max(1);
     let split: Vec<Vec<Vec<u64>>> = map_indices(shares, |k| {
@@ -180,11 +186,11 @@ pub(super) fn lowest_of_each_hash(n: usize, hash_of: impl Fn(usize) -> u32 + Syn
         let slots = (2 * count).next_power_of_two().max(2);
         table.clear();
         table.resize(slots, u32::MAX);
-        let mask = slots - 1;
+        let (mask, shift) = (slots - 1, 64 - slots.trailing_zeros());
         let mut firsts: Vec<u64> = Vec::new();
         for &item in members() {
             let h = hash(item);
-            let mut slot = h as usize & mask;
+            let mut slot = (u64::from(h).wrapping_mul(multiplier) >> shift) as usize;
             let first = loop {
                 match table[slot] {
                     u32::MAX => {
