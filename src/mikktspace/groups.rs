@@ -124,6 +124,8 @@ pub(crate) struct GroupScratch {
     next: Vec<u32>,
     simple: Vec<bool>,
     sub_groups: Vec<u64>,
+    ordinary_bits: Vec<u64>,
+    opposed: Vec<u64>,
 }
 
 /// Step 5 for welded vertex `vertex`: writes the frames of its corners, in adjacency order, to
@@ -229,6 +231,8 @@ pub(super) fn groups_of(
         next,
         simple,
         sub_groups,
+        ordinary_bits,
+        opposed,
     } = work;
     let Topology {
         normals,
@@ -351,6 +355,30 @@ pub(super) fn groups_of(
             }
         }
     }
+    // For each group that is not simple, its ordinary members' bits (their places in group
+    // order) and, for each such member, the bits of the ordinary members opposite to it, each
+    // pair tested once (the test is symmetric): read exactly only where the steady directions
+    // leave it open ([`NEAR_OPPOSITE`]).
+    ordinary_bits.clear();
+    ordinary_bits.resize(list.len(), 0);
+    opposed.clear();
+    opposed.resize(list.len(), 0);
+    let exact = |slot: usize| topology.exact_directions(vertex, list[slot] as usize / 3);
+    for r in (0..list.len()).filter(|&r| roots[r] as usize == r && !simple[r]) {
+        for (i, a) in group(r).enumerate().filter(|&(_, a)| ordinary(a)) {
+            ordinary_bits[r] |= 1 << i;
+            for (j, b) in group(r).enumerate().skip(i + 1) {
+                if ordinary(b) && undecided(&scratch[a], &scratch[b]) && {
+                    let ([tangent, bitangent], [other_tangent, other_bitangent]) =
+                        (exact(a), exact(b));
+                    opposite(tangent, other_tangent) || opposite(bitangent, other_bitangent)
+                } {
+                    opposed[a] |= 1 << j;
+                    opposed[b] |= 1 << i;
+                }
+            }
+        }
+    }
     debug_assert_eq!((frames.len(), vectors.len()), (list.len(), list.len()));
     for s in 0..list.len() {
         if degenerate(s) {
@@ -368,27 +396,17 @@ pub(super) fn groups_of(
         let (sum, sub_group) = if simple[r] {
             (group_sums[r].2, u64::MAX)
         } else {
-            let exact = |slot: usize| topology.exact_directions(vertex, list[slot] as usize / 3);
-            let (mut sum, mut sub_group) = (Vec4::ZERO, 0u64);
-            for (bit, t) in group(r).enumerate() {
-                if !ordinary(t) {
-                    continue;
-                }
-                // A group-with-any corner takes every ordinary member; an ordinary one those
-                // not opposite to it, read exactly only where the steady directions leave it
-                // open ([`NEAR_OPPOSITE`]).
-                let member = !ordinary(s)
-                    || t == s
-                    || !(undecided(&scratch[s], &scratch[t]) && {
-                        let ([tangent, bitangent], [other_tangent, other_bitangent]) =
-                            (exact(s), exact(t));
-                        opposite(tangent, other_tangent) || opposite(bitangent, other_bitangent)
-                    });
-                if member {
-                    sum += scratch[t].contribution;
-                    sub_group |= 1 << bit;
-                }
-            }
+            // A group-with-any corner takes every ordinary member; an ordinary one those not
+            // opposite to it (never itself), summed in group order.
+            let sub_group = if ordinary(s) {
+                ordinary_bits[r] & !opposed[s]
+            } else {
+                ordinary_bits[r]
+            };
+            let sum = group(r)
+                .enumerate()
+                .filter(|&(bit, _)| sub_group >> bit & 1 != 0)
+                .fold(Vec4::ZERO, |sum, (_, t)| sum + scratch[t].contribution);
             (sum, sub_group)
         };
         sub_groups[s] = sub_group;
