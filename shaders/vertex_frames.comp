@@ -11,7 +11,8 @@ vec4 orthonormal_tangent(vec3 n, vec3 sum, float w) {
     float scale = max_abs3(sum);
     if (finite3(sum) && scale > 0.0) {
         precise vec3 s = divide3(sum, scale);
-        precise vec3 projected = s - n * dot3(n, s);
+        precise vec3 once = s - n * dot3(n, s);
+        precise vec3 projected = once - n * dot3(n, once);
         precise float length_squared = dot3(projected, projected);
         precise float threshold = dot3(s, s) * VANISHING;
         if (length_squared > threshold) {

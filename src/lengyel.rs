@@ -23,7 +23,9 @@
 //!    non-degenerate faces separately per orientation (a fixed gather order, no atomics). The
 //!    weighting is Lengyel's: unnormalised `t`, so a face counts in proportion to its
 //!    position-per-UV scale. Each sum is Gram-Schmidt orthogonalised against the unit vertex
-//!    normal, `t' = normalize(T - N (N · T))`, and takes its group's orientation as `w`.
+//!    normal, `t' = normalize(T - N (N · T))`, the projection taken twice (a sum nearly along the
+//!    normal leaves a first projection whose rounding error is large beside it, and the
+//!    tangent would not be orthogonal to `N`), and takes its group's orientation as `w`.
 //! 4. `assemble`: a vertex whose faces have both orientations (a mirror seam) is split: the
 //!    `+1` group keeps the vertex, the `-1` group gets a new vertex appended after the originals.
 //!    Every triangle's three corners therefore share `w`.
@@ -98,7 +100,10 @@ fn orthonormal_tangent(n: Vec3, sum: Vec3, w: f32) -> [f32; 4] {
     let scale = max_abs(sum);
     if sum.is_finite() && scale > 0.0 {
         let s = sum / scale;
-        let projected = s - n * dot(n, s);
+        // Twice: a sum nearly along the normal leaves a first projection whose rounding error
+        // is large beside it; the second takes that out.
+        let once = s - n * dot(n, s);
+        let projected = once - n * dot(n, once);
         let length_squared = dot(projected, projected);
         if length_squared > dot(s, s) * VANISHING {
             let t = projected / length_squared.sqrt();
@@ -126,7 +131,7 @@ fn orthonormal_lanes<L: Lanes>(
     // Only lanes with a finite sum are kept, so `max`'s treatment of NaN does not matter.
     let scale = sum.max_abs();
     let s = sum / scale;
-    let projected = s.in_plane(n);
+    let projected = s.in_plane(n).in_plane(n);
     let length_squared = projected.dot(projected);
     let usable = sum.finite()
         & scale.simd_gt(L::splat(0.0))

@@ -101,3 +101,43 @@ fn equal_uvs_give_a_zero_determinant() {
     );
     assert_eq!(f.det, 0.0);
 }
+
+/// A summed tangent nearly along the normal (a long sliver whose u runs almost along a vertex
+/// normal): one projection leaves a tangent 0.4 degrees off the tangent plane; twice, it lies
+/// in it, with the same bits from both lane kinds and the scalar statement.
+#[test]
+fn a_sum_nearly_along_the_normal_still_gives_an_orthogonal_tangent() {
+    let n = Vec3::new(-0.000_906_100_15, 0.0, -0.607_292_6).normalize();
+    let sum = Vec3::new(-1.5, 0.0, -990.937_56);
+    let scalar = orthonormal_tangent(n, sum, 1.0);
+    let t = Vec3::new(scalar[0], scalar[1], scalar[2]);
+    assert_eq!(scalar[3], 1.0, "a computed tangent, not the fallback");
+    assert!(dot(t, n).abs() < 1e-6, "t · n = {}", dot(t, n));
+    assert!((t.length() - 1.0).abs() < 1e-6);
+    crate::lanes::with_each_kind(|lanes| {
+        let batch = lanes::run(Orthonormal {
+            normals: [n.to_array(); LANES],
+            sums: [[sum.x, sum.y, sum.z, 0.0]; LANES],
+        });
+        for frame in batch {
+            assert_eq!(
+                frame.map(f32::to_bits),
+                scalar.map(f32::to_bits),
+                "{lanes} lanes"
+            );
+        }
+    });
+}
+
+/// [`orthonormal_lanes`] as a kernel, for the test above.
+struct Orthonormal {
+    normals: [[f32; 3]; LANES],
+    sums: [[f32; 4]; LANES],
+}
+
+impl Kernel for Orthonormal {
+    type Output = [[f32; 4]; LANES];
+    fn run<L: Lanes>(self) -> Self::Output {
+        orthonormal_lanes::<L>(&self.normals, &self.sums, 1.0)
+    }
+}
