@@ -11,8 +11,26 @@
 //! A kernel is written once, generic over [`Lanes`], as a [`Kernel`]; [`run`] picks the lanes.
 //! `TBN_SIMD=baseline` in the environment makes [`run`] use [`wide::f32x8`] everywhere, to
 //! compare the two (the outputs are the same bits; the tests compare them).
+//!
+//! The one other instruction-set call the CPU path makes lives here too: [`prefetch`], a cache
+//! hint.
 
 use std::ops::{Add, BitAnd, BitOr, Div, Mul, Not, Sub};
+
+/// Asks the CPU to bring `item`'s cache line in ahead of its use (a hint: nothing is read, and
+/// a line already there costs nothing). Nothing on targets other than x86_64.
+#[inline(always)]
+pub(crate) fn prefetch<T>(item: &T) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: `_mm_prefetch` needs SSE, which every x86_64 CPU has; a prefetch never faults and
+    // reads nothing the program sees, and the address is that of a live reference.
+    unsafe {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        _mm_prefetch::<_MM_HINT_T0>((item as *const T).cast());
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = item;
+}
 
 /// Eight `f32` lanes; a mask is the same type with every bit of a lane set (true) or clear.
 pub(crate) trait Lanes:

@@ -198,26 +198,16 @@ fn generated_meshes_agree_with_bevy_mikktspace() {
 /// normal of every other copy one ulp off in its largest component (as a normal decoded from
 /// compressed storage comes back): MikkTSpace welds the first kind and keeps the second apart.
 fn unwelded(mesh: &Mesh, nudge: bool) -> Mesh {
-    let mesh = mesh.clone().with_smooth_normals();
-    let normals = mesh.normals.as_ref().unwrap();
-    let corner = |c: usize| mesh.indices[c] as usize;
-    let copy_normal = |c: usize| {
-        let mut n = normals[corner(c)];
+    let mut copies = common::unindexed(&mesh.clone().with_smooth_normals());
+    for (c, n) in copies.normals.as_mut().unwrap().iter_mut().enumerate() {
         let largest = (0..3)
             .max_by(|&a, &b| n[a].abs().total_cmp(&n[b].abs()))
             .unwrap();
         if nudge && c % 2 == 1 && n[largest] != 0.0 {
             n[largest] = f32::from_bits(n[largest].to_bits() - 1);
         }
-        n
-    };
-    let corners = 0..mesh.indices.len();
-    Mesh {
-        positions: corners.clone().map(|c| mesh.positions[corner(c)]).collect(),
-        uvs: corners.clone().map(|c| mesh.uvs[corner(c)]).collect(),
-        normals: Some(corners.clone().map(copy_normal).collect()),
-        indices: corners.map(|c| c as u32).collect(),
     }
+    copies
 }
 
 /// MikkTSpace sees only what its callbacks return: vertices equal in position, normal and uv

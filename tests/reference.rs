@@ -199,21 +199,30 @@ fn torus_splits_exactly_its_mirror_seam() {
 
 #[test]
 fn determinism_across_thread_counts() {
-    // Sizes below, around and above the point where steps stop running on the calling thread.
+    // Sizes below, around and above the point where steps stop running on the calling thread,
+    // indexed and with every corner its own vertex (the weld runs its one-thread table on one
+    // thread and its partitions on more).
     for cells in [20, 50, 300] {
-        let mesh = generate::grid(cells, 3.0, true);
-        for algorithm in [tbn::Algorithm::Lengyel, tbn::Algorithm::Mikktspace] {
+        let grid = generate::grid(cells, 3.0, true).with_smooth_normals();
+        for (mesh, algorithm) in [
+            (&grid, tbn::Algorithm::Lengyel),
+            (&grid, tbn::Algorithm::Mikktspace),
+            (&common::unindexed(&grid), tbn::Algorithm::Mikktspace),
+        ] {
             let run = |threads| {
                 rayon::ThreadPoolBuilder::new()
                     .num_threads(threads)
                     .build()
                     .unwrap()
-                    .install(|| algorithm.compute_cpu(&mesh, "grid").unwrap())
+                    .install(|| algorithm.compute_cpu(mesh, "grid").unwrap())
             };
             let one = run(1);
             for threads in [2, 3, 8] {
                 let other = run(threads);
-                let case = format!("{algorithm:?}, {cells} cells, {threads} threads");
+                let case = format!(
+                    "{algorithm:?}, {cells} cells, {} vertices, {threads} threads",
+                    mesh.vertex_count()
+                );
                 assert_eq!(bits(&one), bits(&other), "{case}");
                 assert_eq!(one.indices, other.indices, "{case}");
             }

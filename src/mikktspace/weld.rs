@@ -68,38 +68,120 @@ pub(crate) struct Weld {
     pub same_bits: bool,
 }
 
-/// Step 1: for each vertex, the lowest-numbered vertex with the same [`weld_key`].
-///
-/// Each vertex is first given the lowest vertex whose key has the same 32-bit hash
-/// ([`lowest_of_each_hash`]); a pass in vertex order (the keys read where they lie) then checks
-/// that every vertex's key is that vertex's, and the vertices of a hash where some key differs
-/// (a collision) are settled by sorting them by key, so equal keys are adjacent and the first
-/// of each is the lowest vertex. The answer does not depend on the thread count.
+/// Step 1: for each vertex, the lowest-numbered vertex with the same [`weld_key`]. On one
+/// thread ([`weld_in_order`]) one table of keys is filled in vertex order; across threads
+/// ([`weld_partitioned`]) vertices are split by hash. Both give that answer, whatever the
+/// thread count.
 pub(crate) fn weld(
     positions: impl Attribute<3>,
     normals: impl Attribute<3>,
     uvs: impl Attribute<2>,
 ) -> Weld {
-    weld_by(positions, normals, uvs, key_hash)
+    if crate::parallel::parts(positions.count()) == 1 {
+        let seed = Seed::drawn();
+        return weld_in_order(positions, normals, uvs, |key| seed.hash(key));
+    }
+    weld_partitioned(positions, normals, uvs, key_hash)
 }
 
-/// [`weld`] with the key hash `hash` (the tests give one that collides).
-fn weld_by(
+/// [`weld`] on one thread: the vertices in order, each looked up by its whole key in one
+/// open-addressing table of the keys seen so far (a slot holds a hash and a vertex), so the
+/// first vertex of each key is the one that stays and every later one is given it. The table
+/// is far larger than the caches, so each block of vertices is hashed first and its slots
+/// asked for ahead of the lookups ([`crate::lanes::prefetch`]). `hash` places keys in the
+/// table; [`weld`] gives one drawn for each call ([`Seed`]), so no file can choose keys that
+/// pile into one probe run. The answer does not depend on it.
+fn weld_in_order(
+    positions: impl Attribute<3>,
+    normals: impl Attribute<3>,
+    uvs: impl Attribute<2>,
+    hash: impl Fn(&[u32; 8]) -> u64,
+) -> Weld {
+    /// Vertices hashed, and their slots asked for, ahead of their lookups.
+    const AHEAD: usize = 32;
+    /// A slot with no vertex; a full one holds its key's hash (top 32 bits) and vertex.
+    const EMPTY: u64 = u64::MAX;
+    let n = positions.count();
+    let key = |v: usize| weld_key(positions, normals, uvs, v);
+    let bits = |v: usize| raw_bits(positions, normals, uvs, v);
+    // A power of two of at least 1.25 slots per vertex: at most 0.8 full when no vertex
+    // welds, an eighth when six corners share each vertex (an unindexed mesh).
+    let slots = (n + n / 4).next_power_of_two().max(2);
+    let (mask, shift) = (slots - 1, 64 - slots.trailing_zeros());
+    let mut table = vec![EMPTY; slots];
+    let mut welded = Vec::with_capacity(n);
+    let mut same_bits = true;
+    let mut hashes = [0u64; AHEAD];
+    for start in (0..n).step_by(AHEAD) {
+        let block = start..(start + AHEAD).min(n);
+        for (h, v) in hashes.iter_mut().zip(block.clone()) {
+            *h = hash(&key(v));
+            crate::lanes::prefetch(&table[(*h >> shift) as usize]);
+        }
+        for (&h, v) in hashes.iter().zip(block) {
+            let (key_v, tag) = (key(v), h >> 32);
+            let mut slot = (h >> shift) as usize;
+            let first = loop {
+                match table[slot] {
+                    EMPTY => {
+                        table[slot] = tag << 32 | v as u64;
+                        break v;
+                    }
+                    full if full >> 32 == tag && key(full as u32 as usize) == key_v => {
+                        break full as u32 as usize;
+                    }
+                    _ => slot = (slot + 1) & mask,
+                }
+            };
+            same_bits &= first == v || bits(first) == bits(v);
+            welded.push(first as u32);
+        }
+    }
+    Weld { welded, same_bits }
+}
+
+/// A key hash with multipliers drawn for one [`weld_in_order`] call: the four word pairs of a
+/// key multiplied by drawn odd numbers, combined and mixed as in [`key_hash`].
+struct Seed([u64; 4]);
+
+impl Seed {
+    fn drawn() -> Seed {
+        use std::hash::BuildHasher;
+        let state = std::collections::hash_map::RandomState::new();
+        Seed([0u64, 1, 2, 3].map(|i| state.hash_one(i) | 1))
+    }
+
+    fn hash(&self, key: &[u32; 8]) -> u64 {
+        mixed_pairs(key, &self.0)
+    }
+}
+
+/// The bits of vertex `v`'s position, normal and UV as they are (`-0.0` kept).
+fn raw_bits(
+    positions: impl Attribute<3>,
+    normals: impl Attribute<3>,
+    uvs: impl Attribute<2>,
+    v: usize,
+) -> [u32; 8] {
+    let ([px, py, pz], [nx, ny, nz], [u, w]) = (positions.at(v), normals.at(v), uvs.at(v));
+    [px, py, pz, nx, ny, nz, u, w].map(f32::to_bits)
+}
+
+/// [`weld`] across threads, with the key hash `hash` (the tests give ones that collide).
+///
+/// Each vertex is first given the lowest vertex whose key has the same 32-bit hash
+/// ([`lowest_of_each_hash`]); a pass in vertex order (the keys read where they lie) then checks
+/// that every vertex's key is that vertex's, and the vertices of a hash where some key differs
+/// (a collision) are settled by sorting them by key, so equal keys are adjacent and the first
+/// of each is the lowest vertex.
+fn weld_partitioned(
     positions: impl Attribute<3>,
     normals: impl Attribute<3>,
     uvs: impl Attribute<2>,
     hash: impl Fn(&[u32; 8]) -> u64 + Sync,
 ) -> Weld {
     let key = |v: u32| weld_key(positions, normals, uvs, v as usize);
-    // The key's bits as they are (`-0.0` kept).
-    let bits = |v: u32| {
-        let ([px, py, pz], [nx, ny, nz], [u, w]) = (
-            positions.at(v as usize),
-            normals.at(v as usize),
-            uvs.at(v as usize),
-        );
-        [px, py, pz, nx, ny, nz, u, w].map(f32::to_bits)
-    };
+    let bits = |v: u32| raw_bits(positions, normals, uvs, v as usize);
     let mut welded =
         lowest_of_each_hash(positions.count(), |v| (hash(&key(v as u32)) >> 32) as u32);
     // Each vertex against its first vertex: the same bits, the same key only, or another key.
@@ -229,11 +311,17 @@ fn key_hash(key: &[u32; 8]) -> u64 {
         0x1656_67B1_9E37_79F9,
         0x27D4_EB2F_1656_67C5,
     ];
+    mixed_pairs(key, &FACTORS)
+}
+
+/// A key's four word pairs multiplied by the odd `factors`, rotated apart, combined and mixed.
+#[inline(always)]
+fn mixed_pairs(key: &[u32; 8], factors: &[u64; 4]) -> u64 {
     let pair = |i: usize| u64::from(key[2 * i]) | u64::from(key[2 * i + 1]) << 32;
-    let mut h = pair(0).wrapping_mul(FACTORS[0])
-        ^ pair(1).wrapping_mul(FACTORS[1]).rotate_left(17)
-        ^ pair(2).wrapping_mul(FACTORS[2]).rotate_left(34)
-        ^ pair(3).wrapping_mul(FACTORS[3]).rotate_left(51);
+    let mut h = pair(0).wrapping_mul(factors[0])
+        ^ pair(1).wrapping_mul(factors[1]).rotate_left(17)
+        ^ pair(2).wrapping_mul(factors[2]).rotate_left(34)
+        ^ pair(3).wrapping_mul(factors[3]).rotate_left(51);
     h ^= h >> 33;
     h = h.wrapping_mul(0xff51_afd7_ed55_8ccd);
     h ^= h >> 33;
@@ -246,7 +334,8 @@ mod tests {
     use super::*;
 
     /// Every vertex welds to the lowest vertex with its key, also when the hashes collide (all
-    /// equal, or equal for some keys): the vertex-order check finds the runs to settle by key.
+    /// equal, or equal for some keys): on one thread the table compares whole keys, across
+    /// threads the vertex-order check finds the runs to settle by key.
     #[test]
     fn colliding_hashes_still_weld_by_key() {
         // 40 vertices over 7 distinct keys, duplicates far apart and in no order.
@@ -275,9 +364,17 @@ mod tests {
                 (&|_: &[u32; 8]| 0, "every hash equal"),
                 (&some, "hashes shared by several keys"),
             ] {
-                let weld = weld_by(p, n, t, hash);
-                assert_eq!(weld.welded, expected, "{name}");
-                assert_eq!(weld.same_bits, same_bits, "{name}, -0.0: {}", !same_bits);
+                for (weld, path) in [
+                    (weld_partitioned(p, n, t, hash), "partitioned"),
+                    (weld_in_order(p, n, t, hash), "in order"),
+                ] {
+                    assert_eq!(weld.welded, expected, "{name}, {path}");
+                    assert_eq!(
+                        weld.same_bits, same_bits,
+                        "{name}, {path}, -0.0: {}",
+                        !same_bits
+                    );
+                }
             }
         }
     }

@@ -248,3 +248,20 @@ pub fn pole_row_sphere(segments: u32, rings: u32) -> tbn::Mesh {
     }
     mesh.with_smooth_normals()
 }
+
+/// `mesh` with every corner its own vertex, each a copy of its corner's vertex (what an
+/// unindexed file gives): the weld puts the copies back together.
+pub fn unindexed(mesh: &tbn::Mesh) -> tbn::Mesh {
+    let each = |c: &u32| *c as usize;
+    tbn::Mesh {
+        positions: mesh
+            .indices
+            .iter()
+            .map(|c| mesh.positions[each(c)])
+            .collect(),
+        uvs: mesh.indices.iter().map(|c| mesh.uvs[each(c)]).collect(),
+        normals: (mesh.normals.as_ref())
+            .map(|normals| mesh.indices.iter().map(|c| normals[each(c)]).collect()),
+        indices: (0..mesh.indices.len() as u32).collect(),
+    }
+}
