@@ -85,6 +85,12 @@ fn repaired_normal(
     normalized(sum).unwrap_or(Vec3::Z).to_array()
 }
 
+/// [`repaired_normal`] of a vertex in no face (its faces' sum is zero): its input normalised,
+/// else +Z.
+pub(crate) fn isolated_unit_normal(input: [f32; 3]) -> [f32; 3] {
+    normalized(Vec3::from(input)).unwrap_or(Vec3::Z).to_array()
+}
+
 /// The unit normal of vertex `v` of `mesh` whose input normals are `input`, over `adjacency`:
 /// [`unit_normals_over`]'s for that vertex.
 pub(crate) fn unit_normal(

@@ -8,8 +8,9 @@
 //! which run the welded rows, compute.
 
 use crate::math::fallback_tangent;
+use crate::math::normalized;
 use crate::mesh::Adjacency;
-use crate::normals::unit_normal;
+use crate::normals::{isolated_unit_normal, unit_normal};
 use crate::parallel::{count_where, map_indices};
 use crate::tangents::{Stats, Tangents};
 use crate::view::{Attribute, MeshView, Strided, Uvs};
@@ -29,14 +30,15 @@ pub(super) struct Compact {
 }
 
 impl Compact {
-    /// The compact mesh of `mesh` (its normals given, over `adjacency`) welded as `welded`;
-    /// `None` unless every member has its representative's position, UV and input normal bits
-    /// (`same_bits`, from the weld, which read them).
-    pub(super) fn of(
+    /// The compact mesh of `mesh` (its normals given) welded as `welded`; `None` unless every
+    /// member has its representative's position, UV and input normal bits (`same_bits`, from
+    /// the weld, which read them). `adjacency` gives the input vertices' adjacency, asked for
+    /// only when a representative's input normal has to be repaired (over its faces).
+    pub(super) fn of<'a>(
         mesh: &MeshView,
         positions: impl Attribute<3>,
         uvs: impl Attribute<2>,
-        adjacency: &Adjacency,
+        adjacency: impl Fn() -> &'a Adjacency + Sync,
         welded: &[u32],
         same_bits: bool,
     ) -> Option<Compact> {
@@ -62,7 +64,11 @@ impl Compact {
             positions: of(&|v| positions.at(v)),
             uvs: map_indices(representatives.len(), |k| uvs.at(representatives[k])),
             input_normals: of(&|v| input.get(v)),
-            unit: of(&|v| unit_normal(mesh, input, adjacency, v)),
+            unit: of(&|v| match normalized(Vec3::from(input.get(v))) {
+                // `unit_normal`'s answer where the input needs no repair.
+                Some(n) => n.to_array(),
+                None => unit_normal(mesh, input, adjacency(), v),
+            }),
             indices,
         })
     }
@@ -77,56 +83,66 @@ impl Compact {
         }
     }
 
-    /// The compact mesh's output `out` as that of `mesh` (its normals given), whose vertices
-    /// have `adjacency`: step 6's rule on the input vertices, a compact output vertex standing
-    /// for its group (corners of one input vertex in one group share an output vertex, the
-    /// vertex itself for the group of its first corner; each further group adds a vertex after
-    /// the originals, in vertex order, then order of first corner).
-    pub(super) fn expand(&self, out: Tangents, mesh: &MeshView, adjacency: &Adjacency) -> Tangents {
+    /// The compact mesh's output `out` as that of `mesh` (its normals given): step 6's rule on
+    /// the input vertices, a compact output vertex standing for its group (corners of one input
+    /// vertex in one group share an output vertex, the vertex itself for the group of its first
+    /// corner; each further group adds a vertex after the originals, in vertex order, then order
+    /// of first corner). One pass over the corners in order finds each vertex's first corner;
+    /// the few corners in a further group are then numbered in that order.
+    pub(super) fn expand(&self, out: Tangents, mesh: &MeshView) -> Tangents {
+        const UNSEEN: u32 = u32::MAX;
         let vertex_count = mesh.vertex_count();
         let mut tangents = vec![[0.0f32; 4]; vertex_count];
         let mut fallback = vec![false; vertex_count];
         let mut indices = vec![0u32; self.indices.len()];
+        // Each vertex's output source, holding the group of its first corner until the end.
+        let mut source: Vec<u32> = vec![UNSEEN; vertex_count];
+        // (input vertex, corner, group) of each corner in a further group of its vertex.
+        let mut further: Vec<(u32, u32, u32)> = Vec::new();
+        for (c, (&v, &group)) in mesh.indices.iter().zip(&out.indices).enumerate() {
+            let first = &mut source[v as usize];
+            if *first == UNSEEN {
+                *first = group;
+                tangents[v as usize] = out.tangents[group as usize];
+                fallback[v as usize] = out.fallback[group as usize];
+            } else if *first != group {
+                further.push((v, c as u32, group));
+                continue;
+            }
+            indices[c] = v;
+        }
+        // Vertex order, then corner order (`further` is in corner order).
+        further.sort_by_key(|&(v, c, _)| (v, c));
         // (compact output vertex, input vertex) of each further group.
         let mut extras: Vec<(u32, u32)> = Vec::new();
-        let mut distinct: Vec<(u32, u32)> = Vec::new();
-        for v in 0..vertex_count {
-            let list = adjacency.corners_of(v);
-            if list.is_empty() {
+        for vertex_corners in further.chunk_by(|a, b| a.0 == b.0) {
+            let start = extras.len();
+            for &(v, c, group) in vertex_corners {
+                let k = match extras[start..].iter().position(|&(g, _)| g == group) {
+                    Some(k) => start + k,
+                    None => {
+                        extras.push((group, v));
+                        extras.len() - 1
+                    }
+                };
+                indices[c as usize] = (vertex_count + k) as u32;
+            }
+        }
+        for (v, first) in source.iter_mut().enumerate() {
+            if *first == UNSEEN {
                 // An isolated vertex: its unit normal is its input normal's (or +Z).
                 let n = mesh.normals.map_or(Vec3::Z, |input| {
-                    Vec3::from(unit_normal(mesh, input, adjacency, v))
+                    Vec3::from(isolated_unit_normal(input.get(v)))
                 });
                 let t = fallback_tangent(n);
                 tangents[v] = [t.x, t.y, t.z, 1.0];
                 fallback[v] = true;
-                continue;
             }
-            distinct.clear();
-            for &c in list {
-                let group = out.indices[c as usize];
-                let output = match distinct.iter().find(|&&(g, _)| g == group) {
-                    Some(&(_, output)) => output,
-                    None => {
-                        let output = if distinct.is_empty() {
-                            tangents[v] = out.tangents[group as usize];
-                            fallback[v] = out.fallback[group as usize];
-                            v as u32
-                        } else {
-                            extras.push((group, v as u32));
-                            (vertex_count + extras.len() - 1) as u32
-                        };
-                        distinct.push((group, output));
-                        output
-                    }
-                };
-                indices[c as usize] = output;
-            }
+            *first = v as u32;
         }
         tangents.reserve_exact(extras.len());
         fallback.reserve_exact(extras.len());
-        let mut source: Vec<u32> = Vec::with_capacity(vertex_count + extras.len());
-        source.extend(0..vertex_count as u32);
+        source.reserve_exact(extras.len());
         for &(group, v) in &extras {
             tangents.push(out.tangents[group as usize]);
             fallback.push(out.fallback[group as usize]);

@@ -217,16 +217,19 @@ fn compute_with(
             },
         });
     }
-    let vertex_adjacency = Adjacency::build(mesh.indices, mesh.vertex_count());
     // The mesh has input normals, so they are what the weld compares (`WeldNormals::at`).
     let Weld { welded, same_bits } = weld(positions, input, uvs);
+    // Built when a step needs it: the compact path (below) asks only to repair a normal.
+    let input_adjacency = std::sync::OnceLock::new();
+    let vertex_adjacency =
+        || input_adjacency.get_or_init(|| Adjacency::build(mesh.indices, mesh.vertex_count()));
     let nothing_welded = welded.iter().enumerate().all(|(v, &w)| w as usize == v);
     if !nothing_welded {
         // Welded vertices whose members all have their representative's bits: steps 2-6 on
         // the compact mesh, whose topology is the welded one, with nothing left to weld. Unit
         // normals are made for its vertices only.
         if let Some(compact) =
-            Compact::of(mesh, positions, uvs, &vertex_adjacency, &welded, same_bits)
+            Compact::of(mesh, positions, uvs, vertex_adjacency, &welded, same_bits)
         {
             let view = compact.view();
             let adjacency = Adjacency::build(&compact.indices, compact.positions.len());
@@ -239,16 +242,17 @@ fn compute_with(
                 &adjacency,
                 &identity,
             );
-            return Ok(compact.expand(out, mesh, &vertex_adjacency));
+            return Ok(compact.expand(out, mesh));
         }
     }
-    let normals = unit_normals_over(*mesh, &vertex_adjacency);
+    let vertex_adjacency = vertex_adjacency();
+    let normals = unit_normals_over(*mesh, vertex_adjacency);
     Ok(steps_2_to_6(
         mesh,
         positions,
         uvs,
         &normals,
-        &vertex_adjacency,
+        vertex_adjacency,
         &welded,
     ))
 }

@@ -497,7 +497,11 @@ fn the_compact_mesh_gives_the_bits_of_the_welded_rows() {
         normals.push(normals[v]);
         partly.indices[c] = count + c as u32 / 2;
     }
+    // The same with its faces in reverse order, so that corner order is not vertex order.
+    let mut reversed = partly.clone();
+    reversed.indices = partly.indices.chunks(3).rev().flatten().copied().collect();
     meshes.push(partly);
+    meshes.push(reversed);
     // A copy whose position differs from its representative's in the sign of a zero: the weld
     // takes them as one, the compact mesh cannot, and the welded rows are kept.
     let mut signed_zero = unindexed(&crate::generate::grid(4, 0.0, false));
@@ -517,6 +521,17 @@ fn the_compact_mesh_gives_the_bits_of_the_welded_rows() {
         .unwrap();
     signed_zero.positions[twin] = copy;
     meshes.push(signed_zero);
+    // A vertex whose copies all have a zero normal (repaired over the representative's faces),
+    // and vertices in no face, with a normal of any length and with none usable.
+    let mut repaired = crate::generate::mirrored_torus(8, 4).with_smooth_normals();
+    repaired.normals.as_mut().unwrap()[5] = [0.0; 3];
+    let mut repaired = unindexed(&repaired);
+    for normal in [[0.0, 3.0, 0.0], [0.0; 3]] {
+        repaired.positions.push([9.0, 9.0, 9.0]);
+        repaired.uvs.push([0.5, 0.5]);
+        repaired.normals.as_mut().unwrap().push(normal);
+    }
+    meshes.push(repaired);
     for (m, mesh) in meshes.iter().enumerate() {
         let compact = compute(mesh, "compact").unwrap();
         let rows = on_welded_rows(mesh);
