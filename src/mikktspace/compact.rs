@@ -7,6 +7,7 @@
 //! reads the bits it reads on the welded rows, and the result is theirs: what the GPU passes,
 //! which run the welded rows, compute.
 
+use super::Weld;
 use crate::math::fallback_tangent;
 use crate::math::normalized;
 use crate::mesh::Adjacency;
@@ -30,7 +31,7 @@ pub(super) struct Compact {
 }
 
 impl Compact {
-    /// The compact mesh of `mesh` (its normals given) welded as `welded`; `None` unless every
+    /// The compact mesh of `mesh` (its normals given) welded as `weld`; `None` unless every
     /// member has its representative's position, UV and input normal bits (`same_bits`, from
     /// the weld, which read them). `adjacency` gives the input vertices' adjacency, asked for
     /// only when a representative's input normal has to be repaired (over its faces).
@@ -39,30 +40,22 @@ impl Compact {
         positions: impl Attribute<3>,
         uvs: impl Attribute<2>,
         adjacency: impl Fn() -> &'a Adjacency + Sync,
-        welded: &[u32],
-        same_bits: bool,
+        weld: &Weld,
     ) -> Option<Compact> {
         let input = mesh.normals?;
-        if !same_bits {
+        if !weld.same_bits {
             return None;
         }
-        let mut compact_of = vec![u32::MAX; welded.len()];
-        let mut representatives = Vec::new();
-        for (v, &w) in welded.iter().enumerate() {
-            if w as usize == v {
-                compact_of[v] = representatives.len() as u32;
-                representatives.push(v);
-            }
-        }
-        let indices = map_indices(mesh.indices.len(), |c| {
-            compact_of[welded[mesh.indices[c] as usize] as usize]
-        });
+        let representatives = &weld.firsts;
+        let indices = map_indices(mesh.indices.len(), |c| weld.class[mesh.indices[c] as usize]);
         let of = |f: &(dyn Fn(usize) -> [f32; 3] + Sync)| -> Vec<[f32; 3]> {
-            map_indices(representatives.len(), |k| f(representatives[k]))
+            map_indices(representatives.len(), |k| f(representatives[k] as usize))
         };
         Some(Compact {
             positions: of(&|v| positions.at(v)),
-            uvs: map_indices(representatives.len(), |k| uvs.at(representatives[k])),
+            uvs: map_indices(representatives.len(), |k| {
+                uvs.at(representatives[k] as usize)
+            }),
             input_normals: of(&|v| input.get(v)),
             unit: of(&|v| match normalized(Vec3::from(input.get(v))) {
                 // `unit_normal`'s answer where the input needs no repair.

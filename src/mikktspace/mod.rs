@@ -170,7 +170,7 @@ fn piece_keys(mesh: &crate::Mesh) -> Vec<u32> {
         input: view.normals,
         unit: &normals,
     };
-    weld(view.positions, weld_normals, view.uvs).welded
+    weld(view.positions, weld_normals, view.uvs).welded()
 }
 
 /// Validates the mesh and runs steps 1-6 on the CPU (rayon across faces and vertices; the
@@ -218,19 +218,16 @@ fn compute_with(
         });
     }
     // The mesh has input normals, so they are what the weld compares (`WeldNormals::at`).
-    let Weld { welded, same_bits } = weld(positions, input, uvs);
+    let weld = weld(positions, input, uvs);
     // Built when a step needs it: the compact path (below) asks only to repair a normal.
     let input_adjacency = std::sync::OnceLock::new();
     let vertex_adjacency =
         || input_adjacency.get_or_init(|| Adjacency::build(mesh.indices, mesh.vertex_count()));
-    let nothing_welded = welded.iter().enumerate().all(|(v, &w)| w as usize == v);
-    if !nothing_welded {
+    if !weld.nothing_welded() {
         // Welded vertices whose members all have their representative's bits: steps 2-6 on
         // the compact mesh, whose topology is the welded one, with nothing left to weld. Unit
         // normals are made for its vertices only.
-        if let Some(compact) =
-            Compact::of(mesh, positions, uvs, vertex_adjacency, &welded, same_bits)
-        {
+        if let Some(compact) = Compact::of(mesh, positions, uvs, vertex_adjacency, &weld) {
             let view = compact.view();
             let adjacency = Adjacency::build(&compact.indices, compact.positions.len());
             let identity: Vec<u32> = (0..compact.positions.len() as u32).collect();
@@ -253,7 +250,7 @@ fn compute_with(
         uvs,
         &normals,
         vertex_adjacency,
-        &welded,
+        &weld.welded(),
     ))
 }
 

@@ -413,7 +413,7 @@ fn weld_names_the_lowest_identical_vertex() {
     let uvs = [[0.0, 0.0], [1.0, 0.0], [0.0, -0.0]];
     let (positions, uvs) = (Strided::from_slice(&positions), Strided::from_slice(&uvs));
     let weld = weld(positions, &normals[..], Uvs::v_up(uvs));
-    assert_eq!(weld.welded, vec![0, 1, 0]);
+    assert_eq!(weld.welded(), vec![0, 1, 0]);
     assert!(!weld.same_bits, "vertex 2's -0.0 bits are not vertex 0's");
 }
 
@@ -436,7 +436,7 @@ fn weld_compares_input_normal_bits_and_repaired_unit_normals() {
     let (positions, uvs) = (Strided::from_slice(&positions), Strided::from_slice(&uvs));
     // The repaired normal is (0, 0, 1) too, but the zero input keeps the last vertex apart.
     let weld = weld(positions, normals, Uvs::v_up(uvs));
-    assert_eq!(weld.welded, vec![0, 1, 0, 3]);
+    assert_eq!(weld.welded(), vec![0, 1, 0, 3]);
     assert!(weld.same_bits);
 }
 
@@ -472,7 +472,7 @@ fn on_welded_rows(mesh: &Mesh) -> Tangents {
         input: view.normals,
         unit: &unit,
     };
-    let welded = weld(view.positions, weld_normals, view.uvs).welded;
+    let welded = weld(view.positions, weld_normals, view.uvs).welded();
     steps_2_to_6(
         &view,
         view.positions,

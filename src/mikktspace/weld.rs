@@ -59,13 +59,47 @@ pub(crate) fn weld_key(
     [px, py, pz, nx, ny, nz, u, w].map(|x| (x + 0.0).to_bits())
 }
 
-/// What [`weld`] gives.
+/// What [`weld`] gives: the welded vertices, each named by its lowest-numbered member (the
+/// lowest vertex with its [`weld_key`]) and numbered in the order of those.
 pub(crate) struct Weld {
-    /// Each vertex's welded vertex: the lowest-numbered vertex with the same [`weld_key`].
-    pub welded: Vec<u32>,
+    /// Each vertex's welded vertex, by number.
+    pub class: Vec<u32>,
+    /// Each welded vertex's lowest member, ascending.
+    pub firsts: Vec<u32>,
     /// Whether every vertex has its welded vertex's position, normal and UV bits (no `-0.0`
     /// was taken as `0.0`).
     pub same_bits: bool,
+}
+
+impl Weld {
+    /// Each vertex's welded vertex as its lowest member.
+    pub(crate) fn welded(&self) -> Vec<u32> {
+        crate::parallel::map_indices(self.class.len(), |v| self.firsts[self.class[v] as usize])
+    }
+
+    /// Whether every vertex is a welded vertex of its own.
+    pub(crate) fn nothing_welded(&self) -> bool {
+        self.firsts.len() == self.class.len()
+    }
+
+    /// The weld whose welded vertices are named by their lowest members in `welded`.
+    fn of_lowest(welded: &[u32], same_bits: bool) -> Weld {
+        let mut class = vec![0u32; welded.len()];
+        let mut firsts = Vec::new();
+        for (v, &first) in welded.iter().enumerate() {
+            class[v] = if first as usize == v {
+                firsts.push(first);
+                firsts.len() as u32 - 1
+            } else {
+                class[first as usize]
+            };
+        }
+        Weld {
+            class,
+            firsts,
+            same_bits,
+        }
+    }
 }
 
 /// Step 1: for each vertex, the lowest-numbered vertex with the same [`weld_key`]. On one
@@ -85,8 +119,8 @@ pub(crate) fn weld(
 }
 
 /// [`weld`] on one thread: the vertices in order, each looked up by its whole key in one
-/// open-addressing table of the keys seen so far (a slot holds a hash and a vertex), so the
-/// first vertex of each key is the one that stays and every later one is given it. The table
+/// open-addressing table of the keys seen so far (a slot holds a hash and a welded vertex), so
+/// the first vertex of each key is the one that stays and every later one is given it. The table
 /// is far larger than the caches, so each block of vertices is hashed first and its slots
 /// asked for ahead of the lookups ([`crate::lanes::prefetch`]). `hash` places keys in the
 /// table; [`weld`] gives one drawn for each call ([`Seed`]), so no file can choose keys that
@@ -99,7 +133,7 @@ fn weld_in_order(
 ) -> Weld {
     /// Vertices hashed, and their slots asked for, ahead of their lookups.
     const AHEAD: usize = 32;
-    /// A slot with no vertex; a full one holds its key's hash (top 32 bits) and vertex.
+    /// A slot with no key; a full one holds its key's hash (top 32 bits) and welded vertex.
     const EMPTY: u64 = u64::MAX;
     let n = positions.count();
     let key = |v: usize| weld_key(positions, normals, uvs, v);
@@ -109,7 +143,7 @@ fn weld_in_order(
     let slots = (n + n / 4).next_power_of_two().max(2);
     let (mask, shift) = (slots - 1, 64 - slots.trailing_zeros());
     let mut table = vec![EMPTY; slots];
-    let mut welded = Vec::with_capacity(n);
+    let (mut class, mut firsts) = (Vec::with_capacity(n), Vec::new());
     let mut same_bits = true;
     let mut hashes = [0u64; AHEAD];
     for start in (0..n).step_by(AHEAD) {
@@ -121,23 +155,31 @@ fn weld_in_order(
         for (&h, v) in hashes.iter().zip(block) {
             let (key_v, tag) = (key(v), h >> 32);
             let mut slot = (h >> shift) as usize;
-            let first = loop {
+            let welded = loop {
                 match table[slot] {
                     EMPTY => {
-                        table[slot] = tag << 32 | v as u64;
-                        break v;
+                        table[slot] = tag << 32 | firsts.len() as u64;
+                        firsts.push(v as u32);
+                        break firsts.len() - 1;
                     }
-                    full if full >> 32 == tag && key(full as u32 as usize) == key_v => {
-                        break full as u32 as usize;
+                    full if full >> 32 == tag
+                        && key(firsts[full as u32 as usize] as usize) == key_v =>
+                    {
+                        let welded = full as u32 as usize;
+                        same_bits &= bits(firsts[welded] as usize) == bits(v);
+                        break welded;
                     }
                     _ => slot = (slot + 1) & mask,
                 }
             };
-            same_bits &= first == v || bits(first) == bits(v);
-            welded.push(first as u32);
+            class.push(welded as u32);
         }
     }
-    Weld { welded, same_bits }
+    Weld {
+        class,
+        firsts,
+        same_bits,
+    }
 }
 
 /// A key hash with multipliers drawn for one [`weld_in_order`] call: the four word pairs of a
@@ -211,7 +253,7 @@ fn weld_partitioned(
     let settled = |v: usize| mismatched.binary_search(&welded[v]).is_ok();
     let mut same_bits = (0..welded.len()).all(|v| against_first[v] == SAME_BITS || settled(v));
     if mismatched.is_empty() {
-        return Weld { welded, same_bits };
+        return Weld::of_lowest(&welded, same_bits);
     }
     // Their vertices, by first vertex, key and number: each run of one key starts at its
     // lowest vertex.
@@ -227,7 +269,7 @@ fn weld_partitioned(
             same_bits &= bits(v) == bits(lowest);
         }
     }
-    Weld { welded, same_bits }
+    Weld::of_lowest(&welded, same_bits)
 }
 
 /// For vertices `0..n` with 32-bit hashes `hash_of(v)`, each vertex's lowest vertex with its
@@ -368,7 +410,14 @@ mod tests {
                     (weld_partitioned(p, n, t, hash), "partitioned"),
                     (weld_in_order(p, n, t, hash), "in order"),
                 ] {
-                    assert_eq!(weld.welded, expected, "{name}, {path}");
+                    assert_eq!(weld.welded(), expected, "{name}, {path}");
+                    assert!(
+                        weld.firsts.windows(2).all(|w| w[0] < w[1]),
+                        "{name}, {path}"
+                    );
+                    for (k, &first) in weld.firsts.iter().enumerate() {
+                        assert_eq!(weld.class[first as usize], k as u32, "{name}, {path}");
+                    }
                     assert_eq!(
                         weld.same_bits, same_bits,
                         "{name}, {path}, -0.0: {}",
