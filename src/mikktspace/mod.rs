@@ -113,8 +113,10 @@ pub(crate) static DESCRIPTOR: crate::algorithm::Descriptor = crate::algorithm::D
     summary: "MikkTSpace's rules: what Blender, Substance, xNormal, Marmoset and Unity bake with",
     // Adjacency (twice when vertices weld), face infos, neighbours, orientation, corner frames
     // (only when vertices weld, so an upper bound), the assembly's corner outputs, output
-    // indices; offsets, normals, weld order (sorted into a copy), output vertices.
-    working_bytes: (152, 64),
+    // indices; per vertex offsets, normals, the weld's numbering (its table, up to 20 bytes,
+    // is gone before the compact mesh is made), the compact mesh's vertices and their output,
+    // the output vertices.
+    working_bytes: (152, 96),
     // Each corner can start a group of its own.
     extra_vertices: (0, 1),
     compute: |mesh, context| compute(mesh, context),
