@@ -202,12 +202,18 @@ fn determinism_across_thread_counts() {
     // Sizes below, around and above the point where steps stop running on the calling thread,
     // indexed and with every corner its own vertex (the weld runs its one-thread table on one
     // thread and its partitions on more).
+    // The last has zero normals here and there, repaired on the compact path.
     for cells in [20, 50, 300] {
         let grid = generate::grid(cells, 3.0, true).with_smooth_normals();
+        let mut zeroed = grid.clone();
+        for normal in zeroed.normals.as_mut().unwrap().iter_mut().step_by(97) {
+            *normal = [0.0; 3];
+        }
         for (mesh, algorithm) in [
             (&grid, tbn::Algorithm::Lengyel),
             (&grid, tbn::Algorithm::Mikktspace),
             (&common::unindexed(&grid), tbn::Algorithm::Mikktspace),
+            (&common::unindexed(&zeroed), tbn::Algorithm::Mikktspace),
         ] {
             let run = |threads| {
                 rayon::ThreadPoolBuilder::new()

@@ -12,7 +12,7 @@ use crate::math::fallback_tangent;
 use crate::math::normalized;
 use crate::mesh::Adjacency;
 use crate::normals::{isolated_unit_normal, unit_normal};
-use crate::parallel::{count_where, map_indices};
+use crate::parallel::{all_of, count_where, map_indices};
 use crate::tangents::{Stats, Tangents};
 use crate::view::{Attribute, MeshView, Strided, Uvs};
 use glam::Vec3;
@@ -47,6 +47,10 @@ impl Compact {
             return None;
         }
         let representatives = &weld.firsts;
+        // Asked for here, not inside the parallel map below: a worker waiting for the
+        // adjacency's own parallel build may take up another part of that map.
+        let needs_repair = |v: &u32| normalized(Vec3::from(input.get(*v as usize))).is_none();
+        let adjacency = (!all_of(representatives, |v| !needs_repair(v))).then(adjacency);
         let indices = map_indices(mesh.indices.len(), |c| weld.class[mesh.indices[c] as usize]);
         let of = |f: &(dyn Fn(usize) -> [f32; 3] + Sync)| -> Vec<[f32; 3]> {
             map_indices(representatives.len(), |k| f(representatives[k] as usize))
@@ -57,11 +61,14 @@ impl Compact {
                 uvs.at(representatives[k] as usize)
             }),
             input_normals: of(&|v| input.get(v)),
-            unit: of(&|v| match normalized(Vec3::from(input.get(v))) {
-                // `unit_normal`'s answer where the input needs no repair.
-                Some(n) => n.to_array(),
-                None => unit_normal(mesh, input, adjacency(), v),
-            }),
+            unit: of(
+                &|v| match (normalized(Vec3::from(input.get(v))), adjacency) {
+                    // `unit_normal`'s answer where the input needs no repair.
+                    (Some(n), _) => n.to_array(),
+                    (None, Some(adjacency)) => unit_normal(mesh, input, adjacency, v),
+                    (None, None) => unreachable!("the adjacency is built for any repair"),
+                },
+            ),
             indices,
         })
     }
