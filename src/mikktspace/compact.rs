@@ -33,13 +33,13 @@ pub(super) struct Compact {
 impl Compact {
     /// The compact mesh of `mesh` (its normals given) welded as `weld`; `None` unless every
     /// member has its representative's position, UV and input normal bits (`same_bits`, from
-    /// the weld, which read them). `adjacency` gives the input vertices' adjacency, asked for
+    /// the weld, which read them). `adjacency` builds the input vertices' adjacency, called
     /// only when a representative's input normal has to be repaired (over its faces).
-    pub(super) fn of<'a>(
+    pub(super) fn of(
         mesh: &MeshView,
         positions: impl Attribute<3>,
         uvs: impl Attribute<2>,
-        adjacency: impl Fn() -> &'a Adjacency + Sync,
+        adjacency: impl FnOnce() -> Adjacency,
         weld: &Weld,
     ) -> Option<Compact> {
         let input = mesh.normals?;
@@ -47,10 +47,11 @@ impl Compact {
             return None;
         }
         let representatives = &weld.firsts;
-        // Asked for here, not inside the parallel map below: a worker waiting for the
-        // adjacency's own parallel build may take up another part of that map.
+        // Built here, not inside the parallel map below: a worker waiting for the adjacency's
+        // own parallel build may take up another part of that map.
         let needs_repair = |v: &u32| normalized(Vec3::from(input.get(*v as usize))).is_none();
         let adjacency = (!all_of(representatives, |v| !needs_repair(v))).then(adjacency);
+        let adjacency = adjacency.as_ref();
         let indices = map_indices(mesh.indices.len(), |c| weld.class[mesh.indices[c] as usize]);
         let of = |f: &(dyn Fn(usize) -> [f32; 3] + Sync)| -> Vec<[f32; 3]> {
             map_indices(representatives.len(), |k| f(representatives[k] as usize))

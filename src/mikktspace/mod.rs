@@ -221,14 +221,11 @@ fn compute_with(
     }
     // The mesh has input normals, so they are what the weld compares (`WeldNormals::at`).
     let weld = weld(positions, input, uvs);
-    // Built when a step needs it: the compact path (below) asks only to repair a normal.
-    let input_adjacency = std::sync::OnceLock::new();
-    let vertex_adjacency =
-        || input_adjacency.get_or_init(|| Adjacency::build(mesh.indices, mesh.vertex_count()));
+    let vertex_adjacency = || Adjacency::build(mesh.indices, mesh.vertex_count());
     if !weld.nothing_welded() {
         // Welded vertices whose members all have their representative's bits: steps 2-6 on
         // the compact mesh, whose topology is the welded one, with nothing left to weld. Unit
-        // normals are made for its vertices only.
+        // normals are made for its vertices only, and the input adjacency only to repair one.
         if let Some(compact) = Compact::of(mesh, positions, uvs, vertex_adjacency, &weld) {
             let view = compact.view();
             let adjacency = Adjacency::build(&compact.indices, compact.positions.len());
@@ -245,13 +242,13 @@ fn compute_with(
         }
     }
     let vertex_adjacency = vertex_adjacency();
-    let normals = unit_normals_over(*mesh, vertex_adjacency);
+    let normals = unit_normals_over(*mesh, &vertex_adjacency);
     Ok(steps_2_to_6(
         mesh,
         positions,
         uvs,
         &normals,
-        vertex_adjacency,
+        &vertex_adjacency,
         &weld.welded(),
     ))
 }
