@@ -27,13 +27,21 @@ vec3 weld_normal(uint v) {
     return n != vec3(0.0) ? n : unit_normal(v);
 }
 
+// mikktspace::ZERO_NORMAL: NaN bits, which no (finite) input normal has.
+const uint ZERO_NORMAL = 0x7FC00000u;
+
 uint weld_key(uint v, uint k) {
     if (k < 3u) {
         return canonical(vertex_position(v)[k]);
     }
     if (k < 6u) {
-        // mikktspace::WeldNormals: the input normal's bits, zero where it is repaired.
-        return canonical(input_normal(v)[k - 3u]);
+        // mikktspace::WeldNormals: the input normal's bits; a zero one (repaired over this
+        // vertex's faces) gives a key of its own, ZERO_NORMAL and the vertex's number.
+        vec3 n = input_normal(v);
+        if (n == vec3(0.0)) {
+            return k == 3u ? ZERO_NORMAL : (k == 4u ? v : 0u);
+        }
+        return canonical(n[k - 3u]);
     }
     return canonical(vertex_uv(v)[k - 6u]);
 }

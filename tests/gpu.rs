@@ -43,6 +43,13 @@ fn fixtures() -> Vec<(String, Mesh)> {
     isolated.positions.push([5.0, 5.0, 5.0]);
     isolated.uvs.push([0.0, 0.0]);
     isolated.normals.as_mut().unwrap().push([0.0, 1.0, 0.0]);
+    // Every corner its own vertex, and every fifth vertex's copies with a zero normal: each
+    // copy keeps its own (repaired) normal and welds with no other.
+    let mut zeroed = generate::mirrored_torus(16, 8).with_smooth_normals();
+    for normal in zeroed.normals.as_mut().unwrap().iter_mut().step_by(5) {
+        *normal = [0.0; 3];
+    }
+    let zeroed = common::unindexed(&zeroed);
     // A disc whose centre has 40 corners: sort_normals takes its long-row path for it.
     let rim = 40u32;
     let mut fan = Mesh {
@@ -73,6 +80,7 @@ fn fixtures() -> Vec<(String, Mesh)> {
         ("slivers".into(), slivers),
         ("tiny UV charts".into(), tiny_charts),
         ("isolated vertex".into(), isolated),
+        ("unindexed, zero normals".into(), zeroed),
     ]
 }
 

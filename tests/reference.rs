@@ -290,6 +290,27 @@ fn zero_normals_are_replaced_by_smooth_ones() {
     assert_invariants(&mesh, &out);
 }
 
+/// Copies of a vertex (an unindexed file) that all have a zero normal: each copy's normal is
+/// repaired over its own faces and written so, so its tangent must be orthogonal to that one,
+/// not to another copy's.
+#[test]
+fn copies_with_zero_normals_are_orthogonal_to_their_own_repaired_normal() {
+    let mut torus = generate::mirrored_torus(16, 8).with_smooth_normals();
+    for normal in torus.normals.as_mut().unwrap().iter_mut().step_by(5) {
+        *normal = [0.0; 3];
+    }
+    // Indexed, unindexed, and unindexed with the faces reversed (corner order not vertex order).
+    let unindexed = common::unindexed(&torus);
+    let mut reversed = unindexed.clone();
+    reversed.indices.reverse();
+    for mesh in [&torus, &unindexed, &reversed] {
+        for algorithm in [tbn::Algorithm::Mikktspace, tbn::Algorithm::Lengyel] {
+            let out = algorithm.compute_cpu(mesh, "torus").unwrap();
+            assert_invariants(mesh, &out);
+        }
+    }
+}
+
 #[test]
 fn huge_coordinates_with_small_triangles_stay_finite() {
     let mut mesh = generate::grid(10, 1.0, false);

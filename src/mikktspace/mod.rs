@@ -9,8 +9,9 @@
 //! the code that runs to it:
 //!
 //! 1. `weld.rs`, `weld` (GPU: `weld_insert`, `weld_resolve`): vertices with identical position,
-//!    input normal and UV bits (`-0.0` taken as `0.0`; a zero normal, which the math repairs,
-//!    welds as zero, since the repaired unit normal's last bits are the device's) are one *welded* vertex, named by its lowest index: MikkTSpace compares what its
+//!    input normal and UV bits (`-0.0` taken as `0.0`; a vertex with a zero normal, which the
+//!    math repairs over its own faces, welds with none) are one *welded* vertex, named by its
+//!    lowest index: MikkTSpace compares what its
 //!    callbacks return, so nothing else a file stores (a second UV set, colours, skin weights)
 //!    keeps copies apart, and normals one bit apart do. The topology below is that of welded vertices (`Adjacency` over the welded index
 //!    buffer).

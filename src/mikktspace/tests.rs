@@ -521,7 +521,7 @@ fn the_compact_mesh_gives_the_bits_of_the_welded_rows() {
         .unwrap();
     signed_zero.positions[twin] = copy;
     meshes.push(signed_zero);
-    // A vertex whose copies all have a zero normal (repaired over the representative's faces),
+    // A vertex whose copies all have a zero normal (each repaired over its own faces),
     // and vertices in no face, with a normal of any length and with none usable.
     let mut repaired = crate::generate::mirrored_torus(8, 4).with_smooth_normals();
     repaired.normals.as_mut().unwrap()[5] = [0.0; 3];

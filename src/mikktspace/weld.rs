@@ -7,11 +7,9 @@ use glam::Vec3;
 
 /// The normal each vertex welds on ([`Attribute::at`]): its input normal, bit for bit (MikkTSpace
 /// compares what its callback returns, so copies whose normals differ in the last bit stay apart
-/// even where they normalise to one vector). A zero input normal, which the math repairs, welds
-/// as zero, with other zero-normal copies only: the repaired unit normal is made by division
-/// and square root, whose last bits a device may round its own way, so welding on it would let
-/// the device decide the topology. The unit normal is the key only where the mesh has no
-/// normals at all. GPU twin: `weld_key` in `shaders/mikk_common.glsl`.
+/// even where they normalise to one vector). A vertex whose input normal is zero welds with no
+/// other ([`weld_key`]). The unit normal is the key only where the mesh has no normals at all
+/// (then no normal is zero). GPU twin: `weld_key` in `shaders/mikk_common.glsl`.
 #[derive(Clone, Copy)]
 pub(crate) struct WeldNormals<'a> {
     /// The mesh's own normals, when it has them.
@@ -46,7 +44,12 @@ impl WeldNormals<'_> {
 }
 
 /// The weld key of vertex `v`: its position, weld normal ([`WeldNormals`]) and UV bits, with
-/// `-0.0` as `0.0`. GPU twin: `weld_key` in `shaders/mikk_common.glsl`.
+/// `-0.0` as `0.0`. A zero normal (which the math repairs) gives a key of the vertex's own, its
+/// normal words [`ZERO_NORMAL`] and `v`: the repair sums the vertex's own faces, and that
+/// repaired normal is the one written, so a copy welded to another would take a tangent
+/// orthogonal to the other copy's normal; welding on the repaired bits instead would let a
+/// device's rounding of its division and square root decide the topology. GPU twin: `weld_key`
+/// in `shaders/mikk_common.glsl`.
 pub(crate) fn weld_key(
     positions: impl Attribute<3>,
     normals: impl Attribute<3>,
@@ -56,8 +59,16 @@ pub(crate) fn weld_key(
     let [px, py, pz] = positions.at(v);
     let [nx, ny, nz] = normals.at(v);
     let [u, w] = uvs.at(v);
-    [px, py, pz, nx, ny, nz, u, w].map(|x| (x + 0.0).to_bits())
+    let mut key = [px, py, pz, nx, ny, nz, u, w].map(|x| (x + 0.0).to_bits());
+    if key[3] | key[4] | key[5] == 0 {
+        (key[3], key[4]) = (ZERO_NORMAL, v as u32);
+    }
+    key
 }
+
+/// The first normal word of a zero normal's key ([`weld_key`]): NaN bits, which no input
+/// normal has (they are finite). GPU twin: `ZERO_NORMAL` in `shaders/mikk_common.glsl`.
+const ZERO_NORMAL: u32 = 0x7FC0_0000;
 
 /// What [`weld`] gives: the welded vertices, each named by its lowest-numbered member (the
 /// lowest vertex with its [`weld_key`]) and numbered in the order of those.
