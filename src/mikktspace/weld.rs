@@ -130,12 +130,12 @@ pub(crate) fn weld(
 }
 
 /// [`weld`] on one thread: the vertices in order, each looked up by its whole key in one
-/// open-addressing table of the keys seen so far (a slot holds a hash and a welded vertex), so
-/// the first vertex of each key is the one that stays and every later one is given it. The table
-/// is far larger than the caches, so each block of vertices is hashed first and its slots
-/// asked for ahead of the lookups ([`crate::lanes::prefetch`]). `hash` places keys in the
-/// table; [`weld`] gives one drawn for each call ([`Seed`]), so no file can choose keys that
-/// pile into one probe run. The answer does not depend on it.
+/// [`KeyTable`] of the keys seen so far, so the first vertex of each key is the one that stays
+/// and every later one is given it. The table is larger than the caches on large meshes, so
+/// each block of vertices is hashed first and its slots asked for ahead of the lookups
+/// ([`crate::lanes::prefetch`]). `hash` places keys in the table; [`weld`] gives one drawn for
+/// each call ([`Seed`]), so no file can choose keys that pile into one probe run. The answer
+/// does not depend on it.
 fn weld_in_order(
     positions: impl Attribute<3>,
     normals: impl Attribute<3>,
@@ -144,52 +144,165 @@ fn weld_in_order(
 ) -> Weld {
     /// Vertices hashed, and their slots asked for, ahead of their lookups.
     const AHEAD: usize = 32;
-    /// A slot with no key; a full one holds its key's hash (top 32 bits) and welded vertex.
-    const EMPTY: u64 = u64::MAX;
     let n = positions.count();
     let key = |v: usize| weld_key(positions, normals, uvs, v);
-    let bits = |v: usize| raw_bits(positions, normals, uvs, v);
-    // A power of two of at least 1.25 slots per vertex: at most 0.8 full when no vertex
-    // welds, an eighth when six corners share each vertex (an unindexed mesh).
-    let slots = (n + n / 4).next_power_of_two().max(2);
-    let (mask, shift) = (slots - 1, 64 - slots.trailing_zeros());
-    let mut table = vec![EMPTY; slots];
-    let (mut class, mut firsts) = (Vec::with_capacity(n), Vec::new());
+    let mut table = KeyTable::with_room_for(expected_keys(n, key));
+    let (mut class, mut firsts) = (Vec::with_capacity(n), Vec::<u32>::new());
     let mut same_bits = true;
     let mut hashes = [0u64; AHEAD];
     for start in (0..n).step_by(AHEAD) {
         let block = start..(start + AHEAD).min(n);
         for (h, v) in hashes.iter_mut().zip(block.clone()) {
             *h = hash(&key(v));
-            crate::lanes::prefetch(&table[(*h >> shift) as usize]);
+            table.prefetch(*h);
         }
         for (&h, v) in hashes.iter().zip(block) {
-            let (key_v, tag) = (key(v), h >> 32);
-            let mut slot = (h >> shift) as usize;
-            let welded = loop {
-                match table[slot] {
-                    EMPTY => {
-                        table[slot] = tag << 32 | firsts.len() as u64;
-                        firsts.push(v as u32);
-                        break firsts.len() - 1;
-                    }
-                    full if full >> 32 == tag
-                        && key(firsts[full as u32 as usize] as usize) == key_v =>
-                    {
-                        let welded = full as u32 as usize;
-                        same_bits &= bits(firsts[welded] as usize) == bits(v);
-                        break welded;
-                    }
-                    _ => slot = (slot + 1) & mask,
-                }
-            };
-            class.push(welded as u32);
+            let new = firsts.len() as u32;
+            let welded = table.find_or_insert(h, new, |w| {
+                same_weld_key(positions, normals, uvs, firsts[w as usize] as usize, v)
+            });
+            if welded == new {
+                firsts.push(v as u32);
+            } else {
+                same_bits &= same_raw_bits(positions, normals, uvs, firsts[welded as usize], v);
+            }
+            class.push(welded);
         }
     }
     Weld {
         class,
         firsts,
         same_bits,
+    }
+}
+
+/// Whether vertices `a` and `b` have one [`weld_key`], compared as numbers: for finite values
+/// (the mesh is validated) `x == y` exactly when `x + 0.0` and `y + 0.0` have the same bits, and
+/// a zero normal's key is the vertex's own. Comparing the keys themselves loads each in 16-byte
+/// halves from where its words were just stored one by one, which store forwarding cannot serve
+/// (measured: a sixth of the one-thread weld's time on an unindexed mesh).
+#[inline(always)]
+fn same_weld_key(
+    positions: impl Attribute<3>,
+    normals: impl Attribute<3>,
+    uvs: impl Attribute<2>,
+    a: usize,
+    b: usize,
+) -> bool {
+    let normal = normals.at(a);
+    a == b
+        || (positions.at(a) == positions.at(b)
+            && normal == normals.at(b)
+            && normal != [0.0; 3]
+            && uvs.at(a) == uvs.at(b))
+}
+
+/// Whether vertices `a` and `b`, whose weld keys are equal, have the same position, normal and
+/// UV bits as they are (`-0.0` kept): the words XORed in registers, for the reason
+/// [`same_weld_key`] gives.
+#[inline(always)]
+fn same_raw_bits(
+    positions: impl Attribute<3>,
+    normals: impl Attribute<3>,
+    uvs: impl Attribute<2>,
+    a: u32,
+    b: usize,
+) -> bool {
+    let differ = |x: &[f32], y: &[f32]| {
+        x.iter()
+            .zip(y)
+            .fold(0, |d, (x, y)| d | (x.to_bits() ^ y.to_bits()))
+    };
+    let a = a as usize;
+    differ(&positions.at(a), &positions.at(b))
+        | differ(&normals.at(a), &normals.at(b))
+        | differ(&uvs.at(a), &uvs.at(b))
+        == 0
+}
+
+/// About how many distinct keys `n` vertices hold, from the first few thousand: an unindexed
+/// file has a sixth as many keys as vertices, and a table sized by the vertices alone would be
+/// six times the one it fills. The [`KeyTable`] grows where the guess is short.
+fn expected_keys(n: usize, key: impl Fn(usize) -> [u32; 8]) -> usize {
+    const SAMPLE: usize = 4096;
+    if n <= 16 * SAMPLE {
+        return n;
+    }
+    let distinct: std::collections::HashSet<[u32; 8]> = (0..SAMPLE).map(key).collect();
+    // Half again the sample's share: a prefix can be denser in duplicates than the rest.
+    (n / SAMPLE * distinct.len() * 3 / 2).min(n)
+}
+
+/// [`weld_in_order`]'s open-addressing table: a slot holds a key's hash's top 32 bits and its
+/// welded vertex's number, and a key's first slot is the top bits of its hash (linear probing
+/// after it), so a doubled table takes the entries in about the order they lie (its first
+/// slots are one bit more of the same hashes). It doubles when 0.8 full.
+struct KeyTable {
+    slots: Vec<u64>,
+    /// log2 of the slot count.
+    bits: u32,
+    full: usize,
+}
+
+impl KeyTable {
+    /// An empty slot (no welded vertex's number is `u32::MAX`).
+    const EMPTY: u64 = u64::MAX;
+
+    /// A table of at least 1.25 slots per key for `keys` keys.
+    fn with_room_for(keys: usize) -> KeyTable {
+        let slots = (keys + keys / 4).next_power_of_two().max(2);
+        KeyTable {
+            slots: vec![Self::EMPTY; slots],
+            bits: slots.trailing_zeros(),
+            full: 0,
+        }
+    }
+
+    /// The first slot of a key with this 64-bit hash (its top `bits` bits; `bits` is at most 32,
+    /// as vertex numbers are 32 bits, so an entry's stored top 32 bits give it too).
+    fn first_slot(&self, hash: u64) -> usize {
+        (hash >> (64 - self.bits)) as usize
+    }
+
+    /// Asks for the cache line of the first slot of `hash`.
+    fn prefetch(&self, hash: u64) {
+        crate::lanes::prefetch(&self.slots[self.first_slot(hash)]);
+    }
+
+    /// The welded vertex of the key with `hash` for which `same_key` holds, or `new` inserted
+    /// for it when there is none.
+    fn find_or_insert(&mut self, hash: u64, new: u32, same_key: impl Fn(u32) -> bool) -> u32 {
+        let (mask, tag) = (self.slots.len() - 1, hash >> 32);
+        let mut slot = self.first_slot(hash);
+        loop {
+            match self.slots[slot] {
+                Self::EMPTY => {
+                    self.slots[slot] = tag << 32 | u64::from(new);
+                    self.full += 1;
+                    if self.full * 5 > self.slots.len() * 4 {
+                        self.double();
+                    }
+                    return new;
+                }
+                entry if entry >> 32 == tag && same_key(entry as u32) => return entry as u32,
+                _ => slot = (slot + 1) & mask,
+            }
+        }
+    }
+
+    /// The same entries in twice the slots.
+    fn double(&mut self) {
+        let doubled = vec![Self::EMPTY; 2 * self.slots.len()];
+        let old = std::mem::replace(&mut self.slots, doubled);
+        self.bits += 1;
+        let mask = self.slots.len() - 1;
+        for entry in old.into_iter().filter(|&entry| entry != Self::EMPTY) {
+            let mut slot = self.first_slot(entry);
+            while self.slots[slot] != Self::EMPTY {
+                slot = (slot + 1) & mask;
+            }
+            self.slots[slot] = entry;
+        }
     }
 }
 
@@ -209,17 +322,6 @@ impl Seed {
     }
 }
 
-/// The bits of vertex `v`'s position, normal and UV as they are (`-0.0` kept).
-fn raw_bits(
-    positions: impl Attribute<3>,
-    normals: impl Attribute<3>,
-    uvs: impl Attribute<2>,
-    v: usize,
-) -> [u32; 8] {
-    let ([px, py, pz], [nx, ny, nz], [u, w]) = (positions.at(v), normals.at(v), uvs.at(v));
-    [px, py, pz, nx, ny, nz, u, w].map(f32::to_bits)
-}
-
 /// [`weld`] across threads, with the key hash `hash` (the tests give ones that collide).
 ///
 /// Each vertex is first given the lowest vertex whose key has the same 32-bit hash
@@ -234,7 +336,7 @@ fn weld_partitioned(
     hash: impl Fn(&[u32; 8]) -> u64 + Sync,
 ) -> Weld {
     let key = |v: u32| weld_key(positions, normals, uvs, v as usize);
-    let bits = |v: u32| raw_bits(positions, normals, uvs, v as usize);
+    let bits = |a: u32, b: u32| same_raw_bits(positions, normals, uvs, a, b as usize);
     let mut welded =
         lowest_of_each_hash(positions.count(), |v| (hash(&key(v as u32)) >> 32) as u32);
     // Each vertex against its first vertex: the same bits, the same key only, or another key.
@@ -243,12 +345,13 @@ fn weld_partitioned(
     const OTHER_KEY: u8 = 2;
     let against_first = map_indices(welded.len(), |v| {
         let first = welded[v];
-        if first as usize == v || bits(first) == bits(v as u32) {
-            SAME_BITS
-        } else if key(first) == key(v as u32) {
-            SAME_KEY
-        } else {
+        // Bits before keys would weld copies with a zero normal, whose keys are their own.
+        if !same_weld_key(positions, normals, uvs, first as usize, v) {
             OTHER_KEY
+        } else if bits(first, v as u32) {
+            SAME_BITS
+        } else {
+            SAME_KEY
         }
     });
     // The first vertex of every hash whose vertices do not all share its key.
@@ -277,7 +380,7 @@ fn weld_partitioned(
         let lowest = same_key[0].2;
         for &(_, _, v) in same_key {
             welded[v as usize] = lowest;
-            same_bits &= bits(v) == bits(lowest);
+            same_bits &= bits(lowest, v);
         }
     }
     Weld::of_lowest(&welded, same_bits)
@@ -434,6 +537,117 @@ mod tests {
                         "{name}, {path}, -0.0: {}",
                         !same_bits
                     );
+                }
+            }
+        }
+    }
+
+    /// The table keeps every key as it doubles from one slot's room, also where keys share the
+    /// stored top 32 bits of their hash or their first slot.
+    #[test]
+    fn the_key_table_keeps_every_key_as_it_doubles() {
+        // Key k's hash: the top bits shared by runs of keys, the low bits its own.
+        let hash = |k: u32| u64::from(k / 3) << 50 | u64::from(k % 5) << 32 | u64::from(k);
+        let mut table = KeyTable::with_room_for(1);
+        for round in 0..2 {
+            for k in 0..5000u32 {
+                // A key's number is the key itself, so `same_key` compares numbers.
+                let found = table.find_or_insert(hash(k), k, |w| w == k);
+                assert_eq!(found, k, "round {round}, key {k}");
+            }
+        }
+        assert_eq!(table.full, 5000);
+        assert!(table.slots.len() >= 5000 * 5 / 4);
+    }
+
+    /// A mesh whose first vertices are few keys many times over (the table is sized for few)
+    /// and whose others are all distinct welds as the partitions do.
+    #[test]
+    fn a_short_guess_of_the_key_count_still_welds_by_key() {
+        let n = 100_000;
+        let positions: Vec<[f32; 3]> = (0..n)
+            .map(|v| [if v < 8192 { v % 3 } else { v } as f32, 0.0, 1.0])
+            .collect();
+        assert!(expected_keys(n, |v| [positions[v][0].to_bits(); 8]) < n / 8);
+        let normals = vec![[0.0, 0.0, 1.0]; n];
+        let uvs = vec![[0.5, 0.5]; n];
+        let (p, m, t) = (
+            Strided::from_slice(&positions),
+            Strided::from_slice(&normals),
+            Strided::from_slice(&uvs),
+        );
+        let in_order = weld_in_order(p, m, t, key_hash);
+        let partitioned = weld_partitioned(p, m, t, key_hash);
+        assert_eq!(in_order.class, partitioned.class);
+        assert_eq!(in_order.firsts, partitioned.firsts);
+        assert_eq!(in_order.firsts.len(), 3 + (n - 8192));
+    }
+
+    /// Copies with a zero normal weld with no other vertex, also where their hashes collide
+    /// (their bits are all the same: only the key keeps them apart), while the copies beside
+    /// them with a normal weld.
+    #[test]
+    fn zero_normals_weld_with_none_whatever_the_hash() {
+        let positions = vec![[1.0, 2.0, 3.0]; 6];
+        let uvs = vec![[0.5, 0.5]; 6];
+        // Mixed with copies that weld, and all zero (no key of the hash differs in its bits).
+        for (normals, expected) in [
+            (
+                [[0.0; 3], [0.0, 0.0, 1.0], [0.0, -0.0, 0.0]].repeat(2),
+                vec![0, 1, 2, 3, 1, 5],
+            ),
+            (vec![[0.0; 3]; 6], vec![0, 1, 2, 3, 4, 5]),
+        ] {
+            let (p, n, t) = (
+                Strided::from_slice(&positions),
+                Strided::from_slice(&normals),
+                Strided::from_slice(&uvs),
+            );
+            for hash in [
+                &key_hash as &(dyn Fn(&[u32; 8]) -> u64 + Sync),
+                &|_: &[u32; 8]| 0,
+            ] {
+                for weld in [
+                    weld_partitioned(p, n, t, hash),
+                    weld_in_order(p, n, t, hash),
+                ] {
+                    assert_eq!(weld.welded(), expected);
+                }
+            }
+        }
+    }
+
+    /// [`same_weld_key`] and [`same_raw_bits`] say what comparing [`weld_key`]s and the bits
+    /// says, on values with signed zeros, subnormals and zero normals.
+    #[test]
+    fn the_vertex_comparisons_are_the_key_comparisons() {
+        let values = [0.0, -0.0, 1.0, f32::from_bits(1), -f32::MIN_POSITIVE];
+        let mut positions = Vec::new();
+        let mut normals = Vec::new();
+        let mut uvs = Vec::new();
+        for (i, &a) in values.iter().enumerate() {
+            for &b in &values {
+                positions.push([a, 0.0, b]);
+                normals.push([b, 0.0, values[(i + 1) % values.len()] * a]);
+                uvs.push([b, a]);
+            }
+        }
+        let (p, n, t) = (
+            Strided::from_slice(&positions),
+            Strided::from_slice(&normals),
+            Strided::from_slice(&uvs),
+        );
+        let count = positions.len();
+        let raw = |v: usize| {
+            let ([px, py, pz], [nx, ny, nz], [u, w]) = (p.at(v), n.at(v), t.at(v));
+            [px, py, pz, nx, ny, nz, u, w].map(f32::to_bits)
+        };
+        for a in 0..count {
+            for b in 0..count {
+                let same_key = weld_key(p, n, t, a) == weld_key(p, n, t, b);
+                assert_eq!(same_weld_key(p, n, t, a, b), same_key, "{a} {b}");
+                if same_key {
+                    assert_eq!(same_raw_bits(p, n, t, a as u32, b), raw(a) == raw(b));
                 }
             }
         }
