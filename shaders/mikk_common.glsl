@@ -20,11 +20,17 @@ uint canonical(float x) {
     return bits == 0x80000000u ? 0u : bits;
 }
 
+// Whether an input normal is zero (each word 0.0 or -0.0), read from its bits: a float
+// comparison may take a subnormal for zero on a device that flushes them.
+bool zero_normal(vec3 n) {
+    return (canonical(n.x) | canonical(n.y) | canonical(n.z)) == 0u;
+}
+
 // mikktspace::WeldNormals::direction: the input normal where it can be normalised (not zero),
 // the unit normal where sort_normals repaired it.
 vec3 weld_normal(uint v) {
     vec3 n = input_normal(v);
-    return n != vec3(0.0) ? n : unit_normal(v);
+    return !zero_normal(n) ? n : unit_normal(v);
 }
 
 // mikktspace::ZERO_NORMAL: NaN bits, which no (finite) input normal has.
@@ -38,7 +44,7 @@ uint weld_key(uint v, uint k) {
         // mikktspace::WeldNormals: the input normal's bits; a zero one (repaired over this
         // vertex's faces) gives a key of its own, ZERO_NORMAL and the vertex's number.
         vec3 n = input_normal(v);
-        if (n == vec3(0.0)) {
+        if (zero_normal(n)) {
             return k == 3u ? ZERO_NORMAL : (k == 4u ? v : 0u);
         }
         return canonical(n[k - 3u]);
