@@ -144,28 +144,22 @@ fn main() -> ExitCode {
     }
 }
 
-/// Settings of glibc's malloc that it reads only as a process starts, so tbn runs itself again
-/// with them, once (if that cannot be done the run goes on as it is):
+/// Under an address-space limit (`ulimit -v`), tbn runs itself again, once, with one malloc
+/// heap for all threads (`MALLOC_ARENA_MAX=1`; glibc reads it only as a process starts; if that
+/// cannot be done the run goes on as it is): glibc's per-thread heaps (64 MiB of address space
+/// each, reserved when a thread first allocates, or not, depending on what is left at that
+/// moment) make the memory checks guesses (the same run finished, was refused or aborted from
+/// one try to the next).
 ///
-/// - Huge pages (`GLIBC_TUNABLES=glibc.malloc.hugetlb=1`): malloc asks the kernel for
-///   transparent huge pages (`madvise`) for its large blocks. A run over a 1M-triangle mesh
-///   touches about 160 MB of fresh memory, and where the kernel gives huge pages only on
-///   request (its common default) every 4 KiB page is otherwise a fault of its own: about
-///   40,000 of them, 2.4 us each on the machines measured (`docs/performance.md`). A
-///   `glibc.malloc.hugetlb` the caller set is kept.
-/// - Under an address-space limit (`ulimit -v`), one heap for all threads
-///   (`MALLOC_ARENA_MAX=1`) and no huge pages: glibc's per-thread heaps (64 MiB of address
-///   space each, reserved when a thread first allocates, or not, depending on what is left at
-///   that moment) make the memory checks guesses (the same run finished, was refused or
-///   aborted from one try to the next), and huge-page alignment would take more of it.
+/// Transparent huge pages (`GLIBC_TUNABLES=glibc.malloc.hugetlb=1`) are left to the caller:
+/// they save most of the page faults of a warm machine, but in a virtual machine that hands
+/// free memory back to its host (free-page reporting) a fresh 2 MiB page costs about 3 ms per
+/// MB against 0.6 ms in 4 KiB pages, and a 1M-triangle run took twice as long with them there
+/// (`docs/performance.md`).
 #[cfg(all(target_os = "linux", target_env = "gnu"))]
 fn malloc_settings_read_at_start() {
     use std::os::unix::process::CommandExt;
-    let limited = tbn::address_space_limit().is_some();
-    let tunables = std::env::var("GLIBC_TUNABLES").unwrap_or_default();
-    let huge_pages = !limited && !tunables.contains("glibc.malloc.hugetlb");
-    let one_heap = limited && std::env::var_os("MALLOC_ARENA_MAX").is_none();
-    if !huge_pages && !one_heap {
+    if tbn::address_space_limit().is_none() || std::env::var_os("MALLOC_ARENA_MAX").is_some() {
         return;
     }
     let Ok(executable) = std::env::current_exe() else {
@@ -177,17 +171,7 @@ fn malloc_settings_read_at_start() {
         command.arg0(name);
     }
     command.args(arguments);
-    if huge_pages {
-        let joined = if tunables.is_empty() {
-            "glibc.malloc.hugetlb=1".to_string()
-        } else {
-            format!("{tunables}:glibc.malloc.hugetlb=1")
-        };
-        command.env("GLIBC_TUNABLES", joined);
-    }
-    if one_heap {
-        command.env("MALLOC_ARENA_MAX", "1");
-    }
+    command.env("MALLOC_ARENA_MAX", "1");
     // `exec` returns only when it failed.
     let _ = command.exec();
 }

@@ -100,6 +100,14 @@ pub(crate) struct Target<'a> {
     pub pieces: &'a [&'a [u8]],
 }
 
+/// The most bytes handed to one `write`. Linux allocates a file's page cache in folios sized
+/// by the write, and folios of 2 MiB and more come from the free blocks a virtual machine with
+/// free-page reporting has handed back to its host, each first touch a fault on the host: one
+/// 36 MB `write` took 129-171 ms there in 4 MiB or larger pieces and 13-17 ms in 256 KiB to
+/// 1 MiB pieces (`docs/performance.md`). 36 calls instead of one cost nothing measurable
+/// elsewhere.
+const WRITE_CHUNK_BYTES: usize = 1 << 20;
+
 /// Writes every target in order so that each holds its old content or the complete new one:
 /// all are written and synced first, then put in place one after the other (so the last target
 /// appears last: a `.gltf` after the `.bin` it names), then the folders are synced. If putting
@@ -111,7 +119,8 @@ pub(crate) fn write_files(targets: &[Target<'_>]) -> Result<()> {
         target
             .pieces
             .iter()
-            .try_for_each(|piece| file.file().write_all(piece))
+            .flat_map(|piece| piece.chunks(WRITE_CHUNK_BYTES))
+            .try_for_each(|chunk| file.file().write_all(chunk))
             .and_then(|_| file.file().sync_all())
             .map_err(|e| Error::io(&target.path, e))?;
         staged.push(file);
