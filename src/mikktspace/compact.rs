@@ -12,7 +12,7 @@ use crate::math::fallback_tangent;
 use crate::math::normalized;
 use crate::mesh::Adjacency;
 use crate::normals::{isolated_unit_normal, unit_normal};
-use crate::parallel::{all_of, count_where, map_indices};
+use crate::parallel::{count_where, map_indices};
 use crate::tangents::{Stats, Tangents};
 use crate::view::{Attribute, MeshView, Strided, Uvs};
 use glam::Vec3;
@@ -47,29 +47,38 @@ impl Compact {
             return None;
         }
         let representatives = &weld.firsts;
-        // Built here, not inside the parallel map below: a worker waiting for the adjacency's
-        // own parallel build may take up another part of that map.
-        let needs_repair = |v: &u32| normalized(Vec3::from(input.get(*v as usize))).is_none();
-        let adjacency = (!all_of(representatives, |v| !needs_repair(v))).then(adjacency);
-        let adjacency = adjacency.as_ref();
         let indices = map_indices(mesh.indices.len(), |c| weld.class[mesh.indices[c] as usize]);
         let of = |f: &(dyn Fn(usize) -> [f32; 3] + Sync)| -> Vec<[f32; 3]> {
             map_indices(representatives.len(), |k| f(representatives[k] as usize))
         };
+        // `unit_normal`'s answer where the input needs no repair; NaN (no unit vector has it)
+        // marks the few that do, repaired over their faces below.
+        let mut unit =
+            of(&|v| normalized(Vec3::from(input.get(v))).map_or([f32::NAN; 3], |n| n.to_array()));
+        let to_repair: Vec<usize> = (0..unit.len()).filter(|&k| unit[k][0].is_nan()).collect();
+        if !to_repair.is_empty() {
+            // Built here, not inside the parallel map below: a worker waiting for the
+            // adjacency's own parallel build may take up another part of that map.
+            let adjacency = adjacency();
+            let repaired = map_indices(to_repair.len(), |i| {
+                unit_normal(
+                    mesh,
+                    input,
+                    &adjacency,
+                    representatives[to_repair[i]] as usize,
+                )
+            });
+            for (&k, n) in to_repair.iter().zip(repaired) {
+                unit[k] = n;
+            }
+        }
         Some(Compact {
             positions: of(&|v| positions.at(v)),
             uvs: map_indices(representatives.len(), |k| {
                 uvs.at(representatives[k] as usize)
             }),
             input_normals: of(&|v| input.get(v)),
-            unit: of(
-                &|v| match (normalized(Vec3::from(input.get(v))), adjacency) {
-                    // `unit_normal`'s answer where the input needs no repair.
-                    (Some(n), _) => n.to_array(),
-                    (None, Some(adjacency)) => unit_normal(mesh, input, adjacency, v),
-                    (None, None) => unreachable!("the adjacency is built for any repair"),
-                },
-            ),
+            unit,
             indices,
         })
     }
