@@ -726,3 +726,97 @@ fn primitives_sharing_one_vertex_buffer_write_only_the_vertices_they_draw() {
         "{written} bytes from {input_bytes}"
     );
 }
+
+/// A glTF with `mesh`'s vertices in one interleaved bufferView (position, normal, uv; 32-byte
+/// stride) when `interleaved`, in one view per attribute otherwise, and its indices after them.
+fn sphere_gltf(mesh: &tbn::Mesh, interleaved: bool) -> Value {
+    let normals = mesh.normals.as_ref().unwrap();
+    let n = mesh.positions.len();
+    let mut bytes: Vec<u8> = Vec::new();
+    let attributes: [&[f32]; 3] = [
+        bytemuck::cast_slice(&mesh.positions),
+        bytemuck::cast_slice(normals),
+        bytemuck::cast_slice(&mesh.uvs),
+    ];
+    let widths = [3, 3, 2];
+    let mut views = Vec::new();
+    let mut offsets = [0usize; 3];
+    if interleaved {
+        for v in 0..n {
+            for (values, width) in attributes.iter().zip(widths) {
+                bytes.extend_from_slice(bytemuck::cast_slice(&values[v * width..][..width]));
+            }
+        }
+        views.push(json!({ "buffer": 0, "byteLength": bytes.len(), "byteStride": 32 }));
+        offsets = [0, 12, 24];
+    } else {
+        for values in attributes {
+            views.push(
+                json!({ "buffer": 0, "byteOffset": bytes.len(), "byteLength": values.len() * 4 }),
+            );
+            bytes.extend_from_slice(bytemuck::cast_slice(values));
+        }
+    }
+    let index_view = views.len();
+    views.push(
+        json!({ "buffer": 0, "byteOffset": bytes.len(), "byteLength": mesh.indices.len() * 4 }),
+    );
+    bytes.extend_from_slice(bytemuck::cast_slice(&mesh.indices));
+    let view_of = |k: usize| if interleaved { 0 } else { k };
+    let (lowest, highest) =
+        mesh.positions
+            .iter()
+            .fold(([f32::MAX; 3], [f32::MIN; 3]), |(lo, hi), p| {
+                (
+                    std::array::from_fn(|i| lo[i].min(p[i])),
+                    std::array::from_fn(|i| hi[i].max(p[i])),
+                )
+            });
+    use base64::Engine as _;
+    json!({
+        "asset": { "version": "2.0" },
+        "scene": 0, "scenes": [{ "nodes": [0] }], "nodes": [{ "mesh": 0 }],
+        "meshes": [{ "primitives": [{
+            "attributes": { "POSITION": 0, "NORMAL": 1, "TEXCOORD_0": 2 }, "indices": 3 }] }],
+        "accessors": [
+            { "bufferView": view_of(0), "byteOffset": offsets[0], "componentType": 5126,
+              "count": n, "type": "VEC3", "min": lowest, "max": highest },
+            { "bufferView": view_of(1), "byteOffset": offsets[1], "componentType": 5126,
+              "count": n, "type": "VEC3" },
+            { "bufferView": view_of(2), "byteOffset": offsets[2], "componentType": 5126,
+              "count": n, "type": "VEC2" },
+            { "bufferView": index_view, "componentType": 5125, "count": mesh.indices.len(),
+              "type": "SCALAR" },
+        ],
+        "bufferViews": views,
+        "buffers": [{ "byteLength": bytes.len(), "uri": format!(
+            "data:application/octet-stream;base64,{}",
+            base64::engine::general_purpose::STANDARD.encode(&bytes)) }],
+    })
+}
+
+#[test]
+fn interleaved_vertices_read_as_the_same_mesh_as_separate_views() {
+    let dir = tempfile::tempdir().unwrap();
+    let mesh = tbn::generate::uv_sphere(12, 8);
+    let mut loaded = Vec::new();
+    for interleaved in [false, true] {
+        let path = dir.path().join(format!("sphere-{interleaved}.gltf"));
+        std::fs::write(
+            &path,
+            serde_json::to_vec(&sphere_gltf(&mesh, interleaved)).unwrap(),
+        )
+        .unwrap();
+        let scene = tbn_formats::load(&path, &Default::default()).unwrap();
+        assert_eq!(scene.primitives.len(), 1);
+        loaded.push(scene.primitives[0].mesh.clone());
+    }
+    let [separate, interleaved] = [&loaded[0], &loaded[1]];
+    assert_eq!(separate.positions, mesh.positions);
+    assert_eq!(separate.normals, mesh.normals);
+    assert_eq!(separate.indices, mesh.indices);
+    assert_eq!(interleaved.positions, separate.positions);
+    assert_eq!(interleaved.normals, separate.normals);
+    assert_eq!(interleaved.uvs, separate.uvs);
+    assert_eq!(interleaved.indices, separate.indices);
+}

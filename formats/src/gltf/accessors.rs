@@ -76,8 +76,9 @@ pub(super) fn component_value(component_type: u32, bytes: &[u8]) -> f64 {
 /// Zero-filled data an input may ask for beyond its own buffers (accessors with no bufferView).
 const ZERO_FILLED_SLACK: usize = 64 << 20;
 
-/// `bytes` zeroed bytes, or an out-of-memory error naming `what` if the system refuses them.
-fn zeroed(bytes: usize, path: &Path, what: &str) -> Result<Vec<u8>> {
+/// An empty vector with room for `bytes` bytes, or an out-of-memory error naming `what` if the
+/// system refuses them.
+fn with_room_for(bytes: usize, path: &Path, what: &str) -> Result<Vec<u8>> {
     tbn::ensure_memory(bytes, &format!("{}: {what}", path.display()))?;
     let mut data = Vec::new();
     data.try_reserve_exact(bytes).map_err(|_| {
@@ -87,7 +88,6 @@ fn zeroed(bytes: usize, path: &Path, what: &str) -> Result<Vec<u8>> {
             bytes.div_ceil(1 << 20)
         ))
     })?;
-    data.resize(bytes, 0);
     Ok(data)
 }
 
@@ -193,18 +193,21 @@ impl Source<'_> {
                         view.len()
                     ))
                 })?;
-            bytes = zeroed(total, self.path, &here)?;
+            // Copied into reserved room: the pages are first touched by the copy, not by
+            // zeros written before it.
+            bytes = with_room_for(total, self.path, &here)?;
             if stride == element {
-                bytes.copy_from_slice(&view[offset..offset + count * element]);
+                bytes.extend_from_slice(&view[offset..offset + count * element]);
             } else {
-                for (i, out) in bytes.chunks_exact_mut(element).enumerate() {
+                for i in 0..count {
                     let at = offset + i * stride;
-                    out.copy_from_slice(&view[at..at + element]);
+                    bytes.extend_from_slice(&view[at..at + element]);
                 }
             }
         }
         if view_index.is_none() {
-            bytes = zeroed(total, self.path, &here)?;
+            bytes = with_room_for(total, self.path, &here)?;
+            bytes.resize(total, 0);
         }
         let sparse = match accessor.get("sparse") {
             Some(sparse) => {
