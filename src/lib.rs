@@ -32,7 +32,7 @@ mod view;
 pub use algorithm::Algorithm;
 pub use cpu::{compute, cpu_lanes, CpuOptions, Threads};
 pub use error::{Error, MeshProblem, Result};
-pub use memory::{address_space_limit, ensure_memory};
+pub use memory::{address_space_limit, ensure_memory, ensure_room_for_threads};
 pub use mesh::Mesh;
 pub use tangents::{angle_degrees, MorphTangents, Stats, Tangents};
 pub use view::{Attribute, MeshView, Strided, Uvs};

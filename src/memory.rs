@@ -22,6 +22,27 @@ pub fn ensure_memory(bytes: usize, what: &str) -> Result<()> {
     })
 }
 
+/// The address space one new thread takes before any of its own code runs: its stack (2 MiB,
+/// Rust's default and rayon's, with a guard page) and the signal stack the standard library
+/// maps inside the new thread, with room to spare. That second mapping, refused, aborts the
+/// process (the thread cannot even unwind), and under an address-space limit the first one can
+/// fit where the second no longer does.
+const THREAD_ADDRESS_SPACE: usize = (2 << 20) + (256 << 10);
+
+/// Under an address-space limit, checks that `threads` more threads can start (see
+/// [`THREAD_ADDRESS_SPACE`]) by reserving and releasing their room, so that starting them
+/// gives [`Error::OutOfMemory`] (naming `what`) instead of an abort. Without a limit, `Ok`.
+/// A check, not a reservation: nothing else may allocate between it and the start.
+pub fn ensure_room_for_threads(threads: usize, what: &str) -> Result<()> {
+    if address_space_limit().is_none() {
+        return Ok(());
+    }
+    let mut probe: Vec<u8> = Vec::new();
+    probe
+        .try_reserve_exact(threads.saturating_mul(THREAD_ADDRESS_SPACE))
+        .map_err(|_| Error::OutOfMemory(format!("no room to start {what}")))
+}
+
 /// This process's address-space limit (`ulimit -v`) in bytes, if it has one, from
 /// `/proc/self/limits` (`Max address space  <soft>  <hard>  bytes`).
 pub fn address_space_limit() -> Option<u64> {

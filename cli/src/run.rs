@@ -16,10 +16,16 @@ pub(crate) fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
     let started = Instant::now();
     // Which backend auto means (it asks the Vulkan loader) is found while the file loads.
     let (scene, backend) = std::thread::scope(|scope| {
-        // No thread to be had (a tight address-space limit): one after the other.
-        let probe = std::thread::Builder::new()
-            .spawn_scoped(scope, || effective_backend(args))
-            .ok();
+        // Under an address-space limit, one after the other: the load's allocations could take
+        // the room a starting thread's signal stack needs, which aborts the process.
+        let probe = tbn::address_space_limit()
+            .is_none()
+            .then(|| {
+                std::thread::Builder::new()
+                    .spawn_scoped(scope, || effective_backend(args))
+                    .ok()
+            })
+            .flatten();
         let scene = load_input(args);
         let backend = match probe {
             Some(probe) => probe.join().unwrap_or(args.backend),

@@ -327,6 +327,7 @@ pub fn remove_temporary_files_on_signals() -> Result<()> {
     use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
     let mut signals = signal_hook::iterator::Signals::new([SIGINT, SIGTERM, SIGHUP])
         .map_err(|e| Error::io("signal handlers", e))?;
+    tbn::ensure_room_for_threads(1, "the signal thread")?;
     std::thread::Builder::new()
         .name("tbn-signals".into())
         .spawn(move || {
