@@ -27,7 +27,9 @@
 #define TBN_INDICES_U16 512
 
 // CPU entry points only: the call runs on the calling thread and starts no thread (without
-// it, the work is spread over a pool of worker threads started by the first call).
+// it, the work is spread over a pool of worker threads started by the first call large enough
+// to gain from them; MikkTSpace meshes below 131,072 corners run on the calling thread either
+// way).
 #define TBN_SINGLE_THREAD 1024
 
 // The major version of this header (`tbn_version()` gives the library's).

@@ -12,12 +12,14 @@ use crate::{memory, parallel, Algorithm};
 pub enum Threads<'a> {
     /// rayon's current pool: the global one (started on first use), or the pool whose
     /// `install` the call runs inside. Without the `parallel` feature, the calling thread.
+    /// With either pool, a MikkTSpace mesh of fewer than 131,072 corners runs on the calling
+    /// thread: waking the workers for each step costs more than they save there.
     #[default]
     CurrentPool,
     /// Every step on the calling thread: no thread is started or woken (engines that run the
     /// call as one job of their own job system).
     Calling,
-    /// The caller's rayon pool.
+    /// The caller's rayon pool (small MikkTSpace meshes as with [`Threads::CurrentPool`]).
     #[cfg(feature = "parallel")]
     Pool(&'a rayon::ThreadPool),
     #[doc(hidden)]
@@ -67,7 +69,11 @@ pub fn compute<'a>(
         algorithm.cpu_working_memory(mesh.triangle_count(), mesh.vertex_count()),
         &format!("{context}: {} on the CPU", algorithm.name()),
     )?;
-    let run = || (algorithm.descriptor().compute)(mesh, context);
+    let descriptor = algorithm.descriptor();
+    let run = || (descriptor.compute)(mesh, context);
+    if mesh.indices.len() < descriptor.parallel_from_corners {
+        return parallel::on_calling_thread(run);
+    }
     match options.threads {
         Threads::CurrentPool => run(),
         Threads::Calling => parallel::on_calling_thread(run),

@@ -424,6 +424,8 @@ pub(crate) static DESCRIPTOR: crate::algorithm::Descriptor = crate::algorithm::D
     working_bytes: (48, 72),
     // A seam splits a vertex in two.
     extra_vertices: (1, 0),
+    // Two cores gain from 10k triangles on.
+    parallel_from_corners: 0,
     compute: |mesh, context| compute(mesh, context),
     #[cfg(feature = "gpu")]
     gpu: gpu_recipe::RECIPE,

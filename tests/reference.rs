@@ -199,7 +199,8 @@ fn torus_splits_exactly_its_mirror_seam() {
 
 #[test]
 fn determinism_across_thread_counts() {
-    // Sizes below, around and above the point where steps stop running on the calling thread,
+    // Sizes below, around and above the point where steps stop running on the calling thread
+    // (MikkTSpace runs the first two whole on the calling thread, the third across the pool),
     // indexed and with every corner its own vertex (the weld runs its one-thread table on one
     // thread and its partitions on more).
     // The last has zero normals here and there, repaired on the compact path.

@@ -75,7 +75,9 @@ pub const TBN_UV_V_DOWN: u32 = 0x100;
 /// GPU input only: 16-bit indices.
 pub const TBN_INDICES_U16: u32 = 0x200;
 /// CPU entry points only: the call runs on the calling thread and starts no thread (without
-/// it, the work is spread over a pool of worker threads started by the first call).
+/// it, the work is spread over a pool of worker threads started by the first call large enough
+/// to gain from them; MikkTSpace meshes below 131,072 corners run on the calling thread either
+/// way).
 pub const TBN_SINGLE_THREAD: u32 = 0x400;
 
 const KNOWN_FLAGS: u32 = TBN_ALGORITHM_MASK | TBN_UV_V_DOWN | TBN_INDICES_U16 | TBN_SINGLE_THREAD;

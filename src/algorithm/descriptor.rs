@@ -15,6 +15,10 @@ pub(crate) struct Descriptor {
     pub(crate) working_bytes: (usize, usize),
     /// Output vertices beyond the input's, at most: per input vertex and per corner.
     pub(crate) extra_vertices: (u64, u64),
+    /// Meshes with fewer corners run every CPU step on the calling thread, also when a pool was
+    /// offered: waking the workers for each step costs more than they save there (measured in
+    /// `docs/performance.md`). Zero: the pool from the smallest mesh on.
+    pub(crate) parallel_from_corners: usize,
     /// The CPU implementation.
     pub(crate) compute: for<'a> fn(MeshView<'a>, &str) -> Result<Tangents>,
     /// The Vulkan passes.

@@ -120,6 +120,9 @@ pub(crate) static DESCRIPTOR: crate::algorithm::Descriptor = crate::algorithm::D
     working_bytes: (152, 96),
     // Each corner can start a group of its own.
     extra_vertices: (0, 1),
+    // Two cores against one, 5k-100k triangles: 1.04-1.56x slower below 30k triangles, even
+    // at 45k, 1.2-1.5x faster from 70k.
+    parallel_from_corners: 1 << 17,
     compute: |mesh, context| compute(mesh, context),
     #[cfg(feature = "gpu")]
     gpu: gpu_recipe::RECIPE,

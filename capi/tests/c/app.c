@@ -8,7 +8,7 @@
 
 #include "tbn.h"
 
-#define N 64 /* quads per side: 8192 triangles, enough for tbn to use its worker threads */
+#define N 160 /* quads per side: 51,200 triangles, enough for tbn to use its worker threads */
 
 /* This process's thread count, from /proc/self/status (-1 where there is none). */
 static int threads(void) {
