@@ -29,10 +29,11 @@ pub fn ensure_memory(bytes: usize, what: &str) -> Result<()> {
 /// fit where the second no longer does.
 const THREAD_ADDRESS_SPACE: usize = (2 << 20) + (256 << 10);
 
-/// Under an address-space limit, checks that `threads` more threads can start (see
-/// [`THREAD_ADDRESS_SPACE`]) by reserving and releasing their room, so that starting them
-/// gives [`Error::OutOfMemory`] (naming `what`) instead of an abort. Without a limit, `Ok`.
-/// A check, not a reservation: nothing else may allocate between it and the start.
+/// Under an address-space limit, checks that `threads` more threads can start by reserving and
+/// releasing 2.25 MiB for each (its 2 MiB stack and the signal stack the standard library maps
+/// inside the new thread, a mapping whose refusal aborts the process), so that a limit too
+/// tight for them gives [`Error::OutOfMemory`] (naming `what`) instead of an abort. Without a
+/// limit, `Ok`. A check, not a reservation: nothing else may allocate between it and the start.
 pub fn ensure_room_for_threads(threads: usize, what: &str) -> Result<()> {
     if address_space_limit().is_none() {
         return Ok(());
