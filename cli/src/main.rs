@@ -181,13 +181,15 @@ fn malloc_settings_read_at_start() {
 /// out-of-memory error, not a panic inside the first parallel step.
 fn start_worker_threads() -> anyhow::Result<()> {
     let threads = crate::threads::worker_threads();
-    tbn::ensure_room_for_threads(threads, &format!("{threads} worker threads"))?;
+    let named = match threads {
+        1 => "the worker thread".to_string(),
+        n => format!("{n} worker threads"),
+    };
+    tbn::ensure_room_for_threads(threads, &named)?;
     rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build_global()
-        .map_err(|error| {
-            Error::OutOfMemory(format!("cannot start {threads} worker threads: {error}"))
-        })?;
+        .map_err(|error| Error::OutOfMemory(format!("cannot start {named}: {error}")))?;
     // Every worker has run a job once this returns, so each has mapped its signal stack: the
     // threads started after it are checked against what is left.
     crate::threads::touch_worker_heaps();

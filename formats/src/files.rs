@@ -100,12 +100,11 @@ pub(crate) struct Target<'a> {
     pub pieces: &'a [&'a [u8]],
 }
 
-/// The most bytes handed to one `write`. Linux allocates a file's page cache in folios sized
-/// by the write, and folios of 2 MiB and more come from the free blocks a virtual machine with
-/// free-page reporting has handed back to its host, each first touch a fault on the host: one
-/// 36 MB `write` took 129-171 ms there in 4 MiB or larger pieces and 13-17 ms in 256 KiB to
-/// 1 MiB pieces (`docs/performance.md`). 36 calls instead of one cost nothing measurable
-/// elsewhere.
+/// The most bytes handed to one `write`. In a virtual machine with free-page reporting (free
+/// blocks go back to the host), one 36 MB `write` into the page cache took 129-171 ms in pieces
+/// of 4 MiB or more and 13-17 ms in pieces of 256 KiB to 1 MiB (`docs/performance.md`): Linux
+/// sizes a file's page-cache folios by the write, and the large ones come from the blocks the
+/// host took back. 36 calls instead of one cost nothing measurable elsewhere.
 const WRITE_CHUNK_BYTES: usize = 1 << 20;
 
 /// Writes every target in order so that each holds its old content or the complete new one:
