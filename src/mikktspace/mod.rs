@@ -120,8 +120,9 @@ pub(crate) static DESCRIPTOR: crate::algorithm::Descriptor = crate::algorithm::D
     working_bytes: (152, 96),
     // Each corner can start a group of its own.
     extra_vertices: (0, 1),
-    // Two cores against one, 5k-100k triangles: 1.04-1.56x slower below 30k triangles, even
-    // at 45k, 1.2-1.5x faster from 70k.
+    // The global pool of two workers over the calling thread, four meshes, medians: 1.17-1.56
+    // at 5k and 10k triangles, 0.96-1.27 at 20k and 30k, 0.90-1.02 at 45k, 0.73-0.97 at 70k,
+    // 0.67-0.84 at 100k.
     parallel_from_corners: 1 << 17,
     compute: |mesh, context| compute(mesh, context),
     #[cfg(feature = "gpu")]
