@@ -254,7 +254,8 @@ fn inputs_and_buffers_that_are_fifos_are_refused_without_blocking() {
 
 /// Starts tbn on `args` in `dir` and sends `signal` after `delay`; returns whether it was
 /// still running then.
-fn kill_after(dir: &Path, args: &[&str], signal: &str, delay: std::time::Duration) {
+/// Runs tbn in `dir`, sends it `signal` after `delay`, waits for it and gives its process id.
+fn kill_after(dir: &Path, args: &[&str], signal: &str, delay: std::time::Duration) -> u32 {
     let mut child = Command::new(fixtures::tbn_exe())
         .args(args)
         .current_dir(dir)
@@ -267,10 +268,21 @@ fn kill_after(dir: &Path, args: &[&str], signal: &str, delay: std::time::Duratio
         .args([&format!("-{signal}"), &child.id().to_string()])
         .status();
     let _ = child.wait();
+    child.id()
 }
 
+/// The process id in the name of a temporary file tbn left (`.<name>.tbn-<pid>-<n>.tmp`).
+fn process_of_temporary(name: &str) -> Option<u32> {
+    let file_name = Path::new(name).file_name()?.to_str()?;
+    let numbers = file_name.strip_suffix(".tmp")?.rsplit_once(".tbn-")?.1;
+    numbers.split_once('-')?.0.parse().ok()
+}
+
+/// No handler runs on SIGKILL, so one that lands between a replacement's link and its rename
+/// (microseconds) may leave that temporary name, and only that: the next run that writes into
+/// the folder removes it. Every other kill leaves nothing.
 #[test]
-fn kills_at_any_moment_leave_no_temporary_file_and_only_whole_pairs() {
+fn kills_at_any_moment_leave_only_whole_pairs_and_no_temporary_file_after_the_next_run() {
     let dir = tempfile::tempdir().unwrap();
     generate_torus(dir.path(), "in.glb", 200_000);
     let batch_in = dir.path().join("batch");
@@ -301,6 +313,7 @@ fn kills_at_any_moment_leave_no_temporary_file_and_only_whole_pairs() {
         seed ^= seed << 17;
         seed % below.max(1)
     };
+    let mut killed = Vec::new();
     for round in 0..40 {
         let signal = ["TERM", "INT", "KILL", "HUP"][round % 4];
         // The process itself takes some 20-40 ms to start and load its libraries.
@@ -315,9 +328,16 @@ fn kills_at_any_moment_leave_no_temporary_file_and_only_whole_pairs() {
             1 => &["in.glb", "out.glb", "--backend", "cpu"],
             _ => &["batch", "--out-dir", "batch-out", "--backend", "cpu"],
         };
-        kill_after(dir.path(), args, signal, delay);
+        let pid = kill_after(dir.path(), args, signal, delay);
+        if signal == "KILL" {
+            killed.push(pid);
+        }
+        let left: Vec<String> = temporary_files(dir.path())
+            .into_iter()
+            .filter(|name| !process_of_temporary(name).is_some_and(|p| killed.contains(&p)))
+            .collect();
         assert_eq!(
-            temporary_files(dir.path()),
+            left,
             Vec::<String>::new(),
             "after {signal} at {delay:?} of {args:?}"
         );
@@ -325,6 +345,46 @@ fn kills_at_any_moment_leave_no_temporary_file_and_only_whole_pairs() {
         assert!(
             whole,
             "after {signal} at {delay:?}: out.gltf names a partial .bin"
+        );
+    }
+    for args in [
+        &["in.glb", "out.gltf", "--backend", "cpu"][..],
+        &["in.glb", "out.glb", "--backend", "cpu"],
+        &["batch", "--out-dir", "batch-out", "--backend", "cpu"],
+    ] {
+        assert!(tbn_in(dir.path(), args).status.success());
+    }
+    assert_eq!(temporary_files(dir.path()), Vec::<String>::new());
+}
+
+#[test]
+fn a_write_removes_the_temporary_names_of_ended_runs_and_no_other_file() {
+    let dir = tempfile::tempdir().unwrap();
+    generate_torus(dir.path(), "in.glb", 1_000);
+    let mut ended = Command::new("true").spawn().unwrap();
+    ended.wait().unwrap();
+    let ended = ended.id();
+    let left = format!(".out.glb.tbn-{ended}-0.tmp");
+    // The test's own process is running: its name stays, as do files that only look alike.
+    let running = format!(".out.glb.tbn-{}-0.tmp", std::process::id());
+    let others = [".out.glb.tmp", ".out.glb.tbn-x-0.tmp", "notes.tmp"];
+    for name in [&left, &running]
+        .into_iter()
+        .chain(&others.map(String::from))
+    {
+        std::fs::write(dir.path().join(name), b"old").unwrap();
+    }
+    assert!(
+        tbn_in(dir.path(), &["in.glb", "out.glb", "--backend", "cpu"])
+            .status
+            .success()
+    );
+    assert!(!dir.path().join(&left).exists(), "{left} is still there");
+    for name in [&running].into_iter().chain(&others.map(String::from)) {
+        assert_eq!(
+            std::fs::read(dir.path().join(name)).unwrap(),
+            b"old",
+            "{name}"
         );
     }
 }

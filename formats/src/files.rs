@@ -6,7 +6,9 @@
 //! folder, so a kill (even `SIGKILL`) while it is written leaves nothing. Replacing an existing
 //! file links the unnamed file under a temporary name and renames it over the target at once;
 //! that name, and the named temporary files of filesystems without `O_TMPFILE`, are removed by
-//! [`remove_temporary_files_on_signals`] when SIGINT, SIGTERM or SIGHUP arrives.
+//! [`remove_temporary_files_on_signals`] when SIGINT, SIGTERM or SIGHUP arrives. No handler runs
+//! on `SIGKILL`: one that lands between that link and the rename leaves the temporary name, and
+//! the next write into that folder removes the names whose process has ended.
 
 use crate::error::{Error, Result};
 use std::fs::File;
@@ -112,6 +114,9 @@ const WRITE_CHUNK_BYTES: usize = 1 << 20;
 /// appears last: a `.gltf` after the `.bin` it names), then the folders are synced. If putting
 /// one in place fails, the targets already placed as [`Placement::New`] are removed again.
 pub(crate) fn write_files(targets: &[Target<'_>]) -> Result<()> {
+    for target in targets {
+        remove_names_left_by_ended_runs(&folder_of(&target.path));
+    }
     let mut staged = Vec::with_capacity(targets.len());
     for target in targets {
         let mut file = Staged::create(&target.path, target.placement)?;
@@ -282,6 +287,17 @@ impl TemporaryName {
         &self.path
     }
 
+    /// The process id in a file name of the form [`TemporaryName::beside`] gives, if it is one.
+    fn process_of(file_name: &str) -> Option<u32> {
+        let inner = file_name.strip_prefix('.')?.strip_suffix(".tmp")?;
+        let (_, numbers) = inner.rsplit_once(".tbn-")?;
+        let (pid, n) = numbers.split_once('-')?;
+        let digits = |s: &str| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit());
+        (digits(pid) && digits(n))
+            .then(|| pid.parse().ok())
+            .flatten()
+    }
+
     fn rename_to(self, target: &Path) -> Result<()> {
         std::fs::rename(&self.path, target).map_err(|e| Error::io(target, e))
         // Dropped here: a failed rename removes the temporary name.
@@ -294,6 +310,33 @@ impl Drop for TemporaryName {
         let _ = std::fs::remove_file(&self.path);
         if let Some(at) = names.iter().position(|p| *p == self.path) {
             names.swap_remove(at);
+        }
+    }
+}
+
+/// Removes from `folder` the temporary names ([`TemporaryName`]) of tbn processes that have
+/// ended, once per folder and process: what a `SIGKILL` between a replacement's link and its
+/// rename leaves. A name is removed only when its process id is not running (in this process's
+/// view of `/proc`); a name of a live process, or a file that only looks like one, is left.
+fn remove_names_left_by_ended_runs(folder: &Path) {
+    static SWEPT: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+    let mut swept = SWEPT
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner());
+    if swept.iter().any(|f| f == folder) || !Path::new("/proc/self").exists() {
+        return;
+    }
+    swept.push(folder.to_path_buf());
+    let Ok(entries) = std::fs::read_dir(folder) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let name = entry.file_name();
+        let Some(pid) = name.to_str().and_then(TemporaryName::process_of) else {
+            continue;
+        };
+        if pid != std::process::id() && !Path::new("/proc").join(pid.to_string()).exists() {
+            let _ = std::fs::remove_file(entry.path());
         }
     }
 }
@@ -355,5 +398,35 @@ pub(crate) fn folder_of(path: &Path) -> PathBuf {
     match path.parent() {
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
         _ => PathBuf::from("."),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::TemporaryName;
+
+    #[test]
+    fn the_process_of_a_temporary_name_is_read_back_and_other_names_are_not_ones() {
+        let name = TemporaryName::beside(std::path::Path::new("folder/out.tbn-7-1.glb"));
+        let file_name = name.path().file_name().unwrap().to_str().unwrap();
+        assert_eq!(
+            TemporaryName::process_of(file_name),
+            Some(std::process::id())
+        );
+        for other in [
+            "out.glb",
+            ".out.glb.tmp",
+            ".out.glb.tbn-12.tmp",
+            ".out.glb.tbn-12-.tmp",
+            ".out.glb.tbn-x-1.tmp",
+            "out.glb.tbn-12-1.tmp",
+            ".out.glb.tbn-12-1.tmp~",
+        ] {
+            assert_eq!(TemporaryName::process_of(other), None, "{other}");
+        }
+        assert_eq!(
+            TemporaryName::process_of(".a.tbn-9-9.tbn-12-3.tmp"),
+            Some(12)
+        );
     }
 }
