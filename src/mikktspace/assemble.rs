@@ -41,9 +41,9 @@ pub(super) enum FramesOf<'a> {
     Computed(&'a [CornerFrame]),
     /// Nothing was welded (each vertex is its own welded vertex): each block of vertices
     /// computes its own rows' frames (`fill(vertices, frames, scratch)`, one per slot of the
-    /// block's rows, but for the vertices of one simple group, which it lists in the scratch's
-    /// `one_frame` instead), so steps 5 and 6 run in one pass over the block, without an array
-    /// of every slot's frame.
+    /// block's rows, but for the vertices of one group summed whole, which it lists in the
+    /// scratch's `one_frame` instead), so steps 5 and 6 run in one pass over the block, without
+    /// an array of every slot's frame.
     PerBlock(&'a (dyn FillBlock + 'a)),
 }
 
@@ -104,7 +104,8 @@ pub(super) fn assemble(
                     (&block_frames[..rows.len()], rows.start)
                 }
             };
-            // The block's vertices of one simple group ([`FramesOf::PerBlock`]), in vertex order.
+            // The block's vertices of one group summed whole ([`FramesOf::PerBlock`]), in
+            // vertex order.
             let mut one_frame = scratch.one_frame.iter().peekable();
             for (i, (tangent, is_fallback)) in
                 tangents.iter_mut().zip(fallback.iter_mut()).enumerate()

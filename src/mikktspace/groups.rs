@@ -150,8 +150,9 @@ pub(crate) fn vertex_groups(
     }
 }
 
-/// A vertex whose corners are all one simple group of ordinary faces, as [`groups_of`] finds
-/// it: every corner's frame is the one from the group's sum and word.
+/// A vertex whose corners are all one group of ordinary faces that every corner sums whole
+/// (simple, or with no two members opposite), as [`groups_of`] finds it: every corner's frame
+/// is the one from the group's sum and word.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct OneGroup {
     /// The group's summed contributions.
@@ -207,8 +208,31 @@ fn one_chain(links: &[u32]) -> bool {
     reached == slots
 }
 
-/// [`vertex_groups`]; `shortcut` allows the path for a vertex with one simple group (the tests
-/// compare it with the general path), which leaves `frames` to the caller and returns the
+/// Whether slots `a` and `b` of welded vertex `vertex`, both ordinary faces, are opposite:
+/// read exactly only where their steady directions leave it open ([`undecided`]).
+fn opposed_slots(
+    topology: &Topology,
+    vertex: usize,
+    vectors: &[SlotVectors],
+    a: usize,
+    b: usize,
+) -> bool {
+    undecided(&vectors[a], &vectors[b]) && {
+        let list = topology.adjacency.corners_of(vertex);
+        let exact = |slot: usize| topology.exact_directions(vertex, list[slot] as usize / 3);
+        let ([tangent, bitangent], [other_tangent, other_bitangent]) = (exact(a), exact(b));
+        opposite(tangent, other_tangent) || opposite(bitangent, other_bitangent)
+    }
+}
+
+/// Whether two of welded vertex `vertex`'s slots, all ordinary faces, are [`opposed_slots`].
+fn any_pair_opposite(topology: &Topology, vertex: usize, vectors: &[SlotVectors]) -> bool {
+    let slots = vectors.len();
+    (0..slots).any(|a| (a + 1..slots).any(|b| opposed_slots(topology, vertex, vectors, a, b)))
+}
+
+/// [`vertex_groups`]; `shortcut` allows the path for a vertex of one group summed whole (the
+/// tests compare it with the general path), which leaves `frames` to the caller and returns the
 /// group (so that a caller with many vertices can finish them together, whose independent
 /// divisions then overlap).
 pub(super) fn groups_of(
@@ -257,9 +281,9 @@ pub(super) fn groups_of(
             *link = NO_NEIGHBOR;
         }
     }
-    // The common vertex: every face ordinary, one group, and the group simple. Its frames are
-    // those of the general path below (the same sums in the same order, the word of its first
-    // slot), found without the group lists.
+    // The common vertex: every face ordinary, one group, and the group simple or with no two
+    // members opposite. Its frames are those of the general path below (the same sums in the
+    // same order, the word of its first slot), found without the group lists.
     if shortcut && faces.iter().all(|f| f.flags & GROUP_WITH_ANY == 0) && one_chain(links) {
         let (mut mt, mut mb, mut sum) = (Vec3::ZERO, Vec3::ZERO, Vec4::ZERO);
         for v in scratch {
@@ -272,7 +296,10 @@ pub(super) fn groups_of(
                 dot(v.tangent, mt) > SIMPLE_MARGIN * max_abs(mt)
                     && dot(v.bitangent, mb) > SIMPLE_MARGIN * max_abs(mb)
             });
-        if simple {
+        // A group that is not simple but has no two members opposite gives every corner the
+        // sub-group of all members: the same sum and word as a simple group (steep or noisy
+        // surfaces, where a projection runs short, have many such vertices).
+        if simple || !any_pair_opposite(topology, vertex, scratch) {
             let w = match faces.first() {
                 Some(f) if !f.preserving => W_NEGATIVE,
                 _ => 0,
@@ -363,16 +390,11 @@ pub(super) fn groups_of(
     ordinary_bits.resize(list.len(), 0);
     opposed.clear();
     opposed.resize(list.len(), 0);
-    let exact = |slot: usize| topology.exact_directions(vertex, list[slot] as usize / 3);
     for r in (0..list.len()).filter(|&r| roots[r] as usize == r && !simple[r]) {
         for (i, a) in group(r).enumerate().filter(|&(_, a)| ordinary(a)) {
             ordinary_bits[r] |= 1 << i;
             for (j, b) in group(r).enumerate().skip(i + 1) {
-                if ordinary(b) && undecided(&scratch[a], &scratch[b]) && {
-                    let ([tangent, bitangent], [other_tangent, other_bitangent]) =
-                        (exact(a), exact(b));
-                    opposite(tangent, other_tangent) || opposite(bitangent, other_bitangent)
-                } {
+                if ordinary(b) && opposed_slots(topology, vertex, scratch, a, b) {
                     opposed[a] |= 1 << j;
                     opposed[b] |= 1 << i;
                 }

@@ -292,7 +292,8 @@ fn steps_2_to_6(
     };
     let offsets = &adjacency.offsets;
     // Step 5 for a range of welded vertices: the frames of their rows' slots, but for the
-    // vertices of one simple group, listed with their frame in the scratch's `one_frame` instead.
+    // vertices of one group summed whole, listed with their frame in the scratch's `one_frame`
+    // instead.
     let frames_of_rows = |vertex_range: std::ops::Range<usize>,
                           frames: &mut [CornerFrame],
                           scratch: &mut BlockScratch| {
