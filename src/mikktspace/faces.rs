@@ -392,7 +392,7 @@ pub(crate) fn row_links(
         if b != NO_NEIGHBOR {
             // The first corner with a -> b exists (this one): its face must be this one.
             let lowest_ab = slots.iter().position(|f| f.ends[0] == b).unwrap_or(e);
-            if row[lowest_ab] / 3 == c / 3 {
+            if lowest_ab == e || row[lowest_ab] / 3 == c / 3 {
                 if let Some(lowest_ba) = slots.iter().position(|f| f.ends[1] == b) {
                     link = lowest_ba as u32;
                 }
