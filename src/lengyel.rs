@@ -424,7 +424,8 @@ pub(crate) static DESCRIPTOR: crate::algorithm::Descriptor = crate::algorithm::D
     working_bytes: (48, 72),
     // A seam splits a vertex in two.
     extra_vertices: (1, 0),
-    // Two cores were faster than one at 10k triangles in 10 of 12 benchmark cells.
+    // Two cores against one in the benchmark: at 10k triangles faster in 16 of 24 cells
+    // measured (calls of about 0.5 ms, ties and losses within the noise), at 100k in 11 of 12.
     parallel_from_corners: 0,
     compute: |mesh, context| compute(mesh, context),
     #[cfg(feature = "gpu")]

@@ -252,9 +252,8 @@ fn inputs_and_buffers_that_are_fifos_are_refused_without_blocking() {
 
 // No temporary file survives a signal, and a `.gltf` never names a `.bin` that is not whole.
 
-/// Starts tbn on `args` in `dir` and sends `signal` after `delay`; returns whether it was
-/// still running then.
-/// Runs tbn in `dir`, sends it `signal` after `delay`, waits for it and gives its process id.
+/// Starts tbn on `args` in `dir`, sends it `signal` after `delay`, waits for it and gives its
+/// process id.
 fn kill_after(dir: &Path, args: &[&str], signal: &str, delay: std::time::Duration) -> u32 {
     let mut child = Command::new(fixtures::tbn_exe())
         .args(args)
