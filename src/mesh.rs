@@ -69,6 +69,13 @@ impl Adjacency {
         Self::build_in_parts(indices, vertex_count, parts(indices.len()))
     }
 
+    /// [`Adjacency::build`] in one pass over the indices, for a thread whose peers are busy with
+    /// other work: each range of vertices scans every index, so ranges add work unless they run
+    /// at once.
+    pub(crate) fn build_in_one_part(indices: &[u32], vertex_count: usize) -> Self {
+        Self::build_in_parts(indices, vertex_count, 1)
+    }
+
     /// [`Adjacency::build`] over `parts` ranges of vertices (the result does not depend on it).
     fn build_in_parts(indices: &[u32], vertex_count: usize, parts: usize) -> Self {
         // Each part owns a range of vertices, scans every index and counts, then places, only

@@ -30,6 +30,20 @@ pub(crate) fn on_calling_thread<R>(work: impl FnOnce() -> R) -> R {
     work()
 }
 
+/// `a` and `b` at once, on two worker threads (rayon's `join`) when the steps may use them
+/// ([`workers_allowed`]), else one after the other. Work either hands to the pool inside runs
+/// on whichever workers are free.
+pub(crate) fn join<A: Send, B: Send>(
+    a: impl FnOnce() -> A + Send,
+    b: impl FnOnce() -> B + Send,
+) -> (A, B) {
+    #[cfg(feature = "parallel")]
+    if workers_allowed() {
+        return rayon::join(a, b);
+    }
+    (a(), b())
+}
+
 /// Below this many items a step runs on the calling thread: handing it to the worker threads
 /// (a wake-up and a wait, tens of microseconds) costs more than the work. Results do not depend
 /// on it.

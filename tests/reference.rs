@@ -203,7 +203,9 @@ fn determinism_across_thread_counts() {
     // (MikkTSpace runs the first two whole on the calling thread, the third across the pool),
     // indexed and with every corner its own vertex (the weld runs its one-thread table on one
     // thread and its partitions on more).
-    // The last has zero normals here and there, repaired on the compact path.
+    // The last has zero normals here and there, repaired on the compact path. The largest
+    // grid followed by copies of its vertices looks distinct in the weld's sample (the weld
+    // then runs beside the steps of a mesh with nothing to weld), but welds.
     for cells in [20, 50, 300] {
         let grid = generate::grid(cells, 3.0, true).with_smooth_normals();
         let mut zeroed = grid.clone();
@@ -215,6 +217,7 @@ fn determinism_across_thread_counts() {
             (&grid, tbn::Algorithm::Mikktspace),
             (&common::unindexed(&grid), tbn::Algorithm::Mikktspace),
             (&common::unindexed(&zeroed), tbn::Algorithm::Mikktspace),
+            (&with_copies_after(&grid), tbn::Algorithm::Mikktspace),
         ] {
             let run = |threads| {
                 rayon::ThreadPoolBuilder::new()
@@ -234,6 +237,23 @@ fn determinism_across_thread_counts() {
                 assert_eq!(one.indices, other.indices, "{case}");
             }
         }
+    }
+}
+
+/// `mesh` twice, the second time over copies of its vertices numbered after them.
+fn with_copies_after(mesh: &Mesh) -> Mesh {
+    let n = mesh.vertex_count() as u32;
+    let twice = |values: &[[f32; 3]]| [values, values].concat();
+    Mesh {
+        positions: twice(&mesh.positions),
+        normals: mesh.normals.as_deref().map(twice),
+        uvs: [&mesh.uvs[..], &mesh.uvs[..]].concat(),
+        indices: mesh
+            .indices
+            .iter()
+            .copied()
+            .chain(mesh.indices.iter().map(|&v| v + n))
+            .collect(),
     }
 }
 

@@ -90,7 +90,7 @@ use faces::{face_infos, face_orientation, welded_corners};
 use frames::CornerFrame;
 use group_lanes::{one_group_frames, slot_vectors_batch};
 use groups::{groups_of, Topology};
-pub(crate) use weld::{weld, Weld, WeldNormals};
+pub(crate) use weld::{weld, weld_beside, Weld, WeldNormals};
 
 /// Face flag: the UV area is positive (MikkTSpace's `ORIENT_PRESERVING`).
 pub(crate) const PRESERVING: u32 = 1;
@@ -225,7 +225,15 @@ fn compute_with(
         });
     }
     // The mesh has input normals, so they are what the weld compares (`WeldNormals::at`).
-    let weld = weld(positions, input, uvs);
+    // Most files have nothing to weld: their adjacency, unit normals and face infos are the
+    // ones steps 2-6 use, made while the weld runs where it can run beside them.
+    let unwelded = || {
+        let adjacency = Adjacency::build_in_one_part(mesh.indices, mesh.vertex_count());
+        let normals = unit_normals_over(*mesh, &adjacency);
+        let infos = infos_of(mesh.indices, positions, uvs);
+        (adjacency, normals, infos)
+    };
+    let (weld, early) = weld_beside(positions, input, uvs, unwelded);
     let vertex_adjacency = || Adjacency::build(mesh.indices, mesh.vertex_count());
     if !weld.nothing_welded() {
         // Welded vertices whose members all have their representative's bits: steps 2-6 on
@@ -235,37 +243,53 @@ fn compute_with(
             let view = compact.view();
             let adjacency = Adjacency::build(&compact.indices, compact.positions.len());
             let identity: Vec<u32> = (0..compact.positions.len() as u32).collect();
+            let (positions, uvs) = (&compact.positions[..], &compact.uvs[..]);
             let out = steps_2_to_6(
                 &view,
-                &compact.positions[..],
-                &compact.uvs[..],
+                positions,
                 &compact.unit,
                 &adjacency,
                 &identity,
+                infos_of(&compact.indices, positions, uvs),
             );
             return Ok(compact.expand(out, mesh));
         }
     }
-    let vertex_adjacency = vertex_adjacency();
-    let normals = unit_normals_over(*mesh, &vertex_adjacency);
+    let (vertex_adjacency, normals, infos) = early.unwrap_or_else(|| {
+        let adjacency = vertex_adjacency();
+        let normals = unit_normals_over(*mesh, &adjacency);
+        (adjacency, normals, infos_of(mesh.indices, positions, uvs))
+    });
     Ok(steps_2_to_6(
         mesh,
         positions,
-        uvs,
         &normals,
         &vertex_adjacency,
         &weld.welded(),
+        infos,
     ))
 }
 
-/// Steps 2-6 of a mesh whose step 1 gave `welded`, with unit `normals` over `vertex_adjacency`.
+/// Step 2's face infos of the faces `indices` make (in parallel with the `parallel` feature).
+fn infos_of(
+    indices: &[u32],
+    positions: impl Attribute<3>,
+    uvs: impl Attribute<2>,
+) -> Vec<FaceInfo> {
+    fill_blocks(indices.len() / 3, 4096, |first, infos| {
+        face_infos(positions, uvs, indices, first, infos)
+    })
+}
+
+/// Steps 2-6 of a mesh whose step 1 gave `welded`, with unit `normals` over `vertex_adjacency`
+/// and its face `infos` ([`infos_of`]).
 fn steps_2_to_6(
     mesh: &MeshView,
     positions: impl Attribute<3>,
-    uvs: impl Attribute<2>,
     normals: &[[f32; 3]],
     vertex_adjacency: &Adjacency,
     welded: &[u32],
+    infos: Vec<FaceInfo>,
 ) -> Tangents {
     // Most files are already welded: then the welded topology is the input's.
     let nothing_welded = welded.iter().enumerate().all(|(v, &w)| w as usize == v);
@@ -276,9 +300,6 @@ fn steps_2_to_6(
         let adjacency = Adjacency::build(&corners, mesh.vertex_count());
         (Cow::Owned(corners), Cow::Owned(adjacency))
     };
-    let infos: Vec<FaceInfo> = fill_blocks(mesh.triangle_count(), 4096, |first, infos| {
-        face_infos(positions, uvs, mesh.indices, first, infos)
-    });
     let preserving: Vec<bool> = map_indices(mesh.triangle_count(), |f| {
         face_orientation(&corners, &infos, &adjacency, f)
     });

@@ -476,10 +476,10 @@ fn on_welded_rows(mesh: &Mesh) -> Tangents {
     steps_2_to_6(
         &view,
         view.positions,
-        view.uvs,
         &unit,
         &vertex_adjacency,
         &welded,
+        infos_of(view.indices, view.positions, view.uvs),
     )
 }
 

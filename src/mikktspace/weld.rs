@@ -129,6 +129,31 @@ pub(crate) fn weld(
     weld_partitioned(positions, normals, uvs, key_hash)
 }
 
+/// [`weld`] with `beside` (what a mesh with nothing to weld needs next) run at the same time,
+/// where the vertices look distinct (the first [`KEY_SAMPLE`] keys all differ, as in an indexed
+/// file) and workers may be used: one thread welds in vertex order ([`weld_in_order`], half the
+/// work of [`weld_partitioned`], which would run no faster beside `beside`) while the others
+/// run `beside`. Otherwise `weld` alone, and no result of `beside`. The weld is [`weld`]'s
+/// either way.
+pub(crate) fn weld_beside<R: Send>(
+    positions: impl Attribute<3>,
+    normals: impl Attribute<3>,
+    uvs: impl Attribute<2>,
+    beside: impl FnOnce() -> R + Send,
+) -> (Weld, Option<R>) {
+    let n = positions.count();
+    let key = |v: usize| weld_key(positions, normals, uvs, v);
+    if crate::parallel::parts(n) == 1 || distinct_in_sample(n, key) != Some(KEY_SAMPLE) {
+        return (weld(positions, normals, uvs), None);
+    }
+    let seed = Seed::drawn();
+    let (weld, beside) = crate::parallel::join(
+        || weld_in_order(positions, normals, uvs, |key| seed.hash(key)),
+        beside,
+    );
+    (weld, Some(beside))
+}
+
 /// [`weld`] on one thread: the vertices in order, each looked up by its whole key in one
 /// [`KeyTable`] of the keys seen so far, so the first vertex of each key is the one that stays
 /// and every later one is given it. The table is larger than the caches on large meshes, so
@@ -224,13 +249,25 @@ fn same_raw_bits(
 /// file has a sixth as many keys as vertices, and a table sized by the vertices alone would be
 /// six times the one it fills. The [`KeyTable`] grows where the guess is short.
 fn expected_keys(n: usize, key: impl Fn(usize) -> [u32; 8]) -> usize {
-    const SAMPLE: usize = 4096;
-    if n <= 16 * SAMPLE {
-        return n;
+    match distinct_in_sample(n, key) {
+        // Half again the sample's share: a prefix can be denser in duplicates than the rest.
+        Some(distinct) => (n / KEY_SAMPLE * distinct * 3 / 2).min(n),
+        None => n,
     }
-    let distinct: std::collections::HashSet<[u32; 8]> = (0..SAMPLE).map(key).collect();
-    // Half again the sample's share: a prefix can be denser in duplicates than the rest.
-    (n / SAMPLE * distinct.len() * 3 / 2).min(n)
+}
+
+/// How many vertices [`distinct_in_sample`] reads.
+const KEY_SAMPLE: usize = 4096;
+
+/// How many distinct keys the first [`KEY_SAMPLE`] of `n` vertices hold, for a mesh of more
+/// than 16 times that many (`None` for a smaller one: then the sample would be a large part of
+/// the work it predicts).
+fn distinct_in_sample(n: usize, key: impl Fn(usize) -> [u32; 8]) -> Option<usize> {
+    if n <= 16 * KEY_SAMPLE {
+        return None;
+    }
+    let distinct: std::collections::HashSet<[u32; 8]> = (0..KEY_SAMPLE).map(key).collect();
+    Some(distinct.len())
 }
 
 /// [`weld_in_order`]'s open-addressing table: a slot holds a key's hash's top 32 bits and its
