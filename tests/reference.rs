@@ -203,7 +203,8 @@ fn determinism_across_thread_counts() {
     // (MikkTSpace runs the first two whole on the calling thread, the third across the pool),
     // indexed and with every corner its own vertex (the weld runs its one-thread table on one
     // thread and its partitions on more).
-    // The last has zero normals here and there, repaired on the compact path. The largest
+    // The zeroed grids have zero normals here and there, repaired beside the weld (indexed)
+    // and on the compact path (unindexed). The largest
     // grid followed by copies of its vertices looks distinct in the weld's sample (the weld
     // then runs beside the steps of a mesh with nothing to weld), but welds.
     for cells in [20, 50, 300] {
@@ -216,6 +217,7 @@ fn determinism_across_thread_counts() {
             (&grid, tbn::Algorithm::Lengyel),
             (&grid, tbn::Algorithm::Mikktspace),
             (&common::unindexed(&grid), tbn::Algorithm::Mikktspace),
+            (&zeroed, tbn::Algorithm::Mikktspace),
             (&common::unindexed(&zeroed), tbn::Algorithm::Mikktspace),
             (&with_copies_after(&grid), tbn::Algorithm::Mikktspace),
         ] {
