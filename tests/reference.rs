@@ -204,9 +204,9 @@ fn determinism_across_thread_counts() {
     // indexed and with every corner its own vertex (the weld runs its one-thread table on one
     // thread and its partitions on more).
     // The zeroed grids have zero normals here and there, repaired beside the weld (indexed)
-    // and on the compact path (unindexed). The largest
-    // grid followed by copies of its vertices looks distinct in the weld's sample (the weld
-    // then runs beside the steps of a mesh with nothing to weld), but welds.
+    // and on the compact path (unindexed). The largest grid followed by copies of its
+    // vertices looks distinct in the weld's sample (the weld then runs beside the steps of a
+    // mesh with nothing to weld), but welds.
     for cells in [20, 50, 300] {
         let grid = generate::grid(cells, 3.0, true).with_smooth_normals();
         let mut zeroed = grid.clone();
