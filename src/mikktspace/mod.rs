@@ -227,11 +227,15 @@ fn compute_with(
     // The mesh has input normals, so they are what the weld compares (`WeldNormals::at`).
     // Most files have nothing to weld: their adjacency, unit normals and face infos are the
     // ones steps 2-6 use, made while the weld runs where it can run beside them.
-    let unwelded = || {
-        let adjacency = Adjacency::build_in_one_part(mesh.indices, mesh.vertex_count());
+    let normals_and_infos = |adjacency: Adjacency| {
         let normals = unit_normals_over(*mesh, &adjacency);
-        let infos = infos_of(mesh.indices, positions, uvs);
-        (adjacency, normals, infos)
+        (normals, infos_of(mesh.indices, positions, uvs), adjacency)
+    };
+    let unwelded = || {
+        normals_and_infos(Adjacency::build_in_one_part(
+            mesh.indices,
+            mesh.vertex_count(),
+        ))
     };
     let (weld, early) = weld_beside(positions, input, uvs, unwelded);
     let vertex_adjacency = || Adjacency::build(mesh.indices, mesh.vertex_count());
@@ -255,11 +259,8 @@ fn compute_with(
             return Ok(compact.expand(out, mesh));
         }
     }
-    let (vertex_adjacency, normals, infos) = early.unwrap_or_else(|| {
-        let adjacency = vertex_adjacency();
-        let normals = unit_normals_over(*mesh, &adjacency);
-        (adjacency, normals, infos_of(mesh.indices, positions, uvs))
-    });
+    let (normals, infos, vertex_adjacency) =
+        early.unwrap_or_else(|| normals_and_infos(vertex_adjacency()));
     Ok(steps_2_to_6(
         mesh,
         positions,
