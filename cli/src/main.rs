@@ -144,12 +144,18 @@ fn main() -> ExitCode {
     }
 }
 
-/// Under an address-space limit (`ulimit -v`), tbn runs itself again, once, with one malloc
-/// heap for all threads (`MALLOC_ARENA_MAX=1`; glibc reads it only as a process starts; if that
-/// cannot be done the run goes on as it is): glibc's per-thread heaps (64 MiB of address space
-/// each, reserved when a thread first allocates, or not, depending on what is left at that
-/// moment) make the memory checks guesses (the same run finished, was refused or aborted from
-/// one try to the next).
+/// tbn runs itself again, once, with one malloc heap for all threads (`MALLOC_ARENA_MAX=1`;
+/// glibc reads it only as a process starts; if that cannot be done the run goes on as it is):
+/// - Memory one thread frees is then memory the next allocation on any thread reuses. With a
+///   heap per thread, the arrays the workers make and the ones the main thread makes after
+///   them take fresh pages each: a 1M-triangle `.glb` touched 207 MB in 50,200 page faults
+///   against 160 MB in 38,400 with one heap, and ran in 0.25-0.33 s against 0.22-0.28 s
+///   (`docs/performance.md`). tbn's parallel steps allocate per block of work, not per item,
+///   so the one heap's lock is not contended.
+/// - Under an address-space limit (`ulimit -v`), glibc's per-thread heaps (64 MiB of address
+///   space each, reserved when a thread first allocates, or not, depending on what is left at
+///   that moment) make the memory checks guesses (the same run finished, was refused or aborted
+///   from one try to the next).
 ///
 /// Transparent huge pages (`GLIBC_TUNABLES=glibc.malloc.hugetlb=1`) are left to the caller:
 /// they save most of the page faults of a warm machine, but in a virtual machine that hands
@@ -159,7 +165,7 @@ fn main() -> ExitCode {
 #[cfg(all(target_os = "linux", target_env = "gnu"))]
 fn malloc_settings_read_at_start() {
     use std::os::unix::process::CommandExt;
-    if tbn::address_space_limit().is_none() || std::env::var_os("MALLOC_ARENA_MAX").is_some() {
+    if std::env::var_os("MALLOC_ARENA_MAX").is_some() {
         return;
     }
     let Ok(executable) = std::env::current_exe() else {
