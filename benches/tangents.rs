@@ -126,36 +126,44 @@ fn measure(
     let mut ratios: [Vec<f64>; 4] = Default::default();
     let mut timings = [None, None];
     let mut gpu_failed = [false; 2];
-    let time = |slot: usize, best: &mut [f64; 10], round: &mut [f64; 10], f: &mut dyn FnMut()| {
+    // Times the call that makes a method's output, not the freeing of it (nor of the output
+    // of its round before): every output is dropped after its clock stops.
+    fn time<T>(
+        slot: usize,
+        best: &mut [f64; 10],
+        round: &mut [f64; 10],
+        f: impl FnOnce() -> T,
+    ) -> T {
         let started = Instant::now();
-        f();
+        let output = std::hint::black_box(f());
         round[slot] = started.elapsed().as_secs_f64();
         best[slot] = best[slot].min(round[slot]);
-    };
+        output
+    }
     let (mut meshopt_result, mut bevy_result, mut tbn_result) = (Vec::new(), Vec::new(), None);
     for _ in 0..runs {
-        time(0, &mut best, &mut round, &mut || {
-            bevy_result = common::bevy_tangents(mesh, &normals)
+        let output = time(0, &mut best, &mut round, || {
+            common::bevy_tangents(mesh, &normals)
         });
-        time(1, &mut best, &mut round, &mut || {
-            meshopt_result = common::meshopt_tangents(mesh, &unit, true)
+        bevy_result = output;
+        let output = time(1, &mut best, &mut round, || {
+            common::meshopt_tangents(mesh, &unit, true)
         });
-        time(2, &mut best, &mut round, &mut || {
-            std::hint::black_box(common::meshopt_tangents(mesh, &unit, false));
-        });
-        time(3, &mut best, &mut round, &mut || {
-            std::hint::black_box(floor(mesh));
-        });
+        meshopt_result = output;
+        drop(time(2, &mut best, &mut round, || {
+            common::meshopt_tangents(mesh, &unit, false)
+        }));
+        time(3, &mut best, &mut round, || floor(mesh));
         for (k, algorithm) in algorithms.into_iter().enumerate() {
-            time(4 + 3 * k, &mut best, &mut round, &mut || {
-                let result = single.install(|| algorithm.compute_cpu(mesh, name).unwrap());
-                if k == 0 {
-                    tbn_result = Some(result);
-                }
+            let result = time(4 + 3 * k, &mut best, &mut round, || {
+                single.install(|| algorithm.compute_cpu(mesh, name).unwrap())
             });
-            time(5 + 3 * k, &mut best, &mut round, &mut || {
-                std::hint::black_box(algorithm.compute_cpu(mesh, name).unwrap());
-            });
+            if k == 0 {
+                tbn_result = Some(result);
+            }
+            drop(time(5 + 3 * k, &mut best, &mut round, || {
+                algorithm.compute_cpu(mesh, name).unwrap()
+            }));
             // A mesh past the device's limits (mikktspace on lavapipe past about 3.4M
             // triangles: 29 scratch words per face in three 128 MiB windows) has no GPU figure.
             if let Some(gpu) = gpu.filter(|_| !gpu_failed[k]) {
