@@ -142,14 +142,13 @@ fn measure(
     }
     let (mut meshopt_result, mut bevy_result, mut tbn_result) = (Vec::new(), Vec::new(), None);
     for _ in 0..runs {
-        let output = time(0, &mut best, &mut round, || {
+        // An assignment drops the round before's output after its right side ran.
+        bevy_result = time(0, &mut best, &mut round, || {
             common::bevy_tangents(mesh, &normals)
         });
-        bevy_result = output;
-        let output = time(1, &mut best, &mut round, || {
+        meshopt_result = time(1, &mut best, &mut round, || {
             common::meshopt_tangents(mesh, &unit, true)
         });
-        meshopt_result = output;
         drop(time(2, &mut best, &mut round, || {
             common::meshopt_tangents(mesh, &unit, false)
         }));
