@@ -149,9 +149,9 @@ fn main() -> ExitCode {
 /// - Memory one thread frees is then memory the next allocation on any thread reuses. With a
 ///   heap per thread, the arrays the workers make and the ones the main thread makes after
 ///   them take fresh pages each: a 1M-triangle `.glb` touched 207 MB in 50,200 page faults
-///   against 160 MB in 38,400 with one heap, and ran in 0.25-0.33 s against 0.22-0.28 s
-///   (`docs/performance.md`). tbn's parallel steps allocate per block of work, not per item,
-///   so the one heap's lock is not contended.
+///   against 160 MB in 38,400 with one heap, and ran in 0.31-0.36 s against 0.26-0.33 s
+///   (`docs/performance.md`). tbn's parallel steps allocate per block of work, not per item:
+///   a batch of 40 small files ran as fast with one heap as with one per thread.
 /// - Under an address-space limit (`ulimit -v`), glibc's per-thread heaps (64 MiB of address
 ///   space each, reserved when a thread first allocates, or not, depending on what is left at
 ///   that moment) make the memory checks guesses (the same run finished, was refused or aborted
